@@ -1,0 +1,486 @@
+//! The lamp map (`map.toml`, contract §3): one `[[lamp]]` table per lamp.
+//!
+//! Conventions: positions are metres in the world frame `map` (z up), the
+//! centre of the lamp's emitting disk; `diameter` in metres; `frequency` in
+//! hertz; `duty` is the fraction of each period the lamp is on.
+
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::camera::CameraInfo;
+use crate::error::{FormatError, Origin, read_text, write_text};
+use crate::num::{fmt_f64, fmt_list};
+
+/// Lowest tone frequency of the contract, in hertz.
+pub const MIN_FREQUENCY_HZ: f64 = 500.0;
+/// Duty-cycle range of the contract.
+pub const DUTY_RANGE: (f64, f64) = (0.15, 0.85);
+/// Two tones closer than this relative frequency difference *and*
+/// [`CONFUSABLE_DUTY`] in duty are taken as the same tone: no camera of the
+/// contract can tell them apart from one frame (a lamp spans a few stripe
+/// periods, which fixes the frequency to about a percent at best).
+pub const CONFUSABLE_FREQUENCY_REL: f64 = 0.005;
+/// See [`CONFUSABLE_FREQUENCY_REL`].
+pub const CONFUSABLE_DUTY: f64 = 0.02;
+
+/// How a lamp's light is modulated: the LED-ID it carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Modulation {
+    /// On-off square wave: on while `frac(frequency * (t - phase)) < duty`.
+    Tone {
+        /// Hertz.
+        frequency_hz: f64,
+        /// Fraction of the period the lamp is on, in [`DUTY_RANGE`].
+        duty: f64,
+    },
+}
+
+impl Modulation {
+    /// The name used in the map file.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Modulation::Tone { .. } => "tone",
+        }
+    }
+}
+
+/// A BLE MAC address, written `C0:4A:00:12:34:56`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct MacAddress(pub [u8; 6]);
+
+impl std::str::FromStr for MacAddress {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let parts: Vec<&str> = s.split(':').collect();
+        if parts.len() != 6 {
+            return Err(format!(
+                "`{s}` is not a MAC address (six hex bytes separated by `:`)"
+            ));
+        }
+        let mut bytes = [0u8; 6];
+        for (b, p) in bytes.iter_mut().zip(&parts) {
+            if p.len() != 2 {
+                return Err(format!("`{s}` is not a MAC address (byte `{p}`)"));
+            }
+            *b = u8::from_str_radix(p, 16)
+                .map_err(|_| format!("`{s}` is not a MAC address (byte `{p}`)"))?;
+        }
+        Ok(Self(bytes))
+    }
+}
+
+impl std::fmt::Display for MacAddress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let b = self.0;
+        write!(
+            f,
+            "{:02X}:{:02X}:{:02X}:{:02X}:{:02X}:{:02X}",
+            b[0], b[1], b[2], b[3], b[4], b[5]
+        )
+    }
+}
+
+/// One lamp of the map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lamp {
+    /// The LED-ID, unique in the map.
+    pub id: u16,
+    /// Centre of the emitting disk, metres, world frame.
+    pub position: [f64; 3],
+    /// Diameter of the disk, metres.
+    pub diameter: f64,
+    /// The signal it sends.
+    pub modulation: Modulation,
+    /// Intensity while "off", as a fraction of "on" (0 = fully off).
+    pub off_level: f64,
+    /// BLE MAC address of the lamp's controller.
+    pub mac: Option<MacAddress>,
+    /// A human name.
+    pub name: Option<String>,
+    /// A warning the lamp stands for (stairs, large equipment...).
+    pub hazard: Option<String>,
+}
+
+impl Lamp {
+    /// A tone lamp with the defaults of the contract for the optional fields.
+    pub fn tone(id: u16, position: [f64; 3], diameter: f64, frequency_hz: f64, duty: f64) -> Self {
+        Self {
+            id,
+            position,
+            diameter,
+            modulation: Modulation::Tone { frequency_hz, duty },
+            off_level: 0.0,
+            mac: None,
+            name: None,
+            hazard: None,
+        }
+    }
+
+    /// `(frequency_hz, duty)` of a tone lamp.
+    pub fn tone_params(&self) -> (f64, f64) {
+        match self.modulation {
+            Modulation::Tone { frequency_hz, duty } => (frequency_hz, duty),
+        }
+    }
+
+    fn label(index: usize, id: Option<i64>) -> String {
+        match id {
+            Some(id) => format!("lamp #{index} (id {id})"),
+            None => format!("lamp #{index}"),
+        }
+    }
+}
+
+/// A validated lamp map: unique ids, MACs and tones, every value in range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LampMap {
+    lamps: Vec<Lamp>,
+}
+
+impl LampMap {
+    /// Validates a list of lamps (the same rules as for a file).
+    pub fn new(lamps: Vec<Lamp>) -> Result<Self, FormatError> {
+        Self::validated(lamps, &Origin::file("<map>"))
+    }
+
+    /// The lamps, in file order.
+    pub fn lamps(&self) -> &[Lamp] {
+        &self.lamps
+    }
+
+    /// The lamp with this id.
+    pub fn get(&self, id: u16) -> Option<&Lamp> {
+        self.lamps.iter().find(|l| l.id == id)
+    }
+
+    /// Reads and validates a map file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, FormatError> {
+        let path = path.as_ref();
+        Self::from_toml_str(&read_text(path)?, path)
+    }
+
+    /// Writes the map file.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), FormatError> {
+        write_text(path.as_ref(), &self.to_toml_string())
+    }
+
+    /// Parses and validates map text; `file` names it in errors.
+    pub fn from_toml_str(text: &str, file: impl AsRef<Path>) -> Result<Self, FormatError> {
+        let origin = Origin::file(file);
+        let table: toml::Table = toml::from_str(text).map_err(|e| FormatError::Syntax {
+            origin: origin.clone(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        for key in table.keys() {
+            if key != "lamp" {
+                return Err(FormatError::field(
+                    &origin,
+                    key,
+                    "unknown top-level key (a map has only `[[lamp]]` tables)",
+                ));
+            }
+        }
+        Self::from_toml_table(&table, &origin)
+    }
+
+    /// Reads the `[[lamp]]` tables of a parsed TOML document (a map file,
+    /// or another file that embeds a map, such as a scenario).
+    pub fn from_toml_table(table: &toml::Table, origin: &Origin) -> Result<Self, FormatError> {
+        let Some(list) = table.get("lamp") else {
+            return Err(FormatError::field(
+                origin,
+                "lamp",
+                "no `[[lamp]]` table: a map needs at least one lamp",
+            ));
+        };
+        let Some(list) = list.as_array() else {
+            return Err(FormatError::field(
+                origin,
+                "lamp",
+                "must be an array of tables (`[[lamp]]`)",
+            ));
+        };
+        let mut lamps = Vec::with_capacity(list.len());
+        for (index, value) in list.iter().enumerate() {
+            let Some(t) = value.as_table() else {
+                return Err(FormatError::field(
+                    &origin.item(Lamp::label(index, None)),
+                    "lamp",
+                    "must be a table",
+                ));
+            };
+            lamps.push(parse_lamp(t, index, origin)?);
+        }
+        Self::validated(lamps, origin)
+    }
+
+    /// The map as TOML text, in the layout of the contract.
+    pub fn to_toml_string(&self) -> String {
+        let mut s = String::new();
+        for (i, lamp) in self.lamps.iter().enumerate() {
+            if i > 0 {
+                s.push('\n');
+            }
+            s.push_str("[[lamp]]\n");
+            let _ = writeln!(s, "id = {}", lamp.id);
+            let _ = writeln!(s, "position = {}", fmt_list(&lamp.position));
+            let _ = writeln!(s, "diameter = {}", fmt_f64(lamp.diameter));
+            let _ = writeln!(s, "modulation = \"{}\"", lamp.modulation.kind());
+            match lamp.modulation {
+                Modulation::Tone { frequency_hz, duty } => {
+                    let _ = writeln!(s, "frequency = {}", fmt_f64(frequency_hz));
+                    let _ = writeln!(s, "duty = {}", fmt_f64(duty));
+                }
+            }
+            if lamp.off_level != 0.0 {
+                let _ = writeln!(s, "off_level = {}", fmt_f64(lamp.off_level));
+            }
+            if let Some(mac) = lamp.mac {
+                let _ = writeln!(s, "mac = \"{mac}\"");
+            }
+            if let Some(name) = &lamp.name {
+                let _ = writeln!(s, "name = {}", toml_string(name));
+            }
+            if let Some(hazard) = &lamp.hazard {
+                let _ = writeln!(s, "hazard = {}", toml_string(hazard));
+            }
+        }
+        s
+    }
+
+    /// Checks the map against a camera: every tone must give a stripe period
+    /// of at least 4 rows (`frequency <= 1 / (4 * line_time)`, contract §2).
+    pub fn check_camera(&self, camera: &CameraInfo, map_file: &Path) -> Result<(), FormatError> {
+        let max_hz = camera.max_tone_frequency_hz();
+        let origin = Origin::file(map_file);
+        for (index, lamp) in self.lamps.iter().enumerate() {
+            let (f, _) = lamp.tone_params();
+            if f > max_hz {
+                return Err(FormatError::field(
+                    &origin.item(Lamp::label(index, Some(i64::from(lamp.id)))),
+                    "frequency",
+                    format!(
+                        "{f} Hz is above 1/(4*line_time) = {max_hz:.1} Hz of the camera (stripes narrower than 4 rows)"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn validated(lamps: Vec<Lamp>, origin: &Origin) -> Result<Self, FormatError> {
+        if lamps.is_empty() {
+            return Err(FormatError::field(origin, "lamp", "a map needs at least one lamp"));
+        }
+        let mut ids: HashMap<u16, usize> = HashMap::new();
+        let mut macs: HashMap<MacAddress, usize> = HashMap::new();
+        for (index, lamp) in lamps.iter().enumerate() {
+            let here = origin.item(Lamp::label(index, Some(i64::from(lamp.id))));
+            validate_lamp(lamp, &here)?;
+            if let Some(first) = ids.insert(lamp.id, index) {
+                return Err(FormatError::field(
+                    &here,
+                    "id",
+                    format!("duplicate id {} (also lamp #{first})", lamp.id),
+                ));
+            }
+            if let Some(mac) = lamp.mac {
+                if let Some(first) = macs.insert(mac, index) {
+                    return Err(FormatError::field(
+                        &here,
+                        "mac",
+                        format!("duplicate MAC {mac} (also lamp #{first})"),
+                    ));
+                }
+            }
+            for (j, other) in lamps[..index].iter().enumerate() {
+                let (f1, d1) = lamp.tone_params();
+                let (f2, d2) = other.tone_params();
+                if (f1 - f2).abs() <= CONFUSABLE_FREQUENCY_REL * f1.max(f2)
+                    && (d1 - d2).abs() < CONFUSABLE_DUTY
+                {
+                    return Err(FormatError::field(
+                        &here,
+                        "frequency",
+                        format!(
+                            "tone ({f1} Hz, duty {d1}) cannot be told apart from lamp #{j} (id {}) ({f2} Hz, duty {d2})",
+                            other.id
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(Self { lamps })
+    }
+}
+
+fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
+    if lamp.position.iter().any(|v| !v.is_finite()) {
+        return Err(FormatError::field(here, "position", "values must be finite"));
+    }
+    if !(lamp.diameter.is_finite() && lamp.diameter > 0.0 && lamp.diameter <= 10.0) {
+        return Err(FormatError::field(
+            here,
+            "diameter",
+            format!("{} m is out of range (0, 10] m", lamp.diameter),
+        ));
+    }
+    if !(lamp.off_level.is_finite() && (0.0..1.0).contains(&lamp.off_level)) {
+        return Err(FormatError::field(
+            here,
+            "off_level",
+            format!("{} is out of range [0, 1)", lamp.off_level),
+        ));
+    }
+    match lamp.modulation {
+        Modulation::Tone { frequency_hz, duty } => {
+            if !(frequency_hz.is_finite() && frequency_hz >= MIN_FREQUENCY_HZ) {
+                return Err(FormatError::field(
+                    here,
+                    "frequency",
+                    format!("{frequency_hz} Hz is below the contract's {MIN_FREQUENCY_HZ} Hz"),
+                ));
+            }
+            if !(duty.is_finite() && duty >= DUTY_RANGE.0 && duty <= DUTY_RANGE.1) {
+                return Err(FormatError::field(
+                    here,
+                    "duty",
+                    format!(
+                        "{duty} is out of range [{}, {}]",
+                        DUTY_RANGE.0, DUTY_RANGE.1
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+const LAMP_KEYS: [&str; 10] = [
+    "id",
+    "position",
+    "diameter",
+    "modulation",
+    "frequency",
+    "duty",
+    "off_level",
+    "mac",
+    "name",
+    "hazard",
+];
+
+fn parse_lamp(t: &toml::Table, index: usize, file: &Origin) -> Result<Lamp, FormatError> {
+    let raw_id = t.get("id").and_then(toml::Value::as_integer);
+    let here = file.item(Lamp::label(index, raw_id));
+    let fields = Fields { t, origin: &here };
+    for key in t.keys() {
+        if !LAMP_KEYS.contains(&key.as_str()) {
+            return Err(FormatError::field(
+                &here,
+                key,
+                format!("unknown field (known: {})", LAMP_KEYS.join(", ")),
+            ));
+        }
+    }
+    let id = fields.integer("id")?;
+    let id = u16::try_from(id)
+        .map_err(|_| FormatError::field(&here, "id", format!("{id} is out of range 0..=65535")))?;
+    let position = fields.vec3("position")?;
+    let diameter = fields.float("diameter")?;
+    let kind = fields.opt_string("modulation")?.unwrap_or_else(|| "tone".into());
+    let modulation = match kind.as_str() {
+        "tone" => Modulation::Tone {
+            frequency_hz: fields.float("frequency")?,
+            duty: fields.float("duty")?,
+        },
+        other => {
+            return Err(FormatError::field(
+                &here,
+                "modulation",
+                format!("unknown modulation `{other}` (supported: \"tone\")"),
+            ));
+        }
+    };
+    let off_level = fields.opt_float("off_level")?.unwrap_or(0.0);
+    let mac = match fields.opt_string("mac")? {
+        None => None,
+        Some(s) => Some(
+            s.parse::<MacAddress>()
+                .map_err(|m| FormatError::field(&here, "mac", m))?,
+        ),
+    };
+    Ok(Lamp {
+        id,
+        position,
+        diameter,
+        modulation,
+        off_level,
+        mac,
+        name: fields.opt_string("name")?,
+        hazard: fields.opt_string("hazard")?,
+    })
+}
+
+/// Typed access to the fields of one TOML table, with errors that name them.
+struct Fields<'a> {
+    t: &'a toml::Table,
+    origin: &'a Origin,
+}
+
+impl Fields<'_> {
+    fn get(&self, key: &str) -> Result<&toml::Value, FormatError> {
+        self.t
+            .get(key)
+            .ok_or_else(|| FormatError::field(self.origin, key, "missing"))
+    }
+
+    fn integer(&self, key: &str) -> Result<i64, FormatError> {
+        self.get(key)?.as_integer().ok_or_else(|| {
+            FormatError::field(self.origin, key, "must be an integer")
+        })
+    }
+
+    fn number(&self, key: &str, v: &toml::Value) -> Result<f64, FormatError> {
+        match v {
+            toml::Value::Float(x) => Ok(*x),
+            toml::Value::Integer(i) => Ok(*i as f64),
+            _ => Err(FormatError::field(self.origin, key, "must be a number")),
+        }
+    }
+
+    fn float(&self, key: &str) -> Result<f64, FormatError> {
+        let v = self.get(key)?;
+        self.number(key, v)
+    }
+
+    fn opt_float(&self, key: &str) -> Result<Option<f64>, FormatError> {
+        self.t.get(key).map(|v| self.number(key, v)).transpose()
+    }
+
+    fn vec3(&self, key: &str) -> Result<[f64; 3], FormatError> {
+        let v = self.get(key)?;
+        let arr = v
+            .as_array()
+            .filter(|a| a.len() == 3)
+            .ok_or_else(|| FormatError::field(self.origin, key, "must be an array of 3 numbers [x, y, z]"))?;
+        let mut out = [0.0; 3];
+        for (o, item) in out.iter_mut().zip(arr) {
+            *o = self.number(key, item)?;
+        }
+        Ok(out)
+    }
+
+    fn opt_string(&self, key: &str) -> Result<Option<String>, FormatError> {
+        match self.t.get(key) {
+            None => Ok(None),
+            Some(toml::Value::String(s)) => Ok(Some(s.clone())),
+            Some(_) => Err(FormatError::field(self.origin, key, "must be a string")),
+        }
+    }
+}
+
+/// A TOML basic string with the escapes it needs.
+fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}

@@ -1,0 +1,223 @@
+//! Pinhole camera with OpenCV plumb_bob distortion.
+
+use nalgebra::{Matrix2, Vector2, Vector3};
+use vlp_core::CameraInfo;
+
+/// Undistortion did not converge: the point lies where the distortion
+/// polynomial is not invertible (far outside the calibrated field).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("cannot undistort pixel ({u:.3}, {v:.3}): outside the region where the lens model is invertible")]
+pub struct UndistortError {
+    /// Column.
+    pub u: f64,
+    /// Row.
+    pub v: f64,
+}
+
+/// Intrinsics and distortion of one camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraModel {
+    /// Focal length along u, pixels.
+    pub fx: f64,
+    /// Focal length along v, pixels.
+    pub fy: f64,
+    /// Skew, pixels (0 on real sensors).
+    pub skew: f64,
+    /// Principal point, pixels.
+    pub cx: f64,
+    /// Principal point, pixels.
+    pub cy: f64,
+    /// `[k1, k2, p1, p2, k3]`.
+    pub distortion: [f64; 5],
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+}
+
+impl CameraModel {
+    /// The model of a camera file.
+    pub fn from_info(info: &CameraInfo) -> Self {
+        Self {
+            fx: info.fx(),
+            fy: info.fy(),
+            skew: info.skew(),
+            cx: info.cx(),
+            cy: info.cy(),
+            distortion: info.distortion,
+            width: info.width,
+            height: info.height,
+        }
+    }
+
+    /// Applies plumb_bob distortion to normalized coordinates.
+    pub fn distort(&self, p: Vector2<f64>) -> Vector2<f64> {
+        self.distort_with_jacobian(p).0
+    }
+
+    /// Distortion and its 2x2 Jacobian d(distorted)/d(normalized).
+    pub fn distort_with_jacobian(&self, p: Vector2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
+        let [k1, k2, p1, p2, k3] = self.distortion;
+        let (x, y) = (p.x, p.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        // d(radial)/d(r2)
+        let dradial = k1 + r2 * (2.0 * k2 + 3.0 * r2 * k3);
+        let xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
+        let yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+        let dxd_dx = radial + x * dradial * 2.0 * x + 2.0 * p1 * y + p2 * 6.0 * x;
+        let dxd_dy = x * dradial * 2.0 * y + 2.0 * p1 * x + p2 * 2.0 * y;
+        let dyd_dx = y * dradial * 2.0 * x + p1 * 2.0 * x + 2.0 * p2 * y;
+        let dyd_dy = radial + y * dradial * 2.0 * y + p1 * 6.0 * y + 2.0 * p2 * x;
+        (
+            Vector2::new(xd, yd),
+            Matrix2::new(dxd_dx, dxd_dy, dyd_dx, dyd_dy),
+        )
+    }
+
+    /// Distorted normalized coordinates to pixels.
+    pub fn to_pixel(&self, d: Vector2<f64>) -> Vector2<f64> {
+        Vector2::new(
+            self.fx * d.x + self.skew * d.y + self.cx,
+            self.fy * d.y + self.cy,
+        )
+    }
+
+    /// Pixels to distorted normalized coordinates.
+    pub fn from_pixel(&self, px: Vector2<f64>) -> Vector2<f64> {
+        let yd = (px.y - self.cy) / self.fy;
+        let xd = (px.x - self.cx - self.skew * yd) / self.fx;
+        Vector2::new(xd, yd)
+    }
+
+    /// Projects a point of the camera frame to distorted pixels; `None`
+    /// when it is not in front of the camera.
+    pub fn project(&self, p_camera: &Vector3<f64>) -> Option<Vector2<f64>> {
+        if p_camera.z <= 0.0 || !p_camera.z.is_finite() {
+            return None;
+        }
+        let n = Vector2::new(p_camera.x / p_camera.z, p_camera.y / p_camera.z);
+        Some(self.to_pixel(self.distort(n)))
+    }
+
+    /// Inverts the distortion of distorted normalized coordinates by Newton's
+    /// method (converges to machine precision within the lens's field).
+    pub fn undistort_normalized(&self, d: Vector2<f64>) -> Option<Vector2<f64>> {
+        let mut p = d;
+        for _ in 0..50 {
+            let (dp, j) = self.distort_with_jacobian(p);
+            let r = dp - d;
+            if r.norm() < 1e-15 * (1.0 + d.norm()) {
+                return Some(p);
+            }
+            let step = j.lu().solve(&r)?;
+            p -= step;
+            if !p.x.is_finite() || !p.y.is_finite() {
+                return None;
+            }
+        }
+        // Accept a result that is as good as double precision allows here.
+        let r = self.distort(p) - d;
+        (r.norm() < 1e-12).then_some(p)
+    }
+
+    /// A pixel's viewing ray as normalized coordinates `(Xc/Zc, Yc/Zc)`.
+    pub fn unproject(&self, px: Vector2<f64>) -> Result<Vector2<f64>, UndistortError> {
+        self.undistort_normalized(self.from_pixel(px))
+            .ok_or(UndistortError { u: px.x, v: px.y })
+    }
+
+    /// A distorted pixel to the pixel an ideal (distortion-free) camera with
+    /// the same intrinsic matrix would see.
+    pub fn undistort_pixel(&self, px: Vector2<f64>) -> Result<Vector2<f64>, UndistortError> {
+        let n = self.unproject(px)?;
+        Ok(Vector2::new(
+            self.fx * n.x + self.skew * n.y + self.cx,
+            self.fy * n.y + self.cy,
+        ))
+    }
+
+    /// True when the pixel lies inside the image (pixel centres from 0 to
+    /// width-1, so the image spans [-0.5, width-0.5)).
+    pub fn contains(&self, px: Vector2<f64>) -> bool {
+        px.x >= -0.5
+            && px.y >= -0.5
+            && px.x < f64::from(self.width) - 0.5
+            && px.y < f64::from(self.height) - 0.5
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lens() -> CameraModel {
+        CameraModel {
+            fx: 1100.0,
+            fy: 1101.0,
+            skew: 0.0,
+            cx: 1030.0,
+            cy: 760.0,
+            distortion: [-0.08, 0.012, 2e-4, -1e-4, -0.001],
+            width: 2048,
+            height: 1536,
+        }
+    }
+
+    #[test]
+    fn pinhole_projection_by_hand() {
+        let mut cam = lens();
+        cam.distortion = [0.0; 5];
+        // (0.26, -0.13, 2.6) -> normalized (0.1, -0.05)
+        let px = cam.project(&Vector3::new(0.26, -0.13, 2.6)).unwrap();
+        assert!((px.x - (1100.0 * 0.1 + 1030.0)).abs() < 1e-9);
+        assert!((px.y - (1101.0 * -0.05 + 760.0)).abs() < 1e-9);
+        assert!(cam.project(&Vector3::new(0.0, 0.0, -1.0)).is_none());
+    }
+
+    #[test]
+    fn distortion_by_hand() {
+        let mut cam = lens();
+        cam.distortion = [-0.1, 0.0, 0.0, 0.0, 0.0];
+        // r^2 = 0.25 -> radial 0.975
+        let d = cam.distort(Vector2::new(0.3, 0.4));
+        assert!((d.x - 0.3 * 0.975).abs() < 1e-15);
+        assert!((d.y - 0.4 * 0.975).abs() < 1e-15);
+        cam.distortion = [0.0, 0.0, 0.01, 0.02, 0.0];
+        let (x, y) = (0.3, 0.4);
+        let d = cam.distort(Vector2::new(x, y));
+        assert!((d.x - (x + 2.0 * 0.01 * x * y + 0.02 * (0.25 + 2.0 * x * x))).abs() < 1e-15);
+        assert!((d.y - (y + 0.01 * (0.25 + 2.0 * y * y) + 2.0 * 0.02 * x * y)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let cam = lens();
+        let p = Vector2::new(0.4, -0.3);
+        let (_, j) = cam.distort_with_jacobian(p);
+        let h = 1e-7;
+        for k in 0..2 {
+            let mut e = Vector2::zeros();
+            e[k] = h;
+            let num = (cam.distort(p + e) - cam.distort(p - e)) / (2.0 * h);
+            for r in 0..2 {
+                assert!((num[r] - j[(r, k)]).abs() < 1e-7, "{num} vs {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn undistortion_is_exact_to_a_micropixel_over_the_whole_image() {
+        let cam = lens();
+        let mut worst: f64 = 0.0;
+        for v in (0..=1536).step_by(16) {
+            for u in (0..=2048).step_by(16) {
+                let px = Vector2::new(f64::from(u) - 0.5, f64::from(v) - 0.5);
+                let n = cam.unproject(px).unwrap();
+                let back = cam.to_pixel(cam.distort(n));
+                worst = worst.max((back - px).norm());
+            }
+        }
+        assert!(worst < 1e-6, "worst round trip {worst} px");
+    }
+}

@@ -1,0 +1,178 @@
+//! Image files for vlp: decoding frames (PNG, JPEG, TIFF, PGM; 8 or 16 bit;
+//! colour converted to luminance) and writing them.
+//!
+//! Conventions: a decoded frame keeps its bit depth ([`Frame`]); errors name
+//! the file.
+
+use std::io::{BufWriter, Cursor};
+use std::path::{Path, PathBuf};
+
+use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+use image::{DynamicImage, ExtendedColorType, ImageEncoder, ImageReader};
+use vlp_core::{Gray8, Gray16};
+
+/// A decoded frame.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Frame {
+    /// 8 bits per sample.
+    Gray8(Gray8),
+    /// 16 bits per sample.
+    Gray16(Gray16),
+}
+
+impl Frame {
+    /// Columns.
+    pub fn width(&self) -> u32 {
+        match self {
+            Frame::Gray8(i) => i.width(),
+            Frame::Gray16(i) => i.width(),
+        }
+    }
+    /// Rows.
+    pub fn height(&self) -> u32 {
+        match self {
+            Frame::Gray8(i) => i.height(),
+            Frame::Gray16(i) => i.height(),
+        }
+    }
+}
+
+/// A frame file that could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageError {
+    /// The file could not be opened, read or written.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is empty.
+    #[error("{file}: the file is empty")]
+    Empty {
+        /// The file.
+        file: PathBuf,
+    },
+    /// The bytes are not an image of a supported format, or are truncated.
+    #[error("{file}: cannot decode image: {message}")]
+    Decode {
+        /// The file.
+        file: PathBuf,
+        /// The decoder's message.
+        message: String,
+    },
+    /// The image could not be encoded.
+    #[error("{file}: cannot encode image: {message}")]
+    Encode {
+        /// The file.
+        file: PathBuf,
+        /// The encoder's message.
+        message: String,
+    },
+}
+
+/// Reads a frame file; 16-bit files stay 16-bit, colour becomes luminance.
+pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
+    let bytes = std::fs::read(path).map_err(|e| ImageError::Io { file: path.into(), source: e })?;
+    decode_frame(&bytes, path)
+}
+
+/// Decodes frame bytes; `path` names them in errors and hints the format.
+pub fn decode_frame(bytes: &[u8], path: &Path) -> Result<Frame, ImageError> {
+    if bytes.is_empty() {
+        return Err(ImageError::Empty { file: path.into() });
+    }
+    let decode_err = |e: image::ImageError| ImageError::Decode { file: path.into(), message: e.to_string() };
+    let reader = ImageReader::new(Cursor::new(bytes)).with_guessed_format().map_err(|e| ImageError::Io {
+        file: path.into(),
+        source: e,
+    })?;
+    let img = reader.decode().map_err(decode_err)?;
+    let (w, h) = (img.width(), img.height());
+    let frame = match img {
+        DynamicImage::ImageLuma8(b) => Frame::Gray8(to_gray(w, h, b.into_raw(), path)?),
+        DynamicImage::ImageLuma16(b) => Frame::Gray16(to_gray(w, h, b.into_raw(), path)?),
+        DynamicImage::ImageLumaA16(_) | DynamicImage::ImageRgb16(_) | DynamicImage::ImageRgba16(_) => {
+            Frame::Gray16(to_gray(w, h, img.to_luma16().into_raw(), path)?)
+        }
+        other => Frame::Gray8(to_gray(w, h, other.to_luma8().into_raw(), path)?),
+    };
+    Ok(frame)
+}
+
+fn to_gray<T: Copy + Default>(w: u32, h: u32, data: Vec<T>, path: &Path) -> Result<vlp_core::Image<T>, ImageError> {
+    vlp_core::Image::from_vec(w, h, data).map_err(|e| ImageError::Decode { file: path.into(), message: e.to_string() })
+}
+
+/// Encodes an 8-bit frame as PNG bytes (deterministic for equal input).
+pub fn encode_png8(img: &Gray8, path: &Path) -> Result<Vec<u8>, ImageError> {
+    encode_png(img.as_slice(), img.width(), img.height(), ExtendedColorType::L8, path)
+}
+
+/// Encodes a 16-bit frame as PNG bytes.
+pub fn encode_png16(img: &Gray16, path: &Path) -> Result<Vec<u8>, ImageError> {
+    // The encoder takes native-endian samples and writes PNG's big-endian.
+    let bytes: Vec<u8> = img.as_slice().iter().flat_map(|v| v.to_ne_bytes()).collect();
+    encode_png(&bytes, img.width(), img.height(), ExtendedColorType::L16, path)
+}
+
+fn encode_png(bytes: &[u8], w: u32, h: u32, color: ExtendedColorType, path: &Path) -> Result<Vec<u8>, ImageError> {
+    let mut out = Vec::new();
+    // Fast compression: simulated frames are mostly dark and compress well
+    // anyway; encoding time dominates a simulation run otherwise.
+    PngEncoder::new_with_quality(BufWriter::new(&mut out), CompressionType::Fast, FilterType::Sub)
+        .write_image(bytes, w, h, color)
+        .map_err(|e| ImageError::Encode { file: path.into(), message: e.to_string() })?;
+    Ok(out)
+}
+
+/// Writes bytes to a file, naming it on failure.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ImageError> {
+    std::fs::write(path, bytes).map_err(|e| ImageError::Io { file: path.into(), source: e })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn png_round_trips_8_and_16_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let data8: Vec<u8> = (0..64u32 * 48).map(|i| (i * 7 % 256) as u8).collect();
+        let img8 = Gray8::from_vec(64, 48, data8).unwrap();
+        let p = dir.path().join("a.png");
+        write_file(&p, &encode_png8(&img8, &p).unwrap()).unwrap();
+        assert!(read_frame(&p).unwrap() == Frame::Gray8(img8));
+
+        let data16: Vec<u16> = (0..64u32 * 48).map(|i| (i * 977 % 65536) as u16).collect();
+        let img16 = Gray16::from_vec(64, 48, data16).unwrap();
+        write_file(&p, &encode_png16(&img16, &p).unwrap()).unwrap();
+        assert!(read_frame(&p).unwrap() == Frame::Gray16(img16));
+    }
+
+    #[test]
+    fn bad_files_name_themselves() {
+        let dir = tempfile::tempdir().unwrap();
+        let empty = dir.path().join("empty.png");
+        std::fs::write(&empty, b"").unwrap();
+        let e = read_frame(&empty).unwrap_err();
+        assert!(matches!(e, ImageError::Empty { .. }));
+        assert!(e.to_string().contains("empty.png"));
+
+        let text = dir.path().join("notes.png");
+        std::fs::write(&text, b"this is not an image").unwrap();
+        let e = read_frame(&text).unwrap_err();
+        assert!(e.to_string().contains("notes.png"), "{e}");
+
+        let img = Gray8::new(32, 32);
+        let p = dir.path().join("t.png");
+        let bytes = encode_png8(&img, &p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+        assert!(read_frame(&p).is_err());
+
+        let missing = dir.path().join("missing.png");
+        assert!(read_frame(&missing).unwrap_err().to_string().contains("missing.png"));
+    }
+}

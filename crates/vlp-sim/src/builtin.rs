@@ -1,0 +1,164 @@
+//! The built-in scenarios: the seed paper's platform and a plant corridor.
+//!
+//! The seed's platform (its Table I): a 1.46 x 1.46 m square under three
+//! lamps at (0.13, 1.59, 2.85), (1.59, 1.59, 2.85) and (1.59, 0.13, 2.85) m,
+//! a 2048 x 1536 rolling-shutter camera with 3.2 um pixels and a 0.02 ms
+//! exposure. The seed does not give the lens, the lamp size or the tones; we
+//! take a 3.5 mm lens (1100 px, about 86 x 70 degrees), wide enough that two
+//! lamps are in view from every grid point at every heading, 0.15 m lamps,
+//! tones far apart in frequency, and the camera's optical centre 0.25 m
+//! above the floor (a TurtleBot3 with the camera on top).
+
+use std::f64::consts::PI;
+
+use vlp_core::{Lamp, LampMap};
+
+use crate::scenario::{CameraSpec, Heading, Installation, ScenarioSpec, Trajectory};
+use crate::sensor::SensorConfig;
+
+/// The built-ins: name and one line about each.
+pub const BUILTINS: &[(&str, &str)] = &[
+    ("paper-grid", "the seed's 432 measurements: 6 x 6 grid, 12 random headings at each point"),
+    ("paper-rotation", "12 frames turning by 30 degrees at the platform centre (rotation calibration)"),
+    ("paper-dispersion", "24 frames at the platform centre (0.86, 0.86) at random headings (dispersion calibration)"),
+    ("corridor", "a 40 m plant corridor with 16 lamps and a dark stretch; the robot drives through it (355 frames)"),
+];
+
+/// Height of the camera's optical centre in the paper scenarios, metres.
+pub const PAPER_CAMERA_HEIGHT: f64 = 0.25;
+/// The platform centre, where the calibration recordings are made.
+pub const PAPER_CENTRE: [f64; 2] = [0.86, 0.86];
+
+/// The seed's camera as its nominal file would describe it.
+pub fn paper_camera() -> CameraSpec {
+    CameraSpec {
+        name: "mindvision_ub300".into(),
+        width: 2048,
+        height: 1536,
+        fx: 1100.0,
+        fy: 1100.0,
+        cx: 1023.5,
+        cy: 767.5,
+        distortion: [-0.08, 0.012, 0.0, 0.0, 0.0],
+        line_time: 1.85e-5,
+        exposure_time: 2.0e-5,
+    }
+}
+
+/// The seed's three lamps.
+pub fn paper_map() -> LampMap {
+    let mut lamps = vec![
+        Lamp::tone(1, [0.13, 1.59, 2.85], 0.15, 2000.0, 0.5),
+        Lamp::tone(2, [1.59, 1.59, 2.85], 0.15, 3000.0, 0.35),
+        Lamp::tone(3, [1.59, 0.13, 2.85], 0.15, 4500.0, 0.65),
+    ];
+    for (l, mac) in lamps.iter_mut().zip(["C0:4A:00:00:00:01", "C0:4A:00:00:00:02", "C0:4A:00:00:00:03"]) {
+        l.name = Some(format!("LED{}", l.id));
+        l.mac = mac.parse().ok();
+    }
+    // Three fixed, valid lamps: validation cannot fail.
+    LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"))
+}
+
+/// A real installation of the seed's platform: a principal point about
+/// 20 px off, a 0.3 degree mount tilt, a 0.2 % focal-length error and lamps
+/// a few millimetres from where the map says.
+pub fn paper_installation() -> Installation {
+    Installation {
+        principal_point_offset_px: [17.0, -11.0],
+        mount_rotation: [0.0035, -0.0035, 0.0],
+        focal_length_error: 0.002,
+        lamp_position_sigma: 0.003,
+        lamp_height_sigma: 0.002,
+    }
+}
+
+fn paper(name: &str, description: &str, seed: u64, trajectory: Trajectory) -> ScenarioSpec {
+    ScenarioSpec {
+        name: name.into(),
+        description: description.into(),
+        seed,
+        frame_rate: 10.0,
+        camera: paper_camera(),
+        installation: paper_installation(),
+        sensor: SensorConfig::realistic(),
+        trajectory,
+        map: paper_map(),
+    }
+}
+
+fn corridor() -> ScenarioSpec {
+    // Lamps down the middle of a 2.4 m wide corridor, 2.2 m apart, with a
+    // 7 m stretch without lamps (a stairwell) where fewer than two are seen.
+    let mut lamps = Vec::new();
+    let xs = (0..8).map(|k| 2.2 * f64::from(k)).chain((0..8).map(|k| 22.4 + 2.2 * f64::from(k)));
+    for (k, x) in xs.enumerate() {
+        let id = 101 + k as u16;
+        let frequency = 1000.0 + 600.0 * k as f64;
+        let duty = [0.3, 0.5, 0.7][k % 3];
+        let mut lamp = Lamp::tone(id, [x, 1.2, 3.2], 0.2, frequency, duty);
+        lamp.name = Some(format!("corridor-{k:02}"));
+        if k == 7 {
+            lamp.hazard = Some("stairs ahead".into());
+        }
+        lamps.push(lamp);
+    }
+    let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
+    ScenarioSpec {
+        name: "corridor".into(),
+        description: BUILTINS[3].1.into(),
+        seed: 4,
+        frame_rate: 10.0,
+        camera: paper_camera(),
+        installation: paper_installation(),
+        sensor: SensorConfig::realistic(),
+        trajectory: Trajectory::Path {
+            waypoints: vec![[0.5, 1.2], [6.0, 0.8], [12.0, 1.6], [18.0, 1.2], [24.0, 0.8], [30.0, 1.6], [36.0, 1.2]],
+            z: PAPER_CAMERA_HEIGHT,
+            speed: 1.0,
+            yaw_offset: 0.0,
+        },
+        map,
+    }
+}
+
+/// A built-in scenario by name.
+pub fn builtin(name: &str) -> Option<ScenarioSpec> {
+    let half = 1.46 / 12.0;
+    Some(match name {
+        "paper-grid" => paper(
+            name,
+            BUILTINS[0].1,
+            1,
+            Trajectory::Grid {
+                x: [0.13 + half, 1.59 - half],
+                y: [0.13 + half, 1.59 - half],
+                nx: 6,
+                ny: 6,
+                frames_per_point: 12,
+                z: PAPER_CAMERA_HEIGHT,
+                yaw: Heading::Random("random".into()),
+            },
+        ),
+        "paper-rotation" => paper(
+            name,
+            BUILTINS[1].1,
+            2,
+            Trajectory::Rotation {
+                at: PAPER_CENTRE,
+                z: PAPER_CAMERA_HEIGHT,
+                yaw_start: 0.0,
+                yaw_step: PI / 6.0,
+                count: 12,
+            },
+        ),
+        "paper-dispersion" => paper(
+            name,
+            BUILTINS[2].1,
+            3,
+            Trajectory::Dispersion { at: PAPER_CENTRE, z: PAPER_CAMERA_HEIGHT, count: 24 },
+        ),
+        "corridor" => corridor(),
+        _ => return None,
+    })
+}

@@ -1,0 +1,32 @@
+//! The vlp simulator: physically based rolling-shutter frames of ceiling
+//! lamps, with their ground truth. It depends on no vision crate: it is the
+//! pipeline's independent oracle.
+//!
+//! Conventions: those of the contract (see `vlp-core`). The frame timestamp
+//! `t` is the exposure midpoint of the middle row; row r's exposure window is
+//! `[t0 + r * line_time, t0 + r * line_time + exposure_time]`. Signals are in
+//! full-scale units (1.0 = saturation) until quantised. Every random choice
+//! comes from a stream derived from the scenario seed and the frame index
+//! ([`rng`]), so a seed fixes every frame bit for bit, in any order and on
+//! any number of threads.
+//!
+//! What is modelled, per lamp: a flat emitting disk (exact coverage of each
+//! pixel's footprint, supersampled on the edge), lens distortion, the tone
+//! integrated exactly over each row's exposure, cos^4 vignetting, a halo of
+//! scattered light; per sensor: ambient light, shot and read noise, black
+//! level, saturation, fixed hot pixels, radiation specks and streaks. Errors
+//! of a real installation: principal-point offset, mount tilt, focal-length
+//! error, lamp position errors ([`scenario::Installation`]).
+
+pub mod builtin;
+pub mod render;
+pub mod rng;
+pub mod scenario;
+pub mod sensor;
+pub mod waveform;
+
+pub use builtin::{BUILTINS, builtin};
+pub use render::{FrameSpec, Renderer, RendererConfig, SimError, SimLamp};
+pub use scenario::{CameraSpec, Heading, Installation, Scenario, ScenarioSpec, Trajectory};
+pub use sensor::SensorConfig;
+pub use waveform::Waveform;

@@ -1,0 +1,453 @@
+//! The rolling-shutter renderer.
+//!
+//! Per lamp: a flat, downward-facing, uniformly bright disk. Per row r: the
+//! exposure window `[t_r, t_r + exposure_time]`, `t_r = t0 + r * line_time`,
+//! over which the lamp's waveform is integrated exactly, and the camera pose
+//! at the window's midpoint (a moving camera sees its rows from different
+//! places). Per pixel: the fraction of the pixel's footprint on the lamp's
+//! plane that lies inside the disk, found from the pixel's corner rays
+//! (through the lens model, so distortion is exact) and, where the disk's
+//! edge crosses the pixel, from `supersampling^2` sub-pixel rays.
+
+use nalgebra::{Rotation3, Vector2, Vector3};
+use vlp_core::{Gray16, LedTruth};
+use vlp_geom::{CameraModel, CameraPose};
+
+use crate::rng::{Stream, stream};
+use crate::sensor::{SensorConfig, add_radiation, expose, hot_pixels};
+use crate::waveform::Waveform;
+
+/// One lamp as the simulator sees it (true position, not the map's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimLamp {
+    /// LED-ID (reported in the truth).
+    pub id: u16,
+    /// True centre of the disk, world frame, metres.
+    pub position: Vector3<f64>,
+    /// Disk radius, metres.
+    pub radius: f64,
+}
+
+/// Everything fixed for a run: the true camera, the true lamps, the sensor.
+#[derive(Debug, Clone)]
+pub struct RendererConfig {
+    /// The true camera (with its real principal point and focal length).
+    pub camera: CameraModel,
+    /// Seconds between row starts.
+    pub line_time_s: f64,
+    /// Seconds each row integrates.
+    pub exposure_time_s: f64,
+    /// The camera's fixed tilt in its mount.
+    pub mount: Rotation3<f64>,
+    /// The lamps.
+    pub lamps: Vec<SimLamp>,
+    /// Sensor and light.
+    pub sensor: SensorConfig,
+    /// Seed of the sensor's fixed pattern (hot pixels).
+    pub seed: u64,
+}
+
+/// One frame to render.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameSpec {
+    /// Frame index (selects its random streams).
+    pub index: u32,
+    /// Timestamp: the exposure midpoint of the middle row, seconds.
+    pub t: f64,
+    /// Optical centre at `t`, world frame.
+    pub position: Vector3<f64>,
+    /// Heading at `t`.
+    pub yaw: f64,
+    /// Velocity of the optical centre, m/s.
+    pub velocity: Vector3<f64>,
+    /// Turn rate about world +z, rad/s.
+    pub yaw_rate: f64,
+    /// Each lamp's waveform in this frame (same order as the lamps).
+    pub waveforms: Vec<Waveform>,
+}
+
+/// A configuration the renderer cannot use.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A value is out of range.
+    #[error("simulator: `{field}`: {message}")]
+    Invalid {
+        /// The field.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+fn invalid(field: impl Into<String>, message: impl Into<String>) -> SimError {
+    SimError::Invalid { field: field.into(), message: message.into() }
+}
+
+const BOUNDARY_POINTS: usize = 72;
+
+/// The renderer: built once per run, buffers allocated once.
+#[derive(Debug)]
+pub struct Renderer {
+    cfg: RendererConfig,
+    hot: Vec<(usize, f32)>,
+    /// Ambient light after vignetting, plus hot-pixel dark signal.
+    base: Vec<f32>,
+    signal: Vec<f32>,
+    corners: Vec<Vector2<f64>>,
+    coverage: Vec<f32>,
+    blurred: Vec<f32>,
+    scratch: Vec<f32>,
+}
+
+/// A pixel rectangle `[u0, u1) x [v0, v1)`.
+#[derive(Debug, Clone, Copy)]
+struct Rect {
+    u0: usize,
+    v0: usize,
+    u1: usize,
+    v1: usize,
+}
+
+impl Rect {
+    fn w(&self) -> usize {
+        self.u1 - self.u0
+    }
+    fn h(&self) -> usize {
+        self.v1 - self.v0
+    }
+}
+
+impl Renderer {
+    /// Validates the configuration and allocates the buffers.
+    pub fn new(cfg: RendererConfig) -> Result<Self, SimError> {
+        cfg.sensor.validate().map_err(|(f, m)| invalid(format!("sensor.{f}"), m))?;
+        if !(cfg.line_time_s > 0.0 && cfg.exposure_time_s > 0.0) {
+            return Err(invalid("camera", "line_time and exposure_time must be > 0"));
+        }
+        for lamp in &cfg.lamps {
+            if !(lamp.radius > 0.0 && lamp.radius.is_finite()) {
+                return Err(invalid(format!("lamp {}", lamp.id), "radius must be > 0"));
+            }
+        }
+        let (w, h) = (cfg.camera.width as usize, cfg.camera.height as usize);
+        let mut rng = stream(cfg.seed, Stream::Sensor, 0);
+        let hot = hot_pixels(&cfg.sensor, cfg.camera.width, cfg.camera.height, &mut rng);
+        let mut base = vec![0f32; w * h];
+        if cfg.sensor.ambient > 0.0 {
+            for v in 0..h {
+                for u in 0..w {
+                    let vig = vignetting(&cfg, Vector2::new(u as f64, v as f64));
+                    base[v * w + u] = (cfg.sensor.ambient * vig) as f32;
+                }
+            }
+        }
+        for &(i, level) in &hot {
+            if let Some(p) = base.get_mut(i) {
+                *p += level;
+            }
+        }
+        Ok(Self {
+            signal: vec![0f32; w * h],
+            cfg,
+            hot,
+            base,
+            corners: Vec::new(),
+            coverage: Vec::new(),
+            blurred: Vec::new(),
+            scratch: Vec::new(),
+        })
+    }
+
+    /// A renderer with the same configuration and fixed pattern, with its
+    /// own buffers (cheaper than [`Renderer::new`]: nothing is recomputed).
+    pub fn clone_for_worker(&self) -> Self {
+        Self {
+            cfg: self.cfg.clone(),
+            hot: self.hot.clone(),
+            base: self.base.clone(),
+            signal: vec![0f32; self.signal.len()],
+            corners: Vec::new(),
+            coverage: Vec::new(),
+            blurred: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &RendererConfig {
+        &self.cfg
+    }
+
+    /// Number of hot pixels of the sensor.
+    pub fn hot_pixel_count(&self) -> usize {
+        self.hot.len()
+    }
+
+    /// Renders one frame into `out` (resized to the camera) and returns the
+    /// truth of the lamps whose centre is in view.
+    pub fn render_into(&mut self, frame: &FrameSpec, out: &mut Gray16) -> Result<Vec<LedTruth>, SimError> {
+        if frame.waveforms.len() != self.cfg.lamps.len() {
+            return Err(invalid(
+                "waveforms",
+                format!("{} waveforms for {} lamps", frame.waveforms.len(), self.cfg.lamps.len()),
+            ));
+        }
+        let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
+        self.signal.copy_from_slice(&self.base);
+        let mut truth = Vec::new();
+        for i in 0..self.cfg.lamps.len() {
+            let lamp = self.cfg.lamps[i].clone();
+            let waveform = frame.waveforms[i];
+            self.render_lamp(&lamp, waveform, frame);
+            if let Some(t) = self.lamp_truth(&lamp, frame) {
+                truth.push(t);
+            }
+        }
+        let mut rng = stream(self.cfg.seed, Stream::Noise, u64::from(frame.index));
+        add_radiation(&self.cfg.sensor, &mut self.signal, w, h, &mut rng);
+        if out.width() != w || out.height() != h {
+            *out = Gray16::new(w, h);
+        }
+        expose(&self.cfg.sensor, &self.signal, out.as_mut_slice(), &mut rng);
+        Ok(truth)
+    }
+
+    /// Renders one frame into a new image.
+    pub fn render(&mut self, frame: &FrameSpec) -> Result<(Gray16, Vec<LedTruth>), SimError> {
+        let mut out = Gray16::new(self.cfg.camera.width, self.cfg.camera.height);
+        let truth = self.render_into(frame, &mut out)?;
+        Ok((out, truth))
+    }
+
+    /// Pose of the camera at the exposure midpoint of row `row`.
+    fn row_pose(&self, frame: &FrameSpec, row: f64) -> CameraPose {
+        let mid = (f64::from(self.cfg.camera.height) - 1.0) / 2.0;
+        let dt = (row - mid) * self.cfg.line_time_s;
+        CameraPose {
+            position: frame.position + frame.velocity * dt,
+            yaw: frame.yaw + frame.yaw_rate * dt,
+            mount: self.cfg.mount,
+        }
+    }
+
+    /// Start of the exposure window of row `row`.
+    fn row_start(&self, frame: &FrameSpec, row: usize) -> f64 {
+        let mid = (f64::from(self.cfg.camera.height) - 1.0) / 2.0;
+        frame.t + (row as f64 - mid) * self.cfg.line_time_s - self.cfg.exposure_time_s / 2.0
+    }
+
+    fn boundary_pixels(&self, lamp: &SimLamp, pose: &CameraPose) -> Option<Vec<Vector2<f64>>> {
+        (0..BOUNDARY_POINTS)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / BOUNDARY_POINTS as f64;
+                let p = lamp.position + Vector3::new(lamp.radius * a.cos(), lamp.radius * a.sin(), 0.0);
+                self.cfg.camera.project(&pose.world_to_camera(&p))
+            })
+            .collect()
+    }
+
+    /// The pixels the lamp (and its halo) can touch during the frame.
+    fn lamp_rect(&self, lamp: &SimLamp, frame: &FrameSpec) -> Option<Rect> {
+        let h = f64::from(self.cfg.camera.height);
+        let margin = 2.0
+            + if self.cfg.sensor.bloom_strength > 0.0 { 4.0 * self.cfg.sensor.bloom_sigma_px } else { 0.0 };
+        let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
+        for row in [0.0, (h - 1.0) / 2.0, h - 1.0] {
+            let pts = self.boundary_pixels(lamp, &self.row_pose(frame, row))?;
+            for p in pts {
+                lo = lo.inf(&p);
+                hi = hi.sup(&p);
+            }
+        }
+        let (w, hh) = (f64::from(self.cfg.camera.width), h);
+        let u0 = (lo.x - margin).floor().max(0.0);
+        let v0 = (lo.y - margin).floor().max(0.0);
+        let u1 = (hi.x + margin).ceil().min(w);
+        let v1 = (hi.y + margin).ceil().min(hh);
+        if !(u0 < u1 && v0 < v1) || !u0.is_finite() || !v0.is_finite() {
+            return None;
+        }
+        // A lamp that would fill a huge part of the frame is a camera
+        // touching it; the rectangle is still bounded by the image.
+        Some(Rect { u0: u0 as usize, v0: v0 as usize, u1: u1 as usize, v1: v1 as usize })
+    }
+
+    fn render_lamp(&mut self, lamp: &SimLamp, waveform: Waveform, frame: &FrameSpec) {
+        let Some(rect) = self.lamp_rect(lamp, frame) else { return };
+        let (rw, rh) = (rect.w(), rect.h());
+        // Normalized (undistorted) coordinates of every pixel corner.
+        self.corners.clear();
+        self.corners.reserve((rw + 1) * (rh + 1));
+        for j in 0..=rh {
+            for i in 0..=rw {
+                let px = Vector2::new((rect.u0 + i) as f64 - 0.5, (rect.v0 + j) as f64 - 0.5);
+                let n = self.cfg.camera.unproject(px).unwrap_or(Vector2::repeat(f64::NAN));
+                self.corners.push(n);
+            }
+        }
+        self.coverage.clear();
+        self.coverage.resize(rw * rh, 0.0);
+        let s = self.cfg.sensor.supersampling as usize;
+        let r2 = lamp.radius * lamp.radius;
+        for j in 0..rh {
+            let row = rect.v0 + j;
+            let pose = self.row_pose(frame, row as f64);
+            let rot = pose.world_from_camera();
+            let hit = |n: Vector2<f64>| -> Option<Vector2<f64>> {
+                let d = rot * Vector3::new(n.x, n.y, 1.0);
+                let dz = lamp.position.z - pose.position.z;
+                if !(d.z * dz > 0.0) {
+                    return None;
+                }
+                let t = dz / d.z;
+                Some(Vector2::new(
+                    pose.position.x + t * d.x - lamp.position.x,
+                    pose.position.y + t * d.y - lamp.position.y,
+                ))
+            };
+            for i in 0..rw {
+                let c = [
+                    self.corners[j * (rw + 1) + i],
+                    self.corners[j * (rw + 1) + i + 1],
+                    self.corners[(j + 1) * (rw + 1) + i],
+                    self.corners[(j + 1) * (rw + 1) + i + 1],
+                ];
+                let hits = [hit(c[0]), hit(c[1]), hit(c[2]), hit(c[3])];
+                let Some(hits) = hits.iter().copied().collect::<Option<Vec<_>>>() else { continue };
+                let d2: Vec<f64> = hits.iter().map(|p| p.norm_squared()).collect();
+                let cov = if d2.iter().all(|&d| d <= r2) {
+                    // The disk is convex: all corners inside -> the pixel is.
+                    1.0
+                } else {
+                    let diag = (hits[0] - hits[3]).norm().max((hits[1] - hits[2]).norm());
+                    let nearest = d2.iter().copied().fold(f64::INFINITY, f64::min).sqrt();
+                    if nearest - lamp.radius > diag {
+                        0.0
+                    } else {
+                        let mut inside = 0usize;
+                        for sj in 0..s {
+                            let fy = (sj as f64 + 0.5) / s as f64;
+                            let left = c[0] + (c[2] - c[0]) * fy;
+                            let right = c[1] + (c[3] - c[1]) * fy;
+                            for si in 0..s {
+                                let fx = (si as f64 + 0.5) / s as f64;
+                                if let Some(p) = hit(left + (right - left) * fx) {
+                                    if p.norm_squared() <= r2 {
+                                        inside += 1;
+                                    }
+                                }
+                            }
+                        }
+                        inside as f64 / (s * s) as f64
+                    }
+                };
+                self.coverage[j * rw + i] = cov as f32;
+            }
+        }
+        let bloom = self.cfg.sensor.bloom_strength;
+        if bloom > 0.0 {
+            gaussian_blur(&self.coverage, &mut self.blurred, &mut self.scratch, rw, rh, self.cfg.sensor.bloom_sigma_px);
+        }
+        let width = self.cfg.camera.width as usize;
+        let level = self.cfg.sensor.lamp_level;
+        for j in 0..rh {
+            let row = rect.v0 + j;
+            let on = waveform.mean_over(self.row_start(frame, row), self.cfg.exposure_time_s);
+            if on <= 0.0 {
+                continue;
+            }
+            for i in 0..rw {
+                let mut light = f64::from(self.coverage[j * rw + i]);
+                if bloom > 0.0 {
+                    light += bloom * f64::from(self.blurred[j * rw + i]);
+                }
+                if light <= 0.0 {
+                    continue;
+                }
+                let vig = if self.cfg.sensor.vignetting {
+                    let n = (self.corners[j * (rw + 1) + i] + self.corners[(j + 1) * (rw + 1) + i + 1]) / 2.0;
+                    cos4(n)
+                } else {
+                    1.0
+                };
+                if let Some(p) = self.signal.get_mut(row * width + rect.u0 + i) {
+                    *p += (level * vig * on * light) as f32;
+                }
+            }
+        }
+    }
+
+    fn lamp_truth(&self, lamp: &SimLamp, frame: &FrameSpec) -> Option<LedTruth> {
+        let cam = &self.cfg.camera;
+        // The lamp's centre is seen by the row it falls on: iterate the row.
+        let mut row = (f64::from(cam.height) - 1.0) / 2.0;
+        let mut px = Vector2::zeros();
+        for _ in 0..4 {
+            px = cam.project(&self.row_pose(frame, row).world_to_camera(&lamp.position))?;
+            row = px.y.clamp(0.0, f64::from(cam.height) - 1.0);
+        }
+        if !cam.contains(px) {
+            return None;
+        }
+        let boundary = self.boundary_pixels(lamp, &self.row_pose(frame, row))?;
+        let complete = boundary.iter().all(|p| cam.contains(*p));
+        let radius_px = boundary.iter().map(|p| (p - px).norm()).sum::<f64>() / boundary.len() as f64;
+        Some(LedTruth { id: lamp.id, u: px.x, v: px.y, radius_px, complete })
+    }
+}
+
+fn vignetting(cfg: &RendererConfig, px: Vector2<f64>) -> f64 {
+    if !cfg.sensor.vignetting {
+        return 1.0;
+    }
+    cfg.camera.unproject(px).map(cos4).unwrap_or(0.0)
+}
+
+/// cos^4 of the angle between a ray `(x, y, 1)` and the optical axis.
+fn cos4(n: Vector2<f64>) -> f64 {
+    let c2 = 1.0 / (1.0 + n.norm_squared());
+    c2 * c2
+}
+
+/// Separable Gaussian blur of a `w x h` buffer (zero outside).
+fn gaussian_blur(src: &[f32], dst: &mut Vec<f32>, tmp: &mut Vec<f32>, w: usize, h: usize, sigma: f64) {
+    let radius = (3.0 * sigma).ceil() as usize;
+    let kernel: Vec<f32> = {
+        let k: Vec<f64> = (0..=2 * radius)
+            .map(|i| {
+                let x = i as f64 - radius as f64;
+                (-x * x / (2.0 * sigma * sigma)).exp()
+            })
+            .collect();
+        let sum: f64 = k.iter().sum();
+        k.iter().map(|v| (v / sum) as f32).collect()
+    };
+    tmp.clear();
+    tmp.resize(w * h, 0.0);
+    dst.clear();
+    dst.resize(w * h, 0.0);
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0f32;
+            for (k, &kv) in kernel.iter().enumerate() {
+                let xs = x as isize + k as isize - radius as isize;
+                if xs >= 0 && (xs as usize) < w {
+                    acc += kv * src[y * w + xs as usize];
+                }
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0f32;
+            for (k, &kv) in kernel.iter().enumerate() {
+                let ys = y as isize + k as isize - radius as isize;
+                if ys >= 0 && (ys as usize) < h {
+                    acc += kv * tmp[ys as usize * w + x];
+                }
+            }
+            dst[y * w + x] = acc;
+        }
+    }
+}

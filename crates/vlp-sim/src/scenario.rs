@@ -1,0 +1,593 @@
+//! Scenarios: a plant (lamp map), a camera, how the real installation
+//! differs from the nominal files, a sensor and a trajectory; resolved into
+//! the frames the renderer draws. A scenario is a TOML file (`scenario.toml`)
+//! or one of the built-ins ([`builtin`]).
+
+use std::f64::consts::{PI, TAU};
+use std::path::Path;
+
+use nalgebra::{Vector2, Vector3};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use vlp_core::{CameraInfo, FormatError, LampMap, Origin};
+use vlp_geom::{CameraModel, mount_from_rotation_vector};
+
+use crate::render::{FrameSpec, RendererConfig, SimLamp};
+use crate::rng::{Stream, stream};
+use crate::sensor::SensorConfig;
+use crate::waveform::Waveform;
+
+/// The nominal camera: what the user's `camera.yaml` says.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// `camera_name`.
+    pub name: String,
+    /// Pixels.
+    pub width: u32,
+    /// Pixels.
+    pub height: u32,
+    /// Focal length, pixels.
+    pub fx: f64,
+    /// Focal length, pixels.
+    pub fy: f64,
+    /// Principal point, pixels.
+    pub cx: f64,
+    /// Principal point, pixels.
+    pub cy: f64,
+    /// plumb_bob `[k1, k2, p1, p2, k3]`.
+    pub distortion: [f64; 5],
+    /// Seconds between row starts.
+    pub line_time: f64,
+    /// Seconds each row integrates.
+    pub exposure_time: f64,
+}
+
+impl CameraSpec {
+    /// The camera file of this spec.
+    pub fn to_info(&self) -> Result<CameraInfo, FormatError> {
+        CameraInfo::new(
+            self.name.clone(),
+            self.width,
+            self.height,
+            self.fx,
+            self.fy,
+            self.cx,
+            self.cy,
+            self.distortion,
+            self.line_time,
+            self.exposure_time,
+        )
+    }
+
+    /// The spec of a camera file (its mount rotation, if any, is ignored:
+    /// the scenario's installation says how the camera really sits).
+    pub fn from_info(info: &CameraInfo) -> Self {
+        Self {
+            name: info.name.clone(),
+            width: info.width,
+            height: info.height,
+            fx: info.fx(),
+            fy: info.fy(),
+            cx: info.cx(),
+            cy: info.cy(),
+            distortion: info.distortion,
+            line_time: info.line_time_s,
+            exposure_time: info.exposure_time_s,
+        }
+    }
+}
+
+/// How the real installation differs from the nominal files: the errors
+/// that calibration has to find.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Installation {
+    /// True principal point minus nominal, pixels `[du, dv]`.
+    pub principal_point_offset_px: [f64; 2],
+    /// The camera's tilt in its mount, rotation vector, radians.
+    pub mount_rotation: [f64; 3],
+    /// Relative error of the nominal focal length: true = nominal * (1 + e).
+    pub focal_length_error: f64,
+    /// Standard deviation of each lamp's true x and y about the map, metres.
+    pub lamp_position_sigma: f64,
+    /// Standard deviation of each lamp's true z about the map, metres.
+    pub lamp_height_sigma: f64,
+}
+
+/// A fixed heading, or a random one per frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Heading {
+    /// Radians.
+    Fixed(f64),
+    /// `"random"`: uniform in (-pi, pi], a new one each frame.
+    Random(String),
+}
+
+/// Where the camera goes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Trajectory {
+    /// A grid of stops, several frames at each (the seed's 6 x 6 x 12).
+    Grid {
+        /// First and last x, metres.
+        x: [f64; 2],
+        /// First and last y, metres.
+        y: [f64; 2],
+        /// Points along x.
+        nx: u32,
+        /// Points along y.
+        ny: u32,
+        /// Frames at each point.
+        frames_per_point: u32,
+        /// Height of the optical centre, metres.
+        z: f64,
+        /// Heading of each frame.
+        yaw: Heading,
+    },
+    /// Turning on the spot in equal steps (the seed's rotation method).
+    Rotation {
+        /// Position, metres.
+        at: [f64; 2],
+        /// Height of the optical centre, metres.
+        z: f64,
+        /// First heading, radians.
+        yaw_start: f64,
+        /// Step, radians.
+        yaw_step: f64,
+        /// Frames.
+        count: u32,
+    },
+    /// Frames at one known spot at random headings (the dispersion method).
+    Dispersion {
+        /// Position, metres.
+        at: [f64; 2],
+        /// Height of the optical centre, metres.
+        z: f64,
+        /// Frames.
+        count: u32,
+    },
+    /// Driving along a smooth curve through waypoints at constant speed,
+    /// facing the direction of travel; one frame every `1 / frame_rate` s.
+    Path {
+        /// Waypoints `[x, y]`, metres (at least 2).
+        waypoints: Vec<[f64; 2]>,
+        /// Height of the optical centre, metres.
+        z: f64,
+        /// Metres per second.
+        speed: f64,
+        /// Heading relative to the direction of travel, radians.
+        yaw_offset: f64,
+    },
+    /// Explicit poses `[x, y, z, yaw]`, static.
+    Poses {
+        /// The poses.
+        poses: Vec<[f64; 4]>,
+    },
+}
+
+/// A scenario as written in `scenario.toml`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioSpec {
+    /// Short name.
+    pub name: String,
+    /// What it is for.
+    pub description: String,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Frames per second (timestamps `i / frame_rate`).
+    pub frame_rate: f64,
+    /// The nominal camera.
+    pub camera: CameraSpec,
+    /// The real installation's errors.
+    pub installation: Installation,
+    /// The sensor.
+    pub sensor: SensorConfig,
+    /// Where the camera goes.
+    pub trajectory: Trajectory,
+    /// The nominal lamp map.
+    pub map: LampMap,
+}
+
+/// The serde part of a scenario file (everything but the lamps).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpecFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    seed: u64,
+    #[serde(default = "default_frame_rate")]
+    frame_rate: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    camera_file: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    map_file: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    camera: Option<CameraSpec>,
+    #[serde(default)]
+    installation: Installation,
+    #[serde(default)]
+    sensor: SensorConfig,
+    trajectory: Trajectory,
+}
+
+fn default_frame_rate() -> f64 {
+    10.0
+}
+
+/// A scenario resolved into what the renderer needs.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The spec it came from.
+    pub spec: ScenarioSpec,
+    /// The nominal camera file.
+    pub camera: CameraInfo,
+    /// The true camera, lamps and sensor.
+    pub renderer: RendererConfig,
+    /// The frames.
+    pub frames: Vec<FrameSpec>,
+}
+
+fn field_err(origin: &Origin, field: &str, msg: impl Into<String>) -> FormatError {
+    FormatError::field(origin, field, msg)
+}
+
+impl ScenarioSpec {
+    /// Reads a scenario file; `camera_file` and `map_file` are relative to it.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, FormatError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| FormatError::Io { file: path.to_path_buf(), source: e })?;
+        Self::from_toml_str(&text, path, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    /// Parses scenario text; `file` names it in errors, `dir` resolves the
+    /// files it refers to.
+    pub fn from_toml_str(text: &str, file: &Path, dir: &Path) -> Result<Self, FormatError> {
+        let origin = Origin::file(file);
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| FormatError::Syntax {
+            origin: origin.clone(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let lamps = table.remove("lamp");
+        let spec: SpecFile = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| FormatError::Syntax {
+            origin: origin.clone(),
+            message: e.message().to_string(),
+        })?;
+        let map = match (&spec.map_file, lamps) {
+            (Some(_), Some(_)) => return Err(field_err(&origin, "map_file", "give either `map_file` or `[[lamp]]` tables, not both")),
+            (Some(f), None) => LampMap::load(dir.join(f))?,
+            (None, Some(lamps)) => {
+                let mut t = toml::Table::new();
+                t.insert("lamp".into(), lamps);
+                LampMap::from_toml_table(&t, &origin)?
+            }
+            (None, None) => return Err(field_err(&origin, "lamp", "no lamps: give `map_file` or `[[lamp]]` tables")),
+        };
+        let camera = match (&spec.camera_file, spec.camera) {
+            (Some(_), Some(_)) => return Err(field_err(&origin, "camera_file", "give either `camera_file` or `[camera]`, not both")),
+            (Some(f), None) => CameraSpec::from_info(&CameraInfo::load(dir.join(f))?),
+            (None, Some(c)) => c,
+            (None, None) => return Err(field_err(&origin, "camera", "missing: give `[camera]` or `camera_file`")),
+        };
+        let spec = ScenarioSpec {
+            name: spec.name,
+            description: spec.description,
+            seed: spec.seed,
+            frame_rate: spec.frame_rate,
+            camera,
+            installation: spec.installation,
+            sensor: spec.sensor,
+            trajectory: spec.trajectory,
+            map,
+        };
+        spec.validate(&origin)?;
+        Ok(spec)
+    }
+
+    /// The scenario as a self-contained TOML file (camera and lamps inline).
+    pub fn to_toml_string(&self) -> String {
+        let file = SpecFile {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            seed: self.seed,
+            frame_rate: self.frame_rate,
+            camera_file: None,
+            map_file: None,
+            camera: Some(self.camera.clone()),
+            installation: self.installation.clone(),
+            sensor: self.sensor.clone(),
+            trajectory: self.trajectory.clone(),
+        };
+        // Plain data always serialises.
+        let head = toml::to_string(&file).unwrap_or_default();
+        format!("{head}\n{}", self.map.to_toml_string())
+    }
+
+    /// Checks every value; errors name the field.
+    pub fn validate(&self, origin: &Origin) -> Result<(), FormatError> {
+        let camera = self.camera.to_info().map_err(|e| match e {
+            FormatError::Field { field, message, .. } => field_err(origin, &format!("camera.{field}"), message),
+            other => other,
+        })?;
+        self.map.check_camera(&camera, &origin.file)?;
+        if !(self.frame_rate.is_finite() && self.frame_rate > 0.0) {
+            return Err(field_err(origin, "frame_rate", format!("{} must be > 0", self.frame_rate)));
+        }
+        self.sensor.validate().map_err(|(f, m)| field_err(origin, &format!("sensor.{f}"), m))?;
+        let inst = &self.installation;
+        let all_finite = inst.principal_point_offset_px.iter().chain(&inst.mount_rotation).all(|v| v.is_finite());
+        if !all_finite || !inst.focal_length_error.is_finite() || inst.focal_length_error.abs() >= 0.5 {
+            return Err(field_err(origin, "installation", "values must be finite, |focal_length_error| < 0.5"));
+        }
+        for (name, s) in [("lamp_position_sigma", inst.lamp_position_sigma), ("lamp_height_sigma", inst.lamp_height_sigma)] {
+            if !(s.is_finite() && (0.0..=1.0).contains(&s)) {
+                return Err(field_err(origin, &format!("installation.{name}"), format!("{s} m is out of range [0, 1]")));
+            }
+        }
+        let heading_ok = |h: &Heading| match h {
+            Heading::Fixed(v) => v.is_finite(),
+            Heading::Random(s) => s == "random",
+        };
+        let t = "trajectory";
+        match &self.trajectory {
+            Trajectory::Grid { x, y, nx, ny, frames_per_point, z, yaw } => {
+                if *nx == 0 || *ny == 0 || *frames_per_point == 0 {
+                    return Err(field_err(origin, t, "nx, ny and frames_per_point must be >= 1"));
+                }
+                if !x.iter().chain(y).chain([z]).all(|v| v.is_finite()) || !heading_ok(yaw) {
+                    return Err(field_err(origin, t, "x, y, z must be finite numbers; yaw a number or \"random\""));
+                }
+            }
+            Trajectory::Rotation { at, z, yaw_start, yaw_step, count } => {
+                if *count == 0 || !at.iter().chain([z, yaw_start, yaw_step]).all(|v| v.is_finite()) {
+                    return Err(field_err(origin, t, "count >= 1 and finite at, z, yaw_start, yaw_step"));
+                }
+            }
+            Trajectory::Dispersion { at, z, count } => {
+                if *count == 0 || !at.iter().chain([z]).all(|v| v.is_finite()) {
+                    return Err(field_err(origin, t, "count >= 1 and finite at, z"));
+                }
+            }
+            Trajectory::Path { waypoints, z, speed, yaw_offset } => {
+                if waypoints.len() < 2 || !waypoints.iter().flatten().chain([z, yaw_offset]).all(|v| v.is_finite()) {
+                    return Err(field_err(origin, "trajectory.waypoints", "at least 2 finite waypoints"));
+                }
+                if !(speed.is_finite() && *speed > 0.0 && *speed < 100.0) {
+                    return Err(field_err(origin, "trajectory.speed", format!("{speed} m/s is out of range (0, 100)")));
+                }
+                if waypoints.windows(2).any(|w| (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]) < 1e-6) {
+                    return Err(field_err(origin, "trajectory.waypoints", "two consecutive waypoints coincide"));
+                }
+            }
+            Trajectory::Poses { poses } => {
+                if poses.is_empty() || !poses.iter().flatten().all(|v| v.is_finite()) {
+                    return Err(field_err(origin, "trajectory.poses", "at least one pose of 4 finite numbers"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Resolves the spec: true camera and lamps, the frames with their
+    /// poses, motion and lamp phases.
+    pub fn resolve(&self) -> Result<Scenario, FormatError> {
+        let origin = Origin::file(format!("scenario `{}`", self.name));
+        self.validate(&origin)?;
+        let camera = self.camera.to_info()?;
+        let inst = &self.installation;
+        let mut model = CameraModel::from_info(&camera);
+        model.cx += inst.principal_point_offset_px[0];
+        model.cy += inst.principal_point_offset_px[1];
+        model.fx *= 1.0 + inst.focal_length_error;
+        model.fy *= 1.0 + inst.focal_length_error;
+        let lamps: Vec<SimLamp> = self
+            .map
+            .lamps()
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let mut rng = stream(self.seed, Stream::Installation, i as u64);
+                let mut p = Vector3::from(l.position);
+                p.x += gauss(&mut rng, inst.lamp_position_sigma);
+                p.y += gauss(&mut rng, inst.lamp_position_sigma);
+                p.z += gauss(&mut rng, inst.lamp_height_sigma);
+                SimLamp { id: l.id, position: p, radius: l.diameter / 2.0 }
+            })
+            .collect();
+        let renderer = RendererConfig {
+            camera: model,
+            line_time_s: camera.line_time_s,
+            exposure_time_s: camera.exposure_time_s,
+            mount: mount_from_rotation_vector(inst.mount_rotation),
+            lamps,
+            sensor: self.sensor.clone(),
+            seed: self.seed,
+        };
+        let poses = self.poses();
+        let frames = poses
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut rng = stream(self.seed, Stream::Phases, i as u64);
+                let waveforms = self
+                    .map
+                    .lamps()
+                    .iter()
+                    .map(|l| {
+                        let (f, duty) = l.tone_params();
+                        Waveform::Tone {
+                            frequency_hz: f,
+                            duty,
+                            phase_s: rng.random::<f64>() / f,
+                            off_level: l.off_level,
+                        }
+                    })
+                    .collect();
+                FrameSpec {
+                    index: i as u32,
+                    t: p.t,
+                    position: p.position,
+                    yaw: vlp_core::normalize_angle(p.yaw),
+                    velocity: p.velocity,
+                    yaw_rate: p.yaw_rate,
+                    waveforms,
+                }
+            })
+            .collect();
+        Ok(Scenario { spec: self.clone(), camera, renderer, frames })
+    }
+
+    fn poses(&self) -> Vec<Sample> {
+        let dt = 1.0 / self.frame_rate;
+        let random_yaw = |i: usize| {
+            let mut rng = stream(self.seed, Stream::Trajectory, i as u64);
+            PI - rng.random::<f64>() * TAU
+        };
+        let still = |i: usize, x: f64, y: f64, z: f64, yaw: f64| Sample {
+            t: i as f64 * dt,
+            position: Vector3::new(x, y, z),
+            yaw,
+            velocity: Vector3::zeros(),
+            yaw_rate: 0.0,
+        };
+        match &self.trajectory {
+            Trajectory::Grid { x, y, nx, ny, frames_per_point, z, yaw } => {
+                let lin = |r: &[f64; 2], n: u32, k: u32| {
+                    if n == 1 { (r[0] + r[1]) / 2.0 } else { r[0] + (r[1] - r[0]) * f64::from(k) / f64::from(n - 1) }
+                };
+                let mut out = Vec::new();
+                for j in 0..*ny {
+                    for i in 0..*nx {
+                        for _ in 0..*frames_per_point {
+                            let k = out.len();
+                            let h = match yaw {
+                                Heading::Fixed(v) => *v,
+                                Heading::Random(_) => random_yaw(k),
+                            };
+                            out.push(still(k, lin(x, *nx, i), lin(y, *ny, j), *z, h));
+                        }
+                    }
+                }
+                out
+            }
+            Trajectory::Rotation { at, z, yaw_start, yaw_step, count } => (0..*count as usize)
+                .map(|k| still(k, at[0], at[1], *z, yaw_start + yaw_step * k as f64))
+                .collect(),
+            Trajectory::Dispersion { at, z, count } => {
+                (0..*count as usize).map(|k| still(k, at[0], at[1], *z, random_yaw(k))).collect()
+            }
+            Trajectory::Poses { poses } => {
+                poses.iter().enumerate().map(|(k, p)| still(k, p[0], p[1], p[2], p[3])).collect()
+            }
+            Trajectory::Path { waypoints, z, speed, yaw_offset } => {
+                let curve = Curve::new(waypoints);
+                let n = (curve.length() / speed / dt).floor() as usize + 1;
+                (0..n)
+                    .map(|k| {
+                        let s = (k as f64 * dt * speed).min(curve.length());
+                        let (p, tangent, curvature) = curve.at(s);
+                        let heading = tangent.y.atan2(tangent.x);
+                        Sample {
+                            t: k as f64 * dt,
+                            position: Vector3::new(p.x, p.y, *z),
+                            yaw: heading + yaw_offset,
+                            velocity: Vector3::new(tangent.x * speed, tangent.y * speed, 0.0),
+                            yaw_rate: curvature * speed,
+                        }
+                    })
+                    .collect()
+            }
+        }
+    }
+}
+
+fn gauss<R: Rng>(rng: &mut R, sigma: f64) -> f64 {
+    if sigma <= 0.0 {
+        return 0.0;
+    }
+    Normal::new(0.0, sigma).map(|n| n.sample(rng)).unwrap_or(0.0)
+}
+
+/// A pose of the trajectory with its rates.
+struct Sample {
+    t: f64,
+    position: Vector3<f64>,
+    yaw: f64,
+    velocity: Vector3<f64>,
+    yaw_rate: f64,
+}
+
+/// A Catmull-Rom curve through waypoints, parametrised by arc length.
+struct Curve {
+    points: Vec<Vector2<f64>>,
+    /// (arc length, segment, local parameter) samples.
+    table: Vec<(f64, usize, f64)>,
+}
+
+impl Curve {
+    const STEPS: usize = 200;
+
+    fn new(waypoints: &[[f64; 2]]) -> Self {
+        let points: Vec<Vector2<f64>> = waypoints.iter().map(|p| Vector2::new(p[0], p[1])).collect();
+        let mut curve = Self { points, table: Vec::new() };
+        let mut s = 0.0;
+        let mut prev = curve.eval(0, 0.0).0;
+        curve.table.push((0.0, 0, 0.0));
+        for seg in 0..curve.points.len() - 1 {
+            for k in 1..=Self::STEPS {
+                let u = k as f64 / Self::STEPS as f64;
+                let p = curve.eval(seg, u).0;
+                s += (p - prev).norm();
+                prev = p;
+                curve.table.push((s, seg, u));
+            }
+        }
+        curve
+    }
+
+    fn length(&self) -> f64 {
+        self.table.last().map(|e| e.0).unwrap_or(0.0)
+    }
+
+    fn point(&self, i: isize) -> Vector2<f64> {
+        let n = self.points.len() as isize;
+        // End points are mirrored so the curve starts and ends straight.
+        if i < 0 {
+            2.0 * self.points[0] - self.points[1]
+        } else if i >= n {
+            2.0 * self.points[(n - 1) as usize] - self.points[(n - 2) as usize]
+        } else {
+            self.points[i as usize]
+        }
+    }
+
+    /// Position, first and second derivative on segment `seg` at `u`.
+    fn eval(&self, seg: usize, u: f64) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>) {
+        let i = seg as isize;
+        let (p0, p1, p2, p3) = (self.point(i - 1), self.point(i), self.point(i + 1), self.point(i + 2));
+        let a = 2.0 * p1;
+        let b = p2 - p0;
+        let c = 2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3;
+        let d = -p0 + 3.0 * p1 - 3.0 * p2 + p3;
+        let pos = 0.5 * (a + b * u + c * u * u + d * u * u * u);
+        let d1 = 0.5 * (b + 2.0 * c * u + 3.0 * d * u * u);
+        let d2 = 0.5 * (2.0 * c + 6.0 * d * u);
+        (pos, d1, d2)
+    }
+
+    /// Position, unit tangent and signed curvature at arc length `s`.
+    fn at(&self, s: f64) -> (Vector2<f64>, Vector2<f64>, f64) {
+        let idx = self.table.partition_point(|e| e.0 < s).clamp(1, self.table.len() - 1);
+        let (s0, seg0, u0) = self.table[idx - 1];
+        let (s1, seg1, u1) = self.table[idx];
+        let f = if s1 > s0 { (s - s0) / (s1 - s0) } else { 0.0 };
+        let (seg, u) = if seg0 == seg1 { (seg0, u0 + (u1 - u0) * f) } else { (seg1, u1 * f) };
+        let (p, d1, d2) = self.eval(seg, u);
+        let speed = d1.norm().max(1e-12);
+        let curvature = (d1.x * d2.y - d1.y * d2.x) / (speed * speed * speed);
+        (p, d1 / speed, curvature)
+    }
+}
