@@ -10,7 +10,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "vlp", version, about = "Camera-based visible light positioning for mobile robots")]
+#[command(
+    name = "vlp",
+    version,
+    about = "Camera-based visible light positioning for mobile robots"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -52,14 +52,20 @@ pub struct Args {
 
 fn load_spec(args: &Args) -> Result<ScenarioSpec> {
     let Some(name) = &args.scenario else {
-        bail!("no scenario given: name a built-in ({}) or a scenario TOML file", builtin_names());
+        bail!(
+            "no scenario given: name a built-in ({}) or a scenario TOML file",
+            builtin_names()
+        );
     };
     let mut spec = match builtin(name) {
         Some(spec) => spec,
         None => {
             let path = Path::new(name);
             if !path.exists() {
-                bail!("`{name}` is neither a built-in scenario ({}) nor a file", builtin_names());
+                bail!(
+                    "`{name}` is neither a built-in scenario ({}) nor a file",
+                    builtin_names()
+                );
             }
             ScenarioSpec::load(path)?
         }
@@ -165,7 +171,10 @@ pub fn run(args: &Args) -> Result<()> {
                             yaw: frame.yaw,
                             leds,
                         };
-                        truths.lock().map_err(|_| anyhow::anyhow!("a worker failed"))?.push(truth);
+                        truths
+                            .lock()
+                            .map_err(|_| anyhow::anyhow!("a worker failed"))?
+                            .push(truth);
                         bar.inc(1);
                     }
                 })
@@ -186,7 +195,8 @@ pub fn run(args: &Args) -> Result<()> {
     for t in &truths {
         writeln!(f, "{}", t.to_json_line())?;
     }
-    f.flush().with_context(|| format!("cannot write {}", truth_path.display()))?;
+    f.flush()
+        .with_context(|| format!("cannot write {}", truth_path.display()))?;
     eprintln!(
         "vlp simulate: {} frames of `{}` written to {} in {:.1} s",
         n,

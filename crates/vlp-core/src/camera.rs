@@ -114,9 +114,7 @@ impl CameraInfo {
     /// Writes `projection_matrix = [K | 0]`, as ROS does for a monocular camera.
     pub fn sync_projection(&mut self) {
         let k = self.camera_matrix;
-        self.projection = [
-            k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0,
-        ];
+        self.projection = [k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0];
     }
 
     /// The highest tone frequency whose stripes are at least 4 rows wide.
@@ -181,22 +179,41 @@ impl CameraInfo {
     pub fn validate(&self, origin: &Origin) -> Result<(), FormatError> {
         let err = |field: &str, msg: String| Err(FormatError::field(origin, field, msg));
         if self.width == 0 || self.height == 0 || self.width > 65535 || self.height > 65535 {
-            let field = if self.width == 0 || self.width > 65535 { "image_width" } else { "image_height" };
-            return err(field, format!("{}x{} is not a usable image size (1..=65535)", self.width, self.height));
+            let field = if self.width == 0 || self.width > 65535 {
+                "image_width"
+            } else {
+                "image_height"
+            };
+            return err(
+                field,
+                format!("{}x{} is not a usable image size (1..=65535)", self.width, self.height),
+            );
         }
         let k = &self.camera_matrix;
         if k.iter().any(|v| !v.is_finite()) {
             return err("camera_matrix.data", "values must be finite".into());
         }
         if !(k[0] > 0.0 && k[4] > 0.0) {
-            return err("camera_matrix.data", format!("focal lengths fx={} fy={} must be > 0", k[0], k[4]));
+            return err(
+                "camera_matrix.data",
+                format!("focal lengths fx={} fy={} must be > 0", k[0], k[4]),
+            );
         }
         if k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
-            return err("camera_matrix.data", "must have the form [fx, s, cx, 0, fy, cy, 0, 0, 1]".into());
+            return err(
+                "camera_matrix.data",
+                "must have the form [fx, s, cx, 0, fy, cy, 0, 0, 1]".into(),
+            );
         }
         let (w, h) = (f64::from(self.width), f64::from(self.height));
         if !(k[2] > -w && k[2] < 2.0 * w && k[5] > -h && k[5] < 2.0 * h) {
-            return err("camera_matrix.data", format!("principal point ({}, {}) is far outside the {}x{} image", k[2], k[5], self.width, self.height));
+            return err(
+                "camera_matrix.data",
+                format!(
+                    "principal point ({}, {}) is far outside the {}x{} image",
+                    k[2], k[5], self.width, self.height
+                ),
+            );
         }
         if self.distortion.iter().any(|v| !v.is_finite()) {
             return err("distortion_coefficients.data", "values must be finite".into());
@@ -208,10 +225,16 @@ impl CameraInfo {
             return err("projection_matrix.data", "values must be finite".into());
         }
         if !(self.line_time_s.is_finite() && self.line_time_s > 0.0 && self.line_time_s <= 1e-3) {
-            return err("line_time", format!("{} s is out of range (0, 1e-3] s", self.line_time_s));
+            return err(
+                "line_time",
+                format!("{} s is out of range (0, 1e-3] s", self.line_time_s),
+            );
         }
         if !(self.exposure_time_s.is_finite() && self.exposure_time_s > 0.0 && self.exposure_time_s <= 1.0) {
-            return err("exposure_time", format!("{} s is out of range (0, 1] s", self.exposure_time_s));
+            return err(
+                "exposure_time",
+                format!("{} s is out of range (0, 1] s", self.exposure_time_s),
+            );
         }
         if let Some(m) = self.mount_rotation {
             if m.iter().any(|v| !v.is_finite()) {
@@ -219,7 +242,10 @@ impl CameraInfo {
             }
             let angle = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
             if angle > MAX_MOUNT_ROTATION_RAD {
-                return err("mount_rotation", format!("{angle:.3} rad is more than the {MAX_MOUNT_ROTATION_RAD} rad a mount can be off"));
+                return err(
+                    "mount_rotation",
+                    format!("{angle:.3} rad is more than the {MAX_MOUNT_ROTATION_RAD} rad a mount can be off"),
+                );
             }
         }
         Ok(())
@@ -332,7 +358,11 @@ impl RawCamera {
             Some(v) => {
                 let n = v.len();
                 Some(v.try_into().map_err(|_| {
-                    FormatError::field(origin, "mount_rotation", format!("expected 3 values [rx, ry, rz], found {n}"))
+                    FormatError::field(
+                        origin,
+                        "mount_rotation",
+                        format!("expected 3 values [rx, ry, rz], found {n}"),
+                    )
                 })?)
             }
         };

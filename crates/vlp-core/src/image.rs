@@ -44,7 +44,12 @@ impl<T: Copy + Default> Image<T> {
     pub fn from_vec(width: u32, height: u32, data: Vec<T>) -> Result<Self, SizeError> {
         let needed = width as usize * height as usize;
         if data.len() != needed {
-            return Err(SizeError { width, height, len: data.len(), needed });
+            return Err(SizeError {
+                width,
+                height,
+                len: data.len(),
+                needed,
+            });
         }
         Ok(Self { width, height, data })
     }

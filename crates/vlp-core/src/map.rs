@@ -54,17 +54,14 @@ impl std::str::FromStr for MacAddress {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let parts: Vec<&str> = s.split(':').collect();
         if parts.len() != 6 {
-            return Err(format!(
-                "`{s}` is not a MAC address (six hex bytes separated by `:`)"
-            ));
+            return Err(format!("`{s}` is not a MAC address (six hex bytes separated by `:`)"));
         }
         let mut bytes = [0u8; 6];
         for (b, p) in bytes.iter_mut().zip(&parts) {
             if p.len() != 2 {
                 return Err(format!("`{s}` is not a MAC address (byte `{p}`)"));
             }
-            *b = u8::from_str_radix(p, 16)
-                .map_err(|_| format!("`{s}` is not a MAC address (byte `{p}`)"))?;
+            *b = u8::from_str_radix(p, 16).map_err(|_| format!("`{s}` is not a MAC address (byte `{p}`)"))?;
         }
         Ok(Self(bytes))
     }
@@ -285,21 +282,19 @@ impl LampMap {
                     format!("duplicate id {} (also lamp #{first})", lamp.id),
                 ));
             }
-            if let Some(mac) = lamp.mac {
-                if let Some(first) = macs.insert(mac, index) {
-                    return Err(FormatError::field(
-                        &here,
-                        "mac",
-                        format!("duplicate MAC {mac} (also lamp #{first})"),
-                    ));
-                }
+            if let Some(mac) = lamp.mac
+                && let Some(first) = macs.insert(mac, index)
+            {
+                return Err(FormatError::field(
+                    &here,
+                    "mac",
+                    format!("duplicate MAC {mac} (also lamp #{first})"),
+                ));
             }
             for (j, other) in lamps[..index].iter().enumerate() {
                 let (f1, d1) = lamp.tone_params();
                 let (f2, d2) = other.tone_params();
-                if (f1 - f2).abs() <= CONFUSABLE_FREQUENCY_REL * f1.max(f2)
-                    && (d1 - d2).abs() < CONFUSABLE_DUTY
-                {
+                if (f1 - f2).abs() <= CONFUSABLE_FREQUENCY_REL * f1.max(f2) && (d1 - d2).abs() < CONFUSABLE_DUTY {
                     return Err(FormatError::field(
                         &here,
                         "frequency",
@@ -346,10 +341,7 @@ fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
                 return Err(FormatError::field(
                     here,
                     "duty",
-                    format!(
-                        "{duty} is out of range [{}, {}]",
-                        DUTY_RANGE.0, DUTY_RANGE.1
-                    ),
+                    format!("{duty} is out of range [{}, {}]", DUTY_RANGE.0, DUTY_RANGE.1),
                 ));
             }
         }
@@ -384,8 +376,8 @@ fn parse_lamp(t: &toml::Table, index: usize, file: &Origin) -> Result<Lamp, Form
         }
     }
     let id = fields.integer("id")?;
-    let id = u16::try_from(id)
-        .map_err(|_| FormatError::field(&here, "id", format!("{id} is out of range 0..=65535")))?;
+    let id =
+        u16::try_from(id).map_err(|_| FormatError::field(&here, "id", format!("{id} is out of range 0..=65535")))?;
     let position = fields.vec3("position")?;
     let diameter = fields.float("diameter")?;
     let kind = fields.opt_string("modulation")?.unwrap_or_else(|| "tone".into());
@@ -436,9 +428,9 @@ impl Fields<'_> {
     }
 
     fn integer(&self, key: &str) -> Result<i64, FormatError> {
-        self.get(key)?.as_integer().ok_or_else(|| {
-            FormatError::field(self.origin, key, "must be an integer")
-        })
+        self.get(key)?
+            .as_integer()
+            .ok_or_else(|| FormatError::field(self.origin, key, "must be an integer"))
     }
 
     fn number(&self, key: &str, v: &toml::Value) -> Result<f64, FormatError> {

@@ -95,7 +95,13 @@ mod tests {
             y: 1.25,
             z: 0.25,
             yaw: -1.0,
-            leds: vec![LedTruth { id: 1, u: 812.4, v: 377.9, radius_px: 30.0, complete: true }],
+            leds: vec![LedTruth {
+                id: 1,
+                u: 812.4,
+                v: 377.9,
+                radius_px: 30.0,
+                complete: true,
+            }],
         };
         let line = t.to_json_line();
         let back = FrameTruth::parse_jsonl(&line, std::path::Path::new("t.jsonl")).unwrap();

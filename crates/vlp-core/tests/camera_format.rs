@@ -47,7 +47,10 @@ fn rejects(text: &str, field: &str, words: &[&str]) {
 }
 
 fn without_line(prefix: &str) -> String {
-    GOOD.lines().filter(|l| !l.starts_with(prefix)).map(|l| format!("{l}\n")).collect()
+    GOOD.lines()
+        .filter(|l| !l.starts_with(prefix))
+        .map(|l| format!("{l}\n"))
+        .collect()
 }
 
 /// Drops a whole block (`key:` and its indented lines).
@@ -97,53 +100,163 @@ fn unknown_keys_are_typos() {
 
 #[test]
 fn missing_fields() {
-    for key in ["image_width", "image_height", "distortion_model", "line_time", "exposure_time"] {
+    for key in [
+        "image_width",
+        "image_height",
+        "distortion_model",
+        "line_time",
+        "exposure_time",
+    ] {
         rejects(&without_line(&format!("{key}:")), key, &["missing"]);
     }
-    for key in ["camera_matrix", "distortion_coefficients", "rectification_matrix", "projection_matrix"] {
+    for key in [
+        "camera_matrix",
+        "distortion_coefficients",
+        "rectification_matrix",
+        "projection_matrix",
+    ] {
         rejects(&without_block(&format!("{key}:")), key, &["missing"]);
     }
 }
 
 #[test]
 fn sizes() {
-    rejects(&GOOD.replace("image_width: 2048", "image_width: 0"), "image_width", &["1..=65535"]);
-    rejects(&GOOD.replace("image_height: 1536", "image_height: -5"), "image_height", &["-5"]);
+    rejects(
+        &GOOD.replace("image_width: 2048", "image_width: 0"),
+        "image_width",
+        &["1..=65535"],
+    );
+    rejects(
+        &GOOD.replace("image_height: 1536", "image_height: -5"),
+        "image_height",
+        &["-5"],
+    );
 }
 
 #[test]
 fn matrices() {
-    rejects(&GOOD.replacen("data: [1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]", "data: [1100, 0, 1023.5, 0, 1100, 767.5, 0, 0]", 1), "camera_matrix.data", &["9 values", "found 8"]);
-    rejects(&GOOD.replacen("  rows: 3\n  cols: 3\n  data: [1100", "  rows: 3\n  cols: 4\n  data: [1100", 1), "camera_matrix.rows", &["3 x 3"]);
-    rejects(&GOOD.replacen("[1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]", "[-1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]", 1), "camera_matrix.data", &["> 0"]);
-    rejects(&GOOD.replacen("[1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]", "[1100, 0, 1023.5, 0, 1100, 767.5, 0, 1, 1]", 1), "camera_matrix.data", &["form"]);
-    rejects(&GOOD.replacen("[1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]", "[1100, 0, 9000, 0, 1100, 767.5, 0, 0, 1]", 1), "camera_matrix.data", &["principal point"]);
-    rejects(&GOOD.replace("[1, 0, 0, 0, 1, 0, 0, 0, 1]", "[1, 0, 0, 0, 1, 0, 0, 0]"), "rectification_matrix.data", &["found 8"]);
-    rejects(&GOOD.replace("767.5, 0, 0, 0, 1, 0]", "767.5, 0, 0, 0, 1]"), "projection_matrix.data", &["12 values"]);
+    rejects(
+        &GOOD.replacen(
+            "data: [1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]",
+            "data: [1100, 0, 1023.5, 0, 1100, 767.5, 0, 0]",
+            1,
+        ),
+        "camera_matrix.data",
+        &["9 values", "found 8"],
+    );
+    rejects(
+        &GOOD.replacen(
+            "  rows: 3\n  cols: 3\n  data: [1100",
+            "  rows: 3\n  cols: 4\n  data: [1100",
+            1,
+        ),
+        "camera_matrix.rows",
+        &["3 x 3"],
+    );
+    rejects(
+        &GOOD.replacen(
+            "[1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]",
+            "[-1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]",
+            1,
+        ),
+        "camera_matrix.data",
+        &["> 0"],
+    );
+    rejects(
+        &GOOD.replacen(
+            "[1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]",
+            "[1100, 0, 1023.5, 0, 1100, 767.5, 0, 1, 1]",
+            1,
+        ),
+        "camera_matrix.data",
+        &["form"],
+    );
+    rejects(
+        &GOOD.replacen(
+            "[1100, 0, 1023.5, 0, 1100, 767.5, 0, 0, 1]",
+            "[1100, 0, 9000, 0, 1100, 767.5, 0, 0, 1]",
+            1,
+        ),
+        "camera_matrix.data",
+        &["principal point"],
+    );
+    rejects(
+        &GOOD.replace("[1, 0, 0, 0, 1, 0, 0, 0, 1]", "[1, 0, 0, 0, 1, 0, 0, 0]"),
+        "rectification_matrix.data",
+        &["found 8"],
+    );
+    rejects(
+        &GOOD.replace("767.5, 0, 0, 0, 1, 0]", "767.5, 0, 0, 0, 1]"),
+        "projection_matrix.data",
+        &["12 values"],
+    );
 }
 
 #[test]
 fn distortion() {
-    rejects(&GOOD.replace("plumb_bob", "equidistant"), "distortion_model", &["equidistant", "plumb_bob"]);
-    rejects(&GOOD.replace("  cols: 5\n  data: [-0.08, 0.012, 0, 0, 0]", "  cols: 4\n  data: [-0.08, 0.012, 0, 0]"), "distortion_coefficients.rows", &["1 x 5"]);
-    rejects(&GOOD.replace("data: [-0.08, 0.012, 0, 0, 0]", "data: [-0.08, 0.012, 0, 0]"), "distortion_coefficients.data", &["found 4"]);
-    rejects(&GOOD.replace("data: [-0.08, 0.012, 0, 0, 0]", "data: [-0.08, .nan, 0, 0, 0]"), "distortion_coefficients.data", &["finite"]);
+    rejects(
+        &GOOD.replace("plumb_bob", "equidistant"),
+        "distortion_model",
+        &["equidistant", "plumb_bob"],
+    );
+    rejects(
+        &GOOD.replace(
+            "  cols: 5\n  data: [-0.08, 0.012, 0, 0, 0]",
+            "  cols: 4\n  data: [-0.08, 0.012, 0, 0]",
+        ),
+        "distortion_coefficients.rows",
+        &["1 x 5"],
+    );
+    rejects(
+        &GOOD.replace("data: [-0.08, 0.012, 0, 0, 0]", "data: [-0.08, 0.012, 0, 0]"),
+        "distortion_coefficients.data",
+        &["found 4"],
+    );
+    rejects(
+        &GOOD.replace("data: [-0.08, 0.012, 0, 0, 0]", "data: [-0.08, .nan, 0, 0, 0]"),
+        "distortion_coefficients.data",
+        &["finite"],
+    );
 }
 
 #[test]
 fn times() {
-    rejects(&GOOD.replace("line_time: 1.85e-05", "line_time: 0"), "line_time", &["out of range"]);
-    rejects(&GOOD.replace("line_time: 1.85e-05", "line_time: -1.0e-5"), "line_time", &["out of range"]);
-    rejects(&GOOD.replace("line_time: 1.85e-05", "line_time: 0.01"), "line_time", &["1e-3"]);
-    rejects(&GOOD.replace("exposure_time: 2.0e-05", "exposure_time: 0.0"), "exposure_time", &["out of range"]);
+    rejects(
+        &GOOD.replace("line_time: 1.85e-05", "line_time: 0"),
+        "line_time",
+        &["out of range"],
+    );
+    rejects(
+        &GOOD.replace("line_time: 1.85e-05", "line_time: -1.0e-5"),
+        "line_time",
+        &["out of range"],
+    );
+    rejects(
+        &GOOD.replace("line_time: 1.85e-05", "line_time: 0.01"),
+        "line_time",
+        &["1e-3"],
+    );
+    rejects(
+        &GOOD.replace("exposure_time: 2.0e-05", "exposure_time: 0.0"),
+        "exposure_time",
+        &["out of range"],
+    );
 }
 
 #[test]
 fn mount_rotation() {
     let ok = parse(&format!("{GOOD}mount_rotation: [0.004, -0.003, 0.0]\n")).unwrap();
     assert_eq!(ok.mount_rotation, Some([0.004, -0.003, 0.0]));
-    rejects(&format!("{GOOD}mount_rotation: [0.004, -0.003]\n"), "mount_rotation", &["3 values"]);
-    rejects(&format!("{GOOD}mount_rotation: [0.4, 0.0, 0.0]\n"), "mount_rotation", &["rad"]);
+    rejects(
+        &format!("{GOOD}mount_rotation: [0.004, -0.003]\n"),
+        "mount_rotation",
+        &["3 values"],
+    );
+    rejects(
+        &format!("{GOOD}mount_rotation: [0.4, 0.0, 0.0]\n"),
+        "mount_rotation",
+        &["rad"],
+    );
 }
 
 #[test]

@@ -52,7 +52,13 @@ fn a_good_map_parses() {
     let map = parse(GOOD).unwrap();
     assert_eq!(map.lamps().len(), 2);
     let l2 = map.get(2).unwrap();
-    assert_eq!(l2.modulation, Modulation::Tone { frequency_hz: 3000.0, duty: 0.35 });
+    assert_eq!(
+        l2.modulation,
+        Modulation::Tone {
+            frequency_hz: 3000.0,
+            duty: 0.35
+        }
+    );
     assert_eq!(l2.hazard.as_deref(), Some("stairs ahead"));
     assert_eq!(map.get(1).unwrap().mac.unwrap().to_string(), "C0:4A:00:12:34:56");
 }
@@ -73,13 +79,23 @@ fn no_lamps() {
 #[test]
 fn unknown_keys() {
     rejects(&format!("lamps = 1\n{GOOD}"), "lamps", &["unknown"]);
-    rejects(&second("duty = 0.35", "duty = 0.35\nfrequncy = 3.0"), "frequncy", &["lamp #1 (id 2)", "unknown"]);
+    rejects(
+        &second("duty = 0.35", "duty = 0.35\nfrequncy = 3.0"),
+        "frequncy",
+        &["lamp #1 (id 2)", "unknown"],
+    );
 }
 
 #[test]
 fn missing_fields() {
     for field in ["position", "diameter", "frequency", "duty"] {
-        let line = GOOD.split("id = 2").nth(1).unwrap().lines().find(|l| l.starts_with(field)).unwrap();
+        let line = GOOD
+            .split("id = 2")
+            .nth(1)
+            .unwrap()
+            .lines()
+            .find(|l| l.starts_with(field))
+            .unwrap();
         rejects(&second(line, ""), field, &["lamp #1 (id 2)", "missing"]);
     }
     rejects(&GOOD.replacen("id = 2", "", 1), "id", &["lamp #1", "missing"]);
@@ -87,47 +103,103 @@ fn missing_fields() {
 
 #[test]
 fn id_rules() {
-    rejects(&GOOD.replacen("id = 2", "id = 70000", 1), "id", &["lamp #1 (id 70000)", "65535"]);
+    rejects(
+        &GOOD.replacen("id = 2", "id = 70000", 1),
+        "id",
+        &["lamp #1 (id 70000)", "65535"],
+    );
     let neg = GOOD.replacen("id = 2", "id = -1", 1);
     rejects(&neg, "id", &["-1"]);
     rejects(&GOOD.replacen("id = 2", "id = 1.5", 1), "id", &["integer"]);
-    rejects(&GOOD.replacen("id = 2", "id = 1", 1), "id", &["duplicate id 1", "lamp #0"]);
+    rejects(
+        &GOOD.replacen("id = 2", "id = 1", 1),
+        "id",
+        &["duplicate id 1", "lamp #0"],
+    );
 }
 
 #[test]
 fn position_rules() {
-    rejects(&second("position = [1.59, 1.59, 2.85]", "position = [1.59, 2.85]"), "position", &["3 numbers"]);
-    rejects(&second("position = [1.59, 1.59, 2.85]", "position = [1.59, \"a\", 2.85]"), "position", &["number"]);
-    rejects(&second("position = [1.59, 1.59, 2.85]", "position = [1.59, nan, 2.85]"), "position", &["finite"]);
+    rejects(
+        &second("position = [1.59, 1.59, 2.85]", "position = [1.59, 2.85]"),
+        "position",
+        &["3 numbers"],
+    );
+    rejects(
+        &second("position = [1.59, 1.59, 2.85]", "position = [1.59, \"a\", 2.85]"),
+        "position",
+        &["number"],
+    );
+    rejects(
+        &second("position = [1.59, 1.59, 2.85]", "position = [1.59, nan, 2.85]"),
+        "position",
+        &["finite"],
+    );
 }
 
 #[test]
 fn value_ranges() {
-    rejects(&second("diameter = 0.15", "diameter = 0.0"), "diameter", &["lamp #1 (id 2)", "out of range"]);
-    rejects(&second("diameter = 0.15", "diameter = -0.2"), "diameter", &["out of range"]);
-    rejects(&second("diameter = 0.15", "diameter = \"big\""), "diameter", &["number"]);
+    rejects(
+        &second("diameter = 0.15", "diameter = 0.0"),
+        "diameter",
+        &["lamp #1 (id 2)", "out of range"],
+    );
+    rejects(
+        &second("diameter = 0.15", "diameter = -0.2"),
+        "diameter",
+        &["out of range"],
+    );
+    rejects(
+        &second("diameter = 0.15", "diameter = \"big\""),
+        "diameter",
+        &["number"],
+    );
     rejects(&second("frequency = 3000", "frequency = 400"), "frequency", &["500"]);
     rejects(&second("duty = 0.35", "duty = 0.1"), "duty", &["0.15", "0.85"]);
     rejects(&second("duty = 0.35", "duty = 0.9"), "duty", &["out of range"]);
-    rejects(&second("duty = 0.35", "duty = 0.35\noff_level = 1.0"), "off_level", &["[0, 1)"]);
+    rejects(
+        &second("duty = 0.35", "duty = 0.35\noff_level = 1.0"),
+        "off_level",
+        &["[0, 1)"],
+    );
     rejects(&second("duty = 0.35", "duty = 0.35\nname = 7"), "name", &["string"]);
 }
 
 #[test]
 fn modulation_rules() {
-    rejects(&second("duty = 0.35", "duty = 0.35\nmodulation = \"manchester\""), "modulation", &["manchester", "tone"]);
+    rejects(
+        &second("duty = 0.35", "duty = 0.35\nmodulation = \"manchester\""),
+        "modulation",
+        &["manchester", "tone"],
+    );
 }
 
 #[test]
 fn mac_rules() {
-    rejects(&second("duty = 0.35", "duty = 0.35\nmac = \"C0:4A:00:12:34\""), "mac", &["MAC"]);
-    rejects(&second("duty = 0.35", "duty = 0.35\nmac = \"C0:4A:00:12:34:ZZ\""), "mac", &["ZZ"]);
-    rejects(&second("duty = 0.35", "duty = 0.35\nmac = \"c0:4a:00:12:34:56\""), "mac", &["duplicate MAC"]);
+    rejects(
+        &second("duty = 0.35", "duty = 0.35\nmac = \"C0:4A:00:12:34\""),
+        "mac",
+        &["MAC"],
+    );
+    rejects(
+        &second("duty = 0.35", "duty = 0.35\nmac = \"C0:4A:00:12:34:ZZ\""),
+        "mac",
+        &["ZZ"],
+    );
+    rejects(
+        &second("duty = 0.35", "duty = 0.35\nmac = \"c0:4a:00:12:34:56\""),
+        "mac",
+        &["duplicate MAC"],
+    );
 }
 
 #[test]
 fn tones_that_cannot_be_told_apart() {
-    rejects(&second("frequency = 3000", "frequency = 2005").replace("duty = 0.35", "duty = 0.51"), "frequency", &["cannot be told apart", "id 1"]);
+    rejects(
+        &second("frequency = 3000", "frequency = 2005").replace("duty = 0.35", "duty = 0.51"),
+        "frequency",
+        &["cannot be told apart", "id 1"],
+    );
     // 2 % away in frequency, or 0.05 in duty, is a different tone.
     assert!(parse(&second("frequency = 3000", "frequency = 2040").replace("duty = 0.35", "duty = 0.5")).is_ok());
     assert!(parse(&second("frequency = 3000", "frequency = 2000").replace("duty = 0.35", "duty = 0.55")).is_ok());
@@ -137,7 +209,9 @@ fn tones_that_cannot_be_told_apart() {
 fn tones_too_fast_for_the_camera() {
     let map = parse(&second("frequency = 3000", "frequency = 14000")).unwrap();
     let cam = CameraInfo::new("c", 2048, 1536, 1100.0, 1100.0, 1023.5, 767.5, [0.0; 5], 1.85e-5, 2e-5).unwrap();
-    let err = map.check_camera(&cam, std::path::Path::new("plant/map.toml")).unwrap_err();
+    let err = map
+        .check_camera(&cam, std::path::Path::new("plant/map.toml"))
+        .unwrap_err();
     assert_eq!(err.field_name(), Some("frequency"));
     assert!(err.to_string().contains("id 2"), "{err}");
 }

@@ -69,18 +69,12 @@ impl CameraModel {
         let dxd_dy = x * dradial * 2.0 * y + 2.0 * p1 * x + p2 * 2.0 * y;
         let dyd_dx = y * dradial * 2.0 * x + p1 * 2.0 * x + 2.0 * p2 * y;
         let dyd_dy = radial + y * dradial * 2.0 * y + p1 * 6.0 * y + 2.0 * p2 * x;
-        (
-            Vector2::new(xd, yd),
-            Matrix2::new(dxd_dx, dxd_dy, dyd_dx, dyd_dy),
-        )
+        (Vector2::new(xd, yd), Matrix2::new(dxd_dx, dxd_dy, dyd_dx, dyd_dy))
     }
 
     /// Distorted normalized coordinates to pixels.
     pub fn to_pixel(&self, d: Vector2<f64>) -> Vector2<f64> {
-        Vector2::new(
-            self.fx * d.x + self.skew * d.y + self.cx,
-            self.fy * d.y + self.cy,
-        )
+        Vector2::new(self.fx * d.x + self.skew * d.y + self.cx, self.fy * d.y + self.cy)
     }
 
     /// Pixels to distorted normalized coordinates.
@@ -140,10 +134,7 @@ impl CameraModel {
     /// True when the pixel lies inside the image (pixel centres from 0 to
     /// width-1, so the image spans [-0.5, width-0.5)).
     pub fn contains(&self, px: Vector2<f64>) -> bool {
-        px.x >= -0.5
-            && px.y >= -0.5
-            && px.x < f64::from(self.width) - 0.5
-            && px.y < f64::from(self.height) - 0.5
+        px.x >= -0.5 && px.y >= -0.5 && px.x < f64::from(self.width) - 0.5 && px.y < f64::from(self.height) - 0.5
     }
 }
 

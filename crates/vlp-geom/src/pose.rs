@@ -26,7 +26,11 @@ pub struct CameraPose {
 impl CameraPose {
     /// A level camera (perfect mount).
     pub fn level(position: Vector3<f64>, yaw: f64) -> Self {
-        Self { position, yaw, mount: Rotation3::identity() }
+        Self {
+            position,
+            yaw,
+            mount: Rotation3::identity(),
+        }
     }
 
     /// `Rz(yaw) * mount`.

@@ -75,7 +75,10 @@ pub enum ImageError {
 
 /// Reads a frame file; 16-bit files stay 16-bit, colour becomes luminance.
 pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
-    let bytes = std::fs::read(path).map_err(|e| ImageError::Io { file: path.into(), source: e })?;
+    let bytes = std::fs::read(path).map_err(|e| ImageError::Io {
+        file: path.into(),
+        source: e,
+    })?;
     decode_frame(&bytes, path)
 }
 
@@ -84,11 +87,16 @@ pub fn decode_frame(bytes: &[u8], path: &Path) -> Result<Frame, ImageError> {
     if bytes.is_empty() {
         return Err(ImageError::Empty { file: path.into() });
     }
-    let decode_err = |e: image::ImageError| ImageError::Decode { file: path.into(), message: e.to_string() };
-    let reader = ImageReader::new(Cursor::new(bytes)).with_guessed_format().map_err(|e| ImageError::Io {
+    let decode_err = |e: image::ImageError| ImageError::Decode {
         file: path.into(),
-        source: e,
-    })?;
+        message: e.to_string(),
+    };
+    let reader = ImageReader::new(Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| ImageError::Io {
+            file: path.into(),
+            source: e,
+        })?;
     let img = reader.decode().map_err(decode_err)?;
     let (w, h) = (img.width(), img.height());
     let frame = match img {
@@ -103,7 +111,10 @@ pub fn decode_frame(bytes: &[u8], path: &Path) -> Result<Frame, ImageError> {
 }
 
 fn to_gray<T: Copy + Default>(w: u32, h: u32, data: Vec<T>, path: &Path) -> Result<vlp_core::Image<T>, ImageError> {
-    vlp_core::Image::from_vec(w, h, data).map_err(|e| ImageError::Decode { file: path.into(), message: e.to_string() })
+    vlp_core::Image::from_vec(w, h, data).map_err(|e| ImageError::Decode {
+        file: path.into(),
+        message: e.to_string(),
+    })
 }
 
 /// Encodes an 8-bit frame as PNG bytes (deterministic for equal input).
@@ -124,13 +135,19 @@ fn encode_png(bytes: &[u8], w: u32, h: u32, color: ExtendedColorType, path: &Pat
     // anyway; encoding time dominates a simulation run otherwise.
     PngEncoder::new_with_quality(BufWriter::new(&mut out), CompressionType::Fast, FilterType::Sub)
         .write_image(bytes, w, h, color)
-        .map_err(|e| ImageError::Encode { file: path.into(), message: e.to_string() })?;
+        .map_err(|e| ImageError::Encode {
+            file: path.into(),
+            message: e.to_string(),
+        })?;
     Ok(out)
 }
 
 /// Writes bytes to a file, naming it on failure.
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ImageError> {
-    std::fs::write(path, bytes).map_err(|e| ImageError::Io { file: path.into(), source: e })
+    std::fs::write(path, bytes).map_err(|e| ImageError::Io {
+        file: path.into(),
+        source: e,
+    })
 }
 
 #[cfg(test)]

@@ -18,10 +18,22 @@ use crate::sensor::SensorConfig;
 
 /// The built-ins: name and one line about each.
 pub const BUILTINS: &[(&str, &str)] = &[
-    ("paper-grid", "the seed's 432 measurements: 6 x 6 grid, 12 random headings at each point"),
-    ("paper-rotation", "12 frames turning by 30 degrees at the platform centre (rotation calibration)"),
-    ("paper-dispersion", "24 frames at the platform centre (0.86, 0.86) at random headings (dispersion calibration)"),
-    ("corridor", "a 40 m plant corridor with 16 lamps and a dark stretch; the robot drives through it (355 frames)"),
+    (
+        "paper-grid",
+        "the seed's 432 measurements: 6 x 6 grid, 12 random headings at each point",
+    ),
+    (
+        "paper-rotation",
+        "12 frames turning by 30 degrees at the platform centre (rotation calibration)",
+    ),
+    (
+        "paper-dispersion",
+        "24 frames at the platform centre (0.86, 0.86) at random headings (dispersion calibration)",
+    ),
+    (
+        "corridor",
+        "a 40 m plant corridor with 16 lamps and a dark stretch; the robot drives through it (about 36 m at 1 m/s, 10 frames a second)",
+    ),
 ];
 
 /// Height of the camera's optical centre in the paper scenarios, metres.
@@ -52,7 +64,10 @@ pub fn paper_map() -> LampMap {
         Lamp::tone(2, [1.59, 1.59, 2.85], 0.15, 3000.0, 0.35),
         Lamp::tone(3, [1.59, 0.13, 2.85], 0.15, 4500.0, 0.65),
     ];
-    for (l, mac) in lamps.iter_mut().zip(["C0:4A:00:00:00:01", "C0:4A:00:00:00:02", "C0:4A:00:00:00:03"]) {
+    for (l, mac) in lamps
+        .iter_mut()
+        .zip(["C0:4A:00:00:00:01", "C0:4A:00:00:00:02", "C0:4A:00:00:00:03"])
+    {
         l.name = Some(format!("LED{}", l.id));
         l.mac = mac.parse().ok();
     }
@@ -91,7 +106,9 @@ fn corridor() -> ScenarioSpec {
     // Lamps down the middle of a 2.4 m wide corridor, 2.2 m apart, with a
     // 7 m stretch without lamps (a stairwell) where fewer than two are seen.
     let mut lamps = Vec::new();
-    let xs = (0..8).map(|k| 2.2 * f64::from(k)).chain((0..8).map(|k| 22.4 + 2.2 * f64::from(k)));
+    let xs = (0..8)
+        .map(|k| 2.2 * f64::from(k))
+        .chain((0..8).map(|k| 22.4 + 2.2 * f64::from(k)));
     for (k, x) in xs.enumerate() {
         let id = 101 + k as u16;
         let frequency = 1000.0 + 600.0 * k as f64;
@@ -113,7 +130,15 @@ fn corridor() -> ScenarioSpec {
         installation: paper_installation(),
         sensor: SensorConfig::realistic(),
         trajectory: Trajectory::Path {
-            waypoints: vec![[0.5, 1.2], [6.0, 0.8], [12.0, 1.6], [18.0, 1.2], [24.0, 0.8], [30.0, 1.6], [36.0, 1.2]],
+            waypoints: vec![
+                [0.5, 1.2],
+                [6.0, 0.8],
+                [12.0, 1.6],
+                [18.0, 1.2],
+                [24.0, 0.8],
+                [30.0, 1.6],
+                [36.0, 1.2],
+            ],
             z: PAPER_CAMERA_HEIGHT,
             speed: 1.0,
             yaw_offset: 0.0,
@@ -156,7 +181,11 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
             name,
             BUILTINS[2].1,
             3,
-            Trajectory::Dispersion { at: PAPER_CENTRE, z: PAPER_CAMERA_HEIGHT, count: 24 },
+            Trajectory::Dispersion {
+                at: PAPER_CENTRE,
+                z: PAPER_CAMERA_HEIGHT,
+                count: 24,
+            },
         ),
         "corridor" => corridor(),
         _ => return None,

@@ -80,7 +80,10 @@ pub enum SimError {
 }
 
 fn invalid(field: impl Into<String>, message: impl Into<String>) -> SimError {
-    SimError::Invalid { field: field.into(), message: message.into() }
+    SimError::Invalid {
+        field: field.into(),
+        message: message.into(),
+    }
 }
 
 const BOUNDARY_POINTS: usize = 72;
@@ -120,7 +123,9 @@ impl Rect {
 impl Renderer {
     /// Validates the configuration and allocates the buffers.
     pub fn new(cfg: RendererConfig) -> Result<Self, SimError> {
-        cfg.sensor.validate().map_err(|(f, m)| invalid(format!("sensor.{f}"), m))?;
+        cfg.sensor
+            .validate()
+            .map_err(|(f, m)| invalid(format!("sensor.{f}"), m))?;
         if !(cfg.line_time_s > 0.0 && cfg.exposure_time_s > 0.0) {
             return Err(invalid("camera", "line_time and exposure_time must be > 0"));
         }
@@ -250,7 +255,11 @@ impl Renderer {
     fn lamp_rect(&self, lamp: &SimLamp, frame: &FrameSpec) -> Option<Rect> {
         let h = f64::from(self.cfg.camera.height);
         let margin = 2.0
-            + if self.cfg.sensor.bloom_strength > 0.0 { 4.0 * self.cfg.sensor.bloom_sigma_px } else { 0.0 };
+            + if self.cfg.sensor.bloom_strength > 0.0 {
+                4.0 * self.cfg.sensor.bloom_sigma_px
+            } else {
+                0.0
+            };
         let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
         for row in [0.0, (h - 1.0) / 2.0, h - 1.0] {
             let pts = self.boundary_pixels(lamp, &self.row_pose(frame, row))?;
@@ -264,16 +273,23 @@ impl Renderer {
         let v0 = (lo.y - margin).floor().max(0.0);
         let u1 = (hi.x + margin).ceil().min(w);
         let v1 = (hi.y + margin).ceil().min(hh);
-        if !(u0 < u1 && v0 < v1) || !u0.is_finite() || !v0.is_finite() {
+        if !(u0 < u1 && v0 < v1 && u0.is_finite() && v0.is_finite()) {
             return None;
         }
         // A lamp that would fill a huge part of the frame is a camera
         // touching it; the rectangle is still bounded by the image.
-        Some(Rect { u0: u0 as usize, v0: v0 as usize, u1: u1 as usize, v1: v1 as usize })
+        Some(Rect {
+            u0: u0 as usize,
+            v0: v0 as usize,
+            u1: u1 as usize,
+            v1: v1 as usize,
+        })
     }
 
     fn render_lamp(&mut self, lamp: &SimLamp, waveform: Waveform, frame: &FrameSpec) {
-        let Some(rect) = self.lamp_rect(lamp, frame) else { return };
+        let Some(rect) = self.lamp_rect(lamp, frame) else {
+            return;
+        };
         let (rw, rh) = (rect.w(), rect.h());
         // Normalized (undistorted) coordinates of every pixel corner.
         self.corners.clear();
@@ -296,7 +312,7 @@ impl Renderer {
             let hit = |n: Vector2<f64>| -> Option<Vector2<f64>> {
                 let d = rot * Vector3::new(n.x, n.y, 1.0);
                 let dz = lamp.position.z - pose.position.z;
-                if !(d.z * dz > 0.0) {
+                if d.z * dz <= 0.0 || d.z.is_nan() {
                     return None;
                 }
                 let t = dz / d.z;
@@ -313,7 +329,9 @@ impl Renderer {
                     self.corners[(j + 1) * (rw + 1) + i + 1],
                 ];
                 let hits = [hit(c[0]), hit(c[1]), hit(c[2]), hit(c[3])];
-                let Some(hits) = hits.iter().copied().collect::<Option<Vec<_>>>() else { continue };
+                let Some(hits) = hits.iter().copied().collect::<Option<Vec<_>>>() else {
+                    continue;
+                };
                 let d2: Vec<f64> = hits.iter().map(|p| p.norm_squared()).collect();
                 let cov = if d2.iter().all(|&d| d <= r2) {
                     // The disk is convex: all corners inside -> the pixel is.
@@ -331,10 +349,8 @@ impl Renderer {
                             let right = c[1] + (c[3] - c[1]) * fy;
                             for si in 0..s {
                                 let fx = (si as f64 + 0.5) / s as f64;
-                                if let Some(p) = hit(left + (right - left) * fx) {
-                                    if p.norm_squared() <= r2 {
-                                        inside += 1;
-                                    }
+                                if hit(left + (right - left) * fx).is_some_and(|p| p.norm_squared() <= r2) {
+                                    inside += 1;
                                 }
                             }
                         }
@@ -346,7 +362,14 @@ impl Renderer {
         }
         let bloom = self.cfg.sensor.bloom_strength;
         if bloom > 0.0 {
-            gaussian_blur(&self.coverage, &mut self.blurred, &mut self.scratch, rw, rh, self.cfg.sensor.bloom_sigma_px);
+            gaussian_blur(
+                &self.coverage,
+                &mut self.blurred,
+                &mut self.scratch,
+                rw,
+                rh,
+                self.cfg.sensor.bloom_sigma_px,
+            );
         }
         let width = self.cfg.camera.width as usize;
         let level = self.cfg.sensor.lamp_level;
@@ -392,7 +415,13 @@ impl Renderer {
         let boundary = self.boundary_pixels(lamp, &self.row_pose(frame, row))?;
         let complete = boundary.iter().all(|p| cam.contains(*p));
         let radius_px = boundary.iter().map(|p| (p - px).norm()).sum::<f64>() / boundary.len() as f64;
-        Some(LedTruth { id: lamp.id, u: px.x, v: px.y, radius_px, complete })
+        Some(LedTruth {
+            id: lamp.id,
+            u: px.x,
+            v: px.y,
+            radius_px,
+            complete,
+        })
     }
 }
 

@@ -212,6 +212,9 @@ struct SpecFile {
     #[serde(default)]
     sensor: SensorConfig,
     trajectory: Trajectory,
+    /// The `[[lamp]]` tables, read by the map's own parser.
+    #[serde(default, skip_serializing)]
+    lamp: Option<toml::Value>,
 }
 
 fn default_frame_rate() -> f64 {
@@ -239,7 +242,10 @@ impl ScenarioSpec {
     /// Reads a scenario file; `camera_file` and `map_file` are relative to it.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, FormatError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| FormatError::Io { file: path.to_path_buf(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FormatError::Io {
+            file: path.to_path_buf(),
+            source: e,
+        })?;
         Self::from_toml_str(&text, path, path.parent().unwrap_or(Path::new(".")))
     }
 
@@ -247,30 +253,52 @@ impl ScenarioSpec {
     /// files it refers to.
     pub fn from_toml_str(text: &str, file: &Path, dir: &Path) -> Result<Self, FormatError> {
         let origin = Origin::file(file);
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| FormatError::Syntax {
+        // Deserialising the text itself (not a parsed table) keeps the line
+        // and column of a bad value in the message.
+        let mut spec: SpecFile = toml::from_str(text).map_err(|e| FormatError::Syntax {
             origin: origin.clone(),
             message: e.to_string().trim_end().to_string(),
         })?;
-        let lamps = table.remove("lamp");
-        let spec: SpecFile = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| FormatError::Syntax {
-            origin: origin.clone(),
-            message: e.message().to_string(),
-        })?;
+        let lamps = spec.lamp.take();
         let map = match (&spec.map_file, lamps) {
-            (Some(_), Some(_)) => return Err(field_err(&origin, "map_file", "give either `map_file` or `[[lamp]]` tables, not both")),
+            (Some(_), Some(_)) => {
+                return Err(field_err(
+                    &origin,
+                    "map_file",
+                    "give either `map_file` or `[[lamp]]` tables, not both",
+                ));
+            }
             (Some(f), None) => LampMap::load(dir.join(f))?,
             (None, Some(lamps)) => {
                 let mut t = toml::Table::new();
                 t.insert("lamp".into(), lamps);
                 LampMap::from_toml_table(&t, &origin)?
             }
-            (None, None) => return Err(field_err(&origin, "lamp", "no lamps: give `map_file` or `[[lamp]]` tables")),
+            (None, None) => {
+                return Err(field_err(
+                    &origin,
+                    "lamp",
+                    "no lamps: give `map_file` or `[[lamp]]` tables",
+                ));
+            }
         };
         let camera = match (&spec.camera_file, spec.camera) {
-            (Some(_), Some(_)) => return Err(field_err(&origin, "camera_file", "give either `camera_file` or `[camera]`, not both")),
+            (Some(_), Some(_)) => {
+                return Err(field_err(
+                    &origin,
+                    "camera_file",
+                    "give either `camera_file` or `[camera]`, not both",
+                ));
+            }
             (Some(f), None) => CameraSpec::from_info(&CameraInfo::load(dir.join(f))?),
             (None, Some(c)) => c,
-            (None, None) => return Err(field_err(&origin, "camera", "missing: give `[camera]` or `camera_file`")),
+            (None, None) => {
+                return Err(field_err(
+                    &origin,
+                    "camera",
+                    "missing: give `[camera]` or `camera_file`",
+                ));
+            }
         };
         let spec = ScenarioSpec {
             name: spec.name,
@@ -300,6 +328,7 @@ impl ScenarioSpec {
             installation: self.installation.clone(),
             sensor: self.sensor.clone(),
             trajectory: self.trajectory.clone(),
+            lamp: None,
         };
         // Plain data always serialises.
         let head = toml::to_string(&file).unwrap_or_default();
@@ -314,17 +343,38 @@ impl ScenarioSpec {
         })?;
         self.map.check_camera(&camera, &origin.file)?;
         if !(self.frame_rate.is_finite() && self.frame_rate > 0.0) {
-            return Err(field_err(origin, "frame_rate", format!("{} must be > 0", self.frame_rate)));
+            return Err(field_err(
+                origin,
+                "frame_rate",
+                format!("{} must be > 0", self.frame_rate),
+            ));
         }
-        self.sensor.validate().map_err(|(f, m)| field_err(origin, &format!("sensor.{f}"), m))?;
+        self.sensor
+            .validate()
+            .map_err(|(f, m)| field_err(origin, &format!("sensor.{f}"), m))?;
         let inst = &self.installation;
-        let all_finite = inst.principal_point_offset_px.iter().chain(&inst.mount_rotation).all(|v| v.is_finite());
+        let all_finite = inst
+            .principal_point_offset_px
+            .iter()
+            .chain(&inst.mount_rotation)
+            .all(|v| v.is_finite());
         if !all_finite || !inst.focal_length_error.is_finite() || inst.focal_length_error.abs() >= 0.5 {
-            return Err(field_err(origin, "installation", "values must be finite, |focal_length_error| < 0.5"));
+            return Err(field_err(
+                origin,
+                "installation",
+                "values must be finite, |focal_length_error| < 0.5",
+            ));
         }
-        for (name, s) in [("lamp_position_sigma", inst.lamp_position_sigma), ("lamp_height_sigma", inst.lamp_height_sigma)] {
+        for (name, s) in [
+            ("lamp_position_sigma", inst.lamp_position_sigma),
+            ("lamp_height_sigma", inst.lamp_height_sigma),
+        ] {
             if !(s.is_finite() && (0.0..=1.0).contains(&s)) {
-                return Err(field_err(origin, &format!("installation.{name}"), format!("{s} m is out of range [0, 1]")));
+                return Err(field_err(
+                    origin,
+                    &format!("installation.{name}"),
+                    format!("{s} m is out of range [0, 1]"),
+                ));
             }
         }
         let heading_ok = |h: &Heading| match h {
@@ -333,15 +383,33 @@ impl ScenarioSpec {
         };
         let t = "trajectory";
         match &self.trajectory {
-            Trajectory::Grid { x, y, nx, ny, frames_per_point, z, yaw } => {
+            Trajectory::Grid {
+                x,
+                y,
+                nx,
+                ny,
+                frames_per_point,
+                z,
+                yaw,
+            } => {
                 if *nx == 0 || *ny == 0 || *frames_per_point == 0 {
                     return Err(field_err(origin, t, "nx, ny and frames_per_point must be >= 1"));
                 }
                 if !x.iter().chain(y).chain([z]).all(|v| v.is_finite()) || !heading_ok(yaw) {
-                    return Err(field_err(origin, t, "x, y, z must be finite numbers; yaw a number or \"random\""));
+                    return Err(field_err(
+                        origin,
+                        t,
+                        "x, y, z must be finite numbers; yaw a number or \"random\"",
+                    ));
                 }
             }
-            Trajectory::Rotation { at, z, yaw_start, yaw_step, count } => {
+            Trajectory::Rotation {
+                at,
+                z,
+                yaw_start,
+                yaw_step,
+                count,
+            } => {
                 if *count == 0 || !at.iter().chain([z, yaw_start, yaw_step]).all(|v| v.is_finite()) {
                     return Err(field_err(origin, t, "count >= 1 and finite at, z, yaw_start, yaw_step"));
                 }
@@ -351,20 +419,40 @@ impl ScenarioSpec {
                     return Err(field_err(origin, t, "count >= 1 and finite at, z"));
                 }
             }
-            Trajectory::Path { waypoints, z, speed, yaw_offset } => {
+            Trajectory::Path {
+                waypoints,
+                z,
+                speed,
+                yaw_offset,
+            } => {
                 if waypoints.len() < 2 || !waypoints.iter().flatten().chain([z, yaw_offset]).all(|v| v.is_finite()) {
                     return Err(field_err(origin, "trajectory.waypoints", "at least 2 finite waypoints"));
                 }
                 if !(speed.is_finite() && *speed > 0.0 && *speed < 100.0) {
-                    return Err(field_err(origin, "trajectory.speed", format!("{speed} m/s is out of range (0, 100)")));
+                    return Err(field_err(
+                        origin,
+                        "trajectory.speed",
+                        format!("{speed} m/s is out of range (0, 100)"),
+                    ));
                 }
-                if waypoints.windows(2).any(|w| (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]) < 1e-6) {
-                    return Err(field_err(origin, "trajectory.waypoints", "two consecutive waypoints coincide"));
+                if waypoints
+                    .windows(2)
+                    .any(|w| (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]) < 1e-6)
+                {
+                    return Err(field_err(
+                        origin,
+                        "trajectory.waypoints",
+                        "two consecutive waypoints coincide",
+                    ));
                 }
             }
             Trajectory::Poses { poses } => {
                 if poses.is_empty() || !poses.iter().flatten().all(|v| v.is_finite()) {
-                    return Err(field_err(origin, "trajectory.poses", "at least one pose of 4 finite numbers"));
+                    return Err(field_err(
+                        origin,
+                        "trajectory.poses",
+                        "at least one pose of 4 finite numbers",
+                    ));
                 }
             }
         }
@@ -394,7 +482,11 @@ impl ScenarioSpec {
                 p.x += gauss(&mut rng, inst.lamp_position_sigma);
                 p.y += gauss(&mut rng, inst.lamp_position_sigma);
                 p.z += gauss(&mut rng, inst.lamp_height_sigma);
-                SimLamp { id: l.id, position: p, radius: l.diameter / 2.0 }
+                SimLamp {
+                    id: l.id,
+                    position: p,
+                    radius: l.diameter / 2.0,
+                }
             })
             .collect();
         let renderer = RendererConfig {
@@ -437,7 +529,12 @@ impl ScenarioSpec {
                 }
             })
             .collect();
-        Ok(Scenario { spec: self.clone(), camera, renderer, frames })
+        Ok(Scenario {
+            spec: self.clone(),
+            camera,
+            renderer,
+            frames,
+        })
     }
 
     fn poses(&self) -> Vec<Sample> {
@@ -454,9 +551,21 @@ impl ScenarioSpec {
             yaw_rate: 0.0,
         };
         match &self.trajectory {
-            Trajectory::Grid { x, y, nx, ny, frames_per_point, z, yaw } => {
+            Trajectory::Grid {
+                x,
+                y,
+                nx,
+                ny,
+                frames_per_point,
+                z,
+                yaw,
+            } => {
                 let lin = |r: &[f64; 2], n: u32, k: u32| {
-                    if n == 1 { (r[0] + r[1]) / 2.0 } else { r[0] + (r[1] - r[0]) * f64::from(k) / f64::from(n - 1) }
+                    if n == 1 {
+                        (r[0] + r[1]) / 2.0
+                    } else {
+                        r[0] + (r[1] - r[0]) * f64::from(k) / f64::from(n - 1)
+                    }
                 };
                 let mut out = Vec::new();
                 for j in 0..*ny {
@@ -473,16 +582,29 @@ impl ScenarioSpec {
                 }
                 out
             }
-            Trajectory::Rotation { at, z, yaw_start, yaw_step, count } => (0..*count as usize)
+            Trajectory::Rotation {
+                at,
+                z,
+                yaw_start,
+                yaw_step,
+                count,
+            } => (0..*count as usize)
                 .map(|k| still(k, at[0], at[1], *z, yaw_start + yaw_step * k as f64))
                 .collect(),
-            Trajectory::Dispersion { at, z, count } => {
-                (0..*count as usize).map(|k| still(k, at[0], at[1], *z, random_yaw(k))).collect()
-            }
-            Trajectory::Poses { poses } => {
-                poses.iter().enumerate().map(|(k, p)| still(k, p[0], p[1], p[2], p[3])).collect()
-            }
-            Trajectory::Path { waypoints, z, speed, yaw_offset } => {
+            Trajectory::Dispersion { at, z, count } => (0..*count as usize)
+                .map(|k| still(k, at[0], at[1], *z, random_yaw(k)))
+                .collect(),
+            Trajectory::Poses { poses } => poses
+                .iter()
+                .enumerate()
+                .map(|(k, p)| still(k, p[0], p[1], p[2], p[3]))
+                .collect(),
+            Trajectory::Path {
+                waypoints,
+                z,
+                speed,
+                yaw_offset,
+            } => {
                 let curve = Curve::new(waypoints);
                 let n = (curve.length() / speed / dt).floor() as usize + 1;
                 (0..n)
@@ -532,7 +654,10 @@ impl Curve {
 
     fn new(waypoints: &[[f64; 2]]) -> Self {
         let points: Vec<Vector2<f64>> = waypoints.iter().map(|p| Vector2::new(p[0], p[1])).collect();
-        let mut curve = Self { points, table: Vec::new() };
+        let mut curve = Self {
+            points,
+            table: Vec::new(),
+        };
         let mut s = 0.0;
         let mut prev = curve.eval(0, 0.0).0;
         curve.table.push((0.0, 0, 0.0));
@@ -584,7 +709,11 @@ impl Curve {
         let (s0, seg0, u0) = self.table[idx - 1];
         let (s1, seg1, u1) = self.table[idx];
         let f = if s1 > s0 { (s - s0) / (s1 - s0) } else { 0.0 };
-        let (seg, u) = if seg0 == seg1 { (seg0, u0 + (u1 - u0) * f) } else { (seg1, u1 * f) };
+        let (seg, u) = if seg0 == seg1 {
+            (seg0, u0 + (u1 - u0) * f)
+        } else {
+            (seg1, u1 * f)
+        };
         let (p, d1, d2) = self.eval(seg, u);
         let speed = d1.norm().max(1e-12);
         let curvature = (d1.x * d2.y - d1.y * d2.x) / (speed * speed * speed);

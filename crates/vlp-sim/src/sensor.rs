@@ -109,17 +109,27 @@ impl SensorConfig {
     /// Checks every value; the error names the field.
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let pos = |name: &'static str, v: f64| {
-            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err((name, format!("{v} must be finite and >= 0"))) }
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err((name, format!("{v} must be finite and >= 0")))
+            }
         };
         if !(1..=32).contains(&self.supersampling) {
-            return Err(("supersampling", format!("{} is out of range 1..=32", self.supersampling)));
+            return Err((
+                "supersampling",
+                format!("{} is out of range 1..=32", self.supersampling),
+            ));
         }
         pos("lamp_level", self.lamp_level)?;
         pos("ambient", self.ambient)?;
         pos("bloom_strength", self.bloom_strength)?;
         pos("bloom_sigma_px", self.bloom_sigma_px)?;
         if self.bloom_strength > 0.0 && !(self.bloom_sigma_px > 0.0 && self.bloom_sigma_px <= 100.0) {
-            return Err(("bloom_sigma_px", format!("{} is out of range (0, 100]", self.bloom_sigma_px)));
+            return Err((
+                "bloom_sigma_px",
+                format!("{} is out of range (0, 100]", self.bloom_sigma_px),
+            ));
         }
         if !(self.full_well_e.is_finite() && self.full_well_e >= 1.0) {
             return Err(("full_well_e", format!("{} must be >= 1", self.full_well_e)));
@@ -127,7 +137,10 @@ impl SensorConfig {
         pos("read_noise_e", self.read_noise_e)?;
         pos("dark_level", self.dark_level)?;
         if !(0.0..=0.1).contains(&self.hot_pixel_fraction) {
-            return Err(("hot_pixel_fraction", format!("{} is out of range [0, 0.1]", self.hot_pixel_fraction)));
+            return Err((
+                "hot_pixel_fraction",
+                format!("{} is out of range [0, 0.1]", self.hot_pixel_fraction),
+            ));
         }
         let [a, b] = self.hot_pixel_level;
         if !(a.is_finite() && b.is_finite() && 0.0 <= a && a <= b) {
@@ -184,10 +197,13 @@ pub fn add_radiation<R: Rng>(cfg: &SensorConfig, signal: &mut [f32], width: u32,
             (1, 1, fx * fy),
         ] {
             let (xi, yi) = (x0 as i64 + dx, y0 as i64 + dy);
-            if xi >= 0 && yi >= 0 && (xi as usize) < w && (yi as usize) < h {
-                if let Some(p) = signal.get_mut(yi as usize * w + xi as usize) {
-                    *p += (q * wgt) as f32;
-                }
+            if xi >= 0
+                && yi >= 0
+                && (xi as usize) < w
+                && (yi as usize) < h
+                && let Some(p) = signal.get_mut(yi as usize * w + xi as usize)
+            {
+                *p += (q * wgt) as f32;
             }
         }
     };

@@ -25,7 +25,12 @@ impl Waveform {
     pub fn mean_over(&self, t_start: f64, duration: f64) -> f64 {
         match *self {
             Waveform::Steady => 1.0,
-            Waveform::Tone { frequency_hz, duty, phase_s, off_level } => {
+            Waveform::Tone {
+                frequency_hz,
+                duty,
+                phase_s,
+                off_level,
+            } => {
                 let on = on_fraction(frequency_hz, duty, phase_s, t_start, duration);
                 off_level + (1.0 - off_level) * on
             }
@@ -91,7 +96,12 @@ mod tests {
 
     #[test]
     fn off_level_lifts_the_dark_stripes() {
-        let w = Waveform::Tone { frequency_hz: 1000.0, duty: 0.5, phase_s: 0.0, off_level: 0.2 };
+        let w = Waveform::Tone {
+            frequency_hz: 1000.0,
+            duty: 0.5,
+            phase_s: 0.0,
+            off_level: 0.2,
+        };
         // Entirely inside an off half-period.
         assert!((w.mean_over(0.6e-3, 0.1e-3) - 0.2).abs() < 1e-12);
         assert!((w.mean_over(0.1e-3, 0.1e-3) - 1.0).abs() < 1e-12);
