@@ -76,13 +76,15 @@ pub fn paper_map() -> LampMap {
 }
 
 /// A real installation of the seed's platform: a principal point about
-/// 20 px off, a 0.3 degree mount tilt, a 0.2 % focal-length error and lamps
-/// a few millimetres from where the map says.
+/// 20 px off, a 0.3 degree mount tilt, a 0.2 % focal-length error, a lens a
+/// little less distorting than its nominal coefficients, and lamps a few
+/// millimetres from where the map says.
 pub fn paper_installation() -> Installation {
     Installation {
         principal_point_offset_px: [17.0, -11.0],
         mount_rotation: [0.0035, -0.0035, 0.0],
         focal_length_error: 0.002,
+        distortion_error: [0.002, -0.001, 0.0, 0.0, 0.0],
         lamp_position_sigma: 0.003,
         lamp_height_sigma: 0.002,
     }

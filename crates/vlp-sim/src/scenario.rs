@@ -90,6 +90,8 @@ pub struct Installation {
     pub mount_rotation: [f64; 3],
     /// Relative error of the nominal focal length: true = nominal * (1 + e).
     pub focal_length_error: f64,
+    /// True plumb_bob coefficients minus nominal `[k1, k2, p1, p2, k3]`.
+    pub distortion_error: [f64; 5],
     /// Standard deviation of each lamp's true x and y about the map, metres.
     pub lamp_position_sigma: f64,
     /// Standard deviation of each lamp's true z about the map, metres.
@@ -357,6 +359,7 @@ impl ScenarioSpec {
             .principal_point_offset_px
             .iter()
             .chain(&inst.mount_rotation)
+            .chain(&inst.distortion_error)
             .all(|v| v.is_finite());
         if !all_finite || !inst.focal_length_error.is_finite() || inst.focal_length_error.abs() >= 0.5 {
             return Err(field_err(
@@ -471,6 +474,9 @@ impl ScenarioSpec {
         model.cy += inst.principal_point_offset_px[1];
         model.fx *= 1.0 + inst.focal_length_error;
         model.fy *= 1.0 + inst.focal_length_error;
+        for (k, e) in model.distortion.iter_mut().zip(inst.distortion_error) {
+            *k += e;
+        }
         let lamps: Vec<SimLamp> = self
             .map
             .lamps()
@@ -718,5 +724,87 @@ impl Curve {
         let speed = d1.norm().max(1e-12);
         let curvature = (d1.x * d2.y - d1.y * d2.x) / (speed * speed * speed);
         (p, d1 / speed, curvature)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builtin::{BUILTINS, builtin};
+
+    #[test]
+    fn installation_errors_reach_the_true_camera_and_lamps_only() {
+        let spec = builtin("paper-grid").unwrap();
+        let s = spec.resolve().unwrap();
+        let inst = &spec.installation;
+        // The nominal file is untouched...
+        assert_eq!((s.camera.cx(), s.camera.cy()), (1023.5, 767.5));
+        // ...the true camera carries the errors.
+        let cam = &s.renderer.camera;
+        assert_eq!(cam.cx, 1023.5 + inst.principal_point_offset_px[0]);
+        assert_eq!(cam.cy, 767.5 + inst.principal_point_offset_px[1]);
+        assert!((cam.fx / 1100.0 - 1.0 - inst.focal_length_error).abs() < 1e-12);
+        assert!((cam.distortion[0] - (-0.08 + inst.distortion_error[0])).abs() < 1e-15);
+        let mut moved = 0.0f64;
+        for (sim, nominal) in s.renderer.lamps.iter().zip(spec.map.lamps()) {
+            let d = sim.position - Vector3::from(nominal.position);
+            moved = moved.max(d.norm());
+            assert!(d.norm() < 0.02, "a lamp {d} m off is not a few millimetres");
+        }
+        assert!(moved > 1e-4, "lamp position errors were not applied");
+        // The same seed gives the same installation; another seed another.
+        let again = spec.resolve().unwrap();
+        assert_eq!(again.renderer.lamps, s.renderer.lamps);
+        let other = ScenarioSpec {
+            seed: 77,
+            ..spec.clone()
+        }
+        .resolve()
+        .unwrap();
+        assert_ne!(other.renderer.lamps, s.renderer.lamps);
+        assert_ne!(other.frames[0].yaw, s.frames[0].yaw);
+    }
+
+    #[test]
+    fn paths_are_smooth_and_rates_match_the_poses() {
+        let spec = builtin("corridor").unwrap();
+        let s = spec.resolve().unwrap();
+        let Trajectory::Path { speed, .. } = spec.trajectory else {
+            panic!("corridor is a path")
+        };
+        let dt = 1.0 / spec.frame_rate;
+        let mut knots = 0;
+        for w in s.frames.windows(3) {
+            let step = (w[2].position - w[0].position).norm() / (2.0 * dt);
+            assert!((step - speed).abs() < 0.01 * speed, "speed {step}");
+            // Finite-difference turn rate against the reported one.
+            let dyaw = vlp_core::normalize_angle(w[2].yaw - w[0].yaw) / (2.0 * dt);
+            // A Catmull-Rom curve is C1: its curvature (the turn rate) steps
+            // at the waypoints, where the finite difference straddles a step.
+            let at_knot = (w[0].yaw_rate - w[2].yaw_rate).abs() > 0.01;
+            if at_knot {
+                knots += 1;
+            } else {
+                assert!(
+                    (dyaw - w[1].yaw_rate).abs() < 0.005,
+                    "frame {}: {dyaw} vs {}",
+                    w[1].index,
+                    w[1].yaw_rate
+                );
+            }
+            let v = (w[2].position - w[0].position) / (2.0 * dt);
+            assert!((v - w[1].velocity).norm() < 0.02);
+        }
+        assert!(knots <= 2 * 7, "{knots} frames near waypoints");
+    }
+
+    #[test]
+    fn scenario_files_round_trip() {
+        for (name, _) in BUILTINS {
+            let spec = builtin(name).unwrap();
+            let text = spec.to_toml_string();
+            let back = ScenarioSpec::from_toml_str(&text, Path::new("s.toml"), Path::new(".")).unwrap();
+            assert_eq!(back, spec, "{name}");
+        }
     }
 }
