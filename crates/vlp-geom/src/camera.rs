@@ -131,6 +131,24 @@ impl CameraModel {
         ))
     }
 
+    /// The largest squared normalized radius `(X/Z)^2 + (Y/Z)^2` up to which
+    /// the radial distortion is monotonic (the lens model's valid field);
+    /// beyond it the polynomial folds back and projections are meaningless.
+    /// Capped at 100 (84 degrees off axis).
+    pub fn field_limit_r2(&self) -> f64 {
+        let [k1, k2, _, _, k3] = self.distortion;
+        // d(r * radial(r^2))/dr = 1 + 3 k1 r^2 + 5 k2 r^4 + 7 k3 r^6.
+        let slope = |r2: f64| 1.0 + r2 * (3.0 * k1 + r2 * (5.0 * k2 + r2 * 7.0 * k3));
+        let (mut r2, step) = (0.0, 1e-3);
+        while r2 < 100.0 {
+            if slope(r2 + step) <= 0.0 {
+                return r2;
+            }
+            r2 += step;
+        }
+        100.0
+    }
+
     /// True when the pixel lies inside the image (pixel centres from 0 to
     /// width-1, so the image spans [-0.5, width-0.5)).
     pub fn contains(&self, px: Vector2<f64>) -> bool {
@@ -195,6 +213,19 @@ mod tests {
                 assert!((num[r] - j[(r, k)]).abs() < 1e-7, "{num} vs {j}");
             }
         }
+    }
+
+    #[test]
+    fn field_limit_of_strong_barrel_lenses() {
+        let mut cam = lens();
+        // 1 - 0.24 r^2 + 0.06 r^4 - 0.007 r^6 turns negative near r^2 = 6.65,
+        // far beyond the image corners (r^2 ~ 1.4).
+        assert!((cam.field_limit_r2() - 6.65).abs() < 0.01, "{}", cam.field_limit_r2());
+        cam.distortion = [-0.08, 0.012, 0.0, 0.0, 0.0];
+        assert_eq!(cam.field_limit_r2(), 100.0, "the paper's lens is monotonic");
+        // 1 + 3 k1 r^2 = 0 at r^2 = 1/0.9 for k1 = -0.3.
+        cam.distortion = [-0.3, 0.0, 0.0, 0.0, 0.0];
+        assert!((cam.field_limit_r2() - 1.0 / 0.9).abs() < 2e-3);
     }
 
     #[test]

@@ -92,6 +92,8 @@ const BOUNDARY_POINTS: usize = 72;
 #[derive(Debug)]
 pub struct Renderer {
     cfg: RendererConfig,
+    /// Squared normalized radius of the lens model's valid field.
+    field_r2: f64,
     hot: Vec<(usize, f32)>,
     /// Ambient light after vignetting, plus hot-pixel dark signal.
     base: Vec<f32>,
@@ -153,6 +155,7 @@ impl Renderer {
         }
         Ok(Self {
             signal: vec![0f32; w * h],
+            field_r2: cfg.camera.field_limit_r2(),
             cfg,
             hot,
             base,
@@ -168,6 +171,7 @@ impl Renderer {
     pub fn clone_for_worker(&self) -> Self {
         Self {
             cfg: self.cfg.clone(),
+            field_r2: self.field_r2,
             hot: self.hot.clone(),
             base: self.base.clone(),
             signal: vec![0f32; self.signal.len()],
@@ -241,12 +245,22 @@ impl Renderer {
         frame.t + (row as f64 - mid) * self.cfg.line_time_s - self.cfg.exposure_time_s / 2.0
     }
 
+    /// Projects a world point; `None` behind the camera or outside the lens
+    /// model's valid field (where distortion would fold it back into view).
+    fn project(&self, pose: &CameraPose, p_world: &Vector3<f64>) -> Option<Vector2<f64>> {
+        let pc = pose.world_to_camera(p_world);
+        if pc.z <= 0.0 || (pc.x * pc.x + pc.y * pc.y) > self.field_r2 * pc.z * pc.z {
+            return None;
+        }
+        self.cfg.camera.project(&pc)
+    }
+
     fn boundary_pixels(&self, lamp: &SimLamp, pose: &CameraPose) -> Option<Vec<Vector2<f64>>> {
         (0..BOUNDARY_POINTS)
             .map(|k| {
                 let a = std::f64::consts::TAU * k as f64 / BOUNDARY_POINTS as f64;
                 let p = lamp.position + Vector3::new(lamp.radius * a.cos(), lamp.radius * a.sin(), 0.0);
-                self.cfg.camera.project(&pose.world_to_camera(&p))
+                self.project(pose, &p)
             })
             .collect()
     }
@@ -297,7 +311,13 @@ impl Renderer {
         for j in 0..=rh {
             for i in 0..=rw {
                 let px = Vector2::new((rect.u0 + i) as f64 - 0.5, (rect.v0 + j) as f64 - 0.5);
-                let n = self.cfg.camera.unproject(px).unwrap_or(Vector2::repeat(f64::NAN));
+                let n = self
+                    .cfg
+                    .camera
+                    .unproject(px)
+                    .ok()
+                    .filter(|n| n.norm_squared() <= self.field_r2)
+                    .unwrap_or(Vector2::repeat(f64::NAN));
                 self.corners.push(n);
             }
         }
@@ -328,11 +348,11 @@ impl Renderer {
                     self.corners[(j + 1) * (rw + 1) + i],
                     self.corners[(j + 1) * (rw + 1) + i + 1],
                 ];
-                let hits = [hit(c[0]), hit(c[1]), hit(c[2]), hit(c[3])];
-                let Some(hits) = hits.iter().copied().collect::<Option<Vec<_>>>() else {
+                let (Some(h0), Some(h1), Some(h2), Some(h3)) = (hit(c[0]), hit(c[1]), hit(c[2]), hit(c[3])) else {
                     continue;
                 };
-                let d2: Vec<f64> = hits.iter().map(|p| p.norm_squared()).collect();
+                let hits = [h0, h1, h2, h3];
+                let d2 = hits.map(|p| p.norm_squared());
                 let cov = if d2.iter().all(|&d| d <= r2) {
                     // The disk is convex: all corners inside -> the pixel is.
                     1.0
@@ -406,7 +426,7 @@ impl Renderer {
         let mut row = (f64::from(cam.height) - 1.0) / 2.0;
         let mut px = Vector2::zeros();
         for _ in 0..4 {
-            px = cam.project(&self.row_pose(frame, row).world_to_camera(&lamp.position))?;
+            px = self.project(&self.row_pose(frame, row), &lamp.position)?;
             row = px.y.clamp(0.0, f64::from(cam.height) - 1.0);
         }
         if !cam.contains(px) {

@@ -491,3 +491,31 @@ fn hot_pixels_are_fixed_and_saturation_clips() {
     let lit = a.as_slice().iter().filter(|&&v| v == 255).count();
     assert!(lit > 2000, "a saturated lamp has a clipped core ({lit} px)");
 }
+
+#[test]
+fn lamps_beyond_the_lens_field_are_not_folded_into_view() {
+    // r_d = r (1 - 0.3 r^2) peaks at r^2 = 1/0.9: a lamp at r = 1.5 (56
+    // degrees off axis) would "project" to r_d = 0.49, well inside the
+    // image, though no real lens shows it there.
+    let cam = camera([-0.3, 0.0, 0.0, 0.0, 0.0]);
+    let ghost = lamp(1, 1.5 * 2.6, 0.0, 2.85, 0.15);
+    let inside = lamp(2, 0.5, 0.0, 2.85, 0.15);
+    let mut r = renderer(
+        cam,
+        vec![ghost, inside],
+        SensorConfig::ideal(),
+        2e-5,
+        Rotation3::identity(),
+    );
+    let (img, truth) = r
+        .render(&frame(0, Vector3::new(0.0, 0.0, 0.25), 0.0, vec![Waveform::Steady; 2]))
+        .unwrap();
+    assert_eq!(truth.iter().map(|t| t.id).collect::<Vec<_>>(), vec![2]);
+    // Nothing lit where the ghost would be (r_d = 0.4875 -> u = cx + 536).
+    let ghost_u = (cam.cx + 0.4875 * 1100.0) as u32;
+    let lit = (ghost_u - 40..ghost_u + 40)
+        .flat_map(|u| (720..800).map(move |v| (u, v)))
+        .filter(|&(u, v)| img.get(u, v).unwrap() > 0)
+        .count();
+    assert_eq!(lit, 0);
+}
