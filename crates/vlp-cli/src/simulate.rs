@@ -92,6 +92,42 @@ fn load_spec(args: &Args) -> Result<ScenarioSpec> {
     Ok(spec)
 }
 
+/// Makes `out` ready: a new or empty folder, or an earlier scenario folder
+/// whose frames are removed (so that no stale frame outlives its truth).
+/// Anything else is refused rather than written into.
+fn prepare_output(out: &Path) -> Result<()> {
+    if !out.exists() {
+        return Ok(());
+    }
+    if !out.is_dir() {
+        bail!("{} exists and is not a folder", out.display());
+    }
+    let mut entries = fs::read_dir(out).with_context(|| format!("cannot read {}", out.display()))?;
+    if entries.next().is_none() {
+        return Ok(());
+    }
+    if !out.join("scenario.toml").is_file() {
+        bail!(
+            "{} is not empty and is not a vlp scenario folder (no scenario.toml): refusing to write into it",
+            out.display()
+        );
+    }
+    let images = out.join("images");
+    if images.is_dir() {
+        for e in fs::read_dir(&images).with_context(|| format!("cannot read {}", images.display()))? {
+            let p = e?.path();
+            let ours = p.extension().is_some_and(|x| x == "png")
+                && p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with('f'));
+            if ours {
+                fs::remove_file(&p).with_context(|| format!("cannot remove {}", p.display()))?;
+            }
+        }
+    }
+    Ok(())
+}
+
 fn builtin_names() -> String {
     BUILTINS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
 }
@@ -114,6 +150,7 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let start = Instant::now();
     let scenario = spec.resolve()?;
+    prepare_output(out)?;
     let images = out.join("images");
     fs::create_dir_all(&images).with_context(|| format!("cannot create {}", images.display()))?;
     scenario.spec.map.save(out.join("map.toml"))?;

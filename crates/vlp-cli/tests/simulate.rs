@@ -105,6 +105,35 @@ fn same_seed_same_bytes_and_scenario_toml_regenerates_the_folder() {
 }
 
 #[test]
+fn output_folders_are_replaced_or_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    ok(&["simulate", "paper-dispersion", "-o", dir.to_str().unwrap()]);
+    assert_eq!(std::fs::read_dir(dir.join("images")).unwrap().count(), 24);
+    // A shorter scenario into the same folder leaves no stale frames.
+    ok(&[
+        "simulate",
+        "paper-rotation",
+        "-o",
+        dir.to_str().unwrap(),
+        "--sixteen-bit",
+    ]);
+    assert_eq!(std::fs::read_dir(dir.join("images")).unwrap().count(), 12);
+    match vlp_io::read_frame(&dir.join("images/f0000.png")).unwrap() {
+        vlp_io::Frame::Gray16(img) => assert!(img.as_slice().iter().any(|&v| v > 255), "16-bit samples"),
+        vlp_io::Frame::Gray8(_) => panic!("--sixteen-bit wrote 8-bit frames"),
+    }
+    // A folder of someone else's files is not written into.
+    let other = tmp.path().join("photos");
+    std::fs::create_dir(&other).unwrap();
+    std::fs::write(other.join("holiday.png"), b"x").unwrap();
+    let out = vlp(&["simulate", "paper-rotation", "-o", other.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("refusing"));
+    assert_eq!(std::fs::read_dir(&other).unwrap().count(), 1);
+}
+
+#[test]
 fn a_user_scenario_with_map_and_camera_files() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = examples().join("scenarios/paper-platform-slow-robot.toml");

@@ -170,6 +170,69 @@ mod tests {
     }
 
     #[test]
+    fn other_formats_and_colour_become_luminance() {
+        let dir = tempfile::tempdir().unwrap();
+        let gray = image::GrayImage::from_fn(40, 30, |x, y| image::Luma([(x * 6 + y) as u8]));
+        for ext in ["pgm", "tiff", "png"] {
+            let p = dir.path().join(format!("g.{ext}"));
+            gray.save(&p).unwrap();
+            match read_frame(&p).unwrap() {
+                Frame::Gray8(img) => assert_eq!(img.as_slice(), gray.as_raw().as_slice(), "{ext}"),
+                Frame::Gray16(_) => panic!("{ext}: 8-bit file read as 16-bit"),
+            }
+        }
+        // JPEG is lossy: close, not equal.
+        let p = dir.path().join("g.jpg");
+        gray.save(&p).unwrap();
+        let Frame::Gray8(img) = read_frame(&p).unwrap() else {
+            panic!("jpeg")
+        };
+        let total: u32 = img
+            .as_slice()
+            .iter()
+            .zip(gray.as_raw())
+            .map(|(a, b)| u32::from(a.abs_diff(*b)))
+            .sum();
+        let mean_err = f64::from(total) / img.as_slice().len() as f64;
+        assert!(mean_err < 3.0, "{mean_err}");
+        // Colour: pure green is bright, pure blue is dark (Rec. 709 weights).
+        let rgb = image::RgbImage::from_fn(4, 1, |x, _| match x {
+            0 => image::Rgb([0, 255, 0]),
+            1 => image::Rgb([0, 0, 255]),
+            _ => image::Rgb([255, 255, 255]),
+        });
+        let p = dir.path().join("c.png");
+        rgb.save(&p).unwrap();
+        let Frame::Gray8(img) = read_frame(&p).unwrap() else {
+            panic!("colour")
+        };
+        let l = img.as_slice();
+        assert!(l[0] > 150 && l[1] < 30 && l[2] == 255, "{l:?}");
+    }
+
+    #[test]
+    fn real_rolling_shutter_photos_decode() {
+        let photo =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lab11-luxapose-samples/x_0_y_1.27.jpg");
+        if !photo.exists() {
+            eprintln!(
+                "skipped: {} is absent (the shared data folder is not beside the repo)",
+                photo.display()
+            );
+            return;
+        }
+        let frame = read_frame(&photo).unwrap();
+        // A Lumia 1020 photo, stored portrait or landscape.
+        let (w, h) = (frame.width(), frame.height());
+        assert!((w, h) == (7712, 4352) || (w, h) == (4352, 7712), "{w}x{h}");
+        let Frame::Gray8(img) = frame else {
+            panic!("an 8-bit JPEG")
+        };
+        let bright = img.as_slice().iter().filter(|&&v| v > 200).count();
+        assert!(bright > 1000, "the lamps are bright: {bright} pixels");
+    }
+
+    #[test]
     fn bad_files_name_themselves() {
         let dir = tempfile::tempdir().unwrap();
         let empty = dir.path().join("empty.png");

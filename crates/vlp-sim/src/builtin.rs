@@ -77,8 +77,9 @@ pub fn paper_map() -> LampMap {
 
 /// A real installation of the seed's platform: a principal point about
 /// 20 px off, a 0.3 degree mount tilt, a 0.2 % focal-length error, a lens a
-/// little less distorting than its nominal coefficients, and lamps a few
-/// millimetres from where the map says.
+/// little less distorting than its nominal coefficients, lamps a few
+/// millimetres from where the map says, 5 % apart in brightness, their
+/// crystal-timed tones 0.02 % and their duty cycles 0.3 % off nominal.
 pub fn paper_installation() -> Installation {
     Installation {
         principal_point_offset_px: [17.0, -11.0],
@@ -87,6 +88,9 @@ pub fn paper_installation() -> Installation {
         distortion_error: [0.002, -0.001, 0.0, 0.0, 0.0],
         lamp_position_sigma: 0.003,
         lamp_height_sigma: 0.002,
+        lamp_brightness_sigma: 0.05,
+        lamp_frequency_sigma: 2e-4,
+        lamp_duty_sigma: 0.003,
     }
 }
 

@@ -26,6 +26,8 @@ pub struct SimLamp {
     pub position: Vector3<f64>,
     /// Disk radius, metres.
     pub radius: f64,
+    /// Brightness relative to the sensor's `lamp_level` (1 = nominal).
+    pub brightness: f64,
 }
 
 /// Everything fixed for a run: the true camera, the true lamps, the sensor.
@@ -43,7 +45,7 @@ pub struct RendererConfig {
     pub lamps: Vec<SimLamp>,
     /// Sensor and light.
     pub sensor: SensorConfig,
-    /// Seed of the sensor's fixed pattern (hot pixels).
+    /// Seed of the per-frame noise streams.
     pub seed: u64,
 }
 
@@ -135,9 +137,13 @@ impl Renderer {
             if !(lamp.radius > 0.0 && lamp.radius.is_finite()) {
                 return Err(invalid(format!("lamp {}", lamp.id), "radius must be > 0"));
             }
+            if !(lamp.brightness >= 0.0 && lamp.brightness.is_finite()) {
+                return Err(invalid(format!("lamp {}", lamp.id), "brightness must be >= 0"));
+            }
         }
         let (w, h) = (cfg.camera.width as usize, cfg.camera.height as usize);
-        let mut rng = stream(cfg.seed, Stream::Sensor, 0);
+        // The fixed pattern belongs to the sensor, not the recording.
+        let mut rng = stream(cfg.sensor.pattern_seed, Stream::Sensor, 0);
         let hot = hot_pixels(&cfg.sensor, cfg.camera.width, cfg.camera.height, &mut rng);
         let mut base = vec![0f32; w * h];
         if cfg.sensor.ambient > 0.0 {
@@ -392,7 +398,7 @@ impl Renderer {
             );
         }
         let width = self.cfg.camera.width as usize;
-        let level = self.cfg.sensor.lamp_level;
+        let level = self.cfg.sensor.lamp_level * lamp.brightness;
         for j in 0..rh {
             let row = rect.v0 + j;
             let on = waveform.mean_over(self.row_start(frame, row), self.cfg.exposure_time_s);

@@ -96,6 +96,14 @@ pub struct Installation {
     pub lamp_position_sigma: f64,
     /// Standard deviation of each lamp's true z about the map, metres.
     pub lamp_height_sigma: f64,
+    /// Relative standard deviation of each lamp's brightness.
+    pub lamp_brightness_sigma: f64,
+    /// Relative standard deviation of each lamp's true tone frequency about
+    /// the map's (its oscillator's tolerance).
+    pub lamp_frequency_sigma: f64,
+    /// Standard deviation of each lamp's true duty cycle about the map's
+    /// (driver rise and fall times), absolute.
+    pub lamp_duty_sigma: f64,
 }
 
 /// A fixed heading, or a random one per frame.
@@ -232,6 +240,9 @@ pub struct Scenario {
     pub camera: CameraInfo,
     /// The true camera, lamps and sensor.
     pub renderer: RendererConfig,
+    /// Each lamp's true `(frequency_hz, duty)` (the map's, with the
+    /// installation's tolerances), in map order.
+    pub true_tones: Vec<(f64, f64)>,
     /// The frames.
     pub frames: Vec<FrameSpec>,
 }
@@ -371,6 +382,9 @@ impl ScenarioSpec {
         for (name, s) in [
             ("lamp_position_sigma", inst.lamp_position_sigma),
             ("lamp_height_sigma", inst.lamp_height_sigma),
+            ("lamp_brightness_sigma", inst.lamp_brightness_sigma),
+            ("lamp_frequency_sigma", inst.lamp_frequency_sigma),
+            ("lamp_duty_sigma", inst.lamp_duty_sigma),
         ] {
             if !(s.is_finite() && (0.0..=1.0).contains(&s)) {
                 return Err(field_err(
@@ -477,24 +491,26 @@ impl ScenarioSpec {
         for (k, e) in model.distortion.iter_mut().zip(inst.distortion_error) {
             *k += e;
         }
-        let lamps: Vec<SimLamp> = self
-            .map
-            .lamps()
-            .iter()
-            .enumerate()
-            .map(|(i, l)| {
-                let mut rng = stream(self.seed, Stream::Installation, i as u64);
-                let mut p = Vector3::from(l.position);
-                p.x += gauss(&mut rng, inst.lamp_position_sigma);
-                p.y += gauss(&mut rng, inst.lamp_position_sigma);
-                p.z += gauss(&mut rng, inst.lamp_height_sigma);
-                SimLamp {
-                    id: l.id,
-                    position: p,
-                    radius: l.diameter / 2.0,
-                }
-            })
-            .collect();
+        let mut true_tones = Vec::with_capacity(self.map.lamps().len());
+        let mut lamps = Vec::with_capacity(self.map.lamps().len());
+        for (i, l) in self.map.lamps().iter().enumerate() {
+            let mut rng = stream(self.seed, Stream::Installation, i as u64);
+            let mut p = Vector3::from(l.position);
+            p.x += gauss(&mut rng, inst.lamp_position_sigma);
+            p.y += gauss(&mut rng, inst.lamp_position_sigma);
+            p.z += gauss(&mut rng, inst.lamp_height_sigma);
+            let brightness = (1.0 + gauss(&mut rng, inst.lamp_brightness_sigma)).max(0.0);
+            let (f, duty) = l.tone_params();
+            let f = f * (1.0 + gauss(&mut rng, inst.lamp_frequency_sigma)).max(0.5);
+            let duty = (duty + gauss(&mut rng, inst.lamp_duty_sigma)).clamp(0.01, 0.99);
+            true_tones.push((f, duty));
+            lamps.push(SimLamp {
+                id: l.id,
+                position: p,
+                radius: l.diameter / 2.0,
+                brightness,
+            });
+        }
         let renderer = RendererConfig {
             camera: model,
             line_time_s: camera.line_time_s,
@@ -514,14 +530,12 @@ impl ScenarioSpec {
                     .map
                     .lamps()
                     .iter()
-                    .map(|l| {
-                        let (f, duty) = l.tone_params();
-                        Waveform::Tone {
-                            frequency_hz: f,
-                            duty,
-                            phase_s: rng.random::<f64>() / f,
-                            off_level: l.off_level,
-                        }
+                    .zip(&true_tones)
+                    .map(|(l, &(f, duty))| Waveform::Tone {
+                        frequency_hz: f,
+                        duty,
+                        phase_s: rng.random::<f64>() / f,
+                        off_level: l.off_level,
                     })
                     .collect();
                 FrameSpec {
@@ -536,6 +550,7 @@ impl ScenarioSpec {
             })
             .collect();
         Ok(Scenario {
+            true_tones,
             spec: self.clone(),
             camera,
             renderer,
@@ -752,6 +767,17 @@ mod tests {
             assert!(d.norm() < 0.02, "a lamp {d} m off is not a few millimetres");
         }
         assert!(moved > 1e-4, "lamp position errors were not applied");
+        for ((f, d), l) in s.true_tones.iter().zip(spec.map.lamps()) {
+            let (f0, d0) = l.tone_params();
+            assert!(f != &f0 && (f / f0 - 1.0).abs() < 5.0 * inst.lamp_frequency_sigma);
+            assert!((d - d0).abs() < 5.0 * inst.lamp_duty_sigma);
+        }
+        assert!(
+            s.renderer
+                .lamps
+                .iter()
+                .all(|l| (l.brightness - 1.0).abs() < 5.0 * inst.lamp_brightness_sigma)
+        );
         // The same seed gives the same installation; another seed another.
         let again = spec.resolve().unwrap();
         assert_eq!(again.renderer.lamps, s.renderer.lamps);

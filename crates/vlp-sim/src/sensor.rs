@@ -48,6 +48,9 @@ pub struct SensorConfig {
     pub streak_amplitude: f64,
     /// Output bits per sample: 8 or 16.
     pub bit_depth: u8,
+    /// Seed of the sensor's fixed pattern (its hot pixels): the same camera
+    /// has the same defects in every recording.
+    pub pattern_seed: u64,
 }
 
 impl Default for SensorConfig {
@@ -79,6 +82,7 @@ impl SensorConfig {
             streak_length_px: [6.0, 40.0],
             streak_amplitude: 0.5,
             bit_depth: 8,
+            pattern_seed: 1,
         }
     }
 

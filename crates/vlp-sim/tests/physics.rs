@@ -105,6 +105,7 @@ fn lamp(id: u16, x: f64, y: f64, z: f64, diameter: f64) -> SimLamp {
         id,
         position: Vector3::new(x, y, z),
         radius: diameter / 2.0,
+        brightness: 1.0,
     }
 }
 
