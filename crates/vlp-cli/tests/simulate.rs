@@ -165,41 +165,25 @@ fn bad_scenarios_are_named() {
     let tmp = tempfile::tempdir().unwrap();
     let text = String::from_utf8(ok(&["simulate", "paper-dispersion", "--print"]).stdout).unwrap();
     let bad = tmp.path().join("bad.toml");
-    std::fs::write(&bad, text.replace("duty = 0.35", "duty = 0.95")).unwrap();
-    let out = vlp(&[
-        "simulate",
-        bad.to_str().unwrap(),
-        "-o",
-        tmp.path().join("x").to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && err.contains("bad.toml") && err.contains("duty") && err.contains("id 2"),
-        "{err}"
+    let out_dir = tmp.path().join("x");
+    // Each broken scenario fails, naming the file and what is wrong.
+    let fails_with = |from: &str, to: &str, words: &[&str]| {
+        std::fs::write(&bad, text.replace(from, to)).unwrap();
+        let out = vlp(&["simulate", bad.to_str().unwrap(), "-o", out_dir.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{from} -> {to} was accepted");
+        for w in words {
+            assert!(err.contains(w), "`{w}` missing in: {err}");
+        }
+    };
+    fails_with("duty = 0.35", "duty = 0.95", &["bad.toml", "duty", "id 2"]);
+    fails_with("read_noise_e", "read_noise", &["bad.toml", "read_noise", "line"]);
+    fails_with(
+        "frequency = 4500.0",
+        "frequency = 20000.0",
+        &["bad.toml", "1/(4*line_time)"],
     );
-
-    std::fs::write(&bad, text.replace("read_noise_e", "read_noise")).unwrap();
-    let out = vlp(&[
-        "simulate",
-        bad.to_str().unwrap(),
-        "-o",
-        tmp.path().join("x").to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && err.contains("bad.toml") && err.contains("read_noise"),
-        "{err}"
-    );
-
-    std::fs::write(&bad, text.replace("frequency = 4500.0", "frequency = 20000.0")).unwrap();
-    let out = vlp(&[
-        "simulate",
-        bad.to_str().unwrap(),
-        "-o",
-        tmp.path().join("x").to_str().unwrap(),
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("1/(4*line_time)"), "{err}");
+    assert!(!out_dir.exists(), "nothing is written for a bad scenario");
 }
 
 #[test]

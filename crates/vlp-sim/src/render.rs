@@ -96,6 +96,8 @@ pub struct Renderer {
     cfg: RendererConfig,
     /// Squared normalized radius of the lens model's valid field.
     field_r2: f64,
+    /// The halo's blur kernel.
+    kernel: Vec<f32>,
     hot: Vec<(usize, f32)>,
     /// Ambient light after vignetting, plus hot-pixel dark signal.
     base: Vec<f32>,
@@ -162,6 +164,11 @@ impl Renderer {
         Ok(Self {
             signal: vec![0f32; w * h],
             field_r2: cfg.camera.field_limit_r2(),
+            kernel: if cfg.sensor.bloom_strength > 0.0 {
+                gaussian_kernel(cfg.sensor.bloom_sigma_px)
+            } else {
+                Vec::new()
+            },
             cfg,
             hot,
             base,
@@ -178,6 +185,7 @@ impl Renderer {
         Self {
             cfg: self.cfg.clone(),
             field_r2: self.field_r2,
+            kernel: self.kernel.clone(),
             hot: self.hot.clone(),
             base: self.base.clone(),
             signal: vec![0f32; self.signal.len()],
@@ -394,7 +402,7 @@ impl Renderer {
                 &mut self.scratch,
                 rw,
                 rh,
-                self.cfg.sensor.bloom_sigma_px,
+                &self.kernel,
             );
         }
         let width = self.cfg.camera.width as usize;
@@ -465,44 +473,82 @@ fn cos4(n: Vector2<f64>) -> f64 {
 }
 
 /// Separable Gaussian blur of a `w x h` buffer (zero outside).
-fn gaussian_blur(src: &[f32], dst: &mut Vec<f32>, tmp: &mut Vec<f32>, w: usize, h: usize, sigma: f64) {
-    let radius = (3.0 * sigma).ceil() as usize;
-    let kernel: Vec<f32> = {
-        let k: Vec<f64> = (0..=2 * radius)
-            .map(|i| {
-                let x = i as f64 - radius as f64;
-                (-x * x / (2.0 * sigma * sigma)).exp()
-            })
-            .collect();
-        let sum: f64 = k.iter().sum();
-        k.iter().map(|v| (v / sum) as f32).collect()
-    };
+/// A normalised Gaussian kernel of `2 * ceil(3 sigma) + 1` taps.
+fn gaussian_kernel(sigma: f64) -> Vec<f32> {
+    let radius = (3.0 * sigma).ceil().max(0.0) as usize;
+    let k: Vec<f64> = (0..=2 * radius)
+        .map(|i| {
+            let x = i as f64 - radius as f64;
+            (-x * x / (2.0 * sigma * sigma)).exp()
+        })
+        .collect();
+    let sum: f64 = k.iter().sum();
+    k.iter().map(|v| (v / sum) as f32).collect()
+}
+
+/// Separable blur of a `w x h` buffer with a centred kernel (zero outside).
+fn gaussian_blur(src: &[f32], dst: &mut Vec<f32>, tmp: &mut Vec<f32>, w: usize, h: usize, kernel: &[f32]) {
+    let radius = kernel.len() / 2;
     tmp.clear();
     tmp.resize(w * h, 0.0);
     dst.clear();
     dst.resize(w * h, 0.0);
-    for y in 0..h {
-        for x in 0..w {
+    // Rows, then columns: the same 1-D pass with the strides swapped.
+    convolve_lines(src, tmp, kernel, radius, h, w, w, 1);
+    convolve_lines(tmp, dst, kernel, radius, w, h, 1, w);
+}
+
+/// Convolves `lines` lines of `len` samples (line i starts at
+/// `i * line_stride`, samples `step` apart) with a centred kernel.
+#[allow(clippy::too_many_arguments)]
+fn convolve_lines(
+    src: &[f32],
+    dst: &mut [f32],
+    kernel: &[f32],
+    radius: usize,
+    lines: usize,
+    len: usize,
+    line_stride: usize,
+    step: usize,
+) {
+    for line in 0..lines {
+        let base = line * line_stride;
+        for i in 0..len {
             let mut acc = 0f32;
             for (k, &kv) in kernel.iter().enumerate() {
-                let xs = x as isize + k as isize - radius as isize;
-                if xs >= 0 && (xs as usize) < w {
-                    acc += kv * src[y * w + xs as usize];
+                let j = i as isize + k as isize - radius as isize;
+                if j >= 0 && (j as usize) < len {
+                    acc += kv * src[base + j as usize * step];
                 }
             }
-            tmp[y * w + x] = acc;
+            dst[base + i * step] = acc;
         }
     }
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0f32;
-            for (k, &kv) in kernel.iter().enumerate() {
-                let ys = y as isize + k as isize - radius as isize;
-                if ys >= 0 && (ys as usize) < h {
-                    acc += kv * tmp[ys as usize * w + x];
-                }
-            }
-            dst[y * w + x] = acc;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blur_keeps_the_energy_and_the_centre() {
+        let (w, h) = (41, 31);
+        let mut src = vec![0f32; w * h];
+        src[15 * w + 20] = 1.0;
+        let (mut dst, mut tmp) = (Vec::new(), Vec::new());
+        let kernel = gaussian_kernel(3.0);
+        assert_eq!(kernel.len(), 19);
+        gaussian_blur(&src, &mut dst, &mut tmp, w, h, &kernel);
+        let sum: f32 = dst.iter().sum();
+        assert!((sum - 1.0).abs() < 1e-5, "{sum}");
+        let (mut cx, mut cy, mut vx) = (0.0, 0.0, 0.0);
+        for (i, &v) in dst.iter().enumerate() {
+            cx += v * (i % w) as f32;
+            cy += v * (i / w) as f32;
+            vx += v * ((i % w) as f32 - 20.0).powi(2);
         }
+        assert!((cx - 20.0).abs() < 1e-4 && (cy - 15.0).abs() < 1e-4);
+        // A Gaussian truncated at 3 sigma keeps ~97 % of its variance.
+        assert!((vx.sqrt() - 3.0).abs() < 0.1, "sigma {}", vx.sqrt());
     }
 }
