@@ -520,3 +520,43 @@ fn lamps_beyond_the_lens_field_are_not_folded_into_view() {
         .count();
     assert_eq!(lit, 0);
 }
+
+#[test]
+fn row_timing_follows_the_contract() {
+    // Row r integrates [t0 + r lt, t0 + r lt + et]; the frame's timestamp t
+    // is the exposure midpoint of the middle row. A lamp switching on at
+    // T = t + 37.3 lt is half on in the row whose window is centred on T:
+    // row (H - 1) / 2 + 37.3.
+    let f_hz = 1000.0;
+    let t = 1.0;
+    let on_at = t + 37.3 * LINE_TIME;
+    let lamps = vec![lamp(1, 0.0, 0.0, 2.85, 1.0)];
+    let mut r = renderer(
+        camera([0.0; 5]),
+        lamps,
+        SensorConfig::ideal(),
+        2e-5,
+        Rotation3::identity(),
+    );
+    let w = Waveform::Tone {
+        frequency_hz: f_hz,
+        duty: 0.5,
+        phase_s: on_at,
+        off_level: 0.0,
+    };
+    let (img, truth) = r.render(&frame(0, Vector3::new(0.0, 0.0, 0.25), 0.0, vec![w])).unwrap();
+    // Row 804's window [35.96, 37.04] lt (relative to t) ends before T:
+    // dark. Row 805's [36.96, 38.04] lt is on for (38.04 - 37.3) / 1.081 =
+    // 0.685 of it. Row 806 is on throughout.
+    let col = truth[0].u.round() as u32;
+    let level = SensorConfig::ideal().lamp_level * 255.0;
+    let expected = [(804, 0.0), (805, 0.685), (806, 1.0)];
+    for (row, fraction) in expected {
+        let got = f64::from(img.get(col, row).unwrap());
+        assert!(
+            (got - (level * fraction).round()).abs() <= 1.0,
+            "row {row}: {got}, expected {}",
+            level * fraction
+        );
+    }
+}
