@@ -314,43 +314,22 @@ fn yaw_convention_of_the_contract() {
 
 #[test]
 fn principal_point_offset_and_tilt_move_the_image() {
-    let lamps = vec![lamp(1, 0.3, 0.2, 2.85, 0.15)];
     let f = frame(0, Vector3::new(0.0, 0.0, 0.25), 0.4, vec![Waveform::Steady]);
-    let base = renderer(
-        camera(LENS),
-        lamps.clone(),
-        SensorConfig::ideal(),
-        2e-5,
-        Rotation3::identity(),
-    )
-    .render(&f)
-    .unwrap()
-    .1;
+    let truth_with = |cam: CameraModel, mount: Rotation3<f64>| {
+        let lamps = vec![lamp(1, 0.3, 0.2, 2.85, 0.15)];
+        renderer(cam, lamps, SensorConfig::ideal(), 2e-5, mount)
+            .render(&f)
+            .unwrap()
+            .1
+    };
+    let base = truth_with(camera(LENS), Rotation3::identity());
     let mut shifted = camera(LENS);
     shifted.cx += 17.0;
     shifted.cy -= 11.0;
-    let moved = renderer(
-        shifted,
-        lamps.clone(),
-        SensorConfig::ideal(),
-        2e-5,
-        Rotation3::identity(),
-    )
-    .render(&f)
-    .unwrap()
-    .1;
+    let moved = truth_with(shifted, Rotation3::identity());
     assert!((moved[0].u - base[0].u - 17.0).abs() < 1e-9 && (moved[0].v - base[0].v + 11.0).abs() < 1e-9);
     // A tilt of 5 mrad about the camera's y axis moves the image by about f * 5e-3 px.
-    let tilted = renderer(
-        camera(LENS),
-        lamps,
-        SensorConfig::ideal(),
-        2e-5,
-        mount_from_rotation_vector([0.0, 0.005, 0.0]),
-    )
-    .render(&f)
-    .unwrap()
-    .1;
+    let tilted = truth_with(camera(LENS), mount_from_rotation_vector([0.0, 0.005, 0.0]));
     let du = (tilted[0].u - base[0].u).abs();
     assert!((4.0..7.0).contains(&du), "tilt moved the lamp by {du} px");
 }
