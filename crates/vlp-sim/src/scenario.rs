@@ -1,7 +1,7 @@
 //! Scenarios: a plant (lamp map), a camera, how the real installation
 //! differs from the nominal files, a sensor and a trajectory; resolved into
 //! the frames the renderer draws. A scenario is a TOML file (`scenario.toml`)
-//! or one of the built-ins ([`builtin`]).
+//! or one of the built-ins ([`crate::builtin()`]).
 
 use std::f64::consts::{PI, TAU};
 use std::path::Path;
