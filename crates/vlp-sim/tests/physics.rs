@@ -44,6 +44,11 @@ fn renderer(
     .unwrap()
 }
 
+/// A renderer with a perfect sensor, a 20 us exposure and a level mount.
+fn ideal(cam: CameraModel, lamps: Vec<SimLamp>) -> Renderer {
+    renderer(cam, lamps, SensorConfig::ideal(), 2e-5, Rotation3::identity())
+}
+
 fn frame(index: u32, position: Vector3<f64>, yaw: f64, waveforms: Vec<Waveform>) -> FrameSpec {
     FrameSpec {
         index,
@@ -338,13 +343,7 @@ fn principal_point_offset_and_tilt_move_the_image() {
 fn a_moving_camera_sees_each_row_from_where_it_was() {
     // 2 m/s along x: over the ~60 rows of a lamp the camera moves ~2 mm.
     let lamps = vec![lamp(1, 0.0, 0.0, 2.85, 0.15)];
-    let mut r = renderer(
-        camera([0.0; 5]),
-        lamps,
-        SensorConfig::ideal(),
-        2e-5,
-        Rotation3::identity(),
-    );
+    let mut r = ideal(camera([0.0; 5]), lamps);
     let mut f = frame(0, Vector3::new(0.0, 0.0, 0.25), 0.0, vec![Waveform::Steady]);
     let still = r.render(&f).unwrap();
     f.velocity = Vector3::new(2.0, 0.0, 0.0);
@@ -510,13 +509,7 @@ fn row_timing_follows_the_contract() {
     let t = 1.0;
     let on_at = t + 37.3 * LINE_TIME;
     let lamps = vec![lamp(1, 0.0, 0.0, 2.85, 1.0)];
-    let mut r = renderer(
-        camera([0.0; 5]),
-        lamps,
-        SensorConfig::ideal(),
-        2e-5,
-        Rotation3::identity(),
-    );
+    let mut r = ideal(camera([0.0; 5]), lamps);
     let w = Waveform::Tone {
         frequency_hz: f_hz,
         duty: 0.5,
