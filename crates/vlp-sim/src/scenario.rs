@@ -379,18 +379,18 @@ impl ScenarioSpec {
                 "values must be finite, |focal_length_error| < 0.5",
             ));
         }
-        for (name, s) in [
-            ("lamp_position_sigma", inst.lamp_position_sigma),
-            ("lamp_height_sigma", inst.lamp_height_sigma),
-            ("lamp_brightness_sigma", inst.lamp_brightness_sigma),
-            ("lamp_frequency_sigma", inst.lamp_frequency_sigma),
-            ("lamp_duty_sigma", inst.lamp_duty_sigma),
+        for (name, s, unit) in [
+            ("lamp_position_sigma", inst.lamp_position_sigma, " m"),
+            ("lamp_height_sigma", inst.lamp_height_sigma, " m"),
+            ("lamp_brightness_sigma", inst.lamp_brightness_sigma, " (relative)"),
+            ("lamp_frequency_sigma", inst.lamp_frequency_sigma, " (relative)"),
+            ("lamp_duty_sigma", inst.lamp_duty_sigma, ""),
         ] {
             if !(s.is_finite() && (0.0..=1.0).contains(&s)) {
                 return Err(field_err(
                     origin,
                     &format!("installation.{name}"),
-                    format!("{s} m is out of range [0, 1]"),
+                    format!("{s}{unit} is out of range [0, 1]"),
                 ));
             }
         }
