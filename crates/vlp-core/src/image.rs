@@ -97,3 +97,29 @@ impl<T: Copy + Default> Image<T> {
         self.data.get(v as usize * self.width as usize + u as usize).copied()
     }
 }
+
+/// A frame of either bit depth, as decoded from a file or a message.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Frame {
+    /// 8 bits per sample.
+    Gray8(Gray8),
+    /// 16 bits per sample.
+    Gray16(Gray16),
+}
+
+impl Frame {
+    /// Columns.
+    pub fn width(&self) -> u32 {
+        match self {
+            Frame::Gray8(i) => i.width(),
+            Frame::Gray16(i) => i.width(),
+        }
+    }
+    /// Rows.
+    pub fn height(&self) -> u32 {
+        match self {
+            Frame::Gray8(i) => i.height(),
+            Frame::Gray16(i) => i.height(),
+        }
+    }
+}

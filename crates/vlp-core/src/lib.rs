@@ -19,6 +19,6 @@ pub mod truth;
 
 pub use camera::CameraInfo;
 pub use error::{FormatError, Origin};
-pub use image::{Gray8, Gray16, Image};
+pub use image::{Frame, Gray8, Gray16, Image};
 pub use map::{Lamp, LampMap, MacAddress, Modulation};
 pub use truth::{FrameTruth, LedTruth, normalize_angle};

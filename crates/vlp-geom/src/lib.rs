@@ -1,4 +1,5 @@
-//! Geometry of vlp: the camera model and the world/camera transforms.
+//! Geometry of vlp: the camera model, the world/camera transforms, and the
+//! position solvers (the seed's double-LED algorithm and least squares).
 //!
 //! Conventions (contract §1):
 //! - world frame `map`: x, y on the floor, z up;
@@ -12,7 +13,12 @@
 //!   are after plumb_bob distortion, before the intrinsic matrix.
 
 pub mod camera;
+pub mod lm;
 pub mod pose;
+pub mod solve;
 
 pub use camera::{CameraModel, UndistortError};
 pub use pose::{CameraPose, mount_from_rotation_vector, rz};
+pub use solve::{
+    DoubleLed, LampObservation, LeastSquares, PairChoice, PoseSolution, PositionSolver, SolveError, SolverConfig,
+};

@@ -51,3 +51,78 @@ proptest! {
         prop_assert!(((pose.world_to_camera(&pw)).norm() - (pw - pose.position).norm()).abs() < 1e-12);
     }
 }
+
+/// A camera pose under a ceiling, and 2 to 6 lamps it sees (within 60
+/// degrees of its axis), at heights that may differ by up to 0.4 m.
+fn scene() -> impl Strategy<Value = (CameraPose, Vec<Vector3<f64>>)> {
+    (
+        prop::array::uniform2(-20.0f64..20.0),
+        -0.5f64..1.5,
+        -std::f64::consts::PI..std::f64::consts::PI,
+        prop::array::uniform3(-0.01f64..0.01),
+        2.0f64..8.0,
+        prop::collection::vec((prop::array::uniform2(-1.5f64..1.5), -0.2f64..0.2), 2..7),
+    )
+        .prop_map(|(xy, z, yaw, tilt, ceiling, lamps)| {
+            let pose = CameraPose {
+                position: Vector3::new(xy[0], xy[1], z),
+                yaw,
+                mount: mount_from_rotation_vector(tilt),
+            };
+            let lamps = lamps
+                .into_iter()
+                .map(|(d, dz)| {
+                    let h = ceiling + dz;
+                    Vector3::new(xy[0] + d[0] * h / 1.5, xy[1] + d[1] * h / 1.5, z + h)
+                })
+                .collect();
+            (pose, lamps)
+        })
+}
+
+fn observations(pose: &CameraPose, lamps: &[Vector3<f64>]) -> Vec<vlp_geom::LampObservation> {
+    lamps
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let pc = pose.world_to_camera(p);
+            vlp_geom::LampObservation {
+                id: i as u16,
+                lamp_in_world: *p,
+                ray_in_camera: Vector2::new(pc.x / pc.z, pc.y / pc.z),
+                sigma_px: 0.1,
+            }
+        })
+        .collect()
+}
+
+/// Lamps farther apart than 5 cm on the floor plane, so pairs are defined.
+fn separated(lamps: &[Vector3<f64>]) -> bool {
+    lamps
+        .iter()
+        .enumerate()
+        .all(|(i, a)| lamps[i + 1..].iter().all(|b| (a - b).xy().norm() > 0.05))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    #[test]
+    fn solvers_recover_the_pose_from_exact_projections((pose, lamps) in scene()) {
+        use vlp_geom::{DoubleLed, LeastSquares, PairChoice, PositionSolver, SolverConfig};
+        prop_assume!(separated(&lamps));
+        let obs = observations(&pose, &lamps);
+        let mut config = SolverConfig::new(1100.0);
+        config.mount = pose.mount;
+        for height in [None, Some(pose.position.z)] {
+            config.height = height;
+            let ls = LeastSquares { config }.solve(&obs).unwrap();
+            prop_assert!((ls.position - pose.position).norm() < 1e-6, "least squares {} vs {}", ls.position, pose.position);
+            prop_assert!(vlp_core::normalize_angle(ls.yaw - pose.yaw).abs() < 1e-8);
+            prop_assert!(ls.lamps_rejected.is_empty());
+            let pair = DoubleLed { config, pair: PairChoice::Widest }.solve(&obs).unwrap();
+            prop_assert!((pair.position - pose.position).norm() < 1e-6, "pair {} vs {}", pair.position, pose.position);
+            prop_assert!(vlp_core::normalize_angle(pair.yaw - pose.yaw).abs() < 1e-8);
+        }
+    }
+}

@@ -11,31 +11,7 @@ use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use image::{DynamicImage, ExtendedColorType, ImageEncoder, ImageReader};
 use vlp_core::{Gray8, Gray16};
 
-/// A decoded frame.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Frame {
-    /// 8 bits per sample.
-    Gray8(Gray8),
-    /// 16 bits per sample.
-    Gray16(Gray16),
-}
-
-impl Frame {
-    /// Columns.
-    pub fn width(&self) -> u32 {
-        match self {
-            Frame::Gray8(i) => i.width(),
-            Frame::Gray16(i) => i.width(),
-        }
-    }
-    /// Rows.
-    pub fn height(&self) -> u32 {
-        match self {
-            Frame::Gray8(i) => i.height(),
-            Frame::Gray16(i) => i.height(),
-        }
-    }
-}
+pub use vlp_core::Frame;
 
 /// A frame file that could not be read or written.
 #[derive(Debug, thiserror::Error)]

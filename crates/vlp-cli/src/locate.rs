@@ -1,0 +1,156 @@
+//! `vlp locate`: one JSON line per image with the camera's pose (contract §4).
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use rayon::prelude::*;
+use serde_json::{Value, json};
+use vlp_core::{CameraInfo, LampMap};
+use vlp_pipeline::{Located, Locator, LocatorConfig, Method};
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum Format {
+    /// One JSON object per line.
+    Jsonl,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum MethodArg {
+    /// All recognised lamps by least squares (the most accurate).
+    LeastSquares,
+    /// The seed's double-LED algorithm on the widest pair.
+    Pair,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The lamp map (TOML).
+    #[arg(long)]
+    map: PathBuf,
+    /// The camera (ROS camera_info YAML with line_time and exposure_time).
+    #[arg(long)]
+    camera: PathBuf,
+    /// Image files (PNG, JPEG, TIFF, PGM; 8 or 16 bit).
+    #[arg(required = true)]
+    images: Vec<PathBuf>,
+    /// Height of the camera's optical centre above the floor, metres (estimated from the lamps when not given).
+    #[arg(long, value_name = "Z")]
+    height: Option<f64>,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "jsonl")]
+    format: Format,
+    /// Positioning method.
+    #[arg(long, value_enum, default_value = "least-squares")]
+    method: MethodArg,
+    /// Standard deviation of the map's lamp positions (survey error), metres.
+    #[arg(long, value_name = "METRES", default_value_t = 0.003)]
+    lamp_sigma: f64,
+    /// Standard deviation the camera calibration leaves in each image point, pixels.
+    #[arg(long, value_name = "PX", default_value_t = 0.5)]
+    calibration_sigma: f64,
+    /// Worker threads (default: all cores).
+    #[arg(short, long)]
+    jobs: Option<usize>,
+    /// Print each frame's outcome on stderr.
+    #[arg(short, long)]
+    verbose: bool,
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let map = LampMap::load(&args.map)?;
+    let camera = CameraInfo::load(&args.camera)?;
+    map.check_camera(&camera, &args.map)?;
+    if let Some(h) = args.height
+        && !h.is_finite()
+    {
+        bail!("--height {h}: not a number");
+    }
+    let mut cfg = LocatorConfig::new(&camera, &map);
+    cfg.height = args.height;
+    cfg.lamp_position_sigma_m = args.lamp_sigma;
+    cfg.calibration_sigma_px = args.calibration_sigma;
+    cfg.method = match args.method {
+        MethodArg::LeastSquares => Method::LeastSquares,
+        MethodArg::Pair => Method::Pair,
+    };
+    let locator = Locator::new(map, &camera, cfg).context("cannot set up the locator")?;
+    let Format::Jsonl = args.format;
+
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.unwrap_or(0))
+        .build()
+        .context("cannot start worker threads")?;
+    let start = Instant::now();
+    let chunk = 4 * pool.current_num_threads().max(1);
+    let stdout = std::io::stdout();
+    let mut located = 0usize;
+    for paths in args.images.chunks(chunk) {
+        let lines: Vec<(String, Option<String>)> = pool.install(|| {
+            paths
+                .par_iter()
+                .map_init(|| locator.clone(), |loc, path| locate_one(loc, path))
+                .collect()
+        });
+        let mut out = stdout.lock();
+        for (line, error) in lines {
+            writeln!(out, "{line}").context("cannot write to stdout")?;
+            match error {
+                None => located += 1,
+                Some(e) if args.verbose => eprintln!("vlp locate: {e}"),
+                Some(_) => {}
+            }
+        }
+        out.flush().context("cannot write to stdout")?;
+    }
+    eprintln!(
+        "vlp locate: located {located} of {} frame(s) in {:.2} s",
+        args.images.len(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// The JSON line of one image, and its error (if any) for diagnostics.
+fn locate_one(locator: &mut Locator, path: &Path) -> (String, Option<String>) {
+    let image = path.to_string_lossy().into_owned();
+    let outcome = vlp_io::read_frame(path)
+        .map_err(|e| e.to_string())
+        .and_then(|frame| locator.locate(&frame).map_err(|e| e.to_string()));
+    match outcome {
+        Ok(loc) => (success_line(&image, &loc).to_string(), None),
+        Err(error) => {
+            let line = json!({"image": image, "ok": false, "error": error});
+            (line.to_string(), Some(format!("{image}: {error}")))
+        }
+    }
+}
+
+fn success_line(image: &str, loc: &Located) -> Value {
+    let p = &loc.pose;
+    let leds: Vec<Value> = loc
+        .leds
+        .iter()
+        .map(|l| json!({"id": l.id, "u": l.centre_px.x, "v": l.centre_px.y}))
+        .collect();
+    let cov = p.covariance_xy_yaw();
+    let covariance: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| cov[(i, j)]).collect()).collect();
+    let mut obj = json!({
+        "image": image,
+        "ok": true,
+        "x": p.position.x,
+        "y": p.position.y,
+    });
+    if p.z_estimated {
+        obj["z"] = json!(p.position.z);
+    }
+    obj["yaw"] = json!(p.yaw);
+    obj["leds"] = Value::Array(leds);
+    obj["covariance"] = json!(covariance);
+    obj["reprojection_px"] = json!(p.reprojection_rms_px);
+    if !p.lamps_rejected.is_empty() {
+        obj["rejected_leds"] = json!(p.lamps_rejected);
+    }
+    obj
+}

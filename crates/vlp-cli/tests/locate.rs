@@ -1,0 +1,159 @@
+//! `vlp locate` as the contract (§4) fixes it: one JSON line per image in
+//! input order, `ok:false` lines for frames that cannot be located while
+//! the run goes on, a non-zero exit only for unusable options and files.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+use vlp_core::FrameTruth;
+
+fn vlp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vlp"))
+        .args(args)
+        .output()
+        .expect("run vlp")
+}
+
+fn lines(out: &Output) -> Vec<Value> {
+    String::from_utf8(out.stdout.clone())
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON: {l}: {e}")))
+        .collect()
+}
+
+fn simulate(dir: &Path) {
+    let out = vlp(&["simulate", "paper-rotation", "--ideal", "-o", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn locates_frames_and_reports_bad_ones_in_order() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    simulate(dir);
+    let truth = FrameTruth::parse_jsonl(
+        &std::fs::read_to_string(dir.join("truth.jsonl")).unwrap(),
+        &dir.join("truth.jsonl"),
+    )
+    .unwrap();
+    // Broken inputs between good frames.
+    let good = std::fs::read(dir.join("images/f0000.png")).unwrap();
+    std::fs::write(dir.join("truncated.png"), &good[..good.len() / 2]).unwrap();
+    std::fs::write(dir.join("empty.png"), b"").unwrap();
+    std::fs::write(dir.join("notes.png"), b"this is a text file\n").unwrap();
+    let black = vlp_core::Gray8::new(2048, 1536);
+    std::fs::write(
+        dir.join("black.png"),
+        vlp_io::encode_png8(&black, &dir.join("black.png")).unwrap(),
+    )
+    .unwrap();
+    let s = |p: &str| dir.join(p).to_str().unwrap().to_owned();
+    let images = [
+        s("images/f0000.png"),
+        s("truncated.png"),
+        s("images/f0001.png"),
+        s("empty.png"),
+        s("missing.png"),
+        s("notes.png"),
+        s("black.png"),
+        s("images/f0002.png"),
+    ];
+    let mut args = vec!["locate", "--map", &*s("map.toml"), "--camera", &*s("camera.yaml")]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+    args.extend(images.iter().cloned());
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = vlp(&argv);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got = lines(&out);
+    assert_eq!(got.len(), images.len());
+    for (line, image) in got.iter().zip(&images) {
+        assert_eq!(line["image"].as_str().unwrap(), image, "input order, path as given");
+    }
+    for (k, frame) in [(0usize, 0usize), (2, 1), (7, 2)] {
+        let (line, t) = (&got[k], &truth[frame]);
+        assert_eq!(line["ok"], true, "{line}");
+        let (x, y, z, yaw) = (
+            line["x"].as_f64().unwrap(),
+            line["y"].as_f64().unwrap(),
+            line["z"].as_f64().unwrap(),
+            line["yaw"].as_f64().unwrap(),
+        );
+        assert!((x - t.x).hypot(y - t.y) < 1e-3, "{line}");
+        assert!((z - t.z).abs() < 5e-3, "{line}");
+        assert!(vlp_core::normalize_angle(yaw - t.yaw).abs() < 0.1f64.to_radians());
+        assert!(yaw > -std::f64::consts::PI && yaw <= std::f64::consts::PI);
+        let leds = line["leds"].as_array().unwrap();
+        assert!(leds.len() >= 2);
+        for led in leds {
+            let id = led["id"].as_u64().unwrap() as u16;
+            let tl = t.leds.iter().find(|l| l.id == id).unwrap();
+            assert!((led["u"].as_f64().unwrap() - tl.u).hypot(led["v"].as_f64().unwrap() - tl.v) < 0.5);
+        }
+        let cov = line["covariance"].as_array().unwrap();
+        assert!(cov[0][0].as_f64().unwrap() > 0.0, "a real covariance");
+    }
+    for (k, needle) in [
+        (1, "truncated.png"),
+        (3, "empty"),
+        (4, "missing.png"),
+        (5, "notes.png"),
+        (6, "nothing in the frame"),
+    ] {
+        let line = &got[k];
+        assert_eq!(line["ok"], false, "{line}");
+        let err = line["error"].as_str().unwrap();
+        assert!(err.contains(needle), "line {k}: {err}");
+        assert!(line.get("x").is_none());
+    }
+    // Diagnostics stay off stdout.
+    assert!(String::from_utf8_lossy(&out.stderr).contains("located 3 of 8"));
+
+    // A known height: z is not reported, the pose still is; the pair method.
+    let mut with_height = argv[..5].to_vec();
+    with_height.extend(["--height", "0.25", "--method", "pair", &images[0]]);
+    let out = vlp(&with_height);
+    assert!(out.status.success());
+    let line = &lines(&out)[0];
+    assert_eq!(line["ok"], true);
+    assert!(line.get("z").is_none());
+    assert!((line["x"].as_f64().unwrap() - truth[0].x).abs() < 1e-3);
+}
+
+#[test]
+fn unusable_map_or_camera_exits_non_zero_naming_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    simulate(dir);
+    let s = |p: &str| dir.join(p).to_str().unwrap().to_owned();
+    let map = std::fs::read_to_string(dir.join("map.toml")).unwrap();
+    std::fs::write(dir.join("bad-map.toml"), map.replacen("duty = 0.5", "duty = 1.5", 1)).unwrap();
+    std::fs::write(dir.join("bad-camera.yaml"), "image_width: 2048\n").unwrap();
+    let frame = s("images/f0000.png");
+    for (map, camera, needle) in [
+        (s("bad-map.toml"), s("camera.yaml"), "bad-map.toml"),
+        (s("nowhere.toml"), s("camera.yaml"), "nowhere.toml"),
+        (s("map.toml"), s("bad-camera.yaml"), "bad-camera.yaml"),
+    ] {
+        let out = vlp(&["locate", "--map", &map, "--camera", &camera, &frame]);
+        assert!(!out.status.success(), "{needle}");
+        assert!(out.stdout.is_empty(), "nothing located");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{err}");
+    }
+    let out = vlp(&[
+        "locate",
+        "--map",
+        &s("map.toml"),
+        "--camera",
+        &s("camera.yaml"),
+        "--height",
+        "nan",
+        &frame,
+    ]);
+    assert!(!out.status.success());
+}

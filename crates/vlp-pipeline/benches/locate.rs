@@ -1,0 +1,38 @@
+//! Cost of locating one decoded 2048 x 1536 frame of the seed's platform
+//! (3 lamps, realistic sensor with radiation hits, 8-bit), per stage and in
+//! total, on the calling thread.
+#![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use vlp_core::{Frame, Gray8};
+use vlp_pipeline::{Locator, LocatorConfig};
+use vlp_sim::{Renderer, builtin};
+
+fn frame() -> (Frame, Locator) {
+    let mut spec = builtin("paper-grid").unwrap();
+    spec.installation = Default::default();
+    let scenario = spec.resolve().unwrap();
+    let mut renderer = Renderer::new(scenario.renderer.clone()).unwrap();
+    let (img, _) = renderer.render(&scenario.frames[200]).unwrap();
+    let data: Vec<u8> = img.as_slice().iter().map(|&v| v.min(255) as u8).collect();
+    let frame = Frame::Gray8(Gray8::from_vec(img.width(), img.height(), data).unwrap());
+    let cfg = LocatorConfig::new(&scenario.camera, &scenario.spec.map);
+    let locator = Locator::new(scenario.spec.map.clone(), &scenario.camera, cfg).unwrap();
+    (frame, locator)
+}
+
+fn locate(c: &mut Criterion) {
+    let (frame, mut locator) = frame();
+    let mut group = c.benchmark_group("locate");
+    group.sample_size(30);
+    group.bench_function("detection only, paper-grid frame", |b| {
+        b.iter(|| locator.detect(&frame).unwrap())
+    });
+    group.bench_function("detection + recognition + positioning, paper-grid frame", |b| {
+        b.iter(|| locator.locate(&frame).unwrap())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, locate);
+criterion_main!(benches);

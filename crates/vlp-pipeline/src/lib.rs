@@ -1,0 +1,371 @@
+//! The vlp pipeline: one frame in, the camera's pose out.
+//!
+//! Conventions are the contract's (`interfaces.md` §1): world frame `map`
+//! (z up), OpenCV camera frame, `world_from_camera = Rz(yaw) * mount`,
+//! pixels with the centre of pixel (0, 0) at (0, 0). The reported position
+//! is the camera's optical centre.
+//!
+//! A frame flows through [`Locator::locate`]:
+//! detection ([`vlp_vision::Detector`]) -> recognition (a
+//! [`vlp_recognize::LedClassifier`]) -> positioning (a
+//! [`vlp_geom::PositionSolver`]) -> plausibility checks. Every stage's time
+//! is measured; every refusal says why.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use nalgebra::{Vector2, Vector3};
+use vlp_core::{CameraInfo, Frame, LampMap};
+use vlp_geom::{
+    CameraModel, DoubleLed, LampObservation, LeastSquares, PairChoice, PoseSolution, PositionSolver, SolveError,
+    SolverConfig, mount_from_rotation_vector,
+};
+use vlp_recognize::{LedClassifier, Proximity, ProximityConfig, Recognition};
+use vlp_vision::{DetectError, Detections, Detector, DetectorConfig, LampRegion};
+
+/// Which positioning method to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// All recognised lamps by least squares on the reprojection error
+    /// (the most accurate; the default).
+    #[default]
+    LeastSquares,
+    /// The seed's double-LED algorithm on the pair of recognised lamps
+    /// farthest apart in the image.
+    Pair,
+}
+
+/// Settings of the locator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocatorConfig {
+    /// Detection.
+    pub detector: DetectorConfig,
+    /// Recognition gates of the proximity recogniser.
+    pub proximity: ProximityConfig,
+    /// Positioning method.
+    pub method: Method,
+    /// Height of the optical centre above the floor, metres, when known.
+    pub height: Option<f64>,
+    /// Chi-square gate of the least-squares consistency test (sigmas).
+    pub consistency_sigma: f64,
+    /// Accept a lamp's apparent radius within this factor of the radius
+    /// its distance predicts (a check on recognition without redundancy).
+    pub radius_tolerance: f64,
+    /// Standard deviation of the map's lamp positions, metres (survey
+    /// error); enters each lamp's weight and the consistency test.
+    pub lamp_position_sigma_m: f64,
+    /// Standard deviation of the camera model's projection, pixels (what
+    /// calibration leaves: principal point, focal length, distortion).
+    pub calibration_sigma_px: f64,
+}
+
+impl LocatorConfig {
+    /// Defaults for a camera and map.
+    pub fn new(camera: &CameraInfo, map: &LampMap) -> Self {
+        Self {
+            detector: DetectorConfig::for_camera(camera, Some(map)),
+            proximity: ProximityConfig::default(),
+            method: Method::default(),
+            height: None,
+            consistency_sigma: 4.0,
+            radius_tolerance: 1.4,
+            lamp_position_sigma_m: 0.003,
+            calibration_sigma_px: 0.5,
+        }
+    }
+}
+
+/// A lamp that was recognised in the frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecognisedLed {
+    /// LED-ID.
+    pub id: u16,
+    /// Centre, distorted pixels (as measured in the frame).
+    pub centre_px: Vector2<f64>,
+    /// Recognition confidence (0..1).
+    pub confidence: f64,
+    /// Used by the position solver (false: rejected as inconsistent).
+    pub used: bool,
+}
+
+/// Time spent per stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTiming {
+    /// Detection (coarse grid, regions, outlines, stripes).
+    pub detect: Duration,
+    /// Recognition.
+    pub recognize: Duration,
+    /// Positioning.
+    pub solve: Duration,
+}
+
+/// A located frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Located {
+    /// The pose and its quality.
+    pub pose: PoseSolution,
+    /// Every recognised lamp.
+    pub leds: Vec<RecognisedLed>,
+    /// Lamp-like regions whose tone matched no lamp.
+    pub unknown: usize,
+    /// Time per stage.
+    pub timing: StageTiming,
+}
+
+/// Why a frame could not be located.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LocateError {
+    /// Detection refused the frame.
+    #[error(transparent)]
+    Detect(#[from] DetectError),
+    /// Too few lamps were recognised.
+    #[error("{recognised} recognised lamp(s), at least 2 needed ({regions} lamp region(s) found{details})")]
+    TooFewLamps {
+        /// Lamps recognised.
+        recognised: usize,
+        /// Lamp-like regions found.
+        regions: usize,
+        /// What the other regions were.
+        details: String,
+    },
+    /// The solver refused.
+    #[error(transparent)]
+    Solve(#[from] SolveError),
+    /// The pose contradicts what the lamps look like.
+    #[error("implausible pose: {0}")]
+    Implausible(String),
+    /// A setting is out of range.
+    #[error("{0}")]
+    Config(String),
+}
+
+/// The pipeline for one camera and map; clone it for each worker thread.
+#[derive(Clone)]
+pub struct Locator {
+    cfg: LocatorConfig,
+    detector: Detector,
+    classifier: Arc<dyn LedClassifier>,
+    map: LampMap,
+    solver: SolverConfig,
+}
+
+impl std::fmt::Debug for Locator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Locator")
+            .field("cfg", &self.cfg)
+            .field("classifier", &self.classifier.name())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Locator {
+    /// A locator with the proximity recogniser.
+    pub fn new(map: LampMap, camera: &CameraInfo, cfg: LocatorConfig) -> Result<Self, LocateError> {
+        let classifier = Proximity::new(&map, camera, cfg.proximity).map_err(|e| LocateError::Config(e.to_string()))?;
+        Self::with_classifier(map, camera, cfg, Arc::new(classifier))
+    }
+
+    /// A locator with a recogniser of the caller's choice.
+    pub fn with_classifier(
+        map: LampMap,
+        camera: &CameraInfo,
+        cfg: LocatorConfig,
+        classifier: Arc<dyn LedClassifier>,
+    ) -> Result<Self, LocateError> {
+        let model = CameraModel::from_info(camera);
+        let detector = Detector::new(cfg.detector, model)?;
+        if let Some(h) = cfg.height
+            && !h.is_finite()
+        {
+            return Err(LocateError::Config(format!("height {h} is not a number")));
+        }
+        for (name, v) in [
+            ("lamp position sigma", cfg.lamp_position_sigma_m),
+            ("calibration sigma", cfg.calibration_sigma_px),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(LocateError::Config(format!("{name} {v} must be a number >= 0")));
+            }
+        }
+        if !(cfg.radius_tolerance > 1.0) {
+            return Err(LocateError::Config(format!(
+                "radius tolerance {} must exceed 1",
+                cfg.radius_tolerance
+            )));
+        }
+        let mut solver = SolverConfig::new(0.5 * (model.fx + model.fy));
+        solver.mount = camera
+            .mount_rotation
+            .map_or_else(nalgebra::Rotation3::identity, mount_from_rotation_vector);
+        solver.height = cfg.height;
+        solver.consistency_sigma = cfg.consistency_sigma;
+        Ok(Self {
+            cfg,
+            detector,
+            classifier,
+            map,
+            solver,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &LocatorConfig {
+        &self.cfg
+    }
+
+    /// Detection alone (for tools that look at regions).
+    pub fn detect(&mut self, frame: &Frame) -> Result<Detections, DetectError> {
+        match frame {
+            Frame::Gray8(img) => self.detector.detect(img),
+            Frame::Gray16(img) => self.detector.detect(img),
+        }
+    }
+
+    /// Locates one frame.
+    pub fn locate(&mut self, frame: &Frame) -> Result<Located, LocateError> {
+        let t0 = Instant::now();
+        let det = self.detect(frame)?;
+        let t1 = Instant::now();
+        let (leds, regions, unknown_reasons) = self.recognise(&det.regions);
+        let t2 = Instant::now();
+        if leds.len() < 2 {
+            let mut details = String::new();
+            if !unknown_reasons.is_empty() {
+                details = format!("; unrecognised: {}", unknown_reasons.join("; "));
+            }
+            if !det.rejected.is_empty() {
+                details.push_str(&format!("; {} bright region(s) that are not lamps", det.rejected.len()));
+            }
+            return Err(LocateError::TooFewLamps {
+                recognised: leds.len(),
+                regions: det.regions.len(),
+                details,
+            });
+        }
+        let observations: Vec<LampObservation> = leds
+            .iter()
+            .zip(&regions)
+            .filter_map(|(led, region)| {
+                let lamp = self.map.get(led.id)?;
+                // The lamp's survey error seen from its distance, which the
+                // apparent radius gives before any pose is known.
+                let depth = self.solver.focal_px * 0.5 * lamp.diameter / region.radius_px.max(1.0);
+                let survey_px = self.solver.focal_px * self.cfg.lamp_position_sigma_m / depth;
+                let sigma_px =
+                    (region.centre_sigma_px.powi(2) + survey_px.powi(2) + self.cfg.calibration_sigma_px.powi(2)).sqrt();
+                Some(LampObservation {
+                    id: led.id,
+                    lamp_in_world: Vector3::from(lamp.position),
+                    ray_in_camera: region.ray,
+                    sigma_px,
+                })
+            })
+            .collect();
+        let pose = match self.cfg.method {
+            Method::LeastSquares => LeastSquares { config: self.solver }.solve(&observations)?,
+            Method::Pair => DoubleLed {
+                config: self.solver,
+                pair: PairChoice::Widest,
+            }
+            .solve(&observations)?,
+        };
+        self.check_radii(&pose, &observations, &regions)?;
+        let t3 = Instant::now();
+        let leds = leds
+            .into_iter()
+            .map(|mut l| {
+                l.used = pose.lamps_used.contains(&l.id);
+                l
+            })
+            .collect();
+        Ok(Located {
+            pose,
+            leds,
+            unknown: unknown_reasons.len(),
+            timing: StageTiming {
+                detect: t1 - t0,
+                recognize: t2 - t1,
+                solve: t3 - t2,
+            },
+        })
+    }
+
+    /// Recognises the regions; a lamp claimed by two regions keeps the
+    /// clearly brighter one (a reflection is dimmer) or neither.
+    fn recognise(&self, regions: &[LampRegion]) -> (Vec<RecognisedLed>, Vec<LampRegion>, Vec<String>) {
+        let mut found: Vec<(RecognisedLed, &LampRegion)> = Vec::new();
+        let mut unknown = Vec::new();
+        for region in regions {
+            match self.classifier.classify(region) {
+                Recognition::Lamp { id, confidence } if self.map.get(id).is_some() => found.push((
+                    RecognisedLed {
+                        id,
+                        centre_px: region.centre_px,
+                        confidence,
+                        used: false,
+                    },
+                    region,
+                )),
+                Recognition::Lamp { id, .. } => unknown.push(format!("lamp {id} is not in the map")),
+                Recognition::Unknown { reason } => unknown.push(reason),
+            }
+        }
+        let power = |r: &LampRegion| r.stripes.on_level * r.radius_px * r.radius_px;
+        let mut keep = vec![true; found.len()];
+        for i in 0..found.len() {
+            for j in i + 1..found.len() {
+                if found[i].0.id != found[j].0.id {
+                    continue;
+                }
+                let (pi, pj) = (power(found[i].1), power(found[j].1));
+                if pi >= 1.5 * pj {
+                    keep[j] = false;
+                } else if pj >= 1.5 * pi {
+                    keep[i] = false;
+                } else {
+                    keep[i] = false;
+                    keep[j] = false;
+                    unknown.push(format!("two regions look like lamp {}", found[i].0.id));
+                }
+            }
+        }
+        let (leds, regs) = found
+            .into_iter()
+            .zip(keep)
+            .filter_map(|(f, k)| k.then(|| (f.0, f.1.clone())))
+            .unzip();
+        (leds, regs, unknown)
+    }
+
+    /// Each used lamp's apparent radius against the radius its distance in
+    /// the solved pose predicts (`f * r / Zc`, exact for a disk parallel to
+    /// the image plane): catches wrong identities that no redundancy can.
+    fn check_radii(
+        &self,
+        pose: &PoseSolution,
+        observations: &[LampObservation],
+        regions: &[LampRegion],
+    ) -> Result<(), LocateError> {
+        let cam = vlp_geom::CameraPose {
+            position: pose.position,
+            yaw: pose.yaw,
+            mount: self.solver.mount,
+        };
+        for (o, r) in observations.iter().zip(regions) {
+            if !pose.lamps_used.contains(&o.id) || r.clipped {
+                continue;
+            }
+            let Some(lamp) = self.map.get(o.id) else { continue };
+            let depth = cam.world_to_camera(&o.lamp_in_world).z;
+            let expected = self.solver.focal_px * 0.5 * lamp.diameter / depth;
+            let ratio = r.radius_px / expected;
+            if !(ratio < self.cfg.radius_tolerance && ratio > 1.0 / self.cfg.radius_tolerance) {
+                return Err(LocateError::Implausible(format!(
+                    "lamp {} looks {:.1} px in radius, its distance in the solved pose predicts {:.1} px",
+                    o.id, r.radius_px, expected
+                )));
+            }
+        }
+        Ok(())
+    }
+}

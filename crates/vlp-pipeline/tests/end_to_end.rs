@@ -1,0 +1,181 @@
+//! Simulator to pose: scenes rendered by `vlp-sim` (which shares no code
+//! with the pipeline) are located and compared with their ground truth.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::print_stdout)]
+
+use vlp_core::{Frame, FrameTruth, Gray8, normalize_angle};
+use vlp_pipeline::{LocateError, Locator, LocatorConfig, Method};
+use vlp_sim::{Renderer, Scenario, builtin};
+
+fn scenario(name: &str, ideal: bool, noise: bool) -> Scenario {
+    let mut spec = builtin(name).unwrap();
+    if ideal {
+        spec.installation = Default::default();
+    }
+    if !noise {
+        spec.sensor = spec.sensor.without_noise();
+    }
+    spec.resolve().unwrap()
+}
+
+/// Renders frame `i` as the simulator writes it (8-bit) with its truth.
+fn render(s: &Scenario, r: &mut Renderer, i: usize) -> (Frame, FrameTruth) {
+    let f = &s.frames[i];
+    let (img, leds) = r.render(f).unwrap();
+    let data = img.as_slice().iter().map(|&v| v.min(255) as u8).collect();
+    let frame = Frame::Gray8(Gray8::from_vec(img.width(), img.height(), data).unwrap());
+    let truth = FrameTruth {
+        frame: f.index,
+        image: String::new(),
+        t: f.t,
+        x: f.position.x,
+        y: f.position.y,
+        z: f.position.z,
+        yaw: f.yaw,
+        leds,
+    };
+    (frame, truth)
+}
+
+struct Score {
+    frames: usize,
+    located: usize,
+    errors: Vec<f64>,
+    max_yaw_deg: f64,
+    visible: usize,
+    identified: usize,
+    wrong: usize,
+}
+
+fn run(s: &Scenario, step: usize, method: Method, height: Option<f64>) -> Score {
+    let mut cfg = LocatorConfig::new(&s.camera, &s.spec.map);
+    cfg.method = method;
+    cfg.height = height;
+    let mut loc = Locator::new(s.spec.map.clone(), &s.camera, cfg).unwrap();
+    let mut r = Renderer::new(s.renderer.clone()).unwrap();
+    let mut score = Score {
+        frames: 0,
+        located: 0,
+        errors: Vec::new(),
+        max_yaw_deg: 0.0,
+        visible: 0,
+        identified: 0,
+        wrong: 0,
+    };
+    for i in (0..s.frames.len()).step_by(step) {
+        let (frame, truth) = render(s, &mut r, i);
+        score.frames += 1;
+        score.visible += truth.leds.iter().filter(|l| l.complete).count();
+        let Ok(loc) = loc.locate(&frame) else { continue };
+        score.located += 1;
+        score
+            .errors
+            .push((loc.pose.position.x - truth.x).hypot(loc.pose.position.y - truth.y));
+        score.max_yaw_deg = score
+            .max_yaw_deg
+            .max(normalize_angle(loc.pose.yaw - truth.yaw).abs().to_degrees());
+        for led in &loc.leds {
+            // A lamp whose centre lies outside the frame has no truth entry.
+            let inside = led.centre_px.x >= -0.5
+                && led.centre_px.y >= -0.5
+                && led.centre_px.x < f64::from(frame.width()) - 0.5
+                && led.centre_px.y < f64::from(frame.height()) - 0.5;
+            match truth.leds.iter().find(|t| t.id == led.id) {
+                Some(t) if (t.u - led.centre_px.x).hypot(t.v - led.centre_px.y) < 2.0 => {
+                    score.identified += usize::from(t.complete)
+                }
+                None if !inside => {}
+                _ => score.wrong += 1,
+            }
+        }
+    }
+    score
+}
+
+fn summary(label: &str, s: &Score) -> (f64, f64) {
+    let mean = s.errors.iter().sum::<f64>() / s.errors.len().max(1) as f64;
+    let max = s.errors.iter().copied().fold(0.0, f64::max);
+    println!(
+        "{label}: {}/{} located, mean {:.3} mm, max {:.3} mm, yaw max {:.4} deg, identified {}/{} complete lamps, {} wrong",
+        s.located,
+        s.frames,
+        mean * 1e3,
+        max * 1e3,
+        s.max_yaw_deg,
+        s.identified,
+        s.visible,
+        s.wrong
+    );
+    (mean, max)
+}
+
+#[test]
+fn noise_free_paper_grid_with_a_perfect_camera() {
+    let s = scenario("paper-grid", true, false);
+    let score = run(&s, 6, Method::LeastSquares, None);
+    let (mean, max) = summary("least squares", &score);
+    assert_eq!(score.located, score.frames);
+    assert_eq!(score.wrong, 0);
+    assert_eq!(score.identified, score.visible, "every complete lamp identified");
+    assert!(mean < 1e-3 && max < 3e-3);
+    assert!(score.max_yaw_deg < 0.1);
+    // The seed's pair method, and a known height.
+    let pair = run(&s, 12, Method::Pair, None);
+    let (mean, max) = summary("double-LED pair", &pair);
+    assert_eq!(pair.located, pair.frames);
+    assert!(mean < 1e-3 && max < 3e-3);
+    let known = run(&s, 12, Method::LeastSquares, Some(0.25));
+    let (mean, max) = summary("least squares, height given", &known);
+    assert_eq!(known.located, known.frames);
+    assert!(mean < 1e-3 && max < 3e-3);
+}
+
+#[test]
+fn noisy_paper_grid_with_radiation_hits() {
+    let s = scenario("paper-grid", true, true);
+    let score = run(&s, 4, Method::LeastSquares, None);
+    let (mean, _) = summary("realistic sensor", &score);
+    assert_eq!(score.located, score.frames);
+    assert_eq!(score.wrong, 0);
+    assert!(score.identified as f64 >= 0.995 * score.visible as f64);
+    assert!(mean < 3e-3);
+}
+
+#[test]
+fn corridor_frames_with_fewer_than_two_lamps_say_so() {
+    let s = scenario("corridor", false, true);
+    let cfg = LocatorConfig::new(&s.camera, &s.spec.map);
+    let mut loc = Locator::new(s.spec.map.clone(), &s.camera, cfg).unwrap();
+    let mut r = Renderer::new(s.renderer.clone()).unwrap();
+    let (mut few, mut many) = (0, 0);
+    for i in (0..s.frames.len()).step_by(3) {
+        let (frame, truth) = render(&s, &mut r, i);
+        let out = loc.locate(&frame);
+        if truth.leds.len() < 2 {
+            // Only a lamp cut by the frame's edge (its centre outside) can
+            // make a second; otherwise the frame cannot be located.
+            if let Err(e) = &out {
+                assert!(matches!(e, LocateError::TooFewLamps { .. }), "frame {i}: {e}");
+                assert!(e.to_string().contains("at least 2 needed"), "{e}");
+                few += 1;
+            }
+        } else if truth.leds.iter().filter(|l| l.complete).count() >= 2 {
+            assert!(out.is_ok(), "frame {i}: {:?}", out.err());
+            many += 1;
+        }
+    }
+    println!("{few} frames refused for too few lamps, {many} located");
+    assert!(few >= 10 && many >= 80);
+}
+
+#[test]
+fn locating_is_deterministic() {
+    let s = scenario("paper-grid", true, true);
+    let mut r = Renderer::new(s.renderer.clone()).unwrap();
+    let (frame, _) = render(&s, &mut r, 100);
+    let cfg = LocatorConfig::new(&s.camera, &s.spec.map);
+    let mut a = Locator::new(s.spec.map.clone(), &s.camera, cfg).unwrap();
+    let mut b = a.clone();
+    let (pa, pb) = (a.locate(&frame).unwrap(), b.locate(&frame).unwrap());
+    assert_eq!(pa.pose, pb.pose);
+    assert_eq!(pa.leds, pb.leds);
+}

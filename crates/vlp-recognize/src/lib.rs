@@ -1,0 +1,340 @@
+//! LED-ID recognition: which lamp of the map a region is, or "unknown".
+//!
+//! Conventions: tones are (frequency in hertz, duty cycle); a region's
+//! tone is read from its stripe period in rows through the camera's
+//! `line_time` (`frequency = 1 / (period * line_time)`).
+//!
+//! The [`LedClassifier`] trait is the seam between recognisers; this crate
+//! has the seed's proximity method ([`Proximity`]): the nearest lamp of the
+//! map in (frequency, duty) space. Each lamp has a gate: its tolerance
+//! (oscillator drift, the camera's line-time error), shrunk to at most half
+//! the way to its nearest neighbour in the map so that no two gates
+//! overlap, widened by the measurement's own uncertainty. A region outside
+//! every gate, or inside two (its measurement too uncertain to tell the
+//! lamps apart), is unknown: never forced onto a lamp.
+
+use vlp_core::{CameraInfo, LampMap, Modulation};
+use vlp_vision::LampRegion;
+
+/// The verdict on one region.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Recognition {
+    /// The region is this lamp.
+    Lamp {
+        /// LED-ID.
+        id: u16,
+        /// 0..1: 1 at the lamp's nominal tone, falling to 0 at its gate.
+        confidence: f64,
+    },
+    /// The region matches no lamp with confidence.
+    Unknown {
+        /// Why (the nearest lamps and how far they are).
+        reason: String,
+    },
+}
+
+/// A recogniser of lamp regions (proximity now; a trained model later).
+pub trait LedClassifier: Send + Sync {
+    /// Classifies one region.
+    fn classify(&self, region: &LampRegion) -> Recognition;
+    /// A short name for reports.
+    fn name(&self) -> &'static str;
+}
+
+/// Gate widths of the proximity recogniser.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProximityConfig {
+    /// A lamp's frequency may be off its nominal value by this fraction
+    /// (oscillator tolerance and drift, and the camera's line-time error).
+    pub frequency_tolerance: f64,
+    /// A lamp's duty may be off its nominal value by this much.
+    pub duty_tolerance: f64,
+    /// Measurement standard deviations added to each gate.
+    pub sigmas: f64,
+    /// When the features leave two or more lamps possible, each lamp's
+    /// tone is tested against the region's row profile; the best lamp is
+    /// taken only if its misfit exceeds the free waveform's by at most this
+    /// (chi-square units)...
+    pub accept_chi2: f64,
+    /// ...and every other lamp's misfit exceeds the best one's by at least
+    /// this (a likelihood ratio of `exp(margin / 2)`).
+    pub decision_chi2: f64,
+}
+
+impl Default for ProximityConfig {
+    fn default() -> Self {
+        Self {
+            frequency_tolerance: 0.01,
+            duty_tolerance: 0.04,
+            sigmas: 3.0,
+            accept_chi2: 16.0,
+            decision_chi2: 16.0,
+        }
+    }
+}
+
+/// A setting is out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("recogniser setting `{field}` = {value} is out of range")]
+pub struct ConfigError {
+    /// The setting.
+    pub field: &'static str,
+    /// Its value.
+    pub value: f64,
+}
+
+/// The seed's proximity method.
+#[derive(Debug, Clone)]
+pub struct Proximity {
+    cfg: ProximityConfig,
+    line_time_s: f64,
+    /// (id, frequency, duty, gate scale in 0..=1).
+    tones: Vec<(u16, f64, f64, f64)>,
+}
+
+impl Proximity {
+    /// A recogniser for the map's tone lamps seen by `camera`.
+    pub fn new(map: &LampMap, camera: &CameraInfo, cfg: ProximityConfig) -> Result<Self, ConfigError> {
+        for (field, v) in [
+            ("frequency_tolerance", cfg.frequency_tolerance),
+            ("duty_tolerance", cfg.duty_tolerance),
+            ("sigmas", cfg.sigmas),
+            ("accept_chi2", cfg.accept_chi2),
+            ("decision_chi2", cfg.decision_chi2),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ConfigError { field, value: v });
+            }
+        }
+        let nominal: Vec<(u16, f64, f64)> = map
+            .lamps()
+            .iter()
+            .map(|l| match l.modulation {
+                Modulation::Tone { frequency_hz, duty } => (l.id, frequency_hz, duty),
+            })
+            .collect();
+        let tones = nominal
+            .iter()
+            .map(|&(id, f, d)| {
+                let nearest = nominal
+                    .iter()
+                    .filter(|o| o.0 != id)
+                    .map(|&(_, g, e)| ((f - g) / (cfg.frequency_tolerance * f)).hypot((d - e) / cfg.duty_tolerance))
+                    .fold(f64::INFINITY, f64::min);
+                (id, f, d, (0.5 * nearest).min(1.0))
+            })
+            .collect();
+        Ok(Self {
+            cfg,
+            line_time_s: camera.line_time_s,
+            tones,
+        })
+    }
+
+    /// Normalized distance of a measured tone to a lamp's: 1 at the edge
+    /// of the lamp's gate.
+    fn distance(&self, f: f64, f_sigma: f64, d: f64, d_sigma: f64, lamp: (f64, f64, f64)) -> f64 {
+        let (lf, ld, scale) = lamp;
+        let gf = scale * self.cfg.frequency_tolerance * lf + self.cfg.sigmas * f_sigma;
+        let gd = scale * self.cfg.duty_tolerance + self.cfg.sigmas * d_sigma;
+        ((f - lf) / gf).hypot((d - ld) / gd)
+    }
+}
+
+impl Proximity {
+    /// Decides between lamps the features cannot tell apart by testing
+    /// each one's tone against the row profile itself.
+    fn test_candidates(&self, region: &LampRegion, candidates: &[u16], tone: &str) -> Recognition {
+        let mut tested: Vec<(f64, u16)> = Vec::new();
+        let mut free = f64::INFINITY;
+        for &id in candidates.iter().take(6) {
+            let Some(&(_, f, d, scale)) = self.tones.iter().find(|t| t.0 == id) else {
+                continue;
+            };
+            let period = 1.0 / (f * self.line_time_s);
+            let t = vlp_vision::test_tone(
+                &region.profile,
+                &region.stripe_config,
+                &region.stripes,
+                period,
+                scale * self.cfg.frequency_tolerance * period,
+                d,
+                scale * self.cfg.duty_tolerance,
+            );
+            free = free.min(t.free_chi2);
+            tested.push((t.tone_chi2, id));
+        }
+        tested.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let ids: Vec<u16> = tested.iter().map(|t| t.1).collect();
+        match tested.as_slice() {
+            [(best, id), rest @ ..] if *best <= free + self.cfg.accept_chi2 => {
+                let margin = rest.first().map_or(f64::INFINITY, |(c, _)| c - best);
+                if margin >= self.cfg.decision_chi2 {
+                    Recognition::Lamp {
+                        id: *id,
+                        confidence: (1.0 - (-0.5 * margin).exp()).clamp(0.0, 1.0),
+                    }
+                } else {
+                    Recognition::Unknown {
+                        reason: format!("{tone}: ambiguous between lamps {ids:?} (profile test margin {margin:.1})"),
+                    }
+                }
+            }
+            _ => Recognition::Unknown {
+                reason: format!("{tone}: no lamp's tone fits the stripes (tested {ids:?})"),
+            },
+        }
+    }
+}
+
+impl LedClassifier for Proximity {
+    fn name(&self) -> &'static str {
+        "proximity"
+    }
+
+    fn classify(&self, region: &LampRegion) -> Recognition {
+        let s = &region.stripes;
+        let f = s.frequency_hz(self.line_time_s);
+        let fs = s.frequency_sigma_hz(self.line_time_s);
+        let mut ranked: Vec<(f64, u16)> = self
+            .tones
+            .iter()
+            .map(|&(id, lf, ld, scale)| (self.distance(f, fs, s.duty, s.duty_sigma, (lf, ld, scale)), id))
+            .filter(|(d, _)| d.is_finite())
+            .collect();
+        ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let tone = format!("tone {f:.0} Hz (+-{fs:.1}), duty {:.3} (+-{:.3})", s.duty, s.duty_sigma);
+        match ranked.as_slice() {
+            [] => Recognition::Unknown {
+                reason: format!("{tone}: the map has no tone lamps"),
+            },
+            [(d, id), rest @ ..] if *d <= 1.0 => match rest.first() {
+                Some((d2, _)) if *d2 <= 1.0 => {
+                    let candidates: Vec<u16> = ranked.iter().take_while(|(d, _)| *d <= 1.0).map(|c| c.1).collect();
+                    self.test_candidates(region, &candidates, &tone)
+                }
+                _ => Recognition::Lamp {
+                    id: *id,
+                    confidence: (1.0 - d * d).clamp(0.0, 1.0),
+                },
+            },
+            [(d, id), ..] => Recognition::Unknown {
+                reason: format!("{tone}: far from every lamp (nearest: {id}, {d:.1} gates away)"),
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vlp_core::Lamp;
+    use vlp_vision::StripeFeatures;
+
+    const LT: f64 = 1.85e-5;
+
+    fn camera() -> CameraInfo {
+        CameraInfo::new("test", 2048, 1536, 1100.0, 1100.0, 1023.5, 767.5, [0.0; 5], LT, 2e-5).unwrap()
+    }
+
+    /// A region whose row profile is the clean waveform of (f, duty), and
+    /// whose features carry the given period uncertainty.
+    fn region(f: f64, duty: f64, period_sigma: f64) -> LampRegion {
+        let period = 1.0 / (f * LT);
+        let stripe_config = vlp_vision::StripeConfig {
+            exposure_rows: 2e-5 / LT,
+            min_period_rows: 4.0,
+            max_period_rows: 108.0,
+            ceiling: f64::INFINITY,
+        };
+        let rows: Vec<f64> = (0..60).map(|r| f64::from(500 + r)).collect();
+        let values = rows
+            .iter()
+            .map(|&r| (5.0 + 200.0 * vlp_vision::stripes::on_fraction(r, period, duty, 2.0, 2e-5 / LT)).round())
+            .collect();
+        LampRegion {
+            centre_px: nalgebra::Vector2::new(0.0, 0.0),
+            ray: nalgebra::Vector2::new(0.0, 0.0),
+            centre_sigma_px: 0.1,
+            radius_px: 30.0,
+            outline_rms_px: 0.1,
+            edge_points: 100,
+            bbox: [0, 0, 1, 1],
+            clipped: false,
+            stripes: StripeFeatures {
+                period_rows: period,
+                period_sigma_rows: period_sigma,
+                duty,
+                duty_sigma: 0.003,
+                phase_rows: 0.0,
+                on_level: 255.0,
+                off_level: 5.0,
+                contrast: 0.9,
+                stripe_count: 3.0,
+                rows: 60,
+                rms: 0.3,
+                quality: 0.99,
+            },
+            profile: vlp_vision::RowProfile { rows, values },
+            stripe_config,
+        }
+    }
+
+    fn map() -> LampMap {
+        LampMap::new(vec![
+            Lamp::tone(1, [0.13, 1.59, 2.85], 0.15, 2000.0, 0.5),
+            Lamp::tone(2, [1.59, 1.59, 2.85], 0.15, 3000.0, 0.35),
+            Lamp::tone(3, [1.59, 0.13, 2.85], 0.15, 4500.0, 0.65),
+            Lamp::tone(4, [0.13, 0.13, 2.85], 0.15, 3020.0, 0.36),
+        ])
+        .unwrap()
+    }
+
+    #[test]
+    fn nearest_lamp_within_its_gate() {
+        let p = Proximity::new(&map(), &camera(), ProximityConfig::default()).unwrap();
+        match p.classify(&region(2005.0, 0.51, 0.01)) {
+            Recognition::Lamp { id, confidence } => assert!(id == 1 && confidence > 0.5),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            p.classify(&region(4480.0, 0.66, 0.01)),
+            Recognition::Lamp { id: 3, .. }
+        ));
+    }
+
+    #[test]
+    fn far_tones_are_unknown() {
+        let p = Proximity::new(&map(), &camera(), ProximityConfig::default()).unwrap();
+        let r = p.classify(&region(2600.0, 0.5, 0.01));
+        assert!(
+            matches!(&r, Recognition::Unknown { reason } if reason.contains("far from every lamp")),
+            "{r:?}"
+        );
+        // Right frequency, wrong duty.
+        assert!(matches!(
+            p.classify(&region(2000.0, 0.7, 0.01)),
+            Recognition::Unknown { .. }
+        ));
+    }
+
+    #[test]
+    fn close_lamps_are_told_apart_only_by_precise_measurements() {
+        let p = Proximity::new(&map(), &camera(), ProximityConfig::default()).unwrap();
+        // Halfway between lamps 2 (3000 Hz, 0.35) and 4 (3020 Hz, 0.36).
+        let r = p.classify(&region(3010.0, 0.355, 0.01));
+        assert!(
+            matches!(&r, Recognition::Unknown { reason } if reason.contains("ambiguous")),
+            "{r:?}"
+        );
+        assert!(matches!(
+            p.classify(&region(3000.5, 0.35, 0.001)),
+            Recognition::Lamp { id: 2, .. }
+        ));
+        // A measurement too uncertain to tell them apart is not forced.
+        assert!(matches!(
+            p.classify(&region(3000.5, 0.35, 0.5)),
+            Recognition::Unknown { .. }
+        ));
+    }
+}

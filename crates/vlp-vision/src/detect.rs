@@ -1,0 +1,784 @@
+//! LED-ROI extraction: from a frame to lamp regions with sub-pixel centres
+//! and stripe features.
+//!
+//! 1. A coarse grid of block means (one pass over the frame) and its
+//!    background level and noise (median and MAD). A frame whose brightest
+//!    block barely rises above its background has nothing in it.
+//! 2. Blocks significantly above the background, as connected components;
+//!    components that are one lamp's stripes (overlapping columns, a
+//!    vertical gap no longer than the longest dark stripe the map's tones
+//!    make) are merged into one candidate.
+//! 3. Per candidate, at full resolution: an Otsu threshold over the
+//!    candidate's own window separates the lamp from its halo and the
+//!    background; each lit row gives the lamp's left and right edges to a
+//!    fraction of a pixel by the area of the edge profile (exact for a
+//!    straight edge under box pixels, independent of where the edge falls
+//!    in the pixel); the edge points are undistorted and fitted with a
+//!    circle, whose centre is the image of the lamp's centre. Dark stripes
+//!    give no edges and so cannot pull the centre, unlike a centroid.
+//! 4. The rows inside the outline give a row profile; the fitted on-off
+//!    waveform gives period, duty and the rest ([`crate::stripes`]).
+//!
+//! What is not a lamp is rejected with a reason: too small (hot pixels,
+//! radiation specks), no circular outline (streaks, glints), no stripe
+//! pattern (steady lights, reflections of daylight).
+
+use nalgebra::Vector2;
+use vlp_core::{CameraInfo, Image, LampMap, Modulation};
+use vlp_geom::CameraModel;
+
+use crate::circle::{CircleFit, fit_robust};
+use crate::otsu::otsu;
+use crate::stripes::{RowProfile, StripeConfig, StripeError, StripeFeatures, fit_stripes};
+
+/// A sample type of a frame.
+pub trait Sample: Copy + Default + Send + Sync + 'static {
+    /// The largest value (the sensor's ceiling when saturated).
+    const MAX: f64;
+    /// The sample as a float.
+    fn value(self) -> f32;
+}
+
+impl Sample for u8 {
+    const MAX: f64 = 255.0;
+    fn value(self) -> f32 {
+        f32::from(self)
+    }
+}
+
+impl Sample for u16 {
+    const MAX: f64 = 65535.0;
+    fn value(self) -> f32 {
+        f32::from(self)
+    }
+}
+
+/// Settings of the detector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectorConfig {
+    /// Side of a coarse block, pixels.
+    pub block_px: u32,
+    /// A block is a candidate above background + this many noise sigmas...
+    pub noise_sigmas: f64,
+    /// ...and above background + this fraction of (brightest - background).
+    pub relative_gate: f64,
+    /// A frame whose brightest block is less than this fraction of full
+    /// scale above the background has no lamp in it.
+    pub min_signal_fraction: f64,
+    /// Longest dark stripe to bridge when merging a lamp's stripes, rows.
+    pub max_dark_run_rows: f64,
+    /// Smallest lamp diameter accepted, pixels.
+    pub min_diameter_px: f64,
+    /// Largest lamp diameter accepted, pixels.
+    pub max_diameter_px: f64,
+    /// Most candidates analysed in one frame (a frame with more bright
+    /// blobs than this is too damaged to trust).
+    pub max_candidates: usize,
+    /// Row exposure, in rows (`exposure_time / line_time`).
+    pub exposure_rows: f64,
+    /// Shortest stripe period searched, rows.
+    pub min_period_rows: f64,
+    /// Longest stripe period searched, rows.
+    pub max_period_rows: f64,
+}
+
+impl DetectorConfig {
+    /// Settings from the physics of a camera and (optionally) a map: the
+    /// stripe periods its tones can make and the longest dark stripe.
+    pub fn for_camera(camera: &CameraInfo, map: Option<&LampMap>) -> Self {
+        let lt = camera.line_time_s;
+        // The contract's band: 500 Hz up to 1 / (4 line_time).
+        let (mut min_period, mut max_period, mut dark) = (3.0_f64, 1.0 / (500.0 * lt), 0.85 / (500.0 * lt));
+        if let Some(map) = map {
+            let tones: Vec<(f64, f64)> = map
+                .lamps()
+                .iter()
+                .map(|l| match l.modulation {
+                    Modulation::Tone { frequency_hz, duty } => (frequency_hz, duty),
+                })
+                .collect();
+            if !tones.is_empty() {
+                let periods = tones.iter().map(|(f, _)| 1.0 / (f * lt));
+                min_period = periods.clone().fold(f64::INFINITY, f64::min) * 0.7;
+                max_period = periods.fold(0.0, f64::max) * 1.4;
+                dark = tones.iter().map(|(f, d)| (1.0 - d) / (f * lt)).fold(0.0, f64::max);
+            }
+        }
+        let side = f64::from(camera.width.min(camera.height));
+        Self {
+            block_px: 4,
+            noise_sigmas: 8.0,
+            relative_gate: 0.08,
+            min_signal_fraction: 0.015,
+            max_dark_run_rows: dark * 1.25 + 2.0,
+            min_diameter_px: 8.0,
+            max_diameter_px: side * 0.5,
+            max_candidates: 400,
+            exposure_rows: camera.exposure_time_s / lt,
+            min_period_rows: min_period.max(2.5),
+            max_period_rows: max_period,
+        }
+    }
+
+    fn validate(&self) -> Result<(), DetectError> {
+        let bad = |field: &'static str, value: f64| DetectError::Config { field, value };
+        if !(1..=64).contains(&self.block_px) {
+            return Err(bad("block_px", f64::from(self.block_px)));
+        }
+        for (field, v) in [
+            ("noise_sigmas", self.noise_sigmas),
+            ("relative_gate", self.relative_gate),
+            ("min_signal_fraction", self.min_signal_fraction),
+            ("max_dark_run_rows", self.max_dark_run_rows),
+            ("exposure_rows", self.exposure_rows),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(field, v));
+            }
+        }
+        if !(self.min_diameter_px >= 2.0 && self.max_diameter_px > self.min_diameter_px) {
+            return Err(bad("min_diameter_px", self.min_diameter_px));
+        }
+        if !(self.min_period_rows >= 2.0 && self.max_period_rows > self.min_period_rows) {
+            return Err(bad("min_period_rows", self.min_period_rows));
+        }
+        Ok(())
+    }
+}
+
+/// A lamp found in a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LampRegion {
+    /// Centre of the lamp, distorted pixels (as in the frame).
+    pub centre_px: Vector2<f64>,
+    /// Centre, undistorted normalized coordinates (the viewing ray).
+    pub ray: Vector2<f64>,
+    /// Standard deviation of the centre, pixels.
+    pub centre_sigma_px: f64,
+    /// Radius of the outline, undistorted pixels.
+    pub radius_px: f64,
+    /// RMS distance of the edge points from the fitted outline, pixels.
+    pub outline_rms_px: f64,
+    /// Edge points used in the outline fit.
+    pub edge_points: usize,
+    /// Bounding box `[u0, v0, u1, v1]` (inclusive) of the candidate.
+    pub bbox: [u32; 4],
+    /// The lamp is cut by the frame's border.
+    pub clipped: bool,
+    /// The lamp's waveform.
+    pub stripes: StripeFeatures,
+    /// The row profile the waveform was read from.
+    pub profile: RowProfile,
+    /// The stripe model's settings for this region (exposure, ceiling).
+    pub stripe_config: StripeConfig,
+}
+
+/// Why a candidate is not a lamp.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RejectReason {
+    /// Smaller than the smallest lamp (a hot pixel, a radiation speck).
+    TooSmall,
+    /// Larger than the largest lamp.
+    TooLarge,
+    /// No circular outline (a streak, a glint, two merged blobs).
+    NoOutline(String),
+    /// No on-off stripe pattern.
+    NoStripes(StripeError),
+}
+
+impl std::fmt::Display for RejectReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RejectReason::TooSmall => write!(f, "too small for a lamp"),
+            RejectReason::TooLarge => write!(f, "too large for a lamp"),
+            RejectReason::NoOutline(s) => write!(f, "no lamp outline: {s}"),
+            RejectReason::NoStripes(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// A candidate that was not a lamp.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rejected {
+    /// Bounding box `[u0, v0, u1, v1]` (inclusive).
+    pub bbox: [u32; 4],
+    /// Why.
+    pub reason: RejectReason,
+}
+
+/// Everything found in one frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Detections {
+    /// The lamps.
+    pub regions: Vec<LampRegion>,
+    /// Candidates larger than a speck that were not lamps.
+    pub rejected: Vec<Rejected>,
+    /// Candidates too small to be a lamp (specks, hot pixels).
+    pub specks: usize,
+    /// Background level of the coarse grid, sample units.
+    pub background: f64,
+    /// Candidate gate on the coarse grid, sample units.
+    pub gate: f64,
+}
+
+/// The frame cannot be searched.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DetectError {
+    /// The frame's size differs from the camera's.
+    #[error("frame is {found_w}x{found_h}, the camera file says {expected_w}x{expected_h}")]
+    Size {
+        /// Camera width.
+        expected_w: u32,
+        /// Camera height.
+        expected_h: u32,
+        /// Frame width.
+        found_w: u32,
+        /// Frame height.
+        found_h: u32,
+    },
+    /// Nothing brighter than the background.
+    #[error(
+        "nothing in the frame: the brightest area is {brightest:.1} against a background of {background:.1} (a black, flat or covered frame)"
+    )]
+    Empty {
+        /// Brightest coarse block.
+        brightest: f64,
+        /// Background level.
+        background: f64,
+    },
+    /// Too many bright blobs to trust the frame.
+    #[error("{found} bright candidates (more than {limit}): the frame is too damaged or overexposed to trust")]
+    TooManyCandidates {
+        /// Candidates found.
+        found: usize,
+        /// The limit.
+        limit: usize,
+    },
+    /// A setting is out of range.
+    #[error("detector setting `{field}` = {value} is out of range")]
+    Config {
+        /// The setting.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+}
+
+/// The LED-ROI detector for one camera; buffers are reused across frames.
+#[derive(Debug, Clone)]
+pub struct Detector {
+    cfg: DetectorConfig,
+    model: CameraModel,
+    coarse: Vec<f32>,
+    scratch: Vec<f32>,
+    labels: Vec<u32>,
+    parent: Vec<u32>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Component {
+    bx0: u32,
+    by0: u32,
+    bx1: u32,
+    by1: u32,
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let p = parent[parent[i as usize] as usize];
+        parent[i as usize] = p;
+        i = p;
+    }
+    i
+}
+
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        parent[ra.max(rb) as usize] = ra.min(rb);
+    }
+}
+
+impl Detector {
+    /// A detector for frames of `model`'s size.
+    pub fn new(cfg: DetectorConfig, model: CameraModel) -> Result<Self, DetectError> {
+        cfg.validate()?;
+        let b = cfg.block_px;
+        let (cw, ch) = (model.width.div_ceil(b) as usize, model.height.div_ceil(b) as usize);
+        Ok(Self {
+            cfg,
+            model,
+            coarse: vec![0.0; cw * ch],
+            scratch: Vec::with_capacity(cw * ch),
+            labels: vec![0; cw * ch],
+            parent: Vec::new(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &DetectorConfig {
+        &self.cfg
+    }
+
+    /// The camera model.
+    pub fn model(&self) -> &CameraModel {
+        &self.model
+    }
+
+    fn coarse_dims(&self) -> (u32, u32) {
+        let b = self.cfg.block_px;
+        (self.model.width.div_ceil(b), self.model.height.div_ceil(b))
+    }
+
+    /// Block means of the frame.
+    fn build_coarse<T: Sample>(&mut self, img: &Image<T>) {
+        let b = self.cfg.block_px as usize;
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let (cw, _) = self.coarse_dims();
+        let cw = cw as usize;
+        self.coarse.fill(0.0);
+        let data = img.as_slice();
+        for (y, row) in data.chunks_exact(w).enumerate().take(h) {
+            let out = &mut self.coarse[(y / b) * cw..(y / b + 1) * cw];
+            for (bx, chunk) in row.chunks(b).enumerate() {
+                out[bx] += chunk.iter().map(|v| v.value()).sum::<f32>();
+            }
+        }
+        // Divide by each block's pixel count (edge blocks are partial).
+        for (by, out) in self.coarse.chunks_exact_mut(cw).enumerate() {
+            let rows = (h - by * b).min(b);
+            for (bx, v) in out.iter_mut().enumerate() {
+                let cols = (w - bx * b).min(b);
+                *v /= (rows * cols) as f32;
+            }
+        }
+    }
+
+    /// Median and robust sigma of the coarse grid.
+    fn background(&mut self) -> (f64, f64, f64) {
+        self.scratch.clear();
+        self.scratch.extend_from_slice(&self.coarse);
+        let n = self.scratch.len();
+        let mid = n / 2;
+        let (_, med, _) = self.scratch.select_nth_unstable_by(mid, f32::total_cmp);
+        let med = *med;
+        let max = self.coarse.iter().copied().fold(f32::MIN, f32::max);
+        for v in self.scratch.iter_mut() {
+            *v = (*v - med).abs();
+        }
+        let (_, mad, _) = self.scratch.select_nth_unstable_by(mid, f32::total_cmp);
+        (f64::from(med), 1.4826 * f64::from(*mad), f64::from(max))
+    }
+
+    /// Finds the lamps in a frame.
+    pub fn detect<T: Sample>(&mut self, img: &Image<T>) -> Result<Detections, DetectError> {
+        if img.width() != self.model.width || img.height() != self.model.height {
+            return Err(DetectError::Size {
+                expected_w: self.model.width,
+                expected_h: self.model.height,
+                found_w: img.width(),
+                found_h: img.height(),
+            });
+        }
+        self.build_coarse(img);
+        let (bg, sigma, brightest) = self.background();
+        if brightest - bg < self.cfg.min_signal_fraction * T::MAX {
+            return Err(DetectError::Empty {
+                brightest,
+                background: bg,
+            });
+        }
+        let gate = bg + (self.cfg.noise_sigmas * sigma).max(self.cfg.relative_gate * (brightest - bg));
+        let comps = self.components(gate as f32);
+        let groups = self.merge(&comps);
+        if groups.len() > self.cfg.max_candidates {
+            return Err(DetectError::TooManyCandidates {
+                found: groups.len(),
+                limit: self.cfg.max_candidates,
+            });
+        }
+        let b = self.cfg.block_px;
+        let mut out = Detections {
+            background: bg,
+            gate,
+            ..Default::default()
+        };
+        for g in groups {
+            let bbox = [
+                g.bx0 * b,
+                g.by0 * b,
+                ((g.bx1 + 1) * b - 1).min(img.width() - 1),
+                ((g.by1 + 1) * b - 1).min(img.height() - 1),
+            ];
+            let size = f64::from((bbox[2] - bbox[0] + 1).max(bbox[3] - bbox[1] + 1));
+            if size < self.cfg.min_diameter_px {
+                out.specks += 1;
+                continue;
+            }
+            if size > self.cfg.max_diameter_px * 1.5 + f64::from(2 * b) {
+                out.rejected.push(Rejected {
+                    bbox,
+                    reason: RejectReason::TooLarge,
+                });
+                continue;
+            }
+            match self.analyze(img, bbox) {
+                Ok(region) => out.regions.push(region),
+                Err(RejectReason::TooSmall) => out.specks += 1,
+                Err(reason) => out.rejected.push(Rejected { bbox, reason }),
+            }
+        }
+        Ok(out)
+    }
+
+    /// Connected components (8-neighbour) of coarse blocks above `gate`.
+    fn components(&mut self, gate: f32) -> Vec<Component> {
+        let (cw, ch) = self.coarse_dims();
+        let (cw, ch) = (cw as usize, ch as usize);
+        self.parent.clear();
+        self.parent.push(0); // label 0: background
+        for y in 0..ch {
+            for x in 0..cw {
+                let i = y * cw + x;
+                if self.coarse[i] <= gate {
+                    self.labels[i] = 0;
+                    continue;
+                }
+                let mut label = 0u32;
+                let neighbours = [
+                    (x > 0).then(|| i - 1),
+                    (y > 0 && x > 0).then(|| i - cw - 1),
+                    (y > 0).then(|| i - cw),
+                    (y > 0 && x + 1 < cw).then(|| i - cw + 1),
+                ];
+                for n in neighbours.into_iter().flatten() {
+                    let l = self.labels[n];
+                    if l != 0 {
+                        if label == 0 {
+                            label = l;
+                        } else {
+                            union(&mut self.parent, label, l);
+                        }
+                    }
+                }
+                if label == 0 {
+                    label = self.parent.len() as u32;
+                    self.parent.push(label);
+                }
+                self.labels[i] = label;
+            }
+        }
+        // Bounding boxes per root.
+        let mut boxes: Vec<Option<Component>> = vec![None; self.parent.len()];
+        for y in 0..ch {
+            for x in 0..cw {
+                let l = self.labels[y * cw + x];
+                if l == 0 {
+                    continue;
+                }
+                let r = find(&mut self.parent, l) as usize;
+                let (x, y) = (x as u32, y as u32);
+                let c = boxes[r].get_or_insert(Component {
+                    bx0: x,
+                    by0: y,
+                    bx1: x,
+                    by1: y,
+                });
+                c.bx0 = c.bx0.min(x);
+                c.by0 = c.by0.min(y);
+                c.bx1 = c.bx1.max(x);
+                c.by1 = c.by1.max(y);
+            }
+        }
+        boxes.into_iter().flatten().collect()
+    }
+
+    /// Merges components that are stripes of one lamp.
+    fn merge(&self, comps: &[Component]) -> Vec<Component> {
+        let b = self.cfg.block_px;
+        let max_gap_blocks = (self.cfg.max_dark_run_rows / f64::from(b)).ceil() as u32 + 1;
+        let mut parent: Vec<u32> = (0..comps.len() as u32).collect();
+        let mut order: Vec<usize> = (0..comps.len()).collect();
+        order.sort_by_key(|&i| comps[i].by0);
+        for (k, &i) in order.iter().enumerate() {
+            let a = comps[i];
+            for &j in &order[k + 1..] {
+                let c = comps[j];
+                if c.by0 > a.by1 + max_gap_blocks {
+                    break;
+                }
+                let overlap = c.bx0 <= a.bx1 + 1 && a.bx0 <= c.bx1 + 1;
+                // Stripes of one lamp overlap in columns substantially;
+                // a speck beside a lamp does not join it.
+                let (wa, wc) = (a.bx1 - a.bx0 + 1, c.bx1 - c.bx0 + 1);
+                let common = i64::from(a.bx1.min(c.bx1)) - i64::from(a.bx0.max(c.bx0)) + 1;
+                let substantial = common * 2 >= i64::from(wa.min(wc)) || wa.min(wc) <= 2;
+                if overlap && substantial && !(wa.min(wc) <= 1 && wa.max(wc) > 4) {
+                    union(&mut parent, i as u32, j as u32);
+                }
+            }
+        }
+        let mut groups: Vec<Option<Component>> = vec![None; comps.len()];
+        for (i, &c) in comps.iter().enumerate() {
+            let r = find(&mut parent, i as u32) as usize;
+            let g = groups[r].get_or_insert(c);
+            g.bx0 = g.bx0.min(c.bx0);
+            g.by0 = g.by0.min(c.by0);
+            g.bx1 = g.bx1.max(c.bx1);
+            g.by1 = g.by1.max(c.by1);
+        }
+        groups.into_iter().flatten().collect()
+    }
+
+    /// Full-resolution analysis of one candidate.
+    fn analyze<T: Sample>(&self, img: &Image<T>, bbox: [u32; 4]) -> Result<LampRegion, RejectReason> {
+        let (w, h) = (img.width(), img.height());
+        let margin = self.cfg.block_px + 4;
+        let (x0, y0) = (bbox[0].saturating_sub(margin), bbox[1].saturating_sub(margin));
+        let (x1, y1) = ((bbox[2] + margin).min(w - 1), (bbox[3] + margin).min(h - 1));
+        let data = img.as_slice();
+        let at = |x: u32, y: u32| data[y as usize * w as usize + x as usize].value();
+
+        // Otsu over the window's own histogram.
+        let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let v = at(x, y);
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        if hi - lo <= 0.0 {
+            return Err(RejectReason::NoOutline("flat window".into()));
+        }
+        let bins = 256usize;
+        let scale = (bins as f32 - 1.0) / (hi - lo);
+        let mut hist = vec![0u32; bins];
+        let mut at_max = 0usize;
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let v = at(x, y);
+                hist[((v - lo) * scale) as usize] += 1;
+                at_max += usize::from(v == hi);
+            }
+        }
+        let split = otsu(&hist).ok_or_else(|| RejectReason::NoOutline("no bright class".into()))?;
+        let level = |bin: f64| f64::from(lo) + bin / f64::from(scale);
+        let threshold = level(split.threshold_bin as f64 + 1.0) as f32;
+        let bg = level(split.dark_mean);
+
+        // Lit rows: the longest run above the threshold (gaps of 2 bridged).
+        struct Row {
+            y: u32,
+            a: u32,
+            b: u32,
+            level: f64,
+        }
+        let mut rows = Vec::new();
+        let mut lit_pixels = 0usize;
+        for y in y0..=y1 {
+            type Run = Option<(u32, u32)>;
+            let (mut best, mut cur): (Run, Run) = (None, None);
+            let mut gap = 0;
+            for x in x0..=x1 {
+                if at(x, y) > threshold {
+                    lit_pixels += 1;
+                    cur = Some(match cur {
+                        Some((a, _)) => (a, x),
+                        None => (x, x),
+                    });
+                    gap = 0;
+                } else if let Some((a, b)) = cur {
+                    gap += 1;
+                    if gap > 2 {
+                        if best.is_none_or(|(p, q)| q - p < b - a) {
+                            best = Some((a, b));
+                        }
+                        cur = None;
+                        gap = 0;
+                    }
+                }
+            }
+            if let Some((a, b)) = cur
+                && best.is_none_or(|(p, q)| q - p < b - a)
+            {
+                best = Some((a, b));
+            }
+            if let Some((a, b)) = best
+                && b - a + 1 >= 6
+            {
+                let inner = (a + 2..=b - 2).map(|x| f64::from(at(x, y)));
+                let n = f64::from(b - a - 3);
+                rows.push(Row {
+                    y,
+                    a,
+                    b,
+                    level: inner.sum::<f64>() / n,
+                });
+            }
+        }
+        let run_max = rows.iter().map(|r| r.b - r.a + 1).max().unwrap_or(0);
+        let size = f64::from(run_max).max(rows.len() as f64 * 0.5);
+        if size < self.cfg.min_diameter_px {
+            return Err(RejectReason::TooSmall);
+        }
+        let ref_level = rows.iter().map(|r| r.level).fold(f64::MIN, f64::max);
+        let min_level = bg + 0.4 * (ref_level - bg);
+
+        // Edge points by the area of each edge's profile.
+        let mut clipped = x0 == 0 || y0 == 0 || x1 == w - 1 || y1 == h - 1;
+        let mut points: Vec<Vector2<f64>> = Vec::with_capacity(rows.len() * 2);
+        for r in rows.iter().filter(|r| r.level >= min_level) {
+            let span = r.level - bg;
+            let cov = |x: u32| (f64::from(at(x, r.y)) - bg) / span;
+            if r.a >= 3 {
+                let s: f64 = (r.a - 3..=r.a + 2).map(cov).sum();
+                points.push(Vector2::new(f64::from(r.a + 2) + 0.5 - s, f64::from(r.y)));
+            } else {
+                clipped = true;
+            }
+            if r.b + 3 < w {
+                let s: f64 = (r.b - 2..=r.b + 3).map(cov).sum();
+                points.push(Vector2::new(f64::from(r.b - 2) - 0.5 + s, f64::from(r.y)));
+            } else {
+                clipped = true;
+            }
+        }
+        // Into the undistorted image, where the outline is a circle.
+        let mut ideal: Vec<Vector2<f64>> = points
+            .iter()
+            .filter_map(|p| self.model.undistort_pixel(*p).ok())
+            .collect();
+        let fit = self.fit_outline(&mut ideal)?;
+        let diameter = 2.0 * fit.radius;
+        if diameter < self.cfg.min_diameter_px {
+            return Err(RejectReason::TooSmall);
+        }
+        if diameter > self.cfg.max_diameter_px {
+            return Err(RejectReason::TooLarge);
+        }
+        let ray = self.model.from_pixel(fit.centre);
+        let centre_px = self.model.to_pixel(self.model.distort(ray));
+
+        // The row profile inside the outline (in the distorted frame).
+        let outline: Vec<Vector2<f64>> = (0..24)
+            .map(|k| {
+                let a = std::f64::consts::TAU * f64::from(k) / 24.0;
+                let p = fit.centre + fit.radius * Vector2::new(a.cos(), a.sin());
+                self.model.to_pixel(self.model.distort(self.model.from_pixel(p)))
+            })
+            .collect();
+        let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for p in &outline {
+            umin = umin.min(p.x);
+            umax = umax.max(p.x);
+            vmin = vmin.min(p.y);
+            vmax = vmax.max(p.y);
+        }
+        let (uc, vc) = (0.5 * (umin + umax), 0.5 * (vmin + vmax));
+        let (au, av) = (0.5 * (umax - umin), 0.5 * (vmax - vmin));
+        let mut profile = RowProfile::default();
+        let mut buf: Vec<f32> = Vec::with_capacity(2 * au as usize + 4);
+        let r_lo = (vc - 0.92 * av).ceil().max(0.0) as u32;
+        let r_hi = (vc + 0.92 * av).floor().min(f64::from(h - 1)).max(0.0) as u32;
+        for y in r_lo..=r_hi {
+            let t = (f64::from(y) - vc) / av;
+            let half = 0.7 * au * (1.0 - t * t).max(0.0).sqrt();
+            let c0 = (uc - half).ceil().max(0.0) as u32;
+            let c1 = (uc + half).floor().min(f64::from(w - 1));
+            if c1 < f64::from(c0) {
+                continue;
+            }
+            buf.clear();
+            buf.extend((c0..=c1 as u32).map(|x| at(x, y)));
+            if buf.len() < 3 {
+                continue;
+            }
+            buf.sort_unstable_by(f32::total_cmp);
+            let cut = buf.len() / 5;
+            let kept = &buf[cut..buf.len() - cut];
+            let mean = kept.iter().map(|&v| f64::from(v)).sum::<f64>() / kept.len() as f64;
+            profile.rows.push(f64::from(y));
+            profile.values.push(mean);
+        }
+        // A saturated lamp shows many pixels at exactly the sensor's
+        // ceiling: the type's maximum, or a smaller sensor's (a 10, 12 or 14
+        // bit sensor in 16-bit samples, or shifted up into them). A flat
+        // plateau below that is a lamp that happens to be noise-free.
+        let ceiling = {
+            let top = f64::from(hi);
+            let code = top as u32;
+            let sensor_ceiling = top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&code);
+            if sensor_ceiling && at_max * 50 >= lit_pixels.max(1) {
+                top
+            } else {
+                f64::INFINITY
+            }
+        };
+        let stripe_config = StripeConfig {
+            exposure_rows: self.cfg.exposure_rows,
+            min_period_rows: self.cfg.min_period_rows,
+            max_period_rows: self.cfg.max_period_rows,
+            ceiling,
+        };
+        let stripes = fit_stripes(&profile, &stripe_config).map_err(RejectReason::NoStripes)?;
+        Ok(LampRegion {
+            centre_px,
+            ray,
+            centre_sigma_px: fit.centre_sigma.x.max(fit.centre_sigma.y).max(0.02),
+            radius_px: fit.radius,
+            outline_rms_px: fit.rms,
+            edge_points: fit.inliers,
+            bbox: [x0, y0, x1, y1],
+            clipped,
+            stripes,
+            profile,
+            stripe_config,
+        })
+    }
+
+    /// The circle through the edge points, with the rows near the top and
+    /// bottom tangents (where a row's edge is ill-defined) left out.
+    fn fit_outline(&self, pts: &mut Vec<Vector2<f64>>) -> Result<CircleFit, RejectReason> {
+        if pts.len() < 10 {
+            return Err(if pts.len() < 4 {
+                RejectReason::TooSmall
+            } else {
+                RejectReason::NoOutline(format!("{} edge points", pts.len()))
+            });
+        }
+        let first = fit_robust(pts, 0.3).ok_or_else(|| RejectReason::NoOutline("edge points fit no circle".into()))?;
+        pts.retain(|p| (p.y - first.centre.y).abs() <= 0.9 * first.radius);
+        let fit = fit_robust(pts, 0.3).ok_or_else(|| RejectReason::NoOutline("edge points fit no circle".into()))?;
+        if fit.inliers < 10 {
+            return Err(RejectReason::NoOutline(format!(
+                "{} edge points on the outline",
+                fit.inliers
+            )));
+        }
+        // A real lamp's edge is not a perfect circle (a diffuser's glow, a
+        // chip brighter than its surround, JPEG); such outlines pass with the
+        // larger centre uncertainty their misfit gives. Beyond a quarter of
+        // the radius it is not a disk at all.
+        if fit.rms > 0.5 + 0.25 * fit.radius {
+            return Err(RejectReason::NoOutline(format!(
+                "edges are {:.2} px from a circle of radius {:.1} px",
+                fit.rms, fit.radius
+            )));
+        }
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.y), hi.max(p.y)));
+        // A lamp of long period may show a single short lit run; its
+        // outline still fixes the centre (with the uncertainty the fit
+        // reports), but a sliver is more likely a glint than a lamp.
+        if hi - lo < 0.25 * fit.radius {
+            return Err(RejectReason::NoOutline(format!(
+                "edge rows span {:.1} px of a {:.1} px radius",
+                hi - lo,
+                fit.radius
+            )));
+        }
+        Ok(fit)
+    }
+}

@@ -1,0 +1,20 @@
+//! LED-ROI extraction for vlp: lamp regions in rolling-shutter frames,
+//! their sub-pixel centres and their stripe features.
+//!
+//! Conventions: pixels (u, v) = (column, row) with the centre of pixel
+//! (0, 0) at (0, 0); "distorted" pixels are as measured in the frame,
+//! "undistorted"/"ideal" pixels those a distortion-free camera with the
+//! same intrinsic matrix would see, rays are undistorted normalized
+//! coordinates `(Xc/Zc, Yc/Zc)`. Stripe periods and phases are in rows;
+//! levels in the frame's sample units (0..255 or 0..65535).
+//!
+//! The entry point is [`Detector`]: built once per camera, then
+//! [`Detector::detect`] per frame.
+
+pub mod circle;
+pub mod detect;
+pub mod otsu;
+pub mod stripes;
+
+pub use detect::{DetectError, Detections, Detector, DetectorConfig, LampRegion, RejectReason, Rejected, Sample};
+pub use stripes::{RowProfile, StripeConfig, StripeError, StripeFeatures, ToneTest, fit_stripes, test_tone};

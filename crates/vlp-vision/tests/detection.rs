@@ -1,0 +1,285 @@
+//! The detector against the simulator, its independent oracle: lamp
+//! centres against the true projections, stripe features against the
+//! lamps' tones, and what must not be taken for a lamp.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::print_stdout)]
+
+use nalgebra::{Rotation3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use vlp_core::{Gray8, Gray16};
+use vlp_geom::CameraModel;
+use vlp_sim::{FrameSpec, Renderer, RendererConfig, SensorConfig, SimLamp, Waveform};
+use vlp_vision::{DetectError, Detector, DetectorConfig};
+
+const LINE_TIME: f64 = 1.85e-5;
+const EXPOSURE: f64 = 2e-5;
+
+/// A 640 x 480 crop of the seed platform's camera (same focal length and
+/// lens), so that many frames render quickly.
+fn camera() -> CameraModel {
+    CameraModel {
+        fx: 1100.0,
+        fy: 1100.0,
+        skew: 0.0,
+        cx: 331.0,
+        cy: 236.0,
+        distortion: [-0.08, 0.012, 2e-4, -1e-4, 0.0],
+        width: 640,
+        height: 480,
+    }
+}
+
+fn detector_config() -> DetectorConfig {
+    DetectorConfig {
+        block_px: 4,
+        noise_sigmas: 8.0,
+        relative_gate: 0.08,
+        min_signal_fraction: 0.015,
+        max_dark_run_rows: 0.65 / (2000.0 * LINE_TIME) * 1.25 + 2.0,
+        min_diameter_px: 8.0,
+        max_diameter_px: 240.0,
+        max_candidates: 400,
+        exposure_rows: EXPOSURE / LINE_TIME,
+        min_period_rows: 8.0,
+        max_period_rows: 40.0,
+    }
+}
+
+fn renderer(lamps: Vec<SimLamp>, sensor: SensorConfig, seed: u64) -> Renderer {
+    Renderer::new(RendererConfig {
+        camera: camera(),
+        line_time_s: LINE_TIME,
+        exposure_time_s: EXPOSURE,
+        mount: Rotation3::identity(),
+        lamps,
+        sensor,
+        seed,
+    })
+    .unwrap()
+}
+
+fn to8(img: &Gray16) -> Gray8 {
+    Gray8::from_vec(
+        img.width(),
+        img.height(),
+        img.as_slice().iter().map(|&v| v.min(255) as u8).collect(),
+    )
+    .unwrap()
+}
+
+fn frame(index: u32, position: Vector3<f64>, waveforms: Vec<Waveform>) -> FrameSpec {
+    FrameSpec {
+        index,
+        t: 0.5,
+        position,
+        yaw: 0.0,
+        velocity: Vector3::zeros(),
+        yaw_rate: 0.0,
+        waveforms,
+    }
+}
+
+fn lamp(id: u16, x: f64, y: f64) -> SimLamp {
+    SimLamp {
+        id,
+        position: Vector3::new(x, y, 2.85),
+        radius: 0.075,
+        brightness: 1.0,
+    }
+}
+
+/// Over many random stripe phases and lamp positions, the measured centre
+/// of a striped, saturated, noisy lamp is unbiased: a centroid of its lit
+/// pixels would be pulled by up to a stripe's width.
+#[test]
+fn striped_lamp_centres_are_unbiased() {
+    let mut rng = Pcg64Mcg::seed_from_u64(20261214);
+    let mut det = Detector::new(detector_config(), camera()).unwrap();
+    let (mut du, mut dv) = (Vec::new(), Vec::new());
+    for (tone_index, (freq, duty)) in [(2000.0, 0.5), (3000.0, 0.35), (4500.0, 0.65)].into_iter().enumerate() {
+        let mut r = renderer(
+            vec![lamp(1, 0.0, 0.0)],
+            SensorConfig::realistic(),
+            11 + tone_index as u64,
+        );
+        for i in 0..40 {
+            // The camera below the lamp, the lamp anywhere in the crop.
+            let c = Vector3::new(rng.random_range(-0.25..0.25), rng.random_range(-0.18..0.18), 0.25);
+            let wave = Waveform::Tone {
+                frequency_hz: freq,
+                duty,
+                phase_s: rng.random_range(0.0..1.0 / freq),
+                off_level: 0.0,
+            };
+            let (img, truth) = r.render(&frame(i, c, vec![wave])).unwrap();
+            let Some(t) = truth.first().filter(|t| t.complete) else {
+                continue;
+            };
+            let d = det.detect(&to8(&img)).unwrap();
+            assert_eq!(d.regions.len(), 1, "frame {i}: {:?}", d.rejected);
+            let reg = &d.regions[0];
+            du.push(reg.centre_px.x - t.u);
+            dv.push(reg.centre_px.y - t.v);
+            let period = 1.0 / (freq * LINE_TIME);
+            assert!(
+                (reg.stripes.period_rows - period).abs() < 0.02 * period,
+                "{:?}",
+                reg.stripes
+            );
+            assert!(
+                (reg.stripes.duty - duty).abs() < 3.0 * reg.stripes.duty_sigma.max(0.01),
+                "{:?}",
+                reg.stripes
+            );
+        }
+    }
+    let stats = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt();
+        (m, sd)
+    };
+    let ((mu, su), (mv, sv)) = (stats(&du), stats(&dv));
+    println!(
+        "{} lamps: u error {mu:.4} +- {su:.4} px, v error {mv:.4} +- {sv:.4} px",
+        du.len()
+    );
+    assert!(du.len() >= 100);
+    assert!(mu.abs() < 0.05 && mv.abs() < 0.05, "bias u {mu} v {mv}");
+    assert!(su < 0.2 && sv < 0.2, "sd u {su} v {sv}");
+}
+
+#[test]
+fn black_flat_and_noise_only_frames_have_nothing_in_them() {
+    let mut det = Detector::new(detector_config(), camera()).unwrap();
+    for level in [0u8, 128, 255] {
+        let img = Gray8::from_vec(640, 480, vec![level; 640 * 480]).unwrap();
+        assert!(
+            matches!(det.detect(&img), Err(DetectError::Empty { .. })),
+            "level {level}"
+        );
+    }
+    // A sensor's noise, hot pixels and a heavy radiation dose, no lamp:
+    // nothing passes for a lamp.
+    let mut sensor = SensorConfig::realistic();
+    sensor.speck_rate = 300.0;
+    sensor.streak_rate = 20.0;
+    let mut r = renderer(vec![lamp(1, 50.0, 50.0)], sensor, 3);
+    let wave = Waveform::Tone {
+        frequency_hz: 2000.0,
+        duty: 0.5,
+        phase_s: 0.0,
+        off_level: 0.0,
+    };
+    for i in 0..5 {
+        let (img, _) = r.render(&frame(i, Vector3::new(0.0, 0.0, 0.25), vec![wave])).unwrap();
+        match det.detect(&to8(&img)) {
+            Ok(d) => assert!(d.regions.is_empty(), "frame {i}: {:?}", d.regions),
+            Err(e) => assert!(matches!(e, DetectError::Empty { .. }), "{e}"),
+        }
+    }
+}
+
+#[test]
+fn radiation_hits_do_not_disturb_a_lamp_and_sixteen_bits_work() {
+    let mut sensor = SensorConfig::realistic();
+    sensor.speck_rate = 300.0;
+    sensor.streak_rate = 20.0;
+    sensor.bit_depth = 16;
+    let mut r = renderer(vec![lamp(1, 0.0, 0.0)], sensor, 5);
+    let mut det = Detector::new(detector_config(), camera()).unwrap();
+    let wave = Waveform::Tone {
+        frequency_hz: 3000.0,
+        duty: 0.35,
+        phase_s: 1e-4,
+        off_level: 0.0,
+    };
+    for i in 0..5 {
+        let (img, truth) = r
+            .render(&frame(i, Vector3::new(0.02, -0.03, 0.25), vec![wave]))
+            .unwrap();
+        let d = det.detect(&img).unwrap();
+        assert_eq!(d.regions.len(), 1, "frame {i}: {:?}", d.rejected);
+        let t = &truth[0];
+        let e = (d.regions[0].centre_px - nalgebra::Vector2::new(t.u, t.v)).norm();
+        assert!(e < 0.3, "frame {i}: centre off by {e} px");
+        assert!(d.specks + d.rejected.len() > 10, "the hits were seen and set aside");
+    }
+}
+
+#[test]
+fn a_steady_light_is_not_a_lamp() {
+    let mut r = renderer(vec![lamp(1, 0.0, 0.0)], SensorConfig::realistic().without_noise(), 9);
+    let (img, _) = r
+        .render(&frame(0, Vector3::new(0.0, 0.0, 0.25), vec![Waveform::Steady]))
+        .unwrap();
+    let mut det = Detector::new(detector_config(), camera()).unwrap();
+    let d = det.detect(&to8(&img)).unwrap();
+    assert!(d.regions.is_empty());
+    assert_eq!(d.rejected.len(), 1, "{:?}", d.rejected);
+}
+
+#[test]
+fn frames_of_the_wrong_size_are_refused() {
+    let mut det = Detector::new(detector_config(), camera()).unwrap();
+    let img = Gray8::new(320, 240);
+    assert!(matches!(det.detect(&img), Err(DetectError::Size { .. })));
+}
+
+/// Real stripes: a Lumia 1020 photo of Luxapose's test rig (five lamps at
+/// 2.0 to 4.0 kHz, 21.0 us per line, 60 us exposure), read in place from the
+/// shared data folder (skipped where it is absent; never copied here).
+/// Its lamps are not the contract's uniform disks (a saturated chip in a
+/// dimmer glow), and the phone's line time is only nominal, so this checks
+/// detection and stripe reading on real images, not identification.
+#[test]
+fn real_rolling_shutter_photo_of_five_lamps() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/lab11-luxapose-samples/x_0_y_1.27.jpg");
+    if !path.exists() {
+        println!("skipped: {} not found", path.display());
+        return;
+    }
+    let vlp_core::Frame::Gray8(img) = vlp_io::read_frame(&path).unwrap() else {
+        panic!("an 8-bit JPEG")
+    };
+    let cam = vlp_core::CameraInfo::new(
+        "lumia_1020_back",
+        7712,
+        4352,
+        5620.0,
+        5620.0,
+        3855.5,
+        2175.5,
+        [0.0; 5],
+        2.1035e-5,
+        6e-5,
+    )
+    .unwrap();
+    let mut det = Detector::new(DetectorConfig::for_camera(&cam, None), CameraModel::from_info(&cam)).unwrap();
+    let d = det.detect(&img).unwrap();
+    assert_eq!(d.regions.len(), 5, "{:?}", d.rejected);
+    let mut freqs: Vec<f64> = d
+        .regions
+        .iter()
+        .map(|r| r.stripes.frequency_hz(cam.line_time_s))
+        .collect();
+    // The rig's centre lamp is its 4 kHz one.
+    let centre = d
+        .regions
+        .iter()
+        .min_by(|a, b| {
+            let da = (a.centre_px - nalgebra::Vector2::new(3855.5, 2175.5)).norm();
+            let db = (b.centre_px - nalgebra::Vector2::new(3855.5, 2175.5)).norm();
+            da.total_cmp(&db)
+        })
+        .unwrap();
+    let fc = centre.stripes.frequency_hz(cam.line_time_s);
+    assert!((fc - 4000.0).abs() < 0.05 * 4000.0, "centre lamp at {fc} Hz");
+    freqs.sort_by(f64::total_cmp);
+    println!("lamp tones: {freqs:?}");
+    assert!((fc - freqs[4]).abs() < 1e-9, "the centre lamp has the highest tone");
+    for w in freqs.windows(2) {
+        assert!(w[1] > 1.05 * w[0], "five distinct tones: {freqs:?}");
+    }
+    assert!(freqs[0] > 1800.0 && freqs[4] < 4400.0, "{freqs:?}");
+}
