@@ -1,6 +1,6 @@
 //! Cost of locating one decoded 2048 x 1536 frame of the seed's platform
 //! (3 lamps, realistic sensor with radiation hits, 8-bit), per stage and in
-//! total, on the calling thread.
+//! total, on the calling thread; and the PNG decoding that precedes it.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -30,6 +30,13 @@ fn locate(c: &mut Criterion) {
     });
     group.bench_function("detection + recognition + positioning, paper-grid frame", |b| {
         b.iter(|| locator.locate(&frame).unwrap())
+    });
+    // What `vlp locate` adds per file: decoding the PNG `vlp simulate` writes.
+    let Frame::Gray8(img) = &frame else { return };
+    let path = std::path::Path::new("frame.png");
+    let png = vlp_io::encode_png8(img, path).unwrap();
+    group.bench_function("PNG decoding of that frame (vlp-io)", |b| {
+        b.iter(|| vlp_io::decode_frame(&png, path).unwrap())
     });
     group.finish();
 }

@@ -1,4 +1,5 @@
-//! Prints what the detector finds in frames: `regions MAP CAMERA IMAGE...`.
+//! Prints what the detector finds in frames, and what the proximity
+//! recogniser makes of each lamp: `regions MAP CAMERA IMAGE...`.
 #![allow(clippy::unwrap_used, clippy::print_stdout, missing_docs)]
 
 fn main() {
@@ -6,6 +7,7 @@ fn main() {
     let map = vlp_core::LampMap::load(&args[1]).unwrap();
     let cam = vlp_core::CameraInfo::load(&args[2]).unwrap();
     let cfg = vlp_pipeline::LocatorConfig::new(&cam, &map);
+    let proximity = vlp_recognize::Proximity::new(&map, &cam, cfg.proximity).unwrap();
     let mut loc = vlp_pipeline::Locator::new(map, &cam, cfg).unwrap();
     for path in &args[3..] {
         let frame = vlp_io::read_frame(std::path::Path::new(path)).unwrap();
@@ -35,6 +37,7 @@ fn main() {
                 s.on_level,
                 s.off_level
             );
+            println!("    -> {:?}", vlp_recognize::LedClassifier::classify(&proximity, r));
         }
         for r in &det.rejected {
             println!("  rejected {:?}: {}", r.bbox, r.reason);

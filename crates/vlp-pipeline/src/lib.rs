@@ -242,25 +242,26 @@ impl Locator {
                 details,
             });
         }
-        let observations: Vec<LampObservation> = leds
-            .iter()
-            .zip(&regions)
-            .filter_map(|(led, region)| {
-                let lamp = self.map.get(led.id)?;
-                // The lamp's survey error seen from its distance, which the
-                // apparent radius gives before any pose is known.
-                let depth = self.solver.focal_px * 0.5 * lamp.diameter / region.radius_px.max(1.0);
-                let survey_px = self.solver.focal_px * self.cfg.lamp_position_sigma_m / depth;
-                let sigma_px =
-                    (region.centre_sigma_px.powi(2) + survey_px.powi(2) + self.cfg.calibration_sigma_px.powi(2)).sqrt();
-                Some(LampObservation {
-                    id: led.id,
-                    lamp_in_world: Vector3::from(lamp.position),
-                    ray_in_camera: region.ray,
-                    sigma_px,
-                })
-            })
-            .collect();
+        // Each recognised lamp with its observation (the map holds every
+        // recognised ID: `recognise` turned unknown IDs into unknowns).
+        let mut observations = Vec::with_capacity(leds.len());
+        let mut used_regions = Vec::with_capacity(leds.len());
+        for (led, region) in leds.iter().zip(&regions) {
+            let Some(lamp) = self.map.get(led.id) else { continue };
+            // The lamp's survey error seen from its distance, which the
+            // apparent radius gives before any pose is known.
+            let depth = self.solver.focal_px * 0.5 * lamp.diameter / region.radius_px.max(1.0);
+            let survey_px = self.solver.focal_px * self.cfg.lamp_position_sigma_m / depth;
+            let sigma_px =
+                (region.centre_sigma_px.powi(2) + survey_px.powi(2) + self.cfg.calibration_sigma_px.powi(2)).sqrt();
+            observations.push(LampObservation {
+                id: led.id,
+                lamp_in_world: Vector3::from(lamp.position),
+                ray_in_camera: region.ray,
+                sigma_px,
+            });
+            used_regions.push(region);
+        }
         let pose = match self.cfg.method {
             Method::LeastSquares => LeastSquares { config: self.solver }.solve(&observations)?,
             Method::Pair => DoubleLed {
@@ -269,7 +270,7 @@ impl Locator {
             }
             .solve(&observations)?,
         };
-        self.check_radii(&pose, &observations, &regions)?;
+        self.check_radii(&pose, &observations, &used_regions)?;
         let t3 = Instant::now();
         let leds = leds
             .into_iter()
@@ -344,7 +345,7 @@ impl Locator {
         &self,
         pose: &PoseSolution,
         observations: &[LampObservation],
-        regions: &[LampRegion],
+        regions: &[&LampRegion],
     ) -> Result<(), LocateError> {
         let cam = vlp_geom::CameraPose {
             position: pose.position,

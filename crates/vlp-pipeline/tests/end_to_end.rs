@@ -179,3 +179,42 @@ fn locating_is_deterministic() {
     assert_eq!(pa.pose, pb.pose);
     assert_eq!(pa.leds, pb.leds);
 }
+
+/// A camera tilted in its mount: with the tilt in the camera file
+/// (`mount_rotation`, contract §5) the pose is as accurate as for a level
+/// camera; without it, the tilt shifts the position by about H * tilt.
+#[test]
+fn the_camera_files_mount_rotation_is_applied() {
+    let mut spec = builtin("paper-grid").unwrap();
+    spec.installation = Default::default();
+    spec.installation.mount_rotation = [0.004, -0.003, 0.0];
+    spec.sensor = spec.sensor.without_noise();
+    let s = spec.resolve().unwrap();
+    let mut r = Renderer::new(s.renderer.clone()).unwrap();
+    let mut tilted = s.camera.clone();
+    tilted.mount_rotation = Some([0.004, -0.003, 0.0]);
+    let mut with = Locator::new(s.spec.map.clone(), &tilted, LocatorConfig::new(&tilted, &s.spec.map)).unwrap();
+    let mut without = Locator::new(
+        s.spec.map.clone(),
+        &s.camera,
+        LocatorConfig::new(&s.camera, &s.spec.map),
+    )
+    .unwrap();
+    let (mut worst_with, mut least_without) = (0.0f64, f64::INFINITY);
+    for i in (0..s.frames.len()).step_by(36) {
+        let (frame, truth) = render(&s, &mut r, i);
+        let a = with.locate(&frame).unwrap().pose.position;
+        worst_with = worst_with.max((a.x - truth.x).hypot(a.y - truth.y));
+        if let Ok(b) = without.locate(&frame) {
+            let p = b.pose.position;
+            least_without = least_without.min((p.x - truth.x).hypot(p.y - truth.y));
+        }
+    }
+    println!(
+        "tilt applied: worst {:.3} mm; ignored: best {:.3} mm",
+        worst_with * 1e3,
+        least_without * 1e3
+    );
+    assert!(worst_with < 1e-3);
+    assert!(least_without > 5e-3);
+}

@@ -382,7 +382,15 @@ impl Detector {
         }
         self.build_coarse(img);
         let (bg, sigma, brightest) = self.background();
-        if brightest - bg < self.cfg.min_signal_fraction * T::MAX {
+        // Full scale: 8-bit samples span 0..255; 16-bit files often hold a
+        // 10, 12 or 14 bit sensor's values unshifted, so their scale is the
+        // power of two the brightest block fits under.
+        let full_scale = if T::MAX <= 255.0 {
+            T::MAX
+        } else {
+            ((brightest.max(255.0) + 1.0).log2().ceil().exp2() - 1.0).min(T::MAX)
+        };
+        if brightest - bg < self.cfg.min_signal_fraction * full_scale {
             return Err(DetectError::Empty {
                 brightest,
                 background: bg,

@@ -206,6 +206,28 @@ fn radiation_hits_do_not_disturb_a_lamp_and_sixteen_bits_work() {
     }
 }
 
+/// A low-depth sensor's values in a 16-bit file (here 0..511, unshifted)
+/// are not a dark frame, though they use under 1 % of the 16-bit range.
+#[test]
+fn low_bit_depth_values_in_sixteen_bit_frames() {
+    let mut sensor = SensorConfig::realistic();
+    sensor.bit_depth = 16;
+    let mut r = renderer(vec![lamp(1, 0.0, 0.0)], sensor, 6);
+    let wave = Waveform::Tone {
+        frequency_hz: 2000.0,
+        duty: 0.5,
+        phase_s: 0.0,
+        off_level: 0.0,
+    };
+    let (img, truth) = r.render(&frame(0, Vector3::new(0.01, 0.02, 0.25), vec![wave])).unwrap();
+    let low = Gray16::from_vec(640, 480, img.as_slice().iter().map(|&v| v >> 7).collect()).unwrap();
+    let mut det = Detector::new(detector_config(), camera()).unwrap();
+    let d = det.detect(&low).unwrap();
+    assert_eq!(d.regions.len(), 1, "{:?}", d.rejected);
+    let e = (d.regions[0].centre_px - nalgebra::Vector2::new(truth[0].u, truth[0].v)).norm();
+    assert!(e < 0.3, "{e}");
+}
+
 #[test]
 fn a_steady_light_is_not_a_lamp() {
     let mut r = renderer(vec![lamp(1, 0.0, 0.0)], SensorConfig::realistic().without_noise(), 9);
