@@ -4,17 +4,13 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use serde_json::Value;
 use vlp_core::FrameTruth;
 
-fn vlp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vlp"))
-        .args(args)
-        .output()
-        .expect("run vlp")
-}
+mod common;
+use common::vlp;
 
 fn lines(out: &Output) -> Vec<Value> {
     String::from_utf8(out.stdout.clone())

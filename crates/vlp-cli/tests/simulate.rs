@@ -4,16 +4,12 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use vlp_core::{CameraInfo, FrameTruth, LampMap};
 
-fn vlp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vlp"))
-        .args(args)
-        .output()
-        .expect("run vlp")
-}
+mod common;
+use common::vlp;
 
 fn ok(args: &[&str]) -> Output {
     let out = vlp(args);

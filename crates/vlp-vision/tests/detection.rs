@@ -79,6 +79,16 @@ fn frame(index: u32, position: Vector3<f64>, waveforms: Vec<Waveform>) -> FrameS
     }
 }
 
+/// The contract's tone with the lamp fully off between pulses.
+fn tone(frequency_hz: f64, duty: f64, phase_s: f64) -> Waveform {
+    Waveform::Tone {
+        frequency_hz,
+        duty,
+        phase_s,
+        off_level: 0.0,
+    }
+}
+
 fn lamp(id: u16, x: f64, y: f64) -> SimLamp {
     SimLamp {
         id,
@@ -105,12 +115,7 @@ fn striped_lamp_centres_are_unbiased() {
         for i in 0..40 {
             // The camera below the lamp, the lamp anywhere in the crop.
             let c = Vector3::new(rng.random_range(-0.25..0.25), rng.random_range(-0.18..0.18), 0.25);
-            let wave = Waveform::Tone {
-                frequency_hz: freq,
-                duty,
-                phase_s: rng.random_range(0.0..1.0 / freq),
-                off_level: 0.0,
-            };
+            let wave = tone(freq, duty, rng.random_range(0.0..1.0 / freq));
             let (img, truth) = r.render(&frame(i, c, vec![wave])).unwrap();
             let Some(t) = truth.first().filter(|t| t.complete) else {
                 continue;
@@ -164,12 +169,7 @@ fn black_flat_and_noise_only_frames_have_nothing_in_them() {
     sensor.speck_rate = 300.0;
     sensor.streak_rate = 20.0;
     let mut r = renderer(vec![lamp(1, 50.0, 50.0)], sensor, 3);
-    let wave = Waveform::Tone {
-        frequency_hz: 2000.0,
-        duty: 0.5,
-        phase_s: 0.0,
-        off_level: 0.0,
-    };
+    let wave = tone(2000.0, 0.5, 0.0);
     for i in 0..5 {
         let (img, _) = r.render(&frame(i, Vector3::new(0.0, 0.0, 0.25), vec![wave])).unwrap();
         match det.detect(&to8(&img)) {
@@ -187,12 +187,7 @@ fn radiation_hits_do_not_disturb_a_lamp_and_sixteen_bits_work() {
     sensor.bit_depth = 16;
     let mut r = renderer(vec![lamp(1, 0.0, 0.0)], sensor, 5);
     let mut det = Detector::new(detector_config(), camera()).unwrap();
-    let wave = Waveform::Tone {
-        frequency_hz: 3000.0,
-        duty: 0.35,
-        phase_s: 1e-4,
-        off_level: 0.0,
-    };
+    let wave = tone(3000.0, 0.35, 1e-4);
     for i in 0..5 {
         let (img, truth) = r
             .render(&frame(i, Vector3::new(0.02, -0.03, 0.25), vec![wave]))
@@ -213,12 +208,7 @@ fn low_bit_depth_values_in_sixteen_bit_frames() {
     let mut sensor = SensorConfig::realistic();
     sensor.bit_depth = 16;
     let mut r = renderer(vec![lamp(1, 0.0, 0.0)], sensor, 6);
-    let wave = Waveform::Tone {
-        frequency_hz: 2000.0,
-        duty: 0.5,
-        phase_s: 0.0,
-        off_level: 0.0,
-    };
+    let wave = tone(2000.0, 0.5, 0.0);
     let (img, truth) = r.render(&frame(0, Vector3::new(0.01, 0.02, 0.25), vec![wave])).unwrap();
     let low = Gray16::from_vec(640, 480, img.as_slice().iter().map(|&v| v >> 7).collect()).unwrap();
     let mut det = Detector::new(detector_config(), camera()).unwrap();
