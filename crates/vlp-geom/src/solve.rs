@@ -378,10 +378,11 @@ impl lm::Problem for Reprojection<'_> {
 }
 
 impl LeastSquares {
-    /// A linear start: with every lamp at the mean lamp height `Z`,
-    /// `P_i,xy = C_xy + (a, b; -b, a)^T ... ` is linear in
-    /// `(C_x, C_y, H cos yaw, H sin yaw)`; the known height (if any) then
-    /// only fixes `H`'s use in the refinement.
+    /// A linear start: taking every lamp at one height, `P_i,xy = C_xy +
+    /// H Rz(yaw) r_i` (r_i the level ray) is linear in
+    /// `(C_x, C_y, H cos yaw, H sin yaw)`: a similarity fitted by linear
+    /// least squares. The refinement then uses each lamp's own height and
+    /// the given camera height, if any.
     fn linear_start(&self, obs: &[LampObservation]) -> Result<(Vector3<f64>, f64), SolveError> {
         let rays: Vec<Vector2<f64>> = obs
             .iter()

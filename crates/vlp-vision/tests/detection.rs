@@ -295,3 +295,43 @@ fn real_rolling_shutter_photo_of_five_lamps() {
     }
     assert!(freqs[0] > 1800.0 && freqs[4] < 4400.0, "{freqs:?}");
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+
+    /// Whatever a frame holds (blobs, bars, stripes at any level, noise),
+    /// detection answers (lamps, or why not); it never panics.
+    #[test]
+    fn any_frame_gets_an_answer(
+        seed in 0u64..1_000_000,
+        background in 0u8..=255,
+        blobs in 0usize..40,
+        noise in 0u8..60,
+    ) {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let (w, h) = (640usize, 480usize);
+        let mut data = vec![background; w * h];
+        for _ in 0..blobs {
+            let (x0, y0) = (rng.random_range(0..w), rng.random_range(0..h));
+            let (bw, bh) = (rng.random_range(1..200), rng.random_range(1..200));
+            let level: u8 = rng.random();
+            let period = rng.random_range(2..60);
+            let duty = rng.random_range(1..=period);
+            for y in y0..(y0 + bh).min(h) {
+                if (y % period) >= duty {
+                    continue;
+                }
+                for x in x0..(x0 + bw).min(w) {
+                    data[y * w + x] = level;
+                }
+            }
+        }
+        for v in data.iter_mut() {
+            let n = rng.random_range(0..=noise);
+            *v = v.saturating_add(n);
+        }
+        let img = Gray8::from_vec(640, 480, data).unwrap();
+        let mut det = Detector::new(detector_config(), camera()).unwrap();
+        let _ = det.detect(&img);
+    }
+}
