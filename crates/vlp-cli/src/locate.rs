@@ -129,11 +129,8 @@ fn locate_one(locator: &mut Locator, path: &Path) -> (String, Option<String>) {
 
 fn success_line(image: &str, loc: &Located) -> Value {
     let p = &loc.pose;
-    let leds: Vec<Value> = loc
-        .leds
-        .iter()
-        .map(|l| json!({"id": l.id, "u": l.centre_px.x, "v": l.centre_px.y}))
-        .collect();
+    let point = |l: &vlp_pipeline::RecognisedLed| json!({"id": l.id, "u": l.centre_px.x, "v": l.centre_px.y});
+    let leds: Vec<Value> = loc.leds.iter().map(point).collect();
     let cov = p.covariance_xy_yaw();
     let covariance: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| cov[(i, j)]).collect()).collect();
     let mut obj = json!({
@@ -149,8 +146,8 @@ fn success_line(image: &str, loc: &Located) -> Value {
     obj["leds"] = Value::Array(leds);
     obj["covariance"] = json!(covariance);
     obj["reprojection_px"] = json!(p.reprojection_rms_px);
-    if !p.lamps_rejected.is_empty() {
-        obj["rejected_leds"] = json!(p.lamps_rejected);
+    if !loc.rejected.is_empty() {
+        obj["rejected_leds"] = Value::Array(loc.rejected.iter().map(point).collect());
     }
     obj
 }

@@ -8,6 +8,7 @@ fn main() {
     let cam = vlp_core::CameraInfo::load(&args[2]).unwrap();
     let cfg = vlp_pipeline::LocatorConfig::new(&cam, &map);
     let proximity = vlp_recognize::Proximity::new(&map, &cam, cfg.proximity).unwrap();
+    let map2 = map.clone();
     let mut loc = vlp_pipeline::Locator::new(map, &cam, cfg).unwrap();
     for path in &args[3..] {
         let frame = vlp_io::read_frame(std::path::Path::new(path)).unwrap();
@@ -38,6 +39,21 @@ fn main() {
                 s.off_level
             );
             println!("    -> {:?}", vlp_recognize::LedClassifier::classify(&proximity, r));
+            if std::env::var_os("VLP_TONES").is_some() {
+                println!(
+                    "    profile {:?}",
+                    r.profile.values.iter().map(|v| *v as i64).collect::<Vec<_>>()
+                );
+                for l in map2.lamps() {
+                    let (f, d) = l.tone_params();
+                    let p = 1.0 / (f * cam.line_time_s);
+                    let t = vlp_vision::test_tone(&r.profile, &r.stripe_config, &r.stripes, p, 0.01 * p, d, 0.04);
+                    println!(
+                        "    lamp {} ({f} Hz, {d}): free cost {:.1}, tone cost {:.1}, prior {:.2}",
+                        l.id, t.free_cost, t.tone_cost, t.prior_chi2
+                    );
+                }
+            }
         }
         for r in &det.rejected {
             println!("  rejected {:?}: {}", r.bbox, r.reason);

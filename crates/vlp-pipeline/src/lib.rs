@@ -104,8 +104,12 @@ pub struct StageTiming {
 pub struct Located {
     /// The pose and its quality.
     pub pose: PoseSolution,
-    /// Every recognised lamp.
+    /// The recognised lamps (`used` says which the pose rests on: all of
+    /// them for least squares, the pair for the double-LED method).
     pub leds: Vec<RecognisedLed>,
+    /// Lamps recognised but left out as inconsistent with the others (their
+    /// identity is doubtful: a misread tone, a lamp moved since the survey).
+    pub rejected: Vec<RecognisedLed>,
     /// Lamp-like regions whose tone matched no lamp.
     pub unknown: usize,
     /// Time per stage.
@@ -272,16 +276,17 @@ impl Locator {
         };
         self.check_radii(&pose, &observations, &used_regions)?;
         let t3 = Instant::now();
-        let leds = leds
+        let (leds, rejected): (Vec<RecognisedLed>, Vec<RecognisedLed>) = leds
             .into_iter()
             .map(|mut l| {
                 l.used = pose.lamps_used.contains(&l.id);
                 l
             })
-            .collect();
+            .partition(|l| !pose.lamps_rejected.contains(&l.id));
         Ok(Located {
             pose,
             leds,
+            rejected,
             unknown: unknown_reasons.len(),
             timing: StageTiming {
                 detect: t1 - t0,

@@ -218,3 +218,49 @@ fn the_camera_files_mount_rotation_is_applied() {
     assert!(worst_with < 1e-3);
     assert!(least_without > 5e-3);
 }
+
+/// Away from the seed's platform (the scenario file says what differs):
+/// every frame located, no lamp given another lamp's ID. Lamps showing a
+/// single stripe may stay unknown; that costs identifications, not poses.
+#[test]
+fn another_camera_with_saturated_small_lamps() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/scenarios/other-camera-saturated-small-lamps.toml");
+    let s = vlp_sim::ScenarioSpec::load(&path).unwrap().resolve().unwrap();
+    let cfg = LocatorConfig::new(&s.camera, &s.spec.map);
+    let mut loc = Locator::new(s.spec.map.clone(), &s.camera, cfg).unwrap();
+    let mut r = Renderer::new(s.renderer.clone()).unwrap();
+    let (mut frames, mut errors, mut identified, mut whole) = (0, Vec::new(), 0, 0);
+    for i in (0..s.frames.len()).step_by(3) {
+        let f = &s.frames[i];
+        let (img, truth) = r.render(f).unwrap();
+        let out = loc.locate(&Frame::Gray16(img)).unwrap();
+        frames += 1;
+        errors.push((out.pose.position.x - f.position.x).hypot(out.pose.position.y - f.position.y));
+        whole += truth.iter().filter(|t| t.complete).count();
+        for led in &out.leds {
+            // The truth lamp nearest the measured point is the one seen.
+            let nearest = truth
+                .iter()
+                .min_by(|a, b| {
+                    let da = (a.u - led.centre_px.x).hypot(a.v - led.centre_px.y);
+                    let db = (b.u - led.centre_px.x).hypot(b.v - led.centre_px.y);
+                    da.total_cmp(&db)
+                })
+                .filter(|t| (t.u - led.centre_px.x).hypot(t.v - led.centre_px.y) < 10.0);
+            if let Some(t) = nearest {
+                assert_eq!(t.id, led.id, "frame {i}: lamp {} read as {}", t.id, led.id);
+                identified += usize::from(t.complete);
+            }
+        }
+    }
+    let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+    let max = errors.iter().copied().fold(0.0, f64::max);
+    println!(
+        "{frames} frames located, mean {:.3} mm, max {:.3} mm, {identified}/{whole} whole lamps identified",
+        mean * 1e3,
+        max * 1e3
+    );
+    assert!(mean < 0.5e-3 && max < 3e-3);
+    assert!(identified * 10 >= whole * 7, "most lamps identified");
+}

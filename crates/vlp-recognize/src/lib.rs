@@ -16,6 +16,12 @@
 use vlp_core::{CameraInfo, LampMap, Modulation};
 use vlp_vision::LampRegion;
 
+/// Most lamps whose tones are tested against one region's profile.
+const MAX_TESTED: usize = 16;
+
+/// In the profile test no row counts for more than this many sigmas.
+const ROW_CAP_SIGMAS: f64 = 3.0;
+
 /// The verdict on one region.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Recognition {
@@ -143,11 +149,12 @@ impl Proximity {
 
 impl Proximity {
     /// Decides between lamps the features cannot tell apart by testing
-    /// each one's tone against the row profile itself.
+    /// each one's tone against the row profile itself. All costs are
+    /// compared in units of the noise variance that the best fit of the
+    /// profile (free, or any lamp's) leaves.
     fn test_candidates(&self, region: &LampRegion, candidates: &[u16], tone: &str) -> Recognition {
-        let mut tested: Vec<(f64, u16)> = Vec::new();
-        let mut free = f64::INFINITY;
-        for &id in candidates.iter().take(6) {
+        let mut tested: Vec<(vlp_vision::ToneTest, u16)> = Vec::new();
+        for &id in candidates.iter().take(MAX_TESTED) {
             let Some(&(_, f, d, scale)) = self.tones.iter().find(|t| t.0 == id) else {
                 continue;
             };
@@ -161,28 +168,50 @@ impl Proximity {
                 d,
                 scale * self.cfg.duty_tolerance,
             );
-            free = free.min(t.free_chi2);
-            tested.push((t.tone_chi2, id));
+            tested.push((t, id));
         }
-        tested.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let ids: Vec<u16> = tested.iter().map(|t| t.1).collect();
-        match tested.as_slice() {
-            [(best, id), rest @ ..] if *best <= free + self.cfg.accept_chi2 => {
-                let margin = rest.first().map_or(f64::INFINITY, |(c, _)| c - best);
-                if margin >= self.cfg.decision_chi2 {
-                    Recognition::Lamp {
-                        id: *id,
-                        confidence: (1.0 - (-0.5 * margin).exp()).clamp(0.0, 1.0),
-                    }
-                } else {
-                    Recognition::Unknown {
-                        reason: format!("{tone}: ambiguous between lamps {ids:?} (profile test margin {margin:.1})"),
-                    }
-                }
-            }
-            _ => Recognition::Unknown {
+        let Some(free) = tested.first().map(|t| t.0.free_residuals.clone()) else {
+            return Recognition::Unknown {
+                reason: format!("{tone}: no lamp to test"),
+            };
+        };
+        // The noise level from the best fit of all (free or a lamp's).
+        let sse = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
+        let best_fit = tested
+            .iter()
+            .map(|t| t.0.tone_residuals.as_slice())
+            .chain(std::iter::once(free.as_slice()))
+            .min_by(|a, b| sse(a).total_cmp(&sse(b)))
+            .unwrap_or(free.as_slice());
+        let sigma = vlp_vision::ToneTest::noise_sigma(best_fit, &region.profile, region.stripe_config.ceiling);
+        let chi2 = |r: &[f64]| vlp_vision::ToneTest::robust_chi2(r, sigma, ROW_CAP_SIGMAS);
+        // Each lamp's chi-square: its misfit in noise units plus how far it
+        // had to bend its tone.
+        let mut scored: Vec<(f64, u16)> = tested
+            .iter()
+            .map(|(t, id)| (chi2(&t.tone_residuals) + t.prior_chi2, *id))
+            .collect();
+        scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let ids: Vec<u16> = scored.iter().map(|t| t.1).collect();
+        let (best, id) = scored[0];
+        let floor = chi2(&free).min(scored.iter().map(|s| s.0).fold(f64::INFINITY, f64::min));
+        // The best lamp must explain the stripes about as well as a free
+        // waveform does, and clearly better than any other lamp.
+        if best - floor > self.cfg.accept_chi2 {
+            return Recognition::Unknown {
                 reason: format!("{tone}: no lamp's tone fits the stripes (tested {ids:?})"),
-            },
+            };
+        }
+        let margin = scored.get(1).map_or(f64::INFINITY, |(c, _)| c - best);
+        if margin >= self.cfg.decision_chi2 {
+            Recognition::Lamp {
+                id,
+                confidence: (1.0 - (-0.5 * margin).exp()).clamp(0.0, 1.0),
+            }
+        } else {
+            Recognition::Unknown {
+                reason: format!("{tone}: ambiguous between lamps {ids:?} (profile test margin {margin:.1})"),
+            }
         }
     }
 }
@@ -204,6 +233,14 @@ impl LedClassifier for Proximity {
             .collect();
         ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
         let tone = format!("tone {f:.0} Hz (+-{fs:.1}), duty {:.3} (+-{:.3})", s.duty, s.duty_sigma);
+        // A profile of a single on- or off-run bounds the period but does
+        // not measure it: the free fit's period (and so its gate) means
+        // little, and every lamp is a candidate for the profile test.
+        let period_unmeasured = s.period_sigma_rows >= 0.25 * s.period_rows;
+        let all: Vec<u16> = ranked.iter().map(|c| c.1).collect();
+        if period_unmeasured {
+            return self.test_candidates(region, &all, &tone);
+        }
         match ranked.as_slice() {
             [] => Recognition::Unknown {
                 reason: format!("{tone}: the map has no tone lamps"),

@@ -637,16 +637,31 @@ impl Detector {
         let mut clipped = x0 == 0 || y0 == 0 || x1 == w - 1 || y1 == h - 1;
         let mut points: Vec<Vector2<f64>> = Vec::with_capacity(rows.len() * 2);
         for r in rows.iter().filter(|r| r.level >= min_level) {
-            let span = r.level - bg;
-            let cov = |x: u32| (f64::from(at(x, r.y)) - bg) / span;
+            // Each edge against the level just outside it (background, halo,
+            // a neighbouring dark stripe's glow), where the row has room.
+            let outside = |from: u32, to: u32| (from..=to).map(|x| f64::from(at(x, r.y))).sum::<f64>() / 3.0;
+            let edge = |local: f64, range: std::ops::RangeInclusive<u32>| {
+                let span = r.level - local;
+                range.map(|x| (f64::from(at(x, r.y)) - local) / span).sum::<f64>()
+            };
             if r.a >= 3 {
-                let s: f64 = (r.a - 3..=r.a + 2).map(cov).sum();
+                let local = if r.a >= 6 {
+                    outside(r.a - 6, r.a - 4).min(r.level - 1.0)
+                } else {
+                    bg
+                };
+                let s = edge(local, r.a - 3..=r.a + 2);
                 points.push(Vector2::new(f64::from(r.a + 2) + 0.5 - s, f64::from(r.y)));
             } else {
                 clipped = true;
             }
             if r.b + 3 < w {
-                let s: f64 = (r.b - 2..=r.b + 3).map(cov).sum();
+                let local = if r.b + 6 < w {
+                    outside(r.b + 4, r.b + 6).min(r.level - 1.0)
+                } else {
+                    bg
+                };
+                let s = edge(local, r.b - 2..=r.b + 3);
                 points.push(Vector2::new(f64::from(r.b - 2) - 0.5 + s, f64::from(r.y)));
             } else {
                 clipped = true;

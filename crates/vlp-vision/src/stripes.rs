@@ -208,6 +208,79 @@ fn linear_levels(profile: &RowProfile, cfg: &StripeConfig, period: f64, duty: f6
     (off, amp, cost)
 }
 
+/// The on-time (rows) of a saturated lamp and the width of the interval it
+/// lies in, from the whole on-runs (or, failing those, off-runs) of the
+/// profile measured where they cross half the ceiling.
+struct Saturated {
+    /// On-time (rows) and the width of the interval it lies in.
+    on_time: Option<(f64, f64)>,
+    /// Period from the spacing of same-direction crossings, and its sd.
+    period: Option<(f64, f64)>,
+}
+
+fn saturated_runs(profile: &RowProfile, cfg: &StripeConfig, off: f64, period: f64) -> Saturated {
+    let half = 0.5 * (cfg.ceiling + off);
+    let e = cfg.exposure_rows;
+    // Sub-row crossings of the half level, with their direction.
+    let mut crossings: Vec<(f64, bool)> = Vec::new();
+    for (w, r) in profile.values.windows(2).zip(profile.rows.windows(2)) {
+        let ((a, b), (ra, rb)) = ((w[0], w[1]), (r[0], r[1]));
+        if rb - ra != 1.0 {
+            continue;
+        }
+        if (a < half) != (b < half) {
+            let t = (half - a) / (b - a);
+            crossings.push((ra + t, b > a));
+        }
+    }
+    let mut on_widths = Vec::new();
+    let mut off_widths = Vec::new();
+    for c in crossings.windows(2) {
+        let width = c[1].0 - c[0].0;
+        match (c[0].1, c[1].1) {
+            (true, false) => on_widths.push(width),
+            (false, true) => off_widths.push(width),
+            _ => {}
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    // A rising edge's crossing is late by E (1 - g*), a falling one's early
+    // by E g*: an on-run of width L is an on-time in [L - E, L]; an off-run
+    // of width L' leaves an on-time in [P - L' - E, P - L'].
+    let on_time = if !on_widths.is_empty() {
+        Some((mean(&on_widths) - 0.5 * e, e))
+    } else if !off_widths.is_empty() {
+        Some((period - mean(&off_widths) - 0.5 * e, e))
+    } else {
+        None
+    };
+    // Crossings of one direction all sit at the same offset from their
+    // edges, whatever A is: their spacing is the period itself.
+    let mut gaps = Vec::new();
+    for dir in [true, false] {
+        let times: Vec<f64> = crossings.iter().filter(|c| c.1 == dir).map(|c| c.0).collect();
+        for w in times.windows(2) {
+            // A crossing lost to a gap in the profile spans two periods.
+            let k = ((w[1] - w[0]) / period).round().max(1.0);
+            gaps.push(((w[1] - w[0]) / k, k));
+        }
+    }
+    let period = (!gaps.is_empty()).then(|| {
+        let total: f64 = gaps.iter().map(|g| g.1).sum();
+        let p = gaps.iter().map(|g| g.0 * g.1).sum::<f64>() / total;
+        // Each crossing is placed to a fraction of a row (the ramp between
+        // two rows is not straight): +-0.25 row, over the periods spanned.
+        let spread = gaps.iter().map(|g| (g.0 - p).powi(2)).sum::<f64>() / gaps.len() as f64;
+        (p, spread.sqrt().max(0.25 * 2f64.sqrt() / total.sqrt()))
+    });
+    Saturated { on_time, period }
+}
+
+/// Phase starts for a period: every half row (at least 24, at most 160).
+fn phase_steps(period: f64) -> u32 {
+    ((2.0 * period).ceil() as u32).clamp(24, 160)
+}
+
 /// Fits the on-off waveform to a row profile.
 pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFeatures, StripeError> {
     let n = profile.rows.len();
@@ -249,10 +322,13 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
         let period = 1.0 / f;
         // Grid over duty and phase with the levels solved linearly.
         let mut start = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
+        // Clipped plateaus are flat: only the rows at the edges pull the
+        // phase, so the grid must start within about half a row of it.
+        let phases = phase_steps(period);
         for di in 0..=16 {
             let duty = 0.1 + 0.05 * f64::from(di);
-            for pi in 0..24 {
-                let phase = period * f64::from(pi) / 24.0;
+            for pi in 0..phases {
+                let phase = period * f64::from(pi) / f64::from(phases);
                 let (off, amp, cost) = linear_levels(profile, cfg, period, duty, phase);
                 if amp > 0.0 && cost < start.0 {
                     start = (cost, off, amp, duty, phase);
@@ -323,54 +399,38 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
     duty_sigma = cap(duty_sigma, floor_d);
     let clipped_rows = profile.values.iter().filter(|&&v| v >= cfg.ceiling * 0.999).count();
     if clipped_rows >= 2 && amp > 0.0 {
-        // A saturated lamp's plateau hides its true level, and the duty
-        // read from its edge rows depends on that level: the brighter the
-        // lamp, the shorter the on-time its edge rows imply. Profile the
-        // fit over the amplitude (from the ceiling up to 5x above it) and
-        // report the duty and period that every acceptable amplitude allows.
-        let base = (cfg.ceiling - off).max(1e-9);
-        let mut fits = Vec::new();
-        for k in [1.0, 1.15, 1.3, 1.6, 2.0, 3.0, 5.0] {
-            let problem = Waveform {
-                profile,
-                cfg,
-                amplitude: Some(k * base),
-            };
-            fits.push(lm::solve(
-                &problem,
-                DVector::from_vec(vec![off, period, duty, phase]),
-                lm::Options {
-                    max_iterations: 60,
-                    relative_tolerance: 1e-10,
-                },
-            ));
+        // A saturated lamp's plateau hides its true level A, and the duty
+        // read from its edge rows depends on A: the brighter the lamp, the
+        // shorter the on-time its edge rows imply. Where a run crosses half
+        // the ceiling, the row's exposure fraction is g* = (ceiling - off)
+        // / (2 A), in (0, 1/2] for any A at or above the ceiling; a run of
+        // width L at that level is an on-time of L - E + 2 E g*, anywhere in
+        // [L - E, L]. Report the middle of that interval and its spread.
+        let sat = saturated_runs(profile, cfg, off, period);
+        if let Some((p, sd)) = sat.period
+            && (p - period).abs() < 0.1 * period
+        {
+            // The fit's period trades against the hidden level too: keep it
+            // where the crossings agree, with their uncertainty.
+            if (p - period).abs() > 2.0 * sd {
+                period = p;
+            }
+            period_sigma = period_sigma.hypot(sd);
         }
-        let best_cost = fits.iter().map(|s| s.cost).fold(cost, f64::min);
-        let var = (best_cost / (n as f64 - 4.0).max(1.0)).max(1.0 / 12.0);
-        let accept = best_cost + 9.0 * var;
-        let ok: Vec<&lm::Solution> = fits.iter().filter(|s| s.cost <= accept).collect();
-        if let Some(tightest) = ok.iter().min_by(|a, b| a.cost.total_cmp(&b.cost)) {
-            let free_fit_ok = cost <= accept;
-            let (d_lo, d_hi) = ok
-                .iter()
-                .map(|s| s.params[2])
-                .chain(free_fit_ok.then_some(duty))
-                .fold((f64::MAX, f64::MIN), |(lo, hi), d| (lo.min(d), hi.max(d)));
-            let (p_lo, p_hi) = ok
-                .iter()
-                .map(|s| s.params[1])
-                .chain(free_fit_ok.then_some(period))
-                .fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p), hi.max(p)));
-            let (ps, ds) = tightest
-                .normal_inverse
-                .as_ref()
-                .map(|inv| ((inv[(1, 1)] * var).sqrt(), (inv[(2, 2)] * var).sqrt()))
-                .unwrap_or((f64::INFINITY, f64::INFINITY));
-            // A uniform spread over the range has sd = half-range / sqrt(3).
-            duty = 0.5 * (d_lo + d_hi);
-            period = tightest.params[1];
-            duty_sigma = cap(ds, floor_d).hypot(0.5 * (d_hi - d_lo) / 3f64.sqrt());
-            period_sigma = cap(ps, floor_p).hypot(0.5 * (p_hi - p_lo) / 3f64.sqrt());
+        if let Some((on_time, spread)) = sat.on_time {
+            let (lo, hi) = ((on_time - 0.5 * spread) / period, (on_time + 0.5 * spread) / period);
+            // The fit's duty where it lies in the interval (the edge rows'
+            // sub-row phases can pin the level), its middle otherwise; the
+            // uncertainty is the interval's either way, as effects the model
+            // leaves out (a halo over the edge rows) can pin it wrongly.
+            if !(lo..=hi).contains(&duty) {
+                duty = (0.5 * (lo + hi)).clamp(0.0, 1.0);
+            }
+            duty_sigma = duty_sigma.hypot((hi - lo) / 12f64.sqrt());
+        } else {
+            // No whole run to measure: the duty is bounded only by the
+            // exposure's smear on either side.
+            duty_sigma = duty_sigma.hypot(cfg.exposure_rows / period / 12f64.sqrt());
         }
     }
     if span < 1.5 * period {
@@ -412,13 +472,53 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
 }
 
 /// How well a lamp's nominal tone explains a profile.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ToneTest {
-    /// Misfit of the free waveform, in units of the noise (chi-square).
-    pub free_chi2: f64,
-    /// Misfit with the period and duty held near the lamp's, in the same
-    /// units, including the penalty for leaving the lamp's tolerance.
-    pub tone_chi2: f64,
+    /// Sum of squared residuals of the free waveform fit (sample units).
+    pub free_cost: f64,
+    /// Sum of squared residuals with the period and duty held near the
+    /// lamp's (sample units).
+    pub tone_cost: f64,
+    /// How far that fit had to move the period and duty from the lamp's,
+    /// in units of the lamp's tolerances, squared and summed.
+    pub prior_chi2: f64,
+    /// Row residuals of the lamp's fit (sample units).
+    pub tone_residuals: Vec<f64>,
+    /// Row residuals of the free fit (sample units).
+    pub free_residuals: Vec<f64>,
+    /// Rows in the profile.
+    pub rows: usize,
+}
+
+impl ToneTest {
+    /// A robust noise level of a profile from the residuals of its best
+    /// fit (1.4826 x their median absolute value: the fit nearest the truth
+    /// is the best noise estimate, and the median ignores the rows it
+    /// cannot explain), over the rows below the sensor's ceiling (clipped
+    /// rows fit exactly and say nothing of the noise), never below the
+    /// samples' quantization.
+    pub fn noise_sigma(best_residuals: &[f64], profile: &RowProfile, ceiling: f64) -> f64 {
+        let mut a: Vec<f64> = best_residuals
+            .iter()
+            .zip(&profile.values)
+            .filter(|(_, v)| **v < 0.999 * ceiling)
+            .map(|(r, _)| r.abs())
+            .collect();
+        let quantization = (1.0f64 / 12.0).sqrt();
+        if a.is_empty() {
+            return quantization;
+        }
+        let mid = a.len() / 2;
+        a.select_nth_unstable_by(mid, f64::total_cmp);
+        (1.4826 * a[mid]).max(quantization)
+    }
+
+    /// A misfit in noise units where no row counts for more than
+    /// `cap^2`: one odd row (a radiation hit, a noisy edge row) cannot
+    /// decide between two lamps.
+    pub fn robust_chi2(residuals: &[f64], sigma: f64, cap: f64) -> f64 {
+        residuals.iter().map(|r| (r / sigma).powi(2).min(cap * cap)).sum()
+    }
 }
 
 struct Hypothesis<'a> {
@@ -445,10 +545,11 @@ impl lm::Problem for Hypothesis<'_> {
 
 /// Tests the hypothesis that a profile is a lamp of period `period_rows`
 /// (+- `period_tolerance`, rows) and duty `duty` (+- `duty_tolerance`):
-/// the waveform is refitted with those as priors and its misfit compared
-/// with the free fit's. This reads a lamp even where the free features are
-/// ambiguous: one on-run of a long period, or a saturated lamp whose edges
-/// leave the duty uncertain.
+/// the waveform is refitted with those as priors, from a fine grid of
+/// phases.
+/// Comparing the costs of several lamps' tests reads a lamp even where the
+/// free features are ambiguous: a single on- or off-run of a long period, or
+/// a saturated lamp whose edges leave the duty uncertain.
 pub fn test_tone(
     profile: &RowProfile,
     cfg: &StripeConfig,
@@ -459,27 +560,34 @@ pub fn test_tone(
     duty_tolerance: f64,
 ) -> ToneTest {
     let n = profile.rows.len();
-    let sigma = free.rms.max((1.0f64 / 12.0).sqrt()) * (n as f64 / (n as f64 - 5.0).max(1.0)).sqrt();
-    let free_chi2 = (free.rms / sigma).powi(2) * n as f64;
-    let mut best = f64::INFINITY;
-    for pi in 0..12 {
-        let phase = period_rows * f64::from(pi) / 12.0;
-        let (off, amp, _) = linear_levels(profile, cfg, period_rows, duty, phase);
-        if !(amp > 0.0) {
-            continue;
-        }
-        let h = Hypothesis {
-            wave: Waveform {
-                profile,
-                cfg,
-                amplitude: None,
-            },
-            sigma,
-            prior: [
-                (period_rows, period_tolerance.max(1e-6)),
-                (duty, duty_tolerance.max(1e-6)),
-            ],
-        };
+    // The priors are weighed against the data at the free fit's noise
+    // level; the costs are returned in sample units.
+    let sigma = free.rms.max((1.0f64 / 12.0).sqrt());
+    // Starts on a fine phase grid, ranked by the cheap linear fit of the
+    // levels; the best few are refined.
+    let phases = phase_steps(period_rows);
+    let mut starts: Vec<(f64, f64, f64, f64)> = (0..phases)
+        .filter_map(|pi| {
+            let phase = period_rows * f64::from(pi) / f64::from(phases);
+            let (off, amp, cost) = linear_levels(profile, cfg, period_rows, duty, phase);
+            (amp > 0.0).then_some((cost, off, amp, phase))
+        })
+        .collect();
+    starts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let h = Hypothesis {
+        wave: Waveform {
+            profile,
+            cfg,
+            amplitude: None,
+        },
+        sigma,
+        prior: [
+            (period_rows, period_tolerance.max(1e-6)),
+            (duty, duty_tolerance.max(1e-6)),
+        ],
+    };
+    let (mut best, mut best_prior, mut best_residuals) = (f64::INFINITY, 0.0, Vec::new());
+    for &(_, off, amp, phase) in starts.iter().take(3) {
         let s = lm::solve(
             &h,
             DVector::from_vec(vec![off, amp, period_rows, duty, phase]),
@@ -488,11 +596,30 @@ pub fn test_tone(
                 relative_tolerance: 1e-8,
             },
         );
-        best = best.min(s.cost);
+        let prior = s.residuals.rows(n, 2).norm_squared();
+        let data = (s.cost - prior) * sigma * sigma;
+        if data + prior * sigma * sigma < best + best_prior * sigma * sigma {
+            best = data;
+            best_prior = prior;
+            best_residuals = s.residuals.rows(0, n).iter().map(|r| r * sigma).collect();
+        }
     }
+    let free_residuals = profile
+        .rows
+        .iter()
+        .zip(&profile.values)
+        .map(|(&r, &v)| {
+            let g = on_fraction(r, free.period_rows, free.duty, free.phase_rows, cfg.exposure_rows);
+            (free.off_level + (free.on_level - free.off_level) * g).min(cfg.ceiling) - v
+        })
+        .collect();
     ToneTest {
-        free_chi2,
-        tone_chi2: best,
+        free_cost: free.rms * free.rms * n as f64,
+        tone_cost: best,
+        prior_chi2: best_prior,
+        tone_residuals: best_residuals,
+        free_residuals,
+        rows: n,
     }
 }
 
