@@ -405,7 +405,7 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
         // the ceiling, the row's exposure fraction is g* = (ceiling - off)
         // / (2 A), in (0, 1/2] for any A at or above the ceiling; a run of
         // width L at that level is an on-time of L - E + 2 E g*, anywhere in
-        // [L - E, L]. Report the middle of that interval and its spread.
+        // [L - E, L]: that interval is the duty's uncertainty.
         let sat = saturated_runs(profile, cfg, off, period);
         if let Some((p, sd)) = sat.period
             && (p - period).abs() < 0.1 * period
