@@ -18,7 +18,7 @@ pub enum Format {
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum MethodArg {
-    /// All recognised lamps by least squares (the most accurate).
+    /// All recognised lamps by least squares, with a covariance and a consistency test (the default).
     LeastSquares,
     /// The seed's double-LED algorithm on the widest pair.
     Pair,

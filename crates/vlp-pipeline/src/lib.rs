@@ -27,7 +27,7 @@ use vlp_vision::{DetectError, Detections, Detector, DetectorConfig, LampRegion};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {
     /// All recognised lamps by least squares on the reprojection error
-    /// (the most accurate; the default).
+    /// (every lamp, a covariance and a consistency test; the default).
     #[default]
     LeastSquares,
     /// The seed's double-LED algorithm on the pair of recognised lamps
