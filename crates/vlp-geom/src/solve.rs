@@ -331,11 +331,12 @@ impl<'a> Reprojection<'a> {
     fn quality(&self, p: &DVector<f64>) -> (f64, Matrix4<f64>) {
         let mut r = DVector::zeros(self.residual_count());
         self.residuals(p, &mut r);
-        let (c, yaw) = self.pose_of(p);
+        // The residuals are in sigmas: back to pixels, lamp by lamp.
         let px2: f64 = self
             .obs
             .iter()
-            .map(|o| (self.residual_of(o, &c, yaw) * o.sigma_px.max(1e-6)).norm_squared())
+            .enumerate()
+            .map(|(i, o)| (r[2 * i].powi(2) + r[2 * i + 1].powi(2)) * o.sigma_px.max(1e-6).powi(2))
             .sum();
         let rms = (px2 / self.obs.len() as f64).sqrt();
         let mut jac = nalgebra::DMatrix::zeros(self.residual_count(), p.len());

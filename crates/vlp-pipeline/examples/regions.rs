@@ -44,13 +44,18 @@ fn main() {
                     "    profile {:?}",
                     r.profile.values.iter().map(|v| *v as i64).collect::<Vec<_>>()
                 );
+                let free: f64 = vlp_vision::free_residuals(&r.profile, &r.stripe_config, &r.stripes)
+                    .iter()
+                    .map(|v| v * v)
+                    .sum();
+                println!("    free waveform cost {free:.1}");
                 for l in map2.lamps() {
                     let (f, d) = l.tone_params();
                     let p = 1.0 / (f * cam.line_time_s);
                     let t = vlp_vision::test_tone(&r.profile, &r.stripe_config, &r.stripes, p, 0.01 * p, d, 0.04);
                     println!(
-                        "    lamp {} ({f} Hz, {d}): free cost {:.1}, tone cost {:.1}, prior {:.2}",
-                        l.id, t.free_cost, t.tone_cost, t.prior_chi2
+                        "    lamp {} ({f} Hz, {d}): tone cost {:.1}, prior {:.2}",
+                        l.id, t.tone_cost, t.prior_chi2
                     );
                 }
             }

@@ -250,7 +250,7 @@ impl Locator {
         // recognised ID: `recognise` turned unknown IDs into unknowns).
         let mut observations = Vec::with_capacity(leds.len());
         let mut used_regions = Vec::with_capacity(leds.len());
-        for (led, region) in leds.iter().zip(&regions) {
+        for (led, &region) in leds.iter().zip(&regions) {
             let Some(lamp) = self.map.get(led.id) else { continue };
             // The lamp's survey error seen from its distance, which the
             // apparent radius gives before any pose is known.
@@ -298,8 +298,8 @@ impl Locator {
 
     /// Recognises the regions; a lamp claimed by two regions keeps the
     /// clearly brighter one (a reflection is dimmer) or neither.
-    fn recognise(&self, regions: &[LampRegion]) -> (Vec<RecognisedLed>, Vec<LampRegion>, Vec<String>) {
-        let mut found: Vec<(RecognisedLed, &LampRegion)> = Vec::new();
+    fn recognise<'r>(&self, regions: &'r [LampRegion]) -> (Vec<RecognisedLed>, Vec<&'r LampRegion>, Vec<String>) {
+        let mut found: Vec<(RecognisedLed, &'r LampRegion)> = Vec::new();
         let mut unknown = Vec::new();
         for region in regions {
             match self.classifier.classify(region) {
@@ -335,11 +335,7 @@ impl Locator {
                 }
             }
         }
-        let (leds, regs) = found
-            .into_iter()
-            .zip(keep)
-            .filter_map(|(f, k)| k.then(|| (f.0, f.1.clone())))
-            .unzip();
+        let (leds, regs) = found.into_iter().zip(keep).filter_map(|(f, k)| k.then_some(f)).unzip();
         (leds, regs, unknown)
     }
 

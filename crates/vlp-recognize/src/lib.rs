@@ -13,7 +13,7 @@
 //! every gate, or inside two (its measurement too uncertain to tell the
 //! lamps apart), is unknown: never forced onto a lamp.
 
-use vlp_core::{CameraInfo, LampMap, Modulation};
+use vlp_core::{CameraInfo, LampMap};
 use vlp_vision::LampRegion;
 
 /// Most lamps whose tones are tested against one region's profile.
@@ -115,8 +115,9 @@ impl Proximity {
         let nominal: Vec<(u16, f64, f64)> = map
             .lamps()
             .iter()
-            .map(|l| match l.modulation {
-                Modulation::Tone { frequency_hz, duty } => (l.id, frequency_hz, duty),
+            .map(|l| {
+                let (f, d) = l.tone_params();
+                (l.id, f, d)
             })
             .collect();
         let tones = nominal
@@ -170,11 +171,12 @@ impl Proximity {
             );
             tested.push((t, id));
         }
-        let Some(free) = tested.first().map(|t| t.0.free_residuals.clone()) else {
+        if tested.is_empty() {
             return Recognition::Unknown {
                 reason: format!("{tone}: no lamp to test"),
             };
-        };
+        }
+        let free = vlp_vision::free_residuals(&region.profile, &region.stripe_config, &region.stripes);
         // The noise level from the best fit of all (free or a lamp's).
         let sse = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
         let best_fit = tested

@@ -24,7 +24,7 @@
 //! pattern (steady lights, reflections of daylight).
 
 use nalgebra::Vector2;
-use vlp_core::{CameraInfo, Image, LampMap, Modulation};
+use vlp_core::{CameraInfo, Image, LampMap};
 use vlp_geom::CameraModel;
 
 use crate::circle::{CircleFit, fit_robust};
@@ -90,13 +90,7 @@ impl DetectorConfig {
         // The contract's band: 500 Hz up to 1 / (4 line_time).
         let (mut min_period, mut max_period, mut dark) = (3.0_f64, 1.0 / (500.0 * lt), 0.85 / (500.0 * lt));
         if let Some(map) = map {
-            let tones: Vec<(f64, f64)> = map
-                .lamps()
-                .iter()
-                .map(|l| match l.modulation {
-                    Modulation::Tone { frequency_hz, duty } => (frequency_hz, duty),
-                })
-                .collect();
+            let tones: Vec<(f64, f64)> = map.lamps().iter().map(|l| l.tone_params()).collect();
             if !tones.is_empty() {
                 let periods = tones.iter().map(|(f, _)| 1.0 / (f * lt));
                 min_period = periods.clone().fold(f64::INFINITY, f64::min) * 0.7;

@@ -17,4 +17,6 @@ pub mod otsu;
 pub mod stripes;
 
 pub use detect::{DetectError, Detections, Detector, DetectorConfig, LampRegion, RejectReason, Rejected, Sample};
-pub use stripes::{RowProfile, StripeConfig, StripeError, StripeFeatures, ToneTest, fit_stripes, test_tone};
+pub use stripes::{
+    RowProfile, StripeConfig, StripeError, StripeFeatures, ToneTest, fit_stripes, free_residuals, test_tone,
+};

@@ -474,8 +474,6 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
 /// How well a lamp's nominal tone explains a profile.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ToneTest {
-    /// Sum of squared residuals of the free waveform fit (sample units).
-    pub free_cost: f64,
     /// Sum of squared residuals with the period and duty held near the
     /// lamp's (sample units).
     pub tone_cost: f64,
@@ -484,10 +482,6 @@ pub struct ToneTest {
     pub prior_chi2: f64,
     /// Row residuals of the lamp's fit (sample units).
     pub tone_residuals: Vec<f64>,
-    /// Row residuals of the free fit (sample units).
-    pub free_residuals: Vec<f64>,
-    /// Rows in the profile.
-    pub rows: usize,
 }
 
 impl ToneTest {
@@ -604,7 +598,17 @@ pub fn test_tone(
             best_residuals = s.residuals.rows(0, n).iter().map(|r| r * sigma).collect();
         }
     }
-    let free_residuals = profile
+    ToneTest {
+        tone_cost: best,
+        prior_chi2: best_prior,
+        tone_residuals: best_residuals,
+    }
+}
+
+/// Row residuals (sample units) of a region's free waveform: the reference
+/// every [`test_tone`] of that region is compared with.
+pub fn free_residuals(profile: &RowProfile, cfg: &StripeConfig, free: &StripeFeatures) -> Vec<f64> {
+    profile
         .rows
         .iter()
         .zip(&profile.values)
@@ -612,15 +616,7 @@ pub fn test_tone(
             let g = on_fraction(r, free.period_rows, free.duty, free.phase_rows, cfg.exposure_rows);
             (free.off_level + (free.on_level - free.off_level) * g).min(cfg.ceiling) - v
         })
-        .collect();
-    ToneTest {
-        free_cost: free.rms * free.rms * n as f64,
-        tone_cost: best,
-        prior_chi2: best_prior,
-        tone_residuals: best_residuals,
-        free_residuals,
-        rows: n,
-    }
+        .collect()
 }
 
 #[cfg(test)]
