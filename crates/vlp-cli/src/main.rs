@@ -3,6 +3,9 @@
 //! Output that a program reads goes to stdout; progress and diagnostics go
 //! to stderr.
 
+mod calibrate;
+mod demo;
+mod eval;
 mod locate;
 mod simulate;
 
@@ -23,17 +26,36 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The seed's experiment end to end, simulated: calibration by each method, 432 located frames, the seed's table beside ours.
+    Demo(demo::Args),
     /// Render a scenario: rolling-shutter frames of ceiling lamps with their ground truth.
     Simulate(simulate::Args),
     /// Locate the camera in each image from the lamps it sees: one JSON line per image.
     Locate(locate::Args),
+    /// Correct a camera file from calibration recordings (rotation, dispersion, joint).
+    #[command(subcommand)]
+    Calibrate(calibrate::Command),
+    /// Score positioning results against a scenario's truth: report and plots (error CDF, histogram, positions).
+    Eval(eval::Args),
+}
+
+/// Writes a command's result to stdout (diagnostics go to stderr).
+pub(crate) fn emit(text: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .map_err(|e| anyhow::anyhow!("cannot write to stdout: {e}"))
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(args) => demo::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Locate(args) => locate::run(&args),
+        Command::Calibrate(command) => calibrate::run(&command),
+        Command::Eval(args) => eval::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -104,7 +104,8 @@ impl CameraModel {
             if r.norm() < 1e-15 * (1.0 + d.norm()) {
                 return Some(p);
             }
-            let step = j.lu().solve(&r)?;
+            // The closed-form 2x2 inverse: this runs for every edge point.
+            let step = j.try_inverse()? * r;
             p -= step;
             if !p.x.is_finite() || !p.y.is_finite() {
                 return None;

@@ -82,6 +82,12 @@ pub struct RecognisedLed {
     pub id: u16,
     /// Centre, distorted pixels (as measured in the frame).
     pub centre_px: Vector2<f64>,
+    /// Standard deviation of the centre's measurement, pixels.
+    pub centre_sigma_px: f64,
+    /// Apparent radius, pixels.
+    pub radius_px: f64,
+    /// True when the frame's edge cuts the lamp.
+    pub clipped: bool,
     /// Recognition confidence (0..1).
     pub confidence: f64,
     /// Used by the position solver (false: rejected as inconsistent).
@@ -113,6 +119,19 @@ pub struct Located {
     /// Lamp-like regions whose tone matched no lamp.
     pub unknown: usize,
     /// Time per stage.
+    pub timing: StageTiming,
+}
+
+/// The recognised lamps of a frame ([`Locator::observe`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observed {
+    /// The recognised lamps (`used` is false: nothing was solved).
+    pub leds: Vec<RecognisedLed>,
+    /// Why each other lamp-like region was not recognised.
+    pub unknown: Vec<String>,
+    /// Lamp-like regions found.
+    pub regions: usize,
+    /// Time per stage (`solve` is zero).
     pub timing: StageTiming,
 }
 
@@ -225,10 +244,37 @@ impl Locator {
         }
     }
 
+    /// Detection and recognition without positioning: the lamps a frame
+    /// shows, for calibration (which fits its own model to them).
+    pub fn observe(&mut self, frame: &Frame) -> Result<Observed, LocateError> {
+        let t0 = Instant::now();
+        let det = self.detect(frame)?;
+        let t1 = Instant::now();
+        let (leds, _, unknown) = self.recognise(&det.regions);
+        Ok(Observed {
+            leds,
+            unknown,
+            regions: det.regions.len(),
+            timing: StageTiming {
+                detect: t1 - t0,
+                recognize: t1.elapsed(),
+                solve: Duration::ZERO,
+            },
+        })
+    }
+
     /// Locates one frame.
     pub fn locate(&mut self, frame: &Frame) -> Result<Located, LocateError> {
         let t0 = Instant::now();
         let det = self.detect(frame)?;
+        self.locate_detections(&det, t0.elapsed())
+    }
+
+    /// Locates a frame from its detections (made by a locator with the
+    /// same camera and detector settings): for tools that try several maps
+    /// or solvers on one frame. `detect_time` is reported as the
+    /// detection stage's time.
+    pub fn locate_detections(&mut self, det: &Detections, detect_time: Duration) -> Result<Located, LocateError> {
         let t1 = Instant::now();
         let (leds, regions, unknown_reasons) = self.recognise(&det.regions);
         let t2 = Instant::now();
@@ -289,7 +335,7 @@ impl Locator {
             rejected,
             unknown: unknown_reasons.len(),
             timing: StageTiming {
-                detect: t1 - t0,
+                detect: detect_time,
                 recognize: t2 - t1,
                 solve: t3 - t2,
             },
@@ -307,6 +353,9 @@ impl Locator {
                     RecognisedLed {
                         id,
                         centre_px: region.centre_px,
+                        centre_sigma_px: region.centre_sigma_px,
+                        radius_px: region.radius_px,
+                        clipped: region.clipped,
                         confidence,
                         used: false,
                     },

@@ -38,6 +38,11 @@ pub const BUILTINS: &[(&str, &str)] = &[
 
 /// Height of the camera's optical centre in the paper scenarios, metres.
 pub const PAPER_CAMERA_HEIGHT: f64 = 0.25;
+/// Where the camera's optical centre sits relative to the robot's turning
+/// axis, `[forward, left]`, metres: 8 mm ahead of and 5 mm to the right of
+/// the midpoint of the wheels. Turning on the spot, the camera circles the
+/// axis at this radius.
+pub const PAPER_LEVER_ARM: [f64; 2] = [0.008, -0.005];
 /// The platform centre, where the calibration recordings are made.
 pub const PAPER_CENTRE: [f64; 2] = [0.86, 0.86];
 
@@ -80,8 +85,11 @@ pub fn paper_map() -> LampMap {
 /// little less distorting than its nominal coefficients, lamps a few
 /// millimetres from where the map says, 5 % apart in brightness, their
 /// crystal-timed tones 0.02 % and their duty cycles 0.3 % off nominal.
+/// The three paper scenarios are recordings of one installation: they share
+/// its seed, so their lamps are off by the same amounts.
 pub fn paper_installation() -> Installation {
     Installation {
+        seed: Some(1),
         principal_point_offset_px: [17.0, -11.0],
         mount_rotation: [0.0035, -0.0035, 0.0],
         focal_length_error: 0.002,
@@ -181,6 +189,7 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
                 yaw_start: 0.0,
                 yaw_step: PI / 6.0,
                 count: 12,
+                lever_arm: PAPER_LEVER_ARM,
             },
         ),
         "paper-dispersion" => paper(

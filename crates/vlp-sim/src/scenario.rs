@@ -84,6 +84,12 @@ impl CameraSpec {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Installation {
+    /// Seed of the installation's own random errors (each lamp's position,
+    /// brightness and tone tolerances); the scenario's `seed` when absent.
+    /// Recordings of one plant (calibration and evaluation) share it, as
+    /// they share its lamps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
     /// True principal point minus nominal, pixels `[du, dv]`.
     pub principal_point_offset_px: [f64; 2],
     /// The camera's tilt in its mount, rotation vector, radians.
@@ -149,6 +155,13 @@ pub enum Trajectory {
         yaw_step: f64,
         /// Frames.
         count: u32,
+        /// Where the optical centre sits relative to the turning axis, in
+        /// the robot's frame `[forward, left]`, metres: a robot turns about
+        /// the midpoint of its wheels, which no mount puts exactly under the
+        /// lens. The camera's position at heading `yaw` is
+        /// `at + Rz(yaw) * lever_arm`.
+        #[serde(default)]
+        lever_arm: [f64; 2],
     },
     /// Frames at one known spot at random headings (the dispersion method).
     Dispersion {
@@ -426,9 +439,20 @@ impl ScenarioSpec {
                 yaw_start,
                 yaw_step,
                 count,
+                lever_arm,
             } => {
-                if *count == 0 || !at.iter().chain([z, yaw_start, yaw_step]).all(|v| v.is_finite()) {
-                    return Err(field_err(origin, t, "count >= 1 and finite at, z, yaw_start, yaw_step"));
+                if *count == 0
+                    || !at
+                        .iter()
+                        .chain(lever_arm)
+                        .chain([z, yaw_start, yaw_step])
+                        .all(|v| v.is_finite())
+                {
+                    return Err(field_err(
+                        origin,
+                        t,
+                        "count >= 1 and finite at, z, yaw_start, yaw_step, lever_arm",
+                    ));
                 }
             }
             Trajectory::Dispersion { at, z, count } => {
@@ -494,7 +518,7 @@ impl ScenarioSpec {
         let mut true_tones = Vec::with_capacity(self.map.lamps().len());
         let mut lamps = Vec::with_capacity(self.map.lamps().len());
         for (i, l) in self.map.lamps().iter().enumerate() {
-            let mut rng = stream(self.seed, Stream::Installation, i as u64);
+            let mut rng = stream(inst.seed.unwrap_or(self.seed), Stream::Installation, i as u64);
             let mut p = Vector3::from(l.position);
             p.x += gauss(&mut rng, inst.lamp_position_sigma);
             p.y += gauss(&mut rng, inst.lamp_position_sigma);
@@ -609,8 +633,15 @@ impl ScenarioSpec {
                 yaw_start,
                 yaw_step,
                 count,
+                lever_arm,
             } => (0..*count as usize)
-                .map(|k| still(k, at[0], at[1], *z, yaw_start + yaw_step * k as f64))
+                .map(|k| {
+                    let yaw = yaw_start + yaw_step * k as f64;
+                    let (s, c) = yaw.sin_cos();
+                    let x = at[0] + c * lever_arm[0] - s * lever_arm[1];
+                    let y = at[1] + s * lever_arm[0] + c * lever_arm[1];
+                    still(k, x, y, *z, yaw)
+                })
                 .collect(),
             Trajectory::Dispersion { at, z, count } => (0..*count as usize)
                 .map(|k| still(k, at[0], at[1], *z, random_yaw(k)))
@@ -778,17 +809,51 @@ mod tests {
                 .iter()
                 .all(|l| (l.brightness - 1.0).abs() < 5.0 * inst.lamp_brightness_sigma)
         );
-        // The same seed gives the same installation; another seed another.
+        // The same seed gives the same installation. Another scenario seed
+        // is another recording of the same plant (the installation has its
+        // own seed); another installation seed, another plant.
         let again = spec.resolve().unwrap();
         assert_eq!(again.renderer.lamps, s.renderer.lamps);
-        let other = ScenarioSpec {
+        let other_recording = ScenarioSpec {
             seed: 77,
             ..spec.clone()
         }
         .resolve()
         .unwrap();
-        assert_ne!(other.renderer.lamps, s.renderer.lamps);
-        assert_ne!(other.frames[0].yaw, s.frames[0].yaw);
+        assert_eq!(other_recording.renderer.lamps, s.renderer.lamps);
+        assert_ne!(other_recording.frames[0].yaw, s.frames[0].yaw);
+        let mut other_plant = spec.clone();
+        other_plant.installation.seed = Some(77);
+        assert_ne!(other_plant.resolve().unwrap().renderer.lamps, s.renderer.lamps);
+        // Without its own seed, the installation follows the scenario's.
+        let mut unseeded = spec.clone();
+        unseeded.installation.seed = None;
+        let a = unseeded.resolve().unwrap();
+        unseeded.seed = 77;
+        assert_ne!(unseeded.resolve().unwrap().renderer.lamps, a.renderer.lamps);
+        // The three paper recordings are of one plant.
+        let rotation = builtin("paper-rotation").unwrap().resolve().unwrap();
+        assert_eq!(rotation.renderer.lamps, s.renderer.lamps);
+    }
+
+    #[test]
+    fn a_turning_robot_carries_the_camera_round_its_axis() {
+        let spec = builtin("paper-rotation").unwrap();
+        let Trajectory::Rotation { at, lever_arm, .. } = spec.trajectory else {
+            panic!("paper-rotation turns")
+        };
+        assert!(lever_arm[0].hypot(lever_arm[1]) > 0.005);
+        for f in spec.resolve().unwrap().frames {
+            let (s, c) = f.yaw.sin_cos();
+            let expected = [
+                at[0] + c * lever_arm[0] - s * lever_arm[1],
+                at[1] + s * lever_arm[0] + c * lever_arm[1],
+            ];
+            assert!((f.position.x - expected[0]).abs() < 1e-12 && (f.position.y - expected[1]).abs() < 1e-12);
+            // The camera's distance from the axis is the lever arm's length.
+            let r = (f.position.x - at[0]).hypot(f.position.y - at[1]);
+            assert!((r - lever_arm[0].hypot(lever_arm[1])).abs() < 1e-12);
+        }
     }
 
     #[test]

@@ -264,6 +264,8 @@ pub fn expose<R: Rng>(cfg: &SensorConfig, signal: &[f32], out: &mut [u16], rng: 
             e += var.sqrt() * g;
         }
         let v = (e / fw + cfg.dark_level).clamp(0.0, 1.0);
-        *o = (v * max).round() as u16;
+        // `round` for a value >= 0, without the libm call (a tenth of a
+        // frame's rendering time otherwise).
+        *o = (v * max + 0.5) as u16;
     }
 }

@@ -174,18 +174,33 @@ fn harmonic_power(profile: &RowProfile, mean: f64, f: f64) -> f64 {
 
 /// Best (off, amplitude) for a fixed waveform, by linear least squares
 /// over the rows below the ceiling, and the cost of the clipped model.
-fn linear_levels(profile: &RowProfile, cfg: &StripeConfig, period: f64, duty: f64, phase: f64) -> (f64, f64, f64) {
+/// `g` is scratch space (each row's exposure fraction, computed once: this
+/// is the inner loop of the start grids).
+fn linear_levels(
+    profile: &RowProfile,
+    cfg: &StripeConfig,
+    period: f64,
+    duty: f64,
+    phase: f64,
+    g: &mut Vec<f64>,
+) -> (f64, f64, f64) {
+    g.clear();
+    g.extend(
+        profile
+            .rows
+            .iter()
+            .map(|&r| on_fraction(r, period, duty, phase, cfg.exposure_rows)),
+    );
     let (mut n, mut sg, mut sgg, mut sv, mut sgv) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for (&r, &v) in profile.rows.iter().zip(&profile.values) {
+    for (&gi, &v) in g.iter().zip(&profile.values) {
         if v >= cfg.ceiling * 0.999 {
             continue;
         }
-        let g = on_fraction(r, period, duty, phase, cfg.exposure_rows);
         n += 1.0;
-        sg += g;
-        sgg += g * g;
+        sg += gi;
+        sgg += gi * gi;
         sv += v;
-        sgv += g * v;
+        sgv += gi * v;
     }
     let det = n * sgg - sg * sg;
     let (off, amp) = if det.abs() > 1e-9 {
@@ -196,12 +211,11 @@ fn linear_levels(profile: &RowProfile, cfg: &StripeConfig, period: f64, duty: f6
         // whose transitions were all lost; a coarse guess suffices here.
         (sv / n.max(1.0), cfg.ceiling)
     };
-    let cost: f64 = profile
-        .rows
+    let cost: f64 = g
         .iter()
         .zip(&profile.values)
-        .map(|(&r, &v)| {
-            let m = (off + amp * on_fraction(r, period, duty, phase, cfg.exposure_rows)).min(cfg.ceiling);
+        .map(|(&gi, &v)| {
+            let m = (off + amp * gi).min(cfg.ceiling);
             (m - v) * (m - v)
         })
         .sum();
@@ -325,11 +339,12 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
         // Clipped plateaus are flat: only the rows at the edges pull the
         // phase, so the grid must start within about half a row of it.
         let phases = phase_steps(period);
+        let mut g = Vec::with_capacity(profile.rows.len());
         for di in 0..=16 {
             let duty = 0.1 + 0.05 * f64::from(di);
             for pi in 0..phases {
                 let phase = period * f64::from(pi) / f64::from(phases);
-                let (off, amp, cost) = linear_levels(profile, cfg, period, duty, phase);
+                let (off, amp, cost) = linear_levels(profile, cfg, period, duty, phase, &mut g);
                 if amp > 0.0 && cost < start.0 {
                     start = (cost, off, amp, duty, phase);
                 }
@@ -560,10 +575,11 @@ pub fn test_tone(
     // Starts on a fine phase grid, ranked by the cheap linear fit of the
     // levels; the best few are refined.
     let phases = phase_steps(period_rows);
+    let mut g = Vec::with_capacity(profile.rows.len());
     let mut starts: Vec<(f64, f64, f64, f64)> = (0..phases)
         .filter_map(|pi| {
             let phase = period_rows * f64::from(pi) / f64::from(phases);
-            let (off, amp, cost) = linear_levels(profile, cfg, period_rows, duty, phase);
+            let (off, amp, cost) = linear_levels(profile, cfg, period_rows, duty, phase, &mut g);
             (amp > 0.0).then_some((cost, off, amp, phase))
         })
         .collect();

@@ -1,0 +1,458 @@
+//! `vlp calibrate rotation | dispersion | joint` (contract §5): corrected
+//! camera files from calibration recordings.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use rayon::prelude::*;
+use vlp_calib::{Centre, DispersionConfig, FrameLamps, JointConfig, LampPoint, Recording, RotationConfig, Station};
+use vlp_core::{CameraInfo, LampMap};
+use vlp_pipeline::{Locator, LocatorConfig};
+
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// The seed's rotation method: frames at one spot while the camera turns about the vertical.
+    Rotation(RotationArgs),
+    /// The seed's dispersion method: frames with the optical centre at a known floor position.
+    Dispersion(DispersionArgs),
+    /// Principal point, mount tilt and what else the recordings determine, by least squares on the reprojection error.
+    Joint(JointArgs),
+}
+
+#[derive(clap::Args)]
+pub struct Common {
+    /// The lamp map (TOML).
+    #[arg(long)]
+    map: PathBuf,
+    /// The camera file to correct (ROS camera_info YAML with line_time and exposure_time).
+    #[arg(long)]
+    camera: PathBuf,
+    /// Where to write the corrected camera file.
+    #[arg(short, long, value_name = "CORRECTED.yaml")]
+    output: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(short, long)]
+    jobs: Option<usize>,
+}
+
+#[derive(clap::Args)]
+pub struct RotationArgs {
+    #[command(flatten)]
+    common: Common,
+    /// The frames (image files, or folders of them).
+    #[arg(required = true)]
+    images: Vec<PathBuf>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum CentreArg {
+    /// The mean of the frames' offsets.
+    Mean,
+    /// The centre of their smallest enclosing circle (the seed's dispersion circle).
+    Circle,
+}
+
+#[derive(clap::Args)]
+pub struct DispersionArgs {
+    #[command(flatten)]
+    common: Common,
+    /// The optical centre's known floor position, metres.
+    #[arg(long, value_name = "X,Y", value_parser = parse_xy)]
+    at: [f64; 2],
+    /// The optical centre's height above the floor, metres (estimated when not given).
+    #[arg(long, value_name = "Z")]
+    height: Option<f64>,
+    /// Which centre of the per-frame offsets to take.
+    #[arg(long, value_enum, default_value = "mean")]
+    centre: CentreArg,
+    /// The frames (image files, or folders of them).
+    #[arg(required = true)]
+    images: Vec<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub struct JointArgs {
+    #[command(flatten)]
+    common: Common,
+    /// A rotation recording: frames turning on the spot at an unknown position (a folder, or an image; repeatable).
+    #[arg(long, value_name = "PATH")]
+    rotation: Vec<PathBuf>,
+    /// A recording at a known spot: `X,Y:PATH`, the optical centre at (X, Y) metres, any headings (repeatable).
+    #[arg(long, value_name = "X,Y:PATH", value_parser = parse_spot)]
+    dispersion: Vec<([f64; 2], PathBuf)>,
+    /// The optical centre's height above the floor, metres (estimated when not given).
+    #[arg(long, value_name = "Z")]
+    height: Option<f64>,
+    /// Also write the map with each lamp moved by its survey correction (where the recordings put it).
+    #[arg(long, value_name = "MAP.toml")]
+    map_output: Option<PathBuf>,
+}
+
+fn parse_xy(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [x, y] = parts[..] else {
+        return Err(format!("`{s}`: expected X,Y in metres, e.g. 0.86,0.86"));
+    };
+    let num = |t: &str| t.parse::<f64>().ok().filter(|v| v.is_finite());
+    match (num(x), num(y)) {
+        (Some(x), Some(y)) => Ok([x, y]),
+        _ => Err(format!("`{s}`: expected two numbers X,Y in metres")),
+    }
+}
+
+fn parse_spot(s: &str) -> Result<([f64; 2], PathBuf), String> {
+    let Some((xy, path)) = s.split_once(':') else {
+        return Err(format!(
+            "`{s}`: expected X,Y:PATH, e.g. 0.86,0.86:recordings/dispersion"
+        ));
+    };
+    Ok((parse_xy(xy)?, PathBuf::from(path)))
+}
+
+/// Image files of a path: the path itself, or a folder's image files in
+/// name order (a scenario folder's `images/` when it has one).
+pub fn image_files(path: &Path) -> Result<Vec<PathBuf>> {
+    if !path.is_dir() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let dir = if path.join("images").is_dir() {
+        path.join("images")
+    } else {
+        path.to_path_buf()
+    };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .with_context(|| format!("cannot read the folder {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                matches!(
+                    e.to_ascii_lowercase().as_str(),
+                    "png" | "jpg" | "jpeg" | "tif" | "tiff" | "pgm"
+                )
+            })
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        bail!("{}: no image files (png, jpg, tiff, pgm) in it", dir.display());
+    }
+    Ok(files)
+}
+
+fn expand(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        out.extend(image_files(p)?);
+    }
+    Ok(out)
+}
+
+/// The recognised lamps of each image; an image that cannot be read or
+/// shows no lamp is reported and left out.
+pub fn observe(locator: &Locator, images: &[PathBuf], pool: &rayon::ThreadPool) -> (Vec<FrameLamps>, Vec<String>) {
+    let results: Vec<Result<FrameLamps, String>> = pool.install(|| {
+        images
+            .par_iter()
+            .map_init(
+                || locator.clone(),
+                |loc, path| {
+                    let image = path.to_string_lossy().into_owned();
+                    let frame = vlp_io::read_frame(path).map_err(|e| format!("{image}: {e}"))?;
+                    let seen = loc.observe(&frame).map_err(|e| format!("{image}: {e}"))?;
+                    Ok(frame_lamps(image, &seen))
+                },
+            )
+            .collect()
+    });
+    let mut frames = Vec::new();
+    let mut problems = Vec::new();
+    for r in results {
+        match r {
+            Ok(f) => frames.push(f),
+            Err(e) => problems.push(e),
+        }
+    }
+    (frames, problems)
+}
+
+/// A frame's whole recognised lamps as calibration points (a lamp cut by
+/// the frame's edge has a less certain centre, and calibration has frames
+/// to spare).
+pub fn frame_lamps(image: String, seen: &vlp_pipeline::Observed) -> FrameLamps {
+    FrameLamps {
+        image,
+        points: seen
+            .leds
+            .iter()
+            .filter(|l| !l.clipped)
+            .map(|l| LampPoint {
+                id: l.id,
+                centre_px: l.centre_px,
+                sigma_px: l.centre_sigma_px,
+            })
+            .collect(),
+    }
+}
+
+struct Setup {
+    map: LampMap,
+    camera: CameraInfo,
+    locator: Locator,
+    pool: rayon::ThreadPool,
+}
+
+fn setup(c: &Common) -> Result<Setup> {
+    let map = LampMap::load(&c.map)?;
+    let camera = CameraInfo::load(&c.camera)?;
+    map.check_camera(&camera, &c.map)?;
+    let locator =
+        Locator::new(map.clone(), &camera, LocatorConfig::new(&camera, &map)).context("cannot set up the detector")?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(c.jobs.unwrap_or(0))
+        .build()
+        .context("cannot start worker threads")?;
+    Ok(Setup {
+        map,
+        camera,
+        locator,
+        pool,
+    })
+}
+
+fn check_height(h: Option<f64>) -> Result<()> {
+    if let Some(h) = h
+        && !h.is_finite()
+    {
+        bail!("--height {h}: not a number");
+    }
+    Ok(())
+}
+
+fn write_camera(path: &Path, camera: &CameraInfo, header: &str) -> Result<()> {
+    let mut text = String::new();
+    for line in header.lines() {
+        let _ = writeln!(text, "# {line}");
+    }
+    text.push_str(&camera.to_yaml_string());
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn report_problems(problems: &[String]) {
+    for p in problems {
+        eprintln!("vlp calibrate: left out {p}");
+    }
+}
+
+pub fn run(command: &Command) -> Result<()> {
+    match command {
+        Command::Rotation(a) => run_rotation(a),
+        Command::Dispersion(a) => run_dispersion(a),
+        Command::Joint(a) => run_joint(a),
+    }
+}
+
+fn run_rotation(a: &RotationArgs) -> Result<()> {
+    let s = setup(&a.common)?;
+    let images = expand(&a.images)?;
+    let (frames, problems) = observe(&s.locator, &images, &s.pool);
+    report_problems(&problems);
+    let cal = vlp_calib::rotation(&s.camera, &frames, RotationConfig::default())
+        .with_context(|| format!("rotation calibration from {} frame(s)", frames.len()))?;
+    let sigma = cal.covariance_px2.symmetric_eigenvalues().max().max(0.0).sqrt();
+    let mut report = String::new();
+    let _ = writeln!(
+        report,
+        "vlp calibrate rotation: {} frame(s), {} lamp circle(s)",
+        frames.len(),
+        cal.circles.len()
+    );
+    for c in &cal.circles {
+        let _ = writeln!(
+            report,
+            "  lamp {}: {} points, radius {:.2} px, turned {:.0} deg, rms {:.3} px",
+            c.id, c.points, c.radius_px, c.turn_deg, c.rms_px
+        );
+    }
+    let _ = writeln!(
+        report,
+        "principal point: ({:.3}, {:.3}) px, moved by ({:+.3}, {:+.3}) px, +- {sigma:.3} px",
+        cal.camera.cx(),
+        cal.camera.cy(),
+        cal.shift_px.x,
+        cal.shift_px.y
+    );
+    let _ = writeln!(
+        report,
+        "it is the pixel that sees the turning axis (any mount tilt is folded into it; a camera off the axis moves it by f d / h)"
+    );
+    if !cal.outliers.is_empty() {
+        let _ = writeln!(report, "outliers left out: {:?}", cal.outliers);
+    }
+    crate::emit(&report)?;
+    write_camera(
+        &a.common.output,
+        &cal.camera,
+        &format!(
+            "vlp calibrate rotation: principal point moved by ({:+.3}, {:+.3}) px (+- {sigma:.3} px) from {}",
+            cal.shift_px.x,
+            cal.shift_px.y,
+            a.common.camera.display()
+        ),
+    )?;
+    eprintln!("vlp calibrate: wrote {}", a.common.output.display());
+    Ok(())
+}
+
+fn run_dispersion(a: &DispersionArgs) -> Result<()> {
+    check_height(a.height)?;
+    let s = setup(&a.common)?;
+    let images = expand(&a.images)?;
+    let (frames, problems) = observe(&s.locator, &images, &s.pool);
+    report_problems(&problems);
+    let mut cfg = DispersionConfig::at(a.at);
+    cfg.height = a.height;
+    cfg.centre = match a.centre {
+        CentreArg::Mean => Centre::Mean,
+        CentreArg::Circle => Centre::Circle,
+    };
+    let cal = vlp_calib::dispersion(&s.camera, &s.map, &frames, cfg)
+        .with_context(|| format!("dispersion calibration from {} frame(s)", frames.len()))?;
+    let mut report = String::new();
+    let _ = writeln!(
+        report,
+        "vlp calibrate dispersion: {} frame(s) located at the known spot ({}, {})",
+        cal.frames_used, a.at[0], a.at[1]
+    );
+    for (image, why) in &cal.frames_refused {
+        let _ = writeln!(report, "  not located: {image}: {why}");
+    }
+    let _ = writeln!(
+        report,
+        "mean position error: {:.2} mm before, {:.2} mm after; dispersion circle radius after {:.2} mm",
+        cal.mean_error_before_m * 1e3,
+        cal.mean_error_after_m * 1e3,
+        cal.dispersion_radius_m * 1e3
+    );
+    let _ = writeln!(
+        report,
+        "principal point: ({:.3}, {:.3}) px, moved by ({:+.3}, {:+.3}) px, +- {:.3} px",
+        cal.camera.cx(),
+        cal.camera.cy(),
+        cal.shift_px.x,
+        cal.shift_px.y,
+        cal.sigma_px
+    );
+    let _ = writeln!(
+        report,
+        "it is the pixel that sees the vertical, with whatever else is wrong at this spot folded in"
+    );
+    crate::emit(&report)?;
+    write_camera(
+        &a.common.output,
+        &cal.camera,
+        &format!(
+            "vlp calibrate dispersion at ({}, {}): principal point moved by ({:+.3}, {:+.3}) px from {}",
+            a.at[0],
+            a.at[1],
+            cal.shift_px.x,
+            cal.shift_px.y,
+            a.common.camera.display()
+        ),
+    )?;
+    eprintln!("vlp calibrate: wrote {}", a.common.output.display());
+    Ok(())
+}
+
+fn run_joint(a: &JointArgs) -> Result<()> {
+    check_height(a.height)?;
+    if a.rotation.is_empty() && a.dispersion.is_empty() {
+        bail!("no recordings: give --rotation PATH and/or --dispersion X,Y:PATH");
+    }
+    let s = setup(&a.common)?;
+    let mut recordings = Vec::new();
+    for path in &a.rotation {
+        let (frames, problems) = observe(&s.locator, &image_files(path)?, &s.pool);
+        report_problems(&problems);
+        recordings.push(Recording {
+            station: Station::Turning,
+            frames,
+        });
+    }
+    for (at, path) in &a.dispersion {
+        let (frames, problems) = observe(&s.locator, &image_files(path)?, &s.pool);
+        report_problems(&problems);
+        recordings.push(Recording {
+            station: Station::Known(*at),
+            frames,
+        });
+    }
+    let cfg = JointConfig {
+        height: a.height,
+        ..JointConfig::default()
+    };
+    let cal = vlp_calib::joint(&s.camera, &s.map, &recordings, cfg).context("joint calibration")?;
+    let report = joint_report(&cal);
+    crate::emit(&report)?;
+    write_camera(
+        &a.common.output,
+        &cal.camera,
+        &format!(
+            "vlp calibrate joint: principal point moved by ({:+.3}, {:+.3}) px from {}",
+            cal.shift_px.x,
+            cal.shift_px.y,
+            a.common.camera.display()
+        ),
+    )?;
+    eprintln!("vlp calibrate: wrote {}", a.common.output.display());
+    if let Some(path) = &a.map_output {
+        cal.corrected_map(&s.map).context("the corrected map")?.save(path)?;
+        eprintln!("vlp calibrate: wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The joint method's estimates as a table.
+pub fn joint_report(cal: &vlp_calib::JointCalibration) -> String {
+    let mut r = String::new();
+    let _ = writeln!(
+        r,
+        "vlp calibrate joint: {} frame(s), {} lamp point(s), rms reprojection error {:.3} px",
+        cal.frames_used, cal.points_used, cal.rms_px
+    );
+    for (image, why) in &cal.frames_refused {
+        let _ = writeln!(r, "  not used: {image}: {why}");
+    }
+    for e in &cal.estimates {
+        if e.determined {
+            let _ = writeln!(r, "  {:<26} {:>14.6} +- {:.6} {}", e.name, e.value, e.sigma, e.unit);
+        } else {
+            let _ = writeln!(
+                r,
+                "  {:<26} {:>14.6} (not determined: kept) {}",
+                e.name, e.value, e.unit
+            );
+        }
+    }
+    for (id, d, sigma) in &cal.lamp_corrections {
+        let _ = writeln!(
+            r,
+            "  lamp {id} survey correction  ({:+.1}, {:+.1}) mm +- {:.1} mm",
+            d[0] * 1e3,
+            d[1] * 1e3,
+            sigma * 1e3
+        );
+    }
+    let _ = writeln!(
+        r,
+        "the pixel that sees the vertical moved by ({:+.3}, {:+.3}) px",
+        cal.vertical_shift_px.x, cal.vertical_shift_px.y
+    );
+    for n in &cal.notes {
+        let _ = writeln!(r, "note: {n}");
+    }
+    if !cal.outliers.is_empty() {
+        let _ = writeln!(r, "outliers left out: {:?}", cal.outliers);
+    }
+    r
+}

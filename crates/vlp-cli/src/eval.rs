@@ -1,0 +1,184 @@
+//! `vlp eval`: scores positioning results against a scenario's truth, with
+//! a report and the seed's plots.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use rayon::prelude::*;
+use vlp_core::{CameraInfo, FrameTruth, LampMap};
+use vlp_eval::{LedPoint, LocatedFrame, Score};
+use vlp_pipeline::{Located, Locator, LocatorConfig};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A scenario folder (with truth.jsonl, map.toml, camera.yaml) or its truth.jsonl.
+    scenario: PathBuf,
+    /// `vlp locate` output to score, `FILE` or `LABEL=FILE` (repeatable: the plots compare them).
+    /// Without it, the pipeline is run on the scenario's images and timed.
+    #[arg(long, value_name = "[LABEL=]FILE")]
+    located: Vec<String>,
+    /// The camera file to locate with when running the pipeline (default: the scenario's).
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// The lamp map to locate with when running the pipeline (default: the scenario's).
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Where to write report.md, report.json and the plots (default: SCENARIO/eval).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Worker threads when running the pipeline (default: all cores).
+    #[arg(short, long)]
+    jobs: Option<usize>,
+}
+
+/// Where a scenario's files are.
+pub struct ScenarioFiles {
+    pub dir: PathBuf,
+    pub truth: Vec<FrameTruth>,
+    pub frame_size: Option<(u32, u32)>,
+}
+
+pub fn load_truth(path: &Path) -> Result<ScenarioFiles> {
+    let (dir, truth_path) = if path.is_dir() {
+        (path.to_path_buf(), path.join("truth.jsonl"))
+    } else {
+        (
+            path.parent().unwrap_or(Path::new(".")).to_path_buf(),
+            path.to_path_buf(),
+        )
+    };
+    let text = std::fs::read_to_string(&truth_path).with_context(|| format!("cannot read {}", truth_path.display()))?;
+    let truth = FrameTruth::parse_jsonl(&text, &truth_path)?;
+    if truth.is_empty() {
+        bail!("{}: no frames", truth_path.display());
+    }
+    let frame_size = CameraInfo::load(dir.join("camera.yaml"))
+        .ok()
+        .map(|c| (c.width, c.height));
+    Ok(ScenarioFiles { dir, truth, frame_size })
+}
+
+/// A located frame as `vlp eval` scores it.
+pub fn located_frame(image: String, outcome: &Result<Located, String>, time_s: Option<f64>) -> LocatedFrame {
+    match outcome {
+        Ok(loc) => LocatedFrame {
+            image,
+            pose: Some([loc.pose.position.x, loc.pose.position.y, loc.pose.yaw]),
+            z: loc.pose.z_estimated.then_some(loc.pose.position.z),
+            leds: loc
+                .leds
+                .iter()
+                .map(|l| LedPoint {
+                    id: l.id,
+                    u: l.centre_px.x,
+                    v: l.centre_px.y,
+                })
+                .collect(),
+            error: None,
+            time_s,
+        },
+        Err(e) => LocatedFrame {
+            image,
+            pose: None,
+            z: None,
+            leds: Vec::new(),
+            error: Some(e.clone()),
+            time_s,
+        },
+    }
+}
+
+/// Writes report.md, report.json and the three plots; returns the Markdown.
+pub fn write_report(dir: &Path, title: &str, scores: &[Score]) -> Result<String> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let md = vlp_eval::markdown(title, scores);
+    std::fs::write(dir.join("report.md"), &md).with_context(|| format!("cannot write {}", dir.display()))?;
+    let json = serde_json::to_string_pretty(scores).context("cannot serialise the report")?;
+    std::fs::write(dir.join("report.json"), json + "\n").with_context(|| format!("cannot write {}", dir.display()))?;
+    vlp_eval::plot_cdf(&dir.join("error-cdf.png"), &format!("{title}: error CDF"), scores)?;
+    vlp_eval::plot_histogram(
+        &dir.join("error-histogram.png"),
+        &format!("{title}: error histogram"),
+        scores,
+    )?;
+    vlp_eval::plot_positions(
+        &dir.join("positions.png"),
+        &format!("{title}: true and located positions"),
+        scores,
+    )?;
+    Ok(md)
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let sc = load_truth(&args.scenario)?;
+    let mut scores = Vec::new();
+    for spec in &args.located {
+        let (label, file) = match spec.split_once('=') {
+            Some((l, f)) if !l.is_empty() => (l.to_owned(), PathBuf::from(f)),
+            _ => (
+                Path::new(spec)
+                    .file_stem()
+                    .map_or(spec.clone(), |s| s.to_string_lossy().into_owned()),
+                PathBuf::from(spec),
+            ),
+        };
+        let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
+        let results = vlp_eval::parse_results(&text, &file)?;
+        scores.push(
+            vlp_eval::score(&label, &sc.truth, &results, sc.frame_size).with_context(|| file.display().to_string())?,
+        );
+    }
+    if args.located.is_empty() {
+        let map_path = args.map.clone().unwrap_or_else(|| sc.dir.join("map.toml"));
+        let camera_path = args.camera.clone().unwrap_or_else(|| sc.dir.join("camera.yaml"));
+        let map = LampMap::load(&map_path)?;
+        let camera = CameraInfo::load(&camera_path)?;
+        map.check_camera(&camera, &map_path)?;
+        let locator = Locator::new(map.clone(), &camera, LocatorConfig::new(&camera, &map))
+            .context("cannot set up the locator")?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(args.jobs.unwrap_or(0))
+            .build()
+            .context("cannot start worker threads")?;
+        let start = Instant::now();
+        let results: Vec<LocatedFrame> = pool.install(|| {
+            sc.truth
+                .par_iter()
+                .map_init(
+                    || locator.clone(),
+                    |loc, t| {
+                        let path = sc.dir.join(&t.image);
+                        let t0 = Instant::now();
+                        let outcome = vlp_io::read_frame(&path)
+                            .map_err(|e| e.to_string())
+                            .and_then(|f| loc.locate(&f).map_err(|e| e.to_string()));
+                        located_frame(t.image.clone(), &outcome, Some(t0.elapsed().as_secs_f64()))
+                    },
+                )
+                .collect()
+        });
+        eprintln!(
+            "vlp eval: ran the pipeline on {} frame(s) in {:.1} s ({} thread(s)); times include reading the image",
+            results.len(),
+            start.elapsed().as_secs_f64(),
+            pool.current_num_threads()
+        );
+        let label = camera_path
+            .file_stem()
+            .map_or("vlp locate".into(), |s| s.to_string_lossy().into_owned());
+        scores.push(vlp_eval::score(&label, &sc.truth, &results, sc.frame_size)?);
+    }
+    let out = args.output.clone().unwrap_or_else(|| sc.dir.join("eval"));
+    let title = sc
+        .dir
+        .file_name()
+        .map_or("vlp eval".into(), |n| n.to_string_lossy().into_owned());
+    let md = write_report(&out, &title, &scores)?;
+    crate::emit(&md)?;
+    eprintln!(
+        "vlp eval: wrote report.md, report.json, error-cdf.png, error-histogram.png and positions.png to {}",
+        out.display()
+    );
+    Ok(())
+}

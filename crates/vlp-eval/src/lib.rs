@@ -1,0 +1,416 @@
+//! Scoring of positioning results against ground truth: the statistics of
+//! the seed's evaluation (mean, median, p90 and max horizontal error, the
+//! error CDF and histogram, true against located positions), identification
+//! accuracy and per-frame time, as a report (JSON or Markdown) and as plots.
+//!
+//! Conventions: errors are horizontal distances between the located and the
+//! true optical centre, metres (reported in millimetres); yaw errors are
+//! wrapped to (-180, 180] degrees; percentiles are nearest-rank (p90 is the
+//! smallest error that at least 90 % of the located frames do not exceed).
+//! A located result is matched to its truth frame by path: the result's
+//! `image` ends with the truth's `image` (the truth file names images
+//! relative to its scenario folder, `vlp locate` as it was given them).
+
+mod plot;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use vlp_core::{FrameTruth, normalize_angle};
+
+pub use plot::{PlotError, plot_cdf, plot_histogram, plot_positions};
+
+/// Why results could not be scored.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A line of a results file is not a result.
+    #[error("{file}: line {line}: {message}")]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// Results and truth do not fit together.
+    #[error("{0}")]
+    Mismatch(String),
+}
+
+/// One recognised lamp of a result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LedPoint {
+    /// LED-ID.
+    pub id: u16,
+    /// Image point, distorted pixels.
+    pub u: f64,
+    /// Image point, distorted pixels.
+    pub v: f64,
+}
+
+/// One frame's positioning result (a line of `vlp locate`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocatedFrame {
+    /// The image as given to `vlp locate`.
+    pub image: String,
+    /// The pose, when located: x, y (metres), yaw (radians).
+    pub pose: Option<[f64; 3]>,
+    /// The estimated height, metres, when reported.
+    pub z: Option<f64>,
+    /// The recognised lamps.
+    pub leds: Vec<LedPoint>,
+    /// Why it was not located.
+    pub error: Option<String>,
+    /// Time to process the frame, seconds, when measured.
+    pub time_s: Option<f64>,
+}
+
+/// Parses `vlp locate` output (JSON lines); errors name the line.
+pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalError> {
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let err = |message: String| EvalError::Parse {
+            file: file.to_path_buf(),
+            line: i + 1,
+            message,
+        };
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| err(e.to_string()))?;
+        let image = v["image"]
+            .as_str()
+            .ok_or_else(|| err("no `image` string".into()))?
+            .to_owned();
+        let ok = v["ok"].as_bool().ok_or_else(|| err("no `ok` boolean".into()))?;
+        let num = |k: &str| v[k].as_f64();
+        let pose = if ok {
+            match (num("x"), num("y"), num("yaw")) {
+                (Some(x), Some(y), Some(yaw)) => Some([x, y, yaw]),
+                _ => return Err(err("`ok` is true but `x`, `y` or `yaw` is missing".into())),
+            }
+        } else {
+            None
+        };
+        let mut leds = Vec::new();
+        if let Some(list) = v["leds"].as_array() {
+            for l in list {
+                let id = l["id"]
+                    .as_u64()
+                    .and_then(|id| u16::try_from(id).ok())
+                    .ok_or_else(|| err("a lamp without an integer `id`".into()))?;
+                match (l["u"].as_f64(), l["v"].as_f64()) {
+                    (Some(u), Some(vv)) => leds.push(LedPoint { id, u, v: vv }),
+                    _ => return Err(err(format!("lamp {id} without `u` and `v`"))),
+                }
+            }
+        }
+        out.push(LocatedFrame {
+            image,
+            pose,
+            z: num("z"),
+            leds,
+            error: v["error"].as_str().map(str::to_owned),
+            time_s: num("time_s"),
+        });
+    }
+    Ok(out)
+}
+
+/// Summary statistics of a set of values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stats {
+    /// Count.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Median.
+    pub median: f64,
+    /// 90th percentile (nearest rank).
+    pub p90: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Root mean square.
+    pub rms: f64,
+}
+
+impl Stats {
+    /// The statistics of `values` (NaN-free); `None` when empty.
+    pub fn of(values: &[f64]) -> Option<Self> {
+        if values.is_empty() {
+            return None;
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        };
+        let rank = ((0.9 * n as f64).ceil() as usize).clamp(1, n);
+        Some(Self {
+            n,
+            mean: v.iter().sum::<f64>() / n as f64,
+            median,
+            p90: v[rank - 1],
+            max: v[n - 1],
+            rms: (v.iter().map(|x| x * x).sum::<f64>() / n as f64).sqrt(),
+        })
+    }
+
+    fn scaled(self, k: f64) -> Self {
+        Self {
+            mean: self.mean * k,
+            median: self.median * k,
+            p90: self.p90 * k,
+            max: self.max * k,
+            rms: self.rms * k,
+            ..self
+        }
+    }
+}
+
+/// One located frame against its truth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FrameScore {
+    /// Index of the truth frame.
+    pub frame: u32,
+    /// True position, metres.
+    pub true_xy: [f64; 2],
+    /// Located position, metres.
+    pub located_xy: [f64; 2],
+    /// Horizontal error, metres.
+    pub error_m: f64,
+    /// Yaw error, degrees.
+    pub yaw_error_deg: f64,
+}
+
+/// The score of one set of results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Score {
+    /// Name of the set (a method, a calibration).
+    pub label: String,
+    /// Frames in the truth.
+    pub frames: usize,
+    /// Frames with a result.
+    pub results: usize,
+    /// Frames located.
+    pub located: usize,
+    /// `located / frames`.
+    pub located_fraction: f64,
+    /// Whole lamps (disk inside the frame) in the located frames.
+    pub whole_lamps: usize,
+    /// Of them, recognised with the right ID.
+    pub identified: usize,
+    /// Recognised lamps whose ID is not that of the lamp at their image
+    /// point (or where there is no lamp).
+    pub wrong_ids: usize,
+    /// `identified / whole_lamps`.
+    pub identification_rate: f64,
+    /// Horizontal error, millimetres.
+    pub error_mm: Option<Stats>,
+    /// Absolute yaw error, degrees.
+    pub yaw_error_deg: Option<Stats>,
+    /// Absolute height error, millimetres (frames that report `z`).
+    pub z_error_mm: Option<Stats>,
+    /// Time per frame, milliseconds (when measured).
+    pub time_ms: Option<Stats>,
+    /// The reasons frames were not located, with their counts, most common first.
+    pub failures: Vec<(String, usize)>,
+    /// Each located frame.
+    #[serde(skip)]
+    pub per_frame: Vec<FrameScore>,
+}
+
+/// How far (pixels) a recognised lamp's point may be from the true point of
+/// the lamp it names.
+pub const ID_TOLERANCE_PX: f64 = 2.0;
+
+/// Scores `results` against `truth`. `frame_size` (width, height) lets a
+/// lamp cut by the frame's edge, whose centre lies outside the frame and so
+/// has no truth entry, go uncounted instead of wrong.
+pub fn score(
+    label: &str,
+    truth: &[FrameTruth],
+    results: &[LocatedFrame],
+    frame_size: Option<(u32, u32)>,
+) -> Result<Score, EvalError> {
+    let by_image: HashMap<&str, usize> = truth.iter().enumerate().map(|(i, t)| (t.image.as_str(), i)).collect();
+    let mut seen = vec![false; truth.len()];
+    let (mut located, mut whole, mut identified, mut wrong) = (0, 0, 0, 0);
+    let (mut errors, mut yaw_errors, mut z_errors, mut times) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut per_frame = Vec::new();
+    let mut failures: HashMap<String, usize> = HashMap::new();
+    for r in results {
+        let Some(i) = match_truth(&r.image, &by_image) else {
+            return Err(EvalError::Mismatch(format!(
+                "result for `{}` has no frame in the truth (truth images are like `{}`)",
+                r.image,
+                truth.first().map_or("", |t| t.image.as_str())
+            )));
+        };
+        if seen[i] {
+            return Err(EvalError::Mismatch(format!(
+                "two results for the frame `{}`",
+                truth[i].image
+            )));
+        }
+        seen[i] = true;
+        let t = &truth[i];
+        if let Some(s) = r.time_s {
+            times.push(s * 1e3);
+        }
+        let Some([x, y, yaw]) = r.pose else {
+            let reason = r.error.as_deref().map_or("no reason given".to_string(), failure_kind);
+            *failures.entry(reason).or_default() += 1;
+            continue;
+        };
+        located += 1;
+        let error = (x - t.x).hypot(y - t.y);
+        let yaw_error = normalize_angle(yaw - t.yaw).to_degrees();
+        errors.push(error);
+        yaw_errors.push(yaw_error.abs());
+        if let Some(z) = r.z {
+            z_errors.push((z - t.z).abs());
+        }
+        per_frame.push(FrameScore {
+            frame: t.frame,
+            true_xy: [t.x, t.y],
+            located_xy: [x, y],
+            error_m: error,
+            yaw_error_deg: yaw_error,
+        });
+        whole += t.leds.iter().filter(|l| l.complete).count();
+        for led in &r.leds {
+            match t.leds.iter().find(|l| l.id == led.id) {
+                Some(l) if (l.u - led.u).hypot(l.v - led.v) < ID_TOLERANCE_PX => identified += usize::from(l.complete),
+                None if frame_size.is_some_and(|(w, h)| {
+                    !(-0.5..f64::from(w) - 0.5).contains(&led.u) || !(-0.5..f64::from(h) - 0.5).contains(&led.v)
+                }) => {}
+                _ => wrong += 1,
+            }
+        }
+    }
+    let mut failures: Vec<(String, usize)> = failures.into_iter().collect();
+    failures.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    let frac = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+    Ok(Score {
+        label: label.to_owned(),
+        frames: truth.len(),
+        results: results.len(),
+        located,
+        located_fraction: frac(located, truth.len()),
+        whole_lamps: whole,
+        identified,
+        wrong_ids: wrong,
+        identification_rate: frac(identified, whole),
+        error_mm: Stats::of(&errors).map(|s| s.scaled(1e3)),
+        yaw_error_deg: Stats::of(&yaw_errors),
+        z_error_mm: Stats::of(&z_errors).map(|s| s.scaled(1e3)),
+        time_ms: Stats::of(&times),
+        failures,
+        per_frame,
+    })
+}
+
+/// The truth frame whose image the result's path ends with.
+fn match_truth(image: &str, by_image: &HashMap<&str, usize>) -> Option<usize> {
+    let path = Path::new(image);
+    let parts: Vec<&std::ffi::OsStr> = path.iter().collect();
+    (0..parts.len()).find_map(|k| {
+        let suffix: PathBuf = parts[k..].iter().collect();
+        by_image.get(suffix.to_str()?).copied()
+    })
+}
+
+/// A failure message without its frame-specific numbers, so that failures
+/// of one kind count together.
+fn failure_kind(error: &str) -> String {
+    let head = error.split(" (").next().unwrap_or(error);
+    head.chars()
+        .map(|c| if c.is_ascii_digit() { 'N' } else { c })
+        .collect::<String>()
+        .replace("N.N", "N")
+}
+
+/// The scores as a Markdown report.
+pub fn markdown(title: &str, scores: &[Score]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(s, "# {title}\n");
+    let _ = writeln!(
+        s,
+        "| results | located | lamps identified | wrong IDs | mean error | median | p90 | max | mean yaw error | max yaw error | time per frame |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    for sc in scores {
+        let e = |f: fn(&Stats) -> f64| sc.error_mm.as_ref().map_or("-".into(), |st| format!("{:.2} mm", f(st)));
+        let y = |f: fn(&Stats) -> f64| {
+            sc.yaw_error_deg
+                .as_ref()
+                .map_or("-".into(), |st| format!("{:.3} deg", f(st)))
+        };
+        let t = sc.time_ms.as_ref().map_or("not measured".into(), |st| {
+            format!("{:.1} ms (p90 {:.1})", st.mean, st.p90)
+        });
+        let _ = writeln!(
+            s,
+            "| {} | {} / {} ({:.1} %) | {} / {} ({:.1} %) | {} | {} | {} | {} | {} | {} | {} | {} |",
+            sc.label,
+            sc.located,
+            sc.frames,
+            100.0 * sc.located_fraction,
+            sc.identified,
+            sc.whole_lamps,
+            100.0 * sc.identification_rate,
+            sc.wrong_ids,
+            e(|st| st.mean),
+            e(|st| st.median),
+            e(|st| st.p90),
+            e(|st| st.max),
+            y(|st| st.mean),
+            y(|st| st.max),
+            t
+        );
+    }
+    for sc in scores.iter().filter(|sc| !sc.failures.is_empty()) {
+        let _ = writeln!(s, "\nNot located ({}):\n", sc.label);
+        for (why, n) in &sc.failures {
+            let _ = writeln!(s, "- {n} x {why}");
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nErrors are horizontal distances of the optical centre from the truth; p90 is nearest-rank. \
+         A lamp is identified when a recognised lamp of its ID lies within {ID_TOLERANCE_PX} px of its true image point."
+    );
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_by_hand() {
+        let s = Stats::of(&[4.0, 1.0, 3.0, 2.0, 10.0, 5.0, 6.0, 7.0, 8.0, 9.0]).unwrap();
+        assert_eq!((s.n, s.mean, s.median, s.p90, s.max), (10, 5.5, 5.5, 9.0, 10.0));
+        let s = Stats::of(&[2.0]).unwrap();
+        assert_eq!((s.median, s.p90, s.max, s.rms), (2.0, 2.0, 2.0, 2.0));
+        // 11 values: rank ceil(9.9) = 10.
+        let v: Vec<f64> = (1..=11).map(f64::from).collect();
+        assert_eq!(Stats::of(&v).unwrap().p90, 10.0);
+        assert!(Stats::of(&[]).is_none());
+    }
+
+    #[test]
+    fn failures_of_a_kind_count_together() {
+        assert_eq!(
+            failure_kind("1 recognised lamp(s), at least 2 needed (1 lamp region(s) found)"),
+            "N recognised lamp(s), at least N needed"
+        );
+    }
+}

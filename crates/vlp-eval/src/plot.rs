@@ -1,0 +1,304 @@
+//! The seed's figures as PNG charts: the error CDF (its Fig. 8 c-d), the
+//! error histogram (Fig. 8 e-f) and the true against the located positions
+//! (Fig. 8 a-b), one series or panel per set of results.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+use crate::Score;
+
+/// A chart could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct PlotError {
+    /// The file.
+    pub file: String,
+    /// What went wrong.
+    pub message: String,
+}
+
+const WIDTH: u32 = 1000;
+const HEIGHT: u32 = 700;
+const FONT: &str = "sans-serif";
+
+/// The series colours (distinguishable, also in grey print: dark to light).
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn colour(k: usize) -> RGBColor {
+    COLOURS[k % COLOURS.len()]
+}
+
+/// The bundled font (DejaVu Sans; see `fonts/DejaVuSans-LICENSE.txt`): no
+/// system font library is needed.
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let bytes: &'static [u8] = include_bytes!("../fonts/DejaVuSans.ttf");
+        // A bundled, known-good font: registration cannot fail.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, bytes);
+    });
+}
+
+/// Draws into an RGB buffer and writes it as a PNG.
+fn render(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+) -> Result<(), PlotError> {
+    register_font();
+    let err = |message: String| PlotError {
+        file: path.display().to_string(),
+        message,
+    };
+    let mut buf = vec![255u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        draw(&root).map_err(err)?;
+        root.present().map_err(|e| err(e.to_string()))?;
+    }
+    let img = image::RgbImage::from_raw(size.0, size.1, buf).ok_or_else(|| err("buffer size".into()))?;
+    img.save(path).map_err(|e| err(e.to_string()))
+}
+
+fn s<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+fn errors_mm(sc: &Score) -> Vec<f64> {
+    let mut v: Vec<f64> = sc.per_frame.iter().map(|f| f.error_m * 1e3).collect();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// A round upper bound for an axis.
+fn nice_ceiling(x: f64) -> f64 {
+    if !(x > 0.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(x.log10().floor());
+    [1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0]
+        .into_iter()
+        .map(|m| m * p)
+        .find(|v| *v >= x)
+        .unwrap_or(10.0 * p)
+}
+
+fn legend_label(sc: &Score) -> String {
+    match &sc.error_mm {
+        Some(e) => format!(
+            "{}: mean {:.2} mm, p90 {:.2} mm, max {:.2} mm",
+            sc.label, e.mean, e.p90, e.max
+        ),
+        None => format!("{}: nothing located", sc.label),
+    }
+}
+
+/// The cumulative distribution of the horizontal error, one curve per score.
+pub fn plot_cdf(path: &Path, title: &str, scores: &[Score]) -> Result<(), PlotError> {
+    let x_max = nice_ceiling(scores.iter().flat_map(errors_mm).fold(0.0, f64::max) * 1.05);
+    render(path, (WIDTH, HEIGHT), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 26))
+            .margin(20)
+            .x_label_area_size(55)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..x_max, 0.0..1.0)
+            .map_err(s)?;
+        chart
+            .configure_mesh()
+            .x_desc("horizontal positioning error (mm)")
+            .y_desc("cumulative fraction of located frames")
+            .label_style((FONT, 16))
+            .axis_desc_style((FONT, 18))
+            .draw()
+            .map_err(s)?;
+        for (k, sc) in scores.iter().enumerate() {
+            let e = errors_mm(sc);
+            let n = e.len().max(1) as f64;
+            // The empirical CDF as a staircase.
+            let mut pts = vec![(0.0, 0.0)];
+            for (i, v) in e.iter().enumerate() {
+                pts.push((*v, i as f64 / n));
+                pts.push((*v, (i + 1) as f64 / n));
+            }
+            if let Some(last) = e.last() {
+                pts.push((last.max(x_max), 1.0));
+            }
+            let c = colour(k);
+            chart
+                .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                .map_err(s)?
+                .label(legend_label(sc))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+        }
+        // The 90 % line the seed reads its p90 from.
+        chart
+            .draw_series(LineSeries::new(
+                vec![(0.0, 0.9), (x_max, 0.9)],
+                BLACK.mix(0.4).stroke_width(1),
+            ))
+            .map_err(s)?
+            .label("90 %")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.mix(0.4)));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .label_font((FONT, 16))
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(s)
+    })
+}
+
+/// Histogram of the horizontal error: the fraction of located frames per
+/// bin, one outlined series per score.
+pub fn plot_histogram(path: &Path, title: &str, scores: &[Score]) -> Result<(), PlotError> {
+    let x_max = nice_ceiling(scores.iter().flat_map(errors_mm).fold(0.0, f64::max) * 1.02);
+    let bins = 40usize;
+    let width = x_max / bins as f64;
+    let histograms: Vec<Vec<f64>> = scores
+        .iter()
+        .map(|sc| {
+            let e = errors_mm(sc);
+            let mut h = vec![0.0; bins];
+            for v in &e {
+                let b = ((v / width) as usize).min(bins - 1);
+                h[b] += 1.0 / e.len().max(1) as f64;
+            }
+            h
+        })
+        .collect();
+    let y_max = nice_ceiling(histograms.iter().flatten().fold(0.0f64, |a, b| a.max(*b)) * 1.1);
+    render(path, (WIDTH, HEIGHT), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 26))
+            .margin(20)
+            .x_label_area_size(55)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+            .map_err(s)?;
+        chart
+            .configure_mesh()
+            .x_desc("horizontal positioning error (mm)")
+            .y_desc("fraction of located frames per bin")
+            .label_style((FONT, 16))
+            .axis_desc_style((FONT, 18))
+            .draw()
+            .map_err(s)?;
+        for (k, (sc, h)) in scores.iter().zip(&histograms).enumerate() {
+            let c = colour(k);
+            chart
+                .draw_series(h.iter().enumerate().filter(|(_, v)| **v > 0.0).map(|(b, v)| {
+                    let x0 = b as f64 * width;
+                    Rectangle::new([(x0, 0.0), (x0 + width, *v)], c.mix(0.25).filled())
+                }))
+                .map_err(s)?;
+            chart
+                .draw_series(h.iter().enumerate().filter(|(_, v)| **v > 0.0).map(|(b, v)| {
+                    let x0 = b as f64 * width;
+                    Rectangle::new([(x0, 0.0), (x0 + width, *v)], c.stroke_width(2))
+                }))
+                .map_err(s)?
+                .label(legend_label(sc))
+                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 24, y + 6)], c.mix(0.5).filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, 16))
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(s)
+    })
+}
+
+/// True positions (black circles) and located positions (crosses), one
+/// panel per score, on the floor plan in metres.
+pub fn plot_positions(path: &Path, title: &str, scores: &[Score]) -> Result<(), PlotError> {
+    let all = scores.iter().flat_map(|sc| sc.per_frame.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for f in all {
+        for p in [f.true_xy, f.located_xy] {
+            x0 = x0.min(p[0]);
+            x1 = x1.max(p[0]);
+            y0 = y0.min(p[1]);
+            y1 = y1.max(p[1]);
+        }
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    // Square axes with a margin, so that the floor plan is not distorted.
+    let span = (x1 - x0).max(y1 - y0).max(0.05) * 1.1;
+    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    // Room above the points for the legend.
+    let (xr, yr) = (
+        (cx - span / 2.0)..(cx + span / 2.0),
+        (cy - span / 2.0)..(cy + span / 2.0 + 0.12 * span),
+    );
+    let panels = scores.len().max(1);
+    let cols = panels.min(2);
+    let rows = panels.div_ceil(cols);
+    let size = (700 * cols as u32, 790 * rows as u32 + 50);
+    render(path, size, |root| {
+        let root = root.titled(title, (FONT, 26)).map_err(s)?;
+        let areas = root.split_evenly((rows, cols));
+        for (k, (sc, area)) in scores.iter().zip(areas).enumerate() {
+            let mut chart = ChartBuilder::on(&area)
+                .caption(legend_label(sc), (FONT, 16))
+                .margin(15)
+                .x_label_area_size(50)
+                .y_label_area_size(60)
+                .build_cartesian_2d(xr.clone(), yr.clone())
+                .map_err(s)?;
+            chart
+                .configure_mesh()
+                .x_desc("x (m)")
+                .y_desc("y (m)")
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
+                .draw()
+                .map_err(s)?;
+            chart
+                .draw_series(
+                    sc.per_frame
+                        .iter()
+                        .map(|f| Circle::new((f.true_xy[0], f.true_xy[1]), 7, BLACK.stroke_width(2))),
+                )
+                .map_err(s)?
+                .label("true position")
+                .legend(|(x, y)| Circle::new((x + 12, y), 6, BLACK.stroke_width(2)));
+            let c = colour(k);
+            chart
+                .draw_series(
+                    sc.per_frame
+                        .iter()
+                        .map(|f| Cross::new((f.located_xy[0], f.located_xy[1]), 5, c.stroke_width(2))),
+                )
+                .map_err(s)?
+                .label("located")
+                .legend(move |(x, y)| Cross::new((x + 12, y), 5, c.stroke_width(2)));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperLeft)
+                .label_font((FONT, 14))
+                .background_style(WHITE.mix(0.9))
+                .border_style(BLACK)
+                .draw()
+                .map_err(s)?;
+        }
+        Ok(())
+    })
+}
