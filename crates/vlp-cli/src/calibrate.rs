@@ -235,7 +235,9 @@ fn write_camera(path: &Path, camera: &CameraInfo, header: &str) -> Result<()> {
         let _ = writeln!(text, "# {line}");
     }
     text.push_str(&camera.to_yaml_string());
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    eprintln!("vlp calibrate: wrote {}", path.display());
+    Ok(())
 }
 
 fn report_problems(problems: &[String]) {
@@ -300,7 +302,6 @@ fn run_rotation(a: &RotationArgs) -> Result<()> {
             a.common.camera.display()
         ),
     )?;
-    eprintln!("vlp calibrate: wrote {}", a.common.output.display());
     Ok(())
 }
 
@@ -360,7 +361,6 @@ fn run_dispersion(a: &DispersionArgs) -> Result<()> {
             a.common.camera.display()
         ),
     )?;
-    eprintln!("vlp calibrate: wrote {}", a.common.output.display());
     Ok(())
 }
 
@@ -404,7 +404,6 @@ fn run_joint(a: &JointArgs) -> Result<()> {
             a.common.camera.display()
         ),
     )?;
-    eprintln!("vlp calibrate: wrote {}", a.common.output.display());
     if let Some(path) = &a.map_output {
         cal.corrected_map(&s.map).context("the corrected map")?.save(path)?;
         eprintln!("vlp calibrate: wrote {}", path.display());

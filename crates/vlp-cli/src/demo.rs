@@ -238,16 +238,7 @@ pub fn run(args: &Args) -> Result<()> {
                         ));
                     }
                     b.inc(1);
-                    let truth = FrameTruth {
-                        frame: f.index,
-                        image,
-                        t: f.t,
-                        x: f.position.x,
-                        y: f.position.y,
-                        z: f.position.z,
-                        yaw: f.yaw,
-                        leds,
-                    };
+                    let truth = f.truth(image, leds);
                     Ok((truth, located))
                 },
             )

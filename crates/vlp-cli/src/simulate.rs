@@ -198,16 +198,7 @@ pub fn run(args: &Args) -> Result<()> {
                             vlp_io::encode_png16(&img, &path)?
                         };
                         vlp_io::write_file(&path, &bytes)?;
-                        let truth = FrameTruth {
-                            frame: frame.index,
-                            image: format!("images/{name}"),
-                            t: frame.t,
-                            x: frame.position.x,
-                            y: frame.position.y,
-                            z: frame.position.z,
-                            yaw: frame.yaw,
-                            leds,
-                        };
+                        let truth = frame.truth(format!("images/{name}"), leds);
                         truths
                             .lock()
                             .map_err(|_| anyhow::anyhow!("a worker failed"))?

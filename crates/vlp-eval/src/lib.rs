@@ -208,6 +208,10 @@ pub struct Score {
     /// Recognised lamps whose ID is not that of the lamp at their image
     /// point (or where there is no lamp).
     pub wrong_ids: usize,
+    /// Recognised lamps with the right ID whose point is more than
+    /// [`ID_TOLERANCE_PX`] from the true centre (a lamp cut by the frame's
+    /// edge, a centre pulled by a radiation hit).
+    pub centre_off: usize,
     /// `identified / whole_lamps`.
     pub identification_rate: f64,
     /// Horizontal error, millimetres.
@@ -226,7 +230,7 @@ pub struct Score {
 }
 
 /// How far (pixels) a recognised lamp's point may be from the true point of
-/// the lamp it names.
+/// the lamp it names to count as identified.
 pub const ID_TOLERANCE_PX: f64 = 2.0;
 
 /// Scores `results` against `truth`. `frame_size` (width, height) lets a
@@ -240,7 +244,7 @@ pub fn score(
 ) -> Result<Score, EvalError> {
     let by_image: HashMap<&str, usize> = truth.iter().enumerate().map(|(i, t)| (t.image.as_str(), i)).collect();
     let mut seen = vec![false; truth.len()];
-    let (mut located, mut whole, mut identified, mut wrong) = (0, 0, 0, 0);
+    let (mut located, mut whole, mut identified, mut wrong, mut centre_off) = (0, 0, 0, 0, 0);
     let (mut errors, mut yaw_errors, mut z_errors, mut times) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut per_frame = Vec::new();
     let mut failures: HashMap<String, usize> = HashMap::new();
@@ -285,11 +289,27 @@ pub fn score(
         });
         whole += t.leds.iter().filter(|l| l.complete).count();
         for led in &r.leds {
-            match t.leds.iter().find(|l| l.id == led.id) {
-                Some(l) if (l.u - led.u).hypot(l.v - led.v) < ID_TOLERANCE_PX => identified += usize::from(l.complete),
-                None if frame_size.is_some_and(|(w, h)| {
-                    !(-0.5..f64::from(w) - 0.5).contains(&led.u) || !(-0.5..f64::from(h) - 0.5).contains(&led.v)
-                }) => {}
+            // The truth lamp whose image holds the point (the nearest centre).
+            let near = t
+                .leds
+                .iter()
+                .map(|l| (l, (l.u - led.u).hypot(l.v - led.v)))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let outside = frame_size.is_some_and(|(w, h)| {
+                !(-0.5..f64::from(w) - 0.5).contains(&led.u) || !(-0.5..f64::from(h) - 0.5).contains(&led.v)
+            });
+            match near {
+                Some((l, d)) if d <= l.radius_px.max(ID_TOLERANCE_PX) => {
+                    if l.id != led.id {
+                        wrong += 1;
+                    } else if d < ID_TOLERANCE_PX {
+                        identified += usize::from(l.complete);
+                    } else {
+                        centre_off += 1;
+                    }
+                }
+                // A lamp cut by the frame's edge, its centre outside: no truth.
+                _ if outside => {}
                 _ => wrong += 1,
             }
         }
@@ -306,6 +326,7 @@ pub fn score(
         whole_lamps: whole,
         identified,
         wrong_ids: wrong,
+        centre_off,
         identification_rate: frac(identified, whole),
         error_mm: Stats::of(&errors).map(|s| s.scaled(1e3)),
         yaw_error_deg: Stats::of(&yaw_errors),
@@ -343,9 +364,12 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
     let _ = writeln!(s, "# {title}\n");
     let _ = writeln!(
         s,
-        "| results | located | lamps identified | wrong IDs | mean error | median | p90 | max | mean yaw error | max yaw error | time per frame |"
+        "| results | located | lamps identified | wrong IDs | right ID, centre off | mean error | median | p90 | max | mean yaw error | max yaw error | time per frame |"
     );
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    let _ = writeln!(
+        s,
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
     for sc in scores {
         let e = |f: fn(&Stats) -> f64| sc.error_mm.as_ref().map_or("-".into(), |st| format!("{:.2} mm", f(st)));
         let y = |f: fn(&Stats) -> f64| {
@@ -358,7 +382,7 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
         });
         let _ = writeln!(
             s,
-            "| {} | {} / {} ({:.1} %) | {} / {} ({:.1} %) | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} / {} ({:.1} %) | {} / {} ({:.1} %) | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             sc.label,
             sc.located,
             sc.frames,
@@ -367,6 +391,7 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
             sc.whole_lamps,
             100.0 * sc.identification_rate,
             sc.wrong_ids,
+            sc.centre_off,
             e(|st| st.mean),
             e(|st| st.median),
             e(|st| st.p90),
@@ -385,7 +410,9 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
     let _ = writeln!(
         s,
         "\nErrors are horizontal distances of the optical centre from the truth; p90 is nearest-rank. \
-         A lamp is identified when a recognised lamp of its ID lies within {ID_TOLERANCE_PX} px of its true image point."
+         A whole lamp is identified when a recognised lamp of its ID lies within {ID_TOLERANCE_PX} px of its true image point; \
+         a recognised lamp is a wrong ID when its point lies on another lamp's image or on none (inside the frame), \
+         and \"centre off\" when its ID is right but its point is more than {ID_TOLERANCE_PX} px from the true centre."
     );
     s
 }

@@ -5,6 +5,7 @@
 use std::path::Path;
 use std::sync::Once;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::Score;
@@ -74,6 +75,32 @@ fn s<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The axes with their descriptions, in the bundled font.
+fn draw_mesh(chart: &mut Chart<'_, '_>, x_desc: &str, y_desc: &str, label: u32) -> Result<(), String> {
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style((FONT, label))
+        .axis_desc_style((FONT, label + 2))
+        .draw()
+        .map_err(s)
+}
+
+/// The legend box.
+fn draw_legend<'a>(chart: &mut Chart<'a, 'a>, position: SeriesLabelPosition, size: u32) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font((FONT, size))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(s)
+}
+
 fn errors_mm(sc: &Score) -> Vec<f64> {
     let mut v: Vec<f64> = sc.per_frame.iter().map(|f| f.error_m * 1e3).collect();
     v.sort_by(f64::total_cmp);
@@ -114,14 +141,12 @@ pub fn plot_cdf(path: &Path, title: &str, scores: &[Score]) -> Result<(), PlotEr
             .y_label_area_size(70)
             .build_cartesian_2d(0.0..x_max, 0.0..1.0)
             .map_err(s)?;
-        chart
-            .configure_mesh()
-            .x_desc("horizontal positioning error (mm)")
-            .y_desc("cumulative fraction of located frames")
-            .label_style((FONT, 16))
-            .axis_desc_style((FONT, 18))
-            .draw()
-            .map_err(s)?;
+        draw_mesh(
+            &mut chart,
+            "horizontal positioning error (mm)",
+            "cumulative fraction of located frames",
+            16,
+        )?;
         for (k, sc) in scores.iter().enumerate() {
             let e = errors_mm(sc);
             let n = e.len().max(1) as f64;
@@ -150,14 +175,7 @@ pub fn plot_cdf(path: &Path, title: &str, scores: &[Score]) -> Result<(), PlotEr
             .map_err(s)?
             .label("90 %")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.mix(0.4)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(s)
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 16)
     })
 }
 
@@ -188,14 +206,12 @@ pub fn plot_histogram(path: &Path, title: &str, scores: &[Score]) -> Result<(), 
             .y_label_area_size(70)
             .build_cartesian_2d(0.0..x_max, 0.0..y_max)
             .map_err(s)?;
-        chart
-            .configure_mesh()
-            .x_desc("horizontal positioning error (mm)")
-            .y_desc("fraction of located frames per bin")
-            .label_style((FONT, 16))
-            .axis_desc_style((FONT, 18))
-            .draw()
-            .map_err(s)?;
+        draw_mesh(
+            &mut chart,
+            "horizontal positioning error (mm)",
+            "fraction of located frames per bin",
+            16,
+        )?;
         for (k, (sc, h)) in scores.iter().zip(&histograms).enumerate() {
             let c = colour(k);
             chart
@@ -213,14 +229,7 @@ pub fn plot_histogram(path: &Path, title: &str, scores: &[Score]) -> Result<(), 
                 .label(legend_label(sc))
                 .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 24, y + 6)], c.mix(0.5).filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(s)
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 16)
     })
 }
 
@@ -263,14 +272,7 @@ pub fn plot_positions(path: &Path, title: &str, scores: &[Score]) -> Result<(), 
                 .y_label_area_size(60)
                 .build_cartesian_2d(xr.clone(), yr.clone())
                 .map_err(s)?;
-            chart
-                .configure_mesh()
-                .x_desc("x (m)")
-                .y_desc("y (m)")
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 16))
-                .draw()
-                .map_err(s)?;
+            draw_mesh(&mut chart, "x (m)", "y (m)", 14)?;
             chart
                 .draw_series(
                     sc.per_frame
@@ -290,14 +292,7 @@ pub fn plot_positions(path: &Path, title: &str, scores: &[Score]) -> Result<(), 
                 .map_err(s)?
                 .label("located")
                 .legend(move |(x, y)| Cross::new((x + 12, y), 5, c.stroke_width(2)));
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.9))
-                .border_style(BLACK)
-                .draw()
-                .map_err(s)?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 14)?;
         }
         Ok(())
     })

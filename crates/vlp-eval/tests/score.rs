@@ -46,13 +46,14 @@ fn truth() -> Vec<FrameTruth> {
 /// Errors 1, 2, 3 and 4 mm (along x or y), one frame not located; yaw
 /// error 0.09 deg across the +-pi wrap; frame 3 misnames lamp 2 as lamp 3;
 /// frame 1 sees lamp 3, cut by the frame's edge (counted neither way), and
-/// lamp 4, whose centre is outside the frame (no truth: uncounted).
+/// lamp 4, whose centre is outside the frame (no truth: uncounted); frame 4
+/// sees a "lamp 5" where there is none.
 const RESULTS: &str = r#"{"image":"run/images/f0000.png","ok":true,"x":1.001,"y":2.0,"z":0.26,"yaw":-3.181592653589793,"leds":[{"id":1,"u":100.3,"v":200.1},{"id":2,"u":900.0,"v":500.5}]}
-{"image":"run/images/f0001.png","ok":true,"x":1.0,"y":1.998,"yaw":3.1,"leds":[{"id":1,"u":100.0,"v":200.0},{"id":2,"u":900.0,"v":500.0},{"id":3,"u":1.5,"v":700.0},{"id":4,"u":-5.0,"v":700.0}]}
+{"image":"run/images/f0001.png","ok":true,"x":1.0,"y":1.998,"yaw":3.1,"leds":[{"id":1,"u":100.0,"v":200.0},{"id":2,"u":900.0,"v":500.0},{"id":3,"u":1.5,"v":700.0},{"id":4,"u":-5.0,"v":1300.0}]}
 
 {"image":"run/images/f0002.png","ok":false,"error":"1 recognised lamp(s), at least 2 needed (1 lamp region(s) found)"}
 {"image":"run/images/f0003.png","ok":true,"x":0.997,"y":2.0,"yaw":3.1,"leds":[{"id":1,"u":100.0,"v":200.0},{"id":3,"u":900.0,"v":500.0}]}
-{"image":"run/images/f0004.png","ok":true,"x":1.0,"y":2.004,"yaw":3.1,"leds":[{"id":1,"u":100.0,"v":200.0},{"id":2,"u":903.0,"v":500.0}]}
+{"image":"run/images/f0004.png","ok":true,"x":1.0,"y":2.004,"yaw":3.1,"leds":[{"id":1,"u":100.0,"v":200.0},{"id":2,"u":903.0,"v":500.0},{"id":5,"u":500.0,"v":500.0}]}
 "#;
 
 #[test]
@@ -78,8 +79,9 @@ fn statistics_by_hand() {
     // (lamp 2 misnamed), f4 1 (lamp 2 3 px off: beyond the 2 px tolerance).
     assert_eq!(s.whole_lamps, 8);
     assert_eq!(s.identified, 6);
-    // Wrong: f3's "lamp 3" at lamp 2's place, f4's lamp 2 3 px off.
-    assert_eq!(s.wrong_ids, 2);
+    // Wrong: f3's "lamp 3" at lamp 2's place and f4's ghost; f4's lamp 2,
+    // 3 px off, has the right ID but its centre off.
+    assert_eq!((s.wrong_ids, s.centre_off), (2, 1));
     assert_eq!(
         s.failures,
         vec![("N recognised lamp(s), at least N needed".to_string(), 1)]
@@ -87,7 +89,7 @@ fn statistics_by_hand() {
     assert!(s.time_ms.is_none());
     let md = vlp_eval::markdown("hand-made", std::slice::from_ref(&s));
     assert!(
-        md.contains("| test | 4 / 5 (80.0 %) | 6 / 8 (75.0 %) | 2 | 2.50 mm | 2.50 mm | 4.00 mm | 4.00 mm |"),
+        md.contains("| test | 4 / 5 (80.0 %) | 6 / 8 (75.0 %) | 2 | 1 | 2.50 mm | 2.50 mm | 4.00 mm | 4.00 mm |"),
         "{md}"
     );
     assert!(md.contains("1 x N recognised lamp(s), at least N needed"));

@@ -23,16 +23,7 @@ fn render(s: &Scenario, r: &mut Renderer, i: usize) -> (Frame, FrameTruth) {
     let (img, leds) = r.render(f).unwrap();
     let data = img.as_slice().iter().map(|&v| v.min(255) as u8).collect();
     let frame = Frame::Gray8(Gray8::from_vec(img.width(), img.height(), data).unwrap());
-    let truth = FrameTruth {
-        frame: f.index,
-        image: String::new(),
-        t: f.t,
-        x: f.position.x,
-        y: f.position.y,
-        z: f.position.z,
-        yaw: f.yaw,
-        leds,
-    };
+    let truth = f.truth(String::new(), leds);
     (frame, truth)
 }
 

@@ -24,7 +24,7 @@ pub const BUILTINS: &[(&str, &str)] = &[
     ),
     (
         "paper-rotation",
-        "12 frames turning by 30 degrees at the platform centre (rotation calibration)",
+        "12 frames of the robot turning on the spot by 30 degrees at the platform centre, its camera 9.4 mm off the turning axis (rotation calibration)",
     ),
     (
         "paper-dispersion",
@@ -141,7 +141,11 @@ fn corridor() -> ScenarioSpec {
         seed: 4,
         frame_rate: 10.0,
         camera: paper_camera(),
-        installation: paper_installation(),
+        // Another plant: its own lamps' errors, from the scenario's seed.
+        installation: Installation {
+            seed: None,
+            ..paper_installation()
+        },
         sensor: SensorConfig::realistic(),
         trajectory: Trajectory::Path {
             waypoints: vec![

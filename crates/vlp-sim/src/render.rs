@@ -68,6 +68,22 @@ pub struct FrameSpec {
     pub waveforms: Vec<Waveform>,
 }
 
+impl FrameSpec {
+    /// The frame's ground truth, with the lamps the renderer saw in it.
+    pub fn truth(&self, image: impl Into<String>, leds: Vec<LedTruth>) -> vlp_core::FrameTruth {
+        vlp_core::FrameTruth {
+            frame: self.index,
+            image: image.into(),
+            t: self.t,
+            x: self.position.x,
+            y: self.position.y,
+            z: self.position.z,
+            yaw: self.yaw,
+            leds,
+        }
+    }
+}
+
 /// A configuration the renderer cannot use.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
