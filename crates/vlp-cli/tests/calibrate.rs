@@ -9,23 +9,50 @@ mod common;
 use common::vlp;
 
 fn ok(args: &[&str]) -> String {
-    let out = vlp(args);
+    succeeds(vlp(args))
+}
+
+fn fails(args: &[&str]) -> String {
+    refused(vlp(args))
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// `vlp calibrate METHOD --map MAP --camera CAM REST...`.
+fn calibrate(method: &str, dir: &Path, rest: &[&str]) -> std::process::Output {
+    let (map, cam) = (dir.join("map.toml"), dir.join("camera.yaml"));
+    let mut args = vec!["calibrate", method, "--map", s(&map), "--camera", s(&cam)];
+    args.extend_from_slice(rest);
+    vlp(&args)
+}
+
+fn succeeds(out: std::process::Output) -> String {
     assert!(
         out.status.success(),
-        "vlp {args:?} failed: {}",
+        "vlp failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
     String::from_utf8(out.stdout).unwrap()
 }
 
-fn fails(args: &[&str]) -> String {
-    let out = vlp(args);
-    assert!(!out.status.success(), "vlp {args:?} should have failed");
+fn refused(out: std::process::Output) -> String {
+    assert!(!out.status.success(), "should have failed");
     String::from_utf8(out.stderr).unwrap()
 }
 
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+/// The principal point a corrected file has, less the nominal one, is
+/// `expected` within `tolerance` px.
+fn assert_moved(file: &Path, nominal: &CameraInfo, expected: [f64; 2], tolerance: f64) -> CameraInfo {
+    let c = CameraInfo::load(file).unwrap();
+    let moved = [c.cx() - nominal.cx(), c.cy() - nominal.cy()];
+    assert!(
+        (moved[0] - expected[0]).abs() < tolerance && (moved[1] - expected[1]).abs() < tolerance,
+        "{} moved the principal point by {moved:?}, expected {expected:?}",
+        file.display()
+    );
+    c
 }
 
 #[test]
@@ -34,77 +61,44 @@ fn the_three_methods_write_camera_files_that_locate() {
     let (rot, disp) = (tmp.path().join("rot"), tmp.path().join("disp"));
     ok(&["simulate", "paper-rotation", "-o", s(&rot)]);
     ok(&["simulate", "paper-dispersion", "-o", s(&disp)]);
-    let map = rot.join("map.toml");
-    let cam = rot.join("camera.yaml");
-    let nominal = CameraInfo::load(&cam).unwrap();
-    let moved = |p: &Path| {
-        let c = CameraInfo::load(p).unwrap();
-        (c.cx() - nominal.cx(), c.cy() - nominal.cy(), c)
-    };
+    let nominal = CameraInfo::load(rot.join("camera.yaml")).unwrap();
 
     // Rotation: the pixel that sees the robot's turning axis (the built-in
     // robot turns 9.4 mm off the lens: about 4 px from the vertical's pixel).
     let out_r = tmp.path().join("r.yaml");
-    let report = ok(&[
-        "calibrate",
-        "rotation",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        s(&rot),
-        "-o",
-        s(&out_r),
-    ]);
+    let report = succeeds(calibrate("rotation", &rot, &[s(&rot), "-o", s(&out_r)]));
     assert!(report.contains("3 lamp circle(s)"), "{report}");
-    let (du, dv, _) = moved(&out_r);
-    assert!(
-        (du - 18.0).abs() < 1.0 && (dv + 4.7).abs() < 1.0,
-        "rotation moved ({du}, {dv})"
-    );
+    assert_moved(&out_r, &nominal, [18.0, -4.7], 1.0);
 
     // Dispersion: the vertical's pixel (+20.9, -7.1) with the spot's survey error folded in.
     let out_d = tmp.path().join("d.yaml");
-    let report = ok(&[
-        "calibrate",
+    let images = disp.join("images");
+    let report = succeeds(calibrate(
         "dispersion",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "--at",
-        "0.86,0.86",
-        s(&disp.join("images")),
-        "-o",
-        s(&out_d),
-    ]);
+        &rot,
+        &["--at", "0.86,0.86", s(&images), "-o", s(&out_d)],
+    ));
     assert!(report.contains("24 frame(s) located"), "{report}");
-    let (du, dv, _) = moved(&out_d);
-    assert!(
-        (du - 20.9).abs() < 1.0 && (dv + 7.1).abs() < 1.0,
-        "dispersion moved ({du}, {dv})"
-    );
+    assert_moved(&out_d, &nominal, [20.9, -7.1], 1.0);
 
     // Joint: the principal point (17, -11) and the tilt apart.
     let out_j = tmp.path().join("j.yaml");
     let surveyed = tmp.path().join("surveyed.toml");
     let spot = format!("0.86,0.86:{}", s(&disp));
-    let report = ok(&[
-        "calibrate",
+    let report = succeeds(calibrate(
         "joint",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "--rotation",
-        s(&rot),
-        "--dispersion",
-        &spot,
-        "-o",
-        s(&out_j),
-        "--map-output",
-        s(&surveyed),
-    ]);
+        &rot,
+        &[
+            "--rotation",
+            s(&rot),
+            "--dispersion",
+            &spot,
+            "-o",
+            s(&out_j),
+            "--map-output",
+            s(&surveyed),
+        ],
+    ));
     assert!(
         report.contains("mount tilt rx") && report.contains("lever arm forward"),
         "{report}"
@@ -113,17 +107,14 @@ fn the_three_methods_write_camera_files_that_locate() {
         report.contains("focal length fx") && report.contains("not determined"),
         "{report}"
     );
-    let (du, dv, cj) = moved(&out_j);
-    assert!(
-        (du - 17.0).abs() < 0.5 && (dv + 11.0).abs() < 0.5,
-        "joint moved ({du}, {dv})"
-    );
+    let cj = assert_moved(&out_j, &nominal, [17.0, -11.0], 0.5);
     let m = cj.mount_rotation.expect("the joint method writes the tilt");
     assert!((m[0] - 0.0035).abs() < 3e-4 && (m[1] + 0.0035).abs() < 3e-4, "{m:?}");
     assert_eq!(LampMap::load(&surveyed).unwrap().lamps().len(), 3);
 
     // The corrected file is one `vlp locate` takes: the dispersion frames
     // are then located at their spot.
+    let map = rot.join("map.toml");
     let images: Vec<String> = (0..24)
         .map(|i| s(&disp.join(format!("images/f{i:04}.png"))).to_owned())
         .collect();
@@ -142,78 +133,23 @@ fn calibration_errors_name_what_is_wrong() {
     let tmp = tempfile::tempdir().unwrap();
     let rot = tmp.path().join("rot");
     ok(&["simulate", "paper-rotation", "--ideal", "-o", s(&rot)]);
-    let (map, cam) = (rot.join("map.toml"), rot.join("camera.yaml"));
     let out = tmp.path().join("o.yaml");
-    let base = [
-        "calibrate",
-        "dispersion",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "-o",
-        s(&out),
-    ];
-    let mut a = base.to_vec();
-    a.extend(["--at", "0.86;0.86", s(&rot)]);
-    assert!(fails(&a).contains("--at"));
+    let o = s(&out);
+    assert!(refused(calibrate("dispersion", &rot, &["--at", "0.86;0.86", s(&rot), "-o", o])).contains("--at"));
     // Two frames cannot make a circle.
     let (f0, f1) = (rot.join("images/f0000.png"), rot.join("images/f0001.png"));
-    let two = [s(&f0), s(&f1)];
-    let mut a = vec![
-        "calibrate",
-        "rotation",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "-o",
-        s(&out),
-    ];
-    a.extend(two);
-    let e = fails(&a);
+    let e = refused(calibrate("rotation", &rot, &[s(&f0), s(&f1), "-o", o]));
     assert!(e.contains("3 or more"), "{e}");
     // An empty folder.
     let empty = tmp.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
-    let mut a = vec![
-        "calibrate",
-        "rotation",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "-o",
-        s(&out),
-    ];
-    a.push(s(&empty));
-    assert!(fails(&a).contains("no image files"));
+    assert!(refused(calibrate("rotation", &rot, &[s(&empty), "-o", o])).contains("no image files"));
     // Joint without recordings.
-    let e = fails(&[
-        "calibrate",
-        "joint",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "-o",
-        s(&out),
-    ]);
+    let e = refused(calibrate("joint", &rot, &["-o", o]));
     assert!(e.contains("no recordings"), "{e}");
     // An unreadable image is left out with its reason; the rest calibrate.
     std::fs::write(rot.join("images/f0003.png"), b"not a png").unwrap();
-    let mut a = vec![
-        "calibrate",
-        "rotation",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "-o",
-        s(&out),
-    ];
-    a.push(s(&rot));
-    let output = vlp(&a);
+    let output = calibrate("rotation", &rot, &[s(&rot), "-o", o]);
     assert!(output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("f0003.png"));
     CameraInfo::load(&out).unwrap();

@@ -90,7 +90,7 @@ fn draw_mesh(chart: &mut Chart<'_, '_>, x_desc: &str, y_desc: &str, label: u32) 
 }
 
 /// The legend box.
-fn draw_legend<'a>(chart: &mut Chart<'a, 'a>, position: SeriesLabelPosition, size: u32) -> Result<(), String> {
+fn draw_legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, position: SeriesLabelPosition, size: u32) -> Result<(), String> {
     chart
         .configure_series_labels()
         .position(position)
@@ -130,23 +130,30 @@ fn legend_label(sc: &Score) -> String {
     }
 }
 
+/// A chart of the horizontal error (mm) against `y_desc`, axes drawn.
+fn error_chart<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    x_max: f64,
+    y_max: f64,
+    y_desc: &str,
+) -> Result<Chart<'a, 'b>, String> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, (FONT, 26))
+        .margin(20)
+        .x_label_area_size(55)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+        .map_err(s)?;
+    draw_mesh(&mut chart, "horizontal positioning error (mm)", y_desc, 16)?;
+    Ok(chart)
+}
+
 /// The cumulative distribution of the horizontal error, one curve per score.
 pub fn plot_cdf(path: &Path, title: &str, scores: &[Score]) -> Result<(), PlotError> {
     let x_max = nice_ceiling(scores.iter().flat_map(errors_mm).fold(0.0, f64::max) * 1.05);
     render(path, (WIDTH, HEIGHT), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT, 26))
-            .margin(20)
-            .x_label_area_size(55)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0.0..x_max, 0.0..1.0)
-            .map_err(s)?;
-        draw_mesh(
-            &mut chart,
-            "horizontal positioning error (mm)",
-            "cumulative fraction of located frames",
-            16,
-        )?;
+        let mut chart = error_chart(root, title, x_max, 1.0, "cumulative fraction of located frames")?;
         for (k, sc) in scores.iter().enumerate() {
             let e = errors_mm(sc);
             let n = e.len().max(1) as f64;
@@ -199,19 +206,7 @@ pub fn plot_histogram(path: &Path, title: &str, scores: &[Score]) -> Result<(), 
         .collect();
     let y_max = nice_ceiling(histograms.iter().flatten().fold(0.0f64, |a, b| a.max(*b)) * 1.1);
     render(path, (WIDTH, HEIGHT), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT, 26))
-            .margin(20)
-            .x_label_area_size(55)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0.0..x_max, 0.0..y_max)
-            .map_err(s)?;
-        draw_mesh(
-            &mut chart,
-            "horizontal positioning error (mm)",
-            "fraction of located frames per bin",
-            16,
-        )?;
+        let mut chart = error_chart(root, title, x_max, y_max, "fraction of located frames per bin")?;
         for (k, (sc, h)) in scores.iter().zip(&histograms).enumerate() {
             let c = colour(k);
             chart
