@@ -11,8 +11,17 @@ fn main() {
     let map2 = map.clone();
     let mut loc = vlp_pipeline::Locator::new(map, &cam, cfg).unwrap();
     for path in &args[3..] {
-        let frame = vlp_io::read_frame(std::path::Path::new(path)).unwrap();
-        let det = loc.detect(&frame).unwrap();
+        // A bad frame is reported and the next one read.
+        let det = match vlp_io::read_frame(std::path::Path::new(path))
+            .map_err(|e| e.to_string())
+            .and_then(|frame| loc.detect(&frame).map_err(|e| e.to_string()))
+        {
+            Ok(det) => det,
+            Err(e) => {
+                println!("{path}: {e}");
+                continue;
+            }
+        };
         println!(
             "{path}: bg {:.1} gate {:.1} specks {}",
             det.background, det.gate, det.specks
