@@ -33,6 +33,10 @@ fn the_hard_recognition_case_is_as_described() {
     assert!(lamps.iter().all(|l| (0.3..=0.7).contains(&l.tone_params().1)));
     // 2 to 6 m above the camera.
     let z = 0.3;
-    assert!(lamps.iter().all(|l| (2.0 - 1e-9..=6.0 + 1e-9).contains(&(l.position[2] - z))));
+    assert!(
+        lamps
+            .iter()
+            .all(|l| (2.0 - 1e-9..=6.0 + 1e-9).contains(&(l.position[2] - z)))
+    );
     assert_eq!((spec.sensor.speck_rate, spec.sensor.streak_rate), (300.0, 20.0));
 }
