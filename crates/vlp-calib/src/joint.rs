@@ -168,9 +168,24 @@ struct Model<'a> {
     lamps: usize,
     /// `1 / lamp_position_sigma_m` (0: no survey correction).
     lamp_prior_weight: f64,
-    /// Full parameter vector; `free` are the indices that vary.
-    full: DVector<f64>,
-    free: &'a [usize],
+}
+
+/// The model with only the parameters `free` varying, the others held at
+/// their values in `full`: the problem the solver sees.
+struct Restricted<'m, 'a> {
+    model: &'m Model<'a>,
+    full: &'m DVector<f64>,
+    free: &'m [usize],
+}
+
+impl Restricted<'_, '_> {
+    fn expand(&self, p: &DVector<f64>) -> DVector<f64> {
+        let mut full = self.full.clone();
+        for (k, &i) in self.free.iter().enumerate() {
+            full[i] = p[k];
+        }
+        full
+    }
 }
 
 impl Model<'_> {
@@ -180,14 +195,6 @@ impl Model<'_> {
 
     fn lamp_index(&self, lamp: usize) -> usize {
         GLOBALS + 2 * self.axes + self.frames.len() + 2 * lamp
-    }
-
-    fn expand(&self, p: &DVector<f64>) -> DVector<f64> {
-        let mut full = self.full.clone();
-        for (k, &i) in self.free.iter().enumerate() {
-            full[i] = p[k];
-        }
-        full
     }
 
     fn camera(full: &DVector<f64>, base: &CameraModel) -> CameraModel {
@@ -224,17 +231,17 @@ impl Model<'_> {
     }
 }
 
-impl Problem for Model<'_> {
+impl Model<'_> {
     fn residual_count(&self) -> usize {
         2 * self.points.len() + 2 * self.lamps
     }
 
-    fn residuals(&self, p: &DVector<f64>, out: &mut DVector<f64>) {
-        let full = self.expand(p);
-        let camera = Self::camera(&full, &self.base);
+    /// The weighted reprojection residuals, then the survey priors.
+    fn residuals(&self, full: &DVector<f64>, out: &mut DVector<f64>) {
+        let camera = Self::camera(full, &self.base);
         let mount_inv = Rotation3::new(Vector3::new(full[RX], full[RY], self.rz_fixed)).inverse();
         for (k, pt) in self.points.iter().enumerate() {
-            let r = (self.predict(&full, &camera, &mount_inv, pt) - pt.observed_px) * pt.weight;
+            let r = (self.predict(full, &camera, &mount_inv, pt) - pt.observed_px) * pt.weight;
             out[2 * k] = r.x;
             out[2 * k + 1] = r.y;
         }
@@ -246,6 +253,16 @@ impl Problem for Model<'_> {
     }
 }
 
+impl Problem for Restricted<'_, '_> {
+    fn residual_count(&self) -> usize {
+        self.model.residual_count()
+    }
+
+    fn residuals(&self, p: &DVector<f64>, out: &mut DVector<f64>) {
+        self.model.residuals(&self.expand(p), out);
+    }
+}
+
 /// Which optional unknowns are free, and the bound on each's deviation.
 #[derive(Clone, Copy)]
 struct Optional {
@@ -253,28 +270,33 @@ struct Optional {
     indices: &'static [usize],
     max_sigma: f64,
     why: &'static str,
+    /// Seen only with a turning recording and a recording at a known spot.
+    needs_turning_and_known: bool,
 }
 
-// In this order: a lever arm left free misfits a turning recording, and
-// would be mistaken for the subtler signature of the tilt.
+// Decided together by backward elimination (see `joint`); the order only
+// breaks ties and sets the order of the notes.
 const OPTIONAL: [Optional; 3] = [
     Optional {
         name: "lever arm",
         indices: &[LEVER_X, LEVER_Y],
         max_sigma: 2e-3,
         why: "held at zero (it needs a turning recording and a known spot)",
+        needs_turning_and_known: true,
     },
     Optional {
         name: "mount tilt",
         indices: &[RX, RY],
         max_sigma: 1e-3,
         why: "folded into the principal point",
+        needs_turning_and_known: false,
     },
     Optional {
         name: "focal length",
         indices: &[FOCAL],
         max_sigma: 1e-3,
         why: "held at the camera file's value (with all lamps at one height only its ratio to their height above the camera is seen)",
+        needs_turning_and_known: false,
     },
 ];
 
@@ -285,21 +307,11 @@ struct Fit {
     ok: bool,
 }
 
-fn fit(model_template: &Model<'_>, free: &[usize]) -> Fit {
-    let model = Model {
-        base: model_template.base,
-        rz_fixed: model_template.rz_fixed,
-        frames: model_template.frames,
-        points: model_template.points,
-        axes: model_template.axes,
-        lamps: model_template.lamps,
-        lamp_prior_weight: model_template.lamp_prior_weight,
-        full: model_template.full.clone(),
-        free,
-    };
-    let start = DVector::from_iterator(free.len(), free.iter().map(|&i| model.full[i]));
-    let sol = lm::solve(&model, start, lm::Options::default());
-    let full = model.expand(&sol.params);
+fn fit(model: &Model<'_>, full: &DVector<f64>, free: &[usize]) -> Fit {
+    let problem = Restricted { model, full, free };
+    let start = DVector::from_iterator(free.len(), free.iter().map(|&i| full[i]));
+    let sol = lm::solve(&problem, start, lm::Options::default());
+    let full = problem.expand(&sol.params);
     let dof = model.residual_count().saturating_sub(free.len()).max(1);
     let variance = (sol.cost / dof as f64).max(1.0);
     let mut sigma = DVector::from_element(full.len(), f64::INFINITY);
@@ -445,7 +457,7 @@ pub fn joint(
     let mut outliers = Vec::new();
     let (result, free) = loop {
         let used: Vec<Point> = kept_points.iter().map(|&k| points[k].clone()).collect();
-        let template = Model {
+        let model = Model {
             base,
             rz_fixed: input_mount[2],
             frames: &frames,
@@ -453,8 +465,6 @@ pub fn joint(
             axes: axes.len(),
             lamps: lamp_ids.len(),
             lamp_prior_weight,
-            full: full.clone(),
-            free: &[],
         };
         // Backward elimination: every optional unknown free, then the
         // least determined one held at its prior, until the rest are
@@ -464,7 +474,7 @@ pub fn joint(
         let mut candidates: Vec<Optional> = OPTIONAL
             .into_iter()
             .filter(|opt| {
-                let possible = opt.name != "lever arm" || (!axes.is_empty() && known_frames > 0);
+                let possible = !opt.needs_turning_and_known || (!axes.is_empty() && known_frames > 0);
                 if !possible {
                     round_notes.push(format!("{}: {}", opt.name, opt.why));
                 }
@@ -476,22 +486,17 @@ pub fn joint(
             for opt in &candidates {
                 free.extend_from_slice(opt.indices);
             }
-            let trial = fit(&template, &free);
+            let trial = fit(&model, &full, &free);
             // How far each candidate is from determined (> 1: not).
             let worst = candidates
                 .iter()
                 .enumerate()
                 .map(|(k, opt)| {
+                    // (Infinite where the normal matrix is singular.)
                     let ratio = opt
                         .indices
                         .iter()
-                        .map(|&i| {
-                            if trial.ok {
-                                trial.sigma[i] / opt.max_sigma
-                            } else {
-                                f64::INFINITY
-                            }
-                        })
+                        .map(|&i| trial.sigma[i] / opt.max_sigma)
                         .fold(0.0, f64::max);
                     (k, ratio)
                 })
@@ -540,18 +545,18 @@ pub fn joint(
     let model_out = Model::camera(f, &base);
     let vertical = Rotation3::new(Vector3::new(f[RX], f[RY], input_mount[2])).inverse() * Vector3::z();
     let vertical_px = model_out.project(&vertical).unwrap_or(Vector2::new(f64::NAN, f64::NAN));
-    let est = |name, i: usize, scale: f64, unit| Estimate {
+    let est = |name, i: usize, unit| Estimate {
         name,
-        value: f[i] * scale,
-        sigma: if is_free(i) { s[i] * scale } else { f64::INFINITY },
+        value: f[i],
+        sigma: if is_free(i) { s[i] } else { f64::INFINITY },
         unit,
         determined: is_free(i),
     };
     let mut estimates = vec![
-        est("principal point u (cx)", CX, 1.0, "px"),
-        est("principal point v (cy)", CY, 1.0, "px"),
-        est("mount tilt rx", RX, 1.0, "rad"),
-        est("mount tilt ry", RY, 1.0, "rad"),
+        est("principal point u (cx)", CX, "px"),
+        est("principal point v (cy)", CY, "px"),
+        est("mount tilt rx", RX, "rad"),
+        est("mount tilt ry", RY, "rad"),
         Estimate {
             name: "focal length fx",
             value: base.fx * (1.0 + f[FOCAL]),
@@ -563,7 +568,7 @@ pub fn joint(
             unit: "px",
             determined: is_free(FOCAL),
         },
-        est("camera height", HEIGHT, 1.0, "m"),
+        est("camera height", HEIGHT, "m"),
     ];
     if cfg.height.is_some() {
         if let Some(h) = estimates.last_mut() {
@@ -573,19 +578,19 @@ pub fn joint(
         notes.push("camera height: given".into());
     }
     if !axes.is_empty() {
-        estimates.push(est("lever arm forward", LEVER_X, 1.0, "m"));
-        estimates.push(est("lever arm left", LEVER_Y, 1.0, "m"));
+        estimates.push(est("lever arm forward", LEVER_X, "m"));
+        estimates.push(est("lever arm left", LEVER_Y, "m"));
     }
-    let rms_px = {
-        let mut sum = 0.0;
-        let mut n = 0usize;
-        let used_weights: Vec<f64> = kept_points.iter().map(|&k| points[k].weight).collect();
-        for (k, w) in used_weights.iter().enumerate() {
-            sum += (result.residuals[2 * k] / w).powi(2) + (result.residuals[2 * k + 1] / w).powi(2);
-            n += 2;
-        }
-        (sum / n.max(1) as f64).sqrt()
-    };
+    // Back from weighted residuals to pixels.
+    let squares: f64 = kept_points
+        .iter()
+        .enumerate()
+        .map(|(k, &original)| {
+            let w = points[original].weight;
+            (result.residuals[2 * k] / w).powi(2) + (result.residuals[2 * k + 1] / w).powi(2)
+        })
+        .sum();
+    let rms_px = (squares / (2 * kept_points.len()).max(1) as f64).sqrt();
     let lamp_corrections = lamp_ids
         .iter()
         .enumerate()

@@ -96,10 +96,10 @@ fn corrected_camera(
     mount: Option<[f64; 3]>,
 ) -> CameraInfo {
     let mut out = base.clone();
+    // Both setters keep `projection_matrix` in agreement.
     out.set_focal_lengths(base.fx() * focal_scale, base.fy() * focal_scale);
     out.set_principal_point(principal_point.x, principal_point.y);
     out.mount_rotation = mount;
-    out.sync_projection();
     out
 }
 
