@@ -3,12 +3,12 @@
 //! the simulated principal-point offset or its tilt-equivalent within 1 px.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector2;
 use vlp_calib::{
     CalibError, DispersionConfig, FrameLamps, JointConfig, LampPoint, Recording, RotationConfig, Station, dispersion,
     joint, rotation,
 };
-use vlp_core::{Frame, Gray8};
+use vlp_core::Frame;
 use vlp_pipeline::{Locator, LocatorConfig};
 use vlp_sim::{Installation, Renderer, Scenario, Trajectory, builtin};
 
@@ -41,8 +41,7 @@ fn observe(sc: &Scenario) -> Vec<FrameLamps> {
         .iter()
         .map(|f| {
             let (img, _) = renderer.render(f).unwrap();
-            let data = img.as_slice().iter().map(|&v| v.min(255) as u8).collect();
-            let frame = Frame::Gray8(Gray8::from_vec(img.width(), img.height(), data).unwrap());
+            let frame = Frame::Gray8(img.to_gray8_saturating());
             let seen = locator.observe(&frame).unwrap();
             FrameLamps {
                 image: format!("f{}", f.index),
@@ -59,16 +58,6 @@ fn observe(sc: &Scenario) -> Vec<FrameLamps> {
             }
         })
         .collect()
-}
-
-/// The pixel that sees the world vertical, minus the nominal principal point.
-fn vertical_shift(sc: &Scenario) -> Vector2<f64> {
-    let px = sc
-        .renderer
-        .camera
-        .project(&(sc.renderer.mount.inverse() * Vector3::z()))
-        .unwrap();
-    px - Vector2::new(sc.camera.cx(), sc.camera.cy())
 }
 
 fn turning_on_the_lens() -> Trajectory {
@@ -96,7 +85,7 @@ fn turning_on_the_lens() -> Trajectory {
 fn each_method_recovers_the_vertical_within_a_pixel() {
     let rot = scenario("paper-rotation", Some(turning_on_the_lens()));
     let disp = scenario("paper-dispersion", None);
-    let truth = vertical_shift(&rot);
+    let truth = rot.vertical_shift_px().unwrap();
     let turning = observe(&rot);
     let at_centre = observe(&disp);
     let camera = &rot.camera;

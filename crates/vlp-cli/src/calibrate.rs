@@ -112,7 +112,7 @@ fn parse_spot(s: &str) -> Result<([f64; 2], PathBuf), String> {
 
 /// Image files of a path: the path itself, or a folder's image files in
 /// name order (a scenario folder's `images/` when it has one).
-pub fn image_files(path: &Path) -> Result<Vec<PathBuf>> {
+fn image_files(path: &Path) -> Result<Vec<PathBuf>> {
     if !path.is_dir() {
         return Ok(vec![path.to_path_buf()]);
     }
@@ -140,22 +140,19 @@ pub fn image_files(path: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-fn expand(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
+/// The recognised lamps of each image of `paths` (files, or folders of
+/// them); an image that cannot be read or shows no lamp is left out, with
+/// its reason on stderr.
+fn observe(s: &Setup, paths: &[PathBuf]) -> Result<Vec<FrameLamps>> {
+    let mut images = Vec::new();
     for p in paths {
-        out.extend(image_files(p)?);
+        images.extend(image_files(p)?);
     }
-    Ok(out)
-}
-
-/// The recognised lamps of each image; an image that cannot be read or
-/// shows no lamp is reported and left out.
-pub fn observe(locator: &Locator, images: &[PathBuf], pool: &rayon::ThreadPool) -> (Vec<FrameLamps>, Vec<String>) {
-    let results: Vec<Result<FrameLamps, String>> = pool.install(|| {
+    let results: Vec<Result<FrameLamps, String>> = s.pool.install(|| {
         images
             .par_iter()
             .map_init(
-                || locator.clone(),
+                || s.locator.clone(),
                 |loc, path| {
                     let image = path.to_string_lossy().into_owned();
                     let frame = vlp_io::read_frame(path).map_err(|e| format!("{image}: {e}"))?;
@@ -166,14 +163,13 @@ pub fn observe(locator: &Locator, images: &[PathBuf], pool: &rayon::ThreadPool) 
             .collect()
     });
     let mut frames = Vec::new();
-    let mut problems = Vec::new();
     for r in results {
         match r {
             Ok(f) => frames.push(f),
-            Err(e) => problems.push(e),
+            Err(e) => eprintln!("vlp calibrate: left out {e}"),
         }
     }
-    (frames, problems)
+    Ok(frames)
 }
 
 /// A frame's whole recognised lamps as calibration points (a lamp cut by
@@ -240,12 +236,6 @@ fn write_camera(path: &Path, camera: &CameraInfo, header: &str) -> Result<()> {
     Ok(())
 }
 
-fn report_problems(problems: &[String]) {
-    for p in problems {
-        eprintln!("vlp calibrate: left out {p}");
-    }
-}
-
 pub fn run(command: &Command) -> Result<()> {
     match command {
         Command::Rotation(a) => run_rotation(a),
@@ -256,9 +246,7 @@ pub fn run(command: &Command) -> Result<()> {
 
 fn run_rotation(a: &RotationArgs) -> Result<()> {
     let s = setup(&a.common)?;
-    let images = expand(&a.images)?;
-    let (frames, problems) = observe(&s.locator, &images, &s.pool);
-    report_problems(&problems);
+    let frames = observe(&s, &a.images)?;
     let cal = vlp_calib::rotation(&s.camera, &frames, RotationConfig::default())
         .with_context(|| format!("rotation calibration from {} frame(s)", frames.len()))?;
     let sigma = cal.covariance_px2.symmetric_eigenvalues().max().max(0.0).sqrt();
@@ -308,9 +296,7 @@ fn run_rotation(a: &RotationArgs) -> Result<()> {
 fn run_dispersion(a: &DispersionArgs) -> Result<()> {
     check_height(a.height)?;
     let s = setup(&a.common)?;
-    let images = expand(&a.images)?;
-    let (frames, problems) = observe(&s.locator, &images, &s.pool);
-    report_problems(&problems);
+    let frames = observe(&s, &a.images)?;
     let mut cfg = DispersionConfig::at(a.at);
     cfg.height = a.height;
     cfg.centre = match a.centre {
@@ -372,16 +358,14 @@ fn run_joint(a: &JointArgs) -> Result<()> {
     let s = setup(&a.common)?;
     let mut recordings = Vec::new();
     for path in &a.rotation {
-        let (frames, problems) = observe(&s.locator, &image_files(path)?, &s.pool);
-        report_problems(&problems);
+        let frames = observe(&s, std::slice::from_ref(path))?;
         recordings.push(Recording {
             station: Station::Turning,
             frames,
         });
     }
     for (at, path) in &a.dispersion {
-        let (frames, problems) = observe(&s.locator, &image_files(path)?, &s.pool);
-        report_problems(&problems);
+        let frames = observe(&s, std::slice::from_ref(path))?;
         recordings.push(Recording {
             station: Station::Known(*at),
             frames,

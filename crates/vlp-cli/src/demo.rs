@@ -16,10 +16,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector2;
 use rayon::prelude::*;
 use vlp_calib::{DispersionConfig, FrameLamps, JointConfig, Recording, RotationConfig, Station};
-use vlp_core::{CameraInfo, Frame, FrameTruth, Gray8, Gray16, LampMap};
+use vlp_core::{CameraInfo, Frame, FrameTruth, Gray16, LampMap};
 use vlp_eval::{LocatedFrame, Score};
 use vlp_pipeline::{Locator, LocatorConfig};
 use vlp_sim::{Renderer, Scenario, ScenarioSpec, builtin};
@@ -74,13 +74,12 @@ fn bar(len: usize, what: &str) -> ProgressBar {
 }
 
 /// A rendered frame as the camera delivers it (8 or 16 bit).
-fn deliver(img: &Gray16, eight_bit: bool) -> Result<Frame> {
-    Ok(if eight_bit {
-        let data: Vec<u8> = img.as_slice().iter().map(|&v| v.min(255) as u8).collect();
-        Frame::Gray8(Gray8::from_vec(img.width(), img.height(), data)?)
+fn deliver(img: &Gray16, eight_bit: bool) -> Frame {
+    if eight_bit {
+        Frame::Gray8(img.to_gray8_saturating())
     } else {
         Frame::Gray16(img.clone())
-    })
+    }
 }
 
 /// Renders a recording and returns each frame's recognised lamps.
@@ -95,7 +94,7 @@ fn observe_recording(sc: &Scenario, locator: &Locator, pool: &rayon::ThreadPool)
                 || (renderer.clone_for_worker(), Gray16::new(0, 0), locator.clone()),
                 |(r, img, loc), f| {
                     r.render_into(f, img)?;
-                    let frame = deliver(img, eight_bit)?;
+                    let frame = deliver(img, eight_bit);
                     let name = format!("{}/f{:04}", sc.spec.name, f.index);
                     let lamps = match loc.observe(&frame) {
                         Ok(seen) => frame_lamps(name, &seen),
@@ -112,15 +111,6 @@ fn observe_recording(sc: &Scenario, locator: &Locator, pool: &rayon::ThreadPool)
     });
     b.finish_and_clear();
     out
-}
-
-/// The pixel that sees the world vertical in the simulated camera, minus
-/// the nominal principal point: what a yaw-only calibration should find.
-fn true_vertical_shift(sc: &Scenario) -> Vector2<f64> {
-    let model = sc.renderer.camera;
-    let v = sc.renderer.mount.inverse() * Vector3::z();
-    let px = model.project(&v).unwrap_or(Vector2::new(f64::NAN, f64::NAN));
-    px - Vector2::new(sc.camera.cx(), sc.camera.cy())
 }
 
 fn cm(s: &Score) -> [f64; 3] {
@@ -193,10 +183,18 @@ pub fn run(args: &Args) -> Result<()> {
         .iter()
         .map(|(_, cam, m)| Locator::new(m.clone(), cam, LocatorConfig::new(cam, m)))
         .collect::<Result<_, _>>()?;
-    let share: Vec<Option<usize>> = cameras
+    // Set-ups with the same camera share one detection: `firsts` holds the
+    // first set-up of each camera, `group[k]` the camera of set-up k.
+    let mut firsts: Vec<usize> = Vec::new();
+    let group: Vec<usize> = cameras
         .iter()
         .enumerate()
-        .map(|(k, (_, cam, _))| cameras[..k].iter().position(|(_, c, _)| c == cam))
+        .map(|(k, (_, cam, _))| {
+            firsts.iter().position(|&j| cameras[j].1 == *cam).unwrap_or_else(|| {
+                firsts.push(k);
+                firsts.len() - 1
+            })
+        })
         .collect();
     let renderer = Renderer::new(grid.renderer.clone())?;
     let eight_bit = grid.spec.sensor.bit_depth == 8;
@@ -209,34 +207,34 @@ pub fn run(args: &Args) -> Result<()> {
                 || (renderer.clone_for_worker(), Gray16::new(0, 0), locators.clone()),
                 |(r, img, locs), f| {
                     let leds = r.render_into(f, img)?;
-                    let frame = deliver(img, eight_bit)?;
+                    let frame = deliver(img, eight_bit);
                     let image = format!("images/f{:04}.png", f.index);
-                    // Set-ups with the same camera share one detection.
-                    let mut detections: Vec<Option<(Result<Detections, DetectError>, Duration)>> =
-                        vec![None; locs.len()];
-                    let mut located = Vec::with_capacity(locs.len());
-                    for (k, loc) in locs.iter_mut().enumerate() {
-                        let t0 = Instant::now();
-                        let (det, detect_time) = match share[k].and_then(|j| detections[j].clone()) {
-                            Some(shared) => shared,
-                            None => {
-                                let det = loc.detect(&frame);
-                                (det, t0.elapsed())
-                            }
-                        };
-                        let t1 = Instant::now();
-                        let outcome = match &det {
-                            Ok(d) => loc.locate_detections(d, detect_time),
-                            Err(e) => Err(e.clone().into()),
-                        };
-                        let time = detect_time + t1.elapsed();
-                        detections[k] = Some((det, detect_time));
-                        located.push(located_frame(
-                            image.clone(),
-                            &outcome.map_err(|e| e.to_string()),
-                            Some(time.as_secs_f64()),
-                        ));
-                    }
+                    let detections: Vec<(Result<Detections, DetectError>, Duration)> = firsts
+                        .iter()
+                        .map(|&k| {
+                            let t0 = Instant::now();
+                            let det = locs[k].detect(&frame);
+                            (det, t0.elapsed())
+                        })
+                        .collect();
+                    let located: Vec<LocatedFrame> = locs
+                        .iter_mut()
+                        .zip(&group)
+                        .map(|(loc, &g)| {
+                            let (det, detect_time) = &detections[g];
+                            let t1 = Instant::now();
+                            let outcome = match det {
+                                Ok(d) => loc.locate_detections(d, *detect_time),
+                                Err(e) => Err(e.clone().into()),
+                            };
+                            let time = *detect_time + t1.elapsed();
+                            located_frame(
+                                image.clone(),
+                                &outcome.map_err(|e| e.to_string()),
+                                Some(time.as_secs_f64()),
+                            )
+                        })
+                        .collect();
                     b.inc(1);
                     let truth = f.truth(image, leds);
                     Ok((truth, located))
@@ -271,7 +269,7 @@ pub fn run(args: &Args) -> Result<()> {
     let dir = out.join("calibrated");
     write_report(&dir, "vlp demo, calibrated cameras", &calibrated)?;
 
-    let vertical = true_vertical_shift(&grid);
+    let vertical = grid.vertical_shift_px().unwrap_or(Vector2::new(f64::NAN, f64::NAN));
     let mut t = String::new();
     let _ = writeln!(
         t,

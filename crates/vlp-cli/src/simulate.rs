@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use vlp_core::{FrameTruth, Gray8, Gray16};
+use vlp_core::{FrameTruth, Gray16};
 use vlp_sim::{BUILTINS, Installation, Renderer, ScenarioSpec, builtin};
 
 #[derive(clap::Args)]
@@ -192,8 +192,7 @@ pub fn run(args: &Args) -> Result<()> {
                         let name = format!("f{i:0digits$}.png");
                         let path = images.join(&name);
                         let bytes = if eight_bit {
-                            let data: Vec<u8> = img.as_slice().iter().map(|&v| v.min(255) as u8).collect();
-                            vlp_io::encode_png8(&Gray8::from_vec(img.width(), img.height(), data)?, &path)?
+                            vlp_io::encode_png8(&img.to_gray8_saturating(), &path)?
                         } else {
                             vlp_io::encode_png16(&img, &path)?
                         };

@@ -107,6 +107,18 @@ pub enum Frame {
     Gray16(Gray16),
 }
 
+impl Gray16 {
+    /// The samples narrowed to 8 bits, saturating at 255: the frame an
+    /// 8-bit sensor delivers from a rendering quantised to its depth.
+    pub fn to_gray8_saturating(&self) -> Gray8 {
+        Image {
+            width: self.width,
+            height: self.height,
+            data: self.data.iter().map(|&v| v.min(255) as u8).collect(),
+        }
+    }
+}
+
 impl Frame {
     /// Columns.
     pub fn width(&self) -> u32 {
@@ -121,5 +133,18 @@ impl Frame {
             Frame::Gray8(i) => i.height(),
             Frame::Gray16(i) => i.height(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sixteen_bit_samples_narrow_saturating() {
+        let img = Gray16::from_vec(5, 1, vec![0, 200, 255, 300, u16::MAX]).unwrap();
+        let n = img.to_gray8_saturating();
+        assert_eq!((n.width(), n.height()), (5, 1));
+        assert_eq!(n.as_slice(), &[0, 200, 255, 255, 255]);
     }
 }

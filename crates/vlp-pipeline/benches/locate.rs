@@ -4,7 +4,7 @@
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use vlp_core::{Frame, Gray8};
+use vlp_core::Frame;
 use vlp_pipeline::{Locator, LocatorConfig};
 use vlp_sim::{Renderer, builtin};
 
@@ -14,8 +14,7 @@ fn frame() -> (Frame, Locator) {
     let scenario = spec.resolve().unwrap();
     let mut renderer = Renderer::new(scenario.renderer.clone()).unwrap();
     let (img, _) = renderer.render(&scenario.frames[200]).unwrap();
-    let data: Vec<u8> = img.as_slice().iter().map(|&v| v.min(255) as u8).collect();
-    let frame = Frame::Gray8(Gray8::from_vec(img.width(), img.height(), data).unwrap());
+    let frame = Frame::Gray8(img.to_gray8_saturating());
     let cfg = LocatorConfig::new(&scenario.camera, &scenario.spec.map);
     let locator = Locator::new(scenario.spec.map.clone(), &scenario.camera, cfg).unwrap();
     (frame, locator)

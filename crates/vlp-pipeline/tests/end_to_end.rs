@@ -2,7 +2,7 @@
 //! with the pipeline) are located and compared with their ground truth.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::print_stdout)]
 
-use vlp_core::{Frame, FrameTruth, Gray8, normalize_angle};
+use vlp_core::{Frame, FrameTruth, normalize_angle};
 use vlp_pipeline::{LocateError, Locator, LocatorConfig, Method};
 use vlp_sim::{Renderer, Scenario, builtin};
 
@@ -21,8 +21,7 @@ fn scenario(name: &str, ideal: bool, noise: bool) -> Scenario {
 fn render(s: &Scenario, r: &mut Renderer, i: usize) -> (Frame, FrameTruth) {
     let f = &s.frames[i];
     let (img, leds) = r.render(f).unwrap();
-    let data = img.as_slice().iter().map(|&v| v.min(255) as u8).collect();
-    let frame = Frame::Gray8(Gray8::from_vec(img.width(), img.height(), data).unwrap());
+    let frame = Frame::Gray8(img.to_gray8_saturating());
     let truth = f.truth(String::new(), leds);
     (frame, truth)
 }

@@ -264,6 +264,18 @@ fn field_err(origin: &Origin, field: &str, msg: impl Into<String>) -> FormatErro
     FormatError::field(origin, field, msg)
 }
 
+impl Scenario {
+    /// Where the true camera sees the world vertical, minus the nominal
+    /// principal point, pixels: the correction a calibration that folds
+    /// the mount tilt into the principal point should find. `None` for a
+    /// camera tilted so far that the vertical is not in front of it.
+    pub fn vertical_shift_px(&self) -> Option<Vector2<f64>> {
+        let vertical = self.renderer.mount.inverse() * Vector3::z();
+        let px = self.renderer.camera.project(&vertical)?;
+        Some(px - Vector2::new(self.camera.cx(), self.camera.cy()))
+    }
+}
+
 impl ScenarioSpec {
     /// Reads a scenario file; `camera_file` and `map_file` are relative to it.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, FormatError> {

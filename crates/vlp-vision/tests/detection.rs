@@ -59,12 +59,7 @@ fn renderer(lamps: Vec<SimLamp>, sensor: SensorConfig, seed: u64) -> Renderer {
 }
 
 fn to8(img: &Gray16) -> Gray8 {
-    Gray8::from_vec(
-        img.width(),
-        img.height(),
-        img.as_slice().iter().map(|&v| v.min(255) as u8).collect(),
-    )
-    .unwrap()
+    img.to_gray8_saturating()
 }
 
 fn frame(index: u32, position: Vector3<f64>, waveforms: Vec<Waveform>) -> FrameSpec {
