@@ -24,6 +24,9 @@ pub struct Args {
     /// The lamp map to locate with when running the pipeline (default: the scenario's).
     #[arg(long)]
     map: Option<PathBuf>,
+    /// A trained LED-ID model (from `vlp train`): the pipeline is run with the proximity recogniser and with the model, and both are scored.
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
     /// Where to write report.md, report.json and the plots (default: SCENARIO/eval).
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -75,6 +78,7 @@ pub fn located_frame(image: String, outcome: &Result<Located, String>, time_s: O
                     v: l.centre_px.y,
                 })
                 .collect(),
+            unknown: loc.unknown.iter().map(|u| (u.centre_px.x, u.centre_px.y)).collect(),
             error: None,
             time_s,
         },
@@ -83,6 +87,7 @@ pub fn located_frame(image: String, outcome: &Result<Located, String>, time_s: O
             pose: None,
             z: None,
             leds: Vec::new(),
+            unknown: Vec::new(),
             error: Some(e.clone()),
             time_s,
         },
@@ -107,6 +112,18 @@ pub fn write_report(dir: &Path, title: &str, scores: &[Score]) -> Result<String>
         &format!("{title}: true and located positions"),
         scores,
     )?;
+    for sc in scores {
+        let name: String = sc
+            .label
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' })
+            .collect();
+        vlp_eval::plot_confusion(
+            &dir.join(format!("confusion-{name}.png")),
+            &format!("{title}: LED-ID confusion, {}", sc.label),
+            sc,
+        )?;
+    }
     Ok(md)
 }
 
@@ -135,39 +152,57 @@ pub fn run(args: &Args) -> Result<()> {
         let map = LampMap::load(&map_path)?;
         let camera = CameraInfo::load(&camera_path)?;
         map.check_camera(&camera, &map_path)?;
-        let locator = Locator::new(map.clone(), &camera, LocatorConfig::new(&camera, &map))
-            .context("cannot set up the locator")?;
+        let cfg = LocatorConfig::new(&camera, &map);
+        let label = camera_path
+            .file_stem()
+            .map_or("vlp locate".into(), |s| s.to_string_lossy().into_owned());
+        let mut locators = Vec::new();
+        match &args.model {
+            Some(path) => {
+                let trained = crate::train::load_model(path, &map, &camera)?;
+                locators.push(("proximity".to_owned(), Locator::new(map.clone(), &camera, cfg)?));
+                locators.push((
+                    "trained".to_owned(),
+                    Locator::with_classifier(map.clone(), &camera, cfg, trained)?,
+                ));
+            }
+            None => locators.push((
+                label,
+                Locator::new(map.clone(), &camera, cfg).context("cannot set up the locator")?,
+            )),
+        }
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(args.jobs.unwrap_or(0))
             .build()
             .context("cannot start worker threads")?;
-        let start = Instant::now();
-        let results: Vec<LocatedFrame> = pool.install(|| {
-            sc.truth
-                .par_iter()
-                .map_init(
-                    || locator.clone(),
-                    |loc, t| {
-                        let path = sc.dir.join(&t.image);
-                        let t0 = Instant::now();
-                        let outcome = vlp_io::read_frame(&path)
-                            .map_err(|e| e.to_string())
-                            .and_then(|f| loc.locate(&f).map_err(|e| e.to_string()));
-                        located_frame(t.image.clone(), &outcome, Some(t0.elapsed().as_secs_f64()))
-                    },
-                )
-                .collect()
-        });
-        eprintln!(
-            "vlp eval: ran the pipeline on {} frame(s) in {:.1} s ({} thread(s)); times include reading the image",
-            results.len(),
-            start.elapsed().as_secs_f64(),
-            pool.current_num_threads()
-        );
-        let label = camera_path
-            .file_stem()
-            .map_or("vlp locate".into(), |s| s.to_string_lossy().into_owned());
-        scores.push(vlp_eval::score(&label, &sc.truth, &results, sc.frame_size)?);
+        for (label, locator) in &locators {
+            let start = Instant::now();
+            let results: Vec<LocatedFrame> = pool.install(|| {
+                sc.truth
+                    .par_iter()
+                    .map_init(
+                        || locator.clone(),
+                        |loc, t| {
+                            let path = sc.dir.join(&t.image);
+                            let t0 = Instant::now();
+                            let outcome = vlp_io::read_frame(&path)
+                                .map_err(|e| e.to_string())
+                                .and_then(|f| loc.locate(&f).map_err(|e| e.to_string()));
+                            located_frame(t.image.clone(), &outcome, Some(t0.elapsed().as_secs_f64()))
+                        },
+                    )
+                    .collect()
+            });
+            eprintln!(
+                "vlp eval: {label}: ran the pipeline on {} frame(s) in {:.1} s ({} thread(s)); times include reading the image",
+                results.len(),
+                start.elapsed().as_secs_f64(),
+                pool.current_num_threads()
+            );
+            scores.push(vlp_eval::score(label, &sc.truth, &results, sc.frame_size)?);
+        }
+    } else if args.model.is_some() {
+        bail!("--model is for running the pipeline; with --located the results are scored as they are");
     }
     let out = args.output.clone().unwrap_or_else(|| sc.dir.join("eval"));
     let title = sc
@@ -177,7 +212,7 @@ pub fn run(args: &Args) -> Result<()> {
     let md = write_report(&out, &title, &scores)?;
     crate::emit(&md)?;
     eprintln!(
-        "vlp eval: wrote report.md, report.json, error-cdf.png, error-histogram.png and positions.png to {}",
+        "vlp eval: wrote report.md, report.json, error-cdf.png, error-histogram.png, positions.png and confusion-*.png to {}",
         out.display()
     );
     Ok(())

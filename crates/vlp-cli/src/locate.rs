@@ -50,6 +50,9 @@ pub struct Args {
     /// Standard deviation the camera calibration leaves in each image point, pixels.
     #[arg(long, value_name = "PX", default_value_t = 0.5)]
     calibration_sigma: f64,
+    /// A trained LED-ID model (from `vlp train`) instead of the proximity recogniser.
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(short, long)]
     jobs: Option<usize>,
@@ -75,7 +78,14 @@ pub fn run(args: &Args) -> Result<()> {
         MethodArg::LeastSquares => Method::LeastSquares,
         MethodArg::Pair => Method::Pair,
     };
-    let locator = Locator::new(map, &camera, cfg).context("cannot set up the locator")?;
+    let locator = match &args.model {
+        Some(path) => {
+            let classifier = crate::train::load_model(path, &map, &camera)?;
+            Locator::with_classifier(map, &camera, cfg, classifier)
+        }
+        None => Locator::new(map, &camera, cfg),
+    }
+    .context("cannot set up the locator")?;
     let Format::Jsonl = args.format;
 
     let pool = rayon::ThreadPoolBuilder::new()
@@ -148,6 +158,11 @@ fn success_line(image: &str, loc: &Located) -> Value {
     obj["reprojection_px"] = json!(p.reprojection_rms_px);
     if !loc.rejected.is_empty() {
         obj["rejected_leds"] = Value::Array(loc.rejected.iter().map(point).collect());
+    }
+    if !loc.unknown.is_empty() {
+        let unknown =
+            |u: &vlp_pipeline::UnknownRegion| json!({"u": u.centre_px.x, "v": u.centre_px.y, "reason": u.reason});
+        obj["unknown_leds"] = Value::Array(loc.unknown.iter().map(unknown).collect());
     }
     obj
 }

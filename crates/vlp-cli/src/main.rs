@@ -8,6 +8,7 @@ mod demo;
 mod eval;
 mod locate;
 mod simulate;
+mod train;
 
 use std::process::ExitCode;
 
@@ -37,6 +38,7 @@ enum Command {
     Calibrate(calibrate::Command),
     /// Score positioning results against a scenario's truth: report and plots (error CDF, histogram, positions).
     Eval(eval::Args),
+    Train(train::Args),
 }
 
 /// Writes a command's result to stdout (diagnostics go to stderr).
@@ -56,6 +58,7 @@ fn main() -> ExitCode {
         Command::Locate(args) => locate::run(&args),
         Command::Calibrate(command) => calibrate::run(&command),
         Command::Eval(args) => eval::run(&args),
+        Command::Train(args) => train::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -151,6 +151,34 @@ impl LampMap {
         self.lamps.iter().find(|l| l.id == id)
     }
 
+    /// A fingerprint of what recognition depends on: every lamp's ID,
+    /// position, diameter, modulation and off level, in file order (FNV-1a,
+    /// 64 bits, hex). Names, MACs and hazard notes do not change it. A
+    /// model trained for a map records it, so that one trained for another
+    /// map is refused.
+    pub fn fingerprint(&self) -> String {
+        let mut text = String::new();
+        for l in &self.lamps {
+            let (f, d) = l.tone_params();
+            text.push_str(&format!(
+                "{}|{:?}|{:?}|{}|{:?}|{:?}|{:?};",
+                l.id,
+                l.position,
+                l.diameter,
+                l.modulation.kind(),
+                f,
+                d,
+                l.off_level
+            ));
+        }
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in text.bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        format!("{h:016x}")
+    }
+
     /// Reads and validates a map file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, FormatError> {
         let path = path.as_ref();

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use vlp_core::{FrameTruth, normalize_angle};
 
-pub use plot::{PlotError, plot_cdf, plot_histogram, plot_positions};
+pub use plot::{PlotError, plot_cdf, plot_confusion, plot_histogram, plot_positions};
 
 /// Why results could not be scored.
 #[derive(Debug, thiserror::Error)]
@@ -61,6 +61,8 @@ pub struct LocatedFrame {
     pub z: Option<f64>,
     /// The recognised lamps.
     pub leds: Vec<LedPoint>,
+    /// Lamp-like regions the recogniser would not name (`unknown_leds`), `(u, v)`.
+    pub unknown: Vec<(f64, f64)>,
     /// Why it was not located.
     pub error: Option<String>,
     /// Time to process the frame, seconds, when measured.
@@ -107,11 +109,21 @@ pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalE
                 }
             }
         }
+        let mut unknown = Vec::new();
+        if let Some(list) = v["unknown_leds"].as_array() {
+            for l in list {
+                match (l["u"].as_f64(), l["v"].as_f64()) {
+                    (Some(u), Some(vv)) => unknown.push((u, vv)),
+                    _ => return Err(err("an unknown lamp region without `u` and `v`".into())),
+                }
+            }
+        }
         out.push(LocatedFrame {
             image,
             pose,
             z: num("z"),
             leds,
+            unknown,
             error: v["error"].as_str().map(str::to_owned),
             time_s: num("time_s"),
         });
@@ -214,6 +226,22 @@ pub struct Score {
     pub centre_off: usize,
     /// `identified / whole_lamps`.
     pub identification_rate: f64,
+    /// Whole lamps whose image overlaps no other lamp's (a lower lamp
+    /// would hide a higher one in a real plant; the simulator draws both).
+    pub clear_lamps: usize,
+    /// Of them, identified.
+    pub clear_identified: usize,
+    /// Clear whole lamps that the detector found as a region (recognised
+    /// or not): what the recogniser was given.
+    pub lamp_regions: usize,
+    /// Of those regions, recognised with the right ID: the recogniser's
+    /// identification accuracy is `region_identified / lamp_regions`.
+    pub region_identified: usize,
+    /// Regions the recogniser was given in all (recognised or unknown).
+    pub regions: usize,
+    /// Confusion of the clear whole lamps: `(true ID, verdict, count)`,
+    /// the verdict a lamp ID, `"unknown"` or `"not found"`.
+    pub confusion: Vec<(u16, String, usize)>,
     /// Horizontal error, millimetres.
     pub error_mm: Option<Stats>,
     /// Absolute yaw error, degrees.
@@ -248,6 +276,8 @@ pub fn score(
     let (mut errors, mut yaw_errors, mut z_errors, mut times) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut per_frame = Vec::new();
     let mut failures: HashMap<String, usize> = HashMap::new();
+    let (mut clear, mut clear_identified, mut lamp_regions, mut region_identified, mut regions) = (0, 0, 0, 0, 0);
+    let mut confusion: HashMap<(u16, String), usize> = HashMap::new();
     for r in results {
         let Some(i) = match_truth(&r.image, &by_image) else {
             return Err(EvalError::Mismatch(format!(
@@ -288,6 +318,36 @@ pub fn score(
             yaw_error_deg: yaw_error,
         });
         whole += t.leds.iter().filter(|l| l.complete).count();
+        regions += r.leds.len() + r.unknown.len();
+        for (k, l) in t.leds.iter().enumerate() {
+            let overlaps = t
+                .leds
+                .iter()
+                .enumerate()
+                .any(|(j, o)| j != k && (o.u - l.u).hypot(o.v - l.v) < o.radius_px + l.radius_px);
+            if !l.complete || overlaps {
+                continue;
+            }
+            clear += 1;
+            let near = |u: f64, v: f64| (u - l.u).hypot(v - l.v) <= (l.radius_px / 3.0).max(ID_TOLERANCE_PX);
+            let named = r.leds.iter().find(|p| near(p.u, p.v));
+            let verdict = match named {
+                Some(p) => {
+                    lamp_regions += 1;
+                    if p.id == l.id && (p.u - l.u).hypot(p.v - l.v) < ID_TOLERANCE_PX {
+                        region_identified += 1;
+                        clear_identified += 1;
+                    }
+                    p.id.to_string()
+                }
+                None if r.unknown.iter().any(|&(u, v)| near(u, v)) => {
+                    lamp_regions += 1;
+                    "unknown".to_owned()
+                }
+                None => "not found".to_owned(),
+            };
+            *confusion.entry((l.id, verdict)).or_default() += 1;
+        }
         for led in &r.leds {
             // The truth lamp whose image holds the point (the nearest centre).
             let near = t
@@ -317,6 +377,8 @@ pub fn score(
     let mut failures: Vec<(String, usize)> = failures.into_iter().collect();
     failures.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
     let frac = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+    let mut confusion: Vec<(u16, String, usize)> = confusion.into_iter().map(|((a, b), n)| (a, b, n)).collect();
+    confusion.sort();
     Ok(Score {
         label: label.to_owned(),
         frames: truth.len(),
@@ -328,6 +390,12 @@ pub fn score(
         wrong_ids: wrong,
         centre_off,
         identification_rate: frac(identified, whole),
+        clear_lamps: clear,
+        clear_identified,
+        lamp_regions,
+        region_identified,
+        regions,
+        confusion,
         error_mm: Stats::of(&errors).map(|s| s.scaled(1e3)),
         yaw_error_deg: Stats::of(&yaw_errors),
         z_error_mm: Stats::of(&z_errors).map(|s| s.scaled(1e3)),
@@ -401,6 +469,27 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
             t
         );
     }
+    let _ = writeln!(
+        s,
+        "\n| recogniser | clear lamps identified | lamp regions identified (recogniser accuracy) | wrong IDs per region |\n| --- | --- | --- | --- |"
+    );
+    for sc in scores {
+        let pct = |a: usize, b: usize| if b == 0 { 0.0 } else { 100.0 * a as f64 / b as f64 };
+        let _ = writeln!(
+            s,
+            "| {} | {} / {} ({:.1} %) | {} / {} ({:.2} %) | {} / {} ({:.2} %) |",
+            sc.label,
+            sc.clear_identified,
+            sc.clear_lamps,
+            pct(sc.clear_identified, sc.clear_lamps),
+            sc.region_identified,
+            sc.lamp_regions,
+            pct(sc.region_identified, sc.lamp_regions),
+            sc.wrong_ids,
+            sc.regions,
+            pct(sc.wrong_ids, sc.regions)
+        );
+    }
     for sc in scores.iter().filter(|sc| !sc.failures.is_empty()) {
         let _ = writeln!(s, "\nNot located ({}):\n", sc.label);
         for (why, n) in &sc.failures {
@@ -412,7 +501,10 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
         "\nErrors are horizontal distances of the optical centre from the truth; p90 is nearest-rank. \
          A whole lamp is identified when a recognised lamp of its ID lies within {ID_TOLERANCE_PX} px of its true image point; \
          a recognised lamp is a wrong ID when its point lies on another lamp's image or on none (inside the frame), \
-         and \"centre off\" when its ID is right but its point is more than {ID_TOLERANCE_PX} px from the true centre."
+         and \"centre off\" when its ID is right but its point is more than {ID_TOLERANCE_PX} px from the true centre. \
+         A clear lamp is a whole lamp whose image overlaps no other lamp's; a lamp region is a clear lamp the detector found \
+         (a recognised or unknown region within a third of its radius of its centre): the recogniser's accuracy is over those, \
+         the lamps it was given; wrong IDs are counted against every region it was given (recognised or unknown)."
     );
     s
 }

@@ -292,3 +292,95 @@ pub fn plot_positions(path: &Path, title: &str, scores: &[Score]) -> Result<(), 
         Ok(())
     })
 }
+
+/// The confusion matrix of one set of results: a row per true lamp (clear
+/// whole lamps), a column per verdict (each lamp ID, then "unknown" and
+/// "not found"), each cell shaded by its share of the row and labelled with
+/// its count. Off-diagonal lamp cells are wrong IDs (red); the diagonal is
+/// green.
+pub fn plot_confusion(path: &Path, title: &str, score: &Score) -> Result<(), PlotError> {
+    let mut ids: Vec<u16> = score.confusion.iter().map(|c| c.0).collect();
+    for c in &score.confusion {
+        if let Ok(id) = c.1.parse::<u16>() {
+            ids.push(id);
+        }
+    }
+    ids.sort_unstable();
+    ids.dedup();
+    let mut cols: Vec<String> = ids.iter().map(u16::to_string).collect();
+    cols.push("unknown".into());
+    cols.push("not found".into());
+    let n_rows = ids.len().max(1);
+    let cell = (640 / (cols.len().max(1) as u32)).clamp(8, 48);
+    let (left, top) = (90u32, 70u32);
+    let size = (left + cell * cols.len() as u32 + 30, top + cell * n_rows as u32 + 90);
+    render(path, size, |root| {
+        let text = |_: &str, px: u32| TextStyle::from((FONT, f64::from(px)).into_font()).color(&BLACK);
+        root.draw(&Text::new(title.to_owned(), (10, 10), text("", 18)))
+            .map_err(s)?;
+        root.draw(&Text::new(
+            "verdict (column) for each true lamp (row)".to_owned(),
+            (10, 34),
+            text("", 13),
+        ))
+        .map_err(s)?;
+        let font_px = (cell * 2 / 5).clamp(7, 13);
+        for (r, id) in ids.iter().enumerate() {
+            let total: usize = score.confusion.iter().filter(|c| c.0 == *id).map(|c| c.2).sum();
+            let y = (top + cell * r as u32) as i32;
+            root.draw(&Text::new(
+                format!("lamp {id}"),
+                (10, y + (cell / 3) as i32),
+                text("", font_px),
+            ))
+            .map_err(s)?;
+            for (k, col) in cols.iter().enumerate() {
+                let n = score
+                    .confusion
+                    .iter()
+                    .find(|c| c.0 == *id && c.1 == *col)
+                    .map_or(0, |c| c.2);
+                let share = if total == 0 { 0.0 } else { n as f64 / total as f64 };
+                let x = (left + cell * k as u32) as i32;
+                let base = if *col == id.to_string() {
+                    (44.0, 160.0, 44.0)
+                } else if k < ids.len() {
+                    (214.0, 39.0, 40.0)
+                } else {
+                    (120.0, 120.0, 120.0)
+                };
+                let mix = |c: f64| (255.0 - (255.0 - c) * share.sqrt()) as u8;
+                let fill = RGBColor(mix(base.0), mix(base.1), mix(base.2));
+                root.draw(&Rectangle::new(
+                    [(x, y), (x + cell as i32, y + cell as i32)],
+                    fill.filled(),
+                ))
+                .map_err(s)?;
+                root.draw(&Rectangle::new(
+                    [(x, y), (x + cell as i32, y + cell as i32)],
+                    RGBColor(220, 220, 220).stroke_width(1),
+                ))
+                .map_err(s)?;
+                if n > 0 {
+                    root.draw(&Text::new(
+                        n.to_string(),
+                        (x + 2, y + (cell / 3) as i32),
+                        text("", font_px),
+                    ))
+                    .map_err(s)?;
+                }
+            }
+        }
+        let y = (top + cell * n_rows as u32 + 6) as i32;
+        for (k, col) in cols.iter().enumerate() {
+            let x = (left + cell * k as u32) as i32;
+            let label = if k < ids.len() {
+                col.clone()
+            } else {
+                col.chars().take(4).collect()
+            };
+            root.draw(&Text::new(label, (x + 2, y), text("", font_px))).map_err(s)?;
+        }
+        Ok(())
+    })
+}

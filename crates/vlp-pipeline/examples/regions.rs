@@ -1,5 +1,6 @@
 //! Prints what the detector finds in frames, and what the proximity
-//! recogniser makes of each lamp: `regions MAP CAMERA IMAGE...`.
+//! recogniser makes of each lamp: `regions MAP CAMERA IMAGE...`; with
+//! `VLP_MODEL=FILE`, what a trained model makes of it too.
 #![allow(clippy::unwrap_used, clippy::print_stdout, missing_docs)]
 
 fn main() {
@@ -9,6 +10,13 @@ fn main() {
     let cfg = vlp_pipeline::LocatorConfig::new(&cam, &map);
     let proximity = vlp_recognize::Proximity::new(&map, &cam, cfg.proximity).unwrap();
     let map2 = map.clone();
+    let trained = std::env::var("VLP_MODEL").ok().map(|p| {
+        let text = std::fs::read_to_string(&p).unwrap();
+        vlp_recognize::Trained::new(
+            vlp_recognize::TrainedModel::from_json(&text, &p, &map, &cam).unwrap(),
+            &cam,
+        )
+    });
     let mut loc = vlp_pipeline::Locator::new(map, &cam, cfg).unwrap();
     for path in &args[3..] {
         // A bad frame is reported and the next one read.
@@ -48,6 +56,9 @@ fn main() {
                 s.off_level
             );
             println!("    -> {:?}", vlp_recognize::LedClassifier::classify(&proximity, r));
+            if let Some(t) = &trained {
+                println!("    => {:?}", vlp_recognize::LedClassifier::classify(t, r));
+            }
             if std::env::var_os("VLP_TONES").is_some() {
                 println!(
                     "    profile {:?}",

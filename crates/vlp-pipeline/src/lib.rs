@@ -94,6 +94,17 @@ pub struct RecognisedLed {
     pub used: bool,
 }
 
+/// A lamp-like region the recogniser would not name.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnknownRegion {
+    /// Centre, distorted pixels.
+    pub centre_px: Vector2<f64>,
+    /// Apparent radius, pixels.
+    pub radius_px: f64,
+    /// Why it is unknown.
+    pub reason: String,
+}
+
 /// Time spent per stage.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTiming {
@@ -116,8 +127,8 @@ pub struct Located {
     /// Lamps recognised but left out as inconsistent with the others (their
     /// identity is doubtful: a misread tone, a lamp moved since the survey).
     pub rejected: Vec<RecognisedLed>,
-    /// Lamp-like regions whose tone matched no lamp.
-    pub unknown: usize,
+    /// Lamp-like regions the recogniser would not name, with the reason.
+    pub unknown: Vec<UnknownRegion>,
     /// Time per stage.
     pub timing: StageTiming,
 }
@@ -128,7 +139,7 @@ pub struct Observed {
     /// The recognised lamps (`used` is false: nothing was solved).
     pub leds: Vec<RecognisedLed>,
     /// Why each other lamp-like region was not recognised.
-    pub unknown: Vec<String>,
+    pub unknown: Vec<UnknownRegion>,
     /// Lamp-like regions found.
     pub regions: usize,
     /// Time per stage (`solve` is zero).
@@ -281,7 +292,8 @@ impl Locator {
         if leds.len() < 2 {
             let mut details = String::new();
             if !unknown_reasons.is_empty() {
-                details = format!("; unrecognised: {}", unknown_reasons.join("; "));
+                let reasons: Vec<&str> = unknown_reasons.iter().map(|u| u.reason.as_str()).collect();
+                details = format!("; unrecognised: {}", reasons.join("; "));
             }
             if !det.rejected.is_empty() {
                 details.push_str(&format!("; {} bright region(s) that are not lamps", det.rejected.len()));
@@ -333,7 +345,7 @@ impl Locator {
             pose,
             leds,
             rejected,
-            unknown: unknown_reasons.len(),
+            unknown: unknown_reasons,
             timing: StageTiming {
                 detect: detect_time,
                 recognize: t2 - t1,
@@ -344,9 +356,17 @@ impl Locator {
 
     /// Recognises the regions; a lamp claimed by two regions keeps the
     /// clearly brighter one (a reflection is dimmer) or neither.
-    fn recognise<'r>(&self, regions: &'r [LampRegion]) -> (Vec<RecognisedLed>, Vec<&'r LampRegion>, Vec<String>) {
+    fn recognise<'r>(
+        &self,
+        regions: &'r [LampRegion],
+    ) -> (Vec<RecognisedLed>, Vec<&'r LampRegion>, Vec<UnknownRegion>) {
         let mut found: Vec<(RecognisedLed, &'r LampRegion)> = Vec::new();
         let mut unknown = Vec::new();
+        let unknown_region = |region: &LampRegion, reason: String| UnknownRegion {
+            centre_px: region.centre_px,
+            radius_px: region.radius_px,
+            reason,
+        };
         for region in regions {
             match self.classifier.classify(region) {
                 Recognition::Lamp { id, confidence } if self.map.get(id).is_some() => found.push((
@@ -361,8 +381,10 @@ impl Locator {
                     },
                     region,
                 )),
-                Recognition::Lamp { id, .. } => unknown.push(format!("lamp {id} is not in the map")),
-                Recognition::Unknown { reason } => unknown.push(reason),
+                Recognition::Lamp { id, .. } => {
+                    unknown.push(unknown_region(region, format!("lamp {id} is not in the map")))
+                }
+                Recognition::Unknown { reason } => unknown.push(unknown_region(region, reason)),
             }
         }
         let power = |r: &LampRegion| r.stripes.on_level * r.radius_px * r.radius_px;
@@ -380,7 +402,12 @@ impl Locator {
                 } else {
                     keep[i] = false;
                     keep[j] = false;
-                    unknown.push(format!("two regions look like lamp {}", found[i].0.id));
+                    for k in [i, j] {
+                        unknown.push(unknown_region(
+                            found[k].1,
+                            format!("two regions look like lamp {}", found[k].0.id),
+                        ));
+                    }
                 }
             }
         }

@@ -12,9 +12,18 @@
 //! overlap, widened by the measurement's own uncertainty. A region outside
 //! every gate, or inside two (its measurement too uncertain to tell the
 //! lamps apart), is unknown: never forced onto a lamp.
+//!
+//! [`Trained`] is the learned recogniser (issue 5): bagged decision trees
+//! over the features of [`features`], trained for one map and camera
+//! ([`TrainedModel::fit`]), with the same refusal rules.
 
 use vlp_core::{CameraInfo, LampMap};
 use vlp_vision::LampRegion;
+
+pub mod features;
+pub mod trained;
+
+pub use trained::{FitConfig, ModelError, ModelSettings, Trained, TrainedModel, TrainingSample};
 
 /// Most lamps whose tones are tested against one region's profile.
 const MAX_TESTED: usize = 16;
