@@ -6,7 +6,7 @@
 //! model: measured against a single tree and k nearest neighbours on the
 //! same simulated samples (`vlp-train`'s `compare_models` example; figures
 //! in the README), the bag names about as many held-out lamps as a single
-//! tree but a quarter as many wrongly, because it refuses a split vote;
+//! tree but far fewer wrongly (none of 667, against 8), because it refuses a split vote;
 //! kNN names fewer and has no vote share. It needs no feature scaling (the
 //! features mix hertz, microseconds and logarithms), splits on "feature
 //! missing" values, and predicts in microseconds.

@@ -405,13 +405,8 @@ impl Detector {
             gate,
             ..Default::default()
         };
-        for g in groups {
-            let bbox = [
-                g.bx0 * b,
-                g.by0 * b,
-                ((g.bx1 + 1) * b - 1).min(img.width() - 1),
-                ((g.by1 + 1) * b - 1).min(img.height() - 1),
-            ];
+        for (g, members) in groups {
+            let bbox = self.pixel_box(&g, img);
             let size = f64::from((bbox[2] - bbox[0] + 1).max(bbox[3] - bbox[1] + 1));
             if size < self.cfg.min_diameter_px {
                 out.specks += 1;
@@ -425,12 +420,120 @@ impl Detector {
                 continue;
             }
             match self.analyze(img, bbox) {
-                Ok(region) => out.regions.push(region),
+                Ok(region)
+                    if members.len() >= 2
+                        && region.outline_rms_px > 0.5 + 0.05 * region.radius_px
+                        && let parts = self.split_analyze(&members, img)
+                        && parts.len() == 2
+                        && parts.iter().all(|p| p.outline_rms_px < 0.5 * region.outline_rms_px) =>
+                {
+                    // A poor circle over two stacked lamps: the parts fit
+                    // far better each on its own.
+                    out.regions.extend(parts);
+                }
+                Ok(region) => {
+                    // Stripes merged into this candidate that lie off the
+                    // lamp found in it: a second lamp just above or below
+                    // (at another height, or close by), whose stripes the
+                    // merge could not tell from this one's.
+                    let rest = self.members_off(&members, &region, img);
+                    let centre = region.centre_px;
+                    let radius = region.radius_px;
+                    out.regions.push(region);
+                    if let Some(rb) = rest
+                        && let Ok(second) = self.analyze(img, rb)
+                        && (second.centre_px - centre).norm() > radius + second.radius_px * 0.5
+                    {
+                        out.regions.push(second);
+                    }
+                }
                 Err(RejectReason::TooSmall) => out.specks += 1,
+                Err(reason @ (RejectReason::NoOutline(_) | RejectReason::NoStripes(_))) if members.len() >= 2 => {
+                    // Two lamps stacked in one candidate fit no single
+                    // circle, or no single waveform: each part on its own may.
+                    let found = self.split_analyze(&members, img);
+                    if found.is_empty() {
+                        out.rejected.push(Rejected { bbox, reason });
+                    }
+                    out.regions.extend(found);
+                }
                 Err(reason) => out.rejected.push(Rejected { bbox, reason }),
             }
         }
         Ok(out)
+    }
+
+    /// The pixel box of a group of coarse blocks.
+    fn pixel_box<T: Sample>(&self, g: &Component, img: &Image<T>) -> [u32; 4] {
+        let b = self.cfg.block_px;
+        [
+            g.bx0 * b,
+            g.by0 * b,
+            ((g.bx1 + 1) * b - 1).min(img.width() - 1),
+            ((g.by1 + 1) * b - 1).min(img.height() - 1),
+        ]
+    }
+
+    /// The pixel box of the members of a candidate that lie off `region`'s
+    /// disk (their box centre beyond its radius plus two blocks).
+    fn members_off<T: Sample>(&self, members: &[Component], region: &LampRegion, img: &Image<T>) -> Option<[u32; 4]> {
+        let reach = region.radius_px + 2.0 * f64::from(self.cfg.block_px);
+        let mut rest: Option<Component> = None;
+        for m in members {
+            let pb = self.pixel_box(m, img);
+            let c = Vector2::new(0.5 * f64::from(pb[0] + pb[2]), 0.5 * f64::from(pb[1] + pb[3]));
+            if (c - region.centre_px).norm() > reach {
+                let r = rest.get_or_insert(*m);
+                r.bx0 = r.bx0.min(m.bx0);
+                r.by0 = r.by0.min(m.by0);
+                r.bx1 = r.bx1.max(m.bx1);
+                r.by1 = r.by1.max(m.by1);
+            }
+        }
+        let r = rest?;
+        let pb = self.pixel_box(&r, img);
+        let size = f64::from((pb[2] - pb[0] + 1).max(pb[3] - pb[1] + 1));
+        (size >= self.cfg.min_diameter_px).then_some(pb)
+    }
+
+    /// Splits a candidate's members at their widest vertical gap and
+    /// analyses each part; a lamp found twice is kept once.
+    fn split_analyze<T: Sample>(&self, members: &[Component], img: &Image<T>) -> Vec<LampRegion> {
+        let mut sorted = members.to_vec();
+        sorted.sort_by_key(|m| m.by0);
+        let mut best: Option<(i64, usize)> = None;
+        let mut reach = i64::from(sorted[0].by1);
+        for (k, m) in sorted.iter().enumerate().skip(1) {
+            let gap = i64::from(m.by0) - reach;
+            if best.is_none_or(|(g, _)| gap > g) {
+                best = Some((gap, k));
+            }
+            reach = reach.max(i64::from(m.by1));
+        }
+        let Some((_, k)) = best.filter(|(g, _)| *g >= 0) else {
+            return Vec::new();
+        };
+        let part = |ms: &[Component]| {
+            let mut g = ms[0];
+            for m in ms {
+                g.bx0 = g.bx0.min(m.bx0);
+                g.by0 = g.by0.min(m.by0);
+                g.bx1 = g.bx1.max(m.bx1);
+                g.by1 = g.by1.max(m.by1);
+            }
+            self.pixel_box(&g, img)
+        };
+        let mut found: Vec<LampRegion> = [part(&sorted[..k]), part(&sorted[k..])]
+            .into_iter()
+            .filter_map(|pb| self.analyze(img, pb).ok())
+            .collect();
+        if let [a, c] = found.as_slice()
+            && (a.centre_px - c.centre_px).norm() < a.radius_px.max(c.radius_px)
+        {
+            let keep = usize::from(c.edge_points > a.edge_points);
+            found = vec![found.swap_remove(keep)];
+        }
+        found
     }
 
     /// Connected components (8-neighbour) of coarse blocks above `gate`.
@@ -496,7 +599,7 @@ impl Detector {
     }
 
     /// Merges components that are stripes of one lamp.
-    fn merge(&self, comps: &[Component]) -> Vec<Component> {
+    fn merge(&self, comps: &[Component]) -> Vec<(Component, Vec<Component>)> {
         let b = self.cfg.block_px;
         let max_gap_blocks = (self.cfg.max_dark_run_rows / f64::from(b)).ceil() as u32 + 1;
         let mut parent: Vec<u32> = (0..comps.len() as u32).collect();
@@ -520,14 +623,15 @@ impl Detector {
                 }
             }
         }
-        let mut groups: Vec<Option<Component>> = vec![None; comps.len()];
+        let mut groups: Vec<Option<(Component, Vec<Component>)>> = vec![None; comps.len()];
         for (i, &c) in comps.iter().enumerate() {
             let r = find(&mut parent, i as u32) as usize;
-            let g = groups[r].get_or_insert(c);
+            let (g, members) = groups[r].get_or_insert((c, Vec::new()));
             g.bx0 = g.bx0.min(c.bx0);
             g.by0 = g.by0.min(c.by0);
             g.bx1 = g.bx1.max(c.bx1);
             g.by1 = g.by1.max(c.by1);
+            members.push(c);
         }
         groups.into_iter().flatten().collect()
     }
@@ -666,7 +770,7 @@ impl Detector {
             .iter()
             .filter_map(|p| self.model.undistort_pixel(*p).ok())
             .collect();
-        let fit = self.fit_outline(&mut ideal)?;
+        let (fit, span) = self.fit_outline(&mut ideal)?;
         let diameter = 2.0 * fit.radius;
         if diameter < self.cfg.min_diameter_px {
             return Err(RejectReason::TooSmall);
@@ -742,7 +846,21 @@ impl Detector {
         Ok(LampRegion {
             centre_px,
             ray,
-            centre_sigma_px: fit.centre_sigma.x.max(fit.centre_sigma.y).max(0.02),
+            // An outline seen over less than the disk's radius in rows (a
+            // lit stripe on the rim) fixes the centre less well than its
+            // fit's scatter says: the rows next to a tangent are the least
+            // exact, and there are few others. Its uncertainty is floored
+            // so that the solver leans on the lamps seen whole.
+            centre_sigma_px: fit
+                .centre_sigma
+                .x
+                .max(fit.centre_sigma.y)
+                .max(0.02)
+                .max(if span < fit.radius {
+                    0.25 * fit.radius / span.max(1.0)
+                } else {
+                    0.0
+                }),
             radius_px: fit.radius,
             outline_rms_px: fit.rms,
             edge_points: fit.inliers,
@@ -756,8 +874,8 @@ impl Detector {
 
     /// The circle through the edge points, with the rows near the top and
     /// bottom tangents (where a row's edge is ill-defined) left out.
-    fn fit_outline(&self, pts: &mut Vec<Vector2<f64>>) -> Result<CircleFit, RejectReason> {
-        if pts.len() < 10 {
+    fn fit_outline(&self, pts: &mut Vec<Vector2<f64>>) -> Result<(CircleFit, f64), RejectReason> {
+        if pts.len() < 6 {
             return Err(if pts.len() < 4 {
                 RejectReason::TooSmall
             } else {
@@ -765,9 +883,20 @@ impl Detector {
             });
         }
         let first = fit_robust(pts, 0.3).ok_or_else(|| RejectReason::NoOutline("edge points fit no circle".into()))?;
-        pts.retain(|p| (p.y - first.centre.y).abs() <= 0.9 * first.radius);
+        // Rows within a few pixels of the top and bottom tangents, where a
+        // row's chord is short and its ends ill-defined, are left out; the
+        // band kept is the disk less 1.5 px or 5 % of the radius at each
+        // end (a lamp whose lit stripes fall on its rim shows little else).
+        let band = (first.radius - (0.05 * first.radius).max(1.5)).max(0.5 * first.radius);
+        pts.retain(|p| (p.y - first.centre.y).abs() <= band);
         let fit = fit_robust(pts, 0.3).ok_or_else(|| RejectReason::NoOutline("edge points fit no circle".into()))?;
-        if fit.inliers < 10 {
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.y), hi.max(p.y)));
+        // Eight points (four rows) on the outline fix a circle, with the
+        // uncertainty the fit reports: a lamp of long period whose lit
+        // stripe falls on its rim shows no more.
+        if fit.inliers < 6 {
             return Err(RejectReason::NoOutline(format!(
                 "{} edge points on the outline",
                 fit.inliers
@@ -783,19 +912,16 @@ impl Detector {
                 fit.rms, fit.radius
             )));
         }
-        let (lo, hi) = pts
-            .iter()
-            .fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.y), hi.max(p.y)));
         // A lamp of long period may show a single short lit run; its
         // outline still fixes the centre (with the uncertainty the fit
         // reports), but a sliver is more likely a glint than a lamp.
-        if hi - lo < 0.25 * fit.radius {
+        if hi - lo < 0.12 * fit.radius {
             return Err(RejectReason::NoOutline(format!(
                 "edge rows span {:.1} px of a {:.1} px radius",
                 hi - lo,
                 fit.radius
             )));
         }
-        Ok(fit)
+        Ok((fit, hi - lo))
     }
 }

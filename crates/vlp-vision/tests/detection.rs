@@ -330,3 +330,94 @@ proptest::proptest! {
         let _ = det.detect(&img);
     }
 }
+
+/// Two lamps at different heights whose images lie one above the other,
+/// close enough that their stripes merge into one candidate (a regression:
+/// the second lamp was lost, or both were refused as "no circle"): each is
+/// found, at its own centre.
+#[test]
+fn stacked_lamps_in_one_candidate_are_both_found() {
+    let mut det = Detector::new(detector_config(), camera()).unwrap();
+    let mut found_both = 0;
+    for (i, gap_px) in [6.0, 12.0, 20.0].into_iter().enumerate() {
+        // A near lamp (2.6 m above the camera, radius ~32 px) and a far
+        // one (5 m, ~16 px), the far one straight above in the image with
+        // `gap_px` between their disks.
+        let near = SimLamp {
+            id: 1,
+            position: Vector3::new(0.0, 0.0, 2.85),
+            radius: 0.075,
+            brightness: 1.0,
+        };
+        let z_far = 5.25;
+        let v_far = -(32.0 + gap_px + 16.5);
+        let far = SimLamp {
+            id: 2,
+            position: Vector3::new(0.0, v_far / 1100.0 * (z_far - 0.25), z_far),
+            radius: 0.075,
+            brightness: 1.0,
+        };
+        let mut r = renderer(vec![near, far], SensorConfig::realistic(), 40 + i as u64);
+        let spec = frame(
+            i as u32,
+            Vector3::new(0.0, 0.02, 0.25),
+            vec![tone(2000.0, 0.5, 1e-4), tone(3000.0, 0.4, 0.7e-4)],
+        );
+        let (img, truth) = r.render(&spec).unwrap();
+        let d = det.detect(&to8(&img)).unwrap();
+        let mut hits = 0;
+        for t in truth.iter().filter(|t| t.complete) {
+            let best = d
+                .regions
+                .iter()
+                .map(|reg| (reg.centre_px - nalgebra::Vector2::new(t.u, t.v)).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(best < 0.5 || best > t.radius_px, "lamp {} found {best:.2} px off", t.id);
+            hits += usize::from(best < 0.5);
+        }
+        found_both += usize::from(hits == 2);
+        println!(
+            "gap {gap_px} px: {hits} of {} lamps; rejected {:?}",
+            truth.len(),
+            d.rejected
+        );
+    }
+    assert_eq!(found_both, 3);
+}
+
+/// A far lamp of long period whose only lit stripe falls on the rim of its
+/// disk (a cap of a few rows) is still found, with a centre uncertainty
+/// that says how little of the outline it shows, and the centre within
+/// that uncertainty of the truth.
+#[test]
+fn a_lamp_lit_only_on_its_rim_is_found_with_an_honest_uncertainty() {
+    let mut cfg = detector_config();
+    cfg.max_period_rows = 120.0;
+    cfg.max_dark_run_rows = 60.0;
+    let mut det = Detector::new(cfg, camera()).unwrap();
+    let mut found = 0;
+    for (i, phase) in (0..8).map(|k| f64::from(k) / 8.0).enumerate() {
+        let mut r = renderer(vec![lamp(1, 0.0, 0.0)], SensorConfig::realistic(), 60 + i as u64);
+        // 1000 Hz, duty 0.15: an 8-row lit stripe every 54 rows across a
+        // 65-row disk; for some phases the stripes fall on the rims only.
+        let (img, truth) = r
+            .render(&frame(
+                i as u32,
+                Vector3::new(0.0, 0.0, 0.25),
+                vec![tone(1000.0, 0.15, phase * 1e-3)],
+            ))
+            .unwrap();
+        let Some(t) = truth.first() else { continue };
+        let Ok(d) = det.detect(&to8(&img)) else { continue };
+        for reg in &d.regions {
+            let off = (reg.centre_px - nalgebra::Vector2::new(t.u, t.v)).norm();
+            assert!(
+                off < 4.0 * reg.centre_sigma_px.max(0.1),
+                "{off:.2} px off, sigma {:.2}",
+                reg.centre_sigma_px
+            );
+            found += 1;
+        }
+    }
+    assert!(found >= 7, "{found} of 8 found");
+}
