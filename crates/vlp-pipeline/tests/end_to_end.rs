@@ -254,3 +254,68 @@ fn another_camera_with_saturated_small_lamps() {
     assert!(mean < 0.5e-3 && max < 3e-3);
     assert!(identified * 10 >= whole * 7, "most lamps identified");
 }
+
+/// A harsh radiation field on a damaged sensor: the dark level raised to
+/// 12 % of full scale, twenty times the hot pixels, ten times the specks
+/// and streaks (300 and 20 a frame). Every frame is still located, no lamp
+/// gets another's ID, and the error stays sub-millimetre with the perfect
+/// camera.
+#[test]
+fn damaged_sensor_in_a_strong_radiation_field() {
+    let mut spec = builtin("paper-grid").unwrap();
+    spec.installation = Default::default();
+    spec.sensor.dark_level = 0.12;
+    spec.sensor.hot_pixel_fraction *= 20.0;
+    spec.sensor.speck_rate *= 10.0;
+    spec.sensor.streak_rate *= 10.0;
+    let s = spec.resolve().unwrap();
+    let score = run(&s, 9, Method::LeastSquares, None);
+    let (mean, max) = summary("damaged sensor, 10x radiation", &score);
+    assert_eq!(score.located, score.frames);
+    assert_eq!(score.wrong, 0);
+    assert!(score.identified as f64 >= 0.98 * score.visible as f64);
+    assert!(mean < 1e-3 && max < 5e-3, "mean {mean} max {max}");
+}
+
+/// A hundred times the seed's radiation (3000 specks and 200 streaks a
+/// frame): specks are set aside by their size, so frames are still read,
+/// and each is either located where it is or refused with its reason;
+/// never a confident wrong pose. A frame crossed by thousands of streaks
+/// is too damaged to trust, and says so.
+#[test]
+fn a_frame_too_damaged_to_trust_is_refused_not_misplaced() {
+    for (factor, streaks, expect_located) in [(100.0, 100.0, true), (1.0, 1500.0, false)] {
+        let mut spec = builtin("paper-grid").unwrap();
+        spec.installation = Default::default();
+        spec.sensor.speck_rate *= factor;
+        spec.sensor.streak_rate *= streaks;
+        let s = spec.resolve().unwrap();
+        let mut loc = Locator::new(
+            s.spec.map.clone(),
+            &s.camera,
+            LocatorConfig::new(&s.camera, &s.spec.map),
+        )
+        .unwrap();
+        let mut r = Renderer::new(s.renderer.clone()).unwrap();
+        let (mut located, mut refused, mut frames) = (0, Vec::new(), 0);
+        for i in (0..s.frames.len()).step_by(36) {
+            let (frame, truth) = render(&s, &mut r, i);
+            frames += 1;
+            match loc.locate(&frame) {
+                Ok(l) => {
+                    let e = (l.pose.position.x - truth.x).hypot(l.pose.position.y - truth.y);
+                    assert!(e < 0.02, "frame {i} located {:.1} mm off", e * 1e3);
+                    located += 1;
+                }
+                Err(e) => refused.push(e.to_string()),
+            }
+        }
+        println!("{factor}x specks, {streaks}x streaks: {located} of {frames} located, refused: {refused:?}");
+        if expect_located {
+            assert!(located * 10 >= frames * 9, "{located} of {frames}");
+        } else {
+            assert_eq!(located, 0);
+            assert!(refused.iter().all(|e| e.contains("too damaged")), "{refused:?}");
+        }
+    }
+}

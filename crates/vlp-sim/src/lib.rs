@@ -11,7 +11,9 @@
 //! any number of threads.
 //!
 //! What is modelled, per lamp: a flat emitting disk (exact coverage of each
-//! pixel's footprint, supersampled on the edge), lens distortion, the tone
+//! pixel's footprint, supersampled on the edge) whose opaque housing hides
+//! the lamps behind it (a lower lamp in front of a higher one; the hidden
+//! lamp's truth is then not `complete`), lens distortion, the tone
 //! integrated exactly over each row's exposure, cos^4 vignetting, a halo of
 //! scattered light; per sensor: ambient light, shot and read noise, black
 //! level, saturation, fixed hot pixels, radiation specks and streaks. Errors

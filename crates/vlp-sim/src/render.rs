@@ -7,7 +7,9 @@
 //! places). Per pixel: the fraction of the pixel's footprint on the lamp's
 //! plane that lies inside the disk, found from the pixel's corner rays
 //! (through the lens model, so distortion is exact) and, where the disk's
-//! edge crosses the pixel, from `supersampling^2` sub-pixel rays.
+//! edge crosses the pixel, from `supersampling^2` sub-pixel rays. Lamps are
+//! drawn nearest first; each is hidden where nearer ones already cover a
+//! pixel (the housings are opaque).
 
 use nalgebra::{Rotation3, Vector2, Vector3};
 use vlp_core::{Gray16, LedTruth};
@@ -119,6 +121,9 @@ pub struct Renderer {
     base: Vec<f32>,
     signal: Vec<f32>,
     corners: Vec<Vector2<f64>>,
+    /// Per pixel, how much of it nearer lamps already cover (their
+    /// housings are opaque: a lower lamp hides a higher one behind it).
+    occluded: Vec<f32>,
     coverage: Vec<f32>,
     blurred: Vec<f32>,
     scratch: Vec<f32>,
@@ -185,6 +190,7 @@ impl Renderer {
             } else {
                 Vec::new()
             },
+            occluded: vec![0f32; w * h],
             cfg,
             hot,
             base,
@@ -205,6 +211,7 @@ impl Renderer {
             hot: self.hot.clone(),
             base: self.base.clone(),
             signal: vec![0f32; self.signal.len()],
+            occluded: vec![0f32; self.signal.len()],
             corners: Vec::new(),
             coverage: Vec::new(),
             blurred: Vec::new(),
@@ -233,12 +240,23 @@ impl Renderer {
         }
         let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
         self.signal.copy_from_slice(&self.base);
-        let mut truth = Vec::new();
-        for i in 0..self.cfg.lamps.len() {
+        self.occluded.fill(0.0);
+        // Nearest lamps first, so that each lamp is hidden where a nearer
+        // one covers it.
+        let mut order: Vec<usize> = (0..self.cfg.lamps.len()).collect();
+        let depth = |l: &SimLamp| (l.position.z - frame.position.z).abs();
+        order.sort_by(|&a, &b| depth(&self.cfg.lamps[a]).total_cmp(&depth(&self.cfg.lamps[b])));
+        let mut hidden = vec![false; self.cfg.lamps.len()];
+        for &i in &order {
             let lamp = self.cfg.lamps[i].clone();
             let waveform = frame.waveforms[i];
-            self.render_lamp(&lamp, waveform, frame);
-            if let Some(t) = self.lamp_truth(&lamp, frame) {
+            hidden[i] = self.render_lamp(&lamp, waveform, frame);
+        }
+        let mut truth = Vec::new();
+        for (i, lamp) in self.cfg.lamps.iter().enumerate() {
+            if let Some(mut t) = self.lamp_truth(lamp, frame) {
+                // A lamp partly hidden by a nearer one is not seen whole.
+                t.complete &= !hidden[i];
                 truth.push(t);
             }
         }
@@ -330,9 +348,11 @@ impl Renderer {
         })
     }
 
-    fn render_lamp(&mut self, lamp: &SimLamp, waveform: Waveform, frame: &FrameSpec) {
+    /// Renders one lamp, hidden where nearer lamps already cover the
+    /// pixels; returns whether any part of it was hidden.
+    fn render_lamp(&mut self, lamp: &SimLamp, waveform: Waveform, frame: &FrameSpec) -> bool {
         let Some(rect) = self.lamp_rect(lamp, frame) else {
-            return;
+            return false;
         };
         let (rw, rh) = (rect.w(), rect.h());
         // Normalized (undistorted) coordinates of every pixel corner.
@@ -410,6 +430,24 @@ impl Renderer {
                 self.coverage[j * rw + i] = cov as f32;
             }
         }
+        // What nearer lamps hide of this one, and what this one hides of
+        // the lamps behind it.
+        let width = self.cfg.camera.width as usize;
+        let mut hidden = false;
+        for j in 0..rh {
+            for i in 0..rw {
+                let k = (rect.v0 + j) * width + rect.u0 + i;
+                let (Some(cov), Some(occ)) = (self.coverage.get_mut(j * rw + i), self.occluded.get_mut(k)) else {
+                    continue;
+                };
+                if *cov > 0.0 {
+                    let visible = *cov * (1.0 - *occ).max(0.0);
+                    hidden |= visible < *cov - 1e-4;
+                    *occ = (*occ + visible).min(1.0);
+                    *cov = visible;
+                }
+            }
+        }
         let bloom = self.cfg.sensor.bloom_strength;
         if bloom > 0.0 {
             gaussian_blur(
@@ -421,7 +459,6 @@ impl Renderer {
                 &self.kernel,
             );
         }
-        let width = self.cfg.camera.width as usize;
         let level = self.cfg.sensor.lamp_level * lamp.brightness;
         for j in 0..rh {
             let row = rect.v0 + j;
@@ -448,6 +485,7 @@ impl Renderer {
                 }
             }
         }
+        hidden
     }
 
     fn lamp_truth(&self, lamp: &SimLamp, frame: &FrameSpec) -> Option<LedTruth> {

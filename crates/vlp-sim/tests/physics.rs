@@ -532,3 +532,36 @@ fn row_timing_follows_the_contract() {
         );
     }
 }
+
+/// A lamp's housing is opaque: a lower lamp straight in front of a higher
+/// one hides it (the overlap shows the lower lamp's light alone, not the
+/// sum), and the hidden lamp is not reported as seen whole. Without the
+/// lower lamp the higher one is whole.
+#[test]
+fn a_lower_lamp_hides_a_higher_one() {
+    let cam = camera([0.0; 5]);
+    let low = lamp(1, 0.0, 0.0, 1.5, 0.3);
+    // Higher, a little to the side: half of it behind the lower lamp.
+    let high = lamp(2, 0.2, 0.0, 3.0, 0.3);
+    let pos = Vector3::new(0.0, 0.0, 0.0);
+    let steady = vec![Waveform::Steady, Waveform::Steady];
+    let (img, truth) = ideal(cam, vec![low.clone(), high.clone()])
+        .render(&frame(0, pos, 0.0, steady))
+        .unwrap();
+    let (alone, _) = ideal(cam, vec![low.clone()])
+        .render(&frame(0, pos, 0.0, vec![Waveform::Steady]))
+        .unwrap();
+    let t_high = truth.iter().find(|t| t.id == 2).unwrap();
+    let t_low = truth.iter().find(|t| t.id == 1).unwrap();
+    assert!(t_low.complete && !t_high.complete, "{truth:?}");
+    // Where both disks project, the frame is the lower lamp's alone.
+    let (u, v) = (t_high.u - 0.3 * t_high.radius_px, t_high.v);
+    let i = v.round() as usize * 2048 + u.round() as usize;
+    assert_eq!(img.as_slice()[i], alone.as_slice()[i]);
+    assert!(img.as_slice()[i] > 0);
+    // Alone, the higher lamp is whole.
+    let (_, truth) = ideal(cam, vec![high])
+        .render(&frame(0, pos, 0.0, vec![Waveform::Steady]))
+        .unwrap();
+    assert!(truth[0].complete);
+}

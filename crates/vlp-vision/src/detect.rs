@@ -72,7 +72,7 @@ pub struct DetectorConfig {
     /// Largest lamp diameter accepted, pixels.
     pub max_diameter_px: f64,
     /// Most candidates analysed in one frame (a frame with more bright
-    /// blobs than this is too damaged to trust).
+    /// blobs larger than a speck than this is too damaged to trust).
     pub max_candidates: usize,
     /// Row exposure, in rows (`exposure_time / line_time`).
     pub exposure_rows: f64,
@@ -241,7 +241,9 @@ pub enum DetectError {
         background: f64,
     },
     /// Too many bright blobs to trust the frame.
-    #[error("{found} bright candidates (more than {limit}): the frame is too damaged or overexposed to trust")]
+    #[error(
+        "{found} bright candidates larger than a speck (more than {limit}): the frame is too damaged or overexposed to trust"
+    )]
     TooManyCandidates {
         /// Candidates found.
         found: usize,
@@ -393,13 +395,21 @@ impl Detector {
         let gate = bg + (self.cfg.noise_sigmas * sigma).max(self.cfg.relative_gate * (brightest - bg));
         let comps = self.components(gate as f32);
         let groups = self.merge(&comps);
-        if groups.len() > self.cfg.max_candidates {
+        let b = self.cfg.block_px;
+        // Specks (radiation hits, hot pixels) are set aside by their size
+        // alone; only candidates that must be analysed count against the
+        // limit, so a frame peppered with thousands of hits is still read.
+        let min_blocks = (self.cfg.min_diameter_px / f64::from(b)).floor() as u32;
+        let analysable = groups
+            .iter()
+            .filter(|(g, _)| (g.bx1 - g.bx0 + 1).max(g.by1 - g.by0 + 1) > min_blocks)
+            .count();
+        if analysable > self.cfg.max_candidates {
             return Err(DetectError::TooManyCandidates {
-                found: groups.len(),
+                found: analysable,
                 limit: self.cfg.max_candidates,
             });
         }
-        let b = self.cfg.block_px;
         let mut out = Detections {
             background: bg,
             gate,

@@ -1,0 +1,132 @@
+//! `vlp train`, `vlp locate --model` and `vlp eval --model` end to end.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::Path;
+
+use vlp_core::LampMap;
+
+mod common;
+use common::vlp;
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = vlp(args);
+    assert!(
+        out.status.success(),
+        "vlp {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn fails(args: &[&str]) -> String {
+    let out = vlp(args);
+    assert!(!out.status.success(), "vlp {args:?} should have failed");
+    String::from_utf8(out.stderr).unwrap()
+}
+
+#[test]
+fn a_trained_model_locates_is_scored_and_is_refused_for_another_map() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("disp");
+    ok(&["simulate", "paper-dispersion", "-o", s(&dir)]);
+    let (map, cam) = (dir.join("map.toml"), dir.join("camera.yaml"));
+    let model = tmp.path().join("m.json");
+    let out = ok(&[
+        "train",
+        "--map",
+        s(&map),
+        "--camera",
+        s(&cam),
+        "--height",
+        "0.25",
+        "--samples",
+        "30",
+        "-o",
+        s(&model),
+    ]);
+    assert!(out.contains("held out:"), "{out}");
+
+    // Located with the model, every frame, from the lamps it names.
+    let images: Vec<String> = std::fs::read_dir(dir.join("images"))
+        .unwrap()
+        .map(|e| e.unwrap().path().to_string_lossy().into_owned())
+        .collect();
+    let mut args = vec!["locate", "--map", s(&map), "--camera", s(&cam), "--model", s(&model)];
+    args.extend(images.iter().map(String::as_str));
+    let lines = ok(&args);
+    let located = lines
+        .lines()
+        .filter(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["ok"] == true)
+        .count();
+    assert_eq!(located, images.len(), "{lines}");
+
+    // Both recognisers scored, a confusion matrix each.
+    let report = tmp.path().join("eval");
+    let md = ok(&["eval", s(&dir), "--model", s(&model), "-o", s(&report)]);
+    assert!(md.contains("| proximity |") && md.contains("| trained |"), "{md}");
+    for f in ["confusion-proximity.png", "confusion-trained.png"] {
+        assert!(std::fs::metadata(report.join(f)).unwrap().len() > 1000, "{f}");
+    }
+
+    // A map whose lamp moved is another map: the model is refused, by name.
+    let mut lamps = LampMap::load(&map).unwrap().lamps().to_vec();
+    lamps[0].position[1] += 0.3;
+    let moved = tmp.path().join("moved.toml");
+    LampMap::new(lamps).unwrap().save(&moved).unwrap();
+    let err = fails(&[
+        "locate",
+        "--map",
+        s(&moved),
+        "--camera",
+        s(&cam),
+        "--model",
+        s(&model),
+        &images[0],
+    ]);
+    assert!(err.contains("m.json") && err.contains("another lamp map"), "{err}");
+
+    // A labelled recording alone is enough to learn from; nothing is not.
+    let from_recording = tmp.path().join("r.json");
+    let out = ok(&[
+        "train",
+        "--map",
+        s(&map),
+        "--camera",
+        s(&cam),
+        "--samples",
+        "0",
+        "--recording",
+        s(&dir),
+        "-o",
+        s(&from_recording),
+    ]);
+    assert!(out.contains("held out:"), "{out}");
+    let err = fails(&[
+        "train",
+        "--map",
+        s(&map),
+        "--camera",
+        s(&cam),
+        "--samples",
+        "0",
+        "-o",
+        s(&from_recording),
+    ]);
+    assert!(err.contains("nothing to learn from"), "{err}");
+    let err = fails(&[
+        "train",
+        "--map",
+        s(&map),
+        "--camera",
+        s(&cam),
+        "--height",
+        "x",
+        "-o",
+        s(&from_recording),
+    ]);
+    assert!(err.contains("--height x"), "{err}");
+}
