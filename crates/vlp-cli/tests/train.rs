@@ -91,42 +91,21 @@ fn a_trained_model_locates_is_scored_and_is_refused_for_another_map() {
 
     // A labelled recording alone is enough to learn from; nothing is not.
     let from_recording = tmp.path().join("r.json");
-    let out = ok(&[
-        "train",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "--samples",
-        "0",
-        "--recording",
-        s(&dir),
-        "-o",
-        s(&from_recording),
-    ]);
-    assert!(out.contains("held out:"), "{out}");
-    let err = fails(&[
-        "train",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "--samples",
-        "0",
-        "-o",
-        s(&from_recording),
-    ]);
-    assert!(err.contains("nothing to learn from"), "{err}");
-    let err = fails(&[
-        "train",
-        "--map",
-        s(&map),
-        "--camera",
-        s(&cam),
-        "--height",
-        "x",
-        "-o",
-        s(&from_recording),
-    ]);
-    assert!(err.contains("--height x"), "{err}");
+    let train = |rest: &[&str]| {
+        let mut args = vec!["train", "--map", s(&map), "--camera", s(&cam), "-o", s(&from_recording)];
+        args.extend_from_slice(rest);
+        vlp(&args)
+    };
+    let out = train(&["--samples", "0", "--recording", s(&dir)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("held out:"));
+    for (rest, message) in [
+        (&["--samples", "0"][..], "nothing to learn from"),
+        (&["--height", "x"][..], "--height x"),
+    ] {
+        let out = train(rest);
+        assert!(!out.status.success(), "{rest:?} should have failed");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(message), "{err}");
+    }
 }

@@ -5,9 +5,9 @@
 //! so that the share of trees voting for a lamp is a confidence. Why this
 //! model: measured against a single tree and k nearest neighbours on the
 //! same simulated samples (`vlp-train`'s `compare_models` example; figures
-//! in the README), the bag names about as many held-out lamps as a single
-//! tree but far fewer wrongly (none of 667, against 8), because it refuses a split vote;
-//! kNN names fewer and has no vote share. It needs no feature scaling (the
+//! in the README), the bag names more held-out lamps than a single tree
+//! and none wrongly (the tree: 17 of 672), because it refuses a split
+//! vote; kNN gets fewer right and has no vote share to refuse on. It needs no feature scaling (the
 //! features mix hertz, microseconds and logarithms), splits on "feature
 //! missing" values, and predicts in microseconds.
 //!

@@ -279,6 +279,92 @@ struct Component {
     by1: u32,
 }
 
+/// The two circles that edge points of two touching lamps lie on, each
+/// with the row span of its points: a deterministic RANSAC over point
+/// triples (a circle through three points, its inliers within 0.7 px), the
+/// best circle refined by the robust fit, its points removed, and again.
+/// `None` unless both circles hold at least 12 points, fit them closely,
+/// have radii in `[r_min, r_max]` and are distinct lamps.
+fn two_circles(points: &[Vector2<f64>], r_min: f64, r_max: f64) -> Vec<(CircleFit, f64)> {
+    fn through(a: Vector2<f64>, b: Vector2<f64>, c: Vector2<f64>) -> Option<(Vector2<f64>, f64)> {
+        let d = 2.0 * (a.x * (b.y - c.y) + b.x * (c.y - a.y) + c.x * (a.y - b.y));
+        if d.abs() < 1e-9 {
+            return None;
+        }
+        let (a2, b2, c2) = (a.norm_squared(), b.norm_squared(), c.norm_squared());
+        let ux = (a2 * (b.y - c.y) + b2 * (c.y - a.y) + c2 * (a.y - b.y)) / d;
+        let uy = (a2 * (c.x - b.x) + b2 * (a.x - c.x) + c2 * (b.x - a.x)) / d;
+        let centre = Vector2::new(ux, uy);
+        Some((centre, (a - centre).norm()))
+    }
+    let best_circle = |pts: &[Vector2<f64>]| -> Option<Vec<Vector2<f64>>> {
+        let n = pts.len();
+        if n < 12 {
+            return None;
+        }
+        let mut state: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut pick = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 33) % n as u64) as usize
+        };
+        let mut best: Option<(usize, Vector2<f64>, f64)> = None;
+        for _ in 0..300 {
+            let (i, j, k) = (pick(), pick(), pick());
+            if i == j || j == k || i == k {
+                continue;
+            }
+            let Some((c, r)) = through(pts[i], pts[j], pts[k]) else {
+                continue;
+            };
+            if !(r >= r_min && r <= r_max) {
+                continue;
+            }
+            let count = pts.iter().filter(|p| ((*p - c).norm() - r).abs() < 0.7).count();
+            if best.is_none_or(|(b, _, _)| count > b) {
+                best = Some((count, c, r));
+            }
+        }
+        let (count, c, r) = best?;
+        (count >= 12).then(|| {
+            pts.iter()
+                .filter(|p| ((*p - c).norm() - r).abs() < 1.5)
+                .copied()
+                .collect()
+        })
+    };
+    let span = |pts: &[Vector2<f64>]| {
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.y), hi.max(p.y)));
+        hi - lo
+    };
+    let Some(mut first) = best_circle(points) else {
+        return Vec::new();
+    };
+    let Some(a) = fit_robust(&mut first, 0.3) else {
+        return Vec::new();
+    };
+    let rest: Vec<Vector2<f64>> = points
+        .iter()
+        .filter(|p| ((*p - a.centre).norm() - a.radius).abs() >= 1.5)
+        .copied()
+        .collect();
+    let Some(mut second) = best_circle(&rest) else {
+        return Vec::new();
+    };
+    let Some(b) = fit_robust(&mut second, 0.3) else {
+        return Vec::new();
+    };
+    let good =
+        |f: &CircleFit| f.inliers >= 12 && f.rms < 0.5 + 0.05 * f.radius && f.radius >= r_min && f.radius <= r_max;
+    if !(good(&a) && good(&b)) || (a.centre - b.centre).norm() < a.radius.max(b.radius) {
+        return Vec::new();
+    }
+    vec![(a, span(&first)), (b, span(&second))]
+}
+
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
     while parent[i as usize] != i {
         let p = parent[parent[i as usize] as usize];
@@ -429,7 +515,15 @@ impl Detector {
                 });
                 continue;
             }
-            match self.analyze(img, bbox) {
+            let first = match self.analyze_all(img, bbox) {
+                Ok(found) if found.len() > 1 => {
+                    out.regions.extend(found);
+                    continue;
+                }
+                Ok(mut found) => Ok(found.swap_remove(0)),
+                Err(e) => Err(e),
+            };
+            match first {
                 Ok(region)
                     if members.len() >= 2
                         && region.outline_rms_px > 0.5 + 0.05 * region.radius_px
@@ -648,6 +742,13 @@ impl Detector {
 
     /// Full-resolution analysis of one candidate.
     fn analyze<T: Sample>(&self, img: &Image<T>, bbox: [u32; 4]) -> Result<LampRegion, RejectReason> {
+        let mut found = self.analyze_all(img, bbox)?;
+        Ok(found.swap_remove(0))
+    }
+
+    /// Full-resolution analysis of one candidate: its lamp, or the two
+    /// lamps whose touching images it holds (never empty when `Ok`).
+    fn analyze_all<T: Sample>(&self, img: &Image<T>, bbox: [u32; 4]) -> Result<Vec<LampRegion>, RejectReason> {
         let (w, h) = (img.width(), img.height());
         let margin = self.cfg.block_px + 4;
         let (x0, y0) = (bbox[0].saturating_sub(margin), bbox[1].saturating_sub(margin));
@@ -780,106 +881,127 @@ impl Detector {
             .iter()
             .filter_map(|p| self.model.undistort_pixel(*p).ok())
             .collect();
-        let (fit, span) = self.fit_outline(&mut ideal)?;
-        let diameter = 2.0 * fit.radius;
-        if diameter < self.cfg.min_diameter_px {
-            return Err(RejectReason::TooSmall);
-        }
-        if diameter > self.cfg.max_diameter_px {
-            return Err(RejectReason::TooLarge);
-        }
-        let ray = self.model.from_pixel(fit.centre);
-        let centre_px = self.model.to_pixel(self.model.distort(ray));
+        let finish = |fit: CircleFit, span: f64| -> Result<LampRegion, RejectReason> {
+            let diameter = 2.0 * fit.radius;
+            if diameter < self.cfg.min_diameter_px {
+                return Err(RejectReason::TooSmall);
+            }
+            if diameter > self.cfg.max_diameter_px {
+                return Err(RejectReason::TooLarge);
+            }
+            let ray = self.model.from_pixel(fit.centre);
+            let centre_px = self.model.to_pixel(self.model.distort(ray));
 
-        // The row profile inside the outline (in the distorted frame).
-        let outline: Vec<Vector2<f64>> = (0..24)
-            .map(|k| {
-                let a = std::f64::consts::TAU * f64::from(k) / 24.0;
-                let p = fit.centre + fit.radius * Vector2::new(a.cos(), a.sin());
-                self.model.to_pixel(self.model.distort(self.model.from_pixel(p)))
-            })
-            .collect();
-        let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for p in &outline {
-            umin = umin.min(p.x);
-            umax = umax.max(p.x);
-            vmin = vmin.min(p.y);
-            vmax = vmax.max(p.y);
-        }
-        let (uc, vc) = (0.5 * (umin + umax), 0.5 * (vmin + vmax));
-        let (au, av) = (0.5 * (umax - umin), 0.5 * (vmax - vmin));
-        let mut profile = RowProfile::default();
-        let mut buf: Vec<f32> = Vec::with_capacity(2 * au as usize + 4);
-        let r_lo = (vc - 0.92 * av).ceil().max(0.0) as u32;
-        let r_hi = (vc + 0.92 * av).floor().min(f64::from(h - 1)).max(0.0) as u32;
-        for y in r_lo..=r_hi {
-            let t = (f64::from(y) - vc) / av;
-            let half = 0.7 * au * (1.0 - t * t).max(0.0).sqrt();
-            let c0 = (uc - half).ceil().max(0.0) as u32;
-            let c1 = (uc + half).floor().min(f64::from(w - 1));
-            if c1 < f64::from(c0) {
-                continue;
+            // The row profile inside the outline (in the distorted frame).
+            let outline: Vec<Vector2<f64>> = (0..24)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * f64::from(k) / 24.0;
+                    let p = fit.centre + fit.radius * Vector2::new(a.cos(), a.sin());
+                    self.model.to_pixel(self.model.distort(self.model.from_pixel(p)))
+                })
+                .collect();
+            let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+            for p in &outline {
+                umin = umin.min(p.x);
+                umax = umax.max(p.x);
+                vmin = vmin.min(p.y);
+                vmax = vmax.max(p.y);
             }
-            buf.clear();
-            buf.extend((c0..=c1 as u32).map(|x| at(x, y)));
-            if buf.len() < 3 {
-                continue;
+            let (uc, vc) = (0.5 * (umin + umax), 0.5 * (vmin + vmax));
+            let (au, av) = (0.5 * (umax - umin), 0.5 * (vmax - vmin));
+            let mut profile = RowProfile::default();
+            let mut buf: Vec<f32> = Vec::with_capacity(2 * au as usize + 4);
+            let r_lo = (vc - 0.92 * av).ceil().max(0.0) as u32;
+            let r_hi = (vc + 0.92 * av).floor().min(f64::from(h - 1)).max(0.0) as u32;
+            for y in r_lo..=r_hi {
+                let t = (f64::from(y) - vc) / av;
+                let half = 0.7 * au * (1.0 - t * t).max(0.0).sqrt();
+                let c0 = (uc - half).ceil().max(0.0) as u32;
+                let c1 = (uc + half).floor().min(f64::from(w - 1));
+                if c1 < f64::from(c0) {
+                    continue;
+                }
+                buf.clear();
+                buf.extend((c0..=c1 as u32).map(|x| at(x, y)));
+                if buf.len() < 3 {
+                    continue;
+                }
+                buf.sort_unstable_by(f32::total_cmp);
+                let cut = buf.len() / 5;
+                let kept = &buf[cut..buf.len() - cut];
+                let mean = kept.iter().map(|&v| f64::from(v)).sum::<f64>() / kept.len() as f64;
+                profile.rows.push(f64::from(y));
+                profile.values.push(mean);
             }
-            buf.sort_unstable_by(f32::total_cmp);
-            let cut = buf.len() / 5;
-            let kept = &buf[cut..buf.len() - cut];
-            let mean = kept.iter().map(|&v| f64::from(v)).sum::<f64>() / kept.len() as f64;
-            profile.rows.push(f64::from(y));
-            profile.values.push(mean);
-        }
-        // A saturated lamp shows many pixels at exactly the sensor's
-        // ceiling: the type's maximum, or a smaller sensor's (a 10, 12 or 14
-        // bit sensor in 16-bit samples, or shifted up into them). A flat
-        // plateau below that is a lamp that happens to be noise-free.
-        let ceiling = {
-            let top = f64::from(hi);
-            let code = top as u32;
-            let sensor_ceiling = top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&code);
-            if sensor_ceiling && at_max * 50 >= lit_pixels.max(1) {
-                top
-            } else {
-                f64::INFINITY
-            }
-        };
-        let stripe_config = StripeConfig {
-            exposure_rows: self.cfg.exposure_rows,
-            min_period_rows: self.cfg.min_period_rows,
-            max_period_rows: self.cfg.max_period_rows,
-            ceiling,
-        };
-        let stripes = fit_stripes(&profile, &stripe_config).map_err(RejectReason::NoStripes)?;
-        Ok(LampRegion {
-            centre_px,
-            ray,
-            // An outline seen over less than the disk's radius in rows (a
-            // lit stripe on the rim) fixes the centre less well than its
-            // fit's scatter says: the rows next to a tangent are the least
-            // exact, and there are few others. Its uncertainty is floored
-            // so that the solver leans on the lamps seen whole.
-            centre_sigma_px: fit
-                .centre_sigma
-                .x
-                .max(fit.centre_sigma.y)
-                .max(0.02)
-                .max(if span < fit.radius {
-                    0.25 * fit.radius / span.max(1.0)
+            // A saturated lamp shows many pixels at exactly the sensor's
+            // ceiling: the type's maximum, or a smaller sensor's (a 10, 12 or 14
+            // bit sensor in 16-bit samples, or shifted up into them). A flat
+            // plateau below that is a lamp that happens to be noise-free.
+            let ceiling = {
+                let top = f64::from(hi);
+                let code = top as u32;
+                let sensor_ceiling =
+                    top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&code);
+                if sensor_ceiling && at_max * 50 >= lit_pixels.max(1) {
+                    top
                 } else {
-                    0.0
-                }),
-            radius_px: fit.radius,
-            outline_rms_px: fit.rms,
-            edge_points: fit.inliers,
-            bbox: [x0, y0, x1, y1],
-            clipped,
-            stripes,
-            profile,
-            stripe_config,
-        })
+                    f64::INFINITY
+                }
+            };
+            let stripe_config = StripeConfig {
+                exposure_rows: self.cfg.exposure_rows,
+                min_period_rows: self.cfg.min_period_rows,
+                max_period_rows: self.cfg.max_period_rows,
+                ceiling,
+            };
+            let stripes = fit_stripes(&profile, &stripe_config).map_err(RejectReason::NoStripes)?;
+            Ok(LampRegion {
+                centre_px,
+                ray,
+                // An outline seen over less than the disk's radius in rows (a
+                // lit stripe on the rim) fixes the centre less well than its
+                // fit's scatter says: the rows next to a tangent are the least
+                // exact, and there are few others. Its uncertainty is floored
+                // so that the solver leans on the lamps seen whole.
+                centre_sigma_px: fit
+                    .centre_sigma
+                    .x
+                    .max(fit.centre_sigma.y)
+                    .max(0.02)
+                    .max(if span < fit.radius {
+                        0.25 * fit.radius / span.max(1.0)
+                    } else {
+                        0.0
+                    }),
+                radius_px: fit.radius,
+                outline_rms_px: fit.rms,
+                edge_points: fit.inliers,
+                bbox: [x0, y0, x1, y1],
+                clipped,
+                stripes,
+                profile,
+                stripe_config,
+            })
+        };
+        let all = ideal.clone();
+        match self.fit_outline(&mut ideal) {
+            Ok((fit, span)) => Ok(vec![finish(fit, span)?]),
+            Err(RejectReason::NoOutline(why)) => {
+                // Two lamps whose images touch side by side make one
+                // candidate whose edge points lie on two circles.
+                let pair = two_circles(&all, 0.5 * self.cfg.min_diameter_px, 0.5 * self.cfg.max_diameter_px);
+                let found: Vec<LampRegion> = pair
+                    .into_iter()
+                    .filter_map(|(fit, span)| finish(fit, span).ok())
+                    .collect();
+                if found.len() == 2 {
+                    Ok(found)
+                } else {
+                    Err(RejectReason::NoOutline(why))
+                }
+            }
+            Err(e) => Err(e),
+        }
     }
 
     /// The circle through the edge points, with the rows near the top and

@@ -421,3 +421,36 @@ fn a_lamp_lit_only_on_its_rim_is_found_with_an_honest_uncertainty() {
     }
     assert!(found >= 7, "{found} of 8 found");
 }
+
+/// Two lamps at different heights whose images touch side by side make
+/// one candidate whose edge points lie on two circles (a regression: the
+/// hall's frames 9 and 11, where lamps 20 and 28 touch, were refused as
+/// "no circle"): both are found, each at its own centre.
+#[test]
+fn touching_lamps_side_by_side_are_both_found() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/scenarios/hall-32-packed-tones.toml"
+    );
+    let sc = vlp_sim::ScenarioSpec::load(path).unwrap().resolve().unwrap();
+    let mut r = Renderer::new(sc.renderer.clone()).unwrap();
+    let cfg = DetectorConfig::for_camera(&sc.camera, Some(&sc.spec.map));
+    let mut det = Detector::new(cfg, CameraModel::from_info(&sc.camera)).unwrap();
+    for index in [9, 11] {
+        let (img, truth) = r.render(&sc.frames[index]).unwrap();
+        let d = det.detect(&to8(&img)).unwrap();
+        for id in [20, 28] {
+            let t = truth.iter().find(|t| t.id == id).unwrap();
+            let best = d
+                .regions
+                .iter()
+                .map(|reg| (reg.centre_px - nalgebra::Vector2::new(t.u, t.v)).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                best < 0.5,
+                "frame {index}: lamp {id} found {best:.2} px off; rejected {:?}",
+                d.rejected
+            );
+        }
+    }
+}
