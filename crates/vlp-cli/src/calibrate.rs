@@ -112,7 +112,7 @@ fn parse_spot(s: &str) -> Result<([f64; 2], PathBuf), String> {
 
 /// Image files of a path: the path itself, or a folder's image files in
 /// name order (a scenario folder's `images/` when it has one).
-fn image_files(path: &Path) -> Result<Vec<PathBuf>> {
+pub(crate) fn image_files(path: &Path) -> Result<Vec<PathBuf>> {
     if !path.is_dir() {
         return Ok(vec![path.to_path_buf()]);
     }

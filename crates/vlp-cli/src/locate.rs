@@ -7,7 +7,6 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 use serde_json::{Value, json};
-use vlp_core::{CameraInfo, LampMap};
 use vlp_pipeline::{Located, Locator, LocatorConfig, Method};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -26,12 +25,8 @@ pub enum MethodArg {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The lamp map (TOML).
-    #[arg(long)]
-    map: PathBuf,
-    /// The camera (ROS camera_info YAML with line_time and exposure_time).
-    #[arg(long)]
-    camera: PathBuf,
+    #[command(flatten)]
+    files: crate::inputs::MapCamera,
     /// Image files (PNG, JPEG, TIFF, PGM; 8 or 16 bit).
     #[arg(required = true)]
     images: Vec<PathBuf>,
@@ -62,9 +57,7 @@ pub struct Args {
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let map = LampMap::load(&args.map)?;
-    let camera = CameraInfo::load(&args.camera)?;
-    map.check_camera(&camera, &args.map)?;
+    let (map, camera) = args.files.load()?;
     if let Some(h) = args.height
         && !h.is_finite()
     {
@@ -78,14 +71,7 @@ pub fn run(args: &Args) -> Result<()> {
         MethodArg::LeastSquares => Method::LeastSquares,
         MethodArg::Pair => Method::Pair,
     };
-    let locator = match &args.model {
-        Some(path) => {
-            let classifier = crate::train::load_model(path, &map, &camera)?;
-            Locator::with_classifier(map, &camera, cfg, classifier)
-        }
-        None => Locator::new(map, &camera, cfg),
-    }
-    .context("cannot set up the locator")?;
+    let locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
     let Format::Jsonl = args.format;
 
     let pool = rayon::ThreadPoolBuilder::new()
@@ -137,7 +123,7 @@ fn locate_one(locator: &mut Locator, path: &Path) -> (String, Option<String>) {
     }
 }
 
-fn success_line(image: &str, loc: &Located) -> Value {
+pub(crate) fn success_line(image: &str, loc: &Located) -> Value {
     let p = &loc.pose;
     let point = |l: &vlp_pipeline::RecognisedLed| json!({"id": l.id, "u": l.centre_px.x, "v": l.centre_px.y});
     let leds: Vec<Value> = loc.leds.iter().map(point).collect();

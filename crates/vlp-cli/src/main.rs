@@ -6,8 +6,10 @@
 mod calibrate;
 mod demo;
 mod eval;
+mod inputs;
 mod locate;
 mod simulate;
+mod track;
 mod train;
 
 use std::process::ExitCode;
@@ -38,7 +40,10 @@ enum Command {
     Calibrate(calibrate::Command),
     /// Score positioning results against a scenario's truth: report and plots (error CDF, histogram, positions).
     Eval(eval::Args),
+    /// Learn an LED-ID model for a map and camera from simulated lamps and/or labelled recordings
     Train(train::Args),
+    /// Locate a frame sequence and filter it over time: one JSON line per frame with t, source and covariance
+    Track(track::Args),
 }
 
 /// Writes a command's result to stdout (diagnostics go to stderr).
@@ -59,6 +64,7 @@ fn main() -> ExitCode {
         Command::Calibrate(command) => calibrate::run(&command),
         Command::Eval(args) => eval::run(&args),
         Command::Train(args) => train::run(&args),
+        Command::Track(args) => track::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -16,12 +16,8 @@ use vlp_train::{SampleConfig, SampleStats, label_regions, simulate_samples};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The lamp map (TOML).
-    #[arg(long)]
-    map: PathBuf,
-    /// The camera (ROS camera_info YAML with line_time and exposure_time).
-    #[arg(long)]
-    camera: PathBuf,
+    #[command(flatten)]
+    files: crate::inputs::MapCamera,
     /// The model file to write (JSON).
     #[arg(short, long)]
     output: PathBuf,
@@ -125,9 +121,7 @@ fn recording_samples(
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let map = LampMap::load(&args.map)?;
-    let camera = CameraInfo::load(&args.camera)?;
-    map.check_camera(&camera, &args.map)?;
+    let (map, camera) = args.files.load()?;
     let height = parse_height(&args.height)?;
     if args.samples == 0 && args.recording.is_empty() {
         bail!("nothing to learn from: --samples 0 and no --recording");

@@ -1,4 +1,4 @@
-//! `vlp train`, `vlp locate --model` and `vlp eval --model` end to end.
+//! `vlp train`, `vlp locate --model`, `vlp eval --model` and `vlp track` end to end.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::Path;
@@ -106,6 +106,46 @@ fn a_trained_model_locates_is_scored_and_is_refused_for_another_map() {
         let out = train(rest);
         assert!(!out.status.success(), "{rest:?} should have failed");
         let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(message), "{err}");
+    }
+}
+
+#[test]
+fn track_writes_one_line_per_frame_with_time_source_and_covariance() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("disp");
+    ok(&["simulate", "paper-dispersion", "-o", s(&dir)]);
+    let (map, cam) = (dir.join("map.toml"), dir.join("camera.yaml"));
+    // Random headings at one spot: frames 2 s apart, so that the turns
+    // between them are ones a robot can make.
+    let out = ok(&["track", "--map", s(&map), "--camera", s(&cam), "--fps", "0.5", s(&dir)]);
+    let lines: Vec<serde_json::Value> = out.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 24);
+    for (i, l) in lines.iter().enumerate() {
+        assert_eq!(l["ok"], true, "{l}");
+        assert!((l["t"].as_f64().unwrap() - i as f64 * 2.0).abs() < 1e-9);
+        assert_eq!(l["source"], "measured");
+        let cov = l["covariance"].as_array().unwrap();
+        assert_eq!(cov.len(), 3);
+        assert!(
+            cov.iter()
+                .flat_map(|r| r.as_array().unwrap())
+                .any(|v| v.as_f64().unwrap() != 0.0)
+        );
+    }
+    // Times from a file: a bad line is named; a count that does not match is refused.
+    let times = tmp.path().join("times.txt");
+    for (text, message) in [
+        (Some("0.0\n0.1\nabc\n"), "times.txt: line 3"),
+        (Some("0.0\n0.1\n"), "2 timestamps for 24 frames"),
+        (None, "--times TIMES.txt or --fps N"),
+    ] {
+        let mut args = vec!["track", "--map", s(&map), "--camera", s(&cam), s(&dir)];
+        if let Some(text) = text {
+            std::fs::write(&times, text).unwrap();
+            args.extend(["--times", s(&times)]);
+        }
+        let err = fails(&args);
         assert!(err.contains(message), "{err}");
     }
 }

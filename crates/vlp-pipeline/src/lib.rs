@@ -173,6 +173,17 @@ pub enum LocateError {
     Config(String),
 }
 
+/// How the camera moves while a frame is read out (world frame), for the
+/// rolling shutter: row `r` sees the scene `(r - mid) * line_time` seconds
+/// from the frame's time, from where the camera is then.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraMotion {
+    /// Velocity of the optical centre, m/s.
+    pub velocity_m_s: [f64; 2],
+    /// Turn rate about world +z, rad/s.
+    pub yaw_rate_rad_s: f64,
+}
+
 /// The pipeline for one camera and map; clone it for each worker thread.
 #[derive(Clone)]
 pub struct Locator {
@@ -181,6 +192,9 @@ pub struct Locator {
     classifier: Arc<dyn LedClassifier>,
     map: LampMap,
     solver: SolverConfig,
+    line_time_s: f64,
+    middle_row: f64,
+    motion: Option<CameraMotion>,
 }
 
 impl std::fmt::Debug for Locator {
@@ -239,7 +253,18 @@ impl Locator {
             classifier,
             map,
             solver,
+            line_time_s: camera.line_time_s,
+            middle_row: (f64::from(camera.height) - 1.0) / 2.0,
+            motion: None,
         })
+    }
+
+    /// The camera's motion during the next frames (from a tracker), or
+    /// `None` for a camera at rest: each lamp is then seen from where the
+    /// camera is when its row is exposed, and the pose is that at the
+    /// frame's time (the exposure midpoint of the middle row).
+    pub fn set_motion(&mut self, motion: Option<CameraMotion>) {
+        self.motion = motion;
     }
 
     /// The settings.
@@ -316,10 +341,21 @@ impl Locator {
             let survey_px = self.solver.focal_px * self.cfg.lamp_position_sigma_m / depth;
             let sigma_px =
                 (region.centre_sigma_px.powi(2) + survey_px.powi(2) + self.cfg.calibration_sigma_px.powi(2)).sqrt();
+            let (mut lamp_in_world, mut ray) = (Vector3::from(lamp.position), region.ray);
+            if let Some(m) = self.motion {
+                // The lamp's row was exposed `dt` from the frame's time:
+                // the camera had moved by v dt (as if the lamp had moved
+                // by -v dt) and turned by w dt about the vertical (its ray
+                // turned by w dt in a level camera's frame).
+                let dt = (region.centre_px.y - self.middle_row) * self.line_time_s;
+                lamp_in_world -= Vector3::new(m.velocity_m_s[0], m.velocity_m_s[1], 0.0) * dt;
+                let (sn, cs) = (m.yaw_rate_rad_s * dt).sin_cos();
+                ray = Vector2::new(cs * ray.x - sn * ray.y, sn * ray.x + cs * ray.y);
+            }
             observations.push(LampObservation {
                 id: led.id,
-                lamp_in_world: Vector3::from(lamp.position),
-                ray_in_camera: region.ray,
+                lamp_in_world,
+                ray_in_camera: ray,
                 sigma_px,
             });
             used_regions.push(region);

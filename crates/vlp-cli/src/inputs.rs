@@ -1,0 +1,42 @@
+//! The inputs several commands share: the map and camera files, and the
+//! recogniser (proximity, or a trained model).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use vlp_core::{CameraInfo, LampMap};
+use vlp_pipeline::{Locator, LocatorConfig};
+
+/// `--map` and `--camera`.
+#[derive(clap::Args)]
+pub struct MapCamera {
+    /// The lamp map (TOML).
+    #[arg(long)]
+    pub map: PathBuf,
+    /// The camera (ROS camera_info YAML with line_time and exposure_time).
+    #[arg(long)]
+    pub camera: PathBuf,
+}
+
+impl MapCamera {
+    /// Reads both files and checks that the map's tones suit the camera.
+    pub fn load(&self) -> Result<(LampMap, CameraInfo)> {
+        let map = LampMap::load(&self.map)?;
+        let camera = CameraInfo::load(&self.camera)?;
+        map.check_camera(&camera, &self.map)?;
+        Ok((map, camera))
+    }
+}
+
+/// A locator with the proximity recogniser, or with the trained model of
+/// `model` (checked against the map and camera).
+pub fn locator(map: LampMap, camera: &CameraInfo, cfg: LocatorConfig, model: Option<&Path>) -> Result<Locator> {
+    match model {
+        Some(path) => {
+            let classifier = crate::train::load_model(path, &map, camera)?;
+            Locator::with_classifier(map, camera, cfg, classifier)
+        }
+        None => Locator::new(map, camera, cfg),
+    }
+    .context("cannot set up the locator")
+}

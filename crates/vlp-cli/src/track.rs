@@ -1,0 +1,186 @@
+//! `vlp track`: a frame sequence located and filtered over time (contract
+//! §6). Frames are read and searched in parallel, a chunk at a time, and
+//! solved and filtered in order: memory does not grow with the sequence.
+
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+use serde_json::json;
+use vlp_pipeline::{CameraMotion, LocatorConfig};
+use vlp_track::{FilterConfig, Measurement, PoseFilter, Source};
+use vlp_vision::Detections;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    files: crate::inputs::MapCamera,
+    /// The frames, in order: image files, or folders of them (name order).
+    #[arg(required = true)]
+    frames: Vec<PathBuf>,
+    /// A text file with one timestamp per frame (seconds, one a line, frame order).
+    #[arg(long, value_name = "TIMES.txt", conflicts_with = "fps")]
+    times: Option<PathBuf>,
+    /// Frames per second: timestamps `i / N` from 0.
+    #[arg(long, value_name = "N")]
+    fps: Option<f64>,
+    /// Height of the camera's optical centre above the floor, metres (estimated from the lamps when not given).
+    #[arg(long, value_name = "Z")]
+    height: Option<f64>,
+    /// A trained LED-ID model (from `vlp train`) instead of the proximity recogniser.
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
+    /// Standard deviation of the robot's acceleration, m/s^2 (the filter's motion model).
+    #[arg(long, value_name = "M/S2", default_value_t = 1.0)]
+    accel_sigma: f64,
+    /// Longest stretch without a measured pose that is bridged by prediction, seconds.
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    max_bridge: f64,
+    /// Worker threads (default: all cores).
+    #[arg(short, long)]
+    jobs: Option<usize>,
+}
+
+/// One timestamp per frame, from `--times` or `--fps`.
+fn timestamps(args: &Args, n: usize) -> Result<Vec<f64>> {
+    match (&args.times, args.fps) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let mut times = Vec::with_capacity(n);
+            for (i, line) in text.lines().enumerate() {
+                let line = line.trim();
+                if line.is_empty() || line.starts_with('#') {
+                    continue;
+                }
+                let t: f64 = line.parse().ok().filter(|t: &f64| t.is_finite()).with_context(|| {
+                    format!("{}: line {}: `{line}` is not a time in seconds", path.display(), i + 1)
+                })?;
+                if let Some(&last) = times.last()
+                    && t < last
+                {
+                    bail!(
+                        "{}: line {}: time {t} is before the previous one ({last})",
+                        path.display(),
+                        i + 1
+                    );
+                }
+                times.push(t);
+            }
+            if times.len() != n {
+                bail!("{}: {} timestamps for {n} frames", path.display(), times.len());
+            }
+            Ok(times)
+        }
+        (None, Some(fps)) if fps.is_finite() && fps > 0.0 => Ok((0..n).map(|i| i as f64 / fps).collect()),
+        (None, Some(fps)) => bail!("--fps {fps}: must be a positive number"),
+        (None, None) => bail!("give the frames' times: --times TIMES.txt or --fps N"),
+    }
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let (map, camera) = args.files.load()?;
+    let mut frames = Vec::new();
+    for p in &args.frames {
+        frames.extend(crate::calibrate::image_files(p)?);
+    }
+    let times = timestamps(args, frames.len())?;
+    let mut cfg = LocatorConfig::new(&camera, &map);
+    cfg.height = args.height;
+    let mut locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
+    let mut filter = PoseFilter::new(FilterConfig {
+        accel_sigma: args.accel_sigma,
+        max_bridge_s: args.max_bridge,
+        ..FilterConfig::default()
+    })
+    .context("filter settings")?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.unwrap_or(0))
+        .build()
+        .context("cannot start worker threads")?;
+    let chunk = 4 * pool.current_num_threads().max(1);
+    let stdout = std::io::stdout();
+    let start = Instant::now();
+    let (mut measured, mut predicted) = (0usize, 0usize);
+    for (paths, ts) in frames.chunks(chunk).zip(times.chunks(chunk)) {
+        // Reading and searching the frames: independent, in parallel.
+        let found: Vec<Result<(Detections, Duration), String>> = pool.install(|| {
+            paths
+                .par_iter()
+                .map_init(
+                    || locator.clone(),
+                    |loc, path| {
+                        let t0 = Instant::now();
+                        vlp_io::read_frame(path)
+                            .map_err(|e| e.to_string())
+                            .and_then(|f| loc.detect(&f).map_err(|e| e.to_string()))
+                            .map(|d| (d, t0.elapsed()))
+                    },
+                )
+                .collect()
+        });
+        // Solving and filtering: in order, each frame with the motion the
+        // filter predicts for it.
+        let mut out = stdout.lock();
+        for ((path, &t), det) in paths.iter().zip(ts).zip(found) {
+            let image = path.to_string_lossy().into_owned();
+            locator.set_motion(filter.predict_at(t).map(|x| CameraMotion {
+                velocity_m_s: [x[3], x[4]],
+                yaw_rate_rad_s: x[5],
+            }));
+            let located = det.and_then(|(d, dt)| locator.locate_detections(&d, dt).map_err(|e| e.to_string()));
+            let measurement = located.as_ref().ok().map(|l| {
+                let c = l.pose.covariance_xy_yaw();
+                Measurement {
+                    pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
+                    covariance: Matrix3::from_fn(|i, j| c[(i, j)]),
+                }
+            });
+            let line = match filter.process(t, measurement.as_ref()) {
+                Ok(f) => {
+                    let mut obj = match &located {
+                        Ok(l) => crate::locate::success_line(&image, l),
+                        Err(_) => json!({"image": image, "ok": true, "leds": []}),
+                    };
+                    obj["x"] = json!(f.state[0]);
+                    obj["y"] = json!(f.state[1]);
+                    obj["yaw"] = json!(f.state[2]);
+                    obj["t"] = json!(t);
+                    obj["source"] = json!(f.source.as_str());
+                    let cov: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| f.covariance[(i, j)]).collect()).collect();
+                    obj["covariance"] = json!(cov);
+                    obj["velocity"] = json!([f.state[3], f.state[4]]);
+                    obj["yaw_rate"] = json!(f.state[5]);
+                    if f.rejected_measurement {
+                        obj["note"] = json!("this frame's pose jumped beyond what the robot can do: left out");
+                    } else if let (Source::Predicted, Err(e)) = (f.source, &located) {
+                        obj["note"] = json!(format!("not measured: {e}"));
+                    }
+                    match f.source {
+                        Source::Measured => measured += 1,
+                        Source::Predicted => predicted += 1,
+                    }
+                    obj
+                }
+                Err(e) => {
+                    let error = match &located {
+                        Err(why) => format!("{why}; {e}"),
+                        Ok(_) => e.to_string(),
+                    };
+                    json!({"image": image, "ok": false, "t": t, "error": error})
+                }
+            };
+            writeln!(out, "{line}").context("cannot write to stdout")?;
+        }
+        out.flush().context("cannot write to stdout")?;
+    }
+    eprintln!(
+        "vlp track: {} frame(s) in {:.2} s: {measured} measured, {predicted} predicted, {} without a pose",
+        frames.len(),
+        start.elapsed().as_secs_f64(),
+        frames.len() - measured - predicted
+    );
+    Ok(())
+}
