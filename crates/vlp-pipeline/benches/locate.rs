@@ -30,6 +30,31 @@ fn locate(c: &mut Criterion) {
     group.bench_function("detection + recognition + positioning, paper-grid frame", |b| {
         b.iter(|| locator.locate(&frame).unwrap())
     });
+    // Recognition and positioning alone, on the frame's detections.
+    let det = locator.detect(&frame).unwrap();
+    group.bench_function("recognition + positioning of its 3 lamp regions", |b| {
+        b.iter(|| {
+            locator
+                .locate_detections(std::hint::black_box(&det), std::time::Duration::ZERO)
+                .unwrap()
+        })
+    });
+    // The physical floor: one pass over the frame's 3.1 MB (a sum of its
+    // bytes, eight lanes wide so that the loop runs at memory speed).
+    if let Frame::Gray8(img) = &frame {
+        let bytes = img.as_slice();
+        group.bench_function("floor: one pass over the frame's bytes", |b| {
+            b.iter(|| {
+                let mut lanes = [0u64; 8];
+                for chunk in std::hint::black_box(bytes).chunks_exact(8) {
+                    for (l, v) in lanes.iter_mut().zip(chunk) {
+                        *l += u64::from(*v);
+                    }
+                }
+                lanes.iter().sum::<u64>()
+            })
+        });
+    }
     // What `vlp locate` adds per file: decoding the PNG `vlp simulate` writes.
     let Frame::Gray8(img) = &frame else { return };
     let path = std::path::Path::new("frame.png");
