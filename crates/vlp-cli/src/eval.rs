@@ -6,9 +6,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
-use vlp_core::{CameraInfo, FrameTruth, LampMap};
+use vlp_core::{CameraInfo, FrameTruth};
 use vlp_eval::{LedPoint, LocatedFrame, Score};
-use vlp_pipeline::{Located, Locator, LocatorConfig};
+use vlp_pipeline::{Located, LocatorConfig};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -149,27 +149,25 @@ pub fn run(args: &Args) -> Result<()> {
     if args.located.is_empty() {
         let map_path = args.map.clone().unwrap_or_else(|| sc.dir.join("map.toml"));
         let camera_path = args.camera.clone().unwrap_or_else(|| sc.dir.join("camera.yaml"));
-        let map = LampMap::load(&map_path)?;
-        let camera = CameraInfo::load(&camera_path)?;
-        map.check_camera(&camera, &map_path)?;
+        let files = crate::inputs::MapCamera {
+            map: map_path,
+            camera: camera_path.clone(),
+        };
+        let (map, camera) = files.load()?;
         let cfg = LocatorConfig::new(&camera, &map);
         let label = camera_path
             .file_stem()
             .map_or("vlp locate".into(), |s| s.to_string_lossy().into_owned());
         let mut locators = Vec::new();
-        match &args.model {
+        let locator = |model| crate::inputs::locator(map.clone(), &camera, cfg, model);
+        match args.model.as_deref() {
             Some(path) => {
-                let trained = crate::train::load_model(path, &map, &camera)?;
-                locators.push(("proximity".to_owned(), Locator::new(map.clone(), &camera, cfg)?));
-                locators.push((
-                    "trained".to_owned(),
-                    Locator::with_classifier(map.clone(), &camera, cfg, trained)?,
-                ));
+                // The trained one first: a model that does not fit the map or camera is refused before any work.
+                let trained = locator(Some(path))?;
+                locators.push(("proximity".to_owned(), locator(None)?));
+                locators.push(("trained".to_owned(), trained));
             }
-            None => locators.push((
-                label,
-                Locator::new(map.clone(), &camera, cfg).context("cannot set up the locator")?,
-            )),
+            None => locators.push((label, locator(None)?)),
         }
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(args.jobs.unwrap_or(0))

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde_json::json;
 use vlp_pipeline::{CameraMotion, LocatorConfig};
@@ -131,12 +131,9 @@ pub fn run(args: &Args) -> Result<()> {
                 yaw_rate_rad_s: x[5],
             }));
             let located = det.and_then(|(d, dt)| locator.locate_detections(&d, dt).map_err(|e| e.to_string()));
-            let measurement = located.as_ref().ok().map(|l| {
-                let c = l.pose.covariance_xy_yaw();
-                Measurement {
-                    pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
-                    covariance: Matrix3::from_fn(|i, j| c[(i, j)]),
-                }
+            let measurement = located.as_ref().ok().map(|l| Measurement {
+                pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
+                covariance: l.pose.covariance_xy_yaw(),
             });
             let line = match filter.process(t, measurement.as_ref()) {
                 Ok(f) => {

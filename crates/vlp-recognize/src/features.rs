@@ -154,7 +154,12 @@ pub fn tone_hz(region: &LampRegion, crossings: &Crossings, line_time_s: f64) -> 
 
 /// Writes the feature vector of `region` into `out` (cleared first):
 /// [`FIXED_FEATURES`] values, then the spectrum at each of `tones_hz`.
-pub fn features_into(region: &LampRegion, line_time_s: f64, tones_hz: &[f64], out: &mut Vec<f64>) {
+pub fn features_into(
+    region: &LampRegion,
+    line_time_s: f64,
+    tones_hz: impl IntoIterator<Item = f64>,
+    out: &mut Vec<f64>,
+) {
     out.clear();
     let s = &region.stripes;
     let c = crossings(region);
@@ -189,7 +194,7 @@ pub fn features_into(region: &LampRegion, line_time_s: f64, tones_hz: &[f64], ou
 /// Appends the profile's normalised power at each tone: `2 |sum (v - mean)
 /// e^(-2 pi i f t)|^2 / (n sum (v - mean)^2)`, about 0..=1 (1 for a pure
 /// sinusoid at `f` over whole periods, 0.81 for a square wave of duty 0.5).
-fn spectrum_into(region: &LampRegion, line_time_s: f64, tones_hz: &[f64], out: &mut Vec<f64>) {
+fn spectrum_into(region: &LampRegion, line_time_s: f64, tones_hz: impl IntoIterator<Item = f64>, out: &mut Vec<f64>) {
     let p = &region.profile;
     let n = p.rows.len().min(p.values.len());
     let mean = if n > 0 {
@@ -198,7 +203,7 @@ fn spectrum_into(region: &LampRegion, line_time_s: f64, tones_hz: &[f64], out: &
         0.0
     };
     let energy: f64 = p.values[..n].iter().map(|v| (v - mean).powi(2)).sum();
-    for &f in tones_hz {
+    for f in tones_hz {
         if n == 0 || energy <= 0.0 {
             out.push(0.0);
             continue;
@@ -281,7 +286,7 @@ mod tests {
         // 10-row period = 10 kHz at 10 us per row.
         let values: Vec<f64> = (0..40).map(|r| if r % 10 < 5 { 200.0 } else { 0.0 }).collect();
         let mut f = Vec::new();
-        features_into(&region(values), lt, &[5000.0, 10_000.0, 12_000.0], &mut f);
+        features_into(&region(values), lt, [5000.0, 10_000.0, 12_000.0], &mut f);
         assert_eq!(f.len(), FIXED_FEATURES + 3);
         assert!(f.iter().all(|v| v.is_finite()));
         assert!((f[1] - 10_000.0).abs() < 1.0, "{}", f[1]);

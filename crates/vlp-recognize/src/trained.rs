@@ -296,13 +296,8 @@ impl Default for FitConfig {
 /// The feature vector of a region for a model of these tones: the fixed
 /// features, the extras, then the spectrum.
 pub fn features_for(region: &LampRegion, line_time_s: f64, tones: &[ModelTone], out: &mut Vec<f64>) {
-    let hz: Vec<f64> = tones.iter().map(|t| t.frequency_hz).collect();
-    let mut spectrum = Vec::new();
-    features_into(region, line_time_s, &hz, &mut spectrum);
-    out.clear();
-    out.extend_from_slice(&spectrum[..FIXED_FEATURES]);
-    out.push(region.stripes.duty_sigma);
-    out.extend_from_slice(&spectrum[FIXED_FEATURES..]);
+    features_into(region, line_time_s, tones.iter().map(|t| t.frequency_hz), out);
+    out.insert(FIXED_FEATURES, region.stripes.duty_sigma);
     out.push(region.stripes.frequency_hz(line_time_s));
     out.push(region.stripes.period_rows);
 }

@@ -3,7 +3,7 @@
 //! gated, gaps bridged), on frames rendered by the simulator.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::print_stdout)]
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use vlp_core::Frame;
 use vlp_pipeline::{CameraMotion, Locator, LocatorConfig};
 use vlp_sim::{Renderer, builtin};
@@ -34,12 +34,9 @@ fn corridor_sequence_is_tracked_more_accurately_than_frame_by_frame() {
             yaw_rate_rad_s: x[5],
         });
         tracked.set_motion(motion);
-        let m = tracked.locate(&frame).ok().map(|l| {
-            let c = l.pose.covariance_xy_yaw();
-            Measurement {
-                pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
-                covariance: Matrix3::from_fn(|i, j| c[(i, j)]),
-            }
+        let m = tracked.locate(&frame).ok().map(|l| Measurement {
+            pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
+            covariance: l.pose.covariance_xy_yaw(),
         });
         if whole >= 2 {
             assert!(

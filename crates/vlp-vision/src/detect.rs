@@ -279,6 +279,21 @@ struct Component {
     by1: u32,
 }
 
+impl Component {
+    /// Grows the box to hold `other` too.
+    fn extend(&mut self, other: &Component) {
+        self.bx0 = self.bx0.min(other.bx0);
+        self.by0 = self.by0.min(other.by0);
+        self.bx1 = self.bx1.max(other.bx1);
+        self.by1 = self.by1.max(other.by1);
+    }
+}
+
+/// The longer side of a pixel box `[u0, v0, u1, v1]` (inclusive), pixels.
+fn box_side(b: [u32; 4]) -> f64 {
+    f64::from((b[2] - b[0] + 1).max(b[3] - b[1] + 1))
+}
+
 /// The two circles that edge points of two touching lamps lie on, each
 /// with the row span of its points: a deterministic RANSAC over point
 /// triples (a circle through three points, its inliers within 0.7 px), the
@@ -503,7 +518,7 @@ impl Detector {
         };
         for (g, members) in groups {
             let bbox = self.pixel_box(&g, img);
-            let size = f64::from((bbox[2] - bbox[0] + 1).max(bbox[3] - bbox[1] + 1));
+            let size = box_side(bbox);
             if size < self.cfg.min_diameter_px {
                 out.specks += 1;
                 continue;
@@ -587,17 +602,11 @@ impl Detector {
             let pb = self.pixel_box(m, img);
             let c = Vector2::new(0.5 * f64::from(pb[0] + pb[2]), 0.5 * f64::from(pb[1] + pb[3]));
             if (c - region.centre_px).norm() > reach {
-                let r = rest.get_or_insert(*m);
-                r.bx0 = r.bx0.min(m.bx0);
-                r.by0 = r.by0.min(m.by0);
-                r.bx1 = r.bx1.max(m.bx1);
-                r.by1 = r.by1.max(m.by1);
+                rest.get_or_insert(*m).extend(m);
             }
         }
-        let r = rest?;
-        let pb = self.pixel_box(&r, img);
-        let size = f64::from((pb[2] - pb[0] + 1).max(pb[3] - pb[1] + 1));
-        (size >= self.cfg.min_diameter_px).then_some(pb)
+        let pb = self.pixel_box(&rest?, img);
+        (box_side(pb) >= self.cfg.min_diameter_px).then_some(pb)
     }
 
     /// Splits a candidate's members at their widest vertical gap and
@@ -620,10 +629,7 @@ impl Detector {
         let part = |ms: &[Component]| {
             let mut g = ms[0];
             for m in ms {
-                g.bx0 = g.bx0.min(m.bx0);
-                g.by0 = g.by0.min(m.by0);
-                g.bx1 = g.bx1.max(m.bx1);
-                g.by1 = g.by1.max(m.by1);
+                g.extend(m);
             }
             self.pixel_box(&g, img)
         };
@@ -687,16 +693,13 @@ impl Detector {
                 }
                 let r = find(&mut self.parent, l) as usize;
                 let (x, y) = (x as u32, y as u32);
-                let c = boxes[r].get_or_insert(Component {
+                let block = Component {
                     bx0: x,
                     by0: y,
                     bx1: x,
                     by1: y,
-                });
-                c.bx0 = c.bx0.min(x);
-                c.by0 = c.by0.min(y);
-                c.bx1 = c.bx1.max(x);
-                c.by1 = c.by1.max(y);
+                };
+                boxes[r].get_or_insert(block).extend(&block);
             }
         }
         boxes.into_iter().flatten().collect()
@@ -731,10 +734,7 @@ impl Detector {
         for (i, &c) in comps.iter().enumerate() {
             let r = find(&mut parent, i as u32) as usize;
             let (g, members) = groups[r].get_or_insert((c, Vec::new()));
-            g.bx0 = g.bx0.min(c.bx0);
-            g.by0 = g.by0.min(c.by0);
-            g.bx1 = g.bx1.max(c.bx1);
-            g.by1 = g.by1.max(c.by1);
+            g.extend(&c);
             members.push(c);
         }
         groups.into_iter().flatten().collect()
