@@ -97,7 +97,18 @@ impl CameraModel {
     /// Inverts the distortion of distorted normalized coordinates by Newton's
     /// method (converges to machine precision within the lens's field).
     pub fn undistort_normalized(&self, d: Vector2<f64>) -> Option<Vector2<f64>> {
-        let mut p = d;
+        self.undistort_normalized_from(d, d)
+    }
+
+    /// [`Self::undistort_normalized`] from a starting guess: the answer for
+    /// a nearby point (its offset applied to `d`) saves most iterations
+    /// along an outline. The result does not depend on the guess within the
+    /// lens's field, where the inverse is unique.
+    pub fn undistort_normalized_from(&self, d: Vector2<f64>, guess: Vector2<f64>) -> Option<Vector2<f64>> {
+        if self.distortion == [0.0; 5] {
+            return Some(d);
+        }
+        let mut p = guess;
         for _ in 0..50 {
             let (dp, j) = self.distort_with_jacobian(p);
             let r = dp - d;
@@ -109,6 +120,11 @@ impl CameraModel {
             p -= step;
             if !p.x.is_finite() || !p.y.is_finite() {
                 return None;
+            }
+            // A step below double precision's resolution: the residual is
+            // as small as it will get (it may stall just above the test).
+            if step.norm() <= 1e-16 * (1.0 + p.norm()) {
+                break;
             }
         }
         // Accept a result that is as good as double precision allows here.

@@ -5,8 +5,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use vlp_core::Frame;
-use vlp_pipeline::{Locator, LocatorConfig};
-use vlp_sim::{Renderer, builtin};
+use vlp_pipeline::{FrameMode, Locator, LocatorConfig, TrackingConfig, TrackingLocator};
+use vlp_sim::{Renderer, ScenarioSpec, builtin};
 
 fn frame() -> (Frame, Locator) {
     let mut spec = builtin("paper-grid").unwrap();
@@ -65,5 +65,61 @@ fn locate(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, locate);
+/// A tracked frame: the seed's platform driven in a loop at 0.3 m/s
+/// (`examples/scenarios/paper-platform-slow-robot.toml`, 15 frames/s, three
+/// lamps), its first 20 frames processed to start the tracks, then frame
+/// 21 processed from that state (each iteration from a copy of it).
+fn tracked(c: &mut Criterion) {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/scenarios/paper-platform-slow-robot.toml"
+    );
+    let mut spec = ScenarioSpec::load(path).unwrap();
+    spec.installation = Default::default();
+    let sc = spec.resolve().unwrap();
+    let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
+    let cfg = LocatorConfig::new(&sc.camera, &sc.spec.map);
+    let locator = Locator::new(sc.spec.map.clone(), &sc.camera, cfg).unwrap();
+    let mut tracking = TrackingLocator::new(locator, TrackingConfig::default()).unwrap();
+    for f in &sc.frames[..21] {
+        let (img, _) = renderer.render(f).unwrap();
+        tracking.process(&Frame::Gray8(img.to_gray8_saturating()), f.t);
+    }
+    let next = &sc.frames[21];
+    let (img, _) = renderer.render(next).unwrap();
+    let frame = Frame::Gray8(img.to_gray8_saturating());
+    let probe = tracking.clone().process(&frame, next.t);
+    assert_eq!(probe.mode, FrameMode::Tracked, "frame 21 should be a tracked frame");
+    let lamps = probe.result.as_ref().map(|l| l.leds.len()).unwrap_or(0);
+    let mut group = c.benchmark_group("track");
+    group.sample_size(50);
+    group.bench_function(
+        format!("tracked frame ({lamps} lamps): CamShift, windows, recognition confirmed, solve"),
+        |b| {
+            b.iter_batched(
+                || tracking.clone(),
+                |mut t| {
+                    let out = t.process(std::hint::black_box(&frame), next.t);
+                    (t, out)
+                },
+                criterion::BatchSize::LargeInput,
+            )
+        },
+    );
+    let mut fresh = tracking.clone();
+    fresh.reset();
+    group.bench_function("the same frame with a full detection (tracks reset)", |b| {
+        b.iter_batched(
+            || fresh.clone(),
+            |mut t| {
+                let out = t.process(std::hint::black_box(&frame), next.t);
+                (t, out)
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    group.finish();
+}
+
+criterion_group!(benches, locate, tracked);
 criterion_main!(benches);

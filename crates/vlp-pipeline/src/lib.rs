@@ -23,6 +23,9 @@ use vlp_geom::{
 use vlp_recognize::{LedClassifier, Proximity, ProximityConfig, Recognition};
 use vlp_vision::{DetectError, Detections, Detector, DetectorConfig, LampRegion};
 
+pub mod tracking;
+pub use tracking::{FrameMode, TrackedFrame, TrackedLamp, TrackingConfig, TrackingLocator};
+
 /// Which positioning method to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {
@@ -173,6 +176,16 @@ pub enum LocateError {
     Config(String),
 }
 
+/// What detection found besides the lamps recognised (for the refusal's
+/// message).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Found {
+    /// Lamp-like regions.
+    pub regions: usize,
+    /// Bright regions that are not lamps.
+    pub rejected: usize,
+}
+
 /// How the camera moves while a frame is read out (world frame), for the
 /// rolling shutter: row `r` sees the scene `(r - mid) * line_time` seconds
 /// from the frame's time, from where the camera is then.
@@ -272,6 +285,41 @@ impl Locator {
         &self.cfg
     }
 
+    /// The detector.
+    pub fn detector(&self) -> &Detector {
+        &self.detector
+    }
+
+    /// The recogniser.
+    pub fn classifier(&self) -> &dyn LedClassifier {
+        self.classifier.as_ref()
+    }
+
+    /// The map.
+    pub fn map(&self) -> &LampMap {
+        &self.map
+    }
+
+    /// The camera's line time, seconds.
+    pub fn line_time_s(&self) -> f64 {
+        self.line_time_s
+    }
+
+    /// Where lamp `id` appears from `pose`: its centre (distorted pixels)
+    /// and apparent radius (pixels); `None` for a lamp not in the map or
+    /// not in front of the camera.
+    pub fn project_lamp(&self, pose: &PoseSolution, id: u16) -> Option<(Vector2<f64>, f64)> {
+        let lamp = self.map.get(id)?;
+        let cam = vlp_geom::CameraPose {
+            position: pose.position,
+            yaw: pose.yaw,
+            mount: self.solver.mount,
+        };
+        let p = cam.world_to_camera(&Vector3::from(lamp.position));
+        let px = self.detector.model().project(&p)?;
+        Some((px, self.solver.focal_px * 0.5 * lamp.diameter / p.z))
+    }
+
     /// Detection alone (for tools that look at regions).
     pub fn detect(&mut self, frame: &Frame) -> Result<Detections, DetectError> {
         match frame {
@@ -313,6 +361,31 @@ impl Locator {
     pub fn locate_detections(&mut self, det: &Detections, detect_time: Duration) -> Result<Located, LocateError> {
         let t1 = Instant::now();
         let (leds, regions, unknown_reasons) = self.recognise(&det.regions);
+        let recognize = t1.elapsed();
+        self.locate_recognised(
+            leds,
+            &regions,
+            unknown_reasons,
+            Found {
+                regions: det.regions.len(),
+                rejected: det.rejected.len(),
+            },
+            detect_time,
+            recognize,
+        )
+    }
+
+    /// Positions the camera on lamps already recognised (by the tracker,
+    /// [`tracking`]), each with its region.
+    pub(crate) fn locate_recognised(
+        &mut self,
+        leds: Vec<RecognisedLed>,
+        regions: &[&LampRegion],
+        unknown_reasons: Vec<UnknownRegion>,
+        found: Found,
+        detect_time: Duration,
+        recognize_time: Duration,
+    ) -> Result<Located, LocateError> {
         let t2 = Instant::now();
         if leds.len() < 2 {
             let mut details = String::new();
@@ -320,12 +393,12 @@ impl Locator {
                 let reasons: Vec<&str> = unknown_reasons.iter().map(|u| u.reason.as_str()).collect();
                 details = format!("; unrecognised: {}", reasons.join("; "));
             }
-            if !det.rejected.is_empty() {
-                details.push_str(&format!("; {} bright region(s) that are not lamps", det.rejected.len()));
+            if found.rejected > 0 {
+                details.push_str(&format!("; {} bright region(s) that are not lamps", found.rejected));
             }
             return Err(LocateError::TooFewLamps {
                 recognised: leds.len(),
-                regions: det.regions.len(),
+                regions: found.regions,
                 details,
             });
         }
@@ -333,7 +406,7 @@ impl Locator {
         // recognised ID: `recognise` turned unknown IDs into unknowns).
         let mut observations = Vec::with_capacity(leds.len());
         let mut used_regions = Vec::with_capacity(leds.len());
-        for (led, &region) in leds.iter().zip(&regions) {
+        for (led, &region) in leds.iter().zip(regions) {
             let Some(lamp) = self.map.get(led.id) else { continue };
             // The lamp's survey error seen from its distance, which the
             // apparent radius gives before any pose is known.
@@ -384,7 +457,7 @@ impl Locator {
             unknown: unknown_reasons,
             timing: StageTiming {
                 detect: detect_time,
-                recognize: t2 - t1,
+                recognize: recognize_time,
                 solve: t3 - t2,
             },
         })
@@ -392,7 +465,7 @@ impl Locator {
 
     /// Recognises the regions; a lamp claimed by two regions keeps the
     /// clearly brighter one (a reflection is dimmer) or neither.
-    fn recognise<'r>(
+    pub(crate) fn recognise<'r>(
         &self,
         regions: &'r [LampRegion],
     ) -> (Vec<RecognisedLed>, Vec<&'r LampRegion>, Vec<UnknownRegion>) {

@@ -29,7 +29,9 @@ use vlp_geom::CameraModel;
 
 use crate::circle::{CircleFit, fit_robust};
 use crate::otsu::otsu;
-use crate::stripes::{RowProfile, StripeConfig, StripeError, StripeFeatures, fit_stripes};
+use crate::stripes::{
+    RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, fit_stripes, fit_stripes_near,
+};
 
 /// A sample type of a frame.
 pub trait Sample: Copy + Default + Send + Sync + 'static {
@@ -37,6 +39,8 @@ pub trait Sample: Copy + Default + Send + Sync + 'static {
     const MAX: f64;
     /// The sample as a float.
     fn value(self) -> f32;
+    /// The sample as an integer.
+    fn raw(self) -> u32;
 }
 
 impl Sample for u8 {
@@ -44,12 +48,18 @@ impl Sample for u8 {
     fn value(self) -> f32 {
         f32::from(self)
     }
+    fn raw(self) -> u32 {
+        u32::from(self)
+    }
 }
 
 impl Sample for u16 {
     const MAX: f64 = 65535.0;
     fn value(self) -> f32 {
         f32::from(self)
+    }
+    fn raw(self) -> u32 {
+        u32::from(self)
     }
 }
 
@@ -260,6 +270,9 @@ pub enum DetectError {
     },
 }
 
+/// Bins of the 8-bit block-mean histogram (1/16 sample units).
+const HIST_BINS: usize = 4097;
+
 /// The LED-ROI detector for one camera; buffers are reused across frames.
 #[derive(Debug, Clone)]
 pub struct Detector {
@@ -267,7 +280,15 @@ pub struct Detector {
     model: CameraModel,
     coarse: Vec<f32>,
     scratch: Vec<f32>,
+    /// Column sums of one band of `block_px` rows.
+    band: Vec<u32>,
+    /// The same for 8-bit frames.
+    band16: Vec<u16>,
+    /// Histogram of block means in 1/16 sample units (8-bit frames).
+    hist: Vec<u32>,
     labels: Vec<u32>,
+    /// Coarse rows with a block above the gate.
+    row_lit: Vec<bool>,
     parent: Vec<u32>,
 }
 
@@ -407,7 +428,11 @@ impl Detector {
             model,
             coarse: vec![0.0; cw * ch],
             scratch: Vec::with_capacity(cw * ch),
+            band: vec![0; model.width as usize],
+            band16: vec![0; model.width as usize],
+            hist: Vec::new(),
             labels: vec![0; cw * ch],
+            row_lit: Vec::new(),
             parent: Vec::new(),
         })
     }
@@ -427,39 +452,107 @@ impl Detector {
         (self.model.width.div_ceil(b), self.model.height.div_ceil(b))
     }
 
-    /// Block means of the frame.
+    /// Block means of the frame: each band of `block_px` rows is summed
+    /// down its columns in integers (a loop the compiler vectorises), then
+    /// across each block's columns.
     fn build_coarse<T: Sample>(&mut self, img: &Image<T>) {
         let b = self.cfg.block_px as usize;
         let (w, h) = (img.width() as usize, img.height() as usize);
-        let (cw, _) = self.coarse_dims();
-        let cw = cw as usize;
-        self.coarse.fill(0.0);
+        let cw = self.coarse_dims().0 as usize;
         let data = img.as_slice();
-        for (y, row) in data.chunks_exact(w).enumerate().take(h) {
-            let out = &mut self.coarse[(y / b) * cw..(y / b + 1) * cw];
-            for (bx, chunk) in row.chunks(b).enumerate() {
-                out[bx] += chunk.iter().map(|v| v.value()).sum::<f32>();
-            }
+        let eight_bit = T::MAX <= 255.0;
+        self.hist.clear();
+        if eight_bit {
+            self.hist.resize(2 * HIST_BINS, 0);
         }
-        // Divide by each block's pixel count (edge blocks are partial).
-        for (by, out) in self.coarse.chunks_exact_mut(cw).enumerate() {
+        for (by, band) in data.chunks(w * b).enumerate() {
+            if eight_bit {
+                // 16-bit lanes hold up to 257 rows of 8-bit samples: twice
+                // the lanes per instruction of 32-bit ones.
+                self.band16.fill(0);
+                for row in band.chunks_exact(w) {
+                    for (acc, v) in self.band16.iter_mut().zip(row) {
+                        *acc += v.raw() as u16;
+                    }
+                }
+                for (acc, v) in self.band.iter_mut().zip(&self.band16) {
+                    *acc = u32::from(*v);
+                }
+            } else {
+                self.band.fill(0);
+                for row in band.chunks_exact(w) {
+                    for (acc, v) in self.band.iter_mut().zip(row) {
+                        *acc += v.raw();
+                    }
+                }
+            }
             let rows = (h - by * b).min(b);
-            for (bx, v) in out.iter_mut().enumerate() {
-                let cols = (w - bx * b).min(b);
-                *v /= (rows * cols) as f32;
+            let out = &mut self.coarse[by * cw..(by + 1) * cw];
+            if b == 4 && rows == 4 && w % 4 == 0 && eight_bit {
+                // The common case, whole 4 x 4 blocks of 8-bit samples: the
+                // sum is the histogram's bin.
+                for (chunk, o) in self.band.chunks_exact(4).zip(out.iter_mut()) {
+                    let sum = chunk[0] + chunk[1] + chunk[2] + chunk[3];
+                    *o = sum as f32 * (1.0 / 16.0);
+                    self.hist[(sum as usize).min(HIST_BINS - 1)] += 1;
+                }
+                continue;
+            }
+            for (bx, (chunk, o)) in self.band.chunks(b).zip(out.iter_mut()).enumerate() {
+                // Edge blocks are partial: divide by their own pixel count.
+                let count = (rows * (w - bx * b).min(b)) as u32;
+                let sum = chunk.iter().sum::<u32>();
+                *o = sum as f32 / count as f32;
+                if eight_bit {
+                    // The mean in 1/16 sample units (the sum itself for a
+                    // whole 4 x 4 block).
+                    let q = if count == 16 {
+                        sum
+                    } else {
+                        (sum * 16 + count / 2) / count
+                    };
+                    self.hist[(q as usize).min(HIST_BINS - 1)] += 1;
+                }
             }
         }
     }
 
-    /// Median and robust sigma of the coarse grid.
-    fn background(&mut self) -> (f64, f64, f64) {
+    /// Median and robust sigma of the coarse grid, and its brightest block.
+    fn background<T: Sample>(&mut self) -> (f64, f64, f64) {
+        let max = self.coarse.iter().copied().fold(f32::MIN, f32::max);
+        let n = self.coarse.len();
+        let mid = n / 2;
+        if T::MAX <= 255.0 {
+            // 8-bit means are multiples of 1/16 (for 4 x 4 blocks; others
+            // are rounded to that): the median and MAD come from the
+            // histogram `build_coarse` made, in two passes over its bins
+            // instead of two selections over all blocks.
+            const Q: f32 = 16.0;
+            let (hist, dev) = self.hist.split_at_mut(HIST_BINS);
+            let rank = |hist: &[u32]| {
+                let mut seen = 0usize;
+                hist.iter()
+                    .position(|&c| {
+                        seen += c as usize;
+                        seen > mid
+                    })
+                    .unwrap_or(0)
+            };
+            let med = rank(hist);
+            for (i, &c) in hist.iter().enumerate() {
+                dev[i.abs_diff(med)] += c;
+            }
+            let mad = rank(dev);
+            return (
+                f64::from(med as f32 / Q),
+                1.4826 * f64::from(mad as f32 / Q),
+                f64::from(max),
+            );
+        }
         self.scratch.clear();
         self.scratch.extend_from_slice(&self.coarse);
-        let n = self.scratch.len();
-        let mid = n / 2;
         let (_, med, _) = self.scratch.select_nth_unstable_by(mid, f32::total_cmp);
         let med = *med;
-        let max = self.coarse.iter().copied().fold(f32::MIN, f32::max);
         for v in self.scratch.iter_mut() {
             *v = (*v - med).abs();
         }
@@ -478,7 +571,7 @@ impl Detector {
             });
         }
         self.build_coarse(img);
-        let (bg, sigma, brightest) = self.background();
+        let (bg, sigma, brightest) = self.background::<T>();
         // Full scale: 8-bit samples span 0..255; 16-bit files often hold a
         // 10, 12 or 14 bit sensor's values unshifted, so their scale is the
         // power of two the brightest block fits under.
@@ -530,7 +623,7 @@ impl Detector {
                 });
                 continue;
             }
-            let first = match self.analyze_all(img, bbox) {
+            let first = match self.analyze_all(img, bbox, None) {
                 Ok(found) if found.len() > 1 => {
                     out.regions.extend(found);
                     continue;
@@ -652,7 +745,17 @@ impl Detector {
         let (cw, ch) = (cw as usize, ch as usize);
         self.parent.clear();
         self.parent.push(0); // label 0: background
+        self.row_lit.clear();
+        self.row_lit.resize(ch, false);
         for y in 0..ch {
+            // Most rows hold nothing above the gate: one vectorisable scan
+            // clears them.
+            let row = &self.coarse[y * cw..(y + 1) * cw];
+            if row.iter().copied().fold(f32::MIN, f32::max) <= gate {
+                self.labels[y * cw..(y + 1) * cw].fill(0);
+                continue;
+            }
+            self.row_lit[y] = true;
             for x in 0..cw {
                 let i = y * cw + x;
                 if self.coarse[i] <= gate {
@@ -686,6 +789,9 @@ impl Detector {
         // Bounding boxes per root.
         let mut boxes: Vec<Option<Component>> = vec![None; self.parent.len()];
         for y in 0..ch {
+            if !self.row_lit[y] {
+                continue;
+            }
             for x in 0..cw {
                 let l = self.labels[y * cw + x];
                 if l == 0 {
@@ -742,13 +848,49 @@ impl Detector {
 
     /// Full-resolution analysis of one candidate.
     fn analyze<T: Sample>(&self, img: &Image<T>, bbox: [u32; 4]) -> Result<LampRegion, RejectReason> {
-        let mut found = self.analyze_all(img, bbox)?;
+        let mut found = self.analyze_all(img, bbox, None)?;
         Ok(found.swap_remove(0))
+    }
+
+    /// Full-resolution analysis of one window of a frame (a tracked lamp's,
+    /// [`crate::track`]): the lamp in it, or the two lamps whose touching
+    /// images it holds (never empty when `Ok`). With a `hint` (the lamp's
+    /// waveform in the last frame) the stripe fit starts from it and falls
+    /// back to the free search when it fails. Only the window's pixels (and
+    /// a margin of a block and four pixels) are read. Errors are the
+    /// detector's reasons for a candidate; a window outside the frame, or of
+    /// another camera's frame, is [`RejectReason::NoOutline`].
+    pub fn analyze_window<T: Sample>(
+        &self,
+        img: &Image<T>,
+        bbox: [u32; 4],
+        hint: Option<StripeHint>,
+    ) -> Result<Vec<LampRegion>, RejectReason> {
+        if img.width() != self.model.width || img.height() != self.model.height {
+            return Err(RejectReason::NoOutline(format!(
+                "frame is {}x{}, the camera's is {}x{}",
+                img.width(),
+                img.height(),
+                self.model.width,
+                self.model.height
+            )));
+        }
+        if bbox[0] > bbox[2] || bbox[1] > bbox[3] || bbox[2] >= img.width() || bbox[3] >= img.height() {
+            return Err(RejectReason::NoOutline(format!(
+                "window {bbox:?} is not inside the frame"
+            )));
+        }
+        self.analyze_all(img, bbox, hint)
     }
 
     /// Full-resolution analysis of one candidate: its lamp, or the two
     /// lamps whose touching images it holds (never empty when `Ok`).
-    fn analyze_all<T: Sample>(&self, img: &Image<T>, bbox: [u32; 4]) -> Result<Vec<LampRegion>, RejectReason> {
+    fn analyze_all<T: Sample>(
+        &self,
+        img: &Image<T>,
+        bbox: [u32; 4],
+        hint: Option<StripeHint>,
+    ) -> Result<Vec<LampRegion>, RejectReason> {
         let (w, h) = (img.width(), img.height());
         let margin = self.cfg.block_px + 4;
         let (x0, y0) = (bbox[0].saturating_sub(margin), bbox[1].saturating_sub(margin));
@@ -756,29 +898,53 @@ impl Detector {
         let data = img.as_slice();
         let at = |x: u32, y: u32| data[y as usize * w as usize + x as usize].value();
 
-        // Otsu over the window's own histogram.
-        let (mut lo, mut hi) = (f32::MAX, f32::MIN);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let v = at(x, y);
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-        }
-        if hi - lo <= 0.0 {
-            return Err(RejectReason::NoOutline("flat window".into()));
-        }
+        // Otsu over the window's own histogram: 256 bins over the window's
+        // range. 8-bit windows take one pass (a histogram of the samples
+        // themselves, re-binned), others two (range, then histogram).
+        let (x0u, x1u) = (x0 as usize, x1 as usize);
+        let rows_of = || (y0..=y1).map(|y| &data[y as usize * w as usize..][x0u..=x1u]);
         let bins = 256usize;
-        let scale = (bins as f32 - 1.0) / (hi - lo);
         let mut hist = vec![0u32; bins];
-        let mut at_max = 0usize;
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let v = at(x, y);
-                hist[((v - lo) * scale) as usize] += 1;
-                at_max += usize::from(v == hi);
+        let (lo, hi, scale, at_max) = if T::MAX <= 255.0 {
+            let mut raw = [0u32; 256];
+            for row in rows_of() {
+                for v in row {
+                    raw[(v.raw() as usize).min(255)] += 1;
+                }
             }
-        }
+            let lo = raw.iter().position(|&c| c > 0).unwrap_or(0);
+            let hi = raw.iter().rposition(|&c| c > 0).unwrap_or(0);
+            if hi <= lo {
+                return Err(RejectReason::NoOutline("flat window".into()));
+            }
+            let (lo, hi) = (lo as f32, hi as f32);
+            let scale = (bins as f32 - 1.0) / (hi - lo);
+            for (v, &c) in raw.iter().enumerate().filter(|(_, c)| **c > 0) {
+                hist[((v as f32 - lo) * scale) as usize] += c;
+            }
+            (lo, hi, scale, raw[hi as usize] as usize)
+        } else {
+            let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+            for row in rows_of() {
+                for v in row {
+                    lo = lo.min(v.value());
+                    hi = hi.max(v.value());
+                }
+            }
+            if hi - lo <= 0.0 {
+                return Err(RejectReason::NoOutline("flat window".into()));
+            }
+            let scale = (bins as f32 - 1.0) / (hi - lo);
+            let mut at_max = 0usize;
+            for row in rows_of() {
+                for v in row {
+                    let v = v.value();
+                    hist[((v - lo) * scale) as usize] += 1;
+                    at_max += usize::from(v == hi);
+                }
+            }
+            (lo, hi, scale, at_max)
+        };
         let split = otsu(&hist).ok_or_else(|| RejectReason::NoOutline("no bright class".into()))?;
         let level = |bin: f64| f64::from(lo) + bin / f64::from(scale);
         let threshold = level(split.threshold_bin as f64 + 1.0) as f32;
@@ -793,12 +959,17 @@ impl Detector {
         }
         let mut rows = Vec::new();
         let mut lit_pixels = 0usize;
-        for y in y0..=y1 {
+        for (y, row) in (y0..=y1).zip(rows_of()) {
+            // Dark rows (the off stripes, the rows around the lamp) are
+            // passed over by one vectorisable scan.
+            if row.iter().map(|v| v.value()).fold(f32::MIN, f32::max) <= threshold {
+                continue;
+            }
             type Run = Option<(u32, u32)>;
             let (mut best, mut cur): (Run, Run) = (None, None);
             let mut gap = 0;
-            for x in x0..=x1 {
-                if at(x, y) > threshold {
+            for (x, v) in (x0..=x1).zip(row) {
+                if v.value() > threshold {
                     lit_pixels += 1;
                     cur = Some(match cur {
                         Some((a, _)) => (a, x),
@@ -877,10 +1048,18 @@ impl Detector {
             }
         }
         // Into the undistorted image, where the outline is a circle.
-        let mut ideal: Vec<Vector2<f64>> = points
-            .iter()
-            .filter_map(|p| self.model.undistort_pixel(*p).ok())
-            .collect();
+        let mut ideal: Vec<Vector2<f64>> = Vec::with_capacity(points.len());
+        // Each point's Newton iteration starts from its neighbour's
+        // correction (the points run down the two sides of the outline).
+        let mut shift = [Vector2::zeros(); 2];
+        for (k, p) in points.iter().enumerate() {
+            let d = self.model.from_pixel(*p);
+            let s = &mut shift[k % 2];
+            if let Some(n) = self.model.undistort_normalized_from(d, d + *s) {
+                *s = n - d;
+                ideal.push(self.model.to_pixel(n));
+            }
+        }
         let finish = |fit: CircleFit, span: f64| -> Result<LampRegion, RejectReason> {
             let diameter = 2.0 * fit.radius;
             if diameter < self.cfg.min_diameter_px {
@@ -926,9 +1105,14 @@ impl Detector {
                 if buf.len() < 3 {
                     continue;
                 }
-                buf.sort_unstable_by(f32::total_cmp);
+                // The middle 60 % by two selections (no full sort).
                 let cut = buf.len() / 5;
-                let kept = &buf[cut..buf.len() - cut];
+                let len = buf.len();
+                if cut > 0 {
+                    buf.select_nth_unstable_by(cut, f32::total_cmp);
+                    buf[cut..].select_nth_unstable_by(len - 2 * cut - 1, f32::total_cmp);
+                }
+                let kept = &buf[cut..len - cut];
                 let mean = kept.iter().map(|&v| f64::from(v)).sum::<f64>() / kept.len() as f64;
                 profile.rows.push(f64::from(y));
                 profile.values.push(mean);
@@ -954,7 +1138,13 @@ impl Detector {
                 max_period_rows: self.cfg.max_period_rows,
                 ceiling,
             };
-            let stripes = fit_stripes(&profile, &stripe_config).map_err(RejectReason::NoStripes)?;
+            let stripes = match hint {
+                Some(hint) => {
+                    fit_stripes_near(&profile, &stripe_config, hint).or_else(|_| fit_stripes(&profile, &stripe_config))
+                }
+                None => fit_stripes(&profile, &stripe_config),
+            }
+            .map_err(RejectReason::NoStripes)?;
             Ok(LampRegion {
                 centre_px,
                 ray,

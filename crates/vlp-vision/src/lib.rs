@@ -9,14 +9,19 @@
 //! levels in the frame's sample units (0..255 or 0..65535).
 //!
 //! The entry point is [`Detector`]: built once per camera, then
-//! [`Detector::detect`] per frame.
+//! [`Detector::detect`] per frame. Between detections, [`RoiTrack`]s follow
+//! each lamp's window (CamShift with a Kalman filter) and
+//! [`Detector::analyze_window`] reads the lamp in it.
 
 pub mod circle;
 pub mod detect;
 pub mod otsu;
 pub mod stripes;
+pub mod track;
 
 pub use detect::{DetectError, Detections, Detector, DetectorConfig, LampRegion, RejectReason, Rejected, Sample};
 pub use stripes::{
-    RowProfile, StripeConfig, StripeError, StripeFeatures, ToneTest, fit_stripes, free_residuals, test_tone,
+    RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, ToneTest, fit_stripes, fit_stripes_near,
+    free_residuals, test_tone,
 };
+pub use track::{CamShiftResult, RoiConfig, RoiTrack, TrackError};

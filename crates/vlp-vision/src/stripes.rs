@@ -153,6 +153,8 @@ impl lm::Problem for Waveform<'_> {
 }
 
 /// Harmonic periodogram: power at `f`, `2f` and `3f` (cycles per row).
+/// Rows are mostly consecutive integers, so each row's phasor is the last
+/// one turned by one row's angle (a complex product, not a `sin_cos`).
 fn harmonic_power(profile: &RowProfile, mean: f64, f: f64) -> f64 {
     let mut total = 0.0;
     for h in 1..=3 {
@@ -161,9 +163,16 @@ fn harmonic_power(profile: &RowProfile, mean: f64, f: f64) -> f64 {
             break;
         }
         let w = std::f64::consts::TAU * fh;
+        let (step_s, step_c) = w.sin_cos();
         let (mut re, mut im) = (0.0, 0.0);
+        let (mut s, mut c, mut last) = (0.0, 1.0, f64::NAN);
         for (&r, &v) in profile.rows.iter().zip(&profile.values) {
-            let (s, c) = (w * r).sin_cos();
+            if r - last == 1.0 {
+                (s, c) = (s * step_c + c * step_s, c * step_c - s * step_s);
+            } else {
+                (s, c) = (w * r).sin_cos();
+            }
+            last = r;
             re += (v - mean) * c;
             im += (v - mean) * s;
         }
@@ -172,26 +181,64 @@ fn harmonic_power(profile: &RowProfile, mean: f64, f: f64) -> f64 {
     total
 }
 
-/// Best (off, amplitude) for a fixed waveform, by linear least squares
-/// over the rows below the ceiling, and the cost of the clipped model.
-/// `g` is scratch space (each row's exposure fraction, computed once: this
-/// is the inner loop of the start grids).
-fn linear_levels(
-    profile: &RowProfile,
-    cfg: &StripeConfig,
-    period: f64,
-    duty: f64,
-    phase: f64,
-    g: &mut Vec<f64>,
-) -> (f64, f64, f64) {
-    g.clear();
-    g.extend(
-        profile
+/// Exposure fractions of a profile's rows for one period and duty over a
+/// uniform grid of phases, by table lookup: the fraction depends only on a
+/// row's position in the cycle, so it is tabulated at a quarter of a phase
+/// step and each (phase, row) pair is one lookup. The grid ranks start
+/// points for the least-squares fit, so the table's rounding (an eighth of
+/// a row at most) is harmless; the fit itself uses the exact model.
+struct PhaseGrid {
+    /// Table entries per cycle.
+    len: usize,
+    /// Entries per phase step.
+    sub: usize,
+    /// Each row's position in the cycle at phase 0, in table entries.
+    base: Vec<usize>,
+    table: Vec<f64>,
+}
+
+impl PhaseGrid {
+    fn new(profile: &RowProfile, period: f64, phases: u32) -> Self {
+        let sub = 4;
+        let len = phases as usize * sub;
+        let scale = len as f64 / period;
+        let base = profile
             .rows
             .iter()
-            .map(|&r| on_fraction(r, period, duty, phase, cfg.exposure_rows)),
-    );
-    let (mut n, mut sg, mut sgg, mut sv, mut sgv) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            .map(|&r| ((r * scale).round().rem_euclid(len as f64) as usize).min(len - 1))
+            .collect();
+        Self {
+            len,
+            sub,
+            base,
+            table: vec![0.0; len],
+        }
+    }
+
+    /// Tabulates the waveform of `duty`.
+    fn set_duty(&mut self, period: f64, duty: f64, exposure_rows: f64) {
+        let step = period / self.len as f64;
+        for (j, t) in self.table.iter_mut().enumerate() {
+            *t = on_fraction(j as f64 * step, period, duty, 0.0, exposure_rows);
+        }
+    }
+
+    /// Fills `g` with the rows' fractions at phase step `k`.
+    fn fill(&self, k: u32, g: &mut Vec<f64>) {
+        let shift = k as usize * self.sub % self.len;
+        g.clear();
+        g.extend(self.base.iter().map(|&b| {
+            let j = if b >= shift { b - shift } else { b + self.len - shift };
+            self.table[j]
+        }));
+    }
+}
+
+/// Best (off, amplitude) for the exposure fractions `g` by linear least
+/// squares over the rows below the ceiling, and the cost of the clipped
+/// model.
+fn levels_for(profile: &RowProfile, cfg: &StripeConfig, g: &[f64]) -> (f64, f64, f64) {
+    let (mut n, mut sg, mut sgg, mut sv, mut sgv, mut svv) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for (&gi, &v) in g.iter().zip(&profile.values) {
         if v >= cfg.ceiling * 0.999 {
             continue;
@@ -201,6 +248,7 @@ fn linear_levels(
         sgg += gi * gi;
         sv += v;
         sgv += gi * v;
+        svv += v * v;
     }
     let det = n * sgg - sg * sg;
     let (off, amp) = if det.abs() > 1e-9 {
@@ -211,6 +259,10 @@ fn linear_levels(
         // whose transitions were all lost; a coarse guess suffices here.
         (sv / n.max(1.0), cfg.ceiling)
     };
+    if cfg.ceiling.is_infinite() && det.abs() > 1e-9 {
+        // Nothing clipped: the least-squares residual in closed form.
+        return (off, amp, (svv - off * sv - amp * sgv).max(0.0));
+    }
     let cost: f64 = g
         .iter()
         .zip(&profile.values)
@@ -290,26 +342,57 @@ fn saturated_runs(profile: &RowProfile, cfg: &StripeConfig, off: f64, period: f6
     Saturated { on_time, period }
 }
 
+/// The period from the spacing of same-direction crossings of `level`
+/// (rows), with its standard deviation: each crossing sits at the same
+/// offset from its edge whatever the waveform's levels, so their spacing is
+/// the period itself. `None` without two spacings measured.
+fn crossing_period(profile: &RowProfile, level: f64, period_guess: f64) -> Option<(f64, f64)> {
+    let mut last: [Option<f64>; 2] = [None, None];
+    let (mut sum, mut weight, mut sq, mut gaps) = (0.0, 0.0, 0.0, 0usize);
+    for (w, r) in profile.values.windows(2).zip(profile.rows.windows(2)) {
+        let ((a, b), (ra, rb)) = ((w[0], w[1]), (r[0], r[1]));
+        if rb - ra != 1.0 || (a < level) == (b < level) {
+            continue;
+        }
+        let t = ra + (level - a) / (b - a);
+        let dir = usize::from(b > a);
+        if let Some(prev) = last[dir] {
+            // A crossing lost to a gap in the profile spans two periods.
+            let k = ((t - prev) / period_guess).round().max(1.0);
+            let p = (t - prev) / k;
+            sum += p * k;
+            weight += k;
+            sq += p * p;
+            gaps += 1;
+        }
+        last[dir] = Some(t);
+    }
+    if gaps < 2 {
+        return None;
+    }
+    let p = sum / weight;
+    let spread = (sq / gaps as f64 - p * p).max(0.0).sqrt();
+    // Each crossing is placed to a fraction of a row: +-0.25 row over the
+    // periods spanned, at least.
+    Some((p, spread.max(0.25 * 2f64.sqrt() / weight.sqrt())))
+}
+
 /// Phase starts for a period: every half row (at least 24, at most 160).
 fn phase_steps(period: f64) -> u32 {
     ((2.0 * period).ceil() as u32).clamp(24, 160)
 }
 
-/// Fits the on-off waveform to a row profile.
-pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFeatures, StripeError> {
-    let n = profile.rows.len();
-    if n < 8 {
-        return Err(StripeError::TooFewRows(n));
-    }
-    let span = profile.rows[n - 1] - profile.rows[0] + 1.0;
-    let mean = profile.values.iter().sum::<f64>() / n as f64;
-    let sst: f64 = profile.values.iter().map(|v| (v - mean) * (v - mean)).sum();
-    if sst <= 0.0 {
-        return Err(StripeError::NoStripes {
-            quality: 0.0,
-            contrast: 0.0,
-        });
-    }
+/// Start points for the free fit: the three strongest peaks of the
+/// harmonic periodogram over the band, each with its best (duty, phase) on
+/// a grid, as (cost, off, amplitude, period, duty, phase).
+fn free_starts(
+    profile: &RowProfile,
+    cfg: &StripeConfig,
+    span: f64,
+    mean: f64,
+    g: &mut Vec<f64>,
+    starts: &mut Vec<(f64, f64, f64, f64, f64, f64)>,
+) {
     // Periodogram over the allowed band; a period longer than the profile
     // is searched up to twice the span (one on-run and one off-run seen).
     let max_period = cfg.max_period_rows.min(2.0 * span).max(cfg.min_period_rows * 1.01);
@@ -331,26 +414,144 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
     peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
     peaks.truncate(3);
 
-    let mut best: Option<(f64, lm::Solution)> = None;
+    // Each peak's best start on a grid over duty and phase, with the levels
+    // solved linearly.
     for &(f, _) in &peaks {
         let period = 1.0 / f;
-        // Grid over duty and phase with the levels solved linearly.
         let mut start = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0);
         // Clipped plateaus are flat: only the rows at the edges pull the
         // phase, so the grid must start within about half a row of it.
+        // Coarse to fine: duties 0.1 apart and phases a row apart, then
+        // the duties and half-row phases around the best of those.
         let phases = phase_steps(period);
-        let mut g = Vec::with_capacity(profile.rows.len());
-        for di in 0..=16 {
-            let duty = 0.1 + 0.05 * f64::from(di);
-            for pi in 0..phases {
+        let mut grid = PhaseGrid::new(profile, period, phases);
+        let mut try_at = |grid: &PhaseGrid, di: u32, pi: u32, start: &mut (f64, f64, f64, f64, f64)| {
+            grid.fill(pi, g);
+            let (off, amp, cost) = levels_for(profile, cfg, g);
+            if amp > 0.0 && cost < start.0 {
                 let phase = period * f64::from(pi) / f64::from(phases);
-                let (off, amp, cost) = linear_levels(profile, cfg, period, duty, phase, &mut g);
-                if amp > 0.0 && cost < start.0 {
-                    start = (cost, off, amp, duty, phase);
+                *start = (cost, off, amp, 0.1 + 0.05 * f64::from(di), phase);
+            }
+        };
+        let mut coarse_best = (0, 0);
+        for di in (0..=16).step_by(2) {
+            grid.set_duty(period, 0.1 + 0.05 * f64::from(di), cfg.exposure_rows);
+            for pi in (0..phases).step_by(2) {
+                let before = start.0;
+                try_at(&grid, di, pi, &mut start);
+                if start.0 < before {
+                    coarse_best = (di, pi);
                 }
             }
         }
-        if !start.0.is_finite() {
+        let (cd, cp) = coarse_best;
+        for di in cd.saturating_sub(1)..=(cd + 1).min(16) {
+            grid.set_duty(period, 0.1 + 0.05 * f64::from(di), cfg.exposure_rows);
+            for dp in 0..5 {
+                let pi = (cp + phases + dp - 2) % phases;
+                if di != cd || pi != cp {
+                    try_at(&grid, di, pi, &mut start);
+                }
+            }
+        }
+        if start.0.is_finite() {
+            starts.push((start.0, start.1, start.2, period, start.3, start.4));
+        }
+    }
+}
+
+/// A waveform a profile is expected to show (a tracked lamp's, from the
+/// last frame): the fit starts from it instead of searching the band.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StripeHint {
+    /// Period, rows.
+    pub period_rows: f64,
+    /// Duty (on fraction).
+    pub duty: f64,
+}
+
+/// Fits the on-off waveform to a row profile.
+pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFeatures, StripeError> {
+    fit_with(profile, cfg, None)
+}
+
+/// Fits the on-off waveform starting from an expected one: a grid over the
+/// phase alone, then the same free fit and checks as [`fit_stripes`]. The
+/// result is the profile's own waveform, not the hint's (a wrong hint gives
+/// a poor fit or a period that disagrees with it): callers that track a
+/// lamp compare it with what they expect and fall back to [`fit_stripes`].
+pub fn fit_stripes_near(
+    profile: &RowProfile,
+    cfg: &StripeConfig,
+    hint: StripeHint,
+) -> Result<StripeFeatures, StripeError> {
+    if !(hint.period_rows.is_finite() && hint.period_rows >= 2.0 && (0.0..=1.0).contains(&hint.duty)) {
+        return fit_stripes(profile, cfg);
+    }
+    fit_with(profile, cfg, Some(hint))
+}
+
+fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) -> Result<StripeFeatures, StripeError> {
+    let n = profile.rows.len();
+    if n < 8 {
+        return Err(StripeError::TooFewRows(n));
+    }
+    let span = profile.rows[n - 1] - profile.rows[0] + 1.0;
+    let mean = profile.values.iter().sum::<f64>() / n as f64;
+    let sst: f64 = profile.values.iter().map(|v| (v - mean) * (v - mean)).sum();
+    if sst <= 0.0 {
+        return Err(StripeError::NoStripes {
+            quality: 0.0,
+            contrast: 0.0,
+        });
+    }
+    let mut starts: Vec<(f64, f64, f64, f64, f64, f64)> = Vec::with_capacity(3);
+    let mut g = Vec::with_capacity(profile.rows.len());
+    if let Some(hint) = hint {
+        let period = hint.period_rows;
+        let phases = phase_steps(period);
+        let mut grid = PhaseGrid::new(profile, period, phases);
+        grid.set_duty(period, hint.duty, cfg.exposure_rows);
+        let mut start = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for pi in 0..phases {
+            grid.fill(pi, &mut g);
+            let (off, amp, cost) = levels_for(profile, cfg, &g);
+            if amp > 0.0 && cost < start.0 {
+                let phase = period * f64::from(pi) / f64::from(phases);
+                start = (cost, off, amp, period, hint.duty, phase);
+            }
+        }
+        if start.0.is_finite() {
+            // A tracked lamp: its levels and phase from the grid, its period
+            // from the crossings of the half level. Where those agree with
+            // the hint, the waveform is read without the iterative fit.
+            let (cost, off, amp, _, duty, phase) = start;
+            let half = 0.5 * (off + (off + amp).min(cfg.ceiling));
+            if let Some((p, sd)) = crossing_period(profile, half, period)
+                && (p - period).abs() <= 0.05 * period
+            {
+                return finish(
+                    profile,
+                    cfg,
+                    span,
+                    sst,
+                    cost,
+                    [off, amp, p, duty, phase],
+                    Spread::Crossings(sd),
+                );
+            }
+            starts.push(start);
+        }
+    } else {
+        free_starts(profile, cfg, span, mean, &mut g, &mut starts);
+    }
+    // Only starts that could end best are refined: the fit lowers a start's
+    // cost by its misfit of period (the grid holds the periodogram's), which
+    // a start more than four times as costly as the best does not make up.
+    let least = starts.iter().map(|s| s.0).fold(f64::INFINITY, f64::min);
+    let mut best: Option<(f64, lm::Solution)> = None;
+    for &(cost, off, amp, period, duty, phase) in &starts {
+        if cost > 4.0 * least + 1e-9 {
             continue;
         }
         let problem = Waveform {
@@ -360,9 +561,11 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
         };
         let sol = lm::solve(
             &problem,
-            DVector::from_vec(vec![start.1, start.2, period, start.3, start.4]),
+            DVector::from_vec(vec![off, amp, period, duty, phase]),
+            // A tracked lamp's start is its last waveform, a few hundredths
+            // of a row from this one's: a few steps reach it.
             lm::Options {
-                max_iterations: 60,
+                max_iterations: if hint.is_some() { 8 } else { 60 },
                 relative_tolerance: 1e-10,
             },
         );
@@ -376,13 +579,41 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
             contrast: 0.0,
         });
     };
-    let (off, amp, mut period, mut duty, phase) = (
+    let params = [
         sol.params[0],
         sol.params[1],
         sol.params[2],
         sol.params[3],
         sol.params[4],
-    );
+    ];
+    let spread = Spread::Normal(sol.normal_inverse.as_ref().map(|inv| (inv[(2, 2)], inv[(3, 3)])));
+    finish(profile, cfg, span, sst, cost, params, spread)
+}
+
+/// Where a waveform's period and duty uncertainties come from.
+#[derive(Clone, Copy)]
+enum Spread {
+    /// The fit's `(J^T J)^-1` diagonal for period and duty (unit variance),
+    /// `None` where singular.
+    Normal(Option<(f64, f64)>),
+    /// The period's standard deviation (rows) from the crossings' spacing;
+    /// the duty's is the bound a row's placing leaves.
+    Crossings(f64),
+}
+
+/// The waveform's features and checks from its parameters
+/// `[off, amplitude, period, duty, phase]` and cost.
+fn finish(
+    profile: &RowProfile,
+    cfg: &StripeConfig,
+    span: f64,
+    sst: f64,
+    cost: f64,
+    params: [f64; 5],
+    spread: Spread,
+) -> Result<StripeFeatures, StripeError> {
+    let n = profile.rows.len();
+    let [off, amp, mut period, mut duty, phase] = params;
     let quality = (1.0 - cost / sst).clamp(0.0, 1.0);
     let on = off + amp;
     let contrast = if on > 0.0 {
@@ -396,11 +627,11 @@ pub fn fit_stripes(profile: &RowProfile, cfg: &StripeConfig) -> Result<StripeFea
     // (one on-run seen, edges all at one sub-row phase) still reports the
     // uncertainty its geometry leaves.
     let var = (cost / (n as f64 - 5.0).max(1.0)).max(1.0 / 12.0);
-    let (mut period_sigma, mut duty_sigma) = sol
-        .normal_inverse
-        .as_ref()
-        .map(|inv| ((inv[(2, 2)] * var).sqrt(), (inv[(3, 3)] * var).sqrt()))
-        .unwrap_or((f64::INFINITY, f64::INFINITY));
+    let (mut period_sigma, mut duty_sigma) = match spread {
+        Spread::Normal(Some((pp, dd))) => ((pp * var).sqrt(), (dd * var).sqrt()),
+        Spread::Normal(None) => (f64::INFINITY, f64::INFINITY),
+        Spread::Crossings(sd) => (sd, f64::INFINITY),
+    };
     // Even a profile of bare on and off rows (no row caught mid-transition:
     // every edge at one sub-row phase, as when the period is close to a
     // whole number of rows and the lamp saturates) places each edge within
@@ -575,11 +806,14 @@ pub fn test_tone(
     // Starts on a fine phase grid, ranked by the cheap linear fit of the
     // levels; the best few are refined.
     let phases = phase_steps(period_rows);
+    let mut grid = PhaseGrid::new(profile, period_rows, phases);
+    grid.set_duty(period_rows, duty, cfg.exposure_rows);
     let mut g = Vec::with_capacity(profile.rows.len());
     let mut starts: Vec<(f64, f64, f64, f64)> = (0..phases)
         .filter_map(|pi| {
             let phase = period_rows * f64::from(pi) / f64::from(phases);
-            let (off, amp, cost) = linear_levels(profile, cfg, period_rows, duty, phase, &mut g);
+            grid.fill(pi, &mut g);
+            let (off, amp, cost) = levels_for(profile, cfg, &g);
             (amp > 0.0).then_some((cost, off, amp, phase))
         })
         .collect();

@@ -1,0 +1,540 @@
+//! LED-ROI tracking between frames (the seed's §IV-B): CamShift over each
+//! lamp's window, steered by a Kalman filter whose measurement noise
+//! follows the Bhattacharyya coefficient between the window's intensity
+//! histogram and the lamp's.
+//!
+//! Conventions: pixels as in the crate (distorted, as in the frame), time
+//! in seconds, velocities in pixels per second.
+//!
+//! A [`RoiTrack`] is started from a detected [`LampRegion`]: its target
+//! model is the intensity histogram of the lamp's disk against that of the
+//! ring around it. Per frame, [`RoiTrack::predict`] moves the window by the
+//! filter's velocity, [`RoiTrack::camshift`] runs the mean shift of the
+//! back-projected window on a sparse grid of pixels (about 24 samples
+//! across the lamp, whatever its size: the search costs the same for near
+//! and far lamps) and weighs the result by its Bhattacharyya coefficient,
+//! and [`RoiTrack::correct`] takes the lamp's outline centre from the
+//! full-resolution analysis of that window ([`crate::Detector::analyze_window`]).
+//! Only the pixels of the windows are read.
+
+use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+use vlp_core::Image;
+
+use crate::detect::{LampRegion, Sample};
+
+/// Settings of the ROI tracker.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoiConfig {
+    /// Intensity histogram bins of the target model.
+    pub bins: usize,
+    /// Mean-shift iterations per frame at most.
+    pub max_iterations: u32,
+    /// Mean shift stops when it moves the window less than this, pixels.
+    pub convergence_px: f64,
+    /// Standard deviation of the CamShift centroid when the window matches
+    /// the target exactly (Bhattacharyya coefficient 1), pixels.
+    pub camshift_sigma_px: f64,
+    /// Growth of that deviation as the match worsens: sigma =
+    /// `camshift_sigma_px * exp(bhattacharyya_gain * (1 - rho))`.
+    pub bhattacharyya_gain: f64,
+    /// A window whose coefficient falls below this has lost its lamp.
+    pub min_bhattacharyya: f64,
+    /// White-acceleration noise of the image motion, pixels / s^2.
+    pub accel_sigma_px_s2: f64,
+}
+
+impl Default for RoiConfig {
+    fn default() -> Self {
+        Self {
+            bins: 12,
+            max_iterations: 6,
+            convergence_px: 0.5,
+            camshift_sigma_px: 1.5,
+            bhattacharyya_gain: 10.0,
+            min_bhattacharyya: 0.6,
+            // A robot braking at 1 m/s^2 under lamps 2.5 m up, seen at a
+            // focal length of 1100 px, is 440 px/s^2; turning adds more at
+            // the frame's edge.
+            accel_sigma_px_s2: 3000.0,
+        }
+    }
+}
+
+impl RoiConfig {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), TrackError> {
+        let bad = |field: &'static str, value: f64| Err(TrackError::Config { field, value });
+        if !(2..=256).contains(&self.bins) {
+            return bad("bins", self.bins as f64);
+        }
+        if self.max_iterations == 0 {
+            return bad("max_iterations", 0.0);
+        }
+        for (field, v) in [
+            ("convergence_px", self.convergence_px),
+            ("camshift_sigma_px", self.camshift_sigma_px),
+            ("accel_sigma_px_s2", self.accel_sigma_px_s2),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v);
+            }
+        }
+        if !(self.bhattacharyya_gain.is_finite() && self.bhattacharyya_gain >= 0.0) {
+            return bad("bhattacharyya_gain", self.bhattacharyya_gain);
+        }
+        if !(0.0..1.0).contains(&self.min_bhattacharyya) {
+            return bad("min_bhattacharyya", self.min_bhattacharyya);
+        }
+        Ok(())
+    }
+}
+
+/// A tracking error.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrackError {
+    /// A setting is out of range.
+    #[error("ROI tracker setting `{field}` = {value} is out of range")]
+    Config {
+        /// The setting.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The region cannot start a track.
+    #[error("cannot track the region at ({u:.1}, {v:.1}): {why}")]
+    Start {
+        /// Column.
+        u: f64,
+        /// Row.
+        v: f64,
+        /// Why.
+        why: &'static str,
+    },
+}
+
+/// What one CamShift search found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CamShiftResult {
+    /// Centroid of the back-projection, pixels.
+    pub centre_px: Vector2<f64>,
+    /// Lamp radius implied by the back-projection's mass, pixels.
+    pub radius_px: f64,
+    /// Bhattacharyya coefficient between the window's histogram and the
+    /// target's (1: the same distribution).
+    pub bhattacharyya: f64,
+    /// Standard deviation given to the centroid as a measurement, pixels.
+    pub sigma_px: f64,
+    /// Mean-shift iterations run.
+    pub iterations: u32,
+}
+
+/// One lamp's window, followed from frame to frame.
+#[derive(Debug, Clone)]
+pub struct RoiTrack {
+    cfg: RoiConfig,
+    /// State (u, v, du/dt, dv/dt) and its covariance.
+    x: Vector4<f64>,
+    p: Matrix4<f64>,
+    t: f64,
+    radius_px: f64,
+    /// Scratch for the histogram's scale.
+    samples: Vec<f32>,
+    /// Back-projection per integer level.
+    lut: Vec<f32>,
+    /// Target histogram of the lamp's disk (normalised).
+    target: Vec<f64>,
+    /// Back-projection weight per bin: the part of the disk's histogram the
+    /// surrounding ring does not explain.
+    weight: Vec<f32>,
+    /// Mean back-projection weight over the disk (to turn mass into area).
+    fill: f64,
+    hist: Vec<f64>,
+}
+
+/// A sample's place in the histogram: the two bins it votes for and the
+/// upper one's share (linear voting, so that a level drifting across a bin
+/// edge moves the histogram smoothly instead of jumping a whole bin).
+fn vote(v: f32, top: f32, bins: usize) -> (usize, usize, f32) {
+    let x = ((v / top) * bins as f32 - 0.5).clamp(0.0, (bins - 1) as f32);
+    let lo = x as usize;
+    let hi = (lo + 1).min(bins - 1);
+    (lo, hi, x - lo as f32)
+}
+
+/// The level the histogram is scaled to, so that the lamp's lit stripes
+/// fall in the same bins whatever its brightness in this frame (it changes
+/// with the viewing angle and the exposure of the stripes' edge rows): in
+/// the sampled box around `c` (half side `a`), the sample that a quarter of
+/// a disk of radius `r`'s samples exceed by half (a lamp is lit over at
+/// least that much of its disk, and a few radiation hits or hot pixels do
+/// not set the scale).
+fn scale_level<T: Sample>(img: &Image<T>, c: Vector2<f64>, a: f64, r: f64, step: usize, buf: &mut Vec<f32>) -> f32 {
+    let (w, h) = (i64::from(img.width()), i64::from(img.height()));
+    let data = img.as_slice();
+    let (x0, x1) = (((c.x - a).floor() as i64).max(0), ((c.x + a).ceil() as i64).min(w - 1));
+    let (y0, y1) = (((c.y - a).floor() as i64).max(0), ((c.y + a).ceil() as i64).min(h - 1));
+    buf.clear();
+    for y in (y0..=y1).step_by(step) {
+        for x in (x0..=x1).step_by(step) {
+            buf.push(data[(y * w + x) as usize].value());
+        }
+    }
+    if buf.is_empty() {
+        return 0.0;
+    }
+    let lit = 0.25 * std::f64::consts::PI * (r / step as f64).powi(2);
+    let above = ((0.5 * lit) as usize).clamp(1, buf.len());
+    if T::MAX <= 255.0 {
+        // 8-bit samples: counted, not selected.
+        let mut counts = [0usize; 256];
+        for &v in buf.iter() {
+            counts[(v as usize).min(255)] += 1;
+        }
+        let mut seen = 0;
+        for (level, &c) in counts.iter().enumerate().rev() {
+            seen += c;
+            if seen >= above {
+                return level as f32;
+            }
+        }
+        return 0.0;
+    }
+    let k = buf.len() - above;
+    *buf.select_nth_unstable_by(k, f32::total_cmp).1
+}
+
+/// Pixel stride for a lamp of radius `r`: about 16 samples across it.
+fn stride_for(r: f64) -> usize {
+    ((2.0 * r / 16.0).floor() as usize).max(1)
+}
+
+impl RoiTrack {
+    /// Starts a track on a detected lamp in `img` at time `t_s`.
+    pub fn new<T: Sample>(cfg: RoiConfig, img: &Image<T>, region: &LampRegion, t_s: f64) -> Result<Self, TrackError> {
+        cfg.validate()?;
+        let c = region.centre_px;
+        let r = region.radius_px;
+        let start_err = |why| TrackError::Start { u: c.x, v: c.y, why };
+        if !(r.is_finite() && r >= 1.0 && c.x.is_finite() && c.y.is_finite()) {
+            return Err(start_err("no finite centre and radius"));
+        }
+        // The histogram's range: up to the lamp's lit level (a 16-bit frame
+        // may hold a 10- or 12-bit sensor's values).
+        let (w, h) = (i64::from(img.width()), i64::from(img.height()));
+        let data = img.as_slice();
+        let ring = 1.8 * r + 4.0;
+        let (x0, x1) = ((c.x - ring).floor() as i64, (c.x + ring).ceil() as i64);
+        let (y0, y1) = ((c.y - ring).floor() as i64, (c.y + ring).ceil() as i64);
+        let step = stride_for(r) as i64;
+        let mut samples = Vec::new();
+        let top = scale_level(img, c, 1.2 * r + 2.0, r, step as usize, &mut samples);
+        if top <= 0.0 {
+            return Err(start_err("its window is black"));
+        }
+        let bins = cfg.bins;
+        let mut disk = vec![0.0; bins];
+        let mut around = vec![0.0; bins];
+        for y in (y0.max(0)..=y1.min(h - 1)).step_by(step as usize) {
+            for x in (x0.max(0)..=x1.min(w - 1)).step_by(step as usize) {
+                let d = Vector2::new(x as f64, y as f64) - c;
+                let n = d.norm();
+                let (lo, hi, t) = vote(data[(y * w + x) as usize].value(), top, bins);
+                let hist = if n <= r * 0.9 {
+                    &mut disk
+                } else if n >= 1.3 * r && n <= ring {
+                    &mut around
+                } else {
+                    continue;
+                };
+                hist[lo] += f64::from(1.0 - t);
+                hist[hi] += f64::from(t);
+            }
+        }
+        let (nd, na) = (disk.iter().sum::<f64>(), around.iter().sum::<f64>());
+        if nd < 4.0 {
+            return Err(start_err("too few pixels on its disk"));
+        }
+        for v in &mut disk {
+            *v /= nd;
+        }
+        if na > 0.0 {
+            for v in &mut around {
+                *v /= na;
+            }
+        }
+        let weight: Vec<f32> = disk
+            .iter()
+            .zip(&around)
+            .map(|(&q, &b)| {
+                if q > 0.0 {
+                    (1.0 - b / q).clamp(0.0, 1.0) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let fill = disk.iter().zip(&weight).map(|(&q, &w)| q * f64::from(w)).sum::<f64>();
+        if fill <= 0.05 {
+            return Err(start_err("its disk looks like its surround"));
+        }
+        let sigma = region.centre_sigma_px.max(0.05);
+        let mut p = Matrix4::zeros();
+        p[(0, 0)] = sigma * sigma;
+        p[(1, 1)] = sigma * sigma;
+        // Unknown image velocity: up to a few hundred pixels per second.
+        p[(2, 2)] = 300.0f64.powi(2);
+        p[(3, 3)] = 300.0f64.powi(2);
+        Ok(Self {
+            cfg,
+            x: Vector4::new(c.x, c.y, 0.0, 0.0),
+            p,
+            t: t_s,
+            radius_px: r,
+            samples,
+            lut: Vec::new(),
+            target: disk,
+            weight,
+            fill,
+            hist: vec![0.0; bins],
+        })
+    }
+
+    /// The filter's centre, pixels.
+    pub fn centre_px(&self) -> Vector2<f64> {
+        Vector2::new(self.x[0], self.x[1])
+    }
+
+    /// The filter's image velocity, pixels / s.
+    pub fn velocity_px_s(&self) -> Vector2<f64> {
+        Vector2::new(self.x[2], self.x[3])
+    }
+
+    /// Standard deviation of the centre (the larger axis), pixels.
+    pub fn centre_sigma_px(&self) -> f64 {
+        let m = Matrix2::new(self.p[(0, 0)], self.p[(0, 1)], self.p[(1, 0)], self.p[(1, 1)]);
+        m.symmetric_eigenvalues().max().max(0.0).sqrt()
+    }
+
+    /// The lamp's radius, pixels.
+    pub fn radius_px(&self) -> f64 {
+        self.radius_px
+    }
+
+    /// The time of the filter's state, seconds.
+    pub fn time_s(&self) -> f64 {
+        self.t
+    }
+
+    /// Moves the state to `t_s` (constant velocity, white acceleration);
+    /// a time before the state's is ignored.
+    pub fn predict(&mut self, t_s: f64) {
+        let dt = t_s - self.t;
+        if !(dt > 0.0 && dt.is_finite()) {
+            return;
+        }
+        let mut f = Matrix4::identity();
+        f[(0, 2)] = dt;
+        f[(1, 3)] = dt;
+        let q = self.cfg.accel_sigma_px_s2.powi(2);
+        let (q11, q12, q22) = (q * dt.powi(4) / 4.0, q * dt.powi(3) / 2.0, q * dt * dt);
+        let mut qm = Matrix4::zeros();
+        for (i, j) in [(0, 2), (1, 3)] {
+            qm[(i, i)] = q11;
+            qm[(i, j)] = q12;
+            qm[(j, i)] = q12;
+            qm[(j, j)] = q22;
+        }
+        self.x = f * self.x;
+        self.p = f * self.p * f.transpose() + qm;
+        self.t = t_s;
+    }
+
+    /// Updates the state with a measured centre of standard deviation
+    /// `sigma_px`.
+    fn update(&mut self, z: Vector2<f64>, sigma_px: f64) {
+        let r = sigma_px * sigma_px;
+        let s = Matrix2::new(self.p[(0, 0)] + r, self.p[(0, 1)], self.p[(1, 0)], self.p[(1, 1)] + r);
+        let Some(s_inv) = s.try_inverse() else { return };
+        // K = P H^T S^-1 with H = [I 0].
+        let pht = self.p.fixed_view::<4, 2>(0, 0).into_owned();
+        let k = pht * s_inv;
+        let innovation = z - Vector2::new(self.x[0], self.x[1]);
+        self.x += k * innovation;
+        let kh = {
+            let mut m = Matrix4::zeros();
+            m.fixed_view_mut::<4, 2>(0, 0).copy_from(&k);
+            m
+        };
+        self.p = (Matrix4::identity() - kh) * self.p;
+        self.p = 0.5 * (self.p + self.p.transpose());
+    }
+
+    /// The half side of the window searched this frame: the lamp, and three
+    /// sigmas of the prediction around it.
+    pub fn search_half_px(&self) -> f64 {
+        1.2 * self.radius_px + 3.0 * self.centre_sigma_px() + 2.0
+    }
+
+    /// CamShift from the predicted centre: mean shift of the target's
+    /// back-projection over the window, the lamp's size from the
+    /// back-projection's mass, and the Bhattacharyya coefficient of the
+    /// final window. The filter is updated with the centroid (its noise
+    /// from the coefficient) unless the coefficient says the lamp is lost,
+    /// in which case `None` is returned and the state is kept.
+    pub fn camshift<T: Sample>(&mut self, img: &Image<T>) -> Option<CamShiftResult> {
+        let (w, h) = (i64::from(img.width()), i64::from(img.height()));
+        let data = img.as_slice();
+        let step = stride_for(self.radius_px);
+        let bins = self.cfg.bins;
+        let half = self.search_half_px();
+        let top = scale_level(img, self.centre_px(), half, self.radius_px, step, &mut self.samples);
+        if top <= 0.0 {
+            return None;
+        }
+        // The back-projection of every level up to the scale's ceiling, as
+        // a table for integer samples below 4096 (8- to 12-bit sensors).
+        let lut_len = if T::MAX <= 4095.0 { T::MAX as usize + 1 } else { 0 };
+        self.lut.clear();
+        self.lut.extend((0..lut_len).map(|v| {
+            let (lo, hi, t) = vote(v as f32, top, bins);
+            self.weight[lo] * (1.0 - t) + self.weight[hi] * t
+        }));
+        let (lut, table) = (&self.lut, &self.weight);
+        let weight = |v: T| match lut.get(v.raw() as usize) {
+            Some(&w) => w,
+            None => {
+                let (lo, hi, t) = vote(v.value(), top, bins);
+                table[lo] * (1.0 - t) + table[hi] * t
+            }
+        };
+        let mut c = self.centre_px();
+        let mut iterations = 0;
+        let mut mass = 0.0;
+        // The search box stays its size; the shifts move it.
+        let mut a = half;
+        for _ in 0..self.cfg.max_iterations {
+            iterations += 1;
+            let (x0, x1) = (((c.x - a).floor() as i64).max(0), ((c.x + a).ceil() as i64).min(w - 1));
+            let (y0, y1) = (((c.y - a).floor() as i64).max(0), ((c.y + a).ceil() as i64).min(h - 1));
+            if x0 > x1 || y0 > y1 {
+                return None;
+            }
+            let (mut m00, mut m10, mut m01) = (0.0f64, 0.0f64, 0.0f64);
+            for y in (y0..=y1).step_by(step) {
+                let row = &data[(y * w) as usize..((y + 1) * w) as usize];
+                let (mut s, mut sx) = (0.0f32, 0.0f32);
+                for x in (x0..=x1).step_by(step) {
+                    let wt = weight(row[x as usize]);
+                    s += wt;
+                    sx += wt * x as f32;
+                }
+                m00 += f64::from(s);
+                m10 += f64::from(sx);
+                m01 += f64::from(s) * y as f64;
+            }
+            if m00 <= 0.0 {
+                return None;
+            }
+            mass = m00 * (step * step) as f64;
+            let next = Vector2::new(m10 / m00, m01 / m00);
+            let moved = (next - c).norm();
+            c = next;
+            // After the first shift the lamp is centred: the box shrinks to
+            // the lamp and its margin, as CamShift adapts its window.
+            a = (1.2 * self.radius_px + 2.0).min(half);
+            if moved < self.cfg.convergence_px {
+                break;
+            }
+        }
+        // The disk's area from the back-projection's mass.
+        let radius = (mass / (std::f64::consts::PI * self.fill)).sqrt();
+        // Bhattacharyya coefficient over the disk at the centroid.
+        let mut hist = std::mem::take(&mut self.hist);
+        hist.iter_mut().for_each(|v| *v = 0.0);
+        let r = self.radius_px * 0.9;
+        let (x0, x1) = (((c.x - r).floor() as i64).max(0), ((c.x + r).ceil() as i64).min(w - 1));
+        let (y0, y1) = (((c.y - r).floor() as i64).max(0), ((c.y + r).ceil() as i64).min(h - 1));
+        let mut n = 0.0;
+        for y in (y0..=y1).step_by(step) {
+            for x in (x0..=x1).step_by(step) {
+                let d = Vector2::new(x as f64, y as f64) - c;
+                if d.norm_squared() <= r * r {
+                    let (lo, hi, t) = vote(data[(y * w + x) as usize].value(), top, bins);
+                    hist[lo] += f64::from(1.0 - t);
+                    hist[hi] += f64::from(t);
+                    n += 1.0;
+                }
+            }
+        }
+        let rho: f64 = hist.iter().zip(&self.target).map(|(&p, &q)| (p / n * q).sqrt()).sum();
+        self.hist = hist;
+        if n == 0.0 {
+            return None;
+        }
+        let rho = rho.clamp(0.0, 1.0);
+        if rho < self.cfg.min_bhattacharyya {
+            return None;
+        }
+        let sigma = self.cfg.camshift_sigma_px * (self.cfg.bhattacharyya_gain * (1.0 - rho)).exp();
+        self.update(c, sigma);
+        Some(CamShiftResult {
+            centre_px: c,
+            radius_px: radius,
+            bhattacharyya: rho,
+            sigma_px: sigma,
+            iterations,
+        })
+    }
+
+    /// The pixel box `[u0, v0, u1, v1]` to analyse at full resolution: the
+    /// lamp around the filter's centre, inside the frame.
+    pub fn window(&self, width: u32, height: u32) -> [u32; 4] {
+        let c = self.centre_px();
+        let a = 1.15 * self.radius_px + 2.0 + 2.0 * self.centre_sigma_px().min(self.radius_px);
+        let clamp = |v: f64, hi: u32| v.clamp(0.0, f64::from(hi.saturating_sub(1))) as u32;
+        [
+            clamp((c.x - a).floor(), width),
+            clamp((c.y - a).floor(), height),
+            clamp((c.x + a).ceil(), width),
+            clamp((c.y + a).ceil(), height),
+        ]
+    }
+
+    /// Carries another track's image velocity (and its uncertainty) over:
+    /// a lamp found again by a full detection keeps its motion.
+    pub fn set_velocity_from(&mut self, other: &RoiTrack) {
+        self.x[2] = other.x[2];
+        self.x[3] = other.x[3];
+        for i in 2..4 {
+            for j in 2..4 {
+                self.p[(i, j)] = other.p[(i, j)];
+            }
+        }
+    }
+
+    /// Takes the lamp's outline from the full-resolution analysis: the
+    /// filter is updated with its centre and the radius follows it (a
+    /// clipped lamp's only upwards).
+    pub fn correct(&mut self, region: &LampRegion) {
+        self.update(region.centre_px, region.centre_sigma_px.max(0.05));
+        // A lamp cut by the frame's border shows an arc that can fit a
+        // smaller circle: its radius never shrinks the window (which would
+        // cut the lamp further in the next frame).
+        if !region.clipped || region.radius_px > self.radius_px {
+            self.radius_px = region.radius_px;
+        }
+    }
+
+    /// Mahalanobis distance of a centre from the filter's prediction.
+    pub fn distance(&self, centre_px: Vector2<f64>, sigma_px: f64) -> f64 {
+        let s = Matrix2::new(
+            self.p[(0, 0)] + sigma_px * sigma_px,
+            self.p[(0, 1)],
+            self.p[(1, 0)],
+            self.p[(1, 1)] + sigma_px * sigma_px,
+        );
+        let d = centre_px - self.centre_px();
+        s.try_inverse()
+            .map_or(f64::INFINITY, |inv| (d.transpose() * inv * d)[0].max(0.0).sqrt())
+    }
+}
