@@ -1,6 +1,9 @@
 //! `vlp track`: a frame sequence located and filtered over time (contract
-//! §6). Frames are read and searched in parallel, a chunk at a time, and
-//! solved and filtered in order: memory does not grow with the sequence.
+//! §6). Frames are read and decoded in parallel, a chunk at a time, then
+//! tracked, solved and filtered in order (the lamps' windows followed from
+//! frame to frame, [`vlp_pipeline::TrackingLocator`]): memory does not grow
+//! with the sequence. `--no-roi-tracking` searches every frame whole
+//! instead (in parallel, as `vlp locate` does).
 
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -10,9 +13,9 @@ use anyhow::{Context, Result, bail};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde_json::json;
-use vlp_pipeline::{CameraMotion, LocatorConfig};
+use vlp_core::Frame;
+use vlp_pipeline::{CameraMotion, FrameMode, LocateError, Located, LocatorConfig, TrackingConfig, TrackingLocator};
 use vlp_track::{FilterConfig, Measurement, PoseFilter, Source};
-use vlp_vision::Detections;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -39,6 +42,12 @@ pub struct Args {
     /// Longest stretch without a measured pose that is bridged by prediction, seconds.
     #[arg(long, value_name = "S", default_value_t = 1.0)]
     max_bridge: f64,
+    /// Search every frame whole instead of following the lamps' windows between full detections.
+    #[arg(long)]
+    no_roi_tracking: bool,
+    /// With ROI tracking: a full-frame detection at least every N frames.
+    #[arg(long, value_name = "N", default_value_t = 10)]
+    redetect_every: u32,
     /// Worker threads (default: all cores).
     #[arg(short, long)]
     jobs: Option<usize>,
@@ -89,7 +98,15 @@ pub fn run(args: &Args) -> Result<()> {
     let times = timestamps(args, frames.len())?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
-    let mut locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
+    let locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
+    let mut tracking = TrackingLocator::new(
+        locator,
+        TrackingConfig {
+            redetect_every: args.redetect_every,
+            ..TrackingConfig::default()
+        },
+    )
+    .context("tracking settings")?;
     let mut filter = PoseFilter::new(FilterConfig {
         accel_sigma: args.accel_sigma,
         max_bridge_s: args.max_bridge,
@@ -103,20 +120,25 @@ pub fn run(args: &Args) -> Result<()> {
     let chunk = 4 * pool.current_num_threads().max(1);
     let stdout = std::io::stdout();
     let start = Instant::now();
-    let (mut measured, mut predicted) = (0usize, 0usize);
+    let (mut measured, mut predicted, mut tracked) = (0usize, 0usize, 0usize);
     for (paths, ts) in frames.chunks(chunk).zip(times.chunks(chunk)) {
-        // Reading and searching the frames: independent, in parallel.
-        let found: Vec<Result<(Detections, Duration), String>> = pool.install(|| {
+        // Reading and decoding (and, without ROI tracking, searching) the
+        // frames: independent, in parallel.
+        let whole = args.no_roi_tracking;
+        let read: Vec<Result<Input, String>> = pool.install(|| {
             paths
                 .par_iter()
                 .map_init(
-                    || locator.clone(),
+                    || tracking.locator().clone(),
                     |loc, path| {
                         let t0 = Instant::now();
-                        vlp_io::read_frame(path)
-                            .map_err(|e| e.to_string())
-                            .and_then(|f| loc.detect(&f).map_err(|e| e.to_string()))
-                            .map(|d| (d, t0.elapsed()))
+                        let frame = vlp_io::read_frame(path).map_err(|e| e.to_string())?;
+                        if whole {
+                            let d = loc.detect(&frame).map_err(|e| e.to_string())?;
+                            Ok(Input::Detected(d, t0.elapsed()))
+                        } else {
+                            Ok(Input::Frame(frame))
+                        }
                     },
                 )
                 .collect()
@@ -124,13 +146,26 @@ pub fn run(args: &Args) -> Result<()> {
         // Solving and filtering: in order, each frame with the motion the
         // filter predicts for it.
         let mut out = stdout.lock();
-        for ((path, &t), det) in paths.iter().zip(ts).zip(found) {
+        for ((path, &t), input) in paths.iter().zip(ts).zip(read) {
             let image = path.to_string_lossy().into_owned();
-            locator.set_motion(filter.predict_at(t).map(|x| CameraMotion {
-                velocity_m_s: [x[3], x[4]],
-                yaw_rate_rad_s: x[5],
-            }));
-            let located = det.and_then(|(d, dt)| locator.locate_detections(&d, dt).map_err(|e| e.to_string()));
+            tracking
+                .locator_mut()
+                .set_motion(filter.predict_at(t).map(|x| CameraMotion {
+                    velocity_m_s: [x[3], x[4]],
+                    yaw_rate_rad_s: x[5],
+                }));
+            let located: Result<Located, String> = match input {
+                Err(e) => Err(e),
+                Ok(Input::Detected(d, dt)) => tracking
+                    .locator_mut()
+                    .locate_detections(&d, dt)
+                    .map_err(|e: LocateError| e.to_string()),
+                Ok(Input::Frame(frame)) => {
+                    let out = tracking.process(&frame, t);
+                    tracked += usize::from(out.mode == FrameMode::Tracked);
+                    out.result.map_err(|e| e.to_string())
+                }
+            };
             let measurement = located.as_ref().ok().map(|l| Measurement {
                 pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
                 covariance: l.pose.covariance_xy_yaw(),
@@ -174,10 +209,18 @@ pub fn run(args: &Args) -> Result<()> {
         out.flush().context("cannot write to stdout")?;
     }
     eprintln!(
-        "vlp track: {} frame(s) in {:.2} s: {measured} measured, {predicted} predicted, {} without a pose",
+        "vlp track: {} frame(s) in {:.2} s: {measured} measured, {predicted} predicted, {} without a pose; {tracked} from tracked windows",
         frames.len(),
         start.elapsed().as_secs_f64(),
         frames.len() - measured - predicted
     );
     Ok(())
+}
+
+/// A frame as read by a worker.
+enum Input {
+    /// Decoded, for the tracker.
+    Frame(Frame),
+    /// Searched whole (without ROI tracking), with the time it took.
+    Detected(vlp_vision::Detections, Duration),
 }

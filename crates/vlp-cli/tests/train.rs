@@ -149,3 +149,67 @@ fn track_writes_one_line_per_frame_with_time_source_and_covariance() {
         assert!(err.contains(message), "{err}");
     }
 }
+
+#[test]
+fn track_follows_the_lamps_windows_of_a_moving_robot_and_matches_whole_frame_search() {
+    let tmp = tempfile::tempdir().unwrap();
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
+    // The seed's platform, the robot driving 0.6 m at 0.3 m/s (30 frames).
+    let scenario = tmp.path().join("drive.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "name = \"drive\"\nseed = 3\nframe_rate = 15.0\nmap_file = \"{}\"\ncamera_file = \"{}\"\n\
+             [trajectory]\nkind = \"path\"\nwaypoints = [[0.4, 0.5], [1.0, 0.6]]\nz = 0.25\nspeed = 0.3\nyaw_offset = 0.3\n",
+            s(&examples.join("map.toml")),
+            s(&examples.join("camera.yaml"))
+        ),
+    )
+    .unwrap();
+    let dir = tmp.path().join("drive");
+    ok(&["simulate", s(&scenario), "-o", s(&dir), "--ideal"]);
+    let (map, cam) = (dir.join("map.toml"), dir.join("camera.yaml"));
+    let run = |extra: &[&str]| {
+        let mut args = vec!["track", "--map", s(&map), "--camera", s(&cam), "--fps", "15"];
+        args.extend_from_slice(extra);
+        args.push(s(&dir));
+        let out = vlp(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let lines: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        (lines, String::from_utf8(out.stderr).unwrap())
+    };
+    let (tracked, log) = run(&[]);
+    let (whole, _) = run(&["--no-roi-tracking"]);
+    // Most frames come from the tracked windows (the log says how many).
+    let n: usize = log
+        .split(';')
+        .find_map(|part| part.trim().strip_suffix(" from tracked windows"))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no tracked count in {log}"));
+    assert!(n * 2 > tracked.len(), "{log}");
+    // Every frame located both ways, with the same lamps and the same pose
+    // to a fraction of a millimetre.
+    assert_eq!(tracked.len(), whole.len());
+    for (a, b) in tracked.iter().zip(&whole) {
+        assert_eq!(a["ok"], true, "{a}");
+        assert_eq!(b["ok"], true, "{b}");
+        let ids = |l: &serde_json::Value| {
+            let mut v: Vec<u64> = l["leds"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|d| d["id"].as_u64().unwrap())
+                .collect();
+            v.sort_unstable();
+            v
+        };
+        assert_eq!(ids(a), ids(b), "{a}\n{b}");
+        let d = (a["x"].as_f64().unwrap() - b["x"].as_f64().unwrap())
+            .hypot(a["y"].as_f64().unwrap() - b["y"].as_f64().unwrap());
+        assert!(d < 5e-4, "tracked and whole-frame poses {d} m apart: {a}\n{b}");
+    }
+}

@@ -13,6 +13,8 @@ use vlp_core::{Gray8, Gray16};
 
 pub use vlp_core::Frame;
 
+mod png_gray;
+
 /// A frame file that could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum ImageError {
@@ -62,6 +64,13 @@ pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
 pub fn decode_frame(bytes: &[u8], path: &Path) -> Result<Frame, ImageError> {
     if bytes.is_empty() {
         return Err(ImageError::Empty { file: path.into() });
+    }
+    // Grayscale PNG (cameras, the simulator): the fast path.
+    if let Some(found) = png_gray::decode(bytes) {
+        return found.map_err(|message| ImageError::Decode {
+            file: path.into(),
+            message,
+        });
     }
     let decode_err = |e: image::ImageError| ImageError::Decode {
         file: path.into(),

@@ -184,6 +184,11 @@ impl TrackingLocator {
         })
     }
 
+    /// The frame-by-frame locator inside.
+    pub fn locator(&self) -> &Locator {
+        &self.locator
+    }
+
     /// The frame-by-frame locator inside (to set the camera's motion).
     pub fn locator_mut(&mut self) -> &mut Locator {
         &mut self.locator
