@@ -88,6 +88,15 @@ pub(crate) fn decode(bytes: &[u8]) -> Option<Result<Frame, String>> {
     let Some(raw_len) = (stride + 1).checked_mul(h as usize) else {
         return Some(Err(format!("image of {w}x{h} is too large")));
     };
+    // Deflate shrinks data at most about 1032 times: a header that claims
+    // more than that of its data is damaged (and is not allowed to make
+    // this allocate gigabytes).
+    if raw_len / 1032 > data.len() + 64 {
+        return Some(Err(format!(
+            "the header says {w}x{h} but the image data is only {} bytes (the file is truncated or damaged)",
+            data.len()
+        )));
+    }
     // The inflated data (filter bytes and rows) in a buffer kept per
     // thread: a frame's 3 MB are not allocated and faulted in every time.
     RAW.with_borrow_mut(|raw| {
@@ -253,6 +262,41 @@ mod tests {
         let rgb = encode(&pattern(3 * 8 * 8), 8, 8, ExtendedColorType::Rgb8, FilterType::Sub);
         assert!(decode(&rgb).is_none());
         assert!(decode(b"not a png at all").is_none());
+    }
+
+    proptest::proptest! {
+        /// Whatever bytes follow the signature (or replace part of a real
+        /// file), the fast path answers (decoded, refused, or left to the
+        /// general decoder) and never panics.
+        #[test]
+        fn any_bytes_get_an_answer(
+            junk in proptest::collection::vec(proptest::num::u8::ANY, 0..400),
+            at in 0usize..200,
+        ) {
+            let mut bytes = SIGNATURE.to_vec();
+            bytes.extend_from_slice(&junk);
+            let _ = decode(&bytes);
+            let mut png = encode(&pattern(24 * 16), 24, 16, ExtendedColorType::L8, FilterType::Paeth);
+            let k = (8 + at).min(png.len());
+            let end = (k + junk.len()).min(png.len());
+            png[k..end].copy_from_slice(&junk[..end - k]);
+            let _ = decode(&png);
+        }
+    }
+
+    #[test]
+    fn a_header_claiming_a_huge_image_is_refused_without_allocating_it() {
+        let mut png = encode(&pattern(40 * 30), 40, 30, ExtendedColorType::L8, FilterType::Sub);
+        // IHDR at byte 8: length, type, then width and height; fix its CRC.
+        png[16..20].copy_from_slice(&60_000u32.to_be_bytes());
+        png[20..24].copy_from_slice(&60_000u32.to_be_bytes());
+        let mut h = crc32fast::Hasher::new();
+        h.update(&png[12..29]);
+        png[29..33].copy_from_slice(&h.finalize().to_be_bytes());
+        let Some(Err(e)) = decode(&png) else {
+            panic!("a 60000 x 60000 claim decoded")
+        };
+        assert!(e.contains("60000x60000"), "{e}");
     }
 
     #[test]
