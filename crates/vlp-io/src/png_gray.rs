@@ -2,11 +2,12 @@
 //! 16-bit grayscale, not interlaced. Decoding these is most of the cost of
 //! locating a frame from a file, and most of that is inflating the image
 //! data: libdeflate inflates it in one call into a buffer of the size the
-//! header fixes (about 1.6 times as fast as the streaming decoder here),
-//! then each row is unfiltered in place. Every chunk's CRC and the zlib
-//! stream's Adler-32 are checked, as a full decoder does. Any other PNG
-//! (colour, palette, interlaced, other depths) is left to the general
-//! decoder: [`decode`] returns `None` for it.
+//! header fixes (kept per thread), and the rows are unfiltered into the
+//! frame, runs of four Sub rows together. Every chunk's CRC and the zlib
+//! stream's Adler-32 are checked, as a full decoder does. A frame of the
+//! seed's camera decodes 8 to 20 % faster than through the `image` crate
+//! (BENCHMARKS.md). Any other PNG (colour, palette, interlaced, other
+//! depths) is left to the general decoder: [`decode`] returns `None` for it.
 
 use vlp_core::{Frame, Image};
 
@@ -134,7 +135,39 @@ thread_local! {
 /// in cache rather than zeroed in a pass of its own first).
 fn unfilter(raw: &[u8], out: &mut Vec<u8>, stride: usize, bpp: usize) -> Result<(), String> {
     let zeros = vec![0u8; stride];
-    for (y, row) in raw.chunks_exact(stride + 1).enumerate() {
+    let rows: Vec<&[u8]> = raw.chunks_exact(stride + 1).collect();
+    let mut y = 0;
+    while y < rows.len() {
+        // Four rows in a row of the Sub filter (each row's running sum
+        // depends on that row alone): their sums interleaved, four
+        // independent chains instead of one, so the loop is bound by
+        // throughput rather than by each add's latency.
+        if bpp == 1 && y + 4 <= rows.len() && rows[y..y + 4].iter().all(|r| r[0] == 1) {
+            out.resize((y + 4) * stride, 0);
+            let block = &mut out[y * stride..(y + 4) * stride];
+            let (l0, rest) = block.split_at_mut(stride);
+            let (l1, rest) = rest.split_at_mut(stride);
+            let (l2, l3) = rest.split_at_mut(stride);
+            let (s0, s1, s2, s3) = (&rows[y][1..], &rows[y + 1][1..], &rows[y + 2][1..], &rows[y + 3][1..]);
+            // Every slice exactly a row long, so the loop needs no bounds checks.
+            let n = stride;
+            let (s0, s1, s2, s3) = (&s0[..n], &s1[..n], &s2[..n], &s3[..n]);
+            let (l0, l1, l2, l3) = (&mut l0[..n], &mut l1[..n], &mut l2[..n], &mut l3[..n]);
+            let (mut a0, mut a1, mut a2, mut a3) = (0u8, 0u8, 0u8, 0u8);
+            for i in 0..n {
+                a0 = a0.wrapping_add(s0[i]);
+                a1 = a1.wrapping_add(s1[i]);
+                a2 = a2.wrapping_add(s2[i]);
+                a3 = a3.wrapping_add(s3[i]);
+                l0[i] = a0;
+                l1[i] = a1;
+                l2[i] = a2;
+                l3[i] = a3;
+            }
+            y += 4;
+            continue;
+        }
+        let row = rows[y];
         out.resize((y + 1) * stride, 0);
         let (done, rest) = out.split_at_mut(y * stride);
         let prev = if y == 0 { &zeros[..] } else { &done[(y - 1) * stride..] };
@@ -182,6 +215,7 @@ fn unfilter(raw: &[u8], out: &mut Vec<u8>, stride: usize, bpp: usize) -> Result<
             }
             k => return Err(format!("row {y} has filter type {k} (0 to 4 exist)")),
         }
+        y += 1;
     }
     Ok(())
 }
