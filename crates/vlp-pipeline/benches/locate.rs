@@ -95,6 +95,21 @@ fn tracked(c: &mut Criterion) {
     let probe = tracking.clone().process(&frame, next.t);
     assert_eq!(probe.mode, FrameMode::Tracked, "frame 21 should be a tracked frame");
     let lamps = probe.result.as_ref().map(|l| l.leds.len()).unwrap_or(0);
+    // The tracked frame's stages, from the locator's own timing (mean of
+    // 200 runs): the tracking (prediction, CamShift, the windows' analysis,
+    // identities confirmed) and the positioning.
+    let (mut track_s, mut solve_s) = (0.0, 0.0);
+    for _ in 0..200 {
+        let out = tracking.clone().process(&frame, next.t);
+        let timing = out.result.unwrap().timing;
+        track_s += timing.detect.as_secs_f64() / 200.0;
+        solve_s += timing.solve.as_secs_f64() / 200.0;
+    }
+    eprintln!(
+        "tracked frame stages (mean of 200): tracking {:.1} us, positioning {:.1} us",
+        track_s * 1e6,
+        solve_s * 1e6
+    );
     let mut group = c.benchmark_group("track");
     group.sample_size(50);
     group.bench_function(
