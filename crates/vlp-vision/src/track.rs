@@ -161,6 +161,24 @@ fn vote(v: f32, top: f32, bins: usize) -> (usize, usize, f32) {
     (lo, hi, x - lo as f32)
 }
 
+/// Adds a sample's linear vote to `hist`.
+fn add_vote(hist: &mut [f64], v: f32, top: f32) {
+    let (lo, hi, t) = vote(v, top, hist.len());
+    hist[lo] += f64::from(1.0 - t);
+    hist[hi] += f64::from(t);
+}
+
+/// A per-bin table read at a sample's level, with the same linear voting.
+fn read_votes(table: &[f32], v: f32, top: f32) -> f32 {
+    let (lo, hi, t) = vote(v, top, table.len());
+    table[lo] * (1.0 - t) + table[hi] * t
+}
+
+/// The pixel indices from `c - a` to `c + a` that lie in `0..n`.
+fn span(c: f64, a: f64, n: i64) -> std::ops::RangeInclusive<i64> {
+    ((c - a).floor() as i64).max(0)..=((c + a).ceil() as i64).min(n - 1)
+}
+
 /// The level the histogram is scaled to, so that the lamp's lit stripes
 /// fall in the same bins whatever its brightness in this frame (it changes
 /// with the viewing angle and the exposure of the stripes' edge rows): in
@@ -171,11 +189,9 @@ fn vote(v: f32, top: f32, bins: usize) -> (usize, usize, f32) {
 fn scale_level<T: Sample>(img: &Image<T>, c: Vector2<f64>, a: f64, r: f64, step: usize, buf: &mut Vec<f32>) -> f32 {
     let (w, h) = (i64::from(img.width()), i64::from(img.height()));
     let data = img.as_slice();
-    let (x0, x1) = (((c.x - a).floor() as i64).max(0), ((c.x + a).ceil() as i64).min(w - 1));
-    let (y0, y1) = (((c.y - a).floor() as i64).max(0), ((c.y + a).ceil() as i64).min(h - 1));
     buf.clear();
-    for y in (y0..=y1).step_by(step) {
-        for x in (x0..=x1).step_by(step) {
+    for y in span(c.y, a, h).step_by(step) {
+        for x in span(c.x, a, w).step_by(step) {
             buf.push(data[(y * w + x) as usize].value());
         }
     }
@@ -223,22 +239,18 @@ impl RoiTrack {
         let (w, h) = (i64::from(img.width()), i64::from(img.height()));
         let data = img.as_slice();
         let ring = 1.8 * r + 4.0;
-        let (x0, x1) = ((c.x - ring).floor() as i64, (c.x + ring).ceil() as i64);
-        let (y0, y1) = ((c.y - ring).floor() as i64, (c.y + ring).ceil() as i64);
-        let step = stride_for(r) as i64;
+        let step = stride_for(r);
         let mut samples = Vec::new();
-        let top = scale_level(img, c, 1.2 * r + 2.0, r, step as usize, &mut samples);
+        let top = scale_level(img, c, 1.2 * r + 2.0, r, step, &mut samples);
         if top <= 0.0 {
             return Err(start_err("its window is black"));
         }
         let bins = cfg.bins;
         let mut disk = vec![0.0; bins];
         let mut around = vec![0.0; bins];
-        for y in (y0.max(0)..=y1.min(h - 1)).step_by(step as usize) {
-            for x in (x0.max(0)..=x1.min(w - 1)).step_by(step as usize) {
-                let d = Vector2::new(x as f64, y as f64) - c;
-                let n = d.norm();
-                let (lo, hi, t) = vote(data[(y * w + x) as usize].value(), top, bins);
+        for y in span(c.y, ring, h).step_by(step) {
+            for x in span(c.x, ring, w).step_by(step) {
+                let n = (Vector2::new(x as f64, y as f64) - c).norm();
                 let hist = if n <= r * 0.9 {
                     &mut disk
                 } else if n >= 1.3 * r && n <= ring {
@@ -246,8 +258,7 @@ impl RoiTrack {
                 } else {
                     continue;
                 };
-                hist[lo] += f64::from(1.0 - t);
-                hist[hi] += f64::from(t);
+                add_vote(hist, data[(y * w + x) as usize].value(), top);
             }
         }
         let (nd, na) = (disk.iter().sum::<f64>(), around.iter().sum::<f64>());
@@ -385,7 +396,6 @@ impl RoiTrack {
         let (w, h) = (i64::from(img.width()), i64::from(img.height()));
         let data = img.as_slice();
         let step = stride_for(self.radius_px);
-        let bins = self.cfg.bins;
         let half = self.search_half_px();
         let top = scale_level(img, self.centre_px(), half, self.radius_px, step, &mut self.samples);
         if top <= 0.0 {
@@ -395,17 +405,12 @@ impl RoiTrack {
         // a table for integer samples below 4096 (8- to 12-bit sensors).
         let lut_len = if T::MAX <= 4095.0 { T::MAX as usize + 1 } else { 0 };
         self.lut.clear();
-        self.lut.extend((0..lut_len).map(|v| {
-            let (lo, hi, t) = vote(v as f32, top, bins);
-            self.weight[lo] * (1.0 - t) + self.weight[hi] * t
-        }));
+        self.lut
+            .extend((0..lut_len).map(|v| read_votes(&self.weight, v as f32, top)));
         let (lut, table) = (&self.lut, &self.weight);
         let weight = |v: T| match lut.get(v.raw() as usize) {
             Some(&w) => w,
-            None => {
-                let (lo, hi, t) = vote(v.value(), top, bins);
-                table[lo] * (1.0 - t) + table[hi] * t
-            }
+            None => read_votes(table, v.value(), top),
         };
         let mut c = self.centre_px();
         let mut iterations = 0;
@@ -414,16 +419,15 @@ impl RoiTrack {
         let mut a = half;
         for _ in 0..self.cfg.max_iterations {
             iterations += 1;
-            let (x0, x1) = (((c.x - a).floor() as i64).max(0), ((c.x + a).ceil() as i64).min(w - 1));
-            let (y0, y1) = (((c.y - a).floor() as i64).max(0), ((c.y + a).ceil() as i64).min(h - 1));
-            if x0 > x1 || y0 > y1 {
+            let (xs, ys) = (span(c.x, a, w), span(c.y, a, h));
+            if xs.is_empty() || ys.is_empty() {
                 return None;
             }
             let (mut m00, mut m10, mut m01) = (0.0f64, 0.0f64, 0.0f64);
-            for y in (y0..=y1).step_by(step) {
+            for y in ys.step_by(step) {
                 let row = &data[(y * w) as usize..((y + 1) * w) as usize];
                 let (mut s, mut sx) = (0.0f32, 0.0f32);
-                for x in (x0..=x1).step_by(step) {
+                for x in xs.clone().step_by(step) {
                     let wt = weight(row[x as usize]);
                     s += wt;
                     sx += wt * x as f32;
@@ -452,16 +456,12 @@ impl RoiTrack {
         let mut hist = std::mem::take(&mut self.hist);
         hist.iter_mut().for_each(|v| *v = 0.0);
         let r = self.radius_px * 0.9;
-        let (x0, x1) = (((c.x - r).floor() as i64).max(0), ((c.x + r).ceil() as i64).min(w - 1));
-        let (y0, y1) = (((c.y - r).floor() as i64).max(0), ((c.y + r).ceil() as i64).min(h - 1));
         let mut n = 0.0;
-        for y in (y0..=y1).step_by(step) {
-            for x in (x0..=x1).step_by(step) {
+        for y in span(c.y, r, h).step_by(step) {
+            for x in span(c.x, r, w).step_by(step) {
                 let d = Vector2::new(x as f64, y as f64) - c;
                 if d.norm_squared() <= r * r {
-                    let (lo, hi, t) = vote(data[(y * w + x) as usize].value(), top, bins);
-                    hist[lo] += f64::from(1.0 - t);
-                    hist[hi] += f64::from(t);
+                    add_vote(&mut hist, data[(y * w + x) as usize].value(), top);
                     n += 1.0;
                 }
             }
