@@ -97,6 +97,21 @@ pub struct RecognisedLed {
     pub used: bool,
 }
 
+impl RecognisedLed {
+    /// Lamp `id` seen as `region` (not yet used by a solver).
+    pub fn from_region(id: u16, confidence: f64, region: &LampRegion) -> Self {
+        Self {
+            id,
+            centre_px: region.centre_px,
+            centre_sigma_px: region.centre_sigma_px,
+            radius_px: region.radius_px,
+            clipped: region.clipped,
+            confidence,
+            used: false,
+        }
+    }
+}
+
 /// A lamp-like region the recogniser would not name.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UnknownRegion {
@@ -478,18 +493,9 @@ impl Locator {
         };
         for region in regions {
             match self.classifier.classify(region) {
-                Recognition::Lamp { id, confidence } if self.map.get(id).is_some() => found.push((
-                    RecognisedLed {
-                        id,
-                        centre_px: region.centre_px,
-                        centre_sigma_px: region.centre_sigma_px,
-                        radius_px: region.radius_px,
-                        clipped: region.clipped,
-                        confidence,
-                        used: false,
-                    },
-                    region,
-                )),
+                Recognition::Lamp { id, confidence } if self.map.get(id).is_some() => {
+                    found.push((RecognisedLed::from_region(id, confidence, region), region))
+                }
                 Recognition::Lamp { id, .. } => {
                     unknown.push(unknown_region(region, format!("lamp {id} is not in the map")))
                 }

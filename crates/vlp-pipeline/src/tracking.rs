@@ -326,15 +326,7 @@ impl TrackingLocator {
             tr.roi.correct(&region);
             tr.hint = hint_of(&region).or(tr.hint);
             tr.age += 1;
-            leds.push(RecognisedLed {
-                id: tr.id,
-                centre_px: region.centre_px,
-                centre_sigma_px: region.centre_sigma_px,
-                radius_px: region.radius_px,
-                clipped: region.clipped,
-                confidence: tr.confidence,
-                used: false,
-            });
+            leds.push(RecognisedLed::from_region(tr.id, tr.confidence, &region));
             regions.push(region);
             kept.push(tr);
         }
@@ -418,15 +410,7 @@ impl TrackingLocator {
                 age: 0,
                 rho: None,
             });
-            leds.push(RecognisedLed {
-                id,
-                centre_px: region.centre_px,
-                centre_sigma_px: region.centre_sigma_px,
-                radius_px: region.radius_px,
-                clipped: region.clipped,
-                confidence: 1.0,
-                used: false,
-            });
+            leds.push(RecognisedLed::from_region(id, 1.0, &region));
             regions.push(region);
         }
     }
