@@ -147,6 +147,15 @@ fn ended_track(t: &Track, reason: impl Into<String>) -> EndedTrack {
     }
 }
 
+/// The region closest to `centre_px`.
+fn nearest(regions: impl IntoIterator<Item = LampRegion>, centre_px: Vector2<f64>) -> Option<LampRegion> {
+    regions.into_iter().min_by(|a, b| {
+        (a.centre_px - centre_px)
+            .norm()
+            .total_cmp(&(b.centre_px - centre_px).norm())
+    })
+}
+
 fn hint_of(region: &LampRegion) -> Option<StripeHint> {
     let s = &region.stripes;
     (s.period_rows.is_finite() && s.period_rows > 2.0).then_some(StripeHint {
@@ -261,7 +270,6 @@ impl TrackingLocator {
     ) -> (Vec<RecognisedLed>, Vec<LampRegion>, Vec<EndedTrack>) {
         let (mut leds, mut regions, mut ended) = (Vec::new(), Vec::new(), Vec::new());
         let (w, h) = (img.width(), img.height());
-        let line_time = self.locator.line_time_s();
         let mut kept = Vec::with_capacity(self.tracks.len());
         for mut tr in std::mem::take(&mut self.tracks) {
             tr.roi.predict(t_s);
@@ -289,7 +297,7 @@ impl TrackingLocator {
                 continue;
             };
             let mut region = region;
-            if !self.confirms(&region, tr.id, line_time) {
+            if !self.confirms(&region, tr.id) {
                 // The stripes disagree with the track's lamp: the window is
                 // read afresh (the free stripe fit, which the recognisers
                 // know), and the full recogniser decides; the track never
@@ -300,17 +308,14 @@ impl TrackingLocator {
                     .detector()
                     .analyze_window(img, window, None)
                     .ok()
-                    .and_then(|f| {
-                        f.into_iter()
-                            .min_by(|a, b| (a.centre_px - centre).norm().total_cmp(&(b.centre_px - centre).norm()))
-                    })
+                    .and_then(|f| nearest(f, centre))
                 else {
                     ended.push(ended_track(&tr, "its window no longer reads as a lamp"));
                     continue;
                 };
                 region = fresh;
             }
-            if !self.confirms(&region, tr.id, line_time) {
+            if !self.confirms(&region, tr.id) {
                 match self.locator.classifier().classify(&region) {
                     Recognition::Lamp { id, .. } if id == tr.id => {}
                     Recognition::Lamp { id, .. } => {
@@ -390,11 +395,10 @@ impl TrackingLocator {
             let Ok(found) = self.locator.detector().analyze_window(img, window, Some(hint)) else {
                 continue;
             };
-            let Some(region) = found
+            let near = found
                 .into_iter()
-                .filter(|g| (g.centre_px - c).norm() < 0.5 * r + 12.0 && self.confirms(g, id, line_time))
-                .min_by(|a, b| (a.centre_px - c).norm().total_cmp(&(b.centre_px - c).norm()))
-            else {
+                .filter(|g| (g.centre_px - c).norm() < 0.5 * r + 12.0 && self.confirms(g, id));
+            let Some(region) = nearest(near, c) else {
                 continue;
             };
             let Ok(roi) = RoiTrack::new(self.cfg.roi, img, &region, t_s) else {
@@ -416,10 +420,11 @@ impl TrackingLocator {
     }
 
     /// Whether a region's stripes agree with lamp `id`'s tone.
-    fn confirms(&self, region: &LampRegion, id: u16, line_time_s: f64) -> bool {
+    fn confirms(&self, region: &LampRegion, id: u16) -> bool {
         let Some(lamp) = self.locator.map().get(id) else {
             return false;
         };
+        let line_time_s = self.locator.line_time_s();
         let (tone, _) = lamp.tone_params();
         let f = region.stripes.frequency_hz(line_time_s);
         let sigma = region.stripes.frequency_sigma_hz(line_time_s);
