@@ -3,60 +3,16 @@
 //! lamps' tones, and what must not be taken for a lamp.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::print_stdout)]
 
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use vlp_core::{Gray8, Gray16};
 use vlp_geom::CameraModel;
-use vlp_sim::{FrameSpec, Renderer, RendererConfig, SensorConfig, SimLamp, Waveform};
+use vlp_sim::{FrameSpec, Renderer, SensorConfig, SimLamp, Waveform};
 use vlp_vision::{DetectError, Detector, DetectorConfig};
 
-const LINE_TIME: f64 = 1.85e-5;
-const EXPOSURE: f64 = 2e-5;
-
-/// A 640 x 480 crop of the seed platform's camera (same focal length and
-/// lens), so that many frames render quickly.
-fn camera() -> CameraModel {
-    CameraModel {
-        fx: 1100.0,
-        fy: 1100.0,
-        skew: 0.0,
-        cx: 331.0,
-        cy: 236.0,
-        distortion: [-0.08, 0.012, 2e-4, -1e-4, 0.0],
-        width: 640,
-        height: 480,
-    }
-}
-
-fn detector_config() -> DetectorConfig {
-    DetectorConfig {
-        block_px: 4,
-        noise_sigmas: 8.0,
-        relative_gate: 0.08,
-        min_signal_fraction: 0.015,
-        max_dark_run_rows: 0.65 / (2000.0 * LINE_TIME) * 1.25 + 2.0,
-        min_diameter_px: 8.0,
-        max_diameter_px: 240.0,
-        max_candidates: 400,
-        exposure_rows: EXPOSURE / LINE_TIME,
-        min_period_rows: 8.0,
-        max_period_rows: 40.0,
-    }
-}
-
-fn renderer(lamps: Vec<SimLamp>, sensor: SensorConfig, seed: u64) -> Renderer {
-    Renderer::new(RendererConfig {
-        camera: camera(),
-        line_time_s: LINE_TIME,
-        exposure_time_s: EXPOSURE,
-        mount: Rotation3::identity(),
-        lamps,
-        sensor,
-        seed,
-    })
-    .unwrap()
-}
+mod common;
+use common::{LINE_TIME, camera, detector_config, renderer};
 
 fn to8(img: &Gray16) -> Gray8 {
     img.to_gray8_saturating()

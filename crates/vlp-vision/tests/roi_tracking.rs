@@ -5,61 +5,26 @@
 //! border never shrinks the window.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use nalgebra::{Rotation3, Vector2, Vector3};
+use nalgebra::{Vector2, Vector3};
 use vlp_core::Gray8;
-use vlp_geom::CameraModel;
-use vlp_sim::{FrameSpec, Renderer, RendererConfig, SensorConfig, SimLamp, Waveform};
-use vlp_vision::{Detector, DetectorConfig, RoiConfig, RoiTrack, StripeHint, TrackError};
+use vlp_sim::{FrameSpec, Renderer, SensorConfig, SimLamp, Waveform};
+use vlp_vision::{Detector, RoiConfig, RoiTrack, StripeHint, TrackError};
 
-const LINE_TIME: f64 = 1.85e-5;
-const EXPOSURE: f64 = 2e-5;
-
-fn camera() -> CameraModel {
-    CameraModel {
-        fx: 1100.0,
-        fy: 1100.0,
-        skew: 0.0,
-        cx: 331.0,
-        cy: 236.0,
-        distortion: [-0.08, 0.012, 2e-4, -1e-4, 0.0],
-        width: 640,
-        height: 480,
-    }
-}
+mod common;
+use common::{camera, detector_config, renderer};
 
 fn detector() -> Detector {
-    let cfg = DetectorConfig {
-        block_px: 4,
-        noise_sigmas: 8.0,
-        relative_gate: 0.08,
-        min_signal_fraction: 0.015,
-        max_dark_run_rows: 0.65 / (2000.0 * LINE_TIME) * 1.25 + 2.0,
-        min_diameter_px: 8.0,
-        max_diameter_px: 240.0,
-        max_candidates: 400,
-        exposure_rows: EXPOSURE / LINE_TIME,
-        min_period_rows: 8.0,
-        max_period_rows: 40.0,
-    };
-    Detector::new(cfg, camera()).unwrap()
+    Detector::new(detector_config(), camera()).unwrap()
 }
 
-fn renderer() -> Renderer {
-    Renderer::new(RendererConfig {
-        camera: camera(),
-        line_time_s: LINE_TIME,
-        exposure_time_s: EXPOSURE,
-        mount: Rotation3::identity(),
-        lamps: vec![SimLamp {
-            id: 1,
-            position: Vector3::new(0.0, 0.0, 2.85),
-            radius: 0.075,
-            brightness: 1.0,
-        }],
-        sensor: SensorConfig::default(),
-        seed: 5,
-    })
-    .unwrap()
+fn one_lamp() -> Renderer {
+    let lamp = SimLamp {
+        id: 1,
+        position: Vector3::new(0.0, 0.0, 2.85),
+        radius: 0.075,
+        brightness: 1.0,
+    };
+    renderer(vec![lamp], SensorConfig::default(), 5)
 }
 
 /// The camera at `x` metres along world x at time `t` (the lamp moves the
@@ -84,7 +49,7 @@ fn frame(r: &mut Renderer, index: u32, x: f64, t: f64) -> Gray8 {
 
 #[test]
 fn a_moving_lamp_is_followed_and_its_image_velocity_learned() {
-    let (mut r, mut det) = (renderer(), detector());
+    let (mut r, mut det) = (one_lamp(), detector());
     let speed = 0.3; // m/s, the camera along +x
     let fps = 15.0;
     let first = frame(&mut r, 0, -0.3, 0.0);
@@ -129,7 +94,7 @@ fn a_moving_lamp_is_followed_and_its_image_velocity_learned() {
 
 #[test]
 fn the_window_is_lost_off_the_lamp_and_the_noise_follows_the_match() {
-    let (mut r, mut det) = (renderer(), detector());
+    let (mut r, mut det) = (one_lamp(), detector());
     let img = frame(&mut r, 0, 0.0, 0.0);
     let region = det.detect(&img).unwrap().regions[0].clone();
     let cfg = RoiConfig::default();
@@ -180,7 +145,7 @@ fn the_window_is_lost_off_the_lamp_and_the_noise_follows_the_match() {
 /// further (a 37 px lamp tracked as 14 px in the corridor).
 #[test]
 fn a_clipped_lamp_never_shrinks_the_window() {
-    let (mut r, mut det) = (renderer(), detector());
+    let (mut r, mut det) = (one_lamp(), detector());
     let img = frame(&mut r, 0, 0.0, 0.0);
     let region = det.detect(&img).unwrap().regions[0].clone();
     let mut track = RoiTrack::new(RoiConfig::default(), &img, &region, 0.0).unwrap();
