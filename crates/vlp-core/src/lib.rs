@@ -21,4 +21,4 @@ pub use camera::CameraInfo;
 pub use error::{FormatError, Origin};
 pub use image::{Frame, Gray8, Gray16, Image};
 pub use map::{Lamp, LampMap, MacAddress, Modulation};
-pub use truth::{FrameTruth, LedTruth, normalize_angle};
+pub use truth::{FrameTruth, LedTruth, nearest_led, normalize_angle};

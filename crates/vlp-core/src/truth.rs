@@ -65,6 +65,14 @@ impl FrameTruth {
     }
 }
 
+/// The lamp of `leds` whose true centre is nearest the image point
+/// `(u, v)`, and its distance in pixels (the first of equals).
+pub fn nearest_led(leds: &[LedTruth], u: f64, v: f64) -> Option<(&LedTruth, f64)> {
+    leds.iter()
+        .map(|l| (l, (l.u - u).hypot(l.v - v)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
 /// Normalises an angle to (-pi, pi].
 pub fn normalize_angle(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};

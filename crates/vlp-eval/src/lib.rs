@@ -350,11 +350,7 @@ pub fn score(
         }
         for led in &r.leds {
             // The truth lamp whose image holds the point (the nearest centre).
-            let near = t
-                .leds
-                .iter()
-                .map(|l| (l, (l.u - led.u).hypot(l.v - led.v)))
-                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let near = vlp_core::nearest_led(&t.leds, led.u, led.v);
             let outside = frame_size.is_some_and(|(w, h)| {
                 !(-0.5..f64::from(w) - 0.5).contains(&led.u) || !(-0.5..f64::from(h) - 0.5).contains(&led.v)
             });

@@ -230,15 +230,8 @@ fn another_camera_with_saturated_small_lamps() {
         whole += truth.iter().filter(|t| t.complete).count();
         for led in &out.leds {
             // The truth lamp nearest the measured point is the one seen.
-            let nearest = truth
-                .iter()
-                .min_by(|a, b| {
-                    let da = (a.u - led.centre_px.x).hypot(a.v - led.centre_px.y);
-                    let db = (b.u - led.centre_px.x).hypot(b.v - led.centre_px.y);
-                    da.total_cmp(&db)
-                })
-                .filter(|t| (t.u - led.centre_px.x).hypot(t.v - led.centre_px.y) < 10.0);
-            if let Some(t) = nearest {
+            let nearest = vlp_core::nearest_led(&truth, led.centre_px.x, led.centre_px.y).filter(|(_, d)| *d < 10.0);
+            if let Some((t, _)) = nearest {
                 assert_eq!(t.id, led.id, "frame {i}: lamp {} read as {}", t.id, led.id);
                 identified += usize::from(t.complete);
             }

@@ -52,15 +52,7 @@ fn trained_model_beats_proximity_on_the_packed_hall() {
         let count = |obs: &vlp_pipeline::Observed, wrong: &mut usize| {
             let mut n = 0usize;
             for led in &obs.leds {
-                let nearest = truth
-                    .iter()
-                    .min_by(|a, b| {
-                        let da = (a.u - led.centre_px.x).hypot(a.v - led.centre_px.y);
-                        let db = (b.u - led.centre_px.x).hypot(b.v - led.centre_px.y);
-                        da.total_cmp(&db)
-                    })
-                    .unwrap();
-                let d = (nearest.u - led.centre_px.x).hypot(nearest.v - led.centre_px.y);
+                let (nearest, d) = vlp_core::nearest_led(&truth, led.centre_px.x, led.centre_px.y).unwrap();
                 if d > nearest.radius_px {
                     continue; // a lamp cut by the border, centre out of view
                 }
