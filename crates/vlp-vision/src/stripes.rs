@@ -274,6 +274,47 @@ fn levels_for(profile: &RowProfile, cfg: &StripeConfig, g: &[f64]) -> (f64, f64,
     (off, amp, cost)
 }
 
+/// Sub-row crossings of `level` between consecutive rows, with their
+/// direction (true: rising).
+fn crossings(profile: &RowProfile, level: f64) -> Vec<(f64, bool)> {
+    let mut out = Vec::new();
+    for (w, r) in profile.values.windows(2).zip(profile.rows.windows(2)) {
+        let ((a, b), (ra, rb)) = ((w[0], w[1]), (r[0], r[1]));
+        if rb - ra != 1.0 {
+            continue;
+        }
+        if (a < level) != (b < level) {
+            let t = (level - a) / (b - a);
+            out.push((ra + t, b > a));
+        }
+    }
+    out
+}
+
+/// The period (rows) from crossings, with its standard deviation and the
+/// number of spacings measured: crossings of one direction all sit at the
+/// same offset from their edges, whatever the waveform's levels, so their
+/// spacing is the period itself. `None` without a spacing.
+fn crossing_period(crossings: &[(f64, bool)], period: f64) -> Option<(f64, f64, usize)> {
+    let mut gaps = Vec::new();
+    for dir in [true, false] {
+        let times: Vec<f64> = crossings.iter().filter(|c| c.1 == dir).map(|c| c.0).collect();
+        for w in times.windows(2) {
+            // A crossing lost to a gap in the profile spans two periods.
+            let k = ((w[1] - w[0]) / period).round().max(1.0);
+            gaps.push(((w[1] - w[0]) / k, k));
+        }
+    }
+    (!gaps.is_empty()).then(|| {
+        let total: f64 = gaps.iter().map(|g| g.1).sum();
+        let p = gaps.iter().map(|g| g.0 * g.1).sum::<f64>() / total;
+        // Each crossing is placed to a fraction of a row (the ramp between
+        // two rows is not straight): +-0.25 row, over the periods spanned.
+        let spread = gaps.iter().map(|g| (g.0 - p).powi(2)).sum::<f64>() / gaps.len() as f64;
+        (p, spread.sqrt().max(0.25 * 2f64.sqrt() / total.sqrt()), gaps.len())
+    })
+}
+
 /// The on-time (rows) of a saturated lamp and the width of the interval it
 /// lies in, from the whole on-runs (or, failing those, off-runs) of the
 /// profile measured where they cross half the ceiling.
@@ -287,18 +328,7 @@ struct Saturated {
 fn saturated_runs(profile: &RowProfile, cfg: &StripeConfig, off: f64, period: f64) -> Saturated {
     let half = 0.5 * (cfg.ceiling + off);
     let e = cfg.exposure_rows;
-    // Sub-row crossings of the half level, with their direction.
-    let mut crossings: Vec<(f64, bool)> = Vec::new();
-    for (w, r) in profile.values.windows(2).zip(profile.rows.windows(2)) {
-        let ((a, b), (ra, rb)) = ((w[0], w[1]), (r[0], r[1]));
-        if rb - ra != 1.0 {
-            continue;
-        }
-        if (a < half) != (b < half) {
-            let t = (half - a) / (b - a);
-            crossings.push((ra + t, b > a));
-        }
-    }
+    let crossings = crossings(profile, half);
     let mut on_widths = Vec::new();
     let mut off_widths = Vec::new();
     for c in crossings.windows(2) {
@@ -320,61 +350,8 @@ fn saturated_runs(profile: &RowProfile, cfg: &StripeConfig, off: f64, period: f6
     } else {
         None
     };
-    // Crossings of one direction all sit at the same offset from their
-    // edges, whatever A is: their spacing is the period itself.
-    let mut gaps = Vec::new();
-    for dir in [true, false] {
-        let times: Vec<f64> = crossings.iter().filter(|c| c.1 == dir).map(|c| c.0).collect();
-        for w in times.windows(2) {
-            // A crossing lost to a gap in the profile spans two periods.
-            let k = ((w[1] - w[0]) / period).round().max(1.0);
-            gaps.push(((w[1] - w[0]) / k, k));
-        }
-    }
-    let period = (!gaps.is_empty()).then(|| {
-        let total: f64 = gaps.iter().map(|g| g.1).sum();
-        let p = gaps.iter().map(|g| g.0 * g.1).sum::<f64>() / total;
-        // Each crossing is placed to a fraction of a row (the ramp between
-        // two rows is not straight): +-0.25 row, over the periods spanned.
-        let spread = gaps.iter().map(|g| (g.0 - p).powi(2)).sum::<f64>() / gaps.len() as f64;
-        (p, spread.sqrt().max(0.25 * 2f64.sqrt() / total.sqrt()))
-    });
+    let period = crossing_period(&crossings, period).map(|(p, sd, _)| (p, sd));
     Saturated { on_time, period }
-}
-
-/// The period from the spacing of same-direction crossings of `level`
-/// (rows), with its standard deviation: each crossing sits at the same
-/// offset from its edge whatever the waveform's levels, so their spacing is
-/// the period itself. `None` without two spacings measured.
-fn crossing_period(profile: &RowProfile, level: f64, period_guess: f64) -> Option<(f64, f64)> {
-    let mut last: [Option<f64>; 2] = [None, None];
-    let (mut sum, mut weight, mut sq, mut gaps) = (0.0, 0.0, 0.0, 0usize);
-    for (w, r) in profile.values.windows(2).zip(profile.rows.windows(2)) {
-        let ((a, b), (ra, rb)) = ((w[0], w[1]), (r[0], r[1]));
-        if rb - ra != 1.0 || (a < level) == (b < level) {
-            continue;
-        }
-        let t = ra + (level - a) / (b - a);
-        let dir = usize::from(b > a);
-        if let Some(prev) = last[dir] {
-            // A crossing lost to a gap in the profile spans two periods.
-            let k = ((t - prev) / period_guess).round().max(1.0);
-            let p = (t - prev) / k;
-            sum += p * k;
-            weight += k;
-            sq += p * p;
-            gaps += 1;
-        }
-        last[dir] = Some(t);
-    }
-    if gaps < 2 {
-        return None;
-    }
-    let p = sum / weight;
-    let spread = (sq / gaps as f64 - p * p).max(0.0).sqrt();
-    // Each crossing is placed to a fraction of a row: +-0.25 row over the
-    // periods spanned, at least.
-    Some((p, spread.max(0.25 * 2f64.sqrt() / weight.sqrt())))
 }
 
 /// Phase starts for a period: every half row (at least 24, at most 160).
@@ -527,7 +504,8 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
             // the hint, the waveform is read without the iterative fit.
             let (cost, off, amp, _, duty, phase) = start;
             let half = 0.5 * (off + (off + amp).min(cfg.ceiling));
-            if let Some((p, sd)) = crossing_period(profile, half, period)
+            if let Some((p, sd, spacings)) = crossing_period(&crossings(profile, half), period)
+                && spacings >= 2
                 && (p - period).abs() <= 0.05 * period
             {
                 return finish(
