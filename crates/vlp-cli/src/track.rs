@@ -129,15 +129,18 @@ pub fn run(args: &Args) -> Result<()> {
             paths
                 .par_iter()
                 .map_init(
-                    || tracking.locator().clone(),
+                    // A worker's own locator only where it searches frames;
+                    // decoding alone needs none (a clone is megabytes).
+                    || whole.then(|| tracking.locator().clone()),
                     |loc, path| {
                         let t0 = Instant::now();
                         let frame = vlp_io::read_frame(path).map_err(|e| e.to_string())?;
-                        if whole {
-                            let d = loc.detect(&frame).map_err(|e| e.to_string())?;
-                            Ok(Input::Detected(d, t0.elapsed()))
-                        } else {
-                            Ok(Input::Frame(frame))
+                        match loc {
+                            Some(loc) => {
+                                let d = loc.detect(&frame).map_err(|e| e.to_string())?;
+                                Ok(Input::Detected(d, t0.elapsed()))
+                            }
+                            None => Ok(Input::Frame(frame)),
                         }
                     },
                 )
