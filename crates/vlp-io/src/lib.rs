@@ -4,7 +4,7 @@
 //! Conventions: a decoded frame keeps its bit depth ([`Frame`]); errors name
 //! the file.
 
-use std::io::{BufWriter, Cursor};
+use std::io::{BufWriter, Cursor, Read};
 use std::path::{Path, PathBuf};
 
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
@@ -53,11 +53,28 @@ pub enum ImageError {
 
 /// Reads a frame file; 16-bit files stay 16-bit, colour becomes luminance.
 pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
-    let bytes = std::fs::read(path).map_err(|e| ImageError::Io {
-        file: path.into(),
-        source: e,
-    })?;
-    decode_frame(&bytes, path)
+    // The file's bytes in a buffer kept per thread: a sequence's files are
+    // about the same size, so after the first they are read without an
+    // allocation (and its page faults) each.
+    FILE.with_borrow_mut(|bytes| {
+        bytes.clear();
+        std::fs::File::open(path)
+            .and_then(|mut f| f.read_to_end(bytes))
+            .map_err(|e| ImageError::Io {
+                file: path.into(),
+                source: e,
+            })?;
+        let frame = decode_frame(bytes, path);
+        // An unusually large file does not stay resident afterwards.
+        if bytes.capacity() > 64 << 20 {
+            *bytes = Vec::new();
+        }
+        frame
+    })
+}
+
+thread_local! {
+    static FILE: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Decodes frame bytes; `path` names them in errors and hints the format.

@@ -3,11 +3,14 @@
 //! locating a frame from a file, and most of that is inflating the image
 //! data: libdeflate inflates it in one call into a buffer of the size the
 //! header fixes (kept per thread), and the rows are unfiltered into the
-//! frame, runs of four Sub rows together. Every chunk's CRC and the zlib
-//! stream's Adler-32 are checked, as a full decoder does. A frame of the
-//! seed's camera decodes 8 to 20 % faster than through the `image` crate
-//! (BENCHMARKS.md). Any other PNG (colour, palette, interlaced, other
-//! depths) is left to the general decoder: [`decode`] returns `None` for it.
+//! frame, Sub rows (the common filter of noisy images) sixteen bytes at a
+//! time. Every chunk's CRC and the zlib header are checked; the inflated
+//! data's Adler-32 is not recomputed (the CRCs already cover every
+//! compressed byte; the `png` crate skips it by default too). A frame of
+//! the seed's camera decodes about 30 % faster than through the `image`
+//! crate (BENCHMARKS.md). Any other PNG (colour, palette, interlaced,
+//! other depths) is left to the general decoder: [`decode`] returns `None`
+//! for it.
 
 use vlp_core::{Frame, Image};
 
@@ -22,7 +25,10 @@ pub(crate) fn decode(bytes: &[u8]) -> Option<Result<Frame, String>> {
     }
     let mut pos = 8;
     let mut header: Option<(u32, u32, u8)> = None;
-    let mut data: Vec<u8> = Vec::new();
+    // The image data: borrowed while it is one IDAT chunk (as most
+    // writers make it), gathered into `joined` only if there are more.
+    let mut first: Option<&[u8]> = None;
+    let mut joined: Vec<u8> = Vec::new();
     let mut ended = false;
     while pos < bytes.len() {
         let Some(head) = bytes.get(pos..pos + 8) else {
@@ -69,7 +75,15 @@ pub(crate) fn decode(bytes: &[u8]) -> Option<Result<Frame, String>> {
                 header = Some((w, h, depth));
             }
             b"PLTE" => return None,
-            b"IDAT" => data.extend_from_slice(body),
+            b"IDAT" => match first {
+                None => first = Some(body),
+                Some(one) => {
+                    if joined.is_empty() {
+                        joined.extend_from_slice(one);
+                    }
+                    joined.extend_from_slice(body);
+                }
+            },
             b"IEND" => {
                 ended = true;
                 break;
@@ -84,6 +98,11 @@ pub(crate) fn decode(bytes: &[u8]) -> Option<Result<Frame, String>> {
     if !ended {
         return Some(Err("no IEND chunk (the file is truncated)".into()));
     }
+    let data = if joined.is_empty() {
+        first.unwrap_or_default()
+    } else {
+        &joined[..]
+    };
     let bpp = usize::from(depth / 8);
     let stride = w as usize * bpp;
     let Some(raw_len) = (stride + 1).checked_mul(h as usize) else {
@@ -98,12 +117,28 @@ pub(crate) fn decode(bytes: &[u8]) -> Option<Result<Frame, String>> {
             data.len()
         )));
     }
+    // The zlib wrapper: deflate, no preset dictionary, a valid check.
+    // Its Adler-32 of the inflated data is not recomputed (a pass over the
+    // frame): the chunk CRCs above already vouch for every compressed byte,
+    // and the inflated length is checked; the `png` crate skips it too.
+    let deflate = match data {
+        [cmf, flg, rest @ ..] if rest.len() >= 4 => {
+            if cmf & 0x0f != 8 || cmf >> 4 > 7 || (u16::from(*cmf) * 256 + u16::from(*flg)) % 31 != 0 {
+                return Some(Err("image data is not a zlib stream (bad header)".into()));
+            }
+            if flg & 0x20 != 0 {
+                return Some(Err("image data asks for a preset dictionary, which PNG forbids".into()));
+            }
+            &rest[..rest.len() - 4]
+        }
+        _ => return Some(Err(format!("image data is only {} bytes", data.len()))),
+    };
     // The inflated data (filter bytes and rows) in a buffer kept per
     // thread: a frame's 3 MB are not allocated and faulted in every time.
     RAW.with_borrow_mut(|raw| {
         raw.resize(raw_len, 0);
         let mut inflater = libdeflater::Decompressor::new();
-        match inflater.zlib_decompress(&data, raw) {
+        match inflater.deflate_decompress(deflate, raw) {
             Ok(n) if n == raw_len => {}
             Ok(n) => return Some(Err(format!("image data holds {n} bytes, the header says {raw_len}"))),
             Err(e) => return Some(Err(format!("image data cannot be inflated: {e:?}"))),
@@ -138,35 +173,6 @@ fn unfilter(raw: &[u8], out: &mut Vec<u8>, stride: usize, bpp: usize) -> Result<
     let rows: Vec<&[u8]> = raw.chunks_exact(stride + 1).collect();
     let mut y = 0;
     while y < rows.len() {
-        // Four rows in a row of the Sub filter (each row's running sum
-        // depends on that row alone): their sums interleaved, four
-        // independent chains instead of one, so the loop is bound by
-        // throughput rather than by each add's latency.
-        if bpp == 1 && y + 4 <= rows.len() && rows[y..y + 4].iter().all(|r| r[0] == 1) {
-            out.resize((y + 4) * stride, 0);
-            let block = &mut out[y * stride..(y + 4) * stride];
-            let (l0, rest) = block.split_at_mut(stride);
-            let (l1, rest) = rest.split_at_mut(stride);
-            let (l2, l3) = rest.split_at_mut(stride);
-            let (s0, s1, s2, s3) = (&rows[y][1..], &rows[y + 1][1..], &rows[y + 2][1..], &rows[y + 3][1..]);
-            // Every slice exactly a row long, so the loop needs no bounds checks.
-            let n = stride;
-            let (s0, s1, s2, s3) = (&s0[..n], &s1[..n], &s2[..n], &s3[..n]);
-            let (l0, l1, l2, l3) = (&mut l0[..n], &mut l1[..n], &mut l2[..n], &mut l3[..n]);
-            let (mut a0, mut a1, mut a2, mut a3) = (0u8, 0u8, 0u8, 0u8);
-            for i in 0..n {
-                a0 = a0.wrapping_add(s0[i]);
-                a1 = a1.wrapping_add(s1[i]);
-                a2 = a2.wrapping_add(s2[i]);
-                a3 = a3.wrapping_add(s3[i]);
-                l0[i] = a0;
-                l1[i] = a1;
-                l2[i] = a2;
-                l3[i] = a3;
-            }
-            y += 4;
-            continue;
-        }
         let row = rows[y];
         out.resize((y + 1) * stride, 0);
         let (done, rest) = out.split_at_mut(y * stride);
@@ -176,22 +182,7 @@ fn unfilter(raw: &[u8], out: &mut Vec<u8>, stride: usize, bpp: usize) -> Result<
         match kind {
             0 => line.copy_from_slice(src),
             // A running sum per byte of a sample (no bounds checks).
-            1 if bpp == 1 => {
-                let mut acc = 0u8;
-                for (v, &s) in line.iter_mut().zip(src) {
-                    acc = acc.wrapping_add(s);
-                    *v = acc;
-                }
-            }
-            1 => {
-                let (mut hi, mut lo) = (0u8, 0u8);
-                for (px, s) in line.chunks_exact_mut(2).zip(src.chunks_exact(2)) {
-                    hi = hi.wrapping_add(s[0]);
-                    lo = lo.wrapping_add(s[1]);
-                    px[0] = hi;
-                    px[1] = lo;
-                }
-            }
+            1 => sub_row(line, src, bpp),
             2 => {
                 for ((v, &s), &p) in line.iter_mut().zip(src).zip(prev) {
                     *v = s.wrapping_add(p);
@@ -218,6 +209,57 @@ fn unfilter(raw: &[u8], out: &mut Vec<u8>, stride: usize, bpp: usize) -> Result<
         y += 1;
     }
     Ok(())
+}
+
+/// Undoes the Sub filter of a row of `bpp`-byte samples (1 or 2): each
+/// byte plus the one `bpp` before it, a running sum. On x86-64 sixteen
+/// bytes at a time: their prefix sum in three or four shifted vector adds,
+/// plus the total of the bytes before them, which is the only dependency
+/// from one block to the next (one add). A byte at a time is bound at one
+/// store per byte; this takes half the time on the seed's frames.
+fn sub_row(line: &mut [u8], src: &[u8], bpp: usize) {
+    let n = line.len().min(src.len());
+    #[cfg(target_arch = "x86_64")]
+    let done = sub_row_sse2(&mut line[..n], &src[..n], bpp);
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = 0;
+    if done == 0 {
+        line[..bpp.min(n)].copy_from_slice(&src[..bpp.min(n)]);
+    }
+    for i in done.max(bpp)..n {
+        line[i] = src[i].wrapping_add(line[i - bpp]);
+    }
+}
+
+/// The vector part of [`sub_row`]: the whole 16-byte blocks, returning how
+/// many bytes it unfiltered.
+#[cfg(target_arch = "x86_64")]
+fn sub_row_sse2(line: &mut [u8], src: &[u8], bpp: usize) -> usize {
+    use safe_arch::{
+        add_i8_m128i, byte_shl_imm_u128_m128i, load_unaligned_m128i, m128i, shuffle_ai_f32_all_m128i,
+        shuffle_ai_i16_h64all_m128i, store_unaligned_m128i, unpack_high_i8_m128i,
+    };
+    let mut carry = m128i::default();
+    let mut blocks = 0;
+    for (o, s) in line.chunks_exact_mut(16).zip(src.chunks_exact(16)) {
+        let (Ok(o), Ok(s)) = (<&mut [u8; 16]>::try_from(o), <&[u8; 16]>::try_from(s)) else {
+            break;
+        };
+        let mut v = load_unaligned_m128i(s);
+        if bpp == 1 {
+            v = add_i8_m128i(v, byte_shl_imm_u128_m128i::<1>(v));
+        }
+        v = add_i8_m128i(v, byte_shl_imm_u128_m128i::<2>(v));
+        v = add_i8_m128i(v, byte_shl_imm_u128_m128i::<4>(v));
+        v = add_i8_m128i(v, byte_shl_imm_u128_m128i::<8>(v));
+        // The block's own total (its last sample) in every sample's place.
+        let last = if bpp == 1 { unpack_high_i8_m128i(v, v) } else { v };
+        let total = shuffle_ai_f32_all_m128i::<0xFF>(shuffle_ai_i16_h64all_m128i::<0xFF>(last));
+        store_unaligned_m128i(o, add_i8_m128i(v, carry));
+        carry = add_i8_m128i(carry, total);
+        blocks += 1;
+    }
+    blocks * 16
 }
 
 fn paeth(a: u8, b: u8, c: u8) -> u8 {
@@ -292,6 +334,22 @@ mod tests {
     }
 
     #[test]
+    fn sub_rows_of_every_length_match_a_running_sum() {
+        let src = pattern(300);
+        for bpp in [1, 2] {
+            for n in 0..=src.len() {
+                let mut line = vec![0u8; n];
+                sub_row(&mut line, &src[..n], bpp);
+                let mut expected = src[..n].to_vec();
+                for i in bpp..n {
+                    expected[i] = expected[i].wrapping_add(expected[i - bpp]);
+                }
+                assert_eq!(line, expected, "{n} bytes, {bpp} per sample");
+            }
+        }
+    }
+
+    #[test]
     fn other_pngs_are_left_to_the_general_decoder() {
         let rgb = encode(&pattern(3 * 8 * 8), 8, 8, ExtendedColorType::Rgb8, FilterType::Sub);
         assert!(decode(&rgb).is_none());
@@ -331,6 +389,73 @@ mod tests {
             panic!("a 60000 x 60000 claim decoded")
         };
         assert!(e.contains("60000x60000"), "{e}");
+    }
+
+    /// The file's chunks rebuilt with its image data split into `parts`
+    /// IDAT chunks, and `edit` applied to the data first (CRCs recomputed).
+    fn rechunk(png: &[u8], parts: usize, edit: impl Fn(&mut Vec<u8>)) -> Vec<u8> {
+        let mut chunks = Vec::new();
+        let mut data = Vec::new();
+        let mut pos = 8;
+        while pos < png.len() {
+            let len = u32::from_be_bytes(png[pos..pos + 4].try_into().unwrap()) as usize;
+            let kind: [u8; 4] = png[pos + 4..pos + 8].try_into().unwrap();
+            let body = png[pos + 8..pos + 8 + len].to_vec();
+            if &kind == b"IDAT" {
+                data.extend_from_slice(&body);
+            } else {
+                chunks.push((kind, body));
+            }
+            pos += 12 + len;
+        }
+        edit(&mut data);
+        let mut out = png[..8].to_vec();
+        let mut put = |kind: &[u8; 4], body: &[u8]| {
+            out.extend_from_slice(&(body.len() as u32).to_be_bytes());
+            out.extend_from_slice(kind);
+            out.extend_from_slice(body);
+            let mut h = crc32fast::Hasher::new();
+            h.update(kind);
+            h.update(body);
+            out.extend_from_slice(&h.finalize().to_be_bytes());
+        };
+        let (ihdr, rest) = chunks.split_first().unwrap();
+        put(&ihdr.0, &ihdr.1);
+        for part in data.chunks(data.len().div_ceil(parts)) {
+            put(b"IDAT", part);
+        }
+        for (kind, body) in rest {
+            put(kind, body);
+        }
+        out
+    }
+
+    #[test]
+    fn image_data_split_over_several_chunks_is_joined() {
+        let g8 = pattern(67 * 41);
+        let png = encode(&g8, 67, 41, ExtendedColorType::L8, FilterType::Adaptive);
+        for parts in [1, 2, 5] {
+            let split = rechunk(&png, parts, |_| {});
+            let Some(Ok(Frame::Gray8(img))) = decode(&split) else {
+                panic!("{parts} IDAT chunks")
+            };
+            assert_eq!(img.as_slice(), &g8[..], "{parts} IDAT chunks");
+        }
+    }
+
+    #[test]
+    fn a_bad_zlib_header_is_named() {
+        let png = encode(&pattern(40 * 30), 40, 30, ExtendedColorType::L8, FilterType::Sub);
+        let not_deflate = rechunk(&png, 1, |d| d[0] = (d[0] & 0xf0) | 0x07);
+        let Some(Err(e)) = decode(&not_deflate) else {
+            panic!("a stream that is not deflate decoded")
+        };
+        assert!(e.contains("zlib"), "{e}");
+        let short = rechunk(&png, 1, |d| d.truncate(3));
+        let Some(Err(e)) = decode(&short) else {
+            panic!("three bytes of image data decoded")
+        };
+        assert!(e.contains("only 3 bytes"), "{e}");
     }
 
     #[test]

@@ -466,6 +466,28 @@ impl Detector {
             self.hist.resize(2 * HIST_BINS, 0);
         }
         for (by, band) in data.chunks(w * b).enumerate() {
+            let rows = (h - by * b).min(b);
+            let out = &mut self.coarse[by * cw..(by + 1) * cw];
+            if b == 4 && rows == 4 && w % 4 == 0 && eight_bit {
+                // The common case, whole 4 x 4 blocks of 8-bit samples: the
+                // four rows' column sums in one pass (16-bit lanes hold
+                // them: at most 1020), then each block's sum, which is also
+                // its histogram bin (at most 4080).
+                let (r0, rest) = band.split_at(w);
+                let (r1, rest) = rest.split_at(w);
+                let (r2, r3) = rest.split_at(w);
+                let cols = &mut self.band16[..w];
+                for ((((c, a), b1), c2), d) in cols.iter_mut().zip(r0).zip(r1).zip(r2).zip(&r3[..w]) {
+                    *c = a.raw() as u16 + b1.raw() as u16 + c2.raw() as u16 + d.raw() as u16;
+                }
+                let hist = &mut self.hist[..HIST_BINS];
+                for (chunk, o) in cols.chunks_exact(4).zip(out.iter_mut()) {
+                    let sum = chunk[0] + chunk[1] + chunk[2] + chunk[3];
+                    *o = f32::from(sum) * (1.0 / 16.0);
+                    hist[usize::from(sum).min(HIST_BINS - 1)] += 1;
+                }
+                continue;
+            }
             if eight_bit {
                 // 16-bit lanes hold up to 257 rows of 8-bit samples: twice
                 // the lanes per instruction of 32-bit ones.
@@ -485,18 +507,6 @@ impl Detector {
                         *acc += v.raw();
                     }
                 }
-            }
-            let rows = (h - by * b).min(b);
-            let out = &mut self.coarse[by * cw..(by + 1) * cw];
-            if b == 4 && rows == 4 && w % 4 == 0 && eight_bit {
-                // The common case, whole 4 x 4 blocks of 8-bit samples: the
-                // sum is the histogram's bin.
-                for (chunk, o) in self.band.chunks_exact(4).zip(out.iter_mut()) {
-                    let sum = chunk[0] + chunk[1] + chunk[2] + chunk[3];
-                    *o = sum as f32 * (1.0 / 16.0);
-                    self.hist[(sum as usize).min(HIST_BINS - 1)] += 1;
-                }
-                continue;
             }
             for (bx, (chunk, o)) in self.band.chunks(b).zip(out.iter_mut()).enumerate() {
                 // Edge blocks are partial: divide by their own pixel count.

@@ -152,33 +152,56 @@ impl lm::Problem for Waveform<'_> {
     }
 }
 
-/// Harmonic periodogram: power at `f`, `2f` and `3f` (cycles per row).
-/// Rows are mostly consecutive integers, so each row's phasor is the last
-/// one turned by one row's angle (a complex product, not a `sin_cos`).
-fn harmonic_power(profile: &RowProfile, mean: f64, f: f64) -> f64 {
-    let mut total = 0.0;
-    for h in 1..=3 {
-        let fh = f * f64::from(h);
-        if fh > 0.5 {
-            break;
+/// Frequencies [`harmonic_power`] evaluates in one pass over the rows.
+const FREQS: usize = 4;
+
+/// Harmonic periodogram: power at `f`, `2f` and `3f` (cycles per row) for
+/// each of [`FREQS`] frequencies at once, from the rows' deviations from the
+/// mean `centred`. Rows are mostly consecutive integers, so each row's
+/// phasor is the last one turned by one row's angle (a complex product,
+/// not a `sin_cos`); the `3 FREQS` phasors of a row are independent, so
+/// they advance side by side rather than as one long chain of products.
+/// Harmonics above half a cycle per row add nothing.
+fn harmonic_power(rows: &[f64], centred: &[f64], f: [f64; FREQS]) -> [f64; FREQS] {
+    const LANES: usize = 3 * FREQS;
+    let mut w = [0.0; LANES];
+    let (mut step_s, mut step_c) = ([0.0; LANES], [1.0; LANES]);
+    let mut used = [0.0; LANES];
+    for (k, &fk) in f.iter().enumerate() {
+        for h in 0..3 {
+            let fh = fk * (h + 1) as f64;
+            let lane = 3 * k + h;
+            w[lane] = std::f64::consts::TAU * fh;
+            (step_s[lane], step_c[lane]) = w[lane].sin_cos();
+            used[lane] = if fh > 0.5 { 0.0 } else { 1.0 };
         }
-        let w = std::f64::consts::TAU * fh;
-        let (step_s, step_c) = w.sin_cos();
-        let (mut re, mut im) = (0.0, 0.0);
-        let (mut s, mut c, mut last) = (0.0, 1.0, f64::NAN);
-        for (&r, &v) in profile.rows.iter().zip(&profile.values) {
-            if r - last == 1.0 {
-                (s, c) = (s * step_c + c * step_s, c * step_c - s * step_s);
-            } else {
-                (s, c) = (w * r).sin_cos();
-            }
-            last = r;
-            re += (v - mean) * c;
-            im += (v - mean) * s;
-        }
-        total += re * re + im * im;
     }
-    total
+    let (mut s, mut c) = ([0.0; LANES], [1.0; LANES]);
+    let (mut re, mut im) = ([0.0; LANES], [0.0; LANES]);
+    let mut last = f64::NAN;
+    for (&r, &v) in rows.iter().zip(centred) {
+        if r - last == 1.0 {
+            for l in 0..LANES {
+                (s[l], c[l]) = (s[l] * step_c[l] + c[l] * step_s[l], c[l] * step_c[l] - s[l] * step_s[l]);
+            }
+        } else {
+            for l in 0..LANES {
+                (s[l], c[l]) = (w[l] * r).sin_cos();
+            }
+        }
+        last = r;
+        for l in 0..LANES {
+            re[l] += v * c[l];
+            im[l] += v * s[l];
+        }
+    }
+    let mut out = [0.0; FREQS];
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = (0..3)
+            .map(|h| used[3 * k + h] * (re[3 * k + h] * re[3 * k + h] + im[3 * k + h] * im[3 * k + h]))
+            .sum();
+    }
+    out
 }
 
 /// Exposure fractions of a profile's rows for one period and duty over a
@@ -194,11 +217,19 @@ struct PhaseGrid {
     sub: usize,
     /// Each row's position in the cycle at phase 0, in table entries.
     base: Vec<usize>,
+    /// Two cycles of the waveform, so that a row's entry at any phase is
+    /// `base + len - shift` without a wrap-around test.
     table: Vec<f64>,
+    /// 1 for the rows below the ceiling (those the levels are fitted to),
+    /// 0 for clipped ones.
+    keep: Vec<f64>,
+    /// Count, sum and sum of squares of the kept rows' values: the same at
+    /// every phase and duty.
+    kept: (f64, f64, f64),
 }
 
 impl PhaseGrid {
-    fn new(profile: &RowProfile, period: f64, phases: u32) -> Self {
+    fn new(profile: &RowProfile, cfg: &StripeConfig, period: f64, phases: u32) -> Self {
         let sub = 4;
         let len = phases as usize * sub;
         let scale = len as f64 / period;
@@ -207,71 +238,77 @@ impl PhaseGrid {
             .iter()
             .map(|&r| ((r * scale).round().rem_euclid(len as f64) as usize).min(len - 1))
             .collect();
+        let keep: Vec<f64> = profile
+            .values
+            .iter()
+            .map(|&v| if v >= cfg.ceiling * 0.999 { 0.0 } else { 1.0 })
+            .collect();
+        let mut kept = (0.0, 0.0, 0.0);
+        for (&k, &v) in keep.iter().zip(&profile.values) {
+            if k > 0.0 {
+                kept.0 += 1.0;
+                kept.1 += v;
+                kept.2 += v * v;
+            }
+        }
         Self {
             len,
             sub,
             base,
-            table: vec![0.0; len],
+            table: vec![0.0; 2 * len],
+            keep,
+            kept,
         }
     }
 
     /// Tabulates the waveform of `duty`.
     fn set_duty(&mut self, period: f64, duty: f64, exposure_rows: f64) {
         let step = period / self.len as f64;
-        for (j, t) in self.table.iter_mut().enumerate() {
+        let (first, second) = self.table.split_at_mut(self.len);
+        for (j, (t, u)) in first.iter_mut().zip(second).enumerate() {
             *t = on_fraction(j as f64 * step, period, duty, 0.0, exposure_rows);
+            *u = *t;
         }
     }
 
-    /// Fills `g` with the rows' fractions at phase step `k`.
-    fn fill(&self, k: u32, g: &mut Vec<f64>) {
-        let shift = k as usize * self.sub % self.len;
-        g.clear();
-        g.extend(self.base.iter().map(|&b| {
-            let j = if b >= shift { b - shift } else { b + self.len - shift };
-            self.table[j]
-        }));
-    }
-}
-
-/// Best (off, amplitude) for the exposure fractions `g` by linear least
-/// squares over the rows below the ceiling, and the cost of the clipped
-/// model.
-fn levels_for(profile: &RowProfile, cfg: &StripeConfig, g: &[f64]) -> (f64, f64, f64) {
-    let (mut n, mut sg, mut sgg, mut sv, mut sgv, mut svv) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for (&gi, &v) in g.iter().zip(&profile.values) {
-        if v >= cfg.ceiling * 0.999 {
-            continue;
+    /// Best (off, amplitude) at phase step `k` by linear least squares over
+    /// the rows below the ceiling, and the cost of the clipped model. The
+    /// rows' exposure fractions are looked up as they are used.
+    fn levels(&self, k: u32, profile: &RowProfile, cfg: &StripeConfig) -> (f64, f64, f64) {
+        let at = self.len - k as usize * self.sub % self.len;
+        let (n, sv, svv) = self.kept;
+        let (mut sg, mut sgg, mut sgv) = (0.0, 0.0, 0.0);
+        for ((&b, &keep), &v) in self.base.iter().zip(&self.keep).zip(&profile.values) {
+            let gi = self.table[b + at];
+            let kg = keep * gi;
+            sg += kg;
+            sgg += kg * gi;
+            sgv += kg * v;
         }
-        n += 1.0;
-        sg += gi;
-        sgg += gi * gi;
-        sv += v;
-        sgv += gi * v;
-        svv += v * v;
+        let det = n * sgg - sg * sg;
+        let (off, amp) = if det.abs() > 1e-9 {
+            let amp = (n * sgv - sg * sv) / det;
+            ((sv - amp * sg) / n, amp)
+        } else {
+            // Every unclipped row has the same exposure fraction: a clipped
+            // lamp whose transitions were all lost; a coarse guess suffices.
+            (sv / n.max(1.0), cfg.ceiling)
+        };
+        if cfg.ceiling.is_infinite() && det.abs() > 1e-9 {
+            // Nothing clipped: the least-squares residual in closed form.
+            return (off, amp, (svv - off * sv - amp * sgv).max(0.0));
+        }
+        let cost: f64 = self
+            .base
+            .iter()
+            .zip(&profile.values)
+            .map(|(&b, &v)| {
+                let m = (off + amp * self.table[b + at]).min(cfg.ceiling);
+                (m - v) * (m - v)
+            })
+            .sum();
+        (off, amp, cost)
     }
-    let det = n * sgg - sg * sg;
-    let (off, amp) = if det.abs() > 1e-9 {
-        let amp = (n * sgv - sg * sv) / det;
-        ((sv - amp * sg) / n, amp)
-    } else {
-        // Every unclipped row has the same exposure fraction: a clipped lamp
-        // whose transitions were all lost; a coarse guess suffices here.
-        (sv / n.max(1.0), cfg.ceiling)
-    };
-    if cfg.ceiling.is_infinite() && det.abs() > 1e-9 {
-        // Nothing clipped: the least-squares residual in closed form.
-        return (off, amp, (svv - off * sv - amp * sgv).max(0.0));
-    }
-    let cost: f64 = g
-        .iter()
-        .zip(&profile.values)
-        .map(|(&gi, &v)| {
-            let m = (off + amp * gi).min(cfg.ceiling);
-            (m - v) * (m - v)
-        })
-        .sum();
-    (off, amp, cost)
 }
 
 /// Sub-row crossings of `level` between consecutive rows, with their
@@ -367,7 +404,6 @@ fn free_starts(
     cfg: &StripeConfig,
     span: f64,
     mean: f64,
-    g: &mut Vec<f64>,
     starts: &mut Vec<(f64, f64, f64, f64, f64, f64)>,
 ) {
     // Periodogram over the allowed band; a period longer than the profile
@@ -375,11 +411,20 @@ fn free_starts(
     let max_period = cfg.max_period_rows.min(2.0 * span).max(cfg.min_period_rows * 1.01);
     let (f_lo, f_hi) = (1.0 / max_period, 1.0 / cfg.min_period_rows);
     let step = 0.05 / span;
-    let mut spectrum = Vec::new();
+    let centred: Vec<f64> = profile.values.iter().map(|v| v - mean).collect();
+    let mut freqs = Vec::new();
     let mut f = f_lo;
     while f <= f_hi {
-        spectrum.push((f, harmonic_power(profile, mean, f)));
+        freqs.push(f);
         f += step;
+    }
+    let mut spectrum = Vec::with_capacity(freqs.len());
+    // A batch of frequencies a pass over the rows; the last repeats its
+    // final frequency to fill the batch.
+    for batch in freqs.chunks(FREQS) {
+        let at = |i: usize| batch.get(i).or(batch.last()).copied().unwrap_or(f_lo);
+        let power = harmonic_power(&profile.rows, &centred, std::array::from_fn(at));
+        spectrum.extend(batch.iter().copied().zip(power));
     }
     let mut peaks: Vec<(f64, f64)> = (0..spectrum.len())
         .filter(|&i| {
@@ -401,10 +446,9 @@ fn free_starts(
         // Coarse to fine: duties 0.1 apart and phases a row apart, then
         // the duties and half-row phases around the best of those.
         let phases = phase_steps(period);
-        let mut grid = PhaseGrid::new(profile, period, phases);
-        let mut try_at = |grid: &PhaseGrid, di: u32, pi: u32, start: &mut (f64, f64, f64, f64, f64)| {
-            grid.fill(pi, g);
-            let (off, amp, cost) = levels_for(profile, cfg, g);
+        let mut grid = PhaseGrid::new(profile, cfg, period, phases);
+        let try_at = |grid: &PhaseGrid, di: u32, pi: u32, start: &mut (f64, f64, f64, f64, f64)| {
+            let (off, amp, cost) = grid.levels(pi, profile, cfg);
             if amp > 0.0 && cost < start.0 {
                 let phase = period * f64::from(pi) / f64::from(phases);
                 *start = (cost, off, amp, 0.1 + 0.05 * f64::from(di), phase);
@@ -483,16 +527,14 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
         });
     }
     let mut starts: Vec<(f64, f64, f64, f64, f64, f64)> = Vec::with_capacity(3);
-    let mut g = Vec::with_capacity(profile.rows.len());
     if let Some(hint) = hint {
         let period = hint.period_rows;
         let phases = phase_steps(period);
-        let mut grid = PhaseGrid::new(profile, period, phases);
+        let mut grid = PhaseGrid::new(profile, cfg, period, phases);
         grid.set_duty(period, hint.duty, cfg.exposure_rows);
         let mut start = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0);
         for pi in 0..phases {
-            grid.fill(pi, &mut g);
-            let (off, amp, cost) = levels_for(profile, cfg, &g);
+            let (off, amp, cost) = grid.levels(pi, profile, cfg);
             if amp > 0.0 && cost < start.0 {
                 let phase = period * f64::from(pi) / f64::from(phases);
                 start = (cost, off, amp, period, hint.duty, phase);
@@ -521,7 +563,7 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
             starts.push(start);
         }
     } else {
-        free_starts(profile, cfg, span, mean, &mut g, &mut starts);
+        free_starts(profile, cfg, span, mean, &mut starts);
     }
     // Only starts that could end best are refined: the fit lowers a start's
     // cost by its misfit of period (the grid holds the periodogram's), which
@@ -784,14 +826,12 @@ pub fn test_tone(
     // Starts on a fine phase grid, ranked by the cheap linear fit of the
     // levels; the best few are refined.
     let phases = phase_steps(period_rows);
-    let mut grid = PhaseGrid::new(profile, period_rows, phases);
+    let mut grid = PhaseGrid::new(profile, cfg, period_rows, phases);
     grid.set_duty(period_rows, duty, cfg.exposure_rows);
-    let mut g = Vec::with_capacity(profile.rows.len());
     let mut starts: Vec<(f64, f64, f64, f64)> = (0..phases)
         .filter_map(|pi| {
             let phase = period_rows * f64::from(pi) / f64::from(phases);
-            grid.fill(pi, &mut g);
-            let (off, amp, cost) = levels_for(profile, cfg, &g);
+            let (off, amp, cost) = grid.levels(pi, profile, cfg);
             (amp > 0.0).then_some((cost, off, amp, phase))
         })
         .collect();
@@ -866,6 +906,39 @@ mod tests {
             min_period_rows: 3.0,
             max_period_rows: 108.0,
             ceiling,
+        }
+    }
+
+    #[test]
+    fn batched_periodogram_matches_a_sum_of_phasors() {
+        // Rows with gaps (the recurrence restarts there), and frequencies
+        // whose third harmonic or second is above half a cycle per row.
+        let rows: Vec<f64> = (0..70)
+            .filter(|r| r % 23 != 5)
+            .map(f64::from)
+            .map(|r| r + 300.0)
+            .collect();
+        let centred: Vec<f64> = rows.iter().map(|r| (r * 0.37).sin() * 40.0 + (r * 1.3).cos()).collect();
+        let f = [0.02, 0.17, 0.26, 0.49];
+        let power = harmonic_power(&rows, &centred, f);
+        for (k, &fk) in f.iter().enumerate() {
+            let mut expected = 0.0;
+            for h in 1..=3 {
+                let fh = fk * f64::from(h);
+                if fh > 0.5 {
+                    continue;
+                }
+                let (re, im) = rows.iter().zip(&centred).fold((0.0, 0.0), |(re, im), (&r, &v)| {
+                    let (s, c) = (std::f64::consts::TAU * fh * r).sin_cos();
+                    (re + v * c, im + v * s)
+                });
+                expected += re * re + im * im;
+            }
+            assert!(
+                (power[k] - expected).abs() <= 1e-9 * expected.max(1.0),
+                "{fk}: {} vs {expected}",
+                power[k]
+            );
         }
     }
 
