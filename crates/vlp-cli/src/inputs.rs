@@ -40,3 +40,26 @@ pub fn locator(map: LampMap, camera: &CameraInfo, cfg: LocatorConfig, model: Opt
     }
     .context("cannot set up the locator")
 }
+
+/// One message of a bag's image topic: its name in the output
+/// (`BAG:TOPIC#INDEX`) and the message, or why it could not be read.
+pub type BagFrame = (String, Result<Box<vlp_ros::BagImage>, String>);
+
+/// The image messages of `topic` in `bag`, streamed. A bag without that
+/// topic (or not a bag at all) is an error before the first frame; a
+/// message that does not decode, or later damage, is an item's error.
+pub fn bag_frames(bag: &Path, topic: &str) -> Result<impl Iterator<Item = BagFrame> + use<>> {
+    let mut images = vlp_ros::BagImages::open(bag, topic)?.peekable();
+    if let Some(Err(e)) = images.peek()
+        && !matches!(e, vlp_ros::BagError::Message { .. })
+        && let Some(Err(e)) = images.next()
+    {
+        return Err(e.into());
+    }
+    let prefix = format!("{}:{topic}", bag.display());
+    Ok(images.map(move |m| match m {
+        Ok(m) => (format!("{prefix}#{}", m.index), Ok(Box::new(m))),
+        Err(vlp_ros::BagError::Message { index, source, .. }) => (format!("{prefix}#{index}"), Err(source.to_string())),
+        Err(e) => (prefix.clone(), Err(e.to_string())),
+    }))
+}

@@ -1,7 +1,8 @@
-//! `vlp locate`: one JSON line per image with the camera's pose (contract §4).
+//! `vlp locate`: one JSON line per image with the camera's pose (contract §4),
+//! from image files or from a ROS 2 bag's image topic.
 
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -28,8 +29,14 @@ pub struct Args {
     #[command(flatten)]
     files: crate::inputs::MapCamera,
     /// Image files (PNG, JPEG, TIFF, PGM; 8 or 16 bit).
-    #[arg(required = true)]
+    #[arg(required_unless_present = "bag", conflicts_with = "bag")]
     images: Vec<PathBuf>,
+    /// Read the images from a ROS 2 bag (MCAP) instead: the messages of `--topic`, in file order.
+    #[arg(long, value_name = "BAG.mcap", requires = "topic")]
+    bag: Option<PathBuf>,
+    /// The bag's image topic (sensor_msgs/Image or CompressedImage).
+    #[arg(long, value_name = "NAME", requires = "bag")]
+    topic: Option<String>,
     /// Height of the camera's optical centre above the floor, metres (estimated from the lamps when not given).
     #[arg(long, value_name = "Z")]
     height: Option<f64>,
@@ -81,14 +88,16 @@ pub fn run(args: &Args) -> Result<()> {
     let start = Instant::now();
     let chunk = 4 * pool.current_num_threads().max(1);
     let stdout = std::io::stdout();
-    let mut located = 0usize;
-    for paths in args.images.chunks(chunk) {
-        let lines: Vec<(String, Option<String>)> = pool.install(|| {
-            paths
-                .par_iter()
-                .map_init(|| locator.clone(), |loc, path| locate_one(loc, path))
-                .collect()
-        });
+    let (mut located, mut total) = (0usize, 0usize);
+    let mut source = sources(args)?;
+    loop {
+        let batch: Vec<Source> = source.by_ref().take(chunk).collect();
+        if batch.is_empty() {
+            break;
+        }
+        total += batch.len();
+        let lines: Vec<(String, Option<String>)> =
+            pool.install(|| batch.par_iter().map_init(|| locator.clone(), locate_one).collect());
         let mut out = stdout.lock();
         for (line, error) in lines {
             writeln!(out, "{line}").context("cannot write to stdout")?;
@@ -101,25 +110,57 @@ pub fn run(args: &Args) -> Result<()> {
         out.flush().context("cannot write to stdout")?;
     }
     eprintln!(
-        "vlp locate: located {located} of {} frame(s) in {:.2} s",
-        args.images.len(),
+        "vlp locate: located {located} of {total} frame(s) in {:.2} s",
         start.elapsed().as_secs_f64()
     );
     Ok(())
 }
 
+/// One image to locate: a file, or a bag's message (with its name in the
+/// output, `BAG:TOPIC#INDEX`, and its stamp).
+enum Source {
+    File(PathBuf),
+    Message(String, Box<vlp_ros::BagImage>),
+    Bad(String, String),
+}
+
+fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = Source> + '_>> {
+    let (Some(bag), Some(topic)) = (&args.bag, &args.topic) else {
+        return Ok(Box::new(args.images.iter().cloned().map(Source::File)));
+    };
+    Ok(Box::new(crate::inputs::bag_frames(bag, topic)?.map(
+        |(name, m)| match m {
+            Ok(m) => Source::Message(name, m),
+            Err(e) => Source::Bad(name, e),
+        },
+    )))
+}
+
 /// The JSON line of one image, and its error (if any) for diagnostics.
-fn locate_one(locator: &mut Locator, path: &Path) -> (String, Option<String>) {
-    let image = path.to_string_lossy().into_owned();
-    let outcome = vlp_io::read_frame(path)
-        .map_err(|e| e.to_string())
-        .and_then(|frame| locator.locate(&frame).map_err(|e| e.to_string()));
+fn locate_one(locator: &mut Locator, src: &Source) -> (String, Option<String>) {
+    let (image, frame) = match src {
+        Source::File(path) => (
+            path.to_string_lossy().into_owned(),
+            vlp_io::read_frame(path).map_err(|e| e.to_string()),
+        ),
+        Source::Message(name, m) => (name.clone(), m.decode().map_err(|e| e.to_string())),
+        Source::Bad(name, e) => (name.clone(), Err(e.clone())),
+    };
+    let outcome = frame.and_then(|frame| locator.locate(&frame).map_err(|e| e.to_string()));
+    let stamp = match src {
+        Source::Message(_, m) => Some(m.stamp_s),
+        _ => None,
+    };
+    let mut line = match &outcome {
+        Ok(loc) => success_line(&image, loc),
+        Err(error) => json!({"image": image, "ok": false, "error": error}),
+    };
+    if let Some(t) = stamp {
+        line["t"] = json!(t);
+    }
     match outcome {
-        Ok(loc) => (success_line(&image, &loc).to_string(), None),
-        Err(error) => {
-            let line = json!({"image": image, "ok": false, "error": error});
-            (line.to_string(), Some(format!("{image}: {error}")))
-        }
+        Ok(_) => (line.to_string(), None),
+        Err(error) => (line.to_string(), Some(format!("{image}: {error}"))),
     }
 }
 

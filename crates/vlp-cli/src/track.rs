@@ -3,7 +3,9 @@
 //! tracked, solved and filtered in order (the lamps' windows followed from
 //! frame to frame, [`vlp_pipeline::TrackingLocator`]): memory does not grow
 //! with the sequence. `--no-roi-tracking` searches every frame whole
-//! instead (in parallel, as `vlp locate` does).
+//! instead (in parallel, as `vlp locate` does). The frames come from image
+//! files or from a ROS 2 bag's image topic (`--bag`, `--topic`); the
+//! results can also be written to an MCAP file (`--mcap`).
 
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -22,14 +24,29 @@ pub struct Args {
     #[command(flatten)]
     files: crate::inputs::MapCamera,
     /// The frames, in order: image files, or folders of them (name order).
-    #[arg(required = true)]
+    #[arg(required_unless_present = "bag", conflicts_with = "bag")]
     frames: Vec<PathBuf>,
     /// A text file with one timestamp per frame (seconds, one a line, frame order).
-    #[arg(long, value_name = "TIMES.txt", conflicts_with = "fps")]
+    #[arg(long, value_name = "TIMES.txt", conflicts_with_all = ["fps", "bag"])]
     times: Option<PathBuf>,
     /// Frames per second: timestamps `i / N` from 0.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", conflicts_with = "bag")]
     fps: Option<f64>,
+    /// Read the frames from a ROS 2 bag (MCAP) instead: the images of `--topic`, timed by their header stamps.
+    #[arg(long, value_name = "BAG.mcap", requires = "topic")]
+    bag: Option<PathBuf>,
+    /// The bag's image topic (sensor_msgs/Image or CompressedImage).
+    #[arg(long, value_name = "NAME", requires = "bag")]
+    topic: Option<String>,
+    /// Also write the results to this MCAP file: /vlp/pose, /tf, /vlp/path, /vlp/markers (for Foxglove, rviz tools, ros2 bag play).
+    #[arg(long, value_name = "OUT.mcap")]
+    mcap: Option<PathBuf>,
+    /// The world frame of the map in the MCAP output.
+    #[arg(long, value_name = "FRAME", default_value = "map")]
+    map_frame: String,
+    /// The robot frame the MCAP output's transform goes to (REP 105: base_link, or odom under an odometry node).
+    #[arg(long, value_name = "FRAME", default_value = "base_link")]
+    robot_frame: String,
     /// Height of the camera's optical centre above the floor, metres (estimated from the lamps when not given).
     #[arg(long, value_name = "Z")]
     height: Option<f64>,
@@ -89,15 +106,69 @@ fn timestamps(args: &Args, n: usize) -> Result<Vec<f64>> {
     }
 }
 
-pub fn run(args: &Args) -> Result<()> {
-    let (map, camera) = args.files.load()?;
+/// Where a frame comes from.
+enum Load {
+    File(PathBuf),
+    Message(Box<vlp_ros::BagImage>),
+    /// A message that could not be read (reported, the stream goes on).
+    Bad(String),
+}
+
+/// One frame of the sequence: its name in the output, its time, its bytes.
+struct Job {
+    name: String,
+    t: f64,
+    load: Load,
+}
+
+/// The sequence's frames, streamed: files with their timestamps, or a
+/// bag's image messages with their stamps.
+fn jobs(args: &Args) -> Result<Box<dyn Iterator<Item = Job>>> {
+    if let (Some(bag), Some(topic)) = (&args.bag, &args.topic) {
+        return Ok(Box::new(crate::inputs::bag_frames(bag, topic)?.map(
+            |(name, m)| match m {
+                Ok(m) => Job {
+                    name,
+                    t: m.stamp_s,
+                    load: Load::Message(m),
+                },
+                Err(e) => Job {
+                    name,
+                    t: f64::NAN,
+                    load: Load::Bad(e),
+                },
+            },
+        )));
+    }
     let mut frames = Vec::new();
     for p in &args.frames {
         frames.extend(crate::calibrate::image_files(p)?);
     }
     let times = timestamps(args, frames.len())?;
+    Ok(Box::new(frames.into_iter().zip(times).map(|(path, t)| Job {
+        name: path.to_string_lossy().into_owned(),
+        t,
+        load: Load::File(path),
+    })))
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let (map, camera) = args.files.load()?;
+    let mut source = jobs(args)?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
+    let given_height_variance = cfg.lamp_position_sigma_m.powi(2);
+    let mut results = match &args.mcap {
+        Some(path) => Some(vlp_ros::ResultsBag::create(
+            path,
+            map.clone(),
+            vlp_ros::RosFrames {
+                map: args.map_frame.clone(),
+                robot: args.robot_frame.clone(),
+            },
+        )?),
+        None => None,
+    };
     let locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
     let mut tracking = TrackingLocator::new(
         locator,
@@ -120,21 +191,32 @@ pub fn run(args: &Args) -> Result<()> {
     let chunk = 4 * pool.current_num_threads().max(1);
     let stdout = std::io::stdout();
     let start = Instant::now();
-    let (mut measured, mut predicted, mut tracked) = (0usize, 0usize, 0usize);
-    for (paths, ts) in frames.chunks(chunk).zip(times.chunks(chunk)) {
+    let (mut frames, mut measured, mut predicted, mut tracked) = (0usize, 0usize, 0usize, 0usize);
+    // The last pose's height, for predicted frames in the MCAP output.
+    let mut last_z: Option<(f64, f64)> = None;
+    loop {
+        let batch: Vec<Job> = source.by_ref().take(chunk).collect();
+        if batch.is_empty() {
+            break;
+        }
+        frames += batch.len();
         // Reading and decoding (and, without ROI tracking, searching) the
         // frames: independent, in parallel.
         let whole = args.no_roi_tracking;
         let read: Vec<Result<Input, String>> = pool.install(|| {
-            paths
+            batch
                 .par_iter()
                 .map_init(
                     // A worker's own locator only where it searches frames;
                     // decoding alone needs none (a clone is megabytes).
                     || whole.then(|| tracking.locator().clone()),
-                    |loc, path| {
+                    |loc, job| {
                         let t0 = Instant::now();
-                        let frame = vlp_io::read_frame(path).map_err(|e| e.to_string())?;
+                        let frame = match &job.load {
+                            Load::File(path) => vlp_io::read_frame(path).map_err(|e| e.to_string())?,
+                            Load::Message(m) => m.decode().map_err(|e| e.to_string())?,
+                            Load::Bad(e) => return Err(e.clone()),
+                        };
                         match loc {
                             Some(loc) => {
                                 let d = loc.detect(&frame).map_err(|e| e.to_string())?;
@@ -149,8 +231,14 @@ pub fn run(args: &Args) -> Result<()> {
         // Solving and filtering: in order, each frame with the motion the
         // filter predicts for it.
         let mut out = stdout.lock();
-        for ((path, &t), input) in paths.iter().zip(ts).zip(read) {
-            let image = path.to_string_lossy().into_owned();
+        for (job, input) in batch.iter().zip(read) {
+            let (image, t) = (&job.name, job.t);
+            if let Load::Bad(e) = &job.load {
+                // No time, no pixels: reported, and the filter left alone.
+                writeln!(out, "{}", json!({"image": image, "ok": false, "error": e}))
+                    .context("cannot write to stdout")?;
+                continue;
+            }
             tracking
                 .locator_mut()
                 .set_motion(filter.predict_at(t).map(|x| CameraMotion {
@@ -176,7 +264,7 @@ pub fn run(args: &Args) -> Result<()> {
             let line = match filter.process(t, measurement.as_ref()) {
                 Ok(f) => {
                     let mut obj = match &located {
-                        Ok(l) => crate::locate::success_line(&image, l),
+                        Ok(l) => crate::locate::success_line(image, l),
                         Err(_) => json!({"image": image, "ok": true, "leds": []}),
                     };
                     obj["x"] = json!(f.state[0]);
@@ -197,6 +285,28 @@ pub fn run(args: &Args) -> Result<()> {
                         Source::Measured => measured += 1,
                         Source::Predicted => predicted += 1,
                     }
+                    if let Ok(l) = &located {
+                        let z_var = if l.pose.z_estimated {
+                            l.pose.covariance[(3, 3)]
+                        } else {
+                            given_height_variance
+                        };
+                        last_z = Some((l.pose.position.z, z_var));
+                    }
+                    if let (Some(bag), Some((z, z_variance))) = (results.as_mut(), last_z) {
+                        let lamps = match &located {
+                            Ok(l) if !f.rejected_measurement => l.leds.iter().map(|l| l.id).collect(),
+                            _ => Vec::new(),
+                        };
+                        bag.record(&vlp_ros::PoseReport {
+                            t,
+                            position: [f.state[0], f.state[1], z],
+                            yaw: f.state[2],
+                            covariance_xy_yaw: std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])),
+                            z_variance,
+                            lamps,
+                        })?;
+                    }
                     obj
                 }
                 Err(e) => {
@@ -211,11 +321,13 @@ pub fn run(args: &Args) -> Result<()> {
         }
         out.flush().context("cannot write to stdout")?;
     }
+    if let Some(bag) = results {
+        bag.finish()?;
+    }
     eprintln!(
-        "vlp track: {} frame(s) in {:.2} s: {measured} measured, {predicted} predicted, {} without a pose; {tracked} from tracked windows",
-        frames.len(),
+        "vlp track: {frames} frame(s) in {:.2} s: {measured} measured, {predicted} predicted, {} without a pose; {tracked} from tracked windows",
         start.elapsed().as_secs_f64(),
-        frames.len() - measured - predicted
+        frames - measured - predicted
     );
     Ok(())
 }
