@@ -8,6 +8,8 @@ mod demo;
 mod eval;
 mod inputs;
 mod locate;
+#[cfg(feature = "ros2")]
+mod ros;
 mod simulate;
 mod track;
 mod train;
@@ -44,6 +46,10 @@ enum Command {
     Train(train::Args),
     /// Locate a frame sequence and filter it over time: one JSON line per frame with t, source and covariance
     Track(track::Args),
+    /// ROS 2 nodes over Zenoh (rmw_zenoh): a camera publisher and the locator (feature `ros2`)
+    #[cfg(feature = "ros2")]
+    #[command(subcommand)]
+    Ros(ros::Command),
 }
 
 /// Writes a command's result to stdout (diagnostics go to stderr).
@@ -65,6 +71,8 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Track(args) => track::run(&args),
+        #[cfg(feature = "ros2")]
+        Command::Ros(command) => ros::run(&command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

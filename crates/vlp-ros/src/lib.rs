@@ -12,6 +12,8 @@
 pub mod bag;
 pub mod cdr;
 pub mod image;
+#[cfg(feature = "zenoh")]
+pub mod live;
 pub mod msg;
 pub mod results;
 

@@ -1,0 +1,184 @@
+//! `vlp ros locator` against a ROS 2 peer nobody here wrote: Python
+//! `eclipse-zenoh` publishing `sensor_msgs/Image` frames of a simulated
+//! drive in `rmw_zenoh`'s key format, and decoding the `/vlp/pose`
+//! messages it gets back, which must match the simulator's truth.
+//!
+//! Everything runs inside a private network namespace with only loopback
+//! (`unshare -n`, then `ip link set lo up`): explicit `tcp/127.0.0.1`
+//! endpoints, multicast scouting and gossip off, bounded in time. Needs the
+//! `ros2` feature, root (or user namespaces) for `unshare`, and a Python
+//! with `eclipse-zenoh`, `rosbags`, `numpy` and `pillow` in `VLP_PYTHON`
+//! (`.ci/run` provides both).
+
+#![cfg(feature = "ros2")]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::vlp;
+use serde_json::Value;
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn python() -> Option<PathBuf> {
+    match std::env::var_os("VLP_PYTHON") {
+        Some(p) => Some(p.into()),
+        None if std::env::var_os("VLP_REQUIRE_PEERS").is_some() => {
+            panic!("VLP_REQUIRE_PEERS is set but VLP_PYTHON is not")
+        }
+        None => {
+            eprintln!("skipped: set VLP_PYTHON to a Python with eclipse-zenoh and rosbags (.ci/run does)");
+            None
+        }
+    }
+}
+
+/// Single-quoted for `sh`.
+fn q(text: &str) -> String {
+    format!("'{}'", text.replace('\'', "'\\''"))
+}
+
+#[test]
+fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
+    let Some(py) = python() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
+    let scenario = tmp.path().join("drive.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "name = \"drive\"\nseed = 7\nframe_rate = 15.0\nmap_file = \"{}\"\ncamera_file = \"{}\"\n\
+             [trajectory]\nkind = \"path\"\nwaypoints = [[0.4, 0.5], [1.0, 0.6]]\nz = 0.25\nspeed = 0.3\nyaw_offset = 0.3\n",
+            s(&examples.join("map.toml")),
+            s(&examples.join("camera.yaml"))
+        ),
+    )
+    .unwrap();
+    let dir = tmp.path().join("drive");
+    let out = vlp(&["simulate", s(&scenario), "-o", s(&dir), "--ideal"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let truth: Vec<Value> = std::fs::read_to_string(dir.join("truth.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(dir.join("images"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    frames.sort();
+    assert_eq!(frames.len(), truth.len());
+
+    let port = 17447;
+    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
+    let locator = format!(
+        "{} ros locator --map {} --camera {} --connect tcp/127.0.0.1:{port} --duration 75 > {} 2>&1 & locator=$!;",
+        q(env!("CARGO_BIN_EXE_vlp")),
+        q(s(&dir.join("map.toml"))),
+        q(s(&dir.join("camera.yaml"))),
+        q(s(&tmp.path().join("locator.log"))),
+    );
+    let python = format!(
+        "{} {} {port} 100 15 {}",
+        q(s(&py)),
+        q(s(&peer)),
+        frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" ")
+    );
+    let script = format!(
+        "ip link set lo up && {locator} timeout 90 {python}; status=$?; kill $locator 2>/dev/null; wait; exit $status"
+    );
+    let out = Command::new("unshare")
+        .args(["-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let log = std::fs::read_to_string(tmp.path().join("locator.log")).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "peer: {}\nlocator: {log}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let full = lines
+        .iter()
+        .position(|l| l.get("round").is_some())
+        .unwrap_or_else(|| panic!("the peer never got a pose: {lines:?}\nlocator: {log}"));
+    let start = lines[full]["start"].as_f64().unwrap();
+    let service: Vec<&Value> = lines.iter().filter_map(|l| l.get("service")).collect();
+    let poses: Vec<&Value> = lines[full + 1..].iter().filter(|l| l.get("t").is_some()).collect();
+    // The full round: (nearly) every frame answered, each pose within
+    // 2 cm of the truth of its frame (the ideal camera locates to about a
+    // millimetre), in `map`, with real variances.
+    assert!(
+        poses.len() * 10 >= truth.len() * 8,
+        "{} poses for {} frames\nlocator: {log}",
+        poses.len(),
+        truth.len()
+    );
+    let mut worst: f64 = 0.0;
+    for p in &poses {
+        let i = ((p["t"].as_f64().unwrap() - start) * 15.0).round() as usize;
+        let t = &truth[i];
+        let err = (p["x"].as_f64().unwrap() - t["x"].as_f64().unwrap())
+            .hypot(p["y"].as_f64().unwrap() - t["y"].as_f64().unwrap());
+        assert!(err < 0.02, "frame {i}: pose {p} is {err} m from the truth {t}");
+        worst = worst.max(err);
+        assert_eq!(p["frame"], "map");
+        assert!(
+            p["key"]
+                .as_str()
+                .unwrap()
+                .starts_with("0/vlp/pose/geometry_msgs::msg::dds_::PoseWithCovarianceStamped_/"),
+            "{p}"
+        );
+        let v: Vec<f64> = p["variances"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(v.iter().all(|&v| v > 0.0), "a zero variance: {p}");
+    }
+    // The location request answers with the latest pose.
+    let [answer] = service[..] else {
+        panic!(
+            "{} answers to the location request: {lines:?}\nlocator: {log}",
+            service.len()
+        )
+    };
+    // (It may be answered before the last frame is processed: the pose it
+    // gives is one that was published; `ok` says whether it is current.)
+    assert!(
+        answer["key"].as_str().unwrap().starts_with("0/vlp/get_pose/"),
+        "{answer}"
+    );
+    let same = poses
+        .iter()
+        .find(|p| (p["t"].as_f64().unwrap() - answer["t"].as_f64().unwrap()).abs() < 1e-6)
+        .unwrap_or_else(|| panic!("the service's pose {answer} was never published"));
+    for key in ["x", "y", "yaw"] {
+        assert!(
+            (answer[key].as_f64().unwrap() - same[key].as_f64().unwrap()).abs() < 1e-9,
+            "{answer}\n{same}"
+        );
+    }
+    assert!(
+        answer["ok"] == true || answer["message"].as_str().unwrap().starts_with("no pose for"),
+        "{answer}"
+    );
+    eprintln!(
+        "{} poses for {} frames over Zenoh, at most {:.2} mm from the truth; location request: ok {}",
+        poses.len(),
+        truth.len(),
+        worst * 1e3,
+        answer["ok"]
+    );
+}
