@@ -352,14 +352,17 @@ fn locator(args: &LocatorArgs) -> Result<()> {
         warn(pose_pub.publish(&pose));
         warn(tf_pub.publish(&report.tf_message(&frames)));
         warn(marker_pub.publish(&recognised_markers(&map, &report, &frames)));
-        path.poses.push(PoseStamped {
-            header: pose.header.clone(),
-            pose: pose.pose,
-        });
-        // A day at 30 frames/s would be millions of poses: the path keeps
-        // the last hour at most.
-        if path.poses.len() > 108_000 {
-            path.poses.drain(..path.poses.len() - 108_000);
+        // The path: a pose every 0.1 s at most, the last 10 to 11 minutes,
+        // so that a node that runs for days does not grow.
+        if path.poses.last().is_none_or(|p| t - p.header.stamp.as_secs() >= 0.1) {
+            path.poses.push(PoseStamped {
+                header: pose.header.clone(),
+                pose: pose.pose,
+            });
+            // Trimmed a minute at a time, not a pose at a time.
+            if path.poses.len() > 6600 {
+                path.poses.drain(..600);
+            }
         }
         path.header.stamp = pose.header.stamp;
         if last_path.elapsed() >= Duration::from_secs(1) {
