@@ -8,12 +8,11 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use nalgebra::Vector3;
-use vlp_pipeline::{CameraMotion, LocatorConfig, TrackingConfig, TrackingLocator};
+use vlp_pipeline::{LocatorConfig, TrackingConfig, TrackingLocator};
 use vlp_ros::live::{Connection, GetPoseResponse, ImageSubscription, PoseServer, RosPublisher};
 use vlp_ros::msg::{Header, Image, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped, TfMessage, Time};
 use vlp_ros::results::{PoseReport, RosFrames, lamp_markers, recognised_markers, topics};
-use vlp_track::{FilterConfig, Measurement, PoseFilter};
+use vlp_track::{FilterConfig, PoseFilter};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -199,7 +198,7 @@ fn locator(args: &LocatorArgs) -> Result<()> {
     let (map, camera) = args.files.load()?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
-    let given_height_variance = cfg.lamp_position_sigma_m.powi(2);
+    let mut reporter = crate::track::Reporter::new(&cfg);
     let frames = RosFrames {
         map: args.map_frame.clone(),
         robot: args.robot_frame.clone(),
@@ -235,7 +234,6 @@ fn locator(args: &LocatorArgs) -> Result<()> {
     };
     let mut latest = Latest { pose: None };
     let mut last_t: Option<f64> = None;
-    let mut last_z: Option<(f64, f64)> = None;
     let mut last_path = Instant::now();
     let mut last_lamps: Option<Instant> = None;
     let (mut received, mut published) = (0u64, 0u64);
@@ -313,40 +311,14 @@ fn locator(args: &LocatorArgs) -> Result<()> {
                 continue;
             }
         };
-        tracking
-            .locator_mut()
-            .set_motion(filter.predict_at(t).map(|x| CameraMotion {
-                velocity_m_s: [x[3], x[4]],
-                yaw_rate_rad_s: x[5],
-            }));
+        tracking.locator_mut().set_motion(crate::track::motion_at(&filter, t));
         let located = tracking.process(&frame, t).result;
-        let measurement = located.as_ref().ok().map(|l| Measurement {
-            pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
-            covariance: l.pose.covariance_xy_yaw(),
-        });
-        let Ok(f) = filter.process(t, measurement.as_ref()) else {
+        let Ok(f) = filter.process(t, crate::track::measurement(&located).as_ref()) else {
             // Neither measured nor honestly predictable: nothing published.
             continue;
         };
-        if let Ok(l) = &located {
-            let z_var = if l.pose.z_estimated {
-                l.pose.covariance[(3, 3)]
-            } else {
-                given_height_variance
-            };
-            last_z = Some((l.pose.position.z, z_var));
-        }
-        let Some((z, z_variance)) = last_z else { continue };
-        let report = PoseReport {
-            t,
-            position: [f.state[0], f.state[1], z],
-            yaw: f.state[2],
-            covariance_xy_yaw: std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])),
-            z_variance,
-            lamps: match &located {
-                Ok(l) if !f.rejected_measurement => l.leds.iter().map(|l| l.id).collect(),
-                _ => Vec::new(),
-            },
+        let Some(report) = reporter.report(t, &f, &located) else {
+            continue;
         };
         let pose = report.pose_message(&frames);
         warn(pose_pub.publish(&pose));

@@ -157,7 +157,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut source = jobs(args)?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
-    let given_height_variance = cfg.lamp_position_sigma_m.powi(2);
+    let mut reporter = Reporter::new(&cfg);
     let mut results = match &args.mcap {
         Some(path) => Some(vlp_ros::ResultsBag::create(
             path,
@@ -192,8 +192,6 @@ pub fn run(args: &Args) -> Result<()> {
     let stdout = std::io::stdout();
     let start = Instant::now();
     let (mut frames, mut measured, mut predicted, mut tracked) = (0usize, 0usize, 0usize, 0usize);
-    // The last pose's height, for predicted frames in the MCAP output.
-    let mut last_z: Option<(f64, f64)> = None;
     loop {
         let batch: Vec<Job> = source.by_ref().take(chunk).collect();
         if batch.is_empty() {
@@ -239,12 +237,7 @@ pub fn run(args: &Args) -> Result<()> {
                     .context("cannot write to stdout")?;
                 continue;
             }
-            tracking
-                .locator_mut()
-                .set_motion(filter.predict_at(t).map(|x| CameraMotion {
-                    velocity_m_s: [x[3], x[4]],
-                    yaw_rate_rad_s: x[5],
-                }));
+            tracking.locator_mut().set_motion(motion_at(&filter, t));
             let located: Result<Located, String> = match input {
                 Err(e) => Err(e),
                 Ok(Input::Detected(d, dt)) => tracking
@@ -257,11 +250,7 @@ pub fn run(args: &Args) -> Result<()> {
                     out.result.map_err(|e| e.to_string())
                 }
             };
-            let measurement = located.as_ref().ok().map(|l| Measurement {
-                pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
-                covariance: l.pose.covariance_xy_yaw(),
-            });
-            let line = match filter.process(t, measurement.as_ref()) {
+            let line = match filter.process(t, measurement(&located).as_ref()) {
                 Ok(f) => {
                     let mut obj = match &located {
                         Ok(l) => crate::locate::success_line(image, l),
@@ -285,27 +274,9 @@ pub fn run(args: &Args) -> Result<()> {
                         Source::Measured => measured += 1,
                         Source::Predicted => predicted += 1,
                     }
-                    if let Ok(l) = &located {
-                        let z_var = if l.pose.z_estimated {
-                            l.pose.covariance[(3, 3)]
-                        } else {
-                            given_height_variance
-                        };
-                        last_z = Some((l.pose.position.z, z_var));
-                    }
-                    if let (Some(bag), Some((z, z_variance))) = (results.as_mut(), last_z) {
-                        let lamps = match &located {
-                            Ok(l) if !f.rejected_measurement => l.leds.iter().map(|l| l.id).collect(),
-                            _ => Vec::new(),
-                        };
-                        bag.record(&vlp_ros::PoseReport {
-                            t,
-                            position: [f.state[0], f.state[1], z],
-                            yaw: f.state[2],
-                            covariance_xy_yaw: std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])),
-                            z_variance,
-                            lamps,
-                        })?;
+                    let report = reporter.report(t, &f, &located);
+                    if let (Some(bag), Some(report)) = (results.as_mut(), report) {
+                        bag.record(&report)?;
                     }
                     obj
                 }
@@ -330,6 +301,72 @@ pub fn run(args: &Args) -> Result<()> {
         frames - measured - predicted
     );
     Ok(())
+}
+
+/// The velocity and turn rate the filter predicts at `t`: what the solver
+/// needs to see each lamp from where the camera was when its row was
+/// exposed.
+pub(crate) fn motion_at(filter: &PoseFilter, t: f64) -> Option<CameraMotion> {
+    filter.predict_at(t).map(|x| CameraMotion {
+        velocity_m_s: [x[3], x[4]],
+        yaw_rate_rad_s: x[5],
+    })
+}
+
+/// A located frame as the filter's measurement.
+pub(crate) fn measurement<E>(located: &Result<Located, E>) -> Option<Measurement> {
+    located.as_ref().ok().map(|l| Measurement {
+        pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
+        covariance: l.pose.covariance_xy_yaw(),
+    })
+}
+
+/// Turns the filter's output into the ROS 2 pose report (MCAP, live
+/// topics). The filter tracks x, y and yaw; the height comes from the last
+/// located frame: estimated with its variance, or given, trusted to the
+/// map's survey error.
+pub(crate) struct Reporter {
+    given_height_variance: f64,
+    height: Option<(f64, f64)>,
+}
+
+impl Reporter {
+    pub(crate) fn new(cfg: &LocatorConfig) -> Self {
+        Self {
+            given_height_variance: cfg.lamp_position_sigma_m.powi(2),
+            height: None,
+        }
+    }
+
+    /// The report of the frame at `t`; `None` until a frame has been located
+    /// (no height yet).
+    pub(crate) fn report<E>(
+        &mut self,
+        t: f64,
+        f: &vlp_track::Filtered,
+        located: &Result<Located, E>,
+    ) -> Option<vlp_ros::PoseReport> {
+        if let Ok(l) = located {
+            let z_variance = if l.pose.z_estimated {
+                l.pose.covariance[(3, 3)]
+            } else {
+                self.given_height_variance
+            };
+            self.height = Some((l.pose.position.z, z_variance));
+        }
+        let (z, z_variance) = self.height?;
+        Some(vlp_ros::PoseReport {
+            t,
+            position: [f.state[0], f.state[1], z],
+            yaw: f.state[2],
+            covariance_xy_yaw: std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])),
+            z_variance,
+            lamps: match located {
+                Ok(l) if !f.rejected_measurement => l.leds.iter().map(|l| l.id).collect(),
+                _ => Vec::new(),
+            },
+        })
+    }
 }
 
 /// A frame as read by a worker.

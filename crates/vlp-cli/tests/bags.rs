@@ -14,25 +14,8 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::vlp;
+use common::{drive_scenario, python_peer, s, vlp};
 use serde_json::Value;
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn python() -> Option<PathBuf> {
-    match std::env::var_os("VLP_PYTHON") {
-        Some(p) => Some(p.into()),
-        None if std::env::var_os("VLP_REQUIRE_PEERS").is_some() => {
-            panic!("VLP_REQUIRE_PEERS is set but VLP_PYTHON is not")
-        }
-        None => {
-            eprintln!("skipped: set VLP_PYTHON to a Python with rosbags and mcap-ros2-support (.ci/run does)");
-            None
-        }
-    }
-}
 
 fn peer(python: &Path, script: &str, args: &[&str]) -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers").join(script);
@@ -78,18 +61,7 @@ const TOPIC: &str = "/camera/image_raw";
 
 fn simulated_run(python: &Path) -> Run {
     let tmp = tempfile::tempdir().unwrap();
-    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
-    let scenario = tmp.path().join("drive.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "name = \"drive\"\nseed = 5\nframe_rate = 15.0\nmap_file = \"{}\"\ncamera_file = \"{}\"\n\
-             [trajectory]\nkind = \"path\"\nwaypoints = [[0.4, 0.5], [1.0, 0.6]]\nz = 0.25\nspeed = 0.3\nyaw_offset = 0.3\n",
-            s(&examples.join("map.toml")),
-            s(&examples.join("camera.yaml"))
-        ),
-    )
-    .unwrap();
+    let scenario = drive_scenario(tmp.path(), 5);
     let dir = tmp.path().join("drive");
     let out = vlp(&["simulate", s(&scenario), "-o", s(&dir)]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -132,7 +104,9 @@ fn ids(v: &Value) -> Vec<u64> {
 
 #[test]
 fn a_rosbags_bag_gives_the_poses_of_its_frames_as_png_files() {
-    let Some(py) = python() else { return };
+    let Some(py) = python_peer("rosbags and mcap-ros2-support") else {
+        return;
+    };
     let run = simulated_run(&py);
     let (map, cam) = (run.dir.join("map.toml"), run.dir.join("camera.yaml"));
     let common = ["--map", s(&map), "--camera", s(&cam)];
@@ -209,7 +183,9 @@ fn a_rosbags_bag_gives_the_poses_of_its_frames_as_png_files() {
 
 #[test]
 fn the_results_mcap_decodes_with_mcap_ros2_support() {
-    let Some(py) = python() else { return };
+    let Some(py) = python_peer("rosbags and mcap-ros2-support") else {
+        return;
+    };
     let run = simulated_run(&py);
     let (map, cam) = (run.dir.join("map.toml"), run.dir.join("camera.yaml"));
     let results = run.dir.join("results.mcap");

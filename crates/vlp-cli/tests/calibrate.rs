@@ -6,7 +6,7 @@ use std::path::Path;
 use vlp_core::{CameraInfo, LampMap};
 
 mod common;
-use common::vlp;
+use common::{s, vlp};
 
 fn ok(args: &[&str]) -> String {
     succeeds(vlp(args))
@@ -14,10 +14,6 @@ fn ok(args: &[&str]) -> String {
 
 fn fails(args: &[&str]) -> String {
     refused(vlp(args))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 /// `vlp calibrate METHOD --map MAP --camera CAM REST...`.

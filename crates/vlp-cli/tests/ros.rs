@@ -18,25 +18,8 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::vlp;
+use common::{drive_scenario, python_peer, s, vlp};
 use serde_json::Value;
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn python() -> Option<PathBuf> {
-    match std::env::var_os("VLP_PYTHON") {
-        Some(p) => Some(p.into()),
-        None if std::env::var_os("VLP_REQUIRE_PEERS").is_some() => {
-            panic!("VLP_REQUIRE_PEERS is set but VLP_PYTHON is not")
-        }
-        None => {
-            eprintln!("skipped: set VLP_PYTHON to a Python with eclipse-zenoh and rosbags (.ci/run does)");
-            None
-        }
-    }
-}
 
 /// Single-quoted for `sh`.
 fn q(text: &str) -> String {
@@ -45,20 +28,11 @@ fn q(text: &str) -> String {
 
 #[test]
 fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
-    let Some(py) = python() else { return };
+    let Some(py) = python_peer("eclipse-zenoh and rosbags") else {
+        return;
+    };
     let tmp = tempfile::tempdir().unwrap();
-    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
-    let scenario = tmp.path().join("drive.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "name = \"drive\"\nseed = 7\nframe_rate = 15.0\nmap_file = \"{}\"\ncamera_file = \"{}\"\n\
-             [trajectory]\nkind = \"path\"\nwaypoints = [[0.4, 0.5], [1.0, 0.6]]\nz = 0.25\nspeed = 0.3\nyaw_offset = 0.3\n",
-            s(&examples.join("map.toml")),
-            s(&examples.join("camera.yaml"))
-        ),
-    )
-    .unwrap();
+    let scenario = drive_scenario(tmp.path(), 7);
     let dir = tmp.path().join("drive");
     let out = vlp(&["simulate", s(&scenario), "-o", s(&dir), "--ideal"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -1,16 +1,10 @@
 //! `vlp train`, `vlp locate --model`, `vlp eval --model` and `vlp track` end to end.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::path::Path;
-
 use vlp_core::LampMap;
 
 mod common;
-use common::vlp;
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+use common::{drive_scenario, s, vlp};
 
 fn ok(args: &[&str]) -> String {
     let out = vlp(args);
@@ -153,19 +147,8 @@ fn track_writes_one_line_per_frame_with_time_source_and_covariance() {
 #[test]
 fn track_follows_the_lamps_windows_of_a_moving_robot_and_matches_whole_frame_search() {
     let tmp = tempfile::tempdir().unwrap();
-    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
     // The seed's platform, the robot driving 0.6 m at 0.3 m/s (30 frames).
-    let scenario = tmp.path().join("drive.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "name = \"drive\"\nseed = 3\nframe_rate = 15.0\nmap_file = \"{}\"\ncamera_file = \"{}\"\n\
-             [trajectory]\nkind = \"path\"\nwaypoints = [[0.4, 0.5], [1.0, 0.6]]\nz = 0.25\nspeed = 0.3\nyaw_offset = 0.3\n",
-            s(&examples.join("map.toml")),
-            s(&examples.join("camera.yaml"))
-        ),
-    )
-    .unwrap();
+    let scenario = drive_scenario(tmp.path(), 3);
     let dir = tmp.path().join("drive");
     ok(&["simulate", s(&scenario), "-o", s(&dir), "--ideal"]);
     let (map, cam) = (dir.join("map.toml"), dir.join("camera.yaml"));

@@ -1,5 +1,9 @@
-//! What the CLI tests share: running the `vlp` binary.
+//! What the CLI tests share: running the `vlp` binary, a path as text, the
+//! seed's platform with a driving robot, the Python peers. Each test
+//! binary uses a part of it.
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Runs `vlp` with `args` and returns what it did.
@@ -8,4 +12,42 @@ pub fn vlp(args: &[&str]) -> Output {
         .args(args)
         .output()
         .expect("run vlp")
+}
+
+/// A path as a command-line argument.
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Writes `dir/drive.toml`: the seed's platform, the robot driving 0.6 m at
+/// 0.3 m/s (30 frames at 15 frames/s), with the given seed.
+pub fn drive_scenario(dir: &Path, seed: u64) -> PathBuf {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
+    let scenario = dir.join("drive.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "name = \"drive\"\nseed = {seed}\nframe_rate = 15.0\nmap_file = \"{}\"\ncamera_file = \"{}\"\n\
+             [trajectory]\nkind = \"path\"\nwaypoints = [[0.4, 0.5], [1.0, 0.6]]\nz = 0.25\nspeed = 0.3\nyaw_offset = 0.3\n",
+            s(&examples.join("map.toml")),
+            s(&examples.join("camera.yaml"))
+        ),
+    )
+    .unwrap();
+    scenario
+}
+
+/// The Python of the interop peers (`VLP_PYTHON`), or `None` to skip; with
+/// `VLP_REQUIRE_PEERS` set (as `.ci/run` does) a missing one is a failure.
+pub fn python_peer(needs: &str) -> Option<PathBuf> {
+    match std::env::var_os("VLP_PYTHON") {
+        Some(p) => Some(p.into()),
+        None if std::env::var_os("VLP_REQUIRE_PEERS").is_some() => {
+            panic!("VLP_REQUIRE_PEERS is set but VLP_PYTHON is not")
+        }
+        None => {
+            eprintln!("skipped: set VLP_PYTHON to a Python with {needs} (.ci/run does)");
+            None
+        }
+    }
 }
