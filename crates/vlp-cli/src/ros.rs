@@ -10,9 +10,13 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use vlp_pipeline::{LocatorConfig, TrackingConfig, TrackingLocator};
 use vlp_ros::live::{Connection, GetPoseResponse, ImageSubscription, PoseServer, RosPublisher};
-use vlp_ros::msg::{Header, Image, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped, TfMessage, Time};
-use vlp_ros::results::{PoseReport, RosFrames, lamp_markers, recognised_markers, topics};
-use vlp_track::{FilterConfig, PoseFilter};
+use vlp_ros::msg::CameraInfo;
+use vlp_ros::msg::{
+    DiagnosticArray, DiagnosticStatus, Header, Image, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped,
+    TfMessage, Time,
+};
+use vlp_ros::results::{PoseReport, RosFrames, camera_info_message, lamp_markers, recognised_markers, topics};
+use vlp_track::{FilterConfig, PoseFilter, Source};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -94,12 +98,18 @@ pub struct CameraArgs {
     #[command(flatten)]
     net: Net,
     /// The frames: image files, or folders of them (name order).
-    #[arg(required = true)]
+    #[arg(required_unless_present = "scenario", conflicts_with = "scenario")]
     frames: Vec<PathBuf>,
+    /// Render the frames live from a scenario instead (a built-in, see `vlp simulate --list`, or a scenario TOML file), stamped and paced at the scenario's own frame times; its camera is published on camera_info.
+    #[arg(long, value_name = "SCENARIO")]
+    scenario: Option<String>,
+    /// The camera file (camera_info YAML) to publish on camera_info beside the image topic.
+    #[arg(long, value_name = "FILE")]
+    camera: Option<PathBuf>,
     /// The topic to publish on.
     #[arg(long, value_name = "TOPIC", default_value = "/camera/image_raw")]
     image_topic: String,
-    /// Frames per second.
+    /// Frames per second (image files).
     #[arg(long, value_name = "N", default_value_t = 15.0)]
     fps: f64,
     /// The image's frame id.
@@ -127,52 +137,151 @@ fn wall_time() -> f64 {
         .unwrap_or(0.0)
 }
 
+/// Where the camera node's frames come from.
+enum Frames {
+    Files(Vec<PathBuf>),
+    Simulated {
+        renderer: Box<vlp_sim::Renderer>,
+        frames: Vec<vlp_sim::FrameSpec>,
+        eight_bit: bool,
+    },
+}
+
+impl Frames {
+    fn len(&self) -> usize {
+        match self {
+            Self::Files(f) => f.len(),
+            Self::Simulated { frames, .. } => frames.len(),
+        }
+    }
+
+    /// Frame `i` and its time from the first, seconds.
+    fn get(&mut self, i: usize, fps: f64) -> Result<(vlp_core::Frame, f64)> {
+        match self {
+            Self::Files(files) => {
+                let path = files.get(i).context("no such frame")?;
+                Ok((vlp_io::read_frame(path)?, i as f64 / fps))
+            }
+            Self::Simulated {
+                renderer,
+                frames,
+                eight_bit,
+            } => {
+                let spec = frames.get(i).context("no such frame")?;
+                let t0 = frames.first().map_or(0.0, |f| f.t);
+                let (img, _) = renderer.render(spec)?;
+                let frame = if *eight_bit {
+                    vlp_core::Frame::Gray8(img.to_gray8_saturating())
+                } else {
+                    vlp_core::Frame::Gray16(img)
+                };
+                Ok((frame, spec.t - t0))
+            }
+        }
+    }
+
+    /// The time of one pass, seconds (the next pass's stamps start after it).
+    fn span_s(&self, fps: f64) -> f64 {
+        match self {
+            Self::Files(f) => f.len() as f64 / fps,
+            Self::Simulated { frames, .. } => {
+                let (first, last) = (frames.first().map_or(0.0, |f| f.t), frames.last().map_or(0.0, |f| f.t));
+                let step = if frames.len() > 1 {
+                    (last - first) / (frames.len() - 1) as f64
+                } else {
+                    1.0 / fps
+                };
+                last - first + step
+            }
+        }
+    }
+}
+
 fn camera(args: &CameraArgs) -> Result<()> {
     if !(args.fps.is_finite() && args.fps > 0.0) {
         bail!("--fps {}: must be a positive number", args.fps);
     }
-    let mut files = Vec::new();
-    for p in &args.frames {
-        files.extend(crate::calibrate::image_files(p)?);
-    }
+    let mut camera_file = match &args.camera {
+        Some(path) => Some(vlp_core::CameraInfo::load(path)?),
+        None => None,
+    };
+    let mut source = match &args.scenario {
+        Some(name) => {
+            let spec = match vlp_sim::builtin(name) {
+                Some(spec) => spec,
+                None if std::path::Path::new(name).exists() => vlp_sim::ScenarioSpec::load(name)?,
+                None => bail!("--scenario {name}: neither a built-in scenario (vlp simulate --list) nor a file"),
+            };
+            let scenario = spec.resolve()?;
+            if camera_file.is_none() {
+                camera_file = Some(scenario.camera.clone());
+            }
+            Frames::Simulated {
+                renderer: Box::new(vlp_sim::Renderer::new(scenario.renderer.clone())?),
+                eight_bit: scenario.spec.sensor.bit_depth == 8,
+                frames: scenario.frames,
+            }
+        }
+        None => {
+            let mut files = Vec::new();
+            for p in &args.frames {
+                files.extend(crate::calibrate::image_files(p)?);
+            }
+            Frames::Files(files)
+        }
+    };
     let node = args.net.connection().node(&args.net.namespace, "vlp_camera")?;
     let publisher = RosPublisher::<Image>::new(&node, &args.image_topic)?;
+    let info_topic = vlp_ros::results::camera_info_topic(&args.image_topic);
+    let info_pub = match &camera_file {
+        Some(_) => Some(RosPublisher::<CameraInfo>::new(&node, &info_topic)?),
+        None => None,
+    };
     let deadline = args.net.deadline()?;
     let wait_until = Instant::now() + Duration::from_secs_f64(args.wait.max(0.0));
-    while publisher.subscribers(&node) == 0 && Instant::now() < wait_until {
+    while node.subscribers(&args.image_topic) == 0 && Instant::now() < wait_until {
         std::thread::sleep(Duration::from_millis(50));
     }
-    let period = Duration::from_secs_f64(1.0 / args.fps);
     let start = Instant::now();
     let t0 = wall_time();
-    let mut sent = 0u64;
+    eprintln!(
+        "vlp ros camera: publishing {} frame(s) on {}, stamps from {t0:.6} s",
+        source.len(),
+        args.image_topic
+    );
+    let (mut sent, mut pass) = (0u64, 0.0);
     'frames: loop {
-        for path in &files {
+        for i in 0..source.len() {
             if deadline.is_some_and(|d| Instant::now() >= d) {
                 break 'frames;
             }
-            let frame = match vlp_io::read_frame(path) {
+            let (frame, offset_s) = match source.get(i, args.fps) {
                 Ok(f) => f,
                 Err(e) => {
-                    // One unreadable file is skipped, the stream goes on.
-                    eprintln!("vlp ros camera: {e}");
+                    // One unreadable frame is skipped, the stream goes on.
+                    eprintln!("vlp ros camera: frame {i}: {e:#}");
                     continue;
                 }
             };
-            let due = start + period.mul_f64(sent as f64);
+            let t = pass + offset_s;
+            let due = start + Duration::from_secs_f64(t.max(0.0));
             if let Some(wait) = due.checked_duration_since(Instant::now()) {
                 std::thread::sleep(wait);
             }
             let header = Header {
-                stamp: Time::from_secs(t0 + sent as f64 / args.fps),
+                stamp: Time::from_secs(t0 + t),
                 frame_id: args.frame_id.clone(),
             };
+            if let (Some(info_pub), Some(cam)) = (&info_pub, &camera_file) {
+                warn(info_pub.publish(&camera_info_message(cam, header.clone())));
+            }
             publisher.publish(&vlp_ros::image_from_frame(&frame, header))?;
             sent += 1;
         }
         if !args.repeat {
             break;
         }
+        pass += source.span_s(args.fps);
     }
     eprintln!(
         "vlp ros camera: {sent} frame(s) published on {} in {:.1} s",
@@ -186,6 +295,76 @@ fn camera(args: &CameraArgs) -> Result<()> {
 fn warn(sent: Result<(), vlp_ros::live::LiveError>) {
     if let Err(e) = sent {
         eprintln!("vlp ros locator: {e}");
+    }
+}
+
+/// What `/diagnostics` reports, counted over each period of a second.
+#[derive(Default)]
+struct Health {
+    received: u64,
+    image_errors: u64,
+    measured: u64,
+    predicted: u64,
+    unlocated: u64,
+    busy_s: f64,
+    worst_s: f64,
+    last_image: Option<Instant>,
+    last: String,
+    lamps: usize,
+    total_received: u64,
+    total_published: u64,
+}
+
+impl Health {
+    /// The status of the period, then a fresh period.
+    fn report(&mut self, topic: &str, period_s: f64, hardware: &str) -> DiagnosticStatus {
+        let (level, message) = match self.last_image {
+            None => (DiagnosticStatus::STALE, format!("no image on {topic} yet")),
+            Some(at) if at.elapsed().as_secs_f64() > 2.0 => (
+                DiagnosticStatus::STALE,
+                format!("no image on {topic} for {:.1} s", at.elapsed().as_secs_f64()),
+            ),
+            Some(_) if self.image_errors > 0 && self.received == self.image_errors => (
+                DiagnosticStatus::ERROR,
+                format!("no image could be read: {}", self.last),
+            ),
+            Some(_) if self.unlocated > 0 || self.predicted > 0 || self.image_errors > 0 => {
+                (DiagnosticStatus::WARN, self.last.clone())
+            }
+            Some(_) => (DiagnosticStatus::OK, self.last.clone()),
+        };
+        let processed = (self.measured + self.predicted + self.unlocated).max(1);
+        let values = [
+            ("images per second", format!("{:.1}", self.received as f64 / period_s)),
+            ("measured", self.measured.to_string()),
+            ("predicted", self.predicted.to_string()),
+            ("not located", self.unlocated.to_string()),
+            ("unreadable images", self.image_errors.to_string()),
+            ("lamps in view", self.lamps.to_string()),
+            (
+                "mean time per image, ms",
+                format!("{:.2}", self.busy_s * 1e3 / processed as f64),
+            ),
+            ("longest time per image, ms", format!("{:.2}", self.worst_s * 1e3)),
+            ("images received", self.total_received.to_string()),
+            ("poses published", self.total_published.to_string()),
+        ]
+        .map(|(k, v)| (k.to_owned(), v));
+        *self = Self {
+            last_image: self.last_image,
+            last: std::mem::take(&mut self.last),
+            lamps: self.lamps,
+            total_received: self.total_received,
+            total_published: self.total_published,
+            ..Self::default()
+        };
+        DiagnosticStatus {
+            level,
+            name: "vlp: locator".into(),
+            message,
+            hardware_id: hardware.to_owned(),
+            values: values.into(),
+        }
     }
 }
 
@@ -222,7 +401,11 @@ fn locator(args: &LocatorArgs) -> Result<()> {
     let tf_pub = RosPublisher::<TfMessage>::new(&node, topics::TF)?;
     let path_pub = RosPublisher::<Path>::new(&node, topics::PATH)?;
     let marker_pub = RosPublisher::<MarkerArray>::new(&node, topics::MARKERS)?;
+    let diag_pub = RosPublisher::<DiagnosticArray>::new(&node, topics::DIAGNOSTICS)?;
     let server = PoseServer::new(&node, "/vlp/get_pose")?;
+    let mut health = Health::default();
+    let mut last_diag = Instant::now();
+    let mut hardware = String::new();
     let deadline = args.net.deadline()?;
 
     let mut path = Path {
@@ -244,6 +427,18 @@ fn locator(args: &LocatorArgs) -> Result<()> {
     loop {
         if deadline.is_some_and(|d| Instant::now() >= d) {
             break;
+        }
+        let period = last_diag.elapsed().as_secs_f64();
+        if period >= 1.0 {
+            let status = health.report(&args.image_topic, period, &hardware);
+            warn(diag_pub.publish(&DiagnosticArray {
+                header: Header {
+                    stamp: Time::from_secs(wall_time()),
+                    frame_id: String::new(),
+                },
+                status: vec![status],
+            }));
+            last_diag = Instant::now();
         }
         // The map's lamps every few seconds, for viewers that join late.
         if last_lamps.is_none_or(|t| t.elapsed() >= Duration::from_secs(5)) {
@@ -296,7 +491,11 @@ fn locator(args: &LocatorArgs) -> Result<()> {
             continue;
         };
         received += 1;
-        let t = msg.header.stamp.as_secs();
+        let begun = Instant::now();
+        health.received += 1;
+        health.total_received += 1;
+        health.last_image = Some(begun);
+        let t = msg.stamp_s();
         if last_t.is_some_and(|last| t < last) {
             // Time went back (a bag played again, a camera restarted): start over.
             tracking = new_tracker()?;
@@ -304,22 +503,45 @@ fn locator(args: &LocatorArgs) -> Result<()> {
             path.poses.clear();
         }
         last_t = Some(t);
-        let frame = match vlp_ros::frame_from_image(&msg) {
+        let frame = match msg.to_frame() {
             Ok(f) => f,
             Err(e) => {
                 eprintln!("vlp ros locator: image at {t:.3} s: {e}");
+                health.image_errors += 1;
+                health.last = format!("image at {t:.3} s: {e}");
                 continue;
             }
         };
+        hardware.clone_from(msg.frame_id());
         tracking.locator_mut().set_motion(crate::track::motion_at(&filter, t));
         let located = tracking.process(&frame, t).result;
-        let Ok(f) = filter.process(t, crate::track::measurement(&located).as_ref()) else {
+        let filtered = filter.process(t, crate::track::measurement(&located).as_ref());
+        let busy = begun.elapsed().as_secs_f64();
+        health.busy_s += busy;
+        health.worst_s = health.worst_s.max(busy);
+        let report = filtered.as_ref().ok().and_then(|f| reporter.report(t, f, &located));
+        let (Ok(f), Some(report)) = (filtered, report) else {
             // Neither measured nor honestly predictable: nothing published.
+            health.unlocated += 1;
+            health.lamps = located.as_ref().map_or(0, |p| p.leds.len());
+            health.last = match &located {
+                Err(e) => format!("not located: {e}"),
+                Ok(_) => "not located".into(),
+            };
             continue;
         };
-        let Some(report) = reporter.report(t, &f, &located) else {
-            continue;
-        };
+        match f.source {
+            Source::Measured => {
+                health.measured += 1;
+                health.last = format!("located with {} lamp(s)", report.lamps.len());
+            }
+            Source::Predicted => {
+                health.predicted += 1;
+                health.last = "bridging by prediction: fewer than 2 lamps recognised".into();
+            }
+        }
+        health.lamps = report.lamps.len();
+        health.total_published += 1;
         let pose = report.pose_message(&frames);
         warn(pose_pub.publish(&pose));
         warn(tf_pub.publish(&report.tf_message(&frames)));

@@ -148,11 +148,159 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
         answer["ok"] == true || answer["message"].as_str().unwrap().starts_with("no pose for"),
         "{answer}"
     );
+    // The graph as a C++ node sees it: the peer listened only on each
+    // type's exact Jazzy hash, so every topic that brought messages keyed
+    // them with the right hash; the tokens put the entities in one node.
+    let graph = lines
+        .iter()
+        .find(|l| l.get("tokens").is_some())
+        .unwrap_or_else(|| panic!("no graph from the peer: {lines:?}"));
+    for (topic, n) in graph["counts"].as_object().unwrap() {
+        assert!(
+            n.as_u64().unwrap() > 0,
+            "nothing on {topic} with its Jazzy hash: {graph}"
+        );
+    }
+    let tokens: Vec<Vec<&str>> = graph["tokens"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap().split('/').collect())
+        .collect();
+    let node = tokens
+        .iter()
+        .find(|t| t.len() == 9 && t[5] == "NN" && t[8] == "vlp_locator")
+        .unwrap_or_else(|| panic!("no node token for vlp_locator: {graph}"));
+    let of_node = |kind: &str, name: &str| {
+        tokens
+            .iter()
+            .filter(|t| t.len() == 13 && t[5] == kind && t[9] == name && t[2] == node[2] && t[3] == node[3])
+            .count()
+    };
+    assert_eq!(of_node("MP", "%vlp%pose"), 1, "{graph}");
+    assert_eq!(of_node("SS", "%vlp%get_pose"), 1, "{graph}");
+    // Image and CompressedImage.
+    assert_eq!(of_node("MS", "%camera%image_raw"), 2, "{graph}");
     eprintln!(
-        "{} poses for {} frames over Zenoh, at most {:.2} mm from the truth; location request: ok {}",
+        "{} poses for {} frames over Zenoh, at most {:.2} mm from the truth; location request: ok {}; \
+         messages by exact hash: {}",
         poses.len(),
         truth.len(),
         worst * 1e3,
-        answer["ok"]
+        answer["ok"],
+        graph["counts"]
+    );
+}
+
+#[test]
+fn the_camera_node_renders_a_scenario_that_the_locator_locates() {
+    let Some(py) = python_peer("eclipse-zenoh and rosbags") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = drive_scenario(tmp.path(), 11);
+    // The same drive with a perfect installation, as a scenario file of its
+    // own: the camera node renders it, `vlp simulate` writes its map,
+    // camera file and truth.
+    let out = vlp(&["simulate", s(&scenario), "--ideal", "--print"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ideal = tmp.path().join("ideal.toml");
+    std::fs::write(&ideal, &out.stdout).unwrap();
+    let dir = tmp.path().join("drive");
+    let out = vlp(&["simulate", s(&ideal), "-o", s(&dir)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let truth: Vec<Value> = std::fs::read_to_string(dir.join("truth.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+
+    let port = 17448;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    // Zenoh peers do not route between other peers: the camera connects to
+    // the locator as well as to the Python peer (a full mesh; a router
+    // would do it in a real installation).
+    let locator_end = format!("tcp/127.0.0.1:{}", port + 1);
+    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
+    let bin = q(env!("CARGO_BIN_EXE_vlp"));
+    let camera_log = tmp.path().join("camera.log");
+    let locator_log = tmp.path().join("locator.log");
+    let script = format!(
+        "ip link set lo up && (timeout 60 {py} {peer} --listen-only 30 {port} & peer=$!; sleep 1; \
+         {bin} ros locator --map {map} --camera {cam} --connect {endpoint} --listen {locator_end} --duration 28 \
+         > {llog} 2>&1 & timeout 40 {bin} ros camera --scenario {ideal} --connect {endpoint} --connect {locator_end} \
+         --wait 20 > {clog} 2>&1; \
+         status=$?; wait $peer; exit $status)",
+        py = q(s(&py)),
+        peer = q(s(&peer)),
+        map = q(s(&dir.join("map.toml"))),
+        cam = q(s(&dir.join("camera.yaml"))),
+        ideal = q(s(&ideal)),
+        llog = q(s(&locator_log)),
+        clog = q(s(&camera_log)),
+    );
+    let out = Command::new("unshare")
+        .args(["-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let camera = std::fs::read_to_string(&camera_log).unwrap_or_default();
+    let locator = std::fs::read_to_string(&locator_log).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "peer: {}\ncamera: {camera}\nlocator: {locator}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let t0: f64 = camera
+        .split("stamps from ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no start stamp in the camera's log: {camera}"));
+    let first_t = truth[0]["t"].as_f64().unwrap();
+    let lines: Vec<Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let poses: Vec<&Value> = lines.iter().filter(|l| l.get("t").is_some()).collect();
+    assert!(
+        poses.len() * 10 >= truth.len() * 8,
+        "{} poses for {} frames\ncamera: {camera}\nlocator: {locator}",
+        poses.len(),
+        truth.len()
+    );
+    let mut worst: f64 = 0.0;
+    for p in &poses {
+        let t = p["t"].as_f64().unwrap() - t0 + first_t;
+        let truth = truth
+            .iter()
+            .min_by(|a, b| {
+                let d = |v: &Value| (v["t"].as_f64().unwrap() - t).abs();
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap();
+        assert!(
+            (truth["t"].as_f64().unwrap() - t).abs() < 1e-3,
+            "pose {p} at no frame's time"
+        );
+        let err = (p["x"].as_f64().unwrap() - truth["x"].as_f64().unwrap())
+            .hypot(p["y"].as_f64().unwrap() - truth["y"].as_f64().unwrap());
+        assert!(err < 0.02, "pose {p} is {err} m from the truth {truth}");
+        worst = worst.max(err);
+    }
+    let counts = &lines
+        .iter()
+        .find(|l| l.get("counts").is_some())
+        .unwrap_or_else(|| panic!("no counts from the peer: {lines:?}"))["counts"];
+    // camera_info with each image, under sensor_msgs/CameraInfo's Jazzy hash.
+    assert!(
+        counts["/camera/camera_info"].as_u64().unwrap() >= truth.len() as u64,
+        "{counts}"
+    );
+    eprintln!(
+        "camera node from a scenario: {} poses for {} frames, at most {:.2} mm from the truth; {counts}",
+        poses.len(),
+        truth.len(),
+        worst * 1e3
     );
 }

@@ -1,23 +1,33 @@
-//! Live ROS 2 over Zenoh: `ros2-client`'s Zenoh backend, which speaks the
-//! wire format of `rmw_zenoh` (ROS 2 Jazzy and later): key expressions
-//! `<domain>/<topic>/<type>/<type hash>`, liveliness tokens for the ROS
-//! graph, CDR payloads. No ROS installation is needed.
+//! Live ROS 2 over Zenoh in the wire format of `rmw_zenoh` (ROS 2 Jazzy
+//! and later): data on `<domain>/<name>/<type>/<type hash>`, a liveliness
+//! token per node and entity under `@ros2_lv` for the ROS graph, CDR
+//! payloads with `rmw_zenoh`'s attachment (sequence number, source time,
+//! gid). No ROS installation is needed.
 //!
-//! Messages are encoded by this crate's own CDR codec ([`crate::cdr`]) and
-//! handed to the middleware as they are. A limitation of `ros2-client`
-//! 0.12 (its ADR-0007): it knows the REP-2016 type hash of only a few
-//! types and puts a placeholder in the keys of the others, so C++
-//! `rmw_zenoh` subscribers, which listen on their exact hash, do not yet
-//! receive vlp's topics; subscribers here listen on any hash, so vlp
-//! receives from every publisher.
+//! The node itself, its graph view and its parameter services come from
+//! `ros2-client`'s Zenoh backend. vlp's publishers, subscriptions and its
+//! service are its own, on the same Zenoh session and node: `ros2-client`
+//! 0.12 puts a placeholder where a REP-2016 type hash belongs for most
+//! types, and a C++ node only hears keys with the exact hash. Here every
+//! key and token carries the hash computed from the message's definition
+//! ([`crate::typehash`]). Subscriptions listen on any hash (and on both
+//! `Image` and `CompressedImage`), so vlp hears every publisher.
 
 use std::marker::PhantomData;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 
-use ros2_client::zenoh::{Node, Publisher, Server, Subscription};
-use ros2_client::{Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile, ServiceTypeName};
-use serde::{Deserialize, Serialize};
+use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+use sha2::{Digest, Sha256};
+use zenoh::Wait;
+use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::query::{Query, Queryable};
+use zenoh::sample::Sample;
 
-use crate::msg::{Header, Image, Message, PoseWithCovarianceStamped, Time};
+use crate::msg::{CompressedImage, Image, Message, PoseWithCovarianceStamped, get_pose};
+use crate::typehash;
 
 /// What went wrong on the ROS 2 side.
 #[derive(Debug, thiserror::Error)]
@@ -82,7 +92,7 @@ impl Connection {
     }
 
     /// Opens the Zenoh session and a node `name` in `namespace`.
-    pub fn node(&self, namespace: &str, name: &str) -> Result<Node, LiveError> {
+    pub fn node(&self, namespace: &str, name: &str) -> Result<RosNode, LiveError> {
         let mut options = ContextOptions::new().domain_id(self.domain_id);
         if let Some(c) = self.config()? {
             options = options.zenoh_config(c);
@@ -90,157 +100,302 @@ impl Connection {
         let context = Context::with_options(options).map_err(|e| setup("zenoh session")(e.to_string()))?;
         let node_name = NodeName::new(namespace, name)
             .map_err(|e| setup(format!("node name {namespace}/{name}"))(e.to_string()))?;
-        context
-            .new_node(node_name, NodeOptions::new().enable_rosout(false))
-            .map_err(|e| setup(format!("node {name}"))(e.to_string()))
+        let node = context
+            .new_node(node_name.clone(), NodeOptions::new().enable_rosout(false))
+            .map_err(|e| setup(format!("node {name}"))(e.to_string()))?;
+        Ok(RosNode {
+            session: context.session().clone(),
+            zid: context.session().zid().to_string(),
+            domain_id: self.domain_id,
+            namespace: node_name.namespace().to_owned(),
+            name: node_name.base_name().to_owned(),
+            next_entity: AtomicU64::new(FIRST_ENTITY_ID),
+            node,
+            _context: context,
+        })
     }
 }
 
-/// A topic name, validated (`/vlp/pose` or `vlp/pose`).
-fn topic_name(topic: &str) -> Result<Name, LiveError> {
-    let t = topic.trim_start_matches('/');
-    let (ns, base) = match t.rsplit_once('/') {
-        Some((ns, base)) => (format!("/{ns}"), base),
-        None => ("/".to_owned(), t),
-    };
-    Name::new(&ns, base).map_err(|e| setup(format!("topic name {topic}"))(e.to_string()))
+/// vlp's entity ids, clear of those `ros2-client` numbers from 0 for the
+/// node's own entities (its parameter services).
+const FIRST_ENTITY_ID: u64 = 1 << 20;
+
+/// The compact QoS of `rmw_zenoh`'s tokens: reliable, volatile, keep the
+/// last 10 (the ROS 2 default, the rest at their defaults).
+const QOS_DEFAULT: &str = "::,10:,:,:,,";
+
+/// A ROS 2 node on a Zenoh session.
+pub struct RosNode {
+    node: ros2_client::zenoh::Node,
+    session: zenoh::Session,
+    zid: String,
+    domain_id: u16,
+    namespace: String,
+    name: String,
+    next_entity: AtomicU64,
+    _context: Context,
 }
 
-/// `package/msg/Type` as the middleware names it.
-fn type_name<M: Message>() -> MessageTypeName {
-    let package = M::TYPE.split('/').next().unwrap_or_default();
-    let name = M::TYPE.rsplit('/').next().unwrap_or_default();
-    MessageTypeName::new(package, name)
+/// One entity's keys: where its data goes, its liveliness token, its gid.
+struct Entity {
+    key: String,
+    _token: LivelinessToken,
+    gid: [u8; 16],
 }
 
-/// A payload this crate has encoded, passed through the middleware's
-/// serde-based CDR writer unchanged: that writer puts the encapsulation
-/// header in front and writes `serialize_bytes` as the bare bytes.
-struct Encoded(Vec<u8>);
-
-impl Serialize for Encoded {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_bytes(self.0.get(4..).unwrap_or_default())
+impl RosNode {
+    /// The node's fully qualified name.
+    pub fn fully_qualified_name(&self) -> String {
+        self.node.fully_qualified_name()
     }
+
+    /// A name resolved against the node's namespace (absolute names are
+    /// kept), checked to be a ROS name.
+    pub fn resolve(&self, name: &str) -> Result<String, LiveError> {
+        let full = if name.starts_with('/') {
+            name.to_owned()
+        } else {
+            format!("{}/{name}", self.namespace.trim_end_matches('/'))
+        };
+        let ok = full.len() > 1
+            && !full.ends_with('/')
+            && !full.contains("//")
+            && full[1..].split('/').all(|part| {
+                part.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+                    && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+            });
+        if ok {
+            Ok(full)
+        } else {
+            Err(setup(format!("name {name}"))(
+                "a ROS name is /-separated parts of letters, digits and _, each not starting with a digit".into(),
+            ))
+        }
+    }
+
+    /// Subscriptions the graph shows on `topic` (resolved).
+    pub fn subscribers(&self, topic: &str) -> usize {
+        self.resolve(topic).map_or(0, |t| self.node.subscription_count(&t))
+    }
+
+    /// Declares an entity of `kind` (`MP`, `MS`, `SS`) on `name` (resolved)
+    /// with the DDS type name and hash.
+    fn entity(&self, kind: &str, name: &str, dds_type: &str, hash: &str) -> Result<Entity, LiveError> {
+        let mangle = |s: &str| {
+            if s.is_empty() {
+                "%".to_owned()
+            } else {
+                s.replace('/', "%")
+            }
+        };
+        let id = self.next_entity.fetch_add(1, Ordering::Relaxed);
+        // The node is the only one of its context: ros2-client numbers it 0.
+        let token_key = format!(
+            "@ros2_lv/{domain}/{zid}/0/{id}/{kind}/%/{ns}/{node}/{name}/{dds_type}/{hash}/{QOS_DEFAULT}",
+            domain = self.domain_id,
+            zid = self.zid,
+            ns = mangle(&self.namespace),
+            node = mangle(&self.name),
+            name = mangle(name),
+        );
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(token_key.clone())
+            .wait()
+            .map_err(|e| setup(format!("liveliness token {token_key}"))(e.to_string()))?;
+        let digest = Sha256::digest(token_key.as_bytes());
+        let mut gid = [0u8; 16];
+        gid.copy_from_slice(&digest[..16]);
+        Ok(Entity {
+            key: format!("{}/{}/{dds_type}/{hash}", self.domain_id, name.trim_matches('/')),
+            _token: token,
+            gid,
+        })
+    }
+}
+
+/// `pkg/msg/Type` as DDS names it: `pkg::msg::dds_::Type_`.
+fn dds_name(type_name: &str) -> String {
+    let mut parts: Vec<&str> = type_name.split('/').collect();
+    let last = parts.pop().unwrap_or_default();
+    format!("{}::dds_::{last}_", parts.join("::"))
+}
+
+fn hash_of<M: Message>() -> Result<String, LiveError> {
+    typehash::message_hash(M::TYPE, M::DEFINITION)
+        .map_err(|e| setup(format!("type hash of {}", M::TYPE))(e.to_string()))
+}
+
+/// `rmw_zenoh`'s attachment: sequence number and source time (i64 LE),
+/// then the gid as a length-prefixed array (zenoh-ext's layout).
+fn attachment(sequence: i64, gid: &[u8; 16]) -> Vec<u8> {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
+    let mut a = Vec::with_capacity(33);
+    a.extend_from_slice(&sequence.to_le_bytes());
+    a.extend_from_slice(&now.to_le_bytes());
+    a.push(16);
+    a.extend_from_slice(gid);
+    a
+}
+
+/// The sequence number and gid of an attachment.
+fn parse_attachment(a: &[u8]) -> Option<(i64, [u8; 16])> {
+    let sequence = i64::from_le_bytes(a.get(..8)?.try_into().ok()?);
+    if a.get(16) != Some(&16) {
+        return None;
+    }
+    let gid = a.get(17..33)?.try_into().ok()?;
+    Some((sequence, gid))
 }
 
 /// A publisher of `M` on one topic.
 pub struct RosPublisher<M: Message> {
     topic: String,
-    inner: Publisher<Encoded>,
+    publisher: Publisher<'static>,
+    entity: Entity,
+    sequence: AtomicI64,
     _m: PhantomData<fn(&M)>,
 }
 
 impl<M: Message> RosPublisher<M> {
     /// Advertises `topic` on `node`.
-    pub fn new(node: &Node, topic: &str) -> Result<Self, LiveError> {
-        let t = node.create_topic(&topic_name(topic)?, type_name::<M>(), &QosProfile::publisher_default());
-        let inner = node
-            .create_publisher::<Encoded>(&t, None)
-            .map_err(|e| setup(format!("publisher {topic}"))(e.to_string()))?;
+    pub fn new(node: &RosNode, topic: &str) -> Result<Self, LiveError> {
+        let name = node.resolve(topic)?;
+        let entity = node.entity("MP", &name, &dds_name(M::TYPE), &hash_of::<M>()?)?;
+        let publisher = node
+            .session
+            .declare_publisher(entity.key.clone())
+            .wait()
+            .map_err(|e| setup(format!("publisher {name}"))(e.to_string()))?;
         Ok(Self {
-            topic: topic.to_owned(),
-            inner,
+            topic: name,
+            publisher,
+            entity,
+            sequence: AtomicI64::new(0),
             _m: PhantomData,
         })
     }
 
+    /// The data key (`<domain>/<topic>/<type>/<hash>`).
+    pub fn key(&self) -> &str {
+        &self.entity.key
+    }
+
     /// Sends one message.
     pub fn publish(&self, msg: &M) -> Result<(), LiveError> {
-        self.inner
-            .publish(Encoded(msg.to_cdr()))
+        let sequence = self.sequence.fetch_add(1, Ordering::Relaxed) + 1;
+        self.publisher
+            .put(msg.to_cdr())
+            .attachment(attachment(sequence, &self.entity.gid))
+            .wait()
             .map_err(|e| LiveError::Transport {
                 topic: self.topic.clone(),
                 message: e.to_string(),
             })
     }
-
-    /// Subscribers seen on the topic.
-    pub fn subscribers(&self, node: &Node) -> usize {
-        self.inner.get_subscription_count(node)
-    }
 }
 
-#[derive(Deserialize)]
-struct WireTime {
-    sec: i32,
-    nanosec: u32,
+/// An image from the camera topic.
+#[derive(Debug, Clone)]
+pub enum LiveImage {
+    /// `sensor_msgs/Image`.
+    Raw(Image),
+    /// `sensor_msgs/CompressedImage` (PNG or JPEG).
+    Compressed(CompressedImage),
 }
 
-#[derive(Deserialize)]
-struct WireHeader {
-    stamp: WireTime,
-    frame_id: String,
-}
-
-#[derive(Deserialize)]
-struct WireImage {
-    header: WireHeader,
-    height: u32,
-    width: u32,
-    encoding: String,
-    is_bigendian: u8,
-    step: u32,
-    data: Vec<u8>,
-}
-
-/// A subscription to a `sensor_msgs/msg/Image` topic.
-pub struct ImageSubscription {
-    topic: String,
-    inner: Subscription<WireImage>,
-}
-
-impl ImageSubscription {
-    /// Subscribes to `topic` on `node` (from publishers of any type hash).
-    pub fn new(node: &Node, topic: &str) -> Result<Self, LiveError> {
-        let t = node.create_topic(&topic_name(topic)?, type_name::<Image>(), &QosProfile::default());
-        let inner = node
-            .create_subscription::<WireImage>(&t, None)
-            .map_err(|e| setup(format!("subscription {topic}"))(e.to_string()))?;
-        Ok(Self {
-            topic: topic.to_owned(),
-            inner,
-        })
+impl LiveImage {
+    /// The header stamp, seconds.
+    pub fn stamp_s(&self) -> f64 {
+        match self {
+            Self::Raw(m) => m.header.stamp.as_secs(),
+            Self::Compressed(m) => m.header.stamp.as_secs(),
+        }
     }
 
-    /// The next image if one has arrived; `Err` for one that does not
-    /// decode (the subscription goes on).
-    pub fn try_take(&self) -> Result<Option<Image>, LiveError> {
-        match self.inner.try_take() {
-            Ok(Some((m, _))) => Ok(Some(Image {
-                header: Header {
-                    stamp: Time {
-                        sec: m.header.stamp.sec,
-                        nanosec: m.header.stamp.nanosec,
-                    },
-                    frame_id: m.header.frame_id,
-                },
-                height: m.height,
-                width: m.width,
-                encoding: m.encoding,
-                is_bigendian: m.is_bigendian,
-                step: m.step,
-                data: m.data,
-            })),
-            Ok(None) => Ok(None),
-            Err(e) => Err(LiveError::Transport {
-                topic: self.topic.clone(),
-                message: e.to_string(),
-            }),
+    /// The header's frame id (the camera's optical frame).
+    pub fn frame_id(&self) -> &String {
+        match self {
+            Self::Raw(m) => &m.header.frame_id,
+            Self::Compressed(m) => &m.header.frame_id,
+        }
+    }
+
+    /// The frame it carries.
+    pub fn to_frame(&self) -> Result<vlp_core::Frame, crate::ImageMsgError> {
+        match self {
+            Self::Raw(m) => crate::frame_from_image(m),
+            Self::Compressed(m) => crate::frame_from_compressed(m),
         }
     }
 }
 
-/// The seed's location request: `vlp_msgs/srv/GetPose` (an empty request;
-/// the response is the latest pose, whether it is current, and why not).
-/// The service definition ships in `ros/vlp_msgs` for ROS 2 clients.
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, Default)]
-pub struct GetPoseRequest {
-    // An empty request is one byte on the wire (the IDL's placeholder).
-    structure_needs_at_least_one_member: u8,
+/// A subscription to an image topic: `sensor_msgs/Image` or
+/// `sensor_msgs/CompressedImage` from publishers of any type hash. Only
+/// the newest image is kept: a locator that falls behind takes the latest
+/// frame, not a queue of old ones.
+pub struct ImageSubscription {
+    topic: String,
+    subscriber: Subscriber<RingChannelHandler<Sample>>,
+    _tokens: [Entity; 2],
 }
 
-/// The service's response, encoded by this crate.
+impl ImageSubscription {
+    /// Subscribes to `topic` on `node`.
+    pub fn new(node: &RosNode, topic: &str) -> Result<Self, LiveError> {
+        let name = node.resolve(topic)?;
+        let raw = node.entity("MS", &name, &dds_name(Image::TYPE), &hash_of::<Image>()?)?;
+        let compressed = node.entity(
+            "MS",
+            &name,
+            &dds_name(CompressedImage::TYPE),
+            &hash_of::<CompressedImage>()?,
+        )?;
+        let key = format!("{}/{}/*/*", node.domain_id, name.trim_matches('/'));
+        let subscriber = node
+            .session
+            .declare_subscriber(key)
+            .with(RingChannel::new(1))
+            .wait()
+            .map_err(|e| setup(format!("subscription {name}"))(e.to_string()))?;
+        Ok(Self {
+            topic: name,
+            subscriber,
+            _tokens: [raw, compressed],
+        })
+    }
+
+    /// The newest image if one has arrived since the last call; `Err` for
+    /// one that does not decode or is of another type (the subscription
+    /// goes on).
+    pub fn try_take(&self) -> Result<Option<LiveImage>, LiveError> {
+        let error = |message: String| LiveError::Transport {
+            topic: self.topic.clone(),
+            message,
+        };
+        let Some(sample) = self.subscriber.try_recv().map_err(|e| error(e.to_string()))? else {
+            return Ok(None);
+        };
+        let payload = sample.payload().to_bytes();
+        let key = sample.key_expr().as_str();
+        // `<domain>/<topic>/<type>/<hash>`: the type is the last but one part.
+        let ty = key.rsplit('/').nth(1).unwrap_or_default();
+        if ty == dds_name(Image::TYPE) {
+            Image::from_cdr(&payload).map(|m| Some(LiveImage::Raw(m)))
+        } else if ty == dds_name(CompressedImage::TYPE) {
+            CompressedImage::from_cdr(&payload).map(|m| Some(LiveImage::Compressed(m)))
+        } else {
+            return Err(error(format!("{key}: not an Image or CompressedImage")));
+        }
+        .map_err(|e| error(e.to_string()))
+    }
+}
+
+/// The response of the seed's location request, `vlp_msgs/srv/GetPose`
+/// (see [`get_pose`]).
 pub struct GetPoseResponse {
     /// A pose is known and current.
     pub ok: bool,
@@ -265,18 +420,28 @@ impl GetPoseResponse {
 /// A server of `vlp_msgs/srv/GetPose`.
 pub struct PoseServer {
     name: String,
-    inner: Server<GetPoseRequest, Encoded>,
+    queryable: Queryable<FifoChannelHandler<Query>>,
+    _entity: Arc<Entity>,
 }
 
 impl PoseServer {
     /// Offers the service `name` on `node`.
-    pub fn new(node: &Node, name: &str) -> Result<Self, LiveError> {
-        let inner = node
-            .create_server::<GetPoseRequest, Encoded>(&topic_name(name)?, &ServiceTypeName::new("vlp_msgs", "GetPose"))
+    pub fn new(node: &RosNode, name: &str) -> Result<Self, LiveError> {
+        let name = node.resolve(name)?;
+        let hash = typehash::service_hash(get_pose::TYPE, get_pose::REQUEST, get_pose::RESPONSE)
+            .map_err(|e| setup(format!("type hash of {}", get_pose::TYPE))(e.to_string()))?;
+        let dds = dds_name(get_pose::TYPE);
+        let entity = node.entity("SS", &name, &dds, &hash)?;
+        let queryable = node
+            .session
+            .declare_queryable(entity.key.clone())
+            .complete(true)
+            .wait()
             .map_err(|e| setup(format!("service {name}"))(e.to_string()))?;
         Ok(Self {
-            name: name.to_owned(),
-            inner,
+            name,
+            queryable,
+            _entity: Arc::new(entity),
         })
     }
 
@@ -289,18 +454,55 @@ impl PoseServer {
             topic: self.name.clone(),
             message,
         };
-        loop {
-            match self.inner.try_receive_request() {
-                Ok(Some((id, _))) => match self.inner.send_response(id, Encoded(answer().encode())) {
-                    Ok(()) => served += 1,
-                    Err(e) => errors.push(error(e.to_string())),
-                },
-                Ok(None) => return (served, errors),
-                Err(e) => errors.push(error(format!("a request that cannot be read: {e}"))),
+        while let Ok(Some(query)) = self.queryable.try_recv() {
+            // The reply echoes the request's sequence number and the
+            // client's gid, as rmw_zenoh's clients match replies by them.
+            let request = query
+                .attachment()
+                .map(|a| a.to_bytes())
+                .and_then(|a| parse_attachment(&a));
+            let Some((sequence, gid)) = request else {
+                errors.push(error("a request without rmw_zenoh's attachment".into()));
+                continue;
+            };
+            if let Some(p) = query.payload()
+                && let Err(e) = crate::cdr::CdrReader::new(&p.to_bytes())
+            {
+                errors.push(error(format!("a request that is not CDR: {e}")));
+                continue;
+            }
+            match query
+                .reply(query.key_expr().clone(), answer().encode())
+                .attachment(attachment(sequence, &gid))
+                .wait()
+            {
+                Ok(()) => served += 1,
+                Err(e) => errors.push(error(e.to_string())),
             }
             if errors.len() > 64 {
-                return (served, errors);
+                break;
             }
         }
+        (served, errors)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+
+    #[test]
+    fn dds_names_and_attachments() {
+        assert_eq!(dds_name(Image::TYPE), "sensor_msgs::msg::dds_::Image_");
+        assert_eq!(dds_name(get_pose::TYPE), "vlp_msgs::srv::dds_::GetPose_");
+        let gid: [u8; 16] = std::array::from_fn(|i| i as u8 * 3);
+        let a = attachment(42, &gid);
+        assert_eq!(a.len(), 33);
+        assert_eq!(parse_attachment(&a), Some((42, gid)));
+        assert_eq!(parse_attachment(&a[..32]), None);
+        let mut bad = a.clone();
+        bad[16] = 15;
+        assert_eq!(parse_attachment(&bad), None);
     }
 }

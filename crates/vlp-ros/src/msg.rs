@@ -90,6 +90,34 @@ macro_rules! color_def {
     };
 }
 
+macro_rules! pose_cov_defs {
+    () => {
+        concat!(
+            header_def!(),
+            sep!("geometry_msgs/PoseWithCovariance"),
+            "Pose pose\nfloat64[36] covariance\n",
+            pose_def!()
+        )
+    };
+}
+
+/// `vlp_msgs/srv/GetPose`, the seed's location request (`ros/vlp_msgs`):
+/// an empty request; the response is the latest pose, whether it is
+/// current, and why not. The two halves' definitions give its type hash.
+pub mod get_pose {
+    /// The service type.
+    pub const TYPE: &str = "vlp_msgs/srv/GetPose";
+    /// The request's definition (no fields).
+    pub const REQUEST: &str = "";
+    /// The response's definition with the types it uses.
+    pub const RESPONSE: &str = concat!(
+        "bool ok\ngeometry_msgs/PoseWithCovarianceStamped pose\nstring message\n",
+        sep!("geometry_msgs/PoseWithCovarianceStamped"),
+        "std_msgs/Header header\nPoseWithCovariance pose\n",
+        pose_cov_defs!()
+    );
+}
+
 /// `builtin_interfaces/Time`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Time {
@@ -303,13 +331,7 @@ pub struct PoseWithCovarianceStamped {
 
 impl Message for PoseWithCovarianceStamped {
     const TYPE: &'static str = "geometry_msgs/msg/PoseWithCovarianceStamped";
-    const DEFINITION: &'static str = concat!(
-        "std_msgs/Header header\nPoseWithCovariance pose\n",
-        header_def!(),
-        sep!("geometry_msgs/PoseWithCovariance"),
-        "Pose pose\nfloat64[36] covariance\n",
-        pose_def!()
-    );
+    const DEFINITION: &'static str = concat!("std_msgs/Header header\nPoseWithCovariance pose\n", pose_cov_defs!());
 
     fn write(&self, w: &mut CdrWriter) {
         self.header.write(w);
@@ -639,6 +661,181 @@ impl Message for StringMsg {
     }
 }
 
+/// `sensor_msgs/CameraInfo`: the camera model that goes with each image
+/// (`plumb_bob`: k1, k2, p1, p2, k3).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CameraInfo {
+    /// The image's stamp and optical frame.
+    pub header: Header,
+    /// Image height, px.
+    pub height: u32,
+    /// Image width, px.
+    pub width: u32,
+    /// `plumb_bob` for vlp's Brown-Conrady model.
+    pub distortion_model: String,
+    /// Distortion coefficients.
+    pub d: Vec<f64>,
+    /// Intrinsic matrix, row-major.
+    pub k: [f64; 9],
+    /// Rectification rotation (identity for a monocular camera).
+    pub r: [f64; 9],
+    /// Projection matrix, row-major 3 x 4.
+    pub p: [f64; 12],
+}
+
+impl Message for CameraInfo {
+    const TYPE: &'static str = "sensor_msgs/msg/CameraInfo";
+    const DEFINITION: &'static str = concat!(
+        "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\n",
+        "float64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nRegionOfInterest roi\n",
+        header_def!(),
+        sep!("sensor_msgs/RegionOfInterest"),
+        "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n"
+    );
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.header.write(w);
+        w.u32(self.height);
+        w.u32(self.width);
+        w.string(&self.distortion_model);
+        w.count(self.d.len());
+        for v in self.d.iter().chain(&self.k).chain(&self.r).chain(&self.p) {
+            w.f64(*v);
+        }
+        w.u32(0); // binning_x
+        w.u32(0); // binning_y
+        for _ in 0..4 {
+            w.u32(0); // roi: the full image
+        }
+        w.bool(false);
+    }
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        let header = Header::read(r)?;
+        let height = r.u32("height")?;
+        let width = r.u32("width")?;
+        let distortion_model = r.string("distortion_model")?;
+        let n = r.count("d", 8)?;
+        let d = (0..n).map(|_| r.f64("d")).collect::<Result<Vec<_>, _>>()?;
+        let mut k = [0.0; 9];
+        let mut rot = [0.0; 9];
+        let mut p = [0.0; 12];
+        for v in &mut k {
+            *v = r.f64("k")?;
+        }
+        for v in &mut rot {
+            *v = r.f64("r")?;
+        }
+        for v in &mut p {
+            *v = r.f64("p")?;
+        }
+        r.u32("binning_x")?;
+        r.u32("binning_y")?;
+        for _ in 0..4 {
+            r.u32("roi")?;
+        }
+        r.bool("roi.do_rectify")?;
+        Ok(Self {
+            header,
+            height,
+            width,
+            distortion_model,
+            d,
+            k,
+            r: rot,
+            p,
+        })
+    }
+}
+
+/// One `diagnostic_msgs/DiagnosticStatus`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DiagnosticStatus {
+    /// [`DiagnosticStatus::OK`], `WARN`, `ERROR` or `STALE`.
+    pub level: u8,
+    /// What is reported on (`vlp: locator`).
+    pub name: String,
+    /// A one-line summary.
+    pub message: String,
+    /// The hardware (the camera's frame id).
+    pub hardware_id: String,
+    /// Figures, as text.
+    pub values: Vec<(String, String)>,
+}
+
+impl DiagnosticStatus {
+    /// All is well.
+    pub const OK: u8 = 0;
+    /// Working, with a warning.
+    pub const WARN: u8 = 1;
+    /// Not working.
+    pub const ERROR: u8 = 2;
+    /// No recent data.
+    pub const STALE: u8 = 3;
+}
+
+/// `diagnostic_msgs/DiagnosticArray`, as `/diagnostics` carries it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DiagnosticArray {
+    /// Time of the report.
+    pub header: Header,
+    /// One status per part.
+    pub status: Vec<DiagnosticStatus>,
+}
+
+impl Message for DiagnosticArray {
+    const TYPE: &'static str = "diagnostic_msgs/msg/DiagnosticArray";
+    const DEFINITION: &'static str = concat!(
+        "std_msgs/Header header\nDiagnosticStatus[] status\n",
+        header_def!(),
+        sep!("diagnostic_msgs/DiagnosticStatus"),
+        "byte OK=0\nbyte WARN=1\nbyte ERROR=2\nbyte STALE=3\nbyte level\nstring name\nstring message\n",
+        "string hardware_id\nKeyValue[] values\n",
+        sep!("diagnostic_msgs/KeyValue"),
+        "string key\nstring value\n"
+    );
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.header.write(w);
+        w.count(self.status.len());
+        for s in &self.status {
+            w.u8(s.level);
+            w.string(&s.name);
+            w.string(&s.message);
+            w.string(&s.hardware_id);
+            w.count(s.values.len());
+            for (k, v) in &s.values {
+                w.string(k);
+                w.string(v);
+            }
+        }
+    }
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        let header = Header::read(r)?;
+        let n = r.count("status", 17)?;
+        let mut status = Vec::with_capacity(n);
+        for _ in 0..n {
+            let level = r.u8("status.level")?;
+            let name = r.string("status.name")?;
+            let message = r.string("status.message")?;
+            let hardware_id = r.string("status.hardware_id")?;
+            let m = r.count("status.values", 8)?;
+            let values = (0..m)
+                .map(|_| Ok((r.string("values.key")?, r.string("values.value")?)))
+                .collect::<Result<Vec<_>, CdrError>>()?;
+            status.push(DiagnosticStatus {
+                level,
+                name,
+                message,
+                hardware_id,
+                values,
+            });
+        }
+        Ok(Self { header, status })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -708,6 +905,28 @@ mod tests {
         assert_eq!(MarkerArray::from_cdr(&markers.to_cdr()).unwrap(), markers);
         let s = StringMsg { data: "stairs".into() };
         assert_eq!(StringMsg::from_cdr(&s.to_cdr()).unwrap(), s);
+        let info = CameraInfo {
+            header: header(),
+            height: 1536,
+            width: 2048,
+            distortion_model: "plumb_bob".into(),
+            d: vec![0.1, -0.2, 0.0, 0.0, 0.05],
+            k: [1.0, 0.0, 2.0, 0.0, 3.0, 4.0, 0.0, 0.0, 1.0],
+            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: [5.0; 12],
+        };
+        assert_eq!(CameraInfo::from_cdr(&info.to_cdr()).unwrap(), info);
+        let diag = DiagnosticArray {
+            header: header(),
+            status: vec![DiagnosticStatus {
+                level: DiagnosticStatus::WARN,
+                name: "vlp: locator".into(),
+                message: "1 lamp in view".into(),
+                hardware_id: "camera".into(),
+                values: vec![("lamps".into(), "1".into())],
+            }],
+        };
+        assert_eq!(DiagnosticArray::from_cdr(&diag.to_cdr()).unwrap(), diag);
     }
 
     #[test]

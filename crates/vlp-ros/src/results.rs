@@ -172,6 +172,32 @@ pub mod topics {
     pub const MARKERS: &str = "/vlp/markers";
     /// `tf2_msgs/TFMessage`.
     pub const TF: &str = "/tf";
+    /// `diagnostic_msgs/DiagnosticArray`.
+    pub const DIAGNOSTICS: &str = "/diagnostics";
+}
+
+/// The `sensor_msgs/CameraInfo` of a vlp camera file, for the images
+/// stamped by `header` (`plumb_bob` distortion, as the file has it).
+pub fn camera_info_message(camera: &vlp_core::CameraInfo, header: Header) -> crate::msg::CameraInfo {
+    crate::msg::CameraInfo {
+        header,
+        height: camera.height,
+        width: camera.width,
+        distortion_model: "plumb_bob".into(),
+        d: camera.distortion.to_vec(),
+        k: camera.camera_matrix,
+        r: camera.rectification,
+        p: camera.projection,
+    }
+}
+
+/// `camera_info` beside an image topic, as image_transport pairs them:
+/// `/camera/image_raw` with `/camera/camera_info`.
+pub fn camera_info_topic(image_topic: &str) -> String {
+    match image_topic.rsplit_once('/') {
+        Some((parent, _)) => format!("{parent}/camera_info"),
+        None => "camera_info".into(),
+    }
 }
 
 /// Writes a run's results to an MCAP bag: each pose on [`topics::POSE`]

@@ -8,7 +8,16 @@ START + i / FPS, and prints each /vlp/pose it receives as a JSON line
 it has seen a pose (vlp may connect after the first frames), then once
 more in full, and stops a few seconds after.
 
+It keys everything as a C++ rmw_zenoh node does: with the REP-2016 type
+hash of each type, computed by rosbags from ROS 2 Jazzy's definitions, and
+listens only on those exact keys. At the end it prints the ROS graph's
+liveliness tokens and how many messages each topic brought.
+
     zenoh_peer.py PORT START FPS FRAME.png...
+    zenoh_peer.py --listen-only SECONDS PORT
+
+With --listen-only it publishes nothing: it prints the poses and counts
+what /camera/camera_info and vlp's topics bring for SECONDS.
 """
 
 import json
@@ -23,15 +32,63 @@ import zenoh
 from PIL import Image as Pil
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-HASH = "RIHS01_" + "0" * 64
+TOPICS = {
+    "/vlp/pose": "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/vlp/path": "nav_msgs/msg/Path",
+    "/vlp/markers": "visualization_msgs/msg/MarkerArray",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
+}
+
+
+def dds(name):
+    *path, last = name.split("/")
+    return "::".join(path) + "::dds_::" + last + "_"
+
+
+def service_hash(store, base, request, response):
+    """REP-2016 hash of a service, rosidl's way: a type with request,
+    response and event messages. rosbags hashes the parts; its Jazzy store
+    has ServiceEventInfo's char[16] as char where rosidl has uint8."""
+    consts, fields = store.fielddefs["service_msgs/msg/ServiceEventInfo"]
+    store.fielddefs["service_msgs/msg/ServiceEventInfo"] = (consts, [
+        (n, (d[0], ((d[1][0][0], ("uint8", 0)), 16)) if n == "client_gid" else d) for n, d in fields])
+
+    def fix(o):
+        if isinstance(o, str):
+            return o.replace("/srv/msg/", "/srv/")
+        if isinstance(o, (list, tuple)):
+            return type(o)(fix(x) for x in o)
+        return o
+
+    def reg(name, text):
+        store.register({fix(k): fix(v) for k, v in get_types_from_msg(text, name).items()})
+
+    reg(base + "_Request", request)
+    reg(base + "_Response", response)
+    reg(base + "_Event", f"service_msgs/ServiceEventInfo info\n{base}_Request[<=1] request\n{base}_Response[<=1] response\n")
+    reg(base, f"{base}_Request request_message\n{base}_Response response_message\n{base}_Event event_message\n")
+    return store.hash_rihs01(base)
 
 
 def main():
-    port, start, fps, files = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), sys.argv[4:]
+    listen_only = None
+    if sys.argv[1] == "--listen-only":
+        listen_only = float(sys.argv[2])
+        port, start, fps, files = int(sys.argv[3]), 0.0, 1.0, []
+    else:
+        port, start, fps, files = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), sys.argv[4:]
+        del TOPICS["/camera/camera_info"]
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register(get_types_from_msg(
         "bool ok\ngeometry_msgs/PoseWithCovarianceStamped pose\nstring message\n",
         "vlp_msgs/msg/GetPoseResponse"))
+    # The method checked on a service whose Jazzy hash is published.
+    add = service_hash(store, "example_interfaces/srv/AddTwoInts", "int64 a\nint64 b\n", "int64 sum\n")
+    assert add == "RIHS01_e118de6bf5eeb66a2491b5bda11202e7b68f198d6f67922cf30364858239c81a", add
+    get_pose = service_hash(store, "vlp_msgs/srv/GetPose", "",
+                            "bool ok\ngeometry_msgs/PoseWithCovarianceStamped pose\nstring message\n")
     Image = store.types["sensor_msgs/msg/Image"]
     Header = store.types["std_msgs/msg/Header"]
     Time = store.types["builtin_interfaces/msg/Time"]
@@ -44,6 +101,7 @@ def main():
     conf.insert_json5("scouting/gossip/enabled", "false")
     session = zenoh.open(conf)
     poses, lock = [], threading.Lock()
+    counts = {topic: 0 for topic in TOPICS}
 
     def on_pose(sample):
         msg = store.deserialize_cdr(bytes(sample.payload.to_bytes()),
@@ -63,8 +121,20 @@ def main():
             poses.append(line)
         print(json.dumps(line), flush=True)
 
-    session.declare_subscriber("0/vlp/pose/**", on_pose)
-    pub = session.declare_publisher(f"0/camera/image_raw/sensor_msgs::msg::dds_::Image_/{HASH}")
+    def counter(topic, typ):
+        def on_message(sample):
+            store.deserialize_cdr(bytes(sample.payload.to_bytes()), typ)
+            with lock:
+                counts[topic] += 1
+        return on_message
+
+    def key(topic, typ, hash_):
+        return f"0/{topic.strip('/')}/{dds(typ)}/{hash_}"
+
+    subscribers = [session.declare_subscriber(key("/vlp/pose", TOPICS["/vlp/pose"], store.hash_rihs01(TOPICS["/vlp/pose"])), on_pose)]
+    for topic, typ in TOPICS.items():
+        subscribers.append(session.declare_subscriber(key(topic, typ, store.hash_rihs01(typ)), counter(topic, typ)))
+    pub = session.declare_publisher(key("/camera/image_raw", "sensor_msgs/msg/Image", store.hash_rihs01("sensor_msgs/msg/Image")))
 
     def send_all():
         for i, pixels in enumerate(frames):
@@ -76,6 +146,13 @@ def main():
             )
             pub.put(bytes(store.serialize_cdr(msg, "sensor_msgs/msg/Image")))
             time.sleep(1.0 / fps)
+
+    if listen_only is not None:
+        time.sleep(listen_only)
+        with lock:
+            print(json.dumps({"counts": counts}), flush=True)
+        session.close()
+        return
 
     deadline = time.time() + 60
     while time.time() < deadline:
@@ -93,7 +170,7 @@ def main():
     # timestamp, the client's gid as a length-prefixed array, as zenoh-ext
     # serialises them).
     attachment = struct.pack("<qq", 1, time.time_ns()) + bytes([16]) + bytes(range(16))
-    replies = session.get("0/vlp/get_pose/*/*", payload=bytes([0, 1, 0, 0, 0]), attachment=attachment, timeout=5.0)
+    replies = session.get(key("/vlp/get_pose", "vlp_msgs/srv/GetPose", get_pose), payload=bytes([0, 1, 0, 0, 0]), attachment=attachment, timeout=5.0)
     for reply in replies:
         if reply.ok is None:
             print(json.dumps({"service_error": str(reply.err.payload.to_string())}), flush=True)
@@ -107,6 +184,9 @@ def main():
             "x": pose.position.x, "y": pose.position.y, "yaw": 2 * math.atan2(q.z, q.w),
         }}), flush=True)
     time.sleep(1)
+    tokens = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/0/**", timeout=3.0) if r.ok is not None]
+    with lock:
+        print(json.dumps({"tokens": tokens, "counts": counts}), flush=True)
     session.close()
 
 
