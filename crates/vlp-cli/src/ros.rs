@@ -9,11 +9,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use vlp_pipeline::{LocatorConfig, TrackingConfig, TrackingLocator};
-use vlp_ros::live::{Connection, GetPoseResponse, ImageSubscription, PoseServer, RosPublisher};
+use vlp_ros::live::{Connection, GetPoseResponse, ImageSubscription, Param, PoseServer, RosContext, RosPublisher};
 use vlp_ros::msg::CameraInfo;
 use vlp_ros::msg::{
     DiagnosticArray, DiagnosticStatus, Header, Image, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped,
-    TfMessage, Time,
+    StringMsg, TfMessage, Time,
 };
 use vlp_ros::results::{PoseReport, RosFrames, camera_info_message, lamp_markers, recognised_markers, topics};
 use vlp_track::{FilterConfig, PoseFilter, Source};
@@ -22,8 +22,10 @@ use vlp_track::{FilterConfig, PoseFilter, Source};
 pub enum Command {
     /// Locate the robot from a live image topic: publishes /vlp/pose, /tf, /vlp/path, /vlp/markers and serves /vlp/get_pose.
     Locator(LocatorArgs),
-    /// Publish image files (a folder, a list) as sensor_msgs/Image at a frame rate.
+    /// Publish image files (a folder, a list) or a scenario rendered live as sensor_msgs/Image, with camera_info.
     Camera(CameraArgs),
+    /// The camera node and the locator together in one process, on one Zenoh session.
+    Run(RunArgs),
 }
 
 /// How to reach the ROS 2 graph.
@@ -66,49 +68,222 @@ impl Net {
 
 #[derive(clap::Args)]
 pub struct LocatorArgs {
-    #[command(flatten)]
-    files: crate::inputs::MapCamera,
+    /// The lamp map (TOML).
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// The camera (ROS camera_info YAML with line_time and exposure_time).
+    #[arg(long)]
+    camera: Option<PathBuf>,
     #[command(flatten)]
     net: Net,
-    /// The camera's image topic (sensor_msgs/Image).
-    #[arg(long, value_name = "TOPIC", default_value = "/camera/image_raw")]
-    image_topic: String,
+    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, accel_sigma, max_bridge; paths in it are relative to the file; flags on the command line win.
+    #[arg(long, value_name = "FILE")]
+    params_file: Option<PathBuf>,
+    /// The camera's image topic (sensor_msgs/Image or CompressedImage) [default: /camera/image_raw].
+    #[arg(long, value_name = "TOPIC")]
+    image_topic: Option<String>,
     /// Height of the camera's optical centre above the floor, metres (estimated from the lamps when not given).
     #[arg(long, value_name = "Z")]
     height: Option<f64>,
     /// A trained LED-ID model (from `vlp train`).
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
-    /// The map's frame.
-    #[arg(long, value_name = "FRAME", default_value = "map")]
-    map_frame: String,
-    /// The frame /tf's transform goes to (base_link; odom under an odometry node, REP 105).
-    #[arg(long, value_name = "FRAME", default_value = "base_link")]
-    robot_frame: String,
-    /// Standard deviation of the robot's acceleration, m/s^2.
-    #[arg(long, value_name = "M/S2", default_value_t = 1.0)]
-    accel_sigma: f64,
-    /// Longest stretch without a measured pose bridged by prediction, seconds.
-    #[arg(long, value_name = "S", default_value_t = 1.0)]
-    max_bridge: f64,
+    /// The map's frame [default: map].
+    #[arg(long, value_name = "FRAME")]
+    map_frame: Option<String>,
+    /// The frame /tf's transform goes to (base_link; odom under an odometry node, REP 105) [default: base_link].
+    #[arg(long, value_name = "FRAME")]
+    robot_frame: Option<String>,
+    /// Standard deviation of the robot's acceleration, m/s^2 [default: 1].
+    #[arg(long, value_name = "M/S2")]
+    accel_sigma: Option<f64>,
+    /// Longest stretch without a measured pose bridged by prediction, seconds [default: 1].
+    #[arg(long, value_name = "S")]
+    max_bridge: Option<f64>,
+    /// Warn on /vlp/hazards of a lamp's hazard note while the robot is within this many metres of the point under it [default: 2].
+    #[arg(long, value_name = "M")]
+    hazard_radius: Option<f64>,
 }
 
+/// The locator's settings: the command line over the parameter file over
+/// the defaults.
+#[derive(Debug, Clone, PartialEq)]
+struct LocatorSettings {
+    map: PathBuf,
+    camera: PathBuf,
+    image_topic: String,
+    height: Option<f64>,
+    model: Option<PathBuf>,
+    map_frame: String,
+    robot_frame: String,
+    accel_sigma: f64,
+    max_bridge: f64,
+    hazard_radius: f64,
+}
+
+const LOCATOR_NODE: &str = "vlp_locator";
+const LOCATOR_PARAMETERS: [&str; 10] = [
+    "map",
+    "camera",
+    "image_topic",
+    "height",
+    "model",
+    "map_frame",
+    "robot_frame",
+    "accel_sigma",
+    "max_bridge",
+    "hazard_radius",
+];
+
+/// The `ros__parameters` of node `fqn` in a ROS 2 parameter file: those
+/// under `/**` (or `**`), then those under the node's name, which win.
+/// Other nodes' entries are left alone (one file may serve many nodes).
+fn parameters_for(
+    text: &str,
+    file: &std::path::Path,
+    fqn: &str,
+) -> Result<std::collections::BTreeMap<String, serde_json::Value>> {
+    let doc: std::collections::BTreeMap<String, serde_json::Value> =
+        serde_saphyr::from_str(text).with_context(|| format!("{}: not a ROS 2 parameter file", file.display()))?;
+    let base = fqn.rsplit('/').next().unwrap_or(fqn);
+    let mut out = std::collections::BTreeMap::new();
+    for pass in [true, false] {
+        for (node, entry) in &doc {
+            let wildcard = node == "/**" || node == "**";
+            let ours = node == base || node == fqn || node.trim_start_matches('/') == fqn.trim_start_matches('/');
+            if (pass && !wildcard) || (!pass && !ours) {
+                continue;
+            }
+            let params = entry
+                .get("ros__parameters")
+                .and_then(|p| p.as_object())
+                .with_context(|| format!("{}: `{node}` has no `ros__parameters:` mapping", file.display()))?;
+            for (k, v) in params {
+                out.insert(k.clone(), v.clone());
+            }
+        }
+    }
+    Ok(out)
+}
+
+impl LocatorSettings {
+    fn resolve(args: &LocatorArgs) -> Result<Self> {
+        let fqn = format!("{}/{LOCATOR_NODE}", args.net.namespace.trim_end_matches('/'));
+        let (params, dir) = match &args.params_file {
+            Some(file) => {
+                let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+                let params = parameters_for(&text, file, &fqn)?;
+                for k in params.keys() {
+                    if !LOCATOR_PARAMETERS.contains(&k.as_str()) {
+                        bail!(
+                            "{}: unknown parameter `{k}` for {fqn} (known: {})",
+                            file.display(),
+                            LOCATOR_PARAMETERS.join(", ")
+                        );
+                    }
+                }
+                let dir = file.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+                (params, dir)
+            }
+            None => Default::default(),
+        };
+        let file = args
+            .params_file
+            .as_deref()
+            .map(|f| f.display().to_string())
+            .unwrap_or_default();
+        let text = |key: &str| -> Result<Option<String>> {
+            match params.get(key) {
+                None => Ok(None),
+                Some(serde_json::Value::String(v)) => Ok(Some(v.clone())),
+                Some(v) => bail!("{file}: parameter `{key}` is {v}, not a string"),
+            }
+        };
+        let number = |key: &str| -> Result<Option<f64>> {
+            match params.get(key) {
+                None => Ok(None),
+                Some(v) => v
+                    .as_f64()
+                    .map(Some)
+                    .with_context(|| format!("{file}: parameter `{key}` is {v}, not a number")),
+            }
+        };
+        let path = |key: &str| -> Result<Option<PathBuf>> { Ok(text(key)?.map(|p| dir.join(p))) };
+        let map = args
+            .map
+            .clone()
+            .or(path("map")?)
+            .context("no map: give --map or `map` in --params-file")?;
+        let camera = args
+            .camera
+            .clone()
+            .or(path("camera")?)
+            .context("no camera file: give --camera or `camera` in --params-file")?;
+        Ok(Self {
+            map,
+            camera,
+            image_topic: args
+                .image_topic
+                .clone()
+                .or(text("image_topic")?)
+                .unwrap_or_else(|| "/camera/image_raw".into()),
+            height: args.height.or(number("height")?),
+            model: args.model.clone().or(path("model")?),
+            map_frame: args
+                .map_frame
+                .clone()
+                .or(text("map_frame")?)
+                .unwrap_or_else(|| "map".into()),
+            robot_frame: args
+                .robot_frame
+                .clone()
+                .or(text("robot_frame")?)
+                .unwrap_or_else(|| "base_link".into()),
+            accel_sigma: args.accel_sigma.or(number("accel_sigma")?).unwrap_or(1.0),
+            max_bridge: args.max_bridge.or(number("max_bridge")?).unwrap_or(1.0),
+            hazard_radius: args.hazard_radius.or(number("hazard_radius")?).unwrap_or(2.0),
+        })
+    }
+
+    /// The settings as the node's ROS 2 parameters.
+    fn parameters(&self) -> Vec<(String, Param)> {
+        let path = |p: &PathBuf| {
+            Param::Text(
+                std::path::absolute(p)
+                    .unwrap_or_else(|_| p.clone())
+                    .display()
+                    .to_string(),
+            )
+        };
+        let mut out = vec![
+            ("map".to_owned(), path(&self.map)),
+            ("camera".to_owned(), path(&self.camera)),
+            ("image_topic".to_owned(), Param::Text(self.image_topic.clone())),
+            ("map_frame".to_owned(), Param::Text(self.map_frame.clone())),
+            ("robot_frame".to_owned(), Param::Text(self.robot_frame.clone())),
+            ("accel_sigma".to_owned(), Param::Double(self.accel_sigma)),
+            ("max_bridge".to_owned(), Param::Double(self.max_bridge)),
+            ("hazard_radius".to_owned(), Param::Double(self.hazard_radius)),
+        ];
+        if let Some(h) = self.height {
+            out.push(("height".to_owned(), Param::Double(h)));
+        }
+        if let Some(m) = &self.model {
+            out.push(("model".to_owned(), path(m)));
+        }
+        out
+    }
+}
+
+/// Where the camera node's frames come from, and how they are paced.
 #[derive(clap::Args)]
-pub struct CameraArgs {
-    #[command(flatten)]
-    net: Net,
+pub struct CameraSource {
     /// The frames: image files, or folders of them (name order).
     #[arg(required_unless_present = "scenario", conflicts_with = "scenario")]
     frames: Vec<PathBuf>,
     /// Render the frames live from a scenario instead (a built-in, see `vlp simulate --list`, or a scenario TOML file), stamped and paced at the scenario's own frame times; its camera is published on camera_info.
     #[arg(long, value_name = "SCENARIO")]
     scenario: Option<String>,
-    /// The camera file (camera_info YAML) to publish on camera_info beside the image topic.
-    #[arg(long, value_name = "FILE")]
-    camera: Option<PathBuf>,
-    /// The topic to publish on.
-    #[arg(long, value_name = "TOPIC", default_value = "/camera/image_raw")]
-    image_topic: String,
     /// Frames per second (image files).
     #[arg(long, value_name = "N", default_value_t = 15.0)]
     fps: f64,
@@ -123,10 +298,36 @@ pub struct CameraArgs {
     wait: f64,
 }
 
+#[derive(clap::Args)]
+pub struct CameraArgs {
+    #[command(flatten)]
+    net: Net,
+    #[command(flatten)]
+    source: CameraSource,
+    /// The camera file (camera_info YAML) to publish on camera_info beside the image topic.
+    #[arg(long, value_name = "FILE")]
+    camera: Option<PathBuf>,
+    /// The topic to publish on.
+    #[arg(long, value_name = "TOPIC", default_value = "/camera/image_raw")]
+    image_topic: String,
+}
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    locator: LocatorArgs,
+    #[command(flatten)]
+    source: CameraSource,
+}
+
 pub fn run(command: &Command) -> Result<()> {
     match command {
         Command::Locator(args) => locator(args),
-        Command::Camera(args) => camera(args),
+        Command::Camera(args) => {
+            let ctx = args.net.connection().open()?;
+            camera_on(&ctx, &args.net, &args.source, args.camera.as_deref(), &args.image_topic)
+        }
+        Command::Run(args) => together(args),
     }
 }
 
@@ -197,11 +398,18 @@ impl Frames {
     }
 }
 
-fn camera(args: &CameraArgs) -> Result<()> {
+/// The camera node on `ctx` until its frames are done (or `--duration`).
+fn camera_on(
+    ctx: &RosContext,
+    net: &Net,
+    args: &CameraSource,
+    camera: Option<&std::path::Path>,
+    image_topic: &str,
+) -> Result<()> {
     if !(args.fps.is_finite() && args.fps > 0.0) {
         bail!("--fps {}: must be a positive number", args.fps);
     }
-    let mut camera_file = match &args.camera {
+    let mut camera_file = match camera {
         Some(path) => Some(vlp_core::CameraInfo::load(path)?),
         None => None,
     };
@@ -230,24 +438,23 @@ fn camera(args: &CameraArgs) -> Result<()> {
             Frames::Files(files)
         }
     };
-    let node = args.net.connection().node(&args.net.namespace, "vlp_camera")?;
-    let publisher = RosPublisher::<Image>::new(&node, &args.image_topic)?;
-    let info_topic = vlp_ros::results::camera_info_topic(&args.image_topic);
+    let node = ctx.node(&net.namespace, "vlp_camera")?;
+    let publisher = RosPublisher::<Image>::new(&node, image_topic)?;
+    let info_topic = vlp_ros::results::camera_info_topic(image_topic);
     let info_pub = match &camera_file {
         Some(_) => Some(RosPublisher::<CameraInfo>::new(&node, &info_topic)?),
         None => None,
     };
-    let deadline = args.net.deadline()?;
+    let deadline = net.deadline()?;
     let wait_until = Instant::now() + Duration::from_secs_f64(args.wait.max(0.0));
-    while node.subscribers(&args.image_topic) == 0 && Instant::now() < wait_until {
+    while node.subscribers(image_topic) == 0 && Instant::now() < wait_until {
         std::thread::sleep(Duration::from_millis(50));
     }
     let start = Instant::now();
     let t0 = wall_time();
     eprintln!(
-        "vlp ros camera: publishing {} frame(s) on {}, stamps from {t0:.6} s",
+        "vlp ros camera: publishing {} frame(s) on {image_topic}, stamps from {t0:.6} s",
         source.len(),
-        args.image_topic
     );
     let (mut sent, mut pass) = (0u64, 0.0);
     'frames: loop {
@@ -284,8 +491,7 @@ fn camera(args: &CameraArgs) -> Result<()> {
         pass += source.span_s(args.fps);
     }
     eprintln!(
-        "vlp ros camera: {sent} frame(s) published on {} in {:.1} s",
-        args.image_topic,
+        "vlp ros camera: {sent} frame(s) published on {image_topic} in {:.1} s",
         start.elapsed().as_secs_f64()
     );
     Ok(())
@@ -313,6 +519,7 @@ struct Health {
     lamps: usize,
     total_received: u64,
     total_published: u64,
+    hazards: Vec<String>,
 }
 
 impl Health {
@@ -348,6 +555,7 @@ impl Health {
             ("longest time per image, ms", format!("{:.2}", self.worst_s * 1e3)),
             ("images received", self.total_received.to_string()),
             ("poses published", self.total_published.to_string()),
+            ("hazards near", self.hazards.join("; ")),
         ]
         .map(|(k, v)| (k.to_owned(), v));
         *self = Self {
@@ -356,6 +564,7 @@ impl Health {
             lamps: self.lamps,
             total_received: self.total_received,
             total_published: self.total_published,
+            hazards: std::mem::take(&mut self.hazards),
             ..Self::default()
         };
         DiagnosticStatus {
@@ -373,8 +582,51 @@ struct Latest {
     pose: Option<(PoseWithCovarianceStamped, Instant)>,
 }
 
-fn locator(args: &LocatorArgs) -> Result<()> {
-    let (map, camera) = args.files.load()?;
+fn locator(cli: &LocatorArgs) -> Result<()> {
+    let args = LocatorSettings::resolve(cli)?;
+    let ctx = cli.net.connection().open()?;
+    locator_on(&ctx, cli, &args, &|| false)
+}
+
+/// The camera node and the locator in one process, on one session: the
+/// images go from one to the other inside the process. The locator stops
+/// 2 s after the camera's last frame (or at `--duration`).
+fn together(args: &RunArgs) -> Result<()> {
+    let settings = LocatorSettings::resolve(&args.locator)?;
+    let ctx = args.locator.net.connection().open()?;
+    let done: std::sync::Mutex<Option<Instant>> = std::sync::Mutex::new(None);
+    std::thread::scope(|s| {
+        let camera = s.spawn(|| {
+            let r = camera_on(
+                &ctx,
+                &args.locator.net,
+                &args.source,
+                Some(&settings.camera),
+                &settings.image_topic,
+            );
+            if let Ok(mut d) = done.lock() {
+                *d = Some(Instant::now());
+            }
+            r
+        });
+        let stop = || {
+            done.lock()
+                .map(|d| d.is_some_and(|at| at.elapsed() >= Duration::from_secs(2)))
+                .unwrap_or(true)
+        };
+        let located = locator_on(&ctx, &args.locator, &settings, &stop);
+        let camera = camera.join().map_err(|_| anyhow::anyhow!("the camera node panicked"))?;
+        located.and(camera)
+    })
+}
+
+/// The locator on `ctx` until `--duration`, or until `stop()`.
+fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop: &dyn Fn() -> bool) -> Result<()> {
+    let (map, camera) = crate::inputs::MapCamera {
+        map: args.map.clone(),
+        camera: args.camera.clone(),
+    }
+    .load()?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
     let mut reporter = crate::track::Reporter::new(&cfg);
@@ -395,18 +647,21 @@ fn locator(args: &LocatorArgs) -> Result<()> {
     let mut tracking = new_tracker()?;
     let mut filter = new_filter()?;
 
-    let node = args.net.connection().node(&args.net.namespace, "vlp_locator")?;
+    let node = ctx.node_with_parameters(&cli.net.namespace, LOCATOR_NODE, &args.parameters())?;
     let images = ImageSubscription::new(&node, &args.image_topic)?;
     let pose_pub = RosPublisher::<PoseWithCovarianceStamped>::new(&node, topics::POSE)?;
     let tf_pub = RosPublisher::<TfMessage>::new(&node, topics::TF)?;
     let path_pub = RosPublisher::<Path>::new(&node, topics::PATH)?;
     let marker_pub = RosPublisher::<MarkerArray>::new(&node, topics::MARKERS)?;
     let diag_pub = RosPublisher::<DiagnosticArray>::new(&node, topics::DIAGNOSTICS)?;
+    let hazard_pub = RosPublisher::<StringMsg>::new(&node, topics::HAZARDS)?;
+    // When each hazard lamp was last warned of: once a second while near.
+    let mut warned: std::collections::HashMap<u16, Instant> = std::collections::HashMap::new();
     let server = PoseServer::new(&node, "/vlp/get_pose")?;
     let mut health = Health::default();
     let mut last_diag = Instant::now();
     let mut hardware = String::new();
-    let deadline = args.net.deadline()?;
+    let deadline = cli.net.deadline()?;
 
     let mut path = Path {
         header: Header {
@@ -422,10 +677,10 @@ fn locator(args: &LocatorArgs) -> Result<()> {
     let (mut received, mut published) = (0u64, 0u64);
     eprintln!(
         "vlp ros locator: listening on {} (domain {})",
-        args.image_topic, args.net.domain_id
+        args.image_topic, cli.net.domain_id
     );
     loop {
-        if deadline.is_some_and(|d| Instant::now() >= d) {
+        if deadline.is_some_and(|d| Instant::now() >= d) || stop() {
             break;
         }
         let period = last_diag.elapsed().as_secs_f64();
@@ -445,6 +700,7 @@ fn locator(args: &LocatorArgs) -> Result<()> {
             warn(marker_pub.publish(&lamp_markers(&map, &frames, wall_time())));
             last_lamps = Some(Instant::now());
         }
+        node.spin_parameters();
         let (_, errors) = server.serve(|| match &latest.pose {
             Some((pose, at)) if at.elapsed().as_secs_f64() <= args.max_bridge => GetPoseResponse {
                 ok: true,
@@ -563,9 +819,103 @@ fn locator(args: &LocatorArgs) -> Result<()> {
             warn(path_pub.publish(&path));
             last_path = Instant::now();
         }
+        // The seed's §II-B: the lamps by stairs and large equipment warn
+        // the robot as it comes near them.
+        health.hazards.clear();
+        for (lamp, distance) in map.hazards_near([report.position[0], report.position[1]], args.hazard_radius) {
+            let note = lamp.hazard.as_deref().unwrap_or_default();
+            let text = match &lamp.name {
+                Some(name) => format!("lamp {} ({name}): {note}, {distance:.2} m away", lamp.id),
+                None => format!("lamp {}: {note}, {distance:.2} m away", lamp.id),
+            };
+            if warned
+                .get(&lamp.id)
+                .is_none_or(|at| at.elapsed() >= Duration::from_secs(1))
+            {
+                warn(hazard_pub.publish(&StringMsg { data: text.clone() }));
+                warned.insert(lamp.id, Instant::now());
+            }
+            health.hazards.push(text);
+        }
         latest.pose = Some((pose, Instant::now()));
         published += 1;
     }
     eprintln!("vlp ros locator: {received} image(s) received, {published} pose(s) published");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        locator: LocatorArgs,
+    }
+
+    fn settings(file: &str, flags: &[&str]) -> Result<LocatorSettings> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("params.yaml");
+        std::fs::write(&path, file).unwrap();
+        let mut argv = vec!["vlp", "--params-file", path.to_str().unwrap()];
+        argv.extend_from_slice(flags);
+        let cli = Cli::try_parse_from(argv).unwrap();
+        LocatorSettings::resolve(&cli.locator).map(|mut s| {
+            // Paths relative to the file's folder, shown from it.
+            let inside = |p: PathBuf| {
+                p.strip_prefix(dir.path())
+                    .map(std::path::Path::to_path_buf)
+                    .unwrap_or(p)
+            };
+            s.map = inside(s.map);
+            s.camera = inside(s.camera);
+            s
+        })
+    }
+
+    #[test]
+    fn the_node_s_entry_over_the_wildcard_and_flags_over_both() {
+        let file = "/**:\n  ros__parameters:\n    max_bridge: 0.5\n    map_frame: world\n\
+                    vlp_locator:\n  ros__parameters:\n    map: m.toml\n    camera: sub/c.yaml\n    map_frame: map\n    accel_sigma: 2\n\
+                    other:\n  ros__parameters:\n    whatever: 1\n";
+        let s = settings(file, &["--max-bridge", "0.8"]).unwrap();
+        assert_eq!(s.map, PathBuf::from("m.toml"));
+        assert_eq!(s.camera, PathBuf::from("sub/c.yaml"));
+        assert_eq!((s.map_frame.as_str(), s.robot_frame.as_str()), ("map", "base_link"));
+        assert_eq!((s.accel_sigma, s.max_bridge, s.height), (2.0, 0.8, None));
+        assert_eq!(s.image_topic, "/camera/image_raw");
+        // A node in another namespace is not `vlp_locator` of the root.
+        let ns = "/robot2/vlp_locator:\n  ros__parameters:\n    map: a.toml\n    camera: b.yaml\n";
+        let err = settings(ns, &[]).unwrap_err().to_string();
+        assert!(err.contains("no map"), "{err}");
+        let s = settings(ns, &["--namespace", "/robot2"]).unwrap();
+        assert_eq!(s.map, PathBuf::from("a.toml"));
+    }
+
+    #[test]
+    fn a_bad_parameter_file_is_named_with_the_key() {
+        let unknown = "vlp_locator:\n  ros__parameters:\n    max_brige: 0.5\n";
+        let err = settings(unknown, &["--map", "m", "--camera", "c"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("unknown parameter `max_brige`") && err.contains("max_bridge"),
+            "{err}"
+        );
+        let typed = "vlp_locator:\n  ros__parameters:\n    max_bridge: soon\n";
+        let err = settings(typed, &["--map", "m", "--camera", "c"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("`max_bridge`") && err.contains("not a number"), "{err}");
+        let flat = "vlp_locator:\n  max_bridge: 1\n";
+        let err = settings(flat, &["--map", "m", "--camera", "c"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("ros__parameters"), "{err}");
+        let err = settings("[1, 2", &[]).unwrap_err().to_string();
+        assert!(err.contains("params.yaml: not a ROS 2 parameter file"), "{err}");
+    }
 }

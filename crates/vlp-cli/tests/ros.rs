@@ -50,11 +50,33 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
 
     let port = 17447;
     let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
+    // Every lamp warns of stairs: the robot is always near one.
+    let map_file = dir.join("map.toml");
+    let map = std::fs::read_to_string(&map_file).unwrap();
+    let map: String = map
+        .lines()
+        .flat_map(|l| {
+            let hazard = l.starts_with("id = ").then_some("hazard = \"stairs ahead\"");
+            std::iter::once(l).chain(hazard)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&map_file, map).unwrap();
+    // The settings from a ROS 2 parameter file (paths relative to it), as
+    // a launch file would give them; the command line's --max-bridge wins.
+    let params = dir.join("params.yaml");
+    std::fs::write(
+        &params,
+        "/**:\n  ros__parameters:\n    map_frame: elsewhere\n    max_bridge: 0.5\n\
+         vlp_locator:\n  ros__parameters:\n    map: map.toml\n    camera: camera.yaml\n    map_frame: map\n\
+         \x20   accel_sigma: 2\n    hazard_radius: 3.0\nother_node:\n  ros__parameters:\n    anything: 1\n",
+    )
+    .unwrap();
     let locator = format!(
-        "{} ros locator --map {} --camera {} --connect tcp/127.0.0.1:{port} --duration 75 > {} 2>&1 & locator=$!;",
+        "{} ros locator --params-file {} --max-bridge 0.9 --connect tcp/127.0.0.1:{port} --duration 75 > {} 2>&1 & \
+         locator=$!;",
         q(env!("CARGO_BIN_EXE_vlp")),
-        q(s(&dir.join("map.toml"))),
-        q(s(&dir.join("camera.yaml"))),
+        q(s(&params)),
         q(s(&tmp.path().join("locator.log"))),
     );
     let python = format!(
@@ -148,6 +170,26 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
         answer["ok"] == true || answer["message"].as_str().unwrap().starts_with("no pose for"),
         "{answer}"
     );
+    // The node's parameters, through rcl_interfaces/srv/GetParameters.
+    let parameters = &lines
+        .iter()
+        .find(|l| l.get("parameters").is_some())
+        .unwrap_or_else(|| panic!("no parameters from the peer: {lines:?}\nlocator: {log}"))["parameters"];
+    assert_eq!(parameters["image_topic"], "/camera/image_raw", "{parameters}");
+    assert_eq!(parameters["map_frame"], "map", "{parameters}");
+    assert_eq!(parameters["max_bridge"], 0.9, "{parameters}");
+    assert_eq!(parameters["accel_sigma"], 2.0, "{parameters}");
+    assert!(
+        parameters["camera"].as_str().unwrap().ends_with("drive/camera.yaml"),
+        "{parameters}"
+    );
+    // A `ros2 param set` is refused, with the reason.
+    let set = &lines
+        .iter()
+        .find(|l| l.get("set_parameters").is_some())
+        .unwrap_or_else(|| panic!("no answer to set_parameters: {lines:?}"))["set_parameters"];
+    assert_eq!(set[0]["successful"], false, "{set}");
+    assert!(set[0]["reason"].as_str().unwrap().contains("read-only"), "{set}");
     // The graph as a C++ node sees it: the peer listened only on each
     // type's exact Jazzy hash, so every topic that brought messages keyed
     // them with the right hash; the tokens put the entities in one node.
@@ -194,6 +236,17 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
 
 #[test]
 fn the_camera_node_renders_a_scenario_that_the_locator_locates() {
+    camera_to_locator(false);
+}
+
+#[test]
+fn camera_and_locator_in_one_process() {
+    camera_to_locator(true);
+}
+
+/// `vlp ros camera --scenario` and `vlp ros locator` as two processes, or
+/// `vlp ros run` with both on one session, with a Python peer listening.
+fn camera_to_locator(together: bool) {
     let Some(py) = python_peer("eclipse-zenoh and rosbags") else {
         return;
     };
@@ -215,7 +268,7 @@ fn the_camera_node_renders_a_scenario_that_the_locator_locates() {
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
 
-    let port = 17448;
+    let port = if together { 17450 } else { 17448 };
     let endpoint = format!("tcp/127.0.0.1:{port}");
     // Zenoh peers do not route between other peers: the camera connects to
     // the locator as well as to the Python peer (a full mesh; a router
@@ -225,19 +278,32 @@ fn the_camera_node_renders_a_scenario_that_the_locator_locates() {
     let bin = q(env!("CARGO_BIN_EXE_vlp"));
     let camera_log = tmp.path().join("camera.log");
     let locator_log = tmp.path().join("locator.log");
+    let nodes = if together {
+        format!(
+            "timeout 40 {bin} ros run --scenario {ideal} --map {map} --camera {cam} --connect {endpoint} \
+             --wait 5 --duration 30 > {clog} 2>&1",
+            ideal = q(s(&ideal)),
+            map = q(s(&dir.join("map.toml"))),
+            cam = q(s(&dir.join("camera.yaml"))),
+            clog = q(s(&camera_log)),
+        )
+    } else {
+        format!(
+            "{bin} ros locator --map {map} --camera {cam} --connect {endpoint} --listen {locator_end} --duration 28 \
+             > {llog} 2>&1 & timeout 40 {bin} ros camera --scenario {ideal} --connect {endpoint} \
+             --connect {locator_end} --wait 20 > {clog} 2>&1",
+            map = q(s(&dir.join("map.toml"))),
+            cam = q(s(&dir.join("camera.yaml"))),
+            ideal = q(s(&ideal)),
+            llog = q(s(&locator_log)),
+            clog = q(s(&camera_log)),
+        )
+    };
     let script = format!(
-        "ip link set lo up && (timeout 60 {py} {peer} --listen-only 30 {port} & peer=$!; sleep 1; \
-         {bin} ros locator --map {map} --camera {cam} --connect {endpoint} --listen {locator_end} --duration 28 \
-         > {llog} 2>&1 & timeout 40 {bin} ros camera --scenario {ideal} --connect {endpoint} --connect {locator_end} \
-         --wait 20 > {clog} 2>&1; \
+        "ip link set lo up && (timeout 60 {py} {peer} --listen-only 30 {port} & peer=$!; sleep 1; {nodes}; \
          status=$?; wait $peer; exit $status)",
         py = q(s(&py)),
         peer = q(s(&peer)),
-        map = q(s(&dir.join("map.toml"))),
-        cam = q(s(&dir.join("camera.yaml"))),
-        ideal = q(s(&ideal)),
-        llog = q(s(&locator_log)),
-        clog = q(s(&camera_log)),
     );
     let out = Command::new("unshare")
         .args(["-n", "sh", "-c", &script])
@@ -298,7 +364,8 @@ fn the_camera_node_renders_a_scenario_that_the_locator_locates() {
         "{counts}"
     );
     eprintln!(
-        "camera node from a scenario: {} poses for {} frames, at most {:.2} mm from the truth; {counts}",
+        "camera node from a scenario ({}): {} poses for {} frames, at most {:.2} mm from the truth; {counts}",
+        if together { "one process" } else { "two processes" },
         poses.len(),
         truth.len(),
         worst * 1e3

@@ -151,6 +151,21 @@ impl LampMap {
         self.lamps.iter().find(|l| l.id == id)
     }
 
+    /// The lamps with a hazard note within `radius_m` of `xy` (world
+    /// x, y; the distance is horizontal, to the point under the lamp),
+    /// nearest first.
+    pub fn hazards_near(&self, xy: [f64; 2], radius_m: f64) -> Vec<(&Lamp, f64)> {
+        let mut near: Vec<(&Lamp, f64)> = self
+            .lamps
+            .iter()
+            .filter(|l| l.hazard.is_some())
+            .map(|l| (l, (l.position[0] - xy[0]).hypot(l.position[1] - xy[1])))
+            .filter(|(_, d)| *d <= radius_m)
+            .collect();
+        near.sort_by(|a, b| a.1.total_cmp(&b.1));
+        near
+    }
+
     /// A fingerprint of what recognition depends on: every lamp's ID,
     /// position, diameter, modulation and off level, in file order (FNV-1a,
     /// 64 bits, hex). Names, MACs and hazard notes do not change it. A

@@ -255,3 +255,22 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn hazards_near_a_point_nearest_first() {
+    let mut stairs = Lamp::tone(1, [2.0, 0.0, 3.0], 0.15, 2000.0, 0.5);
+    stairs.hazard = Some("stairs ahead".into());
+    let mut pump = Lamp::tone(2, [0.0, 1.0, 3.0], 0.15, 2500.0, 0.5);
+    pump.hazard = Some("large equipment".into());
+    let plain = Lamp::tone(3, [0.1, 0.0, 3.0], 0.15, 3000.0, 0.5);
+    let map = LampMap::new(vec![stairs, pump, plain]).unwrap();
+    let near: Vec<(u16, f64)> = map
+        .hazards_near([0.0, 0.0], 2.5)
+        .iter()
+        .map(|(l, d)| (l.id, *d))
+        .collect();
+    assert_eq!(near, vec![(2, 1.0), (1, 2.0)]);
+    // Horizontal distance only; the plain lamp never counts.
+    assert_eq!(map.hazards_near([0.0, 0.0], 1.5).len(), 1);
+    assert!(map.hazards_near([10.0, 10.0], 2.5).is_empty());
+}

@@ -14,8 +14,8 @@
 //! `Image` and `CompressedImage`), so vlp hears every publisher.
 
 use std::marker::PhantomData;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
 use sha2::{Digest, Sha256};
@@ -91,28 +91,119 @@ impl Connection {
         Ok(Some(c))
     }
 
-    /// Opens the Zenoh session and a node `name` in `namespace`.
-    pub fn node(&self, namespace: &str, name: &str) -> Result<RosNode, LiveError> {
+    /// Opens the Zenoh session, for one or more nodes.
+    pub fn open(&self) -> Result<RosContext, LiveError> {
         let mut options = ContextOptions::new().domain_id(self.domain_id);
         if let Some(c) = self.config()? {
             options = options.zenoh_config(c);
         }
         let context = Context::with_options(options).map_err(|e| setup("zenoh session")(e.to_string()))?;
+        Ok(RosContext {
+            context,
+            domain_id: self.domain_id,
+            next_node: Arc::new(Mutex::new(0)),
+        })
+    }
+
+    /// Opens the Zenoh session and a node `name` in `namespace`.
+    pub fn node(&self, namespace: &str, name: &str) -> Result<RosNode, LiveError> {
+        self.open()?.node(namespace, name)
+    }
+}
+
+/// A Zenoh session holding nodes. Nodes of one process share it, and what
+/// one publishes reaches the others' subscriptions inside the process.
+#[derive(Clone)]
+pub struct RosContext {
+    context: Context,
+    domain_id: u16,
+    // ros2-client numbers a context's nodes 0, 1, ... as they are made;
+    // all of them are made here, under this lock, so each number is known.
+    next_node: Arc<Mutex<u64>>,
+}
+
+impl RosContext {
+    /// A node `name` in `namespace`.
+    pub fn node(&self, namespace: &str, name: &str) -> Result<RosNode, LiveError> {
+        self.node_with_parameters(namespace, name, &[])
+    }
+
+    /// A node `name` in `namespace` that shows `parameters` through the
+    /// ROS 2 parameter services (`ros2 param list`, `get`, `describe`).
+    /// They are read-only: a request to set one is refused with the reason,
+    /// as the node's settings are fixed at start. Call
+    /// [`RosNode::spin_parameters`] from the node's loop.
+    pub fn node_with_parameters(
+        &self,
+        namespace: &str,
+        name: &str,
+        parameters: &[(String, Param)],
+    ) -> Result<RosNode, LiveError> {
         let node_name = NodeName::new(namespace, name)
             .map_err(|e| setup(format!("node name {namespace}/{name}"))(e.to_string()))?;
-        let node = context
-            .new_node(node_name.clone(), NodeOptions::new().enable_rosout(false))
+        let mut options = NodeOptions::new().enable_rosout(false);
+        for (key, value) in parameters {
+            options = options.declare_parameter(key, value.to_ros());
+        }
+        // The validator also sees the declared values as the node is made:
+        // those pass, any other value for one of them is refused.
+        let fixed: Vec<(String, ros2_client::ParameterValue)> =
+            parameters.iter().map(|(k, v)| (k.clone(), v.to_ros())).collect();
+        options = options.parameter_validator(Box::new(move |name, value| {
+            match fixed.iter().find(|(k, _)| k == name) {
+                Some((_, v)) if v != value => Err(format!("{name} is read-only: restart the node with the new value")),
+                _ => Ok(()),
+            }
+        }));
+        let mut next = self
+            .next_node
+            .lock()
+            .map_err(|_| setup(format!("node {name}"))("a node was being made when another failed".into()))?;
+        let node_id = *next;
+        // ros2-client counts the node whether or not it is made.
+        *next += 1;
+        let node = self
+            .context
+            .new_node(node_name.clone(), options)
             .map_err(|e| setup(format!("node {name}"))(e.to_string()))?;
+        drop(next);
+        let session = self.context.session();
         Ok(RosNode {
-            session: context.session().clone(),
-            zid: context.session().zid().to_string(),
+            session: session.clone(),
+            zid: session.zid().to_string(),
             domain_id: self.domain_id,
+            node_id,
             namespace: node_name.namespace().to_owned(),
             name: node_name.base_name().to_owned(),
             next_entity: AtomicU64::new(FIRST_ENTITY_ID),
             node,
-            _context: context,
+            _context: self.context.clone(),
         })
+    }
+}
+
+/// A ROS 2 parameter's value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Param {
+    /// `bool`.
+    Bool(bool),
+    /// `integer`.
+    Integer(i64),
+    /// `double`.
+    Double(f64),
+    /// `string`.
+    Text(String),
+}
+
+impl Param {
+    fn to_ros(&self) -> ros2_client::ParameterValue {
+        use ros2_client::ParameterValue as V;
+        match self {
+            Self::Bool(b) => V::Boolean(*b),
+            Self::Integer(i) => V::Integer(*i),
+            Self::Double(d) => V::Double(*d),
+            Self::Text(s) => V::String(s.clone()),
+        }
     }
 }
 
@@ -130,6 +221,7 @@ pub struct RosNode {
     session: zenoh::Session,
     zid: String,
     domain_id: u16,
+    node_id: u64,
     namespace: String,
     name: String,
     next_entity: AtomicU64,
@@ -173,6 +265,13 @@ impl RosNode {
         }
     }
 
+    /// Answers the parameter requests waiting (never blocks).
+    pub fn spin_parameters(&self) {
+        if let Some(server) = self.node.parameter_server() {
+            server.spin_once();
+        }
+    }
+
     /// Subscriptions the graph shows on `topic` (resolved).
     pub fn subscribers(&self, topic: &str) -> usize {
         self.resolve(topic).map_or(0, |t| self.node.subscription_count(&t))
@@ -189,11 +288,11 @@ impl RosNode {
             }
         };
         let id = self.next_entity.fetch_add(1, Ordering::Relaxed);
-        // The node is the only one of its context: ros2-client numbers it 0.
         let token_key = format!(
-            "@ros2_lv/{domain}/{zid}/0/{id}/{kind}/%/{ns}/{node}/{name}/{dds_type}/{hash}/{QOS_DEFAULT}",
+            "@ros2_lv/{domain}/{zid}/{nid}/{id}/{kind}/%/{ns}/{node}/{name}/{dds_type}/{hash}/{QOS_DEFAULT}",
             domain = self.domain_id,
             zid = self.zid,
+            nid = self.node_id,
             ns = mangle(&self.namespace),
             node = mangle(&self.name),
             name = mangle(name),
@@ -421,7 +520,7 @@ impl GetPoseResponse {
 pub struct PoseServer {
     name: String,
     queryable: Queryable<FifoChannelHandler<Query>>,
-    _entity: Arc<Entity>,
+    _entity: Entity,
 }
 
 impl PoseServer {
@@ -441,7 +540,7 @@ impl PoseServer {
         Ok(Self {
             name,
             queryable,
-            _entity: Arc::new(entity),
+            _entity: entity,
         })
     }
 

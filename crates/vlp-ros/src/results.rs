@@ -174,6 +174,8 @@ pub mod topics {
     pub const TF: &str = "/tf";
     /// `diagnostic_msgs/DiagnosticArray`.
     pub const DIAGNOSTICS: &str = "/diagnostics";
+    /// `std_msgs/String`: a lamp's hazard note while the robot is near it.
+    pub const HAZARDS: &str = "/vlp/hazards";
 }
 
 /// The `sensor_msgs/CameraInfo` of a vlp camera file, for the images

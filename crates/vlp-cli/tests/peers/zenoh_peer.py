@@ -38,6 +38,7 @@ TOPICS = {
     "/vlp/path": "nav_msgs/msg/Path",
     "/vlp/markers": "visualization_msgs/msg/MarkerArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/vlp/hazards": "std_msgs/msg/String",
     "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
 }
 
@@ -89,6 +90,16 @@ def main():
     assert add == "RIHS01_e118de6bf5eeb66a2491b5bda11202e7b68f198d6f67922cf30364858239c81a", add
     get_pose = service_hash(store, "vlp_msgs/srv/GetPose", "",
                             "bool ok\ngeometry_msgs/PoseWithCovarianceStamped pose\nstring message\n")
+    get_parameters = service_hash(store, "rcl_interfaces/srv/GetParameters", "string[] names\n",
+                                  "rcl_interfaces/ParameterValue[] values\n")
+    assert get_parameters == "RIHS01_bf9803d5c74cf989a5de3e0c2e99444599a627c7ff75f97b8c05b01003675cbc", get_parameters
+    set_parameters = service_hash(store, "rcl_interfaces/srv/SetParameters", "rcl_interfaces/Parameter[] parameters\n",
+                                  "rcl_interfaces/SetParametersResult[] results\n")
+    assert set_parameters == "RIHS01_56eed9a67e169f9cb6c1f987bc88f868c14a8fc9f743a263bc734c154015d7e0", set_parameters
+    store.register(get_types_from_msg("rcl_interfaces/Parameter[] parameters\n", "vlp_test/msg/Set"))
+    store.register(get_types_from_msg("rcl_interfaces/SetParametersResult[] results\n", "vlp_test/msg/SetResults"))
+    store.register(get_types_from_msg("string[] names\n", "vlp_test/msg/Names"))
+    store.register(get_types_from_msg("rcl_interfaces/ParameterValue[] values\n", "vlp_test/msg/Values"))
     Image = store.types["sensor_msgs/msg/Image"]
     Header = store.types["std_msgs/msg/Header"]
     Time = store.types["builtin_interfaces/msg/Time"]
@@ -100,7 +111,7 @@ def main():
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     session = zenoh.open(conf)
-    poses, lock = [], threading.Lock()
+    poses, lock, last = [], threading.Lock(), [0.0]
     counts = {topic: 0 for topic in TOPICS}
 
     def on_pose(sample):
@@ -119,6 +130,7 @@ def main():
         }
         with lock:
             poses.append(line)
+            last[0] = time.time()
         print(json.dumps(line), flush=True)
 
     def counter(topic, typ):
@@ -148,7 +160,13 @@ def main():
             time.sleep(1.0 / fps)
 
     if listen_only is not None:
-        time.sleep(listen_only)
+        # Until SECONDS have passed, or 3 s after the last pose.
+        deadline = time.time() + listen_only
+        while time.time() < deadline:
+            time.sleep(0.2)
+            with lock:
+                if poses and time.time() - last[0] > 3.0:
+                    break
         with lock:
             print(json.dumps({"counts": counts}), flush=True)
         session.close()
@@ -183,6 +201,35 @@ def main():
             "t": r.pose.header.stamp.sec + r.pose.header.stamp.nanosec * 1e-9,
             "x": pose.position.x, "y": pose.position.y, "yaw": 2 * math.atan2(q.z, q.w),
         }}), flush=True)
+    # ROS 2 parameters, as `ros2 param get /vlp_locator NAME` asks for them.
+    names = ["image_topic", "map_frame", "max_bridge", "accel_sigma", "camera"]
+    request = store.serialize_cdr(store.types["vlp_test/msg/Names"](names=names), "vlp_test/msg/Names")
+    attachment = struct.pack("<qq", 2, time.time_ns()) + bytes([16]) + bytes(range(16))
+    for reply in session.get(key("/vlp_locator/get_parameters", "rcl_interfaces/srv/GetParameters", get_parameters),
+                             payload=bytes(request), attachment=attachment, timeout=5.0):
+        if reply.ok is None:
+            print(json.dumps({"parameters_error": str(reply.err.payload.to_string())}), flush=True)
+            continue
+        values = store.deserialize_cdr(bytes(reply.ok.payload.to_bytes()), "vlp_test/msg/Values").values
+        fields = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value"}
+        print(json.dumps({"parameters": {
+            n: getattr(v, fields[v.type]) if v.type in fields else None for n, v in zip(names, values)}}), flush=True)
+    # `ros2 param set /vlp_locator max_bridge 5.0`: refused, with the reason.
+    T = store.types
+    value = T["rcl_interfaces/msg/ParameterValue"](
+        type=3, bool_value=False, integer_value=0, double_value=5.0, string_value="",
+        byte_array_value=np.zeros(0, dtype=np.uint8), bool_array_value=np.zeros(0, dtype=np.bool_), integer_array_value=np.zeros(0, dtype=np.int64),
+        double_array_value=np.zeros(0, dtype=np.float64), string_array_value=[])
+    request = store.serialize_cdr(
+        T["vlp_test/msg/Set"](parameters=[T["rcl_interfaces/msg/Parameter"](name="max_bridge", value=value)]),
+        "vlp_test/msg/Set")
+    attachment = struct.pack("<qq", 3, time.time_ns()) + bytes([16]) + bytes(range(16))
+    for reply in session.get(key("/vlp_locator/set_parameters", "rcl_interfaces/srv/SetParameters", set_parameters),
+                             payload=bytes(request), attachment=attachment, timeout=5.0):
+        if reply.ok is not None:
+            results = store.deserialize_cdr(bytes(reply.ok.payload.to_bytes()), "vlp_test/msg/SetResults").results
+            print(json.dumps({"set_parameters": [{"successful": bool(r.successful), "reason": r.reason}
+                                                 for r in results]}), flush=True)
     time.sleep(1)
     tokens = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/0/**", timeout=3.0) if r.ok is not None]
     with lock:
