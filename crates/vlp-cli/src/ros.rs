@@ -15,7 +15,9 @@ use vlp_ros::msg::{
     DiagnosticArray, DiagnosticStatus, Header, Image, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped,
     StringMsg, TfMessage, Time,
 };
-use vlp_ros::results::{PoseReport, RosFrames, camera_info_message, lamp_markers, recognised_markers, topics};
+use vlp_ros::results::{
+    CameraMount, PoseReport, RosFrames, camera_info_message, lamp_markers, recognised_markers, topics,
+};
 use vlp_track::{FilterConfig, PoseFilter, Source};
 
 #[derive(clap::Subcommand)]
@@ -76,7 +78,7 @@ pub struct LocatorArgs {
     camera: Option<PathBuf>,
     #[command(flatten)]
     net: Net,
-    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, accel_sigma, max_bridge; paths in it are relative to the file; flags on the command line win.
+    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius; paths in it are relative to the file; flags on the command line win.
     #[arg(long, value_name = "FILE")]
     params_file: Option<PathBuf>,
     /// The camera's image topic (sensor_msgs/Image or CompressedImage) [default: /camera/image_raw].
@@ -91,7 +93,7 @@ pub struct LocatorArgs {
     /// The map's frame [default: map].
     #[arg(long, value_name = "FRAME")]
     map_frame: Option<String>,
-    /// The frame /tf's transform goes to (base_link; odom under an odometry node, REP 105) [default: base_link].
+    /// The robot's base frame: /tf carries map -> this frame, REP 105's map -> base_link (publishing map -> odom would need the odometry's odom -> base_link, which vlp does not read) [default: base_link].
     #[arg(long, value_name = "FRAME")]
     robot_frame: Option<String>,
     /// Standard deviation of the robot's acceleration, m/s^2 [default: 1].
@@ -100,6 +102,12 @@ pub struct LocatorArgs {
     /// Longest stretch without a measured pose bridged by prediction, seconds [default: 1].
     #[arg(long, value_name = "S")]
     max_bridge: Option<f64>,
+    /// The camera's optical centre in the robot's base frame, metres (x forward, y left, z up): the poses and /tf are of the base [default: 0,0,0].
+    #[arg(long, value_name = "X,Y,Z", value_delimiter = ',', allow_hyphen_values = true)]
+    camera_in_base: Option<Vec<f64>>,
+    /// The camera mount's yaw relative to the base, radians [default: 0].
+    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
+    camera_yaw_in_base: Option<f64>,
     /// Warn on /vlp/hazards of a lamp's hazard note while the robot is within this many metres of the point under it [default: 2].
     #[arg(long, value_name = "M")]
     hazard_radius: Option<f64>,
@@ -119,10 +127,11 @@ struct LocatorSettings {
     accel_sigma: f64,
     max_bridge: f64,
     hazard_radius: f64,
+    mount: CameraMount,
 }
 
 const LOCATOR_NODE: &str = "vlp_locator";
-const LOCATOR_PARAMETERS: [&str; 10] = [
+const LOCATOR_PARAMETERS: [&str; 12] = [
     "map",
     "camera",
     "image_topic",
@@ -133,7 +142,17 @@ const LOCATOR_PARAMETERS: [&str; 10] = [
     "accel_sigma",
     "max_bridge",
     "hazard_radius",
+    "camera_in_base",
+    "camera_yaw_in_base",
 ];
+
+/// Three finite numbers.
+fn three(v: &[f64]) -> Option<[f64; 3]> {
+    match v {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Some([*x, *y, *z]),
+        _ => None,
+    }
+}
 
 /// The `ros__parameters` of node `fqn` in a ROS 2 parameter file: those
 /// under `/**` (or `**`), then those under the node's name, which win.
@@ -242,6 +261,20 @@ impl LocatorSettings {
             accel_sigma: args.accel_sigma.or(number("accel_sigma")?).unwrap_or(1.0),
             max_bridge: args.max_bridge.or(number("max_bridge")?).unwrap_or(1.0),
             hazard_radius: args.hazard_radius.or(number("hazard_radius")?).unwrap_or(2.0),
+            mount: CameraMount {
+                camera_in_base: match &args.camera_in_base {
+                    Some(v) => three(v).context("--camera-in-base: three numbers, X,Y,Z")?,
+                    None => match params.get("camera_in_base") {
+                        None => [0.0; 3],
+                        Some(v) => v
+                            .as_array()
+                            .and_then(|a| a.iter().map(serde_json::Value::as_f64).collect::<Option<Vec<_>>>())
+                            .and_then(|a| three(&a))
+                            .with_context(|| format!("{file}: parameter `camera_in_base` is {v}, not [x, y, z]"))?,
+                    },
+                },
+                yaw_in_base: args.camera_yaw_in_base.or(number("camera_yaw_in_base")?).unwrap_or(0.0),
+            },
         })
     }
 
@@ -264,6 +297,11 @@ impl LocatorSettings {
             ("accel_sigma".to_owned(), Param::Double(self.accel_sigma)),
             ("max_bridge".to_owned(), Param::Double(self.max_bridge)),
             ("hazard_radius".to_owned(), Param::Double(self.hazard_radius)),
+            (
+                "camera_in_base".to_owned(),
+                Param::DoubleArray(self.mount.camera_in_base.to_vec()),
+            ),
+            ("camera_yaw_in_base".to_owned(), Param::Double(self.mount.yaw_in_base)),
         ];
         if let Some(h) = self.height {
             out.push(("height".to_owned(), Param::Double(h)));
@@ -775,7 +813,13 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
         let busy = begun.elapsed().as_secs_f64();
         health.busy_s += busy;
         health.worst_s = health.worst_s.max(busy);
-        let report = filtered.as_ref().ok().and_then(|f| reporter.report(t, f, &located));
+        // The camera's pose, then the base's (the contract reports the
+        // optical centre; ROS wants base_link).
+        let report = filtered
+            .as_ref()
+            .ok()
+            .and_then(|f| reporter.report(t, f, &located))
+            .map(|r| r.base_pose(&args.mount));
         let (Ok(f), Some(report)) = (filtered, report) else {
             // Neither measured nor honestly predictable: nothing published.
             health.unlocated += 1;
@@ -893,6 +937,25 @@ mod tests {
         assert!(err.contains("no map"), "{err}");
         let s = settings(ns, &["--namespace", "/robot2"]).unwrap();
         assert_eq!(s.map, PathBuf::from("a.toml"));
+    }
+
+    #[test]
+    fn the_camera_mount_from_the_file_or_the_flags() {
+        let file = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    camera_in_base: [0.3, 0, 0.5]\n\
+                    \x20   camera_yaw_in_base: 0.1\n";
+        let s = settings(file, &[]).unwrap();
+        assert_eq!(s.mount.camera_in_base, [0.3, 0.0, 0.5]);
+        assert_eq!(s.mount.yaw_in_base, 0.1);
+        let s = settings(
+            file,
+            &["--camera-in-base", "-0.2,0.1,0.4", "--camera-yaw-in-base", "-0.5"],
+        )
+        .unwrap();
+        assert_eq!(s.mount.camera_in_base, [-0.2, 0.1, 0.4]);
+        assert_eq!(s.mount.yaw_in_base, -0.5);
+        let bad = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    camera_in_base: [0.3, 0]\n";
+        let err = settings(bad, &[]).unwrap_err().to_string();
+        assert!(err.contains("`camera_in_base`") && err.contains("[x, y, z]"), "{err}");
     }
 
     #[test]

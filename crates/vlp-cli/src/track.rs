@@ -44,7 +44,7 @@ pub struct Args {
     /// The world frame of the map in the MCAP output.
     #[arg(long, value_name = "FRAME", default_value = "map")]
     map_frame: String,
-    /// The robot frame the MCAP output's transform goes to (REP 105: base_link, or odom under an odometry node).
+    /// The child frame of the MCAP output's /tf transform: the pose it carries is the camera's optical centre, as vlp reports it (REP 105: base_link when the camera is at the base's origin).
     #[arg(long, value_name = "FRAME", default_value = "base_link")]
     robot_frame: String,
     /// Height of the camera's optical centre above the floor, metres (estimated from the lamps when not given).

@@ -278,10 +278,15 @@ fn camera_to_locator(together: bool) {
     let bin = q(env!("CARGO_BIN_EXE_vlp"));
     let camera_log = tmp.path().join("camera.log");
     let locator_log = tmp.path().join("locator.log");
+    // In one process the camera also sits off the robot's base: the poses
+    // are then of the base, the camera's offset turned by the heading.
+    let mount = if together { [0.2, -0.1] } else { [0.0, 0.0] };
     let nodes = if together {
         format!(
             "timeout 40 {bin} ros run --scenario {ideal} --map {map} --camera {cam} --connect {endpoint} \
-             --wait 5 --duration 30 > {clog} 2>&1",
+             --wait 5 --duration 30 --camera-in-base {},{},0.3 > {clog} 2>&1",
+            mount[0],
+            mount[1],
             ideal = q(s(&ideal)),
             map = q(s(&dir.join("map.toml"))),
             cam = q(s(&dir.join("camera.yaml"))),
@@ -349,8 +354,10 @@ fn camera_to_locator(together: bool) {
             (truth["t"].as_f64().unwrap() - t).abs() < 1e-3,
             "pose {p} at no frame's time"
         );
-        let err = (p["x"].as_f64().unwrap() - truth["x"].as_f64().unwrap())
-            .hypot(p["y"].as_f64().unwrap() - truth["y"].as_f64().unwrap());
+        let (sin, cos) = p["yaw"].as_f64().unwrap().sin_cos();
+        let camera_x = p["x"].as_f64().unwrap() + cos * mount[0] - sin * mount[1];
+        let camera_y = p["y"].as_f64().unwrap() + sin * mount[0] + cos * mount[1];
+        let err = (camera_x - truth["x"].as_f64().unwrap()).hypot(camera_y - truth["y"].as_f64().unwrap());
         assert!(err < 0.02, "pose {p} is {err} m from the truth {truth}");
         worst = worst.max(err);
     }

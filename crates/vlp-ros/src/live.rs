@@ -193,6 +193,8 @@ pub enum Param {
     Double(f64),
     /// `string`.
     Text(String),
+    /// `double_array`.
+    DoubleArray(Vec<f64>),
 }
 
 impl Param {
@@ -203,6 +205,7 @@ impl Param {
             Self::Integer(i) => V::Integer(*i),
             Self::Double(d) => V::Double(*d),
             Self::Text(s) => V::String(s.clone()),
+            Self::DoubleArray(a) => V::DoubleArray(a.clone()),
         }
     }
 }

@@ -52,7 +52,58 @@ pub struct PoseReport {
     pub lamps: Vec<u16>,
 }
 
+/// Where the camera sits on the robot (the contract's camera-to-base
+/// transform): its optical centre in the base frame (`base_link`, REP 103:
+/// x forward, y left, z up), metres, and the heading of the camera mount
+/// relative to the base's, radians. Identity by default.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CameraMount {
+    /// The optical centre in the base frame, metres.
+    pub camera_in_base: [f64; 3],
+    /// The mount's yaw relative to the base, radians.
+    pub yaw_in_base: f64,
+}
+
 impl PoseReport {
+    /// The robot base's pose from the camera's: `world_from_base =
+    /// world_from_camera * camera_from_base`, with the covariance carried
+    /// through (the yaw's uncertainty moves a base that is off the optical
+    /// centre).
+    pub fn base_pose(&self, mount: &CameraMount) -> PoseReport {
+        let [tx, ty, tz] = mount.camera_in_base;
+        let yaw = self.yaw - mount.yaw_in_base;
+        let (sin, cos) = yaw.sin_cos();
+        let position = [
+            self.position[0] - (cos * tx - sin * ty),
+            self.position[1] - (sin * tx + cos * ty),
+            self.position[2] - tz,
+        ];
+        // d(base x, y)/d(yaw); x, y and yaw themselves pass with slope 1.
+        let jacobian = [
+            [1.0, 0.0, sin * tx + cos * ty],
+            [0.0, 1.0, -cos * tx + sin * ty],
+            [0.0, 0.0, 1.0],
+        ];
+        let c = &self.covariance_xy_yaw;
+        let mut covariance = [[0.0; 3]; 3];
+        for (i, row) in covariance.iter_mut().enumerate() {
+            for (j, out) in row.iter_mut().enumerate() {
+                *out = (0..3)
+                    .flat_map(|k| (0..3).map(move |l| (k, l)))
+                    .map(|(k, l)| jacobian[i][k] * c[k][l] * jacobian[j][l])
+                    .sum();
+            }
+        }
+        PoseReport {
+            t: self.t,
+            position,
+            yaw,
+            covariance_xy_yaw: covariance,
+            z_variance: self.z_variance,
+            lamps: self.lamps.clone(),
+        }
+    }
+
     /// The message on `/vlp/pose`.
     pub fn pose_message(&self, frames: &RosFrames) -> PoseWithCovarianceStamped {
         let mut covariance = [0.0; 36];
@@ -266,5 +317,65 @@ impl ResultsBag {
             self.bag.write(topics::PATH, ns, &self.path)?;
         }
         self.bag.finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use proptest::prelude::*;
+
+    fn report(position: [f64; 3], yaw: f64, var_yaw: f64) -> PoseReport {
+        PoseReport {
+            t: 1.0,
+            position,
+            yaw,
+            covariance_xy_yaw: [[1e-6, 0.0, 0.0], [0.0, 1e-6, 0.0], [0.0, 0.0, var_yaw]],
+            z_variance: 4e-6,
+            lamps: vec![1, 2],
+        }
+    }
+
+    #[test]
+    fn a_camera_ahead_of_the_base() {
+        // Heading +y, the camera 0.3 m ahead of the base and 0.5 m up.
+        let mount = CameraMount {
+            camera_in_base: [0.3, 0.0, 0.5],
+            yaw_in_base: 0.0,
+        };
+        let base = report([1.0, 1.0, 0.8], std::f64::consts::FRAC_PI_2, 1e-4).base_pose(&mount);
+        assert!((base.position[0] - 1.0).abs() < 1e-12 && (base.position[1] - 0.7).abs() < 1e-12);
+        assert!((base.position[2] - 0.3).abs() < 1e-12);
+        // Turning about the camera swings the base sideways: 0.3 m per rad.
+        assert!((base.covariance_xy_yaw[0][0] - (1e-6 + 0.09 * 1e-4)).abs() < 1e-12);
+        assert!((base.covariance_xy_yaw[1][1] - 1e-6).abs() < 1e-12);
+        assert!((base.covariance_xy_yaw[0][2] - 0.3 * 1e-4).abs() < 1e-12);
+        // The identity mount changes nothing.
+        let r = report([1.0, 2.0, 3.0], 0.4, 1e-4);
+        assert_eq!(r.base_pose(&CameraMount::default()), r);
+    }
+
+    proptest! {
+        #[test]
+        fn the_camera_is_back_where_it_was(
+            x in -50.0f64..50.0, y in -50.0f64..50.0, yaw in -3.2f64..3.2,
+            tx in -1.0f64..1.0, ty in -1.0f64..1.0, off in -3.2f64..3.2,
+        ) {
+            let camera = report([x, y, 0.5], yaw, 1e-3);
+            let mount = CameraMount { camera_in_base: [tx, ty, 0.2], yaw_in_base: off };
+            let base = camera.base_pose(&mount);
+            let (s, c) = base.yaw.sin_cos();
+            prop_assert!((base.position[0] + c * tx - s * ty - x).abs() < 1e-9);
+            prop_assert!((base.position[1] + s * tx + c * ty - y).abs() < 1e-9);
+            prop_assert!((base.yaw + off - yaw).abs() < 1e-12);
+            let v = &base.covariance_xy_yaw;
+            for (i, row) in v.iter().enumerate() {
+                prop_assert!(row[i] > 0.0);
+                for (j, value) in row.iter().enumerate() {
+                    prop_assert!((value - v[j][i]).abs() < 1e-15);
+                }
+            }
+        }
     }
 }
