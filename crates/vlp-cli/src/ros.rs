@@ -383,6 +383,9 @@ enum Frames {
         renderer: Box<vlp_sim::Renderer>,
         frames: Vec<vlp_sim::FrameSpec>,
         eight_bit: bool,
+        // Rendered into frame after frame (the renderer's own buffers are
+        // reused too).
+        image: vlp_core::Gray16,
     },
 }
 
@@ -405,14 +408,15 @@ impl Frames {
                 renderer,
                 frames,
                 eight_bit,
+                image,
             } => {
                 let spec = frames.get(i).context("no such frame")?;
                 let t0 = frames.first().map_or(0.0, |f| f.t);
-                let (img, _) = renderer.render(spec)?;
+                renderer.render_into(spec, image)?;
                 let frame = if *eight_bit {
-                    vlp_core::Frame::Gray8(img.to_gray8_saturating())
+                    vlp_core::Frame::Gray8(image.to_gray8_saturating())
                 } else {
-                    vlp_core::Frame::Gray16(img)
+                    vlp_core::Frame::Gray16(image.clone())
                 };
                 Ok((frame, spec.t - t0))
             }
@@ -466,6 +470,7 @@ fn camera_on(
                 renderer: Box::new(vlp_sim::Renderer::new(scenario.renderer.clone())?),
                 eight_bit: scenario.spec.sensor.bit_depth == 8,
                 frames: scenario.frames,
+                image: vlp_core::Gray16::new(0, 0),
             }
         }
         None => {

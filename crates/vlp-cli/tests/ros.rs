@@ -21,6 +21,11 @@ use std::process::Command;
 use common::{drive_scenario, python_peer, s, vlp};
 use serde_json::Value;
 
+/// One JSON value per line (truth files, the peer's output).
+fn json_lines(text: &str) -> Vec<Value> {
+    text.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
 /// Single-quoted for `sh`.
 fn q(text: &str) -> String {
     format!("'{}'", text.replace('\'', "'\\''"))
@@ -36,11 +41,7 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
     let dir = tmp.path().join("drive");
     let out = vlp(&["simulate", s(&scenario), "-o", s(&dir), "--ideal"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let truth: Vec<Value> = std::fs::read_to_string(dir.join("truth.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let truth = json_lines(&std::fs::read_to_string(dir.join("truth.jsonl")).unwrap());
     let mut frames: Vec<PathBuf> = std::fs::read_dir(dir.join("images"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -98,11 +99,7 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
         "peer: {}\nlocator: {log}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let lines: Vec<Value> = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
     let full = lines
         .iter()
         .position(|l| l.get("round").is_some())
@@ -262,11 +259,7 @@ fn camera_to_locator(together: bool) {
     let dir = tmp.path().join("drive");
     let out = vlp(&["simulate", s(&ideal), "-o", s(&dir)]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let truth: Vec<Value> = std::fs::read_to_string(dir.join("truth.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let truth = json_lines(&std::fs::read_to_string(dir.join("truth.jsonl")).unwrap());
 
     let port = if together { 17450 } else { 17448 };
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -328,11 +321,7 @@ fn camera_to_locator(together: bool) {
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("no start stamp in the camera's log: {camera}"));
     let first_t = truth[0]["t"].as_f64().unwrap();
-    let lines: Vec<Value> = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
     let poses: Vec<&Value> = lines.iter().filter(|l| l.get("t").is_some()).collect();
     assert!(
         poses.len() * 10 >= truth.len() * 8,

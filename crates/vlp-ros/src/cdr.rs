@@ -229,6 +229,15 @@ impl<'a> CdrReader<'a> {
         Ok(f64::from_le_bytes(self.array(field)?))
     }
 
+    /// A fixed-size `float64[N]` field.
+    pub fn f64s<const N: usize>(&mut self, field: &'static str) -> Result<[f64; N], CdrError> {
+        let mut out = [0.0; N];
+        for v in &mut out {
+            *v = self.f64(field)?;
+        }
+        Ok(out)
+    }
+
     /// A `string` field.
     pub fn string(&mut self, field: &'static str) -> Result<String, CdrError> {
         let n = self.u32(field)? as usize;

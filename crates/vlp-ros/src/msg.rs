@@ -307,14 +307,10 @@ impl Pose {
     }
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
-        let mut p = Self::default();
-        for v in &mut p.position {
-            *v = r.f64("pose.position")?;
-        }
-        for v in &mut p.orientation {
-            *v = r.f64("pose.orientation")?;
-        }
-        Ok(p)
+        Ok(Self {
+            position: r.f64s("pose.position")?,
+            orientation: r.f64s("pose.orientation")?,
+        })
     }
 }
 
@@ -343,15 +339,10 @@ impl Message for PoseWithCovarianceStamped {
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
         let header = Header::read(r)?;
-        let pose = Pose::read(r)?;
-        let mut covariance = [0.0; 36];
-        for v in &mut covariance {
-            *v = r.f64("pose.covariance")?;
-        }
         Ok(Self {
             header,
-            pose,
-            covariance,
+            pose: Pose::read(r)?,
+            covariance: r.f64s("pose.covariance")?,
         })
     }
 }
@@ -717,18 +708,7 @@ impl Message for CameraInfo {
         let distortion_model = r.string("distortion_model")?;
         let n = r.count("d", 8)?;
         let d = (0..n).map(|_| r.f64("d")).collect::<Result<Vec<_>, _>>()?;
-        let mut k = [0.0; 9];
-        let mut rot = [0.0; 9];
-        let mut p = [0.0; 12];
-        for v in &mut k {
-            *v = r.f64("k")?;
-        }
-        for v in &mut rot {
-            *v = r.f64("r")?;
-        }
-        for v in &mut p {
-            *v = r.f64("p")?;
-        }
+        let (k, rot, p) = (r.f64s("k")?, r.f64s("r")?, r.f64s("p")?);
         r.u32("binning_x")?;
         r.u32("binning_y")?;
         for _ in 0..4 {

@@ -424,13 +424,8 @@ mod tests {
                 "int32 sec\nuint32 nanosec\n",
                 "RIHS01_b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197",
             ),
-        ];
-        for (ty, def, want) in cases {
-            assert_eq!(message_hash(ty, def).unwrap(), want, "{ty}");
-        }
-        // Only the first 8 bytes of PoseStamped's are published; the rest
-        // are those that rosbags 0.11.9's `hash_rihs01` computes.
-        let cases = [
+            // Only the first 8 bytes of PoseStamped's are published; these
+            // three are as rosbags 0.11.9's `hash_rihs01` computes them.
             (
                 msg::PoseStamped::TYPE,
                 msg::PoseStamped::DEFINITION,
