@@ -152,7 +152,16 @@ fn locate_one(locator: &mut Locator, src: &Source) -> (String, Option<String>) {
         _ => None,
     };
     let mut line = match &outcome {
-        Ok(loc) => success_line(&image, loc),
+        Ok(loc) => {
+            let mut line = success_line(&image, loc);
+            add_hazards(
+                &mut line,
+                locator.map(),
+                loc,
+                [loc.pose.position.x, loc.pose.position.y],
+            );
+            line
+        }
         Err(error) => json!({"image": image, "ok": false, "error": error}),
     };
     if let Some(t) = stamp {
@@ -162,6 +171,31 @@ fn locate_one(locator: &mut Locator, src: &Source) -> (String, Option<String>) {
         Ok(_) => (line.to_string(), None),
         Err(error) => (line.to_string(), Some(format!("{image}: {error}"))),
     }
+}
+
+/// Adds `hazards` to a located frame's line: each recognised lamp whose
+/// map entry carries a hazard note, with its note and its horizontal
+/// distance from `xy` (the reported position) to the point under it,
+/// nearest first (the seed's §II-B: lamps by stairs and large equipment
+/// warn the robot). Nothing is added when no recognised lamp has one.
+pub(crate) fn add_hazards(line: &mut Value, map: &vlp_core::LampMap, loc: &Located, xy: [f64; 2]) {
+    let mut near: Vec<(u16, &str, f64)> = loc
+        .leds
+        .iter()
+        .filter_map(|l| map.lamps().iter().find(|m| m.id == l.id))
+        .filter_map(|m| {
+            let note = m.hazard.as_deref()?;
+            Some((m.id, note, (m.position[0] - xy[0]).hypot(m.position[1] - xy[1])))
+        })
+        .collect();
+    if near.is_empty() {
+        return;
+    }
+    near.sort_by(|a, b| a.2.total_cmp(&b.2));
+    line["hazards"] = near
+        .into_iter()
+        .map(|(id, note, d)| json!({"id": id, "hazard": note, "distance": d}))
+        .collect();
 }
 
 pub(crate) fn success_line(image: &str, loc: &Located) -> Value {

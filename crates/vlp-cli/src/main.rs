@@ -7,6 +7,7 @@ mod calibrate;
 mod demo;
 mod eval;
 mod inputs;
+mod lamps;
 mod locate;
 #[cfg(feature = "ros2")]
 mod ros;
@@ -46,6 +47,9 @@ enum Command {
     Train(train::Args),
     /// Locate a frame sequence and filter it over time: one JSON line per frame with t, source and covariance
     Track(track::Args),
+    /// The lamp registry and commissioning: check a map for a camera, plan tones, make signed lamp configuration commands
+    #[command(subcommand)]
+    Lamps(lamps::Command),
     /// ROS 2 nodes over Zenoh (rmw_zenoh): a camera publisher and the locator (feature `ros2`)
     #[cfg(feature = "ros2")]
     #[command(subcommand)]
@@ -71,6 +75,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Track(args) => track::run(&args),
+        Command::Lamps(command) => lamps::run(&command),
         #[cfg(feature = "ros2")]
         Command::Ros(command) => ros::run(&command),
     };

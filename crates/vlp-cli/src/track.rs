@@ -265,6 +265,11 @@ pub fn run(args: &Args) -> Result<()> {
                     obj["covariance"] = json!(cov);
                     obj["velocity"] = json!([f.state[3], f.state[4]]);
                     obj["yaw_rate"] = json!(f.state[5]);
+                    if let Ok(l) = &located
+                        && !f.rejected_measurement
+                    {
+                        crate::locate::add_hazards(&mut obj, tracking.locator_mut().map(), l, [f.state[0], f.state[1]]);
+                    }
                     if f.rejected_measurement {
                         obj["note"] = json!("this frame's pose jumped beyond what the robot can do: left out");
                     } else if let (Source::Predicted, Err(e)) = (f.source, &located) {

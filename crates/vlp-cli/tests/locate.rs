@@ -153,3 +153,59 @@ fn unusable_map_or_camera_exits_non_zero_naming_the_file() {
     ]);
     assert!(!out.status.success());
 }
+
+#[test]
+fn a_recognised_lamp_with_a_hazard_note_is_reported_with_its_distance() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    simulate(dir);
+    let map = std::fs::read_to_string(dir.join("map.toml")).unwrap();
+    assert!(map.contains("id = 2\n"), "{map}");
+    let hazard_map = dir.join("hazard-map.toml");
+    std::fs::write(
+        &hazard_map,
+        map.replace("id = 2\n", "id = 2\nhazard = \"stairs ahead\"\n"),
+    )
+    .unwrap();
+    let s = |p: &Path| p.to_str().unwrap().to_owned();
+    let images: Vec<String> = (0..12).map(|i| s(&dir.join(format!("images/f{i:04}.png")))).collect();
+    for command in ["locate", "track"] {
+        let mut args = vec![
+            command.to_string(),
+            "--map".into(),
+            s(&hazard_map),
+            "--camera".into(),
+            s(&dir.join("camera.yaml")),
+        ];
+        if command == "track" {
+            args.extend(["--fps".into(), "1".into()]);
+        }
+        args.extend(images.iter().cloned());
+        let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let mut warned = 0;
+        for line in lines(&out) {
+            assert_eq!(line["ok"], true, "{line}");
+            let sees_2 = line["leds"].as_array().unwrap().iter().any(|l| l["id"] == 2);
+            let Some(hazards) = line.get("hazards") else {
+                assert!(!sees_2, "{command}: lamp 2 recognised, no warning: {line}");
+                continue;
+            };
+            assert!(sees_2, "{command}: a warning without lamp 2: {line}");
+            let h = &hazards.as_array().unwrap()[..];
+            assert_eq!(h.len(), 1, "{line}");
+            assert_eq!(h[0]["id"], 2);
+            assert_eq!(h[0]["hazard"], "stairs ahead");
+            // Lamp 2 is at (1.59, 1.59); the distance is from the reported position.
+            let (x, y) = (line["x"].as_f64().unwrap(), line["y"].as_f64().unwrap());
+            let d = (1.59 - x).hypot(1.59 - y);
+            assert!((h[0]["distance"].as_f64().unwrap() - d).abs() < 1e-9, "{line}");
+            warned += 1;
+        }
+        assert!(warned > 0, "{command}: lamp 2 never recognised");
+        // The map without the note: no warnings.
+        args[2] = s(&dir.join("map.toml"));
+        let plain = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(lines(&plain).iter().all(|l| l.get("hazards").is_none()));
+    }
+}

@@ -249,7 +249,7 @@ impl Renderer {
         let mut hidden = vec![false; self.cfg.lamps.len()];
         for &i in &order {
             let lamp = self.cfg.lamps[i].clone();
-            let waveform = frame.waveforms[i];
+            let waveform = &frame.waveforms[i];
             hidden[i] = self.render_lamp(&lamp, waveform, frame);
         }
         let mut truth = Vec::new();
@@ -350,7 +350,7 @@ impl Renderer {
 
     /// Renders one lamp, hidden where nearer lamps already cover the
     /// pixels; returns whether any part of it was hidden.
-    fn render_lamp(&mut self, lamp: &SimLamp, waveform: Waveform, frame: &FrameSpec) -> bool {
+    fn render_lamp(&mut self, lamp: &SimLamp, waveform: &Waveform, frame: &FrameSpec) -> bool {
         let Some(rect) = self.lamp_rect(lamp, frame) else {
             return false;
         };

@@ -67,7 +67,7 @@ fn striped_lamp_centres_are_unbiased() {
             // The camera below the lamp, the lamp anywhere in the crop.
             let c = Vector3::new(rng.random_range(-0.25..0.25), rng.random_range(-0.18..0.18), 0.25);
             let wave = tone(freq, duty, rng.random_range(0.0..1.0 / freq));
-            let (img, truth) = r.render(&frame(i, c, vec![wave])).unwrap();
+            let (img, truth) = r.render(&frame(i, c, vec![wave.clone()])).unwrap();
             let Some(t) = truth.first().filter(|t| t.complete) else {
                 continue;
             };
@@ -122,7 +122,9 @@ fn black_flat_and_noise_only_frames_have_nothing_in_them() {
     let mut r = renderer(vec![lamp(1, 50.0, 50.0)], sensor, 3);
     let wave = tone(2000.0, 0.5, 0.0);
     for i in 0..5 {
-        let (img, _) = r.render(&frame(i, Vector3::new(0.0, 0.0, 0.25), vec![wave])).unwrap();
+        let (img, _) = r
+            .render(&frame(i, Vector3::new(0.0, 0.0, 0.25), vec![wave.clone()]))
+            .unwrap();
         match det.detect(&to8(&img)) {
             Ok(d) => assert!(d.regions.is_empty(), "frame {i}: {:?}", d.regions),
             Err(e) => assert!(matches!(e, DetectError::Empty { .. }), "{e}"),
@@ -141,7 +143,7 @@ fn radiation_hits_do_not_disturb_a_lamp_and_sixteen_bits_work() {
     let wave = tone(3000.0, 0.35, 1e-4);
     for i in 0..5 {
         let (img, truth) = r
-            .render(&frame(i, Vector3::new(0.02, -0.03, 0.25), vec![wave]))
+            .render(&frame(i, Vector3::new(0.02, -0.03, 0.25), vec![wave.clone()]))
             .unwrap();
         let d = det.detect(&img).unwrap();
         assert_eq!(d.regions.len(), 1, "frame {i}: {:?}", d.rejected);
@@ -160,7 +162,9 @@ fn low_bit_depth_values_in_sixteen_bit_frames() {
     sensor.bit_depth = 16;
     let mut r = renderer(vec![lamp(1, 0.0, 0.0)], sensor, 6);
     let wave = tone(2000.0, 0.5, 0.0);
-    let (img, truth) = r.render(&frame(0, Vector3::new(0.01, 0.02, 0.25), vec![wave])).unwrap();
+    let (img, truth) = r
+        .render(&frame(0, Vector3::new(0.01, 0.02, 0.25), vec![wave.clone()]))
+        .unwrap();
     let low = Gray16::from_vec(640, 480, img.as_slice().iter().map(|&v| v >> 7).collect()).unwrap();
     let mut det = Detector::new(detector_config(), camera()).unwrap();
     let d = det.detect(&low).unwrap();

@@ -1,0 +1,408 @@
+//! `vlp lamps`: the lamp registry and commissioning (check a map against a
+//! camera, plan tones for a plant, make each lamp's signed configuration
+//! commands, make an installation key). The logic is `vlp-registry`'s and
+//! `vlp-lamp`'s; this reads the files and prints.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde_json::json;
+use vlp_core::{CameraInfo, LampMap, MacAddress};
+use vlp_lamp::Timer;
+use vlp_registry::{CheckConfig, Hazard, PlanConfig, Severity, Viewing};
+
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// Check a map for a camera: tones it cannot tell apart between lamps seen together, lamps whose images merge, tones out of its band, declared hazards with no warning lamp.
+    Check(CheckArgs),
+    /// Give tones to lamp positions so that lamps seen together are far apart in tone; writes a map.
+    Plan(PlanArgs),
+    /// Make each lamp's signed configuration commands (set ID, tone, position, hazard; commit): one JSON line per command.
+    Config(ConfigArgs),
+    /// Make a new random installation key (32 bytes, hex) for `vlp lamps config`.
+    Key(KeyArgs),
+}
+
+/// Where the camera is and which timer drives the lamps.
+#[derive(clap::Args)]
+pub struct Viewpoint {
+    /// The camera (ROS camera_info YAML with line_time and exposure_time).
+    #[arg(long)]
+    camera: PathBuf,
+    /// The lowest height of the camera's optical centre above the floor, metres (lamps look smallest and the view is widest from there).
+    #[arg(long, value_name = "Z", default_value_t = 0.0)]
+    camera_height: f64,
+}
+
+impl Viewpoint {
+    fn load(&self) -> Result<Viewing> {
+        let camera = CameraInfo::load(&self.camera)?;
+        if !(self.camera_height.is_finite() && self.camera_height >= 0.0) {
+            bail!(
+                "--camera-height {}: give a height in metres, 0 or more",
+                self.camera_height
+            );
+        }
+        Ok(Viewing::new(&camera, self.camera_height))
+    }
+}
+
+#[derive(clap::Args)]
+pub struct CheckArgs {
+    /// The lamp map (TOML).
+    map: PathBuf,
+    #[command(flatten)]
+    viewpoint: Viewpoint,
+    /// Declared hazards (TOML: `[[hazard]]` with `name`, `position = [x, y]`, `radius`), each needing a lamp with a hazard note within its radius.
+    #[arg(long, value_name = "FILE")]
+    hazards: Option<PathBuf>,
+    /// The lamps' controller timer: CLOCK_HZ,COUNTER_BITS,MAX_PRESCALER.
+    #[arg(long, value_name = "HZ,BITS,DIV", default_value = "16000000,16,128", value_parser = parse_timer)]
+    timer: Timer,
+    /// One JSON object a finding instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct PlanArgs {
+    /// Lamp positions: a text file with one `x, y, z` (metres, `map` frame) a line; `#` starts a comment.
+    #[arg(long, value_name = "FILE", conflicts_with = "grid", required_unless_present = "grid")]
+    positions: Option<PathBuf>,
+    /// A rectangular grid of NX x NY lamps instead (with --spacing and --ceiling).
+    #[arg(long, value_name = "NXxNY", requires_all = ["spacing", "ceiling"])]
+    grid: Option<String>,
+    /// Grid spacing, metres.
+    #[arg(long, value_name = "METRES")]
+    spacing: Option<f64>,
+    /// Height of the lamps of the grid, metres.
+    #[arg(long, value_name = "Z")]
+    ceiling: Option<f64>,
+    /// The grid's first lamp, `map` x,y.
+    #[arg(long, value_name = "X,Y", default_value = "0,0", value_parser = parse_pair)]
+    origin: [f64; 2],
+    #[command(flatten)]
+    viewpoint: Viewpoint,
+    /// Lamp diameter, metres.
+    #[arg(long, value_name = "METRES", default_value_t = 0.15)]
+    diameter: f64,
+    /// The first LED-ID (then in order).
+    #[arg(long, value_name = "ID", default_value_t = 1)]
+    first_id: u16,
+    /// The first lamp's BLE MAC; the others count up from it (without it, the map has no MACs).
+    #[arg(long, value_name = "MAC")]
+    first_mac: Option<MacAddress>,
+    /// The map to write.
+    #[arg(short, long, value_name = "MAP.toml")]
+    output: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub struct ConfigArgs {
+    /// The lamp map (TOML); every lamp needs a `mac`.
+    map: PathBuf,
+    /// The installation key file (64 hex digits, from `vlp lamps key`).
+    #[arg(long, value_name = "FILE")]
+    key: PathBuf,
+    /// The first command counter (each lamp accepts only counters above the last one it took; default: microseconds since 1970, so later runs always count higher).
+    #[arg(long, value_name = "N")]
+    counter: Option<u64>,
+    /// The lamps' controller timer: CLOCK_HZ,COUNTER_BITS,MAX_PRESCALER.
+    #[arg(long, value_name = "HZ,BITS,DIV", default_value = "16000000,16,128", value_parser = parse_timer)]
+    timer: Timer,
+}
+
+#[derive(clap::Args)]
+pub struct KeyArgs {
+    /// Where to write the key (created; never overwritten).
+    #[arg(short, long, value_name = "FILE")]
+    output: PathBuf,
+}
+
+fn parse_timer(s: &str) -> Result<Timer, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [clock, bits, div] = parts[..] else {
+        return Err("give CLOCK_HZ,COUNTER_BITS,MAX_PRESCALER, e.g. 16000000,16,128".into());
+    };
+    let timer = Timer {
+        clock_hz: clock.parse().map_err(|e| format!("clock `{clock}`: {e}"))?,
+        counter_bits: bits.parse().map_err(|e| format!("counter bits `{bits}`: {e}"))?,
+        max_prescaler: div.parse().map_err(|e| format!("prescaler `{div}`: {e}"))?,
+    };
+    if timer.clock_hz == 0 || !(2..=32).contains(&timer.counter_bits) || timer.max_prescaler == 0 {
+        return Err("the clock and prescaler must be above 0 and the counter 2 to 32 bits".into());
+    }
+    Ok(timer)
+}
+
+fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("`{p}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y] if x.is_finite() && y.is_finite() => Ok([x, y]),
+        _ => Err("give X,Y".into()),
+    }
+}
+
+pub fn run(command: &Command) -> Result<()> {
+    match command {
+        Command::Check(a) => check(a),
+        Command::Plan(a) => plan(a),
+        Command::Config(a) => config(a),
+        Command::Key(a) => key(a),
+    }
+}
+
+fn check(args: &CheckArgs) -> Result<()> {
+    let map = LampMap::load(&args.map)?;
+    let hazards = match &args.hazards {
+        Some(p) => load_hazards(p)?,
+        None => Vec::new(),
+    };
+    let cfg = CheckConfig {
+        viewing: args.viewpoint.load()?,
+        timer: args.timer,
+        hazards,
+    };
+    let findings = vlp_registry::check(&map, &cfg);
+    let mut text = String::new();
+    for f in &findings {
+        let severity = match f.severity {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+        };
+        if args.json {
+            let _ = writeln!(
+                text,
+                "{}",
+                json!({"severity": severity, "kind": f.kind, "lamps": f.lamps, "message": f.message})
+            );
+        } else {
+            let _ = writeln!(text, "{severity} [{}]: {}", f.kind, f.message);
+        }
+    }
+    crate::emit(&text)?;
+    let errors = findings.iter().filter(|f| f.severity == Severity::Error).count();
+    eprintln!(
+        "vlp lamps check: {}: {} lamps, {errors} error(s), {} warning(s)",
+        args.map.display(),
+        map.lamps().len(),
+        findings.len() - errors
+    );
+    if errors > 0 {
+        bail!("{}: {errors} error(s) (listed on stdout)", args.map.display());
+    }
+    Ok(())
+}
+
+/// Reads a hazards file, naming the file, the entry and the field.
+fn load_hazards(path: &Path) -> Result<Vec<Hazard>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let table: toml::Table = text.parse().with_context(|| format!("{}: not TOML", path.display()))?;
+    let Some(items) = table.get("hazard").and_then(|h| h.as_array()) else {
+        bail!("{}: no `[[hazard]]` entries", path.display());
+    };
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, item)| {
+            let here = format!("{}: hazard #{i}", path.display());
+            let name = item
+                .get("name")
+                .and_then(|v| v.as_str())
+                .with_context(|| format!("{here}: `name` (text) is missing"))?;
+            let position: Vec<f64> = item
+                .get("position")
+                .and_then(|v| v.as_array())
+                .map(|a| {
+                    a.iter()
+                        .filter_map(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
+                        .collect()
+                })
+                .unwrap_or_default();
+            let [x, y] = position[..] else {
+                bail!("{here} (`{name}`): `position` must be [x, y] in metres");
+            };
+            let radius = item
+                .get("radius")
+                .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
+                .with_context(|| format!("{here} (`{name}`): `radius` (metres) is missing"))?;
+            if !(radius.is_finite() && radius > 0.0 && x.is_finite() && y.is_finite()) {
+                bail!("{here} (`{name}`): `position` and a positive `radius` must be finite metres");
+            }
+            Ok(Hazard {
+                name: name.to_string(),
+                position: [x, y],
+                radius_m: radius,
+            })
+        })
+        .collect()
+}
+
+fn plan(args: &PlanArgs) -> Result<()> {
+    let positions = match (&args.positions, &args.grid) {
+        (Some(p), _) => load_positions(p)?,
+        (None, Some(g)) => {
+            let (nx, ny) = g
+                .split_once(['x', 'X'])
+                .and_then(|(a, b)| Some((a.trim().parse::<usize>().ok()?, b.trim().parse::<usize>().ok()?)))
+                .filter(|&(a, b)| a > 0 && b > 0 && a * b <= 65_536)
+                .with_context(|| format!("--grid {g}: give NXxNY, e.g. 10x10"))?;
+            let (Some(s), Some(z)) = (args.spacing, args.ceiling) else {
+                bail!("--grid needs --spacing and --ceiling");
+            };
+            if !(s.is_finite() && s > 0.0 && z.is_finite()) {
+                bail!("--spacing must be positive metres and --ceiling finite");
+            }
+            (0..nx * ny)
+                .map(|k| {
+                    [
+                        args.origin[0] + (k % nx) as f64 * s,
+                        args.origin[1] + (k / nx) as f64 * s,
+                        z,
+                    ]
+                })
+                .collect()
+        }
+        (None, None) => bail!("give --positions FILE or --grid NXxNY"),
+    };
+    let mut cfg = PlanConfig::new(args.viewpoint.load()?);
+    cfg.diameter_m = args.diameter;
+    cfg.first_id = args.first_id;
+    let (map, report) = vlp_registry::plan(&positions, &cfg)?;
+    let map = match args.first_mac {
+        Some(MacAddress(first)) => {
+            let base = first.iter().fold(0u64, |a, &b| (a << 8) | u64::from(b));
+            let mut lamps = map.lamps().to_vec();
+            for (i, l) in lamps.iter_mut().enumerate() {
+                let m = (base + i as u64).to_be_bytes();
+                l.mac = Some(MacAddress([m[2], m[3], m[4], m[5], m[6], m[7]]));
+            }
+            LampMap::new(lamps)?
+        }
+        None => map,
+    };
+    map.save(&args.output)?;
+    eprintln!(
+        "vlp lamps plan: {} lamps written to {}: {} candidate tones for {:.0}-row lamp images; up to {} lamps in one view; \
+         the closest tones of lamps seen together are {:.2} times the separation this camera needs",
+        map.lamps().len(),
+        args.output.display(),
+        report.tones,
+        report.rows,
+        report.max_covisible,
+        report.min_covisible_separation
+    );
+    Ok(())
+}
+
+fn load_positions(path: &Path) -> Result<Vec<[f64; 3]>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split([',', ' ', '\t'])
+            .filter(|p| !p.is_empty())
+            .map(str::parse::<f64>)
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{}: line {}: not numbers: `{line}`", path.display(), i + 1))?;
+        match v[..] {
+            [x, y, z] if v.iter().all(|c| c.is_finite()) => out.push([x, y, z]),
+            _ => bail!("{}: line {}: give x, y, z in metres: `{line}`", path.display(), i + 1),
+        }
+    }
+    if out.is_empty() {
+        bail!("{}: no positions", path.display());
+    }
+    Ok(out)
+}
+
+fn config(args: &ConfigArgs) -> Result<()> {
+    let map = LampMap::load(&args.map)?;
+    let key = read_key(&args.key)?;
+    let counter = match args.counter {
+        Some(c) => c,
+        None => std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .context("the system clock is before 1970: give --counter")?
+            .as_micros() as u64,
+    };
+    let all = vlp_registry::commission(&map, &key, &args.timer, counter)
+        .with_context(|| format!("{}: cannot commission", args.map.display()))?;
+    let mut text = String::new();
+    for lamp in &all {
+        let mac = MacAddress(lamp.mac).to_string();
+        let r = lamp.timing.registers();
+        for (c, what, frame) in &lamp.frames {
+            let hex: String = frame.iter().map(|b| format!("{b:02x}")).collect();
+            let mut line = json!({"id": lamp.id, "mac": mac, "counter": c, "command": what, "frame": hex});
+            if *what == "set_tone" {
+                line["timer"] = json!({
+                    "prescaler": r.prescaler, "top": r.top, "compare": r.compare,
+                    "frequency": lamp.timing.frequency_hz(), "duty": lamp.timing.duty(),
+                    "frequency_error": lamp.timing.frequency_error_hz(), "duty_error": lamp.timing.duty_error(),
+                });
+            }
+            let _ = writeln!(text, "{line}");
+        }
+    }
+    crate::emit(&text)?;
+    let last = all.last().and_then(|l| l.frames.last()).map_or(counter, |f| f.0);
+    eprintln!(
+        "vlp lamps config: {} lamps, {} commands, counters {counter} to {last}: write each `frame` (hex) to the lamp's configuration characteristic, in order",
+        all.len(),
+        all.iter().map(|l| l.frames.len()).sum::<usize>()
+    );
+    Ok(())
+}
+
+fn read_key(path: &Path) -> Result<[u8; 32]> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the key file {}", path.display()))?;
+    let hex = text.trim();
+    if hex.len() != 64 || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        bail!(
+            "{}: a key is 64 hex digits (32 bytes); make one with `vlp lamps key`",
+            path.display()
+        );
+    }
+    let mut key = [0u8; 32];
+    for (i, k) in key.iter_mut().enumerate() {
+        *k = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).with_context(|| format!("{}: not hex", path.display()))?;
+    }
+    Ok(key)
+}
+
+fn key(args: &KeyArgs) -> Result<()> {
+    use std::io::{Read as _, Write as _};
+    let mut key = [0u8; 32];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut key))
+        .context("cannot read /dev/urandom for the key")?;
+    let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt as _;
+        options.mode(0o600);
+    }
+    let mut file = options.open(&args.output).with_context(|| {
+        format!(
+            "cannot create {} (an existing key is never overwritten)",
+            args.output.display()
+        )
+    })?;
+    writeln!(file, "{hex}").with_context(|| format!("cannot write {}", args.output.display()))?;
+    eprintln!(
+        "vlp lamps key: a new installation key in {} (keep it secret: it configures every lamp)",
+        args.output.display()
+    );
+    Ok(())
+}

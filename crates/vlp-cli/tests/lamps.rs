@@ -1,0 +1,332 @@
+//! The lamp side against the pipeline: each lamp's firmware edge schedule
+//! (vlp-lamp, on a BLE SoC's timer) rendered by the simulator as that
+//! lamp's light, and `vlp locate` recognises every lamp as itself.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+
+use common::{s, vlp};
+use vlp_core::{Gray16, Modulation as MapModulation};
+use vlp_lamp::{Timer, Tone, ToneTiming};
+use vlp_sim::{Renderer, Waveform, builtin};
+
+/// A lamp's light as the simulator takes it: period, on-intervals, off level.
+type Schedule = (f64, Arc<[(f64, f64)]>, f64);
+
+#[test]
+fn every_corridor_lamp_driven_by_its_firmware_schedule_is_recognised_as_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = builtin("corridor").unwrap().resolve().unwrap();
+    let map = &scenario.spec.map;
+    // Each lamp's schedule, as its controller would drive it.
+    let mut worst = (0.0f64, 0.0f64);
+    let schedules: Vec<Schedule> = map
+        .lamps()
+        .iter()
+        .map(|l| {
+            let MapModulation::Tone { frequency_hz, duty } = l.modulation;
+            let tone = Tone {
+                frequency_mhz: (frequency_hz * 1000.0).round() as u32,
+                duty_bp: (duty * 10_000.0).round() as u16,
+            };
+            let timing = ToneTiming::new(&Timer::BLE_SOC, tone).unwrap();
+            worst.0 = worst.0.max(timing.frequency_error_hz().abs());
+            worst.1 = worst.1.max(timing.duty_error().abs());
+            let schedule = timing.schedule();
+            let tick = schedule.tick_s();
+            let on: Arc<[(f64, f64)]> = schedule
+                .on_intervals()
+                .map(|(a, b)| (f64::from(a) * tick, f64::from(b) * tick))
+                .collect();
+            (schedule.period_s(), on, l.off_level)
+        })
+        .collect();
+    eprintln!(
+        "timer error: at most {:.4} Hz and {:.2e} of duty over {} lamps",
+        worst.0,
+        worst.1,
+        schedules.len()
+    );
+    // Every third frame of the drive, each lamp's light replaced by its
+    // schedule (the scenario's random phase kept).
+    let frames: Vec<_> = scenario
+        .frames
+        .iter()
+        .step_by(3)
+        .map(|f| {
+            let mut f = f.clone();
+            for (w, (period_s, on_s, off_level)) in f.waveforms.iter_mut().zip(&schedules) {
+                let Waveform::Tone { phase_s, .. } = *w else {
+                    panic!("the corridor's lamps are tones")
+                };
+                *w = Waveform::Periodic {
+                    period_s: *period_s,
+                    phase_s,
+                    on_s: on_s.clone(),
+                    off_level: *off_level,
+                };
+            }
+            f
+        })
+        .collect();
+    let renderer = Renderer::new(scenario.renderer.clone()).unwrap();
+    let images = dir.path().join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    let truths: Vec<_> = std::thread::scope(|sc| {
+        let workers: Vec<_> = (0..2)
+            .map(|k| {
+                let (mut renderer, frames, images) = (renderer.clone_for_worker(), &frames, &images);
+                sc.spawn(move || {
+                    let mut img = Gray16::new(0, 0);
+                    let mut out = Vec::new();
+                    for (i, f) in frames.iter().enumerate().skip(k).step_by(2) {
+                        let leds = renderer.render_into(f, &mut img).unwrap();
+                        let path = images.join(format!("f{i:04}.png"));
+                        let png = vlp_io::encode_png8(&img.to_gray8_saturating(), &path).unwrap();
+                        std::fs::write(&path, png).unwrap();
+                        out.push((i, leds));
+                    }
+                    out
+                })
+            })
+            .collect();
+        let mut all: Vec<_> = workers.into_iter().flat_map(|w| w.join().unwrap()).collect();
+        all.sort_by_key(|(i, _)| *i);
+        all
+    });
+    map.save(dir.path().join("map.toml")).unwrap();
+    scenario.camera.save(dir.path().join("camera.yaml")).unwrap();
+    let mut args = vec![
+        "locate".to_string(),
+        "--map".into(),
+        s(&dir.path().join("map.toml")).into(),
+        "--camera".into(),
+        s(&dir.path().join("camera.yaml")).into(),
+    ];
+    args.extend(
+        truths
+            .iter()
+            .map(|(i, _)| s(&images.join(format!("f{i:04}.png"))).to_string()),
+    );
+    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), truths.len());
+    let mut recognised: BTreeMap<u16, usize> = BTreeMap::new();
+    let mut in_view: BTreeSet<u16> = BTreeSet::new();
+    for (line, (i, leds)) in lines.iter().zip(&truths) {
+        if line["ok"] == true {
+            // A swapped identity would put the robot metres away; the
+            // corridor's uncalibrated camera alone is a few centimetres.
+            let f = &frames[*i];
+            let err = (line["x"].as_f64().unwrap() - f.position.x).hypot(line["y"].as_f64().unwrap() - f.position.y);
+            assert!(err < 0.2, "frame {i}: {err:.3} m from the truth: {line}");
+        }
+        in_view.extend(leds.iter().filter(|l| l.complete).map(|l| l.id));
+        for led in line["leds"].as_array().into_iter().flatten() {
+            let id = led["id"].as_u64().unwrap() as u16;
+            let (u, v) = (led["u"].as_f64().unwrap(), led["v"].as_f64().unwrap());
+            // Recognised as itself: the truth of that id is where it was
+            // seen. A lamp whose centre is outside the frame (a part of
+            // it at the edge) has no truth entry; its identity shows in
+            // the frame's pose, checked below.
+            let Some(truth) = leds.iter().find(|t| t.id == id) else {
+                let (w, h) = (f64::from(scenario.camera.width), f64::from(scenario.camera.height));
+                assert!(
+                    u < 0.0 || v < 0.0 || u > w - 1.0 || v > h - 1.0,
+                    "frame {i}: lamp {id} recognised at ({u:.0}, {v:.0}) but not in view: {line}"
+                );
+                continue;
+            };
+            let off = ((truth.u - u).powi(2) + (truth.v - v).powi(2)).sqrt();
+            assert!(
+                off < truth.radius_px.max(3.0),
+                "frame {i}: lamp {id} recognised {off:.1} px from where it is"
+            );
+            *recognised.entry(id).or_default() += 1;
+        }
+    }
+    let all: BTreeSet<u16> = map.lamps().iter().map(|l| l.id).collect();
+    assert_eq!(in_view, all, "every lamp is seen whole in some frame");
+    let missing: Vec<_> = all.iter().filter(|id| !recognised.contains_key(id)).collect();
+    assert!(
+        missing.is_empty(),
+        "never recognised: {missing:?} (counts {recognised:?})"
+    );
+    eprintln!(
+        "{} frames, {} lamps, each recognised as itself: {recognised:?}",
+        truths.len(),
+        all.len()
+    );
+}
+
+#[test]
+fn a_planned_ten_by_ten_grid_passes_the_check_and_a_bad_map_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let camera = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper/camera.yaml");
+    let map = dir.path().join("plant.toml");
+    let out = vlp(&[
+        "lamps",
+        "plan",
+        "--grid",
+        "10x10",
+        "--spacing",
+        "1.46",
+        "--ceiling",
+        "2.85",
+        "--camera",
+        s(&camera),
+        "--first-mac",
+        "C0:4A:00:00:01:00",
+        "-o",
+        s(&map),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let planned = vlp_core::LampMap::load(&map).unwrap();
+    assert_eq!(planned.lamps().len(), 100);
+    let out = vlp(&["lamps", "check", s(&map), "--camera", s(&camera), "--json"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!stdout.contains("\"error\""), "{stdout}");
+    // A map whose two neighbouring lamps have near tones: an error naming both.
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[[lamp]]\nid = 1\nposition = [0.0, 0.0, 2.85]\ndiameter = 0.15\nfrequency = 3000.0\nduty = 0.5\n\
+         [[lamp]]\nid = 2\nposition = [1.0, 0.0, 2.85]\ndiameter = 0.15\nfrequency = 3050.0\nduty = 0.5\n",
+    )
+    .unwrap();
+    let out = vlp(&["lamps", "check", s(&bad), "--camera", s(&camera)]);
+    assert!(!out.status.success());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("error [confusable]: lamps 1 and 2"), "{stdout}");
+    // Commissioning: a key, then five signed commands a lamp.
+    let key = dir.path().join("site.key");
+    assert!(vlp(&["lamps", "key", "-o", s(&key)]).status.success());
+    assert!(
+        !vlp(&["lamps", "key", "-o", s(&key)]).status.success(),
+        "a key was overwritten"
+    );
+    let out = vlp(&["lamps", "config", s(&map), "--key", s(&key), "--counter", "1000"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 500);
+    assert_eq!(lines[0]["counter"], 1000);
+    assert_eq!(lines[499]["command"], "commit");
+    assert!(lines[1]["timer"]["compare"].as_u64().is_some());
+    // Lamp 1's firmware takes its five frames and runs as the map says.
+    let hex = |t: &str| -> Vec<u8> {
+        (0..t.len() / 2)
+            .map(|i| u8::from_str_radix(&t[2 * i..2 * i + 2], 16).unwrap())
+            .collect()
+    };
+    let site: [u8; 32] = hex(std::fs::read_to_string(&key).unwrap().trim()).try_into().unwrap();
+    let mac = planned.lamps()[0].mac.unwrap().0;
+    let boot = vlp_lamp::Boot::load(&[], &[], &Timer::BLE_SOC);
+    let mut fw = vlp_lamp::Lamp::new(vlp_lamp::lamp_key(&site, mac), mac, Timer::BLE_SOC, &boot);
+    for line in &lines[..5] {
+        let mut reply = [0u8; vlp_lamp::protocol::REPLY_MAX];
+        let done = fw.handle(&hex(line["frame"].as_str().unwrap()), &mut reply);
+        assert!(done.result.is_ok(), "{line}: {:?}", done.result);
+    }
+    assert_eq!(fw.active().led_id, 1);
+    let (f, _) = planned.lamps()[0].tone_params();
+    assert!(matches!(fw.active().modulation, vlp_lamp::Modulation::Tone(t) if (t.frequency_hz() - f).abs() < 1e-9));
+    // The map without MACs cannot be commissioned: the lamp is named.
+    let out = vlp(&["lamps", "config", s(&bad), "--key", s(&key)]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("lamp 1: no `mac`"));
+}
+
+#[test]
+fn a_planned_plant_is_located_with_its_lamps_identified() {
+    // The seed's platform (camera, installation errors, sensor) over a
+    // 10 x 10 plant planned by `vlp lamps plan`: one frame at a random
+    // heading at each of 100 points.
+    let dir = tempfile::tempdir().unwrap();
+    let camera = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper/camera.yaml");
+    let map = dir.path().join("plant.toml");
+    let planned = vlp(&[
+        "lamps",
+        "plan",
+        "--grid",
+        "10x10",
+        "--spacing",
+        "1.46",
+        "--ceiling",
+        "2.85",
+        "--camera",
+        s(&camera),
+        "-o",
+        s(&map),
+    ]);
+    assert!(planned.status.success(), "{}", String::from_utf8_lossy(&planned.stderr));
+    let printed = vlp(&["simulate", "paper-grid", "--print"]);
+    let text = String::from_utf8(printed.stdout).unwrap();
+    let head = &text[..text.find("[trajectory]").unwrap()];
+    let scenario = dir.path().join("plant-scenario.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "map_file = \"plant.toml\"\n{}[trajectory]\nkind = \"grid\"\nx = [0.3, 12.8]\ny = [0.3, 12.8]\nnx = 10\nny = 10\n\
+             frames_per_point = 1\nz = 0.25\nyaw = \"random\"\n",
+            head.replace("name = \"paper-grid\"", "name = \"plant\"")
+        ),
+    )
+    .unwrap();
+    let out_dir = dir.path().join("out");
+    let sim = vlp(&["simulate", s(&scenario), "-o", s(&out_dir)]);
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let truth = vlp_core::FrameTruth::parse_jsonl(
+        &std::fs::read_to_string(out_dir.join("truth.jsonl")).unwrap(),
+        &out_dir.join("truth.jsonl"),
+    )
+    .unwrap();
+    let mut args = vec![
+        "locate".to_string(),
+        "--map".into(),
+        s(&out_dir.join("map.toml")).into(),
+        "--camera".into(),
+        s(&out_dir.join("camera.yaml")).into(),
+    ];
+    args.extend(truth.iter().map(|t| s(&out_dir.join(&t.image)).to_string()));
+    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (mut located, mut whole, mut identified) = (0, 0, 0);
+    for (line, t) in String::from_utf8_lossy(&out.stdout).lines().zip(&truth) {
+        let line: serde_json::Value = serde_json::from_str(line).unwrap();
+        if line["ok"] != true {
+            continue;
+        }
+        located += 1;
+        // A wrong identity that reached the pose would put it metres off.
+        let err = (line["x"].as_f64().unwrap() - t.x).hypot(line["y"].as_f64().unwrap() - t.y);
+        assert!(err < 0.2, "{}: {err:.3} m from the truth: {line}", t.image);
+        let leds = line["leds"].as_array().unwrap();
+        for l in t.leds.iter().filter(|l| l.complete) {
+            whole += 1;
+            identified += usize::from(leds.iter().any(|r| {
+                r["id"] == l.id && (r["u"].as_f64().unwrap() - l.u).hypot(r["v"].as_f64().unwrap() - l.v) < 2.0
+            }));
+        }
+    }
+    eprintln!(
+        "planned plant: {located} of {} located, {identified} of {whole} whole lamps identified",
+        truth.len()
+    );
+    assert!(
+        located * 100 >= 95 * truth.len(),
+        "{located} of {} located",
+        truth.len()
+    );
+    assert!(identified * 100 >= 85 * whole, "{identified} of {whole} identified");
+}

@@ -1,0 +1,110 @@
+//! `vlp lamps config`: the signed commands that commission each lamp of a
+//! map (set its ID, tone, position and hazard note, then commit), in the
+//! protocol of `vlp-lamp`, for any BLE tool to write to the lamp's
+//! configuration characteristic.
+
+use vlp_core::{Lamp, LampMap};
+use vlp_lamp::protocol::COMMAND_MAX;
+use vlp_lamp::{Command, Hazard, Timer, Tone, ToneTiming, encode_command, lamp_key};
+
+/// One lamp's commands, in the order to send them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LampCommands {
+    /// LED-ID.
+    pub id: u16,
+    /// The lamp's BLE MAC.
+    pub mac: [u8; 6],
+    /// The tone as the lamp's timer makes it.
+    pub timing: ToneTiming,
+    /// `(counter, what, frame bytes)` of each command.
+    pub frames: Vec<(u64, &'static str, Vec<u8>)>,
+}
+
+/// Why a lamp cannot be commissioned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CommissionError {
+    /// The lamp has no MAC in the map, so no key.
+    #[error("lamp {0}: no `mac` in the map (its key is derived from it)")]
+    NoMac(u16),
+    /// The lamp's controller cannot make its tone.
+    #[error("lamp {id}: its controller cannot make the tone: {why}")]
+    Tone {
+        /// LED-ID.
+        id: u16,
+        /// Why.
+        why: String,
+    },
+    /// The hazard note is too long for the lamp.
+    #[error("lamp {0}: hazard note longer than {max} bytes", max = vlp_lamp::config::HAZARD_MAX)]
+    Hazard(u16),
+    /// A position beyond what the lamp stores.
+    #[error("lamp {0}: position beyond 100 km of the origin")]
+    Position(u16),
+}
+
+/// The commands for every lamp of `map`, counters from `first_counter` up
+/// (each lamp accepts only counters above the last it accepted: use a
+/// clock, as `vlp lamps config` does by default).
+pub fn commission(
+    map: &LampMap,
+    installation_key: &[u8; 32],
+    timer: &Timer,
+    first_counter: u64,
+) -> Result<Vec<LampCommands>, CommissionError> {
+    let mut counter = first_counter;
+    map.lamps()
+        .iter()
+        .map(|l| {
+            let out = one(l, installation_key, timer, counter)?;
+            counter += out.frames.len() as u64;
+            Ok(out)
+        })
+        .collect()
+}
+
+fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Result<LampCommands, CommissionError> {
+    let mac = l.mac.ok_or(CommissionError::NoMac(l.id))?.0;
+    let (f, duty) = l.tone_params();
+    let tone = Tone {
+        frequency_mhz: (f * 1000.0).round() as u32,
+        duty_bp: (duty * 10_000.0).round() as u16,
+    };
+    let timing = ToneTiming::new(timer, tone).map_err(|e| CommissionError::Tone {
+        id: l.id,
+        why: e.to_string(),
+    })?;
+    let hazard = Hazard::new(l.hazard.as_deref().unwrap_or("")).ok_or(CommissionError::Hazard(l.id))?;
+    let mm = |m: f64| {
+        let v = (m * 1000.0).round();
+        if v.abs() <= f64::from(vlp_lamp::config::POSITION_LIMIT_MM) {
+            Ok(v as i32)
+        } else {
+            Err(CommissionError::Position(l.id))
+        }
+    };
+    let position = [mm(l.position[0])?, mm(l.position[1])?, mm(l.position[2])?];
+    let key = lamp_key(installation_key, mac);
+    let commands = [
+        ("set_id", Command::SetId(l.id)),
+        ("set_tone", Command::SetTone(tone)),
+        ("set_position", Command::SetPosition(position)),
+        ("set_hazard", Command::SetHazard(hazard)),
+        ("commit", Command::Commit),
+    ];
+    let frames = commands
+        .iter()
+        .enumerate()
+        .map(|(i, (what, cmd))| {
+            let mut buf = [0u8; COMMAND_MAX];
+            let c = counter + i as u64;
+            let n = encode_command(&key, mac, c, cmd, &mut buf);
+            (c, *what, buf[..n].to_vec())
+        })
+        .collect();
+    Ok(LampCommands {
+        id: l.id,
+        mac,
+        timing,
+        frames,
+    })
+}
