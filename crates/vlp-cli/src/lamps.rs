@@ -20,6 +20,8 @@ pub enum Command {
     Plan(PlanArgs),
     /// Make each lamp's signed configuration commands (set ID, tone, position, hazard; commit): one JSON line per command.
     Config(ConfigArgs),
+    /// How many ID bits coded lamps (OOK-1 frames) can carry with a camera: a table over lamp sizes and distances.
+    Capacity(CapacityArgs),
     /// Make a new random installation key (32 bytes, hex) for `vlp lamps config`.
     Key(KeyArgs),
 }
@@ -114,6 +116,22 @@ pub struct ConfigArgs {
 }
 
 #[derive(clap::Args)]
+pub struct CapacityArgs {
+    /// The camera (ROS camera_info YAML with line_time and exposure_time).
+    #[arg(long)]
+    camera: PathBuf,
+    /// Rows a chip spans (the chip rate is 1 / (rows * line_time); at least 2).
+    #[arg(long, value_name = "ROWS", default_value_t = 2.5)]
+    rows_per_chip: f64,
+    /// Lamp diameters, metres.
+    #[arg(long, value_name = "M,M,...", value_delimiter = ',', default_values_t = [0.15, 0.25, 0.4])]
+    diameters: Vec<f64>,
+    /// Distances from the camera up to the lamps, metres.
+    #[arg(long, value_name = "M,M,...", value_delimiter = ',', default_values_t = [2.0, 3.0, 4.0, 5.0, 6.0])]
+    distances: Vec<f64>,
+}
+
+#[derive(clap::Args)]
 pub struct KeyArgs {
     /// Where to write the key (created; never overwritten).
     #[arg(short, long, value_name = "FILE")]
@@ -153,7 +171,47 @@ pub fn run(command: &Command) -> Result<()> {
         Command::Plan(a) => plan(a),
         Command::Config(a) => config(a),
         Command::Key(a) => key(a),
+        Command::Capacity(a) => capacity(a),
     }
+}
+
+fn capacity(args: &CapacityArgs) -> Result<()> {
+    let camera = CameraInfo::load(&args.camera)?;
+    if !(args.rows_per_chip >= 2.0 && args.rows_per_chip.is_finite()) {
+        bail!("--rows-per-chip {}: at least 2 rows a chip", args.rows_per_chip);
+    }
+    if let Some(bad) = args
+        .diameters
+        .iter()
+        .chain(&args.distances)
+        .find(|v| !(v.is_finite() && **v > 0.0))
+    {
+        bail!("{bad}: diameters and distances are positive metres");
+    }
+    let rate = 1.0 / (args.rows_per_chip * camera.line_time_s);
+    let mut text = format!(
+        "OOK-1 capacity of `{}`: {} rows a chip ({rate:.0} chips/s); ID bits (IDs) by lamp diameter and distance\n\n| diameter |",
+        camera.name, args.rows_per_chip
+    );
+    for d in &args.distances {
+        let _ = write!(text, " {d} m |");
+    }
+    text.push_str("\n| --- |");
+    text.push_str(&" --- |".repeat(args.distances.len()));
+    text.push('\n');
+    for dia in &args.diameters {
+        let _ = write!(text, "| {dia} m |");
+        for d in &args.distances {
+            let bits = vlp_registry::code_capacity_bits(&camera, *dia, *d, args.rows_per_chip);
+            if bits == 0 {
+                text.push_str(" none |");
+            } else {
+                let _ = write!(text, " {bits} ({}) |", 1u64 << bits);
+            }
+        }
+        text.push('\n');
+    }
+    crate::emit(&text)
 }
 
 fn check(args: &CheckArgs) -> Result<()> {
@@ -339,16 +397,19 @@ fn config(args: &ConfigArgs) -> Result<()> {
     let mut text = String::new();
     for lamp in &all {
         let mac = MacAddress(lamp.mac).to_string();
-        let r = lamp.timing.registers();
         for (c, what, frame) in &lamp.frames {
             let hex: String = frame.iter().map(|b| format!("{b:02x}")).collect();
             let mut line = json!({"id": lamp.id, "mac": mac, "counter": c, "command": what, "frame": hex});
-            if *what == "set_tone" {
+            if let (true, Some(t)) = (*what == "set_tone", &lamp.timing) {
+                let r = t.registers();
                 line["timer"] = json!({
                     "prescaler": r.prescaler, "top": r.top, "compare": r.compare,
-                    "frequency": lamp.timing.frequency_hz(), "duty": lamp.timing.duty(),
-                    "frequency_error": lamp.timing.frequency_error_hz(), "duty_error": lamp.timing.duty_error(),
+                    "frequency": t.frequency_hz(), "duty": t.duty(),
+                    "frequency_error": t.frequency_error_hz(), "duty_error": t.duty_error(),
                 });
+            }
+            if let (true, Some(rate)) = (*what == "set_code", lamp.chip_rate_hz) {
+                line["timer"] = json!({"chip_rate": rate});
             }
             let _ = writeln!(text, "{line}");
         }

@@ -27,7 +27,9 @@ fn every_corridor_lamp_driven_by_its_firmware_schedule_is_recognised_as_itself()
         .lamps()
         .iter()
         .map(|l| {
-            let MapModulation::Tone { frequency_hz, duty } = l.modulation;
+            let MapModulation::Tone { frequency_hz, duty } = l.modulation else {
+                panic!("the corridor has tone lamps")
+            };
             let tone = Tone {
                 frequency_mhz: (frequency_hz * 1000.0).round() as u32,
                 duty_bp: (duty * 10_000.0).round() as u16,
@@ -239,7 +241,7 @@ fn a_planned_ten_by_ten_grid_passes_the_check_and_a_bad_map_does_not() {
         assert!(done.result.is_ok(), "{line}: {:?}", done.result);
     }
     assert_eq!(fw.active().led_id, 1);
-    let (f, _) = planned.lamps()[0].tone_params();
+    let (f, _) = planned.lamps()[0].tone_params().unwrap();
     assert!(matches!(fw.active().modulation, vlp_lamp::Modulation::Tone(t) if (t.frequency_hz() - f).abs() < 1e-9));
     // The map without MACs cannot be commissioned: the lamp is named.
     let out = vlp(&["lamps", "config", s(&bad), "--key", s(&key)]);
@@ -329,4 +331,61 @@ fn a_planned_plant_is_located_with_its_lamps_identified() {
         truth.len()
     );
     assert!(identified * 100 >= 85 * whole, "{identified} of {whole} identified");
+}
+
+#[test]
+fn coded_lamps_of_a_220_lamp_plant_are_identified_from_their_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("coded");
+    let sim = vlp(&["simulate", "coded-plant", "-o", s(&out_dir)]);
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let map = vlp_core::LampMap::load(out_dir.join("map.toml")).unwrap();
+    assert!(map.lamps().len() >= 200);
+    let camera = vlp_core::CameraInfo::load(out_dir.join("camera.yaml")).unwrap();
+    let (rate, bits) = map.lamps()[0].code_params().unwrap();
+    let frame_rows = vlp_lamp::code::frame_chips(bits) as f64 / (rate * camera.line_time_s);
+    let truth = vlp_core::FrameTruth::parse_jsonl(
+        &std::fs::read_to_string(out_dir.join("truth.jsonl")).unwrap(),
+        &out_dir.join("truth.jsonl"),
+    )
+    .unwrap();
+    let mut args = vec![
+        "locate".to_string(),
+        "--map".into(),
+        s(&out_dir.join("map.toml")).into(),
+        "--camera".into(),
+        s(&out_dir.join("camera.yaml")).into(),
+    ];
+    args.extend(truth.iter().map(|t| s(&out_dir.join(&t.image)).to_string()));
+    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (mut located, mut spanning, mut identified, mut wrong) = (0, 0, 0, 0);
+    for (line, t) in String::from_utf8_lossy(&out.stdout).lines().zip(&truth) {
+        let line: serde_json::Value = serde_json::from_str(line).unwrap();
+        if line["ok"] != true {
+            continue;
+        }
+        located += 1;
+        let leds = line["leds"].as_array().unwrap();
+        for r in leds {
+            // Every recognised lamp is where that lamp is.
+            let (u, v) = (r["u"].as_f64().unwrap(), r["v"].as_f64().unwrap());
+            let at = t.leds.iter().find(|l| (l.u - u).hypot(l.v - v) < l.radius_px.max(3.0));
+            wrong += usize::from(at.is_some_and(|l| r["id"] != l.id));
+        }
+        for l in t.leds.iter().filter(|l| l.complete && 2.0 * l.radius_px >= frame_rows) {
+            spanning += 1;
+            identified += usize::from(leds.iter().any(|r| {
+                r["id"] == l.id && (r["u"].as_f64().unwrap() - l.u).hypot(r["v"].as_f64().unwrap() - l.v) < 2.0
+            }));
+        }
+    }
+    eprintln!(
+        "coded plant: {located} of {} located; {identified} of {spanning} whole lamps spanning a frame ({frame_rows:.0} rows) identified; {wrong} wrong IDs",
+        truth.len()
+    );
+    assert_eq!(wrong, 0);
+    assert!(spanning > 1000, "{spanning}");
+    assert!(identified * 100 >= 99 * spanning, "{identified} of {spanning}");
+    assert!(located * 100 >= 95 * truth.len());
 }

@@ -193,7 +193,12 @@ fn the_corridor_has_a_dark_stretch() {
         .map
         .lamps()
         .iter()
-        .map(|l| (l.tone_params().0 as u64, (l.tone_params().1 * 100.0) as u64))
+        .map(|l| {
+            (
+                l.tone_params().unwrap().0 as u64,
+                (l.tone_params().unwrap().1 * 100.0) as u64,
+            )
+        })
         .collect();
     assert_eq!(tones.len(), spec.map.lamps().len(), "distinct tones");
 }

@@ -34,13 +34,29 @@ pub enum Modulation {
         /// Fraction of the period the lamp is on, in [`DUTY_RANGE`].
         duty: f64,
     },
+    /// Coded OOK frames ("OOK-1", `docs/lamp-protocol.md` §5): a repeating
+    /// frame of on/off chips that spells the lamp's ID in `bits` bits
+    /// (preamble, Manchester-coded ID and CRC-4), for plants with more
+    /// lamps than tones.
+    Code {
+        /// Chips per second.
+        chip_rate_hz: f64,
+        /// ID bits in the frame (1 to [`MAX_CODE_BITS`]); the ID must fit.
+        bits: u32,
+    },
 }
+
+/// The most ID bits of a coded lamp's frame.
+pub const MAX_CODE_BITS: u32 = 16;
+/// The lowest chip rate of a coded lamp, chips per second.
+pub const MIN_CHIP_RATE_HZ: f64 = 1000.0;
 
 impl Modulation {
     /// The name used in the map file.
     pub fn kind(&self) -> &'static str {
         match self {
             Modulation::Tone { .. } => "tone",
+            Modulation::Code { .. } => "code",
         }
     }
 }
@@ -114,10 +130,19 @@ impl Lamp {
         }
     }
 
-    /// `(frequency_hz, duty)` of a tone lamp.
-    pub fn tone_params(&self) -> (f64, f64) {
+    /// `(frequency_hz, duty)` of a tone lamp; `None` for a coded one.
+    pub fn tone_params(&self) -> Option<(f64, f64)> {
         match self.modulation {
-            Modulation::Tone { frequency_hz, duty } => (frequency_hz, duty),
+            Modulation::Tone { frequency_hz, duty } => Some((frequency_hz, duty)),
+            Modulation::Code { .. } => None,
+        }
+    }
+
+    /// `(chip_rate_hz, bits)` of a coded lamp; `None` for a tone.
+    pub fn code_params(&self) -> Option<(f64, u32)> {
+        match self.modulation {
+            Modulation::Code { chip_rate_hz, bits } => Some((chip_rate_hz, bits)),
+            Modulation::Tone { .. } => None,
         }
     }
 
@@ -174,7 +199,10 @@ impl LampMap {
     pub fn fingerprint(&self) -> String {
         let mut text = String::new();
         for l in &self.lamps {
-            let (f, d) = l.tone_params();
+            let (f, d) = match l.modulation {
+                Modulation::Tone { frequency_hz, duty } => (frequency_hz, duty),
+                Modulation::Code { chip_rate_hz, bits } => (chip_rate_hz, f64::from(bits)),
+            };
             text.push_str(&format!(
                 "{}|{:?}|{:?}|{}|{:?}|{:?}|{:?};",
                 l.id,
@@ -272,6 +300,10 @@ impl LampMap {
                     let _ = writeln!(s, "frequency = {}", fmt_f64(frequency_hz));
                     let _ = writeln!(s, "duty = {}", fmt_f64(duty));
                 }
+                Modulation::Code { chip_rate_hz, bits } => {
+                    let _ = writeln!(s, "chip_rate = {}", fmt_f64(chip_rate_hz));
+                    let _ = writeln!(s, "bits = {bits}");
+                }
             }
             if lamp.off_level != 0.0 {
                 let _ = writeln!(s, "off_level = {}", fmt_f64(lamp.off_level));
@@ -290,12 +322,25 @@ impl LampMap {
     }
 
     /// Checks the map against a camera: every tone must give a stripe period
-    /// of at least 4 rows (`frequency <= 1 / (4 * line_time)`, contract §2).
+    /// of at least 4 rows (`frequency <= 1 / (4 * line_time)`, contract §2),
+    /// every coded lamp's chips at least 2 rows.
     pub fn check_camera(&self, camera: &CameraInfo, map_file: &Path) -> Result<(), FormatError> {
         let max_hz = camera.max_tone_frequency_hz();
         let origin = Origin::file(map_file);
         for (index, lamp) in self.lamps.iter().enumerate() {
-            let (f, _) = lamp.tone_params();
+            if let Some((rate, _)) = lamp.code_params()
+                && rate > 2.0 * max_hz
+            {
+                return Err(FormatError::field(
+                    &origin.item(Lamp::label(index, Some(i64::from(lamp.id)))),
+                    "chip_rate",
+                    format!(
+                        "{rate} chips/s is above 1/(2*line_time) = {:.1} of the camera (chips narrower than 2 rows)",
+                        2.0 * max_hz
+                    ),
+                ));
+            }
+            let Some((f, _)) = lamp.tone_params() else { continue };
             if f > max_hz {
                 return Err(FormatError::field(
                     &origin.item(Lamp::label(index, Some(i64::from(lamp.id)))),
@@ -335,8 +380,9 @@ impl LampMap {
                 ));
             }
             for (j, other) in lamps[..index].iter().enumerate() {
-                let (f1, d1) = lamp.tone_params();
-                let (f2, d2) = other.tone_params();
+                let (Some((f1, d1)), Some((f2, d2))) = (lamp.tone_params(), other.tone_params()) else {
+                    continue;
+                };
                 if (f1 - f2).abs() <= CONFUSABLE_FREQUENCY_REL * f1.max(f2) && (d1 - d2).abs() < CONFUSABLE_DUTY {
                     return Err(FormatError::field(
                         &here,
@@ -388,17 +434,42 @@ fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
                 ));
             }
         }
+        Modulation::Code { chip_rate_hz, bits } => {
+            if !(chip_rate_hz.is_finite() && (MIN_CHIP_RATE_HZ..=1e6).contains(&chip_rate_hz)) {
+                return Err(FormatError::field(
+                    here,
+                    "chip_rate",
+                    format!("{chip_rate_hz} chips/s is out of range [{MIN_CHIP_RATE_HZ}, 1e6]"),
+                ));
+            }
+            if !(1..=MAX_CODE_BITS).contains(&bits) {
+                return Err(FormatError::field(
+                    here,
+                    "bits",
+                    format!("{bits} is out of range 1..={MAX_CODE_BITS}"),
+                ));
+            }
+            if u32::from(lamp.id) >> bits != 0 {
+                return Err(FormatError::field(
+                    here,
+                    "bits",
+                    format!("id {} does not fit {bits} bits (the frame spells the id)", lamp.id),
+                ));
+            }
+        }
     }
     Ok(())
 }
 
-const LAMP_KEYS: [&str; 10] = [
+const LAMP_KEYS: [&str; 12] = [
     "id",
     "position",
     "diameter",
     "modulation",
     "frequency",
     "duty",
+    "chip_rate",
+    "bits",
     "off_level",
     "mac",
     "name",
@@ -429,14 +500,34 @@ fn parse_lamp(t: &toml::Table, index: usize, file: &Origin) -> Result<Lamp, Form
             frequency_hz: fields.float("frequency")?,
             duty: fields.float("duty")?,
         },
+        "code" => {
+            let bits = fields.integer("bits")?;
+            Modulation::Code {
+                chip_rate_hz: fields.float("chip_rate")?,
+                bits: u32::try_from(bits)
+                    .map_err(|_| FormatError::field(&here, "bits", format!("{bits} is out of range 1..=16")))?,
+            }
+        }
         other => {
             return Err(FormatError::field(
                 &here,
                 "modulation",
-                format!("unknown modulation `{other}` (supported: \"tone\")"),
+                format!("unknown modulation `{other}` (supported: \"tone\", \"code\")"),
             ));
         }
     };
+    // A key of the other kind is a mistake, not something to ignore.
+    let foreign: &[&str] = match modulation {
+        Modulation::Tone { .. } => &["chip_rate", "bits"],
+        Modulation::Code { .. } => &["frequency", "duty"],
+    };
+    if let Some(&key) = foreign.iter().find(|k| t.contains_key(**k)) {
+        return Err(FormatError::field(
+            &here,
+            key,
+            format!("not a field of a `{}` lamp", modulation.kind()),
+        ));
+    }
     let off_level = fields.opt_float("off_level")?.unwrap_or(0.0);
     let mac = match fields.opt_string("mac")? {
         None => None,

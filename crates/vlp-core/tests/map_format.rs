@@ -274,3 +274,38 @@ fn hazards_near_a_point_nearest_first() {
     assert_eq!(map.hazards_near([0.0, 0.0], 1.5).len(), 1);
     assert!(map.hazards_near([10.0, 10.0], 2.5).is_empty());
 }
+
+#[test]
+fn coded_lamps_parse_round_trip_and_are_checked() {
+    let text = r#"
+[[lamp]]
+id = 200
+position = [1.0, 2.0, 2.85]
+diameter = 0.25
+modulation = "code"
+chip_rate = 21000.0
+bits = 8
+"#;
+    let map = parse(text).unwrap();
+    assert_eq!(map.lamps()[0].code_params(), Some((21000.0, 8)));
+    assert_eq!(map.lamps()[0].tone_params(), None);
+    assert_eq!(parse(&map.to_toml_string()).unwrap(), map);
+    rejects(&text.replace("bits = 8", "bits = 7"), "bits", &["200", "7 bits"]);
+    rejects(&text.replace("bits = 8", "bits = 17"), "bits", &["out of range"]);
+    rejects(
+        &text.replace("chip_rate = 21000.0", "chip_rate = 10.0"),
+        "chip_rate",
+        &["out of range"],
+    );
+    rejects(&format!("{text}duty = 0.5\n"), "duty", &["code"]);
+    rejects(&text.replace("bits = 8\n", ""), "bits", &[]);
+    // Chips narrower than 2 rows of the camera.
+    let cam = CameraInfo::new("c", 2048, 1536, 1100.0, 1100.0, 1023.5, 767.5, [0.0; 5], 1.85e-5, 2e-5).unwrap();
+    let fast = parse(&text.replace("21000.0", "30000.0")).unwrap();
+    let e = fast
+        .check_camera(&cam, std::path::Path::new("m.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("chip_rate"), "{e}");
+    assert!(map.check_camera(&cam, std::path::Path::new("m.toml")).is_ok());
+}

@@ -67,6 +67,30 @@ pub enum Modulation {
     Steady,
     /// The contract's tone: on-off at a frequency and duty.
     Tone(Tone),
+    /// Coded OOK-1 frames spelling the LED-ID ([`crate::code`]).
+    Code(Code),
+}
+
+/// A coded lamp's frame settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Code {
+    /// Chips per second (1000 to 1 000 000).
+    pub chip_rate_hz: u32,
+    /// ID bits in the frame (1 to 16); the LED-ID must fit.
+    pub bits: u8,
+}
+
+impl Code {
+    /// Whether the values are in range for `led_id`; the field that is not.
+    pub fn check(&self, led_id: u16) -> Result<(), &'static str> {
+        if !(1000..=1_000_000).contains(&self.chip_rate_hz) {
+            return Err("chip_rate");
+        }
+        if !(1..=16).contains(&self.bits) || u32::from(led_id) >> self.bits != 0 {
+            return Err("bits");
+        }
+        Ok(())
+    }
 }
 
 /// A lamp's configuration.
@@ -98,9 +122,19 @@ impl LampConfig {
     /// Whether every value is in range and the tone can be made by
     /// `timer`; the name of the first field that is not.
     pub fn check(&self, timer: &Timer) -> Result<(), &'static str> {
-        if let Modulation::Tone(t) = self.modulation {
-            t.check()?;
-            ToneTiming::new(timer, t).map_err(|_| "frequency")?;
+        match self.modulation {
+            Modulation::Tone(t) => {
+                t.check()?;
+                ToneTiming::new(timer, t).map_err(|_| "frequency")?;
+            }
+            Modulation::Code(c) => {
+                c.check(self.led_id)?;
+                crate::code::CodeFrame::new(u32::from(self.led_id), u32::from(c.bits))
+                    .map_err(|_| "bits")?
+                    .schedule(timer, c.chip_rate_hz)
+                    .map_err(|_| "chip_rate")?;
+            }
+            Modulation::Steady => {}
         }
         if self
             .position_mm
@@ -123,6 +157,7 @@ impl LampConfig {
         let (kind, f, d) = match self.modulation {
             Modulation::Steady => (0u8, 0u32, 0u16),
             Modulation::Tone(t) => (1, t.frequency_mhz, t.duty_bp),
+            Modulation::Code(c) => (2, c.chip_rate_hz, u16::from(c.bits)),
         };
         out[2] = kind;
         out[3..7].copy_from_slice(&f.to_le_bytes());
@@ -144,6 +179,10 @@ impl LampConfig {
             1 => Modulation::Tone(Tone {
                 frequency_mhz: u32_at(3),
                 duty_bp: u16::from_le_bytes([b[7], b[8]]),
+            }),
+            2 => Modulation::Code(Code {
+                chip_rate_hz: u32_at(3),
+                bits: u8::try_from(u16::from_le_bytes([b[7], b[8]])).map_err(|_| "bits")?,
             }),
             _ => return Err("modulation"),
         };

@@ -12,6 +12,8 @@
 //!   no ID, never to a wrong one).
 //! - [`protocol`]: the authenticated configuration protocol over one GATT
 //!   characteristic (`docs/lamp-protocol.md`).
+//! - [`code`]: coded OOK frames (preamble, Manchester-coded ID and CRC-4)
+//!   for plants with more lamps than tones, and their chip schedule.
 //! - [`crypto`]: SHA-256, HMAC-SHA-256 and CRC-32.
 //!
 //! Conventions: frequencies in millihertz and duty cycles in basis points
@@ -20,12 +22,13 @@
 //! frame; all multi-byte fields little-endian; time in timer ticks.
 #![cfg_attr(not(test), no_std)]
 
+pub mod code;
 pub mod config;
 pub mod crypto;
 pub mod protocol;
 pub mod timing;
 
-pub use config::{Boot, Hazard, LampConfig, Modulation, STORE_LEN, Slot, StoreError, Stored};
+pub use config::{Boot, Code, Hazard, LampConfig, Modulation, STORE_LEN, Slot, StoreError, Stored};
 pub use protocol::{
     Command, Lamp, Outcome, ProtocolError, Reply, decode_command, decode_reply, encode_command, lamp_key,
 };

@@ -13,7 +13,7 @@
 //! command `"VL" version opcode mac[6] counter:u64 n payload[n] tag[16] crc:u32`;
 //! reply `"VR" version opcode mac[6] counter:u64 status n payload[n] tag[16] crc:u32`.
 
-use crate::config::{Boot, Hazard, LampConfig, Modulation, POSITION_LIMIT_MM, STORE_LEN, Slot, Stored};
+use crate::config::{Boot, Code, Hazard, LampConfig, Modulation, POSITION_LIMIT_MM, STORE_LEN, Slot, Stored};
 use crate::crypto::{crc32, equal_in_constant_time, hmac_sha256};
 use crate::timing::{Schedule, Timer, Tone, ToneTiming};
 
@@ -48,6 +48,8 @@ pub enum Command {
     SetPosition([i32; 3]),
     /// Stage the hazard note (empty for none).
     SetHazard(Hazard),
+    /// Stage coded OOK-1 frames of the LED-ID.
+    SetCode(Code),
     /// Answer with the active and staged configurations.
     ReadBack,
     /// Make the staged configuration active and store it.
@@ -64,6 +66,7 @@ impl Command {
             Command::SetHazard(_) => 5,
             Command::ReadBack => 6,
             Command::Commit => 7,
+            Command::SetCode(_) => 8,
         }
     }
 
@@ -89,6 +92,11 @@ impl Command {
                 let b = h.as_str().as_bytes();
                 out[..b.len()].copy_from_slice(b);
                 b.len()
+            }
+            Command::SetCode(c) => {
+                out[..4].copy_from_slice(&c.chip_rate_hz.to_le_bytes());
+                out[4] = c.bits;
+                5
             }
             Command::SetSteady | Command::ReadBack | Command::Commit => 0,
         }
@@ -137,6 +145,20 @@ impl Command {
             7 => {
                 exact(0)?;
                 Command::Commit
+            }
+            8 => {
+                exact(5)?;
+                let c = Code {
+                    chip_rate_hz: u32::from_le_bytes([p[0], p[1], p[2], p[3]]),
+                    bits: p[4],
+                };
+                if !(1000..=1_000_000).contains(&c.chip_rate_hz) {
+                    return Err(ProtocolError::OutOfRange("chip_rate"));
+                }
+                if !(1..=16).contains(&c.bits) {
+                    return Err(ProtocolError::OutOfRange("bits"));
+                }
+                Command::SetCode(c)
             }
             k => return Err(ProtocolError::UnknownCommand(k)),
         })
@@ -460,6 +482,10 @@ impl Lamp {
         match self.active.config.modulation {
             Modulation::Steady => None,
             Modulation::Tone(t) => ToneTiming::new(&self.timer, t).ok().map(|t| t.schedule()),
+            Modulation::Code(c) => crate::code::CodeFrame::new(u32::from(self.active.config.led_id), u32::from(c.bits))
+                .ok()
+                .and_then(|f| f.schedule(&self.timer, c.chip_rate_hz).ok())
+                .map(|(s, _)| s),
         }
     }
 
@@ -509,6 +535,8 @@ impl Lamp {
                 self.staged.modulation = Modulation::Tone(t);
             }
             Command::SetSteady => self.staged.modulation = Modulation::Steady,
+            // Checked against the ID at commit (the ID may be set after).
+            Command::SetCode(c) => self.staged.modulation = Modulation::Code(c),
             Command::SetPosition(p) => self.staged.position_mm = p,
             Command::SetHazard(h) => self.staged.hazard = h,
             Command::ReadBack => {

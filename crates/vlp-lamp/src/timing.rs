@@ -108,6 +108,33 @@ impl core::fmt::Display for TimingError {
     }
 }
 
+/// The smallest prescaler whose period of `frequency_mhz` (millihertz)
+/// fits the counter, and that period in ticks (at least 4).
+pub(crate) fn period_for(timer: &Timer, frequency_mhz: u64) -> Result<(u32, u32), TimingError> {
+    timer.check()?;
+    if frequency_mhz == 0 {
+        return Err(TimingError::TooSlow);
+    }
+    // Ticks per period at prescaler 1: clock * 1000 / f_mHz.
+    let numer = u64::from(timer.clock_hz) * 1000;
+    let f = frequency_mhz;
+    let max = timer.max_period();
+    let mut prescaler = numer.div_ceil(f * max).max(1);
+    let mut period = div_round(numer, prescaler * f);
+    if period > max {
+        prescaler += 1;
+        period = div_round(numer, prescaler * f);
+    }
+    if prescaler > u64::from(timer.max_prescaler) {
+        return Err(TimingError::TooSlow);
+    }
+    if period < 4 {
+        return Err(TimingError::TooFast);
+    }
+    // Both fit: period <= 2^32 and prescaler <= max_prescaler (a u32).
+    Ok((prescaler as u32, period.min(u64::from(u32::MAX)) as u32))
+}
+
 /// The register values that make a tone, as a PWM timer takes them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PwmRegisters {
@@ -144,22 +171,8 @@ impl ToneTiming {
     pub fn new(timer: &Timer, tone: Tone) -> Result<Self, TimingError> {
         timer.check()?;
         tone.check().map_err(TimingError::OutOfRange)?;
-        // Ticks per period at prescaler 1: clock * 1000 / f_mHz.
-        let numer = u64::from(timer.clock_hz) * 1000;
-        let f = u64::from(tone.frequency_mhz);
-        let max = timer.max_period();
-        let mut prescaler = numer.div_ceil(f * max).max(1);
-        let mut period = div_round(numer, prescaler * f);
-        if period > max {
-            prescaler += 1;
-            period = div_round(numer, prescaler * f);
-        }
-        if prescaler > u64::from(timer.max_prescaler) {
-            return Err(TimingError::TooSlow);
-        }
-        if period < 4 {
-            return Err(TimingError::TooFast);
-        }
+        let (prescaler, period) = period_for(timer, u64::from(tone.frequency_mhz))?;
+        let (prescaler, period) = (u64::from(prescaler), u64::from(period));
         let on = div_round(u64::from(tone.duty_bp) * period, 10_000).clamp(1, period - 1);
         // All three fit: period <= 2^32, prescaler <= max_prescaler (u32).
         Ok(Self {
@@ -236,7 +249,7 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    fn empty(clock_hz: u32, prescaler: u32, period_ticks: u32) -> Self {
+    pub(crate) fn empty(clock_hz: u32, prescaler: u32, period_ticks: u32) -> Self {
         Self {
             clock_hz,
             prescaler,
@@ -247,7 +260,7 @@ impl Schedule {
     }
 
     /// Appends an edge (callers keep them in tick order, within the period).
-    fn push(&mut self, e: Edge) -> bool {
+    pub(crate) fn push(&mut self, e: Edge) -> bool {
         let Some(slot) = self.edges.get_mut(self.len) else {
             return false;
         };

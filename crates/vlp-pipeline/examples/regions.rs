@@ -70,7 +70,7 @@ fn main() {
                     .sum();
                 println!("    free waveform cost {free:.1}");
                 for l in map2.lamps() {
-                    let (f, d) = l.tone_params();
+                    let Some((f, d)) = l.tone_params() else { continue };
                     let p = 1.0 / (f * cam.line_time_s);
                     let t = vlp_vision::test_tone(&r.profile, &r.stripe_config, &r.stripes, p, 0.01 * p, d, 0.04);
                     println!(

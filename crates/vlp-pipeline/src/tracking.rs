@@ -387,12 +387,11 @@ impl TrackingLocator {
             let Some(lamp) = self.locator.map().get(id) else {
                 continue;
             };
-            let (tone, duty) = lamp.tone_params();
-            let hint = StripeHint {
+            let hint = lamp.tone_params().map(|(tone, duty)| StripeHint {
                 period_rows: 1.0 / (tone * line_time),
                 duty,
-            };
-            let Ok(found) = self.locator.detector().analyze_window(img, window, Some(hint)) else {
+            });
+            let Ok(found) = self.locator.detector().analyze_window(img, window, hint) else {
                 continue;
             };
             let near = found
@@ -425,7 +424,18 @@ impl TrackingLocator {
             return false;
         };
         let line_time_s = self.locator.line_time_s();
-        let (tone, _) = lamp.tone_params();
+        let Some((tone, _)) = lamp.tone_params() else {
+            // A coded lamp is confirmed by its frame spelling its ID.
+            return lamp.code_params().is_some_and(|(rate, bits)| {
+                vlp_recognize::code::decode_profile(
+                    &region.profile,
+                    region.stripe_config.exposure_rows,
+                    1.0 / (rate * line_time_s),
+                    bits,
+                )
+                .is_ok_and(|d| d.id == u32::from(id))
+            });
+        };
         let f = region.stripes.frequency_hz(line_time_s);
         let sigma = region.stripes.frequency_sigma_hz(line_time_s);
         let gate = self.cfg.confirm_tolerance * tone + self.cfg.confirm_sigmas * sigma;

@@ -20,6 +20,7 @@
 use vlp_core::{CameraInfo, LampMap};
 use vlp_vision::LampRegion;
 
+pub mod code;
 pub mod features;
 pub mod trained;
 
@@ -105,6 +106,8 @@ pub struct Proximity {
     line_time_s: f64,
     /// (id, frequency, duty, gate scale in 0..=1).
     tones: Vec<(u16, f64, f64, f64)>,
+    /// Coded lamps: (id, rows per chip, bits).
+    codes: Vec<(u16, f64, u32)>,
 }
 
 impl Proximity {
@@ -124,9 +127,14 @@ impl Proximity {
         let nominal: Vec<(u16, f64, f64)> = map
             .lamps()
             .iter()
-            .map(|l| {
-                let (f, d) = l.tone_params();
-                (l.id, f, d)
+            .filter_map(|l| l.tone_params().map(|(f, d)| (l.id, f, d)))
+            .collect();
+        let codes = map
+            .lamps()
+            .iter()
+            .filter_map(|l| {
+                l.code_params()
+                    .map(|(rate, bits)| (l.id, 1.0 / (rate * camera.line_time_s), bits))
             })
             .collect();
         let tones = nominal
@@ -144,7 +152,41 @@ impl Proximity {
             cfg,
             line_time_s: camera.line_time_s,
             tones,
+            codes,
         })
+    }
+
+    /// Reads a coded frame from the region for each chip rate and length
+    /// the map's coded lamps use; the lamp whose ID it spells, if one does.
+    fn decode(&self, region: &LampRegion) -> Result<Recognition, String> {
+        let mut groups: Vec<(f64, u32)> = Vec::new();
+        for &(_, c, b) in &self.codes {
+            if !groups.iter().any(|g| (g.0 - c).abs() < 1e-9 && g.1 == b) {
+                groups.push((c, b));
+            }
+        }
+        let mut why = Vec::new();
+        for (c, b) in groups {
+            match code::decode_profile(&region.profile, region.stripe_config.exposure_rows, c, b) {
+                Ok(d) => {
+                    let lamp = self
+                        .codes
+                        .iter()
+                        .find(|l| u32::from(l.0) == d.id && (l.1 - c).abs() < 1e-9 && l.2 == b);
+                    match lamp {
+                        Some(l) => {
+                            return Ok(Recognition::Lamp {
+                                id: l.0,
+                                confidence: d.margin.clamp(0.0, 1.0),
+                            });
+                        }
+                        None => why.push(format!("a frame spells {}, no coded lamp of the map", d.id)),
+                    }
+                }
+                Err(e) => why.push(e),
+            }
+        }
+        Err(why.join("; "))
     }
 
     /// Normalized distance of a measured tone to a lamp's: 1 at the edge
@@ -233,6 +275,26 @@ impl LedClassifier for Proximity {
     }
 
     fn classify(&self, region: &LampRegion) -> Recognition {
+        let by_tone = self.classify_tone(region);
+        if self.codes.is_empty() || matches!(by_tone, Recognition::Lamp { .. }) {
+            return by_tone;
+        }
+        // Not a tone lamp of the map: perhaps a coded one.
+        match (self.decode(region), by_tone) {
+            (Ok(found), _) => found,
+            (Err(why), _) if self.tones.is_empty() => Recognition::Unknown {
+                reason: format!("coded: {why}"),
+            },
+            (Err(why), Recognition::Unknown { reason }) => Recognition::Unknown {
+                reason: format!("{reason}; coded: {why}"),
+            },
+            (Err(_), other) => other,
+        }
+    }
+}
+
+impl Proximity {
+    fn classify_tone(&self, region: &LampRegion) -> Recognition {
         let s = &region.stripes;
         let f = s.frequency_hz(self.line_time_s);
         let fs = s.frequency_sigma_hz(self.line_time_s);

@@ -306,13 +306,13 @@ pub fn features_for(region: &LampRegion, line_time_s: f64, tones: &[ModelTone], 
 pub fn model_tones(map: &LampMap) -> Vec<ModelTone> {
     map.lamps()
         .iter()
-        .map(|l| {
-            let (f, d) = l.tone_params();
-            ModelTone {
+        .filter_map(|l| {
+            let (f, d) = l.tone_params()?;
+            Some(ModelTone {
                 id: l.id,
                 frequency_hz: f,
                 duty: d,
-            }
+            })
         })
         .collect()
 }

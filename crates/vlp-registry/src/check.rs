@@ -60,7 +60,11 @@ pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
     let mut out = Vec::new();
     let max_hz = v.max_frequency_hz();
     for l in lamps {
-        let (f, duty) = l.tone_params();
+        if let Some((rate, bits)) = l.code_params() {
+            coded(l, rate, bits, v, &mut out);
+            continue;
+        }
+        let Some((f, duty)) = l.tone_params() else { continue };
         if f > max_hz || f < MIN_FREQUENCY_HZ {
             out.push(Finding {
                 severity: Severity::Error,
@@ -177,9 +181,9 @@ fn pair(a: &Lamp, b: &Lamp, v: &Viewing, out: &mut Vec<Finding>) {
     let rows = v
         .rows_spanned(a.diameter, a.position[2])
         .min(v.rows_spanned(b.diameter, b.position[2]));
-    let (ta, tb) = (a.tone_params(), b.tone_params());
-    let sep = v.separation(ta, tb, rows);
-    if sep < 1.0 {
+    if let (Some(ta), Some(tb)) = (a.tone_params(), b.tone_params())
+        && v.separation(ta, tb, rows) < 1.0
+    {
         let drift = (ta.0 - tb.0).abs() * rows * v.line_time_s;
         let duty_rows = (ta.1 - tb.1).abs() / (ta.0.max(tb.0) * v.line_time_s);
         out.push(Finding {
@@ -209,6 +213,46 @@ fn pair(a: &Lamp, b: &Lamp, v: &Viewing, out: &mut Vec<Finding>) {
                 "lamps {} and {} are {s:.3} m apart: their images are {gap_px:.1} px apart edge to edge (under {MIN_GAP_PX} px they merge into one region)",
                 a.id, b.id
             ),
+        });
+    }
+}
+
+/// A coded lamp: its chips wide enough for the camera, and its frame short
+/// enough to fit its image from the lowest camera height.
+fn coded(l: &Lamp, rate: f64, bits: u32, v: &Viewing, out: &mut Vec<Finding>) {
+    let rows_per_chip = 1.0 / (rate * v.line_time_s);
+    if rows_per_chip < 2.0 {
+        out.push(Finding {
+            severity: Severity::Error,
+            kind: "band",
+            lamps: vec![l.id],
+            message: format!(
+                "lamp {}: {rate} chips/s gives chips of {rows_per_chip:.2} rows (at least 2 are needed)",
+                l.id
+            ),
+        });
+    }
+    let frame_rows = vlp_lamp::code::frame_chips(bits) as f64 * rows_per_chip;
+    // The detector reads the middle 92 % of a lamp's rows.
+    let rows = 0.92 * v.rows_spanned(l.diameter, l.position[2]);
+    if rows < frame_rows {
+        out.push(Finding {
+            severity: Severity::Error,
+            kind: "frame",
+            lamps: vec![l.id],
+            message: format!(
+                "lamp {}: its {}-chip frame needs {frame_rows:.0} rows, its image shows {rows:.0} from the lowest camera height (raise the chip rate, or use fewer bits)",
+                l.id,
+                vlp_lamp::code::frame_chips(bits)
+            ),
+        });
+    }
+    if l.mac.is_none() {
+        out.push(Finding {
+            severity: Severity::Warning,
+            kind: "commissioning",
+            lamps: vec![l.id],
+            message: format!("lamp {}: no `mac`: it cannot be configured over BLE", l.id),
         });
     }
 }

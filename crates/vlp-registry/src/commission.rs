@@ -5,7 +5,7 @@
 
 use vlp_core::{Lamp, LampMap};
 use vlp_lamp::protocol::COMMAND_MAX;
-use vlp_lamp::{Command, Hazard, Timer, Tone, ToneTiming, encode_command, lamp_key};
+use vlp_lamp::{Code, Command, Hazard, Timer, Tone, ToneTiming, encode_command, lamp_key};
 
 /// One lamp's commands, in the order to send them.
 #[derive(Debug, Clone, PartialEq)]
@@ -14,8 +14,10 @@ pub struct LampCommands {
     pub id: u16,
     /// The lamp's BLE MAC.
     pub mac: [u8; 6],
-    /// The tone as the lamp's timer makes it.
-    pub timing: ToneTiming,
+    /// A tone lamp's tone as its timer makes it.
+    pub timing: Option<ToneTiming>,
+    /// A coded lamp's chip rate as its timer makes it, chips per second.
+    pub chip_rate_hz: Option<f64>,
     /// `(counter, what, frame bytes)` of each command.
     pub frames: Vec<(u64, &'static str, Vec<u8>)>,
 }
@@ -26,8 +28,8 @@ pub enum CommissionError {
     /// The lamp has no MAC in the map, so no key.
     #[error("lamp {0}: no `mac` in the map (its key is derived from it)")]
     NoMac(u16),
-    /// The lamp's controller cannot make its tone.
-    #[error("lamp {id}: its controller cannot make the tone: {why}")]
+    /// The lamp's controller cannot make its tone or chip rate.
+    #[error("lamp {id}: its controller cannot make its modulation: {why}")]
     Tone {
         /// LED-ID.
         id: u16,
@@ -37,6 +39,9 @@ pub enum CommissionError {
     /// The hazard note is too long for the lamp.
     #[error("lamp {0}: hazard note longer than {max} bytes", max = vlp_lamp::config::HAZARD_MAX)]
     Hazard(u16),
+    /// A modulation the protocol has no command for.
+    #[error("lamp {0}: a modulation the lamp protocol cannot set")]
+    Coded(u16),
     /// A position beyond what the lamp stores.
     #[error("lamp {0}: position beyond 100 km of the origin")]
     Position(u16),
@@ -64,15 +69,37 @@ pub fn commission(
 
 fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Result<LampCommands, CommissionError> {
     let mac = l.mac.ok_or(CommissionError::NoMac(l.id))?.0;
-    let (f, duty) = l.tone_params();
-    let tone = Tone {
-        frequency_mhz: (f * 1000.0).round() as u32,
-        duty_bp: (duty * 10_000.0).round() as u16,
+    let (modulation, timing, chip_rate_hz) = match (l.tone_params(), l.code_params()) {
+        (Some((f, duty)), _) => {
+            let tone = Tone {
+                frequency_mhz: (f * 1000.0).round() as u32,
+                duty_bp: (duty * 10_000.0).round() as u16,
+            };
+            let timing = ToneTiming::new(timer, tone).map_err(|e| CommissionError::Tone {
+                id: l.id,
+                why: e.to_string(),
+            })?;
+            (("set_tone", Command::SetTone(tone)), Some(timing), None)
+        }
+        (None, Some((rate, bits))) => {
+            let code = Code {
+                chip_rate_hz: rate.round() as u32,
+                bits: bits as u8,
+            };
+            let frame = vlp_lamp::code::CodeFrame::new(u32::from(l.id), bits).map_err(|e| CommissionError::Tone {
+                id: l.id,
+                why: e.to_string(),
+            })?;
+            let (_, achieved) = frame
+                .schedule(timer, code.chip_rate_hz)
+                .map_err(|e| CommissionError::Tone {
+                    id: l.id,
+                    why: e.to_string(),
+                })?;
+            (("set_code", Command::SetCode(code)), None, Some(achieved))
+        }
+        (None, None) => return Err(CommissionError::Coded(l.id)),
     };
-    let timing = ToneTiming::new(timer, tone).map_err(|e| CommissionError::Tone {
-        id: l.id,
-        why: e.to_string(),
-    })?;
     let hazard = Hazard::new(l.hazard.as_deref().unwrap_or("")).ok_or(CommissionError::Hazard(l.id))?;
     let mm = |m: f64| {
         let v = (m * 1000.0).round();
@@ -86,7 +113,7 @@ fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Re
     let key = lamp_key(installation_key, mac);
     let commands = [
         ("set_id", Command::SetId(l.id)),
-        ("set_tone", Command::SetTone(tone)),
+        modulation,
         ("set_position", Command::SetPosition(position)),
         ("set_hazard", Command::SetHazard(hazard)),
         ("commit", Command::Commit),
@@ -105,6 +132,7 @@ fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Re
         id: l.id,
         mac,
         timing,
+        chip_rate_hz,
         frames,
     })
 }

@@ -104,3 +104,42 @@ impl Viewing {
         (drift / MIN_DRIFT_CYCLES).max(duty_rows / MIN_DUTY_ROWS)
     }
 }
+
+/// The share of a lamp image's rows the detector reads (the middle 92 %).
+pub const PROFILE_FRACTION: f64 = 0.92;
+
+/// Coded lamps' capacity: the most ID bits (at most 16) an OOK-1 frame
+/// can carry for a lamp of `diameter_m` at `distance_m` from the camera
+/// when a chip spans `rows_per_chip` rows: a whole frame (plus one row's
+/// exposure) must fit the rows the detector reads of the lamp's image.
+/// 0 when not even a 1-bit frame fits.
+pub fn code_capacity_bits(camera: &CameraInfo, diameter_m: f64, distance_m: f64, rows_per_chip: f64) -> u32 {
+    let rows = PROFILE_FRACTION * camera.fy() * diameter_m / distance_m.max(1e-6);
+    let exposure_rows = camera.exposure_time_s / camera.line_time_s;
+    if !(rows_per_chip > 0.0) {
+        return 0;
+    }
+    let chips = ((rows - exposure_rows) / rows_per_chip).floor();
+    // 5 preamble chips, then 2 chips for each ID and CRC bit.
+    let bits = ((chips - 5.0) / 2.0).floor() - f64::from(vlp_lamp::code::CRC_BITS);
+    bits.clamp(0.0, f64::from(vlp_lamp::code::MAX_BITS)) as u32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_coded_plant_fits_its_frame_and_a_small_far_lamp_does_not() {
+        let cam = CameraInfo::new(
+            "c", 2048, 1536, 1100.0, 1100.0, 1023.5, 767.5, [0.0; 5], 1.85e-5, 2.0e-5,
+        )
+        .unwrap_or_else(|e| unreachable!("{e}"));
+        let c = 1.0 / (21_000.0 * 1.85e-5);
+        // The built-in coded plant: 0.25 m lamps 2.6 m above the camera, 8 bits.
+        assert!(code_capacity_bits(&cam, 0.25, 2.6, c) >= 8);
+        assert_eq!(code_capacity_bits(&cam, 0.15, 6.0, c), 0);
+        // Twice the distance, half the rows: fewer bits.
+        assert!(code_capacity_bits(&cam, 0.25, 5.2, c) < code_capacity_bits(&cam, 0.25, 2.6, c));
+    }
+}

@@ -144,7 +144,7 @@ fn commissioning_commands_configure_each_lamps_firmware_to_the_map() {
         let a = fw.active();
         assert_eq!(a.led_id, l.id);
         let Modulation::Tone(t) = a.modulation else { panic!() };
-        assert!((t.frequency_hz() - l.tone_params().0).abs() < 1e-9);
+        assert!((t.frequency_hz() - l.tone_params().unwrap().0).abs() < 1e-9);
         assert_eq!(a.position_mm, [i32::from(l.id) * 1000, 500, 2850]);
         assert_eq!(a.hazard.as_str(), l.hazard.as_deref().unwrap_or(""));
         assert!(stored.is_some());
@@ -156,4 +156,59 @@ fn commissioning_commands_configure_each_lamps_firmware_to_the_map() {
     // A lamp without a MAC cannot be commissioned.
     let nomac = LampMap::new(vec![Lamp::tone(9, [0.0; 3], 0.15, 2000.0, 0.5)]).unwrap();
     assert!(commission(&nomac, &key, &Timer::BLE_SOC, 1).is_err());
+}
+
+#[test]
+fn a_coded_lamp_is_commissioned_and_its_firmware_sends_its_frame() {
+    let key = [0x11; 32];
+    let mut l = Lamp::tone(77, [1.0, 2.0, 2.85], 0.25, 1000.0, 0.5);
+    l.modulation = vlp_core::Modulation::Code {
+        chip_rate_hz: 21_000.0,
+        bits: 8,
+    };
+    l.mac = Some(MacAddress([0xC0, 0x4A, 0, 0, 1, 77]));
+    let map = LampMap::new(vec![l]).unwrap();
+    let cmds = commission(&map, &key, &Timer::BLE_SOC, 5).unwrap();
+    assert_eq!(cmds[0].frames[1].1, "set_code");
+    let rate = cmds[0].chip_rate_hz.unwrap();
+    assert!((rate - 21_000.0).abs() < 21_000.0 * 2e-3, "{rate}");
+    let mac = [0xC0, 0x4A, 0, 0, 1, 77];
+    let boot = Boot::load(&[], &[], &Timer::BLE_SOC);
+    let mut fw = Firmware::new(lamp_key(&key, mac), mac, Timer::BLE_SOC, &boot);
+    for (_, what, frame) in &cmds[0].frames {
+        let mut reply = [0u8; REPLY_MAX];
+        let out = fw.handle(frame, &mut reply);
+        assert!(out.result.is_ok(), "{what}: {:?}", out.result);
+    }
+    // The LED's schedule is the frame of ID 77, chip by chip.
+    let s = fw.schedule().unwrap();
+    let chips = vlp_lamp::code::CodeFrame::new(77, 8).unwrap();
+    let per_chip = s.period_ticks() / chips.chips().len() as u32;
+    for (i, &c) in chips.chips().iter().enumerate() {
+        assert_eq!(s.level_at(u64::from(i as u32 * per_chip + per_chip / 2)), c, "chip {i}");
+    }
+    // A code too short for the ID is refused at commit, leaving the lamp as it was.
+    let mut fw2 = Firmware::new(lamp_key(&key, mac), mac, Timer::BLE_SOC, &boot);
+    let k = lamp_key(&key, mac);
+    let mut buf = [0u8; vlp_lamp::protocol::COMMAND_MAX];
+    let mut reply = [0u8; REPLY_MAX];
+    for (c, cmd) in [
+        vlp_lamp::Command::SetId(300),
+        vlp_lamp::Command::SetCode(vlp_lamp::Code {
+            chip_rate_hz: 21_000,
+            bits: 8,
+        }),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let n = vlp_lamp::encode_command(&k, mac, 10 + c as u64, &cmd, &mut buf);
+        assert!(fw2.handle(&buf[..n], &mut reply).result.is_ok());
+    }
+    let n = vlp_lamp::encode_command(&k, mac, 20, &vlp_lamp::Command::Commit, &mut buf);
+    assert_eq!(
+        fw2.handle(&buf[..n], &mut reply).result,
+        Err(vlp_lamp::ProtocolError::OutOfRange("bits"))
+    );
+    assert_eq!(fw2.active().modulation, Modulation::Steady);
 }

@@ -34,6 +34,10 @@ pub const BUILTINS: &[(&str, &str)] = &[
         "corridor",
         "a 40 m plant corridor with 16 lamps and a dark stretch; the robot drives through it (about 36 m at 1 m/s, 10 frames a second)",
     ),
+    (
+        "coded-plant",
+        "220 coded lamps (OOK-1 frames, 8-bit IDs) 0.75 m apart over a 15 x 8 m hall, the seed's camera; 10 x 5 points, 2 random headings each",
+    ),
 ];
 
 /// Height of the camera's optical centre in the paper scenarios, metres.
@@ -165,6 +169,48 @@ fn corridor() -> ScenarioSpec {
     }
 }
 
+/// More lamps than tones: 220 lamps, each sending its ID in an OOK-1 frame
+/// (8 bits, 29 chips at 21 000 chips/s, 2.6 rows a chip for the seed's
+/// camera), 0.25 m across so that a lamp's image (about 105 rows from the
+/// seed's camera height) holds a whole frame (75 rows).
+fn coded_plant() -> ScenarioSpec {
+    let mut lamps = Vec::new();
+    for j in 0..11 {
+        for i in 0..20 {
+            let id = 1 + (20 * j + i) as u16;
+            let mut lamp = Lamp::tone(id, [0.75 * f64::from(i), 0.75 * f64::from(j), 2.85], 0.25, 1000.0, 0.5);
+            lamp.modulation = vlp_core::Modulation::Code {
+                chip_rate_hz: 21_000.0,
+                bits: 8,
+            };
+            lamps.push(lamp);
+        }
+    }
+    let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
+    ScenarioSpec {
+        name: "coded-plant".into(),
+        description: BUILTINS[4].1.into(),
+        seed: 5,
+        frame_rate: 10.0,
+        camera: paper_camera(),
+        installation: Installation {
+            seed: None,
+            ..paper_installation()
+        },
+        sensor: SensorConfig::realistic(),
+        trajectory: Trajectory::Grid {
+            x: [0.5, 13.8],
+            y: [0.5, 7.0],
+            nx: 10,
+            ny: 5,
+            frames_per_point: 2,
+            z: PAPER_CAMERA_HEIGHT,
+            yaw: Heading::Random("random".into()),
+        },
+        map,
+    }
+}
+
 /// A built-in scenario by name.
 pub fn builtin(name: &str) -> Option<ScenarioSpec> {
     let half = 1.46 / 12.0;
@@ -207,6 +253,7 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
             },
         ),
         "corridor" => corridor(),
+        "coded-plant" => coded_plant(),
         _ => return None,
     })
 }

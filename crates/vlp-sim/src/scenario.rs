@@ -254,7 +254,8 @@ pub struct Scenario {
     /// The true camera, lamps and sensor.
     pub renderer: RendererConfig,
     /// Each lamp's true `(frequency_hz, duty)` (the map's, with the
-    /// installation's tolerances), in map order.
+    /// installation's tolerances), in map order; for a coded lamp, its
+    /// true chip rate and NaN.
     pub true_tones: Vec<(f64, f64)>,
     /// The frames.
     pub frames: Vec<FrameSpec>,
@@ -536,7 +537,12 @@ impl ScenarioSpec {
             p.y += gauss(&mut rng, inst.lamp_position_sigma);
             p.z += gauss(&mut rng, inst.lamp_height_sigma);
             let brightness = (1.0 + gauss(&mut rng, inst.lamp_brightness_sigma)).max(0.0);
-            let (f, duty) = l.tone_params();
+            // A coded lamp's clock drifts as a tone lamp's does; its chips'
+            // duty is fixed by the frame (NaN here).
+            let (f, duty) = l
+                .tone_params()
+                .or(l.code_params().map(|(r, _)| (r, f64::NAN)))
+                .unwrap_or((1.0, 0.5));
             let f = f * (1.0 + gauss(&mut rng, inst.lamp_frequency_sigma)).max(0.5);
             let duty = (duty + gauss(&mut rng, inst.lamp_duty_sigma)).clamp(0.01, 0.99);
             true_tones.push((f, duty));
@@ -567,11 +573,14 @@ impl ScenarioSpec {
                     .lamps()
                     .iter()
                     .zip(&true_tones)
-                    .map(|(l, &(f, duty))| Waveform::Tone {
-                        frequency_hz: f,
-                        duty,
-                        phase_s: rng.random::<f64>() / f,
-                        off_level: l.off_level,
+                    .map(|(l, &(f, duty))| match l.code_params() {
+                        None => Waveform::Tone {
+                            frequency_hz: f,
+                            duty,
+                            phase_s: rng.random::<f64>() / f,
+                            off_level: l.off_level,
+                        },
+                        Some((_, bits)) => coded_waveform(l, bits, f, rng.random::<f64>()),
                     })
                     .collect();
                 FrameSpec {
@@ -785,6 +794,32 @@ impl Curve {
     }
 }
 
+/// A coded lamp's light: its OOK-1 frame (from the lamp crate, as the
+/// lamp's firmware makes it) at `chip_rate` chips per second, starting at
+/// `phase01` of a frame. A map's lamp always fits its bits (validated).
+fn coded_waveform(l: &vlp_core::Lamp, bits: u32, chip_rate: f64, phase01: f64) -> Waveform {
+    let chips = vlp_lamp::code::CodeFrame::new(u32::from(l.id), bits)
+        .map(|f| f.chips().to_vec())
+        .unwrap_or_default();
+    let chip_s = 1.0 / chip_rate;
+    let period_s = chip_s * chips.len().max(1) as f64;
+    let mut on: Vec<(f64, f64)> = Vec::new();
+    for (i, &c) in chips.iter().enumerate() {
+        let (a, b) = (i as f64 * chip_s, (i + 1) as f64 * chip_s);
+        match on.last_mut() {
+            Some(last) if c && (last.1 - a).abs() < 1e-15 => last.1 = b,
+            _ if c => on.push((a, b)),
+            _ => {}
+        }
+    }
+    Waveform::Periodic {
+        period_s,
+        phase_s: phase01 * period_s,
+        on_s: on.into(),
+        off_level: l.off_level,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -811,7 +846,7 @@ mod tests {
         }
         assert!(moved > 1e-4, "lamp position errors were not applied");
         for ((f, d), l) in s.true_tones.iter().zip(spec.map.lamps()) {
-            let (f0, d0) = l.tone_params();
+            let (f0, d0) = l.tone_params().unwrap();
             assert!(f != &f0 && (f / f0 - 1.0).abs() < 5.0 * inst.lamp_frequency_sigma);
             assert!((d - d0).abs() < 5.0 * inst.lamp_duty_sigma);
         }

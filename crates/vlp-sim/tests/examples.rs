@@ -27,10 +27,10 @@ fn the_hard_recognition_case_is_as_described() {
     let spec = ScenarioSpec::load(&path).unwrap();
     let lamps = spec.map.lamps();
     assert_eq!(lamps.len(), 32);
-    let mut f: Vec<f64> = lamps.iter().map(|l| l.tone_params().0).collect();
+    let mut f: Vec<f64> = lamps.iter().map(|l| l.tone_params().unwrap().0).collect();
     f.sort_by(f64::total_cmp);
     assert!(f.windows(2).all(|w| (w[1] - w[0] - 150.0).abs() < 1e-9), "{f:?}");
-    assert!(lamps.iter().all(|l| (0.3..=0.7).contains(&l.tone_params().1)));
+    assert!(lamps.iter().all(|l| (0.3..=0.7).contains(&l.tone_params().unwrap().1)));
     // 2 to 6 m above the camera.
     let z = 0.3;
     assert!(

@@ -322,7 +322,12 @@ fn one_window(
             radius: l.diameter / 2.0,
             brightness: (1.0 + gauss(&mut rng, 0.05)).max(0.2),
         });
-        let (f, d) = l.tone_params();
+        // The trained model knows tone lamps; a coded neighbour is drawn
+        // lit, unmodulated.
+        let Some((f, d)) = l.tone_params() else {
+            waveforms.push(Waveform::Steady);
+            continue;
+        };
         let f = f * (1.0 + cfg.frequency_tolerance * rng.random_range(-1.0..=1.0));
         let d = (d + cfg.duty_tolerance * rng.random_range(-1.0..=1.0)).clamp(0.02, 0.98);
         waveforms.push(Waveform::Tone {

@@ -90,6 +90,10 @@ pub struct DetectorConfig {
     pub min_period_rows: f64,
     /// Longest stripe period searched, rows.
     pub max_period_rows: f64,
+    /// Keep a region with a lamp's outline whose rows fit no tone (the map
+    /// has coded lamps, whose frames are not one period repeated): its
+    /// features then say the period was not measured.
+    pub keep_unstriped: bool,
 }
 
 impl DetectorConfig {
@@ -99,13 +103,19 @@ impl DetectorConfig {
         let lt = camera.line_time_s;
         // The contract's band: 500 Hz up to 1 / (4 line_time).
         let (mut min_period, mut max_period, mut dark) = (3.0_f64, 1.0 / (500.0 * lt), 0.85 / (500.0 * lt));
+        let mut keep_unstriped = false;
         if let Some(map) = map {
-            let tones: Vec<(f64, f64)> = map.lamps().iter().map(|l| l.tone_params()).collect();
+            let tones: Vec<(f64, f64)> = map.lamps().iter().filter_map(|l| l.tone_params()).collect();
             if !tones.is_empty() {
                 let periods = tones.iter().map(|(f, _)| 1.0 / (f * lt));
                 min_period = periods.clone().fold(f64::INFINITY, f64::min) * 0.7;
                 max_period = periods.fold(0.0, f64::max) * 1.4;
                 dark = tones.iter().map(|(f, d)| (1.0 - d) / (f * lt)).fold(0.0, f64::max);
+            }
+            // A coded frame is dark for at most two chips running.
+            for (rate, _) in map.lamps().iter().filter_map(|l| l.code_params()) {
+                keep_unstriped = true;
+                dark = dark.max(2.0 / (rate * lt));
             }
         }
         let side = f64::from(camera.width.min(camera.height));
@@ -121,6 +131,7 @@ impl DetectorConfig {
             exposure_rows: camera.exposure_time_s / lt,
             min_period_rows: min_period.max(2.5),
             max_period_rows: max_period,
+            keep_unstriped,
         }
     }
 
@@ -1153,8 +1164,14 @@ impl Detector {
                     fit_stripes_near(&profile, &stripe_config, hint).or_else(|_| fit_stripes(&profile, &stripe_config))
                 }
                 None => fit_stripes(&profile, &stripe_config),
-            }
-            .map_err(RejectReason::NoStripes)?;
+            };
+            let stripes = match stripes {
+                Ok(s) => s,
+                Err(e) if self.cfg.keep_unstriped && !matches!(e, StripeError::TooFewRows(_)) => {
+                    crate::stripes::unmeasured(&profile).ok_or(RejectReason::NoStripes(e))?
+                }
+                Err(e) => return Err(RejectReason::NoStripes(e)),
+            };
             Ok(LampRegion {
                 centre_px,
                 ray,

@@ -65,6 +65,41 @@ impl StripeFeatures {
     }
 }
 
+/// Features for a lit region whose rows fit no tone (a coded lamp's
+/// frame): its levels and contrast, with the period marked as not measured
+/// (its uncertainty as large as itself). `None` when the rows are not
+/// modulated at all (a steady light or a glint: no contrast between them).
+pub fn unmeasured(profile: &RowProfile) -> Option<StripeFeatures> {
+    let n = profile.values.len();
+    if n < 4 {
+        return None;
+    }
+    let mut sorted = profile.values.clone();
+    sorted.sort_by(f64::total_cmp);
+    let (off, on) = (sorted[n / 10], sorted[n - 1 - n / 10]);
+    let contrast = if on > 0.0 { (on - off) / on } else { 0.0 };
+    if !(contrast >= 0.3) {
+        return None;
+    }
+    let mid = 0.5 * (on + off);
+    let lit = profile.values.iter().filter(|&&v| v > mid).count();
+    let span = profile.rows.last().copied().unwrap_or(0.0) - profile.rows.first().copied().unwrap_or(0.0) + 1.0;
+    Some(StripeFeatures {
+        period_rows: span,
+        period_sigma_rows: span,
+        duty: lit as f64 / n as f64,
+        duty_sigma: 0.5,
+        phase_rows: 0.0,
+        on_level: on,
+        off_level: off,
+        contrast,
+        stripe_count: 1.0,
+        rows: n,
+        rms: 0.0,
+        quality: 0.0,
+    })
+}
+
 /// Limits of the stripe search.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StripeConfig {

@@ -39,6 +39,7 @@ pub fn detector_config() -> DetectorConfig {
         exposure_rows: EXPOSURE / LINE_TIME,
         min_period_rows: 8.0,
         max_period_rows: 40.0,
+        keep_unstriped: false,
     }
 }
 
