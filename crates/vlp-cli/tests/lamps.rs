@@ -389,3 +389,113 @@ fn coded_lamps_of_a_220_lamp_plant_are_identified_from_their_frames() {
     assert!(identified * 100 >= 99 * spanning, "{identified} of {spanning}");
     assert!(located * 100 >= 95 * truth.len());
 }
+
+/// Runs `vlp COMMAND` on a simulated folder's frames; the JSON lines.
+fn run_on(command: &str, dir: &std::path::Path, truth: &[vlp_core::FrameTruth]) -> Vec<serde_json::Value> {
+    let mut args = vec![
+        command.to_string(),
+        "--map".into(),
+        s(&dir.join("map.toml")).into(),
+        "--camera".into(),
+        s(&dir.join("camera.yaml")).into(),
+    ];
+    if command == "track" {
+        args.extend(["--fps".into(), "10".into()]);
+    }
+    args.extend(truth.iter().map(|t| s(&dir.join(&t.image)).to_string()));
+    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn a_plant_of_tone_and_coded_lamps_is_located_and_tracked() {
+    // 64 lamps of 0.25 m, 1.2 m apart, tone and coded in a checkerboard;
+    // the robot drives across at 2 m/s with the seed's camera.
+    let dir = tempfile::tempdir().unwrap();
+    let mut map = String::new();
+    for k in 0..64 {
+        let (i, j) = (k % 16, k / 16);
+        let head = format!(
+            "[[lamp]]\nid = {}\nposition = [{}, {}, 2.85]\ndiameter = 0.25\n",
+            k + 1,
+            1.2 * f64::from(i),
+            1.2 * f64::from(j)
+        );
+        let kind = if (i + j) % 2 == 0 {
+            let t = k / 2;
+            format!(
+                "frequency = {}\nduty = {}\n",
+                1000 + 600 * (t % 16) + 150 * j,
+                [0.3, 0.5, 0.7][(t % 16) as usize % 3]
+            )
+        } else {
+            "modulation = \"code\"\nchip_rate = 21000.0\nbits = 8\n".to_string()
+        };
+        map.push_str(&format!("{head}{kind}\n"));
+    }
+    std::fs::write(dir.path().join("map.toml"), map).unwrap();
+    let printed = vlp(&["simulate", "corridor", "--print"]);
+    let text = String::from_utf8(printed.stdout).unwrap();
+    let head = &text[..text.find("[trajectory]").unwrap()];
+    let scenario = dir.path().join("mixed.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "map_file = \"map.toml\"\n{}[trajectory]\nkind = \"path\"\nwaypoints = [[0.5, 1.0], [17.0, 2.6]]\nz = 0.25\nspeed = 2.0\nyaw_offset = 0.0\n",
+            head.replace("name = \"corridor\"", "name = \"mixed\"")
+        ),
+    )
+    .unwrap();
+    let out_dir = dir.path().join("out");
+    let sim = vlp(&["simulate", s(&scenario), "-o", s(&out_dir)]);
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let truth = vlp_core::FrameTruth::parse_jsonl(
+        &std::fs::read_to_string(out_dir.join("truth.jsonl")).unwrap(),
+        &out_dir.join("truth.jsonl"),
+    )
+    .unwrap();
+    for command in ["locate", "track"] {
+        let lines = run_on(command, &out_dir, &truth);
+        let (mut located, mut whole, mut identified) = (0, 0, 0);
+        for (line, t) in lines.iter().zip(&truth) {
+            if line["ok"] != true {
+                continue;
+            }
+            located += 1;
+            let err = (line["x"].as_f64().unwrap() - t.x).hypot(line["y"].as_f64().unwrap() - t.y);
+            assert!(err < 0.2, "{command} {}: {err:.3} m from the truth", t.image);
+            let leds = line["leds"].as_array().unwrap();
+            for r in leds {
+                let (u, v) = (r["u"].as_f64().unwrap(), r["v"].as_f64().unwrap());
+                if let Some(l) = t.leds.iter().find(|l| (l.u - u).hypot(l.v - v) < l.radius_px) {
+                    assert_eq!(r["id"], l.id, "{command} {}: a wrong ID", t.image);
+                }
+            }
+            for l in t.leds.iter().filter(|l| l.complete) {
+                whole += 1;
+                identified += usize::from(leds.iter().any(|r| {
+                    r["id"] == l.id && (r["u"].as_f64().unwrap() - l.u).hypot(r["v"].as_f64().unwrap() - l.v) < 2.0
+                }));
+            }
+        }
+        eprintln!(
+            "mixed plant, {command}: {located} of {} located, {identified} of {whole} whole lamps identified",
+            truth.len()
+        );
+        assert!(
+            located * 100 >= 95 * truth.len(),
+            "{command}: {located} of {}",
+            truth.len()
+        );
+        // `vlp track` reports only the lamps it follows between full
+        // detections: fewer of them on this dense plant at 2 m/s (76 %
+        // when measured), its poses as good. Every frame's lamps are
+        // `vlp locate`'s measure.
+        let floor = if command == "locate" { 90 } else { 50 };
+        assert!(identified * 100 >= floor * whole, "{command}: {identified} of {whole}");
+    }
+}

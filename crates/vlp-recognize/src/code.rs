@@ -76,8 +76,9 @@ pub fn decode_profile(
     let chips: Vec<Option<f64>> = sums.iter().map(|s| (s.1 > 0).then(|| s.0 / s.1 as f64)).collect();
     let mut found: Option<u32> = None;
     let (mut frames, mut margin, mut last_error) = (0, f64::INFINITY, String::new());
-    for w in 0..=chips.len().saturating_sub(chips_per_frame) {
-        let window = &chips[w..w + chips_per_frame];
+    // No window at all when the best phase leaves fewer whole chips than
+    // a frame (the span test above allows for any phase).
+    for window in chips.windows(chips_per_frame) {
         let Some(values) = window.iter().copied().collect::<Option<Vec<f64>>>() else {
             continue;
         };
@@ -188,6 +189,23 @@ mod tests {
                 // Noise-free rows: the right chip phase reads every chip cleanly
                 // (a regression: the phase search once tried only the first).
                 assert!(d.margin > 0.9, "{d:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn rows_just_long_enough_for_the_span_test_never_panic() {
+        // Regression: a profile whose span passes the length test but
+        // whose best chip phase leaves one chip fewer than a frame
+        // indexed past the chips (a crash in `vlp locate`).
+        let bits = 8;
+        let c = 2.574;
+        let chips = vlp_lamp::code::frame_chips(bits) as f64;
+        for extra in 0..12 {
+            let rows = (chips * c + 1.08).ceil() as usize + extra / 4;
+            for k in 0..10 {
+                let p = profile(201, bits, c, 1.08, 0.37 * f64::from(k) + 0.05 * extra as f64, rows);
+                let _ = decode_profile(&p, 1.08, c, bits);
             }
         }
     }

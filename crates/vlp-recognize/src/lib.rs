@@ -275,6 +275,16 @@ impl LedClassifier for Proximity {
     }
 
     fn classify(&self, region: &LampRegion) -> Recognition {
+        // Rows that fit no tone (kept only for a map with coded lamps):
+        // read the frame first, sparing the tone tests.
+        let s = &region.stripes;
+        if !self.codes.is_empty()
+            && s.quality <= 0.0
+            && s.period_sigma_rows >= s.period_rows
+            && let Ok(found) = self.decode(region)
+        {
+            return found;
+        }
         let by_tone = self.classify_tone(region);
         if self.codes.is_empty() || matches!(by_tone, Recognition::Lamp { .. }) {
             return by_tone;
