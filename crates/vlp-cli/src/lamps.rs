@@ -263,6 +263,8 @@ fn load_hazards(path: &Path) -> Result<Vec<Hazard>> {
     let Some(items) = table.get("hazard").and_then(|h| h.as_array()) else {
         bail!("{}: no `[[hazard]]` entries", path.display());
     };
+    // TOML writes whole metres as integers.
+    let number = |v: &toml::Value| v.as_float().or(v.as_integer().map(|i| i as f64));
     items
         .iter()
         .enumerate()
@@ -275,18 +277,14 @@ fn load_hazards(path: &Path) -> Result<Vec<Hazard>> {
             let position: Vec<f64> = item
                 .get("position")
                 .and_then(|v| v.as_array())
-                .map(|a| {
-                    a.iter()
-                        .filter_map(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
-                        .collect()
-                })
+                .map(|a| a.iter().filter_map(number).collect())
                 .unwrap_or_default();
             let [x, y] = position[..] else {
                 bail!("{here} (`{name}`): `position` must be [x, y] in metres");
             };
             let radius = item
                 .get("radius")
-                .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
+                .and_then(number)
                 .with_context(|| format!("{here} (`{name}`): `radius` (metres) is missing"))?;
             if !(radius.is_finite() && radius > 0.0 && x.is_finite() && y.is_finite()) {
                 bail!("{here} (`{name}`): `position` and a positive `radius` must be finite metres");

@@ -182,7 +182,7 @@ pub(crate) fn add_hazards(line: &mut Value, map: &vlp_core::LampMap, loc: &Locat
     let mut near: Vec<(u16, &str, f64)> = loc
         .leds
         .iter()
-        .filter_map(|l| map.lamps().iter().find(|m| m.id == l.id))
+        .filter_map(|l| map.get(l.id))
         .filter_map(|m| {
             let note = m.hazard.as_deref()?;
             Some((m.id, note, (m.position[0] - xy[0]).hypot(m.position[1] - xy[1])))

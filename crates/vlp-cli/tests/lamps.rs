@@ -8,13 +8,103 @@ mod common;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
-use common::{s, vlp};
+use common::{json_lines, s, vlp};
 use vlp_core::{Gray16, Modulation as MapModulation};
-use vlp_lamp::{Timer, Tone, ToneTiming};
+use vlp_lamp::{Timer, ToneTiming};
 use vlp_sim::{Renderer, Waveform, builtin};
 
 /// A lamp's light as the simulator takes it: period, on-intervals, off level.
 type Schedule = (f64, Arc<[(f64, f64)]>, f64);
+
+/// The seed's camera file.
+fn paper_camera() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper/camera.yaml")
+}
+
+/// `vlp lamps plan` of the 10 x 10 plant (1.46 m apart under 2.85 m, the
+/// seed's camera) into `map`, with `extra` options.
+fn plan_plant(map: &std::path::Path, extra: &[&str]) {
+    let camera = paper_camera();
+    let mut args = vec![
+        "lamps",
+        "plan",
+        "--grid",
+        "10x10",
+        "--spacing",
+        "1.46",
+        "--ceiling",
+        "2.85",
+        "--camera",
+        s(&camera),
+        "-o",
+        s(map),
+    ];
+    args.extend_from_slice(extra);
+    let out = vlp(&args);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// A scenario file in `dir`: the built-in `base`'s camera, installation and
+/// sensor, with the map file `map_file` (beside it) and `trajectory` (TOML).
+fn scenario_on(dir: &std::path::Path, base: &str, map_file: &str, trajectory: &str) -> std::path::PathBuf {
+    let printed = vlp(&["simulate", base, "--print"]);
+    let text = String::from_utf8(printed.stdout).unwrap();
+    let head = &text[..text.find("[trajectory]").unwrap()];
+    let scenario = dir.join("scenario.toml");
+    let head = head.replace(&format!("name = \"{base}\""), "name = \"plant\"");
+    std::fs::write(
+        &scenario,
+        format!("map_file = \"{map_file}\"\n{head}[trajectory]\n{trajectory}"),
+    )
+    .unwrap();
+    scenario
+}
+
+/// `vlp simulate SCENARIO -o OUT`; the truth.
+fn simulate(scenario: &str, out: &std::path::Path) -> Vec<vlp_core::FrameTruth> {
+    let sim = vlp(&["simulate", scenario, "-o", s(out)]);
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let file = out.join("truth.jsonl");
+    vlp_core::FrameTruth::parse_jsonl(&std::fs::read_to_string(&file).unwrap(), &file).unwrap()
+}
+
+/// Runs `vlp COMMAND` with `dir`'s map and camera on `images`; the JSON
+/// lines.
+fn run_on(
+    command: &str,
+    dir: &std::path::Path,
+    images: impl Iterator<Item = std::path::PathBuf>,
+) -> Vec<serde_json::Value> {
+    let mut args = vec![
+        command.to_string(),
+        "--map".into(),
+        s(&dir.join("map.toml")).into(),
+        "--camera".into(),
+        s(&dir.join("camera.yaml")).into(),
+    ];
+    if command == "track" {
+        args.extend(["--fps".into(), "10".into()]);
+    }
+    args.extend(images.map(|p| s(&p).to_string()));
+    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    json_lines(&String::from_utf8_lossy(&out.stdout))
+}
+
+/// The images of a simulated folder, in frame order.
+fn frames_of<'a>(
+    dir: &'a std::path::Path,
+    truth: &'a [vlp_core::FrameTruth],
+) -> impl Iterator<Item = std::path::PathBuf> + 'a {
+    truth.iter().map(move |t| dir.join(&t.image))
+}
+
+/// Whether `leds` (a line's) has lamp `l` with its ID within 2 px of
+/// where it is: identified.
+fn identified_in(leds: &[serde_json::Value], l: &vlp_core::LedTruth) -> bool {
+    leds.iter()
+        .any(|r| r["id"] == l.id && (r["u"].as_f64().unwrap() - l.u).hypot(r["v"].as_f64().unwrap() - l.v) < 2.0)
+}
 
 #[test]
 fn every_corridor_lamp_driven_by_its_firmware_schedule_is_recognised_as_itself() {
@@ -30,11 +120,7 @@ fn every_corridor_lamp_driven_by_its_firmware_schedule_is_recognised_as_itself()
             let MapModulation::Tone { frequency_hz, duty } = l.modulation else {
                 panic!("the corridor has tone lamps")
             };
-            let tone = Tone {
-                frequency_mhz: (frequency_hz * 1000.0).round() as u32,
-                duty_bp: (duty * 10_000.0).round() as u16,
-            };
-            let timing = ToneTiming::new(&Timer::BLE_SOC, tone).unwrap();
+            let timing = ToneTiming::new(&Timer::BLE_SOC, vlp_registry::firmware_tone(frequency_hz, duty)).unwrap();
             worst.0 = worst.0.max(timing.frequency_error_hz().abs());
             worst.1 = worst.1.max(timing.duty_error().abs());
             let schedule = timing.schedule();
@@ -101,24 +187,11 @@ fn every_corridor_lamp_driven_by_its_firmware_schedule_is_recognised_as_itself()
     });
     map.save(dir.path().join("map.toml")).unwrap();
     scenario.camera.save(dir.path().join("camera.yaml")).unwrap();
-    let mut args = vec![
-        "locate".to_string(),
-        "--map".into(),
-        s(&dir.path().join("map.toml")).into(),
-        "--camera".into(),
-        s(&dir.path().join("camera.yaml")).into(),
-    ];
-    args.extend(
-        truths
-            .iter()
-            .map(|(i, _)| s(&images.join(format!("f{i:04}.png"))).to_string()),
+    let lines = run_on(
+        "locate",
+        dir.path(),
+        truths.iter().map(|(i, _)| images.join(format!("f{i:04}.png"))),
     );
-    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
     assert_eq!(lines.len(), truths.len());
     let mut recognised: BTreeMap<u16, usize> = BTreeMap::new();
     let mut in_view: BTreeSet<u16> = BTreeSet::new();
@@ -137,7 +210,7 @@ fn every_corridor_lamp_driven_by_its_firmware_schedule_is_recognised_as_itself()
             // Recognised as itself: the truth of that id is where it was
             // seen. A lamp whose centre is outside the frame (a part of
             // it at the edge) has no truth entry; its identity shows in
-            // the frame's pose, checked below.
+            // the frame's pose, checked above.
             let Some(truth) = leds.iter().find(|t| t.id == id) else {
                 let (w, h) = (f64::from(scenario.camera.width), f64::from(scenario.camera.height));
                 assert!(
@@ -171,25 +244,9 @@ fn every_corridor_lamp_driven_by_its_firmware_schedule_is_recognised_as_itself()
 #[test]
 fn a_planned_ten_by_ten_grid_passes_the_check_and_a_bad_map_does_not() {
     let dir = tempfile::tempdir().unwrap();
-    let camera = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper/camera.yaml");
+    let camera = paper_camera();
     let map = dir.path().join("plant.toml");
-    let out = vlp(&[
-        "lamps",
-        "plan",
-        "--grid",
-        "10x10",
-        "--spacing",
-        "1.46",
-        "--ceiling",
-        "2.85",
-        "--camera",
-        s(&camera),
-        "--first-mac",
-        "C0:4A:00:00:01:00",
-        "-o",
-        s(&map),
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    plan_plant(&map, &["--first-mac", "C0:4A:00:00:01:00"]);
     let planned = vlp_core::LampMap::load(&map).unwrap();
     assert_eq!(planned.lamps().len(), 100);
     let out = vlp(&["lamps", "check", s(&map), "--camera", s(&camera), "--json"]);
@@ -217,10 +274,7 @@ fn a_planned_ten_by_ten_grid_passes_the_check_and_a_bad_map_does_not() {
     );
     let out = vlp(&["lamps", "config", s(&map), "--key", s(&key), "--counter", "1000"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines = json_lines(&String::from_utf8_lossy(&out.stdout));
     assert_eq!(lines.len(), 500);
     assert_eq!(lines[0]["counter"], 1000);
     assert_eq!(lines[499]["command"], "commit");
@@ -255,57 +309,18 @@ fn a_planned_plant_is_located_with_its_lamps_identified() {
     // 10 x 10 plant planned by `vlp lamps plan`: one frame at a random
     // heading at each of 100 points.
     let dir = tempfile::tempdir().unwrap();
-    let camera = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper/camera.yaml");
-    let map = dir.path().join("plant.toml");
-    let planned = vlp(&[
-        "lamps",
-        "plan",
-        "--grid",
-        "10x10",
-        "--spacing",
-        "1.46",
-        "--ceiling",
-        "2.85",
-        "--camera",
-        s(&camera),
-        "-o",
-        s(&map),
-    ]);
-    assert!(planned.status.success(), "{}", String::from_utf8_lossy(&planned.stderr));
-    let printed = vlp(&["simulate", "paper-grid", "--print"]);
-    let text = String::from_utf8(printed.stdout).unwrap();
-    let head = &text[..text.find("[trajectory]").unwrap()];
-    let scenario = dir.path().join("plant-scenario.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "map_file = \"plant.toml\"\n{}[trajectory]\nkind = \"grid\"\nx = [0.3, 12.8]\ny = [0.3, 12.8]\nnx = 10\nny = 10\n\
-             frames_per_point = 1\nz = 0.25\nyaw = \"random\"\n",
-            head.replace("name = \"paper-grid\"", "name = \"plant\"")
-        ),
-    )
-    .unwrap();
+    plan_plant(&dir.path().join("plant.toml"), &[]);
+    let scenario = scenario_on(
+        dir.path(),
+        "paper-grid",
+        "plant.toml",
+        "kind = \"grid\"\nx = [0.3, 12.8]\ny = [0.3, 12.8]\nnx = 10\nny = 10\nframes_per_point = 1\nz = 0.25\nyaw = \"random\"\n",
+    );
     let out_dir = dir.path().join("out");
-    let sim = vlp(&["simulate", s(&scenario), "-o", s(&out_dir)]);
-    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
-    let truth = vlp_core::FrameTruth::parse_jsonl(
-        &std::fs::read_to_string(out_dir.join("truth.jsonl")).unwrap(),
-        &out_dir.join("truth.jsonl"),
-    )
-    .unwrap();
-    let mut args = vec![
-        "locate".to_string(),
-        "--map".into(),
-        s(&out_dir.join("map.toml")).into(),
-        "--camera".into(),
-        s(&out_dir.join("camera.yaml")).into(),
-    ];
-    args.extend(truth.iter().map(|t| s(&out_dir.join(&t.image)).to_string()));
-    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let truth = simulate(s(&scenario), &out_dir);
+    let lines = run_on("locate", &out_dir, frames_of(&out_dir, &truth));
     let (mut located, mut whole, mut identified) = (0, 0, 0);
-    for (line, t) in String::from_utf8_lossy(&out.stdout).lines().zip(&truth) {
-        let line: serde_json::Value = serde_json::from_str(line).unwrap();
+    for (line, t) in lines.iter().zip(&truth) {
         if line["ok"] != true {
             continue;
         }
@@ -316,9 +331,7 @@ fn a_planned_plant_is_located_with_its_lamps_identified() {
         let leds = line["leds"].as_array().unwrap();
         for l in t.leds.iter().filter(|l| l.complete) {
             whole += 1;
-            identified += usize::from(leds.iter().any(|r| {
-                r["id"] == l.id && (r["u"].as_f64().unwrap() - l.u).hypot(r["v"].as_f64().unwrap() - l.v) < 2.0
-            }));
+            identified += usize::from(identified_in(leds, l));
         }
     }
     eprintln!(
@@ -337,31 +350,15 @@ fn a_planned_plant_is_located_with_its_lamps_identified() {
 fn coded_lamps_of_a_220_lamp_plant_are_identified_from_their_frames() {
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("coded");
-    let sim = vlp(&["simulate", "coded-plant", "-o", s(&out_dir)]);
-    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let truth = simulate("coded-plant", &out_dir);
     let map = vlp_core::LampMap::load(out_dir.join("map.toml")).unwrap();
     assert!(map.lamps().len() >= 200);
     let camera = vlp_core::CameraInfo::load(out_dir.join("camera.yaml")).unwrap();
     let (rate, bits) = map.lamps()[0].code_params().unwrap();
     let frame_rows = vlp_lamp::code::frame_chips(bits) as f64 / (rate * camera.line_time_s);
-    let truth = vlp_core::FrameTruth::parse_jsonl(
-        &std::fs::read_to_string(out_dir.join("truth.jsonl")).unwrap(),
-        &out_dir.join("truth.jsonl"),
-    )
-    .unwrap();
-    let mut args = vec![
-        "locate".to_string(),
-        "--map".into(),
-        s(&out_dir.join("map.toml")).into(),
-        "--camera".into(),
-        s(&out_dir.join("camera.yaml")).into(),
-    ];
-    args.extend(truth.iter().map(|t| s(&out_dir.join(&t.image)).to_string()));
-    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines = run_on("locate", &out_dir, frames_of(&out_dir, &truth));
     let (mut located, mut spanning, mut identified, mut wrong) = (0, 0, 0, 0);
-    for (line, t) in String::from_utf8_lossy(&out.stdout).lines().zip(&truth) {
-        let line: serde_json::Value = serde_json::from_str(line).unwrap();
+    for (line, t) in lines.iter().zip(&truth) {
         if line["ok"] != true {
             continue;
         }
@@ -375,9 +372,7 @@ fn coded_lamps_of_a_220_lamp_plant_are_identified_from_their_frames() {
         }
         for l in t.leds.iter().filter(|l| l.complete && 2.0 * l.radius_px >= frame_rows) {
             spanning += 1;
-            identified += usize::from(leds.iter().any(|r| {
-                r["id"] == l.id && (r["u"].as_f64().unwrap() - l.u).hypot(r["v"].as_f64().unwrap() - l.v) < 2.0
-            }));
+            identified += usize::from(identified_in(leds, l));
         }
     }
     eprintln!(
@@ -388,27 +383,6 @@ fn coded_lamps_of_a_220_lamp_plant_are_identified_from_their_frames() {
     assert!(spanning > 1000, "{spanning}");
     assert!(identified * 100 >= 99 * spanning, "{identified} of {spanning}");
     assert!(located * 100 >= 95 * truth.len());
-}
-
-/// Runs `vlp COMMAND` on a simulated folder's frames; the JSON lines.
-fn run_on(command: &str, dir: &std::path::Path, truth: &[vlp_core::FrameTruth]) -> Vec<serde_json::Value> {
-    let mut args = vec![
-        command.to_string(),
-        "--map".into(),
-        s(&dir.join("map.toml")).into(),
-        "--camera".into(),
-        s(&dir.join("camera.yaml")).into(),
-    ];
-    if command == "track" {
-        args.extend(["--fps".into(), "10".into()]);
-    }
-    args.extend(truth.iter().map(|t| s(&dir.join(&t.image)).to_string()));
-    let out = vlp(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
 }
 
 #[test]
@@ -438,28 +412,16 @@ fn a_plant_of_tone_and_coded_lamps_is_located_and_tracked() {
         map.push_str(&format!("{head}{kind}\n"));
     }
     std::fs::write(dir.path().join("map.toml"), map).unwrap();
-    let printed = vlp(&["simulate", "corridor", "--print"]);
-    let text = String::from_utf8(printed.stdout).unwrap();
-    let head = &text[..text.find("[trajectory]").unwrap()];
-    let scenario = dir.path().join("mixed.toml");
-    std::fs::write(
-        &scenario,
-        format!(
-            "map_file = \"map.toml\"\n{}[trajectory]\nkind = \"path\"\nwaypoints = [[0.5, 1.0], [17.0, 2.6]]\nz = 0.25\nspeed = 2.0\nyaw_offset = 0.0\n",
-            head.replace("name = \"corridor\"", "name = \"mixed\"")
-        ),
-    )
-    .unwrap();
+    let scenario = scenario_on(
+        dir.path(),
+        "corridor",
+        "map.toml",
+        "kind = \"path\"\nwaypoints = [[0.5, 1.0], [17.0, 2.6]]\nz = 0.25\nspeed = 2.0\nyaw_offset = 0.0\n",
+    );
     let out_dir = dir.path().join("out");
-    let sim = vlp(&["simulate", s(&scenario), "-o", s(&out_dir)]);
-    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
-    let truth = vlp_core::FrameTruth::parse_jsonl(
-        &std::fs::read_to_string(out_dir.join("truth.jsonl")).unwrap(),
-        &out_dir.join("truth.jsonl"),
-    )
-    .unwrap();
+    let truth = simulate(s(&scenario), &out_dir);
     for command in ["locate", "track"] {
-        let lines = run_on(command, &out_dir, &truth);
+        let lines = run_on(command, &out_dir, frames_of(&out_dir, &truth));
         let (mut located, mut whole, mut identified) = (0, 0, 0);
         for (line, t) in lines.iter().zip(&truth) {
             if line["ok"] != true {
@@ -477,9 +439,7 @@ fn a_plant_of_tone_and_coded_lamps_is_located_and_tracked() {
             }
             for l in t.leds.iter().filter(|l| l.complete) {
                 whole += 1;
-                identified += usize::from(leds.iter().any(|r| {
-                    r["id"] == l.id && (r["u"].as_f64().unwrap() - l.u).hypot(r["v"].as_f64().unwrap() - l.v) < 2.0
-                }));
+                identified += usize::from(identified_in(leds, l));
             }
         }
         eprintln!(

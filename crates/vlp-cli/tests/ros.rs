@@ -18,14 +18,10 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{drive_scenario, python_peer, s, vlp};
+use common::{drive_scenario, json_lines, python_peer, s, vlp};
 use serde_json::Value;
 
 /// One JSON value per line (truth files, the peer's output).
-fn json_lines(text: &str) -> Vec<Value> {
-    text.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
-}
-
 /// Single-quoted for `sh`.
 fn q(text: &str) -> String {
     format!("'{}'", text.replace('\'', "'\\''"))

@@ -130,6 +130,15 @@ impl Lamp {
         }
     }
 
+    /// A coded lamp (OOK-1 frames of its ID) with the contract's defaults
+    /// for the optional fields.
+    pub fn coded(id: u16, position: [f64; 3], diameter: f64, chip_rate_hz: f64, bits: u32) -> Self {
+        Self {
+            modulation: Modulation::Code { chip_rate_hz, bits },
+            ..Self::tone(id, position, diameter, 0.0, 0.0)
+        }
+    }
+
     /// `(frequency_hz, duty)` of a tone lamp; `None` for a coded one.
     pub fn tone_params(&self) -> Option<(f64, f64)> {
         match self.modulation {

@@ -125,8 +125,7 @@ impl CodeFrame {
     /// of that frequency), the LED's level changing only where the chips
     /// do. Also returns the chip rate the timer really makes.
     pub fn schedule(&self, timer: &Timer, chip_rate_hz: u32) -> Result<(Schedule, f64), TimingError> {
-        let chip = crate::timing::period_for(timer, u64::from(chip_rate_hz) * 1000)?;
-        let (prescaler, chip_ticks) = chip;
+        let (prescaler, chip_ticks) = crate::timing::period_for(timer, u64::from(chip_rate_hz) * 1000)?;
         let period = u64::from(chip_ticks) * self.len as u64;
         let period = u32::try_from(period).map_err(|_| TimingError::TooSlow)?;
         let mut s = Schedule::empty(timer.clock_hz, prescaler, period);

@@ -492,9 +492,10 @@ impl Lamp {
     /// Handles one frame written to the configuration characteristic and
     /// writes the reply into `reply`.
     pub fn handle(&mut self, frame: &[u8], reply: &mut [u8; REPLY_MAX]) -> Outcome {
-        let (opcode, counter) = match frame {
-            [_, _, _, op, _, _, _, _, _, _, ..] if frame.len() >= COMMAND_HEADER => (*op, counter_at(frame)),
-            _ => (0, 0),
+        let (opcode, counter) = if frame.len() >= COMMAND_HEADER {
+            (frame[3], counter_at(frame))
+        } else {
+            (0, 0)
         };
         let mut persist = None;
         let mut payload = [0u8; READBACK_LEN];

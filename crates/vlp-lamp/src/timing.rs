@@ -171,15 +171,15 @@ impl ToneTiming {
     pub fn new(timer: &Timer, tone: Tone) -> Result<Self, TimingError> {
         timer.check()?;
         tone.check().map_err(TimingError::OutOfRange)?;
-        let (prescaler, period) = period_for(timer, u64::from(tone.frequency_mhz))?;
-        let (prescaler, period) = (u64::from(prescaler), u64::from(period));
+        let (prescaler, period_ticks) = period_for(timer, u64::from(tone.frequency_mhz))?;
+        let period = u64::from(period_ticks);
+        // Below the period, so it fits as the period does.
         let on = div_round(u64::from(tone.duty_bp) * period, 10_000).clamp(1, period - 1);
-        // All three fit: period <= 2^32, prescaler <= max_prescaler (u32).
         Ok(Self {
             tone,
             clock_hz: timer.clock_hz,
-            prescaler: prescaler as u32,
-            period_ticks: period as u32,
+            prescaler,
+            period_ticks,
             on_ticks: on as u32,
         })
     }

@@ -275,30 +275,28 @@ impl LedClassifier for Proximity {
     }
 
     fn classify(&self, region: &LampRegion) -> Recognition {
+        if self.codes.is_empty() {
+            return self.classify_tone(region);
+        }
         // Rows that fit no tone (kept only for a map with coded lamps):
-        // read the frame first, sparing the tone tests.
-        let s = &region.stripes;
-        if !self.codes.is_empty()
-            && s.quality <= 0.0
-            && s.period_sigma_rows >= s.period_rows
-            && let Ok(found) = self.decode(region)
-        {
+        // the frame is read first, sparing the tone tests.
+        let read_first = region.stripes.fits_no_tone().then(|| self.decode(region));
+        if let Some(Ok(found)) = read_first {
             return found;
         }
         let by_tone = self.classify_tone(region);
-        if self.codes.is_empty() || matches!(by_tone, Recognition::Lamp { .. }) {
+        let Recognition::Unknown { reason } = by_tone else {
             return by_tone;
-        }
+        };
         // Not a tone lamp of the map: perhaps a coded one.
-        match (self.decode(region), by_tone) {
-            (Ok(found), _) => found,
-            (Err(why), _) if self.tones.is_empty() => Recognition::Unknown {
+        match read_first.unwrap_or_else(|| self.decode(region)) {
+            Ok(found) => found,
+            Err(why) if self.tones.is_empty() => Recognition::Unknown {
                 reason: format!("coded: {why}"),
             },
-            (Err(why), Recognition::Unknown { reason }) => Recognition::Unknown {
+            Err(why) => Recognition::Unknown {
                 reason: format!("{reason}; coded: {why}"),
             },
-            (Err(_), other) => other,
         }
     }
 }

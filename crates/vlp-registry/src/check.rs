@@ -3,7 +3,7 @@
 
 use vlp_core::map::{DUTY_RANGE, MIN_FREQUENCY_HZ};
 use vlp_core::{Lamp, LampMap};
-use vlp_lamp::{Timer, Tone, ToneTiming};
+use vlp_lamp::{Timer, ToneTiming};
 
 use crate::{MIN_DRIFT_CYCLES, MIN_DUTY_ROWS, MIN_GAP_PX, Viewing};
 
@@ -60,6 +60,29 @@ pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
     let mut out = Vec::new();
     let max_hz = v.max_frequency_hz();
     for l in lamps {
+        if let Some(h) = &l.hazard
+            && vlp_lamp::Hazard::new(h).is_none()
+        {
+            out.push(Finding {
+                severity: Severity::Error,
+                kind: "firmware",
+                lamps: vec![l.id],
+                message: format!(
+                    "lamp {}: hazard note of {} bytes; a lamp stores at most {}",
+                    l.id,
+                    h.len(),
+                    vlp_lamp::config::HAZARD_MAX
+                ),
+            });
+        }
+        if l.mac.is_none() {
+            out.push(Finding {
+                severity: Severity::Warning,
+                kind: "commissioning",
+                lamps: vec![l.id],
+                message: format!("lamp {}: no `mac`: it cannot be configured over BLE", l.id),
+            });
+        }
         if let Some((rate, bits)) = l.code_params() {
             coded(l, rate, bits, v, &mut out);
             continue;
@@ -89,11 +112,7 @@ pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
                 ),
             });
         }
-        let tone = Tone {
-            frequency_mhz: (f * 1000.0).round() as u32,
-            duty_bp: (duty * 10_000.0).round() as u16,
-        };
-        match ToneTiming::new(&cfg.timer, tone) {
+        match ToneTiming::new(&cfg.timer, crate::firmware_tone(f, duty)) {
             Ok(t) if t.frequency_error_hz().abs() > 0.001 * f || t.duty_error().abs() > 0.005 => out.push(Finding {
                 severity: Severity::Warning,
                 kind: "firmware",
@@ -112,29 +131,6 @@ pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
                 lamps: vec![l.id],
                 message: format!("lamp {}: its controller cannot make {f} Hz, duty {duty}: {e}", l.id),
             }),
-        }
-        if let Some(h) = &l.hazard
-            && vlp_lamp::Hazard::new(h).is_none()
-        {
-            out.push(Finding {
-                severity: Severity::Error,
-                kind: "firmware",
-                lamps: vec![l.id],
-                message: format!(
-                    "lamp {}: hazard note of {} bytes; a lamp stores at most {}",
-                    l.id,
-                    h.len(),
-                    vlp_lamp::config::HAZARD_MAX
-                ),
-            });
-        }
-        if l.mac.is_none() {
-            out.push(Finding {
-                severity: Severity::Warning,
-                kind: "commissioning",
-                lamps: vec![l.id],
-                message: format!("lamp {}: no `mac`: it cannot be configured over BLE", l.id),
-            });
         }
     }
     for (i, a) in lamps.iter().enumerate() {
@@ -245,14 +241,6 @@ fn coded(l: &Lamp, rate: f64, bits: u32, v: &Viewing, out: &mut Vec<Finding>) {
                 l.id,
                 vlp_lamp::code::frame_chips(bits)
             ),
-        });
-    }
-    if l.mac.is_none() {
-        out.push(Finding {
-            severity: Severity::Warning,
-            kind: "commissioning",
-            lamps: vec![l.id],
-            message: format!("lamp {}: no `mac`: it cannot be configured over BLE", l.id),
         });
     }
 }

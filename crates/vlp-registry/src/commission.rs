@@ -5,7 +5,7 @@
 
 use vlp_core::{Lamp, LampMap};
 use vlp_lamp::protocol::COMMAND_MAX;
-use vlp_lamp::{Code, Command, Hazard, Timer, Tone, ToneTiming, encode_command, lamp_key};
+use vlp_lamp::{Code, Command, Hazard, Timer, ToneTiming, encode_command, lamp_key};
 
 /// One lamp's commands, in the order to send them.
 #[derive(Debug, Clone, PartialEq)]
@@ -69,16 +69,14 @@ pub fn commission(
 
 fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Result<LampCommands, CommissionError> {
     let mac = l.mac.ok_or(CommissionError::NoMac(l.id))?.0;
+    let cannot = |e: &dyn std::fmt::Display| CommissionError::Tone {
+        id: l.id,
+        why: e.to_string(),
+    };
     let (modulation, timing, chip_rate_hz) = match (l.tone_params(), l.code_params()) {
         (Some((f, duty)), _) => {
-            let tone = Tone {
-                frequency_mhz: (f * 1000.0).round() as u32,
-                duty_bp: (duty * 10_000.0).round() as u16,
-            };
-            let timing = ToneTiming::new(timer, tone).map_err(|e| CommissionError::Tone {
-                id: l.id,
-                why: e.to_string(),
-            })?;
+            let tone = crate::firmware_tone(f, duty);
+            let timing = ToneTiming::new(timer, tone).map_err(|e| cannot(&e))?;
             (("set_tone", Command::SetTone(tone)), Some(timing), None)
         }
         (None, Some((rate, bits))) => {
@@ -86,16 +84,8 @@ fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Re
                 chip_rate_hz: rate.round() as u32,
                 bits: bits as u8,
             };
-            let frame = vlp_lamp::code::CodeFrame::new(u32::from(l.id), bits).map_err(|e| CommissionError::Tone {
-                id: l.id,
-                why: e.to_string(),
-            })?;
-            let (_, achieved) = frame
-                .schedule(timer, code.chip_rate_hz)
-                .map_err(|e| CommissionError::Tone {
-                    id: l.id,
-                    why: e.to_string(),
-                })?;
+            let frame = vlp_lamp::code::CodeFrame::new(u32::from(l.id), bits).map_err(|e| cannot(&e))?;
+            let (_, achieved) = frame.schedule(timer, code.chip_rate_hz).map_err(|e| cannot(&e))?;
             (("set_code", Command::SetCode(code)), None, Some(achieved))
         }
         (None, None) => return Err(CommissionError::Coded(l.id)),

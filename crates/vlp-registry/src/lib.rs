@@ -105,6 +105,15 @@ impl Viewing {
     }
 }
 
+/// A map's tone as the lamp firmware stores it: millihertz and basis
+/// points, rounded.
+pub fn firmware_tone(frequency_hz: f64, duty: f64) -> vlp_lamp::Tone {
+    vlp_lamp::Tone {
+        frequency_mhz: (frequency_hz * 1000.0).round() as u32,
+        duty_bp: (duty * 10_000.0).round() as u16,
+    }
+}
+
 /// The share of a lamp image's rows the detector reads (the middle 92 %).
 pub const PROFILE_FRACTION: f64 = 0.92;
 

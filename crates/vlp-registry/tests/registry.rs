@@ -161,11 +161,7 @@ fn commissioning_commands_configure_each_lamps_firmware_to_the_map() {
 #[test]
 fn a_coded_lamp_is_commissioned_and_its_firmware_sends_its_frame() {
     let key = [0x11; 32];
-    let mut l = Lamp::tone(77, [1.0, 2.0, 2.85], 0.25, 1000.0, 0.5);
-    l.modulation = vlp_core::Modulation::Code {
-        chip_rate_hz: 21_000.0,
-        bits: 8,
-    };
+    let mut l = Lamp::coded(77, [1.0, 2.0, 2.85], 0.25, 21_000.0, 8);
     l.mac = Some(MacAddress([0xC0, 0x4A, 0, 0, 1, 77]));
     let map = LampMap::new(vec![l]).unwrap();
     let cmds = commission(&map, &key, &Timer::BLE_SOC, 5).unwrap();

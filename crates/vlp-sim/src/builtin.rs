@@ -120,6 +120,26 @@ fn paper(name: &str, description: &str, seed: u64, trajectory: Trajectory) -> Sc
     }
 }
 
+/// A plant other than the seed's platform: the seed's camera, sensor and
+/// kind of installation errors, but its own lamps' errors (drawn from the
+/// scenario's seed), 10 frames a second.
+fn other_plant(name: &str, description: &str, seed: u64, map: LampMap, trajectory: Trajectory) -> ScenarioSpec {
+    ScenarioSpec {
+        name: name.into(),
+        description: description.into(),
+        seed,
+        frame_rate: 10.0,
+        camera: paper_camera(),
+        installation: Installation {
+            seed: None,
+            ..paper_installation()
+        },
+        sensor: SensorConfig::realistic(),
+        trajectory,
+        map,
+    }
+}
+
 fn corridor() -> ScenarioSpec {
     // Lamps down the middle of a 2.4 m wide corridor, 2.2 m apart, with a
     // 7 m stretch without lamps (a stairwell) where fewer than two are seen.
@@ -139,19 +159,12 @@ fn corridor() -> ScenarioSpec {
         lamps.push(lamp);
     }
     let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
-    ScenarioSpec {
-        name: "corridor".into(),
-        description: BUILTINS[3].1.into(),
-        seed: 4,
-        frame_rate: 10.0,
-        camera: paper_camera(),
-        // Another plant: its own lamps' errors, from the scenario's seed.
-        installation: Installation {
-            seed: None,
-            ..paper_installation()
-        },
-        sensor: SensorConfig::realistic(),
-        trajectory: Trajectory::Path {
+    other_plant(
+        "corridor",
+        BUILTINS[3].1,
+        4,
+        map,
+        Trajectory::Path {
             waypoints: vec![
                 [0.5, 1.2],
                 [6.0, 0.8],
@@ -165,8 +178,7 @@ fn corridor() -> ScenarioSpec {
             speed: 1.0,
             yaw_offset: 0.0,
         },
-        map,
-    }
+    )
 }
 
 /// More lamps than tones: 220 lamps, each sending its ID in an OOK-1 frame
@@ -178,27 +190,17 @@ fn coded_plant() -> ScenarioSpec {
     for j in 0..11 {
         for i in 0..20 {
             let id = 1 + (20 * j + i) as u16;
-            let mut lamp = Lamp::tone(id, [0.75 * f64::from(i), 0.75 * f64::from(j), 2.85], 0.25, 1000.0, 0.5);
-            lamp.modulation = vlp_core::Modulation::Code {
-                chip_rate_hz: 21_000.0,
-                bits: 8,
-            };
-            lamps.push(lamp);
+            let position = [0.75 * f64::from(i), 0.75 * f64::from(j), 2.85];
+            lamps.push(Lamp::coded(id, position, 0.25, 21_000.0, 8));
         }
     }
     let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
-    ScenarioSpec {
-        name: "coded-plant".into(),
-        description: BUILTINS[4].1.into(),
-        seed: 5,
-        frame_rate: 10.0,
-        camera: paper_camera(),
-        installation: Installation {
-            seed: None,
-            ..paper_installation()
-        },
-        sensor: SensorConfig::realistic(),
-        trajectory: Trajectory::Grid {
+    other_plant(
+        "coded-plant",
+        BUILTINS[4].1,
+        5,
+        map,
+        Trajectory::Grid {
             x: [0.5, 13.8],
             y: [0.5, 7.0],
             nx: 10,
@@ -207,8 +209,7 @@ fn coded_plant() -> ScenarioSpec {
             z: PAPER_CAMERA_HEIGHT,
             yaw: Heading::Random("random".into()),
         },
-        map,
-    }
+    )
 }
 
 /// A built-in scenario by name.

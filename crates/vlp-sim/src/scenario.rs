@@ -803,12 +803,13 @@ fn coded_waveform(l: &vlp_core::Lamp, bits: u32, chip_rate: f64, phase01: f64) -
         .unwrap_or_default();
     let chip_s = 1.0 / chip_rate;
     let period_s = chip_s * chips.len().max(1) as f64;
+    // Runs of on-chips, each one interval.
     let mut on: Vec<(f64, f64)> = Vec::new();
     for (i, &c) in chips.iter().enumerate() {
-        let (a, b) = (i as f64 * chip_s, (i + 1) as f64 * chip_s);
+        let end = (i + 1) as f64 * chip_s;
         match on.last_mut() {
-            Some(last) if c && (last.1 - a).abs() < 1e-15 => last.1 = b,
-            _ if c => on.push((a, b)),
+            Some(last) if c && i > 0 && chips[i - 1] => last.1 = end,
+            _ if c => on.push((i as f64 * chip_s, end)),
             _ => {}
         }
     }

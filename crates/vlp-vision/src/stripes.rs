@@ -59,6 +59,12 @@ impl StripeFeatures {
         1.0 / (self.period_rows * line_time_s)
     }
 
+    /// Whether these are [`unmeasured`]'s features: rows that fit no tone,
+    /// their period not measured.
+    pub fn fits_no_tone(&self) -> bool {
+        self.quality <= 0.0 && self.period_sigma_rows >= self.period_rows
+    }
+
     /// Standard deviation of the frequency, hertz.
     pub fn frequency_sigma_hz(&self, line_time_s: f64) -> f64 {
         self.frequency_hz(line_time_s) * self.period_sigma_rows / self.period_rows

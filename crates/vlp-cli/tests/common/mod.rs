@@ -14,6 +14,11 @@ pub fn vlp(args: &[&str]) -> Output {
         .expect("run vlp")
 }
 
+/// The JSON objects of a text of JSON lines.
+pub fn json_lines(text: &str) -> Vec<serde_json::Value> {
+    text.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
 /// A path as a command-line argument.
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
