@@ -24,6 +24,8 @@ pub enum Command {
     Capacity(CapacityArgs),
     /// Make a new random installation key (32 bytes, hex) for `vlp lamps config`.
     Key(KeyArgs),
+    /// Send the commands of `vlp lamps config` to the lamps over Bluetooth LE (feature `ble`), or to simulated lamps (`--dry-run`): in order, each lamp's signed reply checked; a lamp stops at its first refused command, so it is never committed half-configured. One JSON line per lamp.
+    Send(SendArgs),
 }
 
 /// Where the camera is and which timer drives the lamps.
@@ -132,6 +134,30 @@ pub struct CapacityArgs {
 }
 
 #[derive(clap::Args)]
+pub struct SendArgs {
+    /// The commands (JSON lines from `vlp lamps config`).
+    commands: PathBuf,
+    /// The installation key file: each lamp's reply is signed with its key.
+    #[arg(long, value_name = "FILE")]
+    key: PathBuf,
+    /// Only these lamps: LED-IDs or MACs.
+    #[arg(long, value_name = "ID|MAC,...", value_delimiter = ',')]
+    only: Vec<String>,
+    /// Send to lamps simulated by the firmware's own logic, fresh from the factory, instead of over Bluetooth: checks a commissioning file (keys, counters, values) before it goes to the plant.
+    #[arg(long)]
+    dry_run: bool,
+    /// The simulated lamps' controller timer (--dry-run): CLOCK_HZ,COUNTER_BITS,MAX_PRESCALER.
+    #[arg(long, value_name = "HZ,BITS,DIV", default_value = "16000000,16,128", value_parser = parse_timer)]
+    timer: Timer,
+    /// The Bluetooth adapter, by index (0 is the first).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    adapter: usize,
+    /// Seconds allowed for each scan, connection and reply.
+    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    timeout: f64,
+}
+
+#[derive(clap::Args)]
 pub struct KeyArgs {
     /// Where to write the key (created; never overwritten).
     #[arg(short, long, value_name = "FILE")]
@@ -172,7 +198,87 @@ pub fn run(command: &Command) -> Result<()> {
         Command::Config(a) => config(a),
         Command::Key(a) => key(a),
         Command::Capacity(a) => capacity(a),
+        Command::Send(a) => send(a),
     }
+}
+
+fn send(args: &SendArgs) -> Result<()> {
+    use crate::lamp_link::{LampLink, SimulatedLamps, read_commands, send_all};
+    let key = read_key(&args.key)?;
+    let mut commands = read_commands(&args.commands)?;
+    if !args.only.is_empty() {
+        let mut wanted = Vec::new();
+        for o in &args.only {
+            match (o.parse::<u64>(), o.parse::<MacAddress>()) {
+                (Ok(id), _) => wanted.push((Some(id), None)),
+                (_, Ok(mac)) => wanted.push((None, Some(mac.0))),
+                _ => bail!("--only {o}: neither an LED-ID nor a MAC address"),
+            }
+        }
+        commands.retain(|c| wanted.iter().any(|&(id, mac)| id == Some(c.id) || mac == Some(c.mac)));
+        if commands.is_empty() {
+            bail!(
+                "{}: no commands for --only {}",
+                args.commands.display(),
+                args.only.join(",")
+            );
+        }
+    }
+    if !(args.timeout.is_finite() && args.timeout > 0.0) {
+        bail!("--timeout {}: a positive number of seconds", args.timeout);
+    }
+    let mut link: Box<dyn LampLink> = if args.dry_run {
+        Box::new(SimulatedLamps::new(key, args.timer))
+    } else {
+        ble_link(args)?
+    };
+    let outcomes = send_all(&commands, &key, link.as_mut());
+    let mut text = String::new();
+    for o in &outcomes {
+        let line = json!({
+            "id": o.id, "mac": MacAddress(o.mac).to_string(), "ok": o.error.is_none(),
+            "accepted": o.accepted.len(), "commands": o.commands, "error": o.error,
+        });
+        let _ = writeln!(text, "{line}");
+    }
+    crate::emit(&text)?;
+    let failed: Vec<String> = outcomes
+        .iter()
+        .filter(|o| o.error.is_some())
+        .map(|o| format!("{} ({})", o.id, MacAddress(o.mac)))
+        .collect();
+    let how = if args.dry_run {
+        "simulated lamps"
+    } else {
+        "Bluetooth LE"
+    };
+    if !failed.is_empty() {
+        bail!(
+            "{} of {} lamps not configured over {how}: {}",
+            failed.len(),
+            outcomes.len(),
+            failed.join(", ")
+        );
+    }
+    eprintln!(
+        "vlp lamps send: {} lamps configured over {how}, {} commands accepted",
+        outcomes.len(),
+        outcomes.iter().map(|o| o.accepted.len()).sum::<usize>()
+    );
+    Ok(())
+}
+
+#[cfg(feature = "ble")]
+fn ble_link(args: &SendArgs) -> Result<Box<dyn crate::lamp_link::LampLink>> {
+    let link = crate::ble::BleLink::open(args.adapter, std::time::Duration::from_secs_f64(args.timeout))?;
+    Ok(Box::new(link))
+}
+
+#[cfg(not(feature = "ble"))]
+fn ble_link(_: &SendArgs) -> Result<Box<dyn crate::lamp_link::LampLink>> {
+    bail!(
+        "this vlp is built without Bluetooth: build it with `--features ble` (needs libdbus-1-dev), or check the file with --dry-run"
+    )
 }
 
 fn capacity(args: &CapacityArgs) -> Result<()> {

@@ -9,15 +9,18 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use vlp_pipeline::{LocatorConfig, TrackingConfig, TrackingLocator};
-use vlp_ros::live::{Connection, GetPoseResponse, ImageSubscription, Param, PoseServer, RosContext, RosPublisher};
+use vlp_ros::live::{
+    Connection, GetPoseResponse, ImageSubscription, Param, PoseServer, RosContext, RosPublisher, RosSubscription,
+};
 use vlp_ros::msg::CameraInfo;
 use vlp_ros::msg::{
     DiagnosticArray, DiagnosticStatus, Header, Image, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped,
-    StringMsg, TfMessage, Time,
+    StringMsg, TfMessage, Time, TransformStamped,
 };
 use vlp_ros::results::{
     CameraMount, PoseReport, RosFrames, camera_info_message, lamp_markers, recognised_markers, topics,
 };
+use vlp_ros::tf::{OdomCorrection, Rigid};
 use vlp_track::{FilterConfig, PoseFilter, Source};
 
 #[derive(clap::Subcommand)]
@@ -78,7 +81,7 @@ pub struct LocatorArgs {
     camera: Option<PathBuf>,
     #[command(flatten)]
     net: Net,
-    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius; paths in it are relative to the file; flags on the command line win.
+    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, odom_frame, transform_tolerance, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius; paths in it are relative to the file; flags on the command line win.
     #[arg(long, value_name = "FILE")]
     params_file: Option<PathBuf>,
     /// The camera's image topic (sensor_msgs/Image or CompressedImage) [default: /camera/image_raw].
@@ -93,9 +96,15 @@ pub struct LocatorArgs {
     /// The map's frame [default: map].
     #[arg(long, value_name = "FRAME")]
     map_frame: Option<String>,
-    /// The robot's base frame: /tf carries map -> this frame, REP 105's map -> base_link (publishing map -> odom would need the odometry's odom -> base_link, which vlp does not read) [default: base_link].
+    /// The robot's base frame: /tf carries map -> this frame (REP 105's map -> base_link) unless --odom-frame is given [default: base_link].
     #[arg(long, value_name = "FRAME")]
     robot_frame: Option<String>,
+    /// The odometry's frame (REP 105's odom): read the odometry's FRAME -> robot frame from /tf and publish the correction map -> FRAME on /tf instead of map -> robot frame, which would give the base a second parent. A pose waits for odometry of its time (interpolated, never extrapolated).
+    #[arg(long, value_name = "FRAME")]
+    odom_frame: Option<String>,
+    /// How far ahead of the image's time map -> odom is stamped, seconds, so that tf lookups at the current time find it (as AMCL and slam_toolbox do) [default: 0.1].
+    #[arg(long, value_name = "S")]
+    transform_tolerance: Option<f64>,
     /// Standard deviation of the robot's acceleration, m/s^2 [default: 1].
     #[arg(long, value_name = "M/S2")]
     accel_sigma: Option<f64>,
@@ -124,6 +133,8 @@ struct LocatorSettings {
     model: Option<PathBuf>,
     map_frame: String,
     robot_frame: String,
+    odom_frame: Option<String>,
+    transform_tolerance: f64,
     accel_sigma: f64,
     max_bridge: f64,
     hazard_radius: f64,
@@ -131,7 +142,7 @@ struct LocatorSettings {
 }
 
 const LOCATOR_NODE: &str = "vlp_locator";
-const LOCATOR_PARAMETERS: [&str; 12] = [
+const LOCATOR_PARAMETERS: [&str; 14] = [
     "map",
     "camera",
     "image_topic",
@@ -139,6 +150,8 @@ const LOCATOR_PARAMETERS: [&str; 12] = [
     "model",
     "map_frame",
     "robot_frame",
+    "odom_frame",
+    "transform_tolerance",
     "accel_sigma",
     "max_bridge",
     "hazard_radius",
@@ -238,7 +251,7 @@ impl LocatorSettings {
             .clone()
             .or(path("camera")?)
             .context("no camera file: give --camera or `camera` in --params-file")?;
-        Ok(Self {
+        let settings = Self {
             map,
             camera,
             image_topic: args
@@ -258,6 +271,15 @@ impl LocatorSettings {
                 .clone()
                 .or(text("robot_frame")?)
                 .unwrap_or_else(|| "base_link".into()),
+            odom_frame: match args.odom_frame.clone().or(text("odom_frame")?) {
+                Some(f) if f.is_empty() => None,
+                other => other,
+            },
+            transform_tolerance: match args.transform_tolerance.or(number("transform_tolerance")?) {
+                Some(v) if v.is_finite() && v >= 0.0 => v,
+                Some(v) => bail!("transform_tolerance {v}: must be a number of seconds, 0 or more"),
+                None => 0.1,
+            },
             accel_sigma: args.accel_sigma.or(number("accel_sigma")?).unwrap_or(1.0),
             max_bridge: args.max_bridge.or(number("max_bridge")?).unwrap_or(1.0),
             hazard_radius: args.hazard_radius.or(number("hazard_radius")?).unwrap_or(2.0),
@@ -275,7 +297,17 @@ impl LocatorSettings {
                 },
                 yaw_in_base: args.camera_yaw_in_base.or(number("camera_yaw_in_base")?).unwrap_or(0.0),
             },
-        })
+        };
+        if let Some(odom) = &settings.odom_frame
+            && (*odom == settings.robot_frame || *odom == settings.map_frame)
+        {
+            bail!(
+                "odom_frame `{odom}` must differ from map_frame `{}` and robot_frame `{}`",
+                settings.map_frame,
+                settings.robot_frame
+            );
+        }
+        Ok(settings)
     }
 
     /// The settings as the node's ROS 2 parameters.
@@ -294,6 +326,10 @@ impl LocatorSettings {
             ("image_topic".to_owned(), Param::Text(self.image_topic.clone())),
             ("map_frame".to_owned(), Param::Text(self.map_frame.clone())),
             ("robot_frame".to_owned(), Param::Text(self.robot_frame.clone())),
+            (
+                "transform_tolerance".to_owned(),
+                Param::Double(self.transform_tolerance),
+            ),
             ("accel_sigma".to_owned(), Param::Double(self.accel_sigma)),
             ("max_bridge".to_owned(), Param::Double(self.max_bridge)),
             ("hazard_radius".to_owned(), Param::Double(self.hazard_radius)),
@@ -308,6 +344,9 @@ impl LocatorSettings {
         }
         if let Some(m) = &self.model {
             out.push(("model".to_owned(), path(m)));
+        }
+        if let Some(f) = &self.odom_frame {
+            out.push(("odom_frame".to_owned(), Param::Text(f.clone())));
         }
         out
     }
@@ -563,6 +602,11 @@ struct Health {
     total_received: u64,
     total_published: u64,
     hazards: Vec<String>,
+    /// With odometry: `map -> odom` corrections published, poses that got
+    /// none (in the period), and the odometry's newest stamp.
+    corrections: u64,
+    uncorrected: u64,
+    odometry: Option<Option<f64>>,
 }
 
 impl Health {
@@ -581,6 +625,13 @@ impl Health {
             Some(_) if self.unlocated > 0 || self.predicted > 0 || self.image_errors > 0 => {
                 (DiagnosticStatus::WARN, self.last.clone())
             }
+            Some(_) if self.uncorrected > 0 => (
+                DiagnosticStatus::WARN,
+                match self.odometry {
+                    Some(None) => "no odometry on /tf: map -> odom not published".to_owned(),
+                    _ => format!("{} pose(s) without odometry of their time", self.uncorrected),
+                },
+            ),
             Some(_) => (DiagnosticStatus::OK, self.last.clone()),
         };
         let processed = (self.measured + self.predicted + self.unlocated).max(1);
@@ -601,6 +652,15 @@ impl Health {
             ("hazards near", self.hazards.join("; ")),
         ]
         .map(|(k, v)| (k.to_owned(), v));
+        let mut values = values.to_vec();
+        if let Some(newest) = self.odometry {
+            values.push(("map -> odom published".into(), self.corrections.to_string()));
+            values.push(("poses without odometry".into(), self.uncorrected.to_string()));
+            values.push((
+                "newest odometry, s".into(),
+                newest.map_or_else(|| "none".into(), |t| format!("{t:.3}")),
+            ));
+        }
         *self = Self {
             last_image: self.last_image,
             last: std::mem::take(&mut self.last),
@@ -608,6 +668,7 @@ impl Health {
             total_received: self.total_received,
             total_published: self.total_published,
             hazards: std::mem::take(&mut self.hazards),
+            odometry: self.odometry,
             ..Self::default()
         };
         DiagnosticStatus {
@@ -615,8 +676,43 @@ impl Health {
             name: "vlp: locator".into(),
             message,
             hardware_id: hardware.to_owned(),
-            values: values.into(),
+            values,
         }
+    }
+}
+
+/// Publishes the `map -> odom` corrections that the odometry now answers,
+/// stamped `transform_tolerance` ahead of their time; counts the poses it
+/// gave up on.
+fn publish_corrections(
+    correction: &mut OdomCorrection,
+    now: Option<f64>,
+    frames: &RosFrames,
+    args: &LocatorSettings,
+    tf_pub: &RosPublisher<TfMessage>,
+    health: &mut Health,
+) {
+    let Some(now) = now else {
+        return;
+    };
+    let before = correction.dropped();
+    let ready = correction.ready(now);
+    health.uncorrected += correction.dropped() - before;
+    let Some(odom) = &args.odom_frame else {
+        return;
+    };
+    for (t, map_from_odom) in ready {
+        health.corrections += 1;
+        warn(tf_pub.publish(&TfMessage {
+            transforms: vec![TransformStamped {
+                header: Header {
+                    stamp: Time::from_secs(t + args.transform_tolerance),
+                    frame_id: frames.map.clone(),
+                },
+                child_frame_id: odom.clone(),
+                transform: map_from_odom.to_pose(),
+            }],
+        }));
     }
 }
 
@@ -698,10 +794,22 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
     let marker_pub = RosPublisher::<MarkerArray>::new(&node, topics::MARKERS)?;
     let diag_pub = RosPublisher::<DiagnosticArray>::new(&node, topics::DIAGNOSTICS)?;
     let hazard_pub = RosPublisher::<StringMsg>::new(&node, topics::HAZARDS)?;
+    // REP 105 beside odometry: the odometry's odom -> base from /tf in,
+    // the correction map -> odom out (the base keeps its one parent).
+    let mut odometry = match &args.odom_frame {
+        Some(odom) => Some((
+            RosSubscription::<TfMessage>::new(&node, topics::TF, 1024)?,
+            OdomCorrection::new(odom, &args.robot_frame, 0.5),
+        )),
+        None => None,
+    };
     // When each hazard lamp was last warned of: once a second while near.
     let mut warned: std::collections::HashMap<u16, Instant> = std::collections::HashMap::new();
     let server = PoseServer::new(&node, "/vlp/get_pose")?;
-    let mut health = Health::default();
+    let mut health = Health {
+        odometry: odometry.as_ref().map(|_| None),
+        ..Health::default()
+    };
     let mut last_diag = Instant::now();
     let mut hardware = String::new();
     let deadline = cli.net.deadline()?;
@@ -771,6 +879,19 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
         });
         for e in errors {
             eprintln!("vlp ros locator: {e}");
+        }
+        if let Some((sub, correction)) = &mut odometry {
+            loop {
+                match sub.try_take() {
+                    Ok(Some(tf)) => {
+                        correction.odometry(&tf);
+                    }
+                    Ok(None) => break,
+                    Err(e) => eprintln!("vlp ros locator: {e}"),
+                }
+            }
+            health.odometry = Some(correction.buffer().newest());
+            publish_corrections(correction, last_t, &frames, args, &tf_pub, &mut health);
         }
         // The newest image waiting: a locator that fell behind drops the
         // older ones rather than answering late.
@@ -849,7 +970,13 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
         health.total_published += 1;
         let pose = report.pose_message(&frames);
         warn(pose_pub.publish(&pose));
-        warn(tf_pub.publish(&report.tf_message(&frames)));
+        match &mut odometry {
+            Some((_, correction)) => {
+                correction.pose(t, Rigid::from_position_yaw(report.position, report.yaw));
+                publish_corrections(correction, Some(t), &frames, args, &tf_pub, &mut health);
+            }
+            None => warn(tf_pub.publish(&report.tf_message(&frames))),
+        }
         warn(marker_pub.publish(&recognised_markers(&map, &report, &frames)));
         // The path: a pose every 0.1 s at most, the last 10 to 11 minutes,
         // so that a node that runs for days does not grow.
@@ -961,6 +1088,24 @@ mod tests {
         let bad = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    camera_in_base: [0.3, 0]\n";
         let err = settings(bad, &[]).unwrap_err().to_string();
         assert!(err.contains("`camera_in_base`") && err.contains("[x, y, z]"), "{err}");
+    }
+
+    #[test]
+    fn the_odometry_frame_from_the_file_and_its_checks() {
+        let file = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    odom_frame: odom\n";
+        let s = settings(file, &[]).unwrap();
+        assert_eq!((s.odom_frame.as_deref(), s.transform_tolerance), (Some("odom"), 0.1));
+        assert!(s.parameters().iter().any(|(k, _)| k == "odom_frame"));
+        let s = settings(file, &["--transform-tolerance", "0.5"]).unwrap();
+        assert_eq!(s.transform_tolerance, 0.5);
+        // Not a frame the tree already has, and no time going back.
+        let err = settings(file, &["--robot-frame", "odom"]).unwrap_err().to_string();
+        assert!(err.contains("odom_frame `odom` must differ"), "{err}");
+        let err = settings(file, &["--transform-tolerance=-1"]).unwrap_err().to_string();
+        assert!(err.contains("transform_tolerance -1"), "{err}");
+        // Without it, map -> base_link as before.
+        let plain = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n";
+        assert_eq!(settings(plain, &[]).unwrap().odom_frame, None);
     }
 
     #[test]

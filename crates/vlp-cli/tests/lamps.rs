@@ -301,6 +301,64 @@ fn a_planned_ten_by_ten_grid_passes_the_check_and_a_bad_map_does_not() {
     let out = vlp(&["lamps", "config", s(&bad), "--key", s(&key)]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("lamp 1: no `mac`"));
+    send_the_commands(dir.path(), &key, &out_of(&lines));
+}
+
+fn out_of(lines: &[serde_json::Value]) -> String {
+    lines.iter().map(|l| format!("{l}\n")).collect()
+}
+
+/// `vlp lamps send`: a dry run against the firmware's logic takes every
+/// command of the planned plant; a damaged line stops its lamp alone; and
+/// over Bluetooth, with no Bluetooth here, a clear error.
+fn send_the_commands(dir: &std::path::Path, key: &std::path::Path, commands: &str) {
+    let file = dir.join("commands.jsonl");
+    std::fs::write(&file, commands).unwrap();
+    let out = vlp(&["lamps", "send", s(&file), "--key", s(key), "--dry-run"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let done = json_lines(&String::from_utf8_lossy(&out.stdout));
+    assert_eq!(done.len(), 100);
+    assert!(done.iter().all(|l| l["ok"] == true && l["accepted"] == 5), "{done:?}");
+    // Lamp 7's tone command changed on the way (one hex digit).
+    let mut lines: Vec<String> = commands.lines().map(str::to_owned).collect();
+    let at = lines
+        .iter()
+        .position(|l| l.contains("\"id\":7,") && l.contains("set_tone"))
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&lines[at]).unwrap();
+    let frame = v["frame"].as_str().unwrap();
+    let flipped = if &frame[40..41] == "0" { "1" } else { "0" };
+    lines[at] = lines[at].replace(frame, &format!("{}{flipped}{}", &frame[..40], &frame[41..]));
+    std::fs::write(&file, lines.join("\n")).unwrap();
+    let out = vlp(&["lamps", "send", s(&file), "--key", s(key), "--dry-run"]);
+    assert!(!out.status.success());
+    let done = json_lines(&String::from_utf8_lossy(&out.stdout));
+    let bad: Vec<&serde_json::Value> = done.iter().filter(|l| l["ok"] == false).collect();
+    assert_eq!(bad.len(), 1, "{done:?}");
+    assert_eq!(bad[0]["id"], 7);
+    let err = bad[0]["error"].as_str().unwrap();
+    assert!(
+        err.contains(&format!("line {}", at + 1)) && err.contains("refused"),
+        "{err}"
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("1 of 100 lamps not configured"));
+    // --only takes one lamp, by ID or MAC.
+    let mac = v["mac"].as_str().unwrap();
+    let out = vlp(&["lamps", "send", s(&file), "--key", s(key), "--dry-run", "--only", "8"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(json_lines(&String::from_utf8_lossy(&out.stdout)).len(), 1);
+    let out = vlp(&["lamps", "send", s(&file), "--key", s(key), "--dry-run", "--only", mac]);
+    assert!(!out.status.success());
+    // Over Bluetooth: this machine has no adapter (and CI no bluetoothd);
+    // the error says what is missing, nothing is sent, nothing panics.
+    let out = vlp(&["lamps", "send", s(&file), "--key", s(key), "--timeout", "2"]);
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    if cfg!(feature = "ble") {
+        assert!(err.contains("Bluetooth"), "{err}");
+    } else {
+        assert!(err.contains("--features ble"), "{err}");
+    }
 }
 
 #[test]

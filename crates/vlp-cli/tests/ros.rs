@@ -363,3 +363,97 @@ fn camera_to_locator(together: bool) {
         worst * 1e3
     );
 }
+
+/// REP 105 beside wheel odometry: the Python peer is also the robot's
+/// odometry, publishing `odom -> base_link` (the truth moved by a fixed
+/// drift) between the frames; `vlp ros locator --odom-frame odom` must
+/// publish `map -> odom`, the drift's inverse, and never `map -> base_link`.
+#[test]
+fn map_to_odom_corrects_a_peer_s_drifting_odometry() {
+    let Some(py) = python_peer("eclipse-zenoh and rosbags") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = drive_scenario(tmp.path(), 5);
+    let dir = tmp.path().join("drive");
+    let out = vlp(&["simulate", s(&scenario), "-o", s(&dir), "--ideal"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let truth = json_lines(&std::fs::read_to_string(dir.join("truth.jsonl")).unwrap());
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(dir.join("images"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    frames.sort();
+    let port = 17453;
+    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
+    // odom_from_map: the odometry started 0.7 m off and 0.4 rad turned.
+    let (dx, dy, dyaw) = (0.7, -0.3, 0.4_f64);
+    let locator = format!(
+        "{} ros locator --map {} --camera {} --odom-frame odom --transform-tolerance 0 \
+         --connect tcp/127.0.0.1:{port} --duration 60 > {} 2>&1 & locator=$!;",
+        q(env!("CARGO_BIN_EXE_vlp")),
+        q(s(&dir.join("map.toml"))),
+        q(s(&dir.join("camera.yaml"))),
+        q(s(&tmp.path().join("locator.log"))),
+    );
+    let python = format!(
+        "{} {} --odom {dx},{dy},{dyaw} {} {port} 100 15 {}",
+        q(s(&py)),
+        q(s(&peer)),
+        q(s(&dir.join("truth.jsonl"))),
+        frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" ")
+    );
+    let script = format!(
+        "ip link set lo up && {locator} timeout 80 {python}; status=$?; kill $locator 2>/dev/null; wait; exit $status"
+    );
+    let out = Command::new("unshare")
+        .args(["-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let log = std::fs::read_to_string(tmp.path().join("locator.log")).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "peer: {}\nlocator: {log}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
+    let full = lines
+        .iter()
+        .position(|l| l.get("round").is_some())
+        .unwrap_or_else(|| panic!("the peer never got a pose: {lines:?}\nlocator: {log}"));
+    let tfs: Vec<&Value> = lines[full + 1..].iter().filter_map(|l| l.get("tf")).collect();
+    let poses = lines[full + 1..].iter().filter(|l| l.get("t").is_some()).count();
+    // The base keeps its one parent: nothing but map -> odom from vlp.
+    for tf in &tfs {
+        assert_eq!(
+            (tf["parent"].as_str(), tf["child"].as_str()),
+            (Some("map"), Some("odom")),
+            "{tf}"
+        );
+    }
+    // A correction for (nearly) every pose: the odometry brackets each
+    // frame's time, so none waits in vain.
+    assert!(
+        tfs.len() * 10 >= truth.len() * 8 && tfs.len() <= poses,
+        "{} map -> odom for {} frames and {poses} poses\nlocator: {log}",
+        tfs.len(),
+        truth.len()
+    );
+    // map_from_odom = inverse(odom_from_map).
+    let (sin, cos) = dyaw.sin_cos();
+    let expected = [-(cos * dx + sin * dy), -(-sin * dx + cos * dy), -dyaw];
+    let mut worst: f64 = 0.0;
+    for tf in &tfs {
+        let err = (tf["x"].as_f64().unwrap() - expected[0]).hypot(tf["y"].as_f64().unwrap() - expected[1]);
+        let yaw_err = (tf["yaw"].as_f64().unwrap() - expected[2]).abs();
+        // Within the locator's accuracy (a few mm on the ideal camera).
+        assert!(err < 0.02 && yaw_err < 0.02, "map -> odom {tf}, expected {expected:?}");
+        worst = worst.max(err);
+    }
+    eprintln!(
+        "map -> odom: {} corrections for {} frames, at most {:.2} mm from the drift's inverse",
+        tfs.len(),
+        truth.len(),
+        worst * 1e3
+    );
+}

@@ -17,6 +17,16 @@ use crate::config::{Boot, Code, Hazard, LampConfig, Modulation, POSITION_LIMIT_M
 use crate::crypto::{crc32, equal_in_constant_time, hmac_sha256};
 use crate::timing::{Schedule, Timer, Tone, ToneTiming};
 
+/// The lamp's GATT service, advertised: `402bdb5f-6aec-4100-a4bd-8cbd630c2697`
+/// (big-endian bytes, as UUIDs are written).
+pub const SERVICE_UUID: [u8; 16] = [
+    0x40, 0x2b, 0xdb, 0x5f, 0x6a, 0xec, 0x41, 0x00, 0xa4, 0xbd, 0x8c, 0xbd, 0x63, 0x0c, 0x26, 0x97,
+];
+/// Its one characteristic, written with response and read or notified for
+/// the reply: `00d15f0f-0a55-4bc3-8722-0cd75bbe763d`.
+pub const CONFIG_CHARACTERISTIC_UUID: [u8; 16] = [
+    0x00, 0xd1, 0x5f, 0x0f, 0x0a, 0x55, 0x4b, 0xc3, 0x87, 0x22, 0x0c, 0xd7, 0x5b, 0xbe, 0x76, 0x3d,
+];
 /// The protocol version this crate speaks.
 pub const PROTOCOL_VERSION: u8 = 1;
 /// The largest command payload, bytes.

@@ -16,6 +16,7 @@ pub mod image;
 pub mod live;
 pub mod msg;
 pub mod results;
+pub mod tf;
 pub mod typehash;
 
 pub use bag::{BagError, BagImage, BagImages, BagWriter, ImagePayload};

@@ -496,6 +496,53 @@ impl ImageSubscription {
     }
 }
 
+/// A subscription to a topic of one message type, from publishers of any
+/// type hash, keeping the last `depth` messages (the oldest are dropped
+/// when the reader falls behind, never the session blocked).
+pub struct RosSubscription<M: Message> {
+    topic: String,
+    subscriber: Subscriber<RingChannelHandler<Sample>>,
+    _token: Entity,
+    _m: PhantomData<fn() -> M>,
+}
+
+impl<M: Message> RosSubscription<M> {
+    /// Subscribes to `topic` on `node`.
+    pub fn new(node: &RosNode, topic: &str, depth: usize) -> Result<Self, LiveError> {
+        let name = node.resolve(topic)?;
+        let dds_type = dds_name(M::TYPE);
+        let token = node.entity("MS", &name, &dds_type, &hash_of::<M>()?)?;
+        let key = format!("{}/{}/{dds_type}/*", node.domain_id, name.trim_matches('/'));
+        let subscriber = node
+            .session
+            .declare_subscriber(key)
+            .with(RingChannel::new(depth.max(1)))
+            .wait()
+            .map_err(|e| setup(format!("subscription {name}"))(e.to_string()))?;
+        Ok(Self {
+            topic: name,
+            subscriber,
+            _token: token,
+            _m: PhantomData,
+        })
+    }
+
+    /// The oldest message waiting, if any; `Err` for one that does not
+    /// decode (the subscription goes on).
+    pub fn try_take(&self) -> Result<Option<M>, LiveError> {
+        let error = |message: String| LiveError::Transport {
+            topic: self.topic.clone(),
+            message,
+        };
+        let Some(sample) = self.subscriber.try_recv().map_err(|e| error(e.to_string()))? else {
+            return Ok(None);
+        };
+        M::from_cdr(&sample.payload().to_bytes())
+            .map(Some)
+            .map_err(|e| error(format!("{}: {e}", sample.key_expr())))
+    }
+}
+
 /// The response of the seed's location request, `vlp_msgs/srv/GetPose`
 /// (see [`get_pose`]).
 pub struct GetPoseResponse {

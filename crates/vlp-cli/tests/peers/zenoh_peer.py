@@ -13,8 +13,13 @@ hash of each type, computed by rosbags from ROS 2 Jazzy's definitions, and
 listens only on those exact keys. At the end it prints the ROS graph's
 liveliness tokens and how many messages each topic brought.
 
-    zenoh_peer.py PORT START FPS FRAME.png...
+    zenoh_peer.py [--odom DX,DY,DYAW TRUTH.jsonl] PORT START FPS FRAME.png...
     zenoh_peer.py --listen-only SECONDS PORT
+
+With --odom it is also the robot's wheel odometry: before each frame it
+publishes odom -> base_link on /tf, the truth moved by a fixed drift
+(odom_from_map = DX, DY, DYAW), stamped halfway to the next frame (so the
+locator interpolates), and it prints each map -> odom it receives.
 
 With --listen-only it publishes nothing: it prints the poses and counts
 what /camera/camera_info and vlp's topics bring for SECONDS.
@@ -41,6 +46,15 @@ TOPICS = {
     "/vlp/hazards": "std_msgs/msg/String",
     "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
 }
+
+
+PRINT = threading.Lock()
+
+
+def emit(obj):
+    """One JSON line; callbacks run on several threads, lines never mix."""
+    with PRINT:
+        print(json.dumps(obj), flush=True)
 
 
 def dds(name):
@@ -75,6 +89,13 @@ def service_hash(store, base, request, response):
 
 def main():
     listen_only = None
+    odom = None
+    if sys.argv[1] == "--odom":
+        dx, dy, dyaw = (float(v) for v in sys.argv[2].split(","))
+        with open(sys.argv[3]) as f:
+            truth = [json.loads(line) for line in f if line.strip()]
+        odom = (dx, dy, dyaw, truth)
+        del sys.argv[1:4]
     if sys.argv[1] == "--listen-only":
         listen_only = float(sys.argv[2])
         port, start, fps, files = int(sys.argv[3]), 0.0, 1.0, []
@@ -131,7 +152,7 @@ def main():
         with lock:
             poses.append(line)
             last[0] = time.time()
-        print(json.dumps(line), flush=True)
+        emit(line)
 
     def counter(topic, typ):
         def on_message(sample):
@@ -143,13 +164,53 @@ def main():
     def key(topic, typ, hash_):
         return f"0/{topic.strip('/')}/{dds(typ)}/{hash_}"
 
+    def on_tf(sample):
+        msg = store.deserialize_cdr(bytes(sample.payload.to_bytes()), "tf2_msgs/msg/TFMessage")
+        for tf in msg.transforms:
+            if tf.header.frame_id == "odom":
+                continue  # our own odometry
+            q = tf.transform.rotation
+            emit({"tf": {
+                "t": tf.header.stamp.sec + tf.header.stamp.nanosec * 1e-9,
+                "parent": tf.header.frame_id, "child": tf.child_frame_id,
+                "x": tf.transform.translation.x, "y": tf.transform.translation.y,
+                "yaw": math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z)),
+            }})
+
     subscribers = [session.declare_subscriber(key("/vlp/pose", TOPICS["/vlp/pose"], store.hash_rihs01(TOPICS["/vlp/pose"])), on_pose)]
+    if odom is not None:
+        subscribers.append(session.declare_subscriber(key("/tf", TOPICS["/tf"], store.hash_rihs01(TOPICS["/tf"])), on_tf))
     for topic, typ in TOPICS.items():
         subscribers.append(session.declare_subscriber(key(topic, typ, store.hash_rihs01(typ)), counter(topic, typ)))
     pub = session.declare_publisher(key("/camera/image_raw", "sensor_msgs/msg/Image", store.hash_rihs01("sensor_msgs/msg/Image")))
+    tf_pub = session.declare_publisher(key("/tf", TOPICS["/tf"], store.hash_rihs01(TOPICS["/tf"])))
+    T = store.types
+
+    def stamp(t):
+        t_ns = round(t * 1e9)
+        return Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+
+    def send_odometry(i):
+        # The truth halfway to the next frame (the drive is straight and
+        # its heading fixed between frames), then moved by the drift.
+        dx, dy, dyaw, truth = odom
+        a, b = truth[i], truth[min(i + 1, len(truth) - 1)]
+        s = 0.5 if i + 1 < len(truth) else 0.0
+        x, y = a["x"] + s * (b["x"] - a["x"]), a["y"] + s * (b["y"] - a["y"])
+        yaw = a["yaw"] + s * (b["yaw"] - a["yaw"])
+        c, n = math.cos(dyaw), math.sin(dyaw)
+        ox, oy, oyaw = dx + c * x - n * y, dy + n * x + c * y, yaw + dyaw
+        tf = T["geometry_msgs/msg/TransformStamped"](
+            header=Header(stamp=stamp(start + (i + s) / fps), frame_id="odom"), child_frame_id="base_link",
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=ox, y=oy, z=a["z"]),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(oyaw / 2), w=math.cos(oyaw / 2))))
+        tf_pub.put(bytes(store.serialize_cdr(T["tf2_msgs/msg/TFMessage"](transforms=[tf]), "tf2_msgs/msg/TFMessage")))
 
     def send_all():
         for i, pixels in enumerate(frames):
+            if odom is not None:
+                send_odometry(i)
             t_ns = round((start + i / fps) * 1e9)
             msg = Image(
                 header=Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id="camera_optical"),
@@ -168,7 +229,7 @@ def main():
                 if poses and time.time() - last[0] > 3.0:
                     break
         with lock:
-            print(json.dumps({"counts": counts}), flush=True)
+            emit({"counts": counts})
         session.close()
         return
 
@@ -181,7 +242,7 @@ def main():
     # vlp is connected: the whole sequence once more, from a later start so
     # that the stamps keep increasing.
     start += len(frames) / fps + 10.0
-    print(json.dumps({"round": "full", "start": start}), flush=True)
+    emit({"round": "full", "start": start})
     send_all()
     # The location request: vlp_msgs/srv/GetPose, an empty request (one
     # placeholder byte) with rmw_zenoh's attachment (sequence number,
@@ -191,16 +252,16 @@ def main():
     replies = session.get(key("/vlp/get_pose", "vlp_msgs/srv/GetPose", get_pose), payload=bytes([0, 1, 0, 0, 0]), attachment=attachment, timeout=5.0)
     for reply in replies:
         if reply.ok is None:
-            print(json.dumps({"service_error": str(reply.err.payload.to_string())}), flush=True)
+            emit({"service_error": str(reply.err.payload.to_string())})
             continue
         r = store.deserialize_cdr(bytes(reply.ok.payload.to_bytes()), "vlp_msgs/msg/GetPoseResponse")
         pose = r.pose.pose.pose
         q = pose.orientation
-        print(json.dumps({"service": {
+        emit({"service": {
             "key": str(reply.ok.key_expr), "ok": bool(r.ok), "message": r.message,
             "t": r.pose.header.stamp.sec + r.pose.header.stamp.nanosec * 1e-9,
             "x": pose.position.x, "y": pose.position.y, "yaw": 2 * math.atan2(q.z, q.w),
-        }}), flush=True)
+        }})
     # ROS 2 parameters, as `ros2 param get /vlp_locator NAME` asks for them.
     names = ["image_topic", "map_frame", "max_bridge", "accel_sigma", "camera"]
     request = store.serialize_cdr(store.types["vlp_test/msg/Names"](names=names), "vlp_test/msg/Names")
@@ -208,12 +269,12 @@ def main():
     for reply in session.get(key("/vlp_locator/get_parameters", "rcl_interfaces/srv/GetParameters", get_parameters),
                              payload=bytes(request), attachment=attachment, timeout=5.0):
         if reply.ok is None:
-            print(json.dumps({"parameters_error": str(reply.err.payload.to_string())}), flush=True)
+            emit({"parameters_error": str(reply.err.payload.to_string())})
             continue
         values = store.deserialize_cdr(bytes(reply.ok.payload.to_bytes()), "vlp_test/msg/Values").values
         fields = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value"}
-        print(json.dumps({"parameters": {
-            n: getattr(v, fields[v.type]) if v.type in fields else None for n, v in zip(names, values)}}), flush=True)
+        emit({"parameters": {
+            n: getattr(v, fields[v.type]) if v.type in fields else None for n, v in zip(names, values)}})
     # `ros2 param set /vlp_locator max_bridge 5.0`: refused, with the reason.
     T = store.types
     value = T["rcl_interfaces/msg/ParameterValue"](
@@ -228,12 +289,12 @@ def main():
                              payload=bytes(request), attachment=attachment, timeout=5.0):
         if reply.ok is not None:
             results = store.deserialize_cdr(bytes(reply.ok.payload.to_bytes()), "vlp_test/msg/SetResults").results
-            print(json.dumps({"set_parameters": [{"successful": bool(r.successful), "reason": r.reason}
-                                                 for r in results]}), flush=True)
+            emit({"set_parameters": [{"successful": bool(r.successful), "reason": r.reason}
+                                                 for r in results]})
     time.sleep(1)
     tokens = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/0/**", timeout=3.0) if r.ok is not None]
     with lock:
-        print(json.dumps({"tokens": tokens, "counts": counts}), flush=True)
+        emit({"tokens": tokens, "counts": counts})
     session.close()
 
 

@@ -1,0 +1,334 @@
+//! `vlp lamps send`: the signed configuration commands of `vlp lamps
+//! config`, written to each lamp in order over a [`LampLink`], each reply
+//! checked (the lamp signs it) before the next command goes.
+//!
+//! Two links: Bluetooth LE (feature `ble`, the `ble` module), and lamps
+//! simulated in this process by the firmware's own logic (`vlp-lamp`), for
+//! a dry run of a commissioning file before anyone climbs a ladder.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use vlp_core::MacAddress;
+use vlp_lamp::protocol::{COMMAND_MAX, Lamp, ProtocolError, REPLY_MAX, decode_reply, lamp_key};
+use vlp_lamp::{Boot, Timer};
+
+/// One line of a commands file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommandLine {
+    /// Its line number in the file (1-based), for messages.
+    pub line: usize,
+    /// The lamp's LED-ID.
+    pub id: u64,
+    /// The lamp's MAC.
+    pub mac: [u8; 6],
+    /// The command's name (`set_id`, `commit`, ...).
+    pub command: String,
+    /// The command's counter.
+    pub counter: u64,
+    /// The frame to write.
+    pub frame: Vec<u8>,
+}
+
+/// Reads a commands file (JSON lines of `vlp lamps config`); errors name
+/// the file, the line and the field.
+pub fn read_commands(path: &Path) -> Result<Vec<CommandLine>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let at = || format!("{}: line {}", path.display(), i + 1);
+        let v: serde_json::Value = serde_json::from_str(line).with_context(|| format!("{}: not JSON", at()))?;
+        let field = |k: &str| v.get(k).with_context(|| format!("{}: no `{k}`", at()));
+        let mac: MacAddress = field("mac")?
+            .as_str()
+            .with_context(|| format!("{}: `mac` is not a string", at()))?
+            .parse()
+            .map_err(|e: String| anyhow::anyhow!("{}: `mac`: {e}", at()))?;
+        let hex = field("frame")?
+            .as_str()
+            .with_context(|| format!("{}: `frame` is not a string", at()))?;
+        if hex.len() % 2 != 0 || hex.len() / 2 > COMMAND_MAX || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+            bail!(
+                "{}: `frame` is not the hex of a command frame (at most {COMMAND_MAX} bytes)",
+                at()
+            );
+        }
+        let frame = (0..hex.len() / 2)
+            .map(|k| u8::from_str_radix(&hex[2 * k..2 * k + 2], 16))
+            .collect::<Result<Vec<u8>, _>>()
+            .with_context(|| format!("{}: `frame` is not hex", at()))?;
+        out.push(CommandLine {
+            line: i + 1,
+            id: field("id")?
+                .as_u64()
+                .with_context(|| format!("{}: `id` is not an LED-ID", at()))?,
+            mac: mac.0,
+            command: field("command")?
+                .as_str()
+                .with_context(|| format!("{}: `command` is not a string", at()))?
+                .to_owned(),
+            counter: field("counter")?
+                .as_u64()
+                .with_context(|| format!("{}: `counter` is not a number", at()))?,
+            frame,
+        });
+    }
+    if out.is_empty() {
+        bail!("{}: no commands", path.display());
+    }
+    Ok(out)
+}
+
+/// A way to reach lamps: connect to one by MAC, write frames to its
+/// configuration characteristic and read its replies.
+pub trait LampLink {
+    /// Connects to the lamp with `mac`.
+    fn connect(&mut self, mac: [u8; 6]) -> Result<()>;
+    /// Writes one command frame to the connected lamp and returns its
+    /// reply frame.
+    fn exchange(&mut self, frame: &[u8]) -> Result<Vec<u8>>;
+    /// Ends the connection (errors are only reported).
+    fn disconnect(&mut self) -> Result<()>;
+}
+
+/// Lamps fresh from the factory (blank stores), run by the firmware's
+/// logic in this process, keyed from the installation key. Commits are
+/// kept for the run, so a lamp configured twice in one file sees its
+/// counters.
+pub struct SimulatedLamps {
+    installation_key: [u8; 32],
+    timer: Timer,
+    lamps: BTreeMap<[u8; 6], Lamp>,
+    current: Option<[u8; 6]>,
+}
+
+impl SimulatedLamps {
+    /// Simulated lamps of an installation, on controllers with `timer`.
+    pub fn new(installation_key: [u8; 32], timer: Timer) -> Self {
+        Self {
+            installation_key,
+            timer,
+            lamps: BTreeMap::new(),
+            current: None,
+        }
+    }
+
+    /// The simulated lamp with `mac`, if it was configured.
+    #[cfg(test)]
+    pub fn lamp(&self, mac: [u8; 6]) -> Option<&Lamp> {
+        self.lamps.get(&mac)
+    }
+}
+
+impl LampLink for SimulatedLamps {
+    fn connect(&mut self, mac: [u8; 6]) -> Result<()> {
+        let (key, timer) = (lamp_key(&self.installation_key, mac), self.timer);
+        self.lamps
+            .entry(mac)
+            .or_insert_with(|| Lamp::new(key, mac, timer, &Boot::load(&[], &[], &timer)));
+        self.current = Some(mac);
+        Ok(())
+    }
+
+    fn exchange(&mut self, frame: &[u8]) -> Result<Vec<u8>> {
+        let lamp = self
+            .current
+            .and_then(|mac| self.lamps.get_mut(&mac))
+            .context("no lamp connected")?;
+        let mut reply = [0u8; REPLY_MAX];
+        let outcome = lamp.handle(frame, &mut reply);
+        Ok(reply[..outcome.reply_len].to_vec())
+    }
+
+    fn disconnect(&mut self) -> Result<()> {
+        self.current = None;
+        Ok(())
+    }
+}
+
+/// What sending did to one lamp.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LampOutcome {
+    /// The lamp's LED-ID.
+    pub id: u64,
+    /// Its MAC.
+    pub mac: [u8; 6],
+    /// Commands the lamp accepted, in order.
+    pub accepted: Vec<String>,
+    /// Commands for it in the file.
+    pub commands: usize,
+    /// Why it stopped before its last command, if it did.
+    pub error: Option<String>,
+}
+
+/// Sends each lamp its commands in file order (lamps in the order they
+/// first appear). A lamp's sequence stops at its first refused command or
+/// failed exchange, so nothing after it (above all, no commit) is sent;
+/// the other lamps go on.
+pub fn send_all(commands: &[CommandLine], installation_key: &[u8; 32], link: &mut dyn LampLink) -> Vec<LampOutcome> {
+    let mut order: Vec<[u8; 6]> = Vec::new();
+    for c in commands {
+        if !order.contains(&c.mac) {
+            order.push(c.mac);
+        }
+    }
+    order
+        .into_iter()
+        .map(|mac| {
+            let mine: Vec<&CommandLine> = commands.iter().filter(|c| c.mac == mac).collect();
+            let mut outcome = LampOutcome {
+                id: mine.first().map_or(0, |c| c.id),
+                mac,
+                accepted: Vec::new(),
+                commands: mine.len(),
+                error: None,
+            };
+            if let Err(e) = link.connect(mac) {
+                outcome.error = Some(format!("cannot connect: {e:#}"));
+                return outcome;
+            }
+            let key = lamp_key(installation_key, mac);
+            for c in mine {
+                let result = link.exchange(&c.frame).and_then(|reply| {
+                    let r = decode_reply(&key, mac, &reply)
+                        .map_err(|e| anyhow::anyhow!("its reply does not open with the installation's key: {e}"))?;
+                    // A refusal first: a damaged frame's reply echoes the
+                    // counter as the lamp read it.
+                    if r.status != 0 {
+                        bail!(
+                            "refused: {} (status {})",
+                            ProtocolError::describe_code(r.status),
+                            r.status
+                        );
+                    }
+                    if r.counter != c.counter {
+                        bail!("the reply is to counter {}, not {}", r.counter, c.counter);
+                    }
+                    Ok(())
+                });
+                match result {
+                    Ok(()) => outcome.accepted.push(c.command.clone()),
+                    Err(e) => {
+                        outcome.error = Some(format!("line {}, {}: {e:#}", c.line, c.command));
+                        break;
+                    }
+                }
+            }
+            if let Err(e) = link.disconnect() {
+                eprintln!("vlp lamps send: {}: disconnect: {e:#}", MacAddress(mac));
+            }
+            outcome
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+    use vlp_lamp::{LampConfig, Modulation};
+
+    const KEY: [u8; 32] = [7; 32];
+
+    /// The commands `vlp lamps config` makes for the seed's three lamps.
+    fn commands() -> (vlp_core::LampMap, Vec<CommandLine>) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper/map.toml");
+        let map = vlp_core::LampMap::load(&path).unwrap();
+        let all = vlp_registry::commission(&map, &KEY, &Timer::BLE_SOC, 1000).unwrap();
+        let mut lines = Vec::new();
+        for lamp in all {
+            for (counter, what, frame) in lamp.frames {
+                lines.push(CommandLine {
+                    line: lines.len() + 1,
+                    id: u64::from(lamp.id),
+                    mac: lamp.mac,
+                    command: what.into(),
+                    counter,
+                    frame,
+                });
+            }
+        }
+        (map, lines)
+    }
+
+    #[test]
+    fn every_lamp_ends_configured_as_its_map_entry() {
+        let (map, lines) = commands();
+        let mut link = SimulatedLamps::new(KEY, Timer::BLE_SOC);
+        let out = send_all(&lines, &KEY, &mut link);
+        assert_eq!(out.len(), 3);
+        for (o, lamp) in out.iter().zip(map.lamps()) {
+            assert_eq!(o.error, None, "{o:?}");
+            assert_eq!(o.accepted.len(), o.commands);
+            let active = link.lamp(o.mac).unwrap().active();
+            assert_eq!(active.led_id, lamp.id);
+            let Modulation::Tone(tone) = active.modulation else {
+                panic!("lamp {} is not sending a tone: {active:?}", lamp.id)
+            };
+            let (f, _) = lamp.tone_params().unwrap();
+            assert!(
+                (f64::from(tone.frequency_mhz) * 1e-3 - f).abs() < 1e-3,
+                "{tone:?} against {f}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_damaged_command_stops_its_lamp_before_the_commit_and_no_other() {
+        let (_, mut lines) = commands();
+        // Lamp 2's second command loses a bit on the way.
+        let second = lines.iter().position(|l| l.id == 2).unwrap() + 1;
+        lines[second].frame[12] ^= 0x10;
+        let mut link = SimulatedLamps::new(KEY, Timer::BLE_SOC);
+        let out = send_all(&lines, &KEY, &mut link);
+        let bad = &out[1];
+        let err = bad.error.as_deref().unwrap();
+        assert!(
+            err.contains(&format!("line {}", second + 1)) && err.contains("CRC"),
+            "{err}"
+        );
+        assert_eq!(bad.accepted.len(), 1);
+        assert!(!bad.accepted.iter().any(|c| c == "commit"));
+        // It still runs as it came from the factory; the others are done.
+        assert_eq!(*link.lamp(bad.mac).unwrap().active(), LampConfig::UNCONFIGURED);
+        assert!(out[0].error.is_none() && out[2].error.is_none(), "{out:?}");
+    }
+
+    #[test]
+    fn a_replayed_session_and_a_wrong_key_are_refused() {
+        let (_, lines) = commands();
+        let mut link = SimulatedLamps::new(KEY, Timer::BLE_SOC);
+        assert!(send_all(&lines, &KEY, &mut link).iter().all(|o| o.error.is_none()));
+        // The same session again: every lamp refuses its first command.
+        for o in send_all(&lines, &KEY, &mut link) {
+            let err = o.error.unwrap();
+            assert!(err.contains("replay") && o.accepted.is_empty(), "{err}");
+        }
+        // Lamps of another installation cannot be configured (and their
+        // replies are not trusted).
+        let mut other = SimulatedLamps::new([9; 32], Timer::BLE_SOC);
+        for o in send_all(&lines, &KEY, &mut other) {
+            let err = o.error.unwrap();
+            assert!(err.contains("does not open"), "{err}");
+        }
+    }
+
+    #[test]
+    fn a_commands_file_names_its_bad_line_and_field() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.jsonl");
+        let good = r#"{"id": 1, "mac": "C0:4A:00:00:00:01", "counter": 5, "command": "commit", "frame": "00ff"}"#;
+        std::fs::write(&path, format!("{good}\n{}\n", good.replace("C0:4A", "C0-4A"))).unwrap();
+        let err = format!("{:#}", read_commands(&path).unwrap_err());
+        assert!(err.contains("line 2") && err.contains("`mac`"), "{err}");
+        std::fs::write(&path, good.replace("00ff", "0g")).unwrap();
+        let err = format!("{:#}", read_commands(&path).unwrap_err());
+        assert!(err.contains("line 1") && err.contains("`frame`"), "{err}");
+        std::fs::write(&path, format!("{good}\n")).unwrap();
+        assert_eq!(read_commands(&path).unwrap()[0].frame, vec![0, 255]);
+    }
+}
