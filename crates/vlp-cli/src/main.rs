@@ -56,7 +56,7 @@ enum Command {
     /// ROS 2 nodes over Zenoh (rmw_zenoh): a camera publisher and the locator (feature `ros2`)
     #[cfg(feature = "ros2")]
     #[command(subcommand)]
-    Ros(ros::Command),
+    Ros(Box<ros::Command>),
 }
 
 /// Writes a command's result to stdout (diagnostics go to stderr).

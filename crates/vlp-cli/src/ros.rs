@@ -168,13 +168,14 @@ fn three(v: &[f64]) -> Option<[f64; 3]> {
 }
 
 /// The `ros__parameters` of node `fqn` in a ROS 2 parameter file: those
-/// under `/**` (or `**`), then those under the node's name, which win.
-/// Other nodes' entries are left alone (one file may serve many nodes).
+/// under `/**` (or `**`), then those under the node's name, which win;
+/// each with whether it came from the wildcard. Other nodes' entries are
+/// left alone (one file may serve many nodes).
 fn parameters_for(
     text: &str,
     file: &std::path::Path,
     fqn: &str,
-) -> Result<std::collections::BTreeMap<String, serde_json::Value>> {
+) -> Result<std::collections::BTreeMap<String, (serde_json::Value, bool)>> {
     let doc: std::collections::BTreeMap<String, serde_json::Value> =
         serde_saphyr::from_str(text).with_context(|| format!("{}: not a ROS 2 parameter file", file.display()))?;
     let base = fqn.rsplit('/').next().unwrap_or(fqn);
@@ -191,56 +192,117 @@ fn parameters_for(
                 .and_then(|p| p.as_object())
                 .with_context(|| format!("{}: `{node}` has no `ros__parameters:` mapping", file.display()))?;
             for (k, v) in params {
-                out.insert(k.clone(), v.clone());
+                out.insert(k.clone(), (v.clone(), pass));
             }
         }
     }
     Ok(out)
 }
 
+/// The parameters of node `node` (in `namespace`) from `--params-file`,
+/// with the folder its paths are relative to and its name for messages.
+/// A name the node does not know is an error in its own entry; in a `/**`
+/// entry it is left to vlp's other node if that one knows it (a launch
+/// file's one file for both), and an error if neither does.
+fn read_parameters(
+    file: Option<&std::path::Path>,
+    namespace: &str,
+    node: &str,
+    known: &[&str],
+) -> Result<(std::collections::BTreeMap<String, serde_json::Value>, PathBuf, String)> {
+    let Some(file) = file else {
+        return Ok(Default::default());
+    };
+    let fqn = format!("{}/{node}", namespace.trim_end_matches('/'));
+    let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let mut params = std::collections::BTreeMap::new();
+    for (k, (v, wildcard)) in parameters_for(&text, file, &fqn)? {
+        if known.contains(&k.as_str()) {
+            params.insert(k, v);
+        } else if !(wildcard && (LOCATOR_PARAMETERS.contains(&k.as_str()) || CAMERA_PARAMETERS.contains(&k.as_str()))) {
+            bail!(
+                "{}: unknown parameter `{k}` for {fqn} (known: {})",
+                file.display(),
+                known.join(", ")
+            );
+        }
+    }
+    let dir = file.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+    Ok((params, dir, file.display().to_string()))
+}
+
+/// Typed reads of a node's parameters; errors name the file and the key.
+struct Params<'a> {
+    values: &'a std::collections::BTreeMap<String, serde_json::Value>,
+    dir: &'a std::path::Path,
+    file: &'a str,
+}
+
+impl Params<'_> {
+    fn text(&self, key: &str) -> Result<Option<String>> {
+        match self.values.get(key) {
+            None => Ok(None),
+            Some(serde_json::Value::String(v)) => Ok(Some(v.clone())),
+            Some(v) => bail!("{}: parameter `{key}` is {v}, not a string", self.file),
+        }
+    }
+
+    fn number(&self, key: &str) -> Result<Option<f64>> {
+        match self.values.get(key) {
+            None => Ok(None),
+            Some(v) => v
+                .as_f64()
+                .map(Some)
+                .with_context(|| format!("{}: parameter `{key}` is {v}, not a number", self.file)),
+        }
+    }
+
+    fn flag(&self, key: &str) -> Result<Option<bool>> {
+        match self.values.get(key) {
+            None => Ok(None),
+            Some(serde_json::Value::Bool(b)) => Ok(Some(*b)),
+            Some(v) => bail!("{}: parameter `{key}` is {v}, not true or false", self.file),
+        }
+    }
+
+    fn path(&self, key: &str) -> Result<Option<PathBuf>> {
+        Ok(self.text(key)?.map(|p| self.dir.join(p)))
+    }
+
+    /// A path or a list of paths.
+    fn paths(&self, key: &str) -> Result<Vec<PathBuf>> {
+        match self.values.get(key) {
+            None => Ok(Vec::new()),
+            Some(serde_json::Value::String(p)) => Ok(vec![self.dir.join(p)]),
+            Some(serde_json::Value::Array(a)) => a
+                .iter()
+                .map(|v| {
+                    v.as_str()
+                        .map(|p| self.dir.join(p))
+                        .with_context(|| format!("{}: parameter `{key}`: {v} is not a path", self.file))
+                })
+                .collect(),
+            Some(v) => bail!("{}: parameter `{key}` is {v}, not a path or a list of paths", self.file),
+        }
+    }
+}
+
 impl LocatorSettings {
     fn resolve(args: &LocatorArgs) -> Result<Self> {
-        let fqn = format!("{}/{LOCATOR_NODE}", args.net.namespace.trim_end_matches('/'));
-        let (params, dir) = match &args.params_file {
-            Some(file) => {
-                let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
-                let params = parameters_for(&text, file, &fqn)?;
-                for k in params.keys() {
-                    if !LOCATOR_PARAMETERS.contains(&k.as_str()) {
-                        bail!(
-                            "{}: unknown parameter `{k}` for {fqn} (known: {})",
-                            file.display(),
-                            LOCATOR_PARAMETERS.join(", ")
-                        );
-                    }
-                }
-                let dir = file.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
-                (params, dir)
-            }
-            None => Default::default(),
+        let (params, dir, file) = read_parameters(
+            args.params_file.as_deref(),
+            &args.net.namespace,
+            LOCATOR_NODE,
+            &LOCATOR_PARAMETERS,
+        )?;
+        let p = Params {
+            values: &params,
+            dir: &dir,
+            file: &file,
         };
-        let file = args
-            .params_file
-            .as_deref()
-            .map(|f| f.display().to_string())
-            .unwrap_or_default();
-        let text = |key: &str| -> Result<Option<String>> {
-            match params.get(key) {
-                None => Ok(None),
-                Some(serde_json::Value::String(v)) => Ok(Some(v.clone())),
-                Some(v) => bail!("{file}: parameter `{key}` is {v}, not a string"),
-            }
-        };
-        let number = |key: &str| -> Result<Option<f64>> {
-            match params.get(key) {
-                None => Ok(None),
-                Some(v) => v
-                    .as_f64()
-                    .map(Some)
-                    .with_context(|| format!("{file}: parameter `{key}` is {v}, not a number")),
-            }
-        };
-        let path = |key: &str| -> Result<Option<PathBuf>> { Ok(text(key)?.map(|p| dir.join(p))) };
+        let text = |key: &str| p.text(key);
+        let number = |key: &str| p.number(key);
+        let path = |key: &str| p.path(key);
         let map = args
             .map
             .clone()
@@ -355,24 +417,24 @@ impl LocatorSettings {
 /// Where the camera node's frames come from, and how they are paced.
 #[derive(clap::Args)]
 pub struct CameraSource {
-    /// The frames: image files, or folders of them (name order).
-    #[arg(required_unless_present = "scenario", conflicts_with = "scenario")]
+    /// The frames: image files, or folders of them (name order); or `frames` in the parameter file.
+    #[arg(conflicts_with = "scenario")]
     frames: Vec<PathBuf>,
     /// Render the frames live from a scenario instead (a built-in, see `vlp simulate --list`, or a scenario TOML file), stamped and paced at the scenario's own frame times; its camera is published on camera_info.
     #[arg(long, value_name = "SCENARIO")]
     scenario: Option<String>,
-    /// Frames per second (image files).
-    #[arg(long, value_name = "N", default_value_t = 15.0)]
-    fps: f64,
-    /// The image's frame id.
-    #[arg(long, value_name = "FRAME", default_value = "camera_optical")]
-    frame_id: String,
+    /// Frames per second (image files) [default: 15].
+    #[arg(long, value_name = "N")]
+    fps: Option<f64>,
+    /// The image's frame id [default: camera_optical].
+    #[arg(long, value_name = "FRAME")]
+    frame_id: Option<String>,
     /// Start again from the first frame after the last (stamps go on increasing).
     #[arg(long = "loop")]
     repeat: bool,
-    /// Wait for a subscriber before the first frame, up to this many seconds.
-    #[arg(long, value_name = "S", default_value_t = 10.0)]
-    wait: f64,
+    /// Wait for a subscriber before the first frame, up to this many seconds [default: 10].
+    #[arg(long, value_name = "S")]
+    wait: Option<f64>,
 }
 
 #[derive(clap::Args)]
@@ -381,12 +443,134 @@ pub struct CameraArgs {
     net: Net,
     #[command(flatten)]
     source: CameraSource,
+    /// A ROS 2 parameter file (YAML: `vlp_camera:` or `/**:`, then `ros__parameters:`) with any of frames, scenario, fps, frame_id, loop, wait, camera, image_topic; paths in it are relative to the file; flags on the command line win.
+    #[arg(long, value_name = "FILE")]
+    params_file: Option<PathBuf>,
     /// The camera file (camera_info YAML) to publish on camera_info beside the image topic.
     #[arg(long, value_name = "FILE")]
     camera: Option<PathBuf>,
-    /// The topic to publish on.
-    #[arg(long, value_name = "TOPIC", default_value = "/camera/image_raw")]
+    /// The topic to publish on [default: /camera/image_raw].
+    #[arg(long, value_name = "TOPIC")]
+    image_topic: Option<String>,
+}
+
+const CAMERA_NODE: &str = "vlp_camera";
+const CAMERA_PARAMETERS: [&str; 8] = [
+    "frames",
+    "scenario",
+    "fps",
+    "frame_id",
+    "loop",
+    "wait",
+    "camera",
+    "image_topic",
+];
+
+/// The camera node's settings: the command line over the parameter file
+/// over the defaults.
+#[derive(Debug, Clone, PartialEq)]
+struct CameraSettings {
+    frames: Vec<PathBuf>,
+    scenario: Option<String>,
+    fps: f64,
+    frame_id: String,
+    repeat: bool,
+    wait: f64,
+    camera: Option<PathBuf>,
     image_topic: String,
+}
+
+impl CameraSettings {
+    /// `camera` and `image_topic` are the flags (or, in `vlp ros run`, the
+    /// locator's settings), which win over the file's.
+    fn resolve(
+        source: &CameraSource,
+        params_file: Option<&std::path::Path>,
+        namespace: &str,
+        camera: Option<PathBuf>,
+        image_topic: Option<String>,
+    ) -> Result<Self> {
+        let (params, dir, file) = read_parameters(params_file, namespace, CAMERA_NODE, &CAMERA_PARAMETERS)?;
+        let p = Params {
+            values: &params,
+            dir: &dir,
+            file: &file,
+        };
+        // A built-in's name, or a scenario file relative to the parameter file.
+        let from_file = p.text("scenario")?.map(|name| {
+            if vlp_sim::builtin(&name).is_some() {
+                name
+            } else {
+                dir.join(&name).display().to_string()
+            }
+        });
+        let scenario = source.scenario.clone().or(from_file);
+        let frames = if !source.frames.is_empty() || source.scenario.is_some() {
+            source.frames.clone()
+        } else {
+            p.paths("frames")?
+        };
+        if frames.is_empty() && scenario.is_none() {
+            bail!("no frames: give image files or folders, --scenario, or `frames` or `scenario` in --params-file");
+        }
+        if !frames.is_empty() && scenario.is_some() {
+            bail!("give frames or a scenario, not both (the parameter file has one, the command line the other)");
+        }
+        let fps = source.fps.or(p.number("fps")?).unwrap_or(15.0);
+        if !(fps.is_finite() && fps > 0.0) {
+            bail!("fps {fps}: must be a positive number");
+        }
+        let wait = source.wait.or(p.number("wait")?).unwrap_or(10.0);
+        if !(wait.is_finite() && wait >= 0.0) {
+            bail!("wait {wait}: must be a number of seconds, 0 or more");
+        }
+        Ok(Self {
+            frames,
+            scenario,
+            fps,
+            frame_id: source
+                .frame_id
+                .clone()
+                .or(p.text("frame_id")?)
+                .unwrap_or_else(|| "camera_optical".into()),
+            repeat: source.repeat || p.flag("loop")?.unwrap_or(false),
+            wait,
+            camera: camera.or(p.path("camera")?),
+            image_topic: image_topic
+                .or(p.text("image_topic")?)
+                .unwrap_or_else(|| "/camera/image_raw".into()),
+        })
+    }
+
+    /// The settings as the node's ROS 2 parameters.
+    fn parameters(&self) -> Vec<(String, Param)> {
+        let path = |p: &PathBuf| {
+            std::path::absolute(p)
+                .unwrap_or_else(|_| p.clone())
+                .display()
+                .to_string()
+        };
+        let mut out = vec![
+            ("fps".to_owned(), Param::Double(self.fps)),
+            ("frame_id".to_owned(), Param::Text(self.frame_id.clone())),
+            ("loop".to_owned(), Param::Bool(self.repeat)),
+            ("wait".to_owned(), Param::Double(self.wait)),
+            ("image_topic".to_owned(), Param::Text(self.image_topic.clone())),
+        ];
+        if let Some(s) = &self.scenario {
+            out.push(("scenario".to_owned(), Param::Text(s.clone())));
+        }
+        if !self.frames.is_empty() {
+            out.push((
+                "frames".to_owned(),
+                Param::TextArray(self.frames.iter().map(path).collect()),
+            ));
+        }
+        if let Some(c) = &self.camera {
+            out.push(("camera".to_owned(), Param::Text(path(c))));
+        }
+        out
+    }
 }
 
 #[derive(clap::Args)]
@@ -401,8 +585,15 @@ pub fn run(command: &Command) -> Result<()> {
     match command {
         Command::Locator(args) => locator(args),
         Command::Camera(args) => {
+            let settings = CameraSettings::resolve(
+                &args.source,
+                args.params_file.as_deref(),
+                &args.net.namespace,
+                args.camera.clone(),
+                args.image_topic.clone(),
+            )?;
             let ctx = args.net.connection().open()?;
-            camera_on(&ctx, &args.net, &args.source, args.camera.as_deref(), &args.image_topic)
+            camera_on(&ctx, &args.net, &settings)
         }
         Command::Run(args) => together(args),
     }
@@ -480,17 +671,9 @@ impl Frames {
 }
 
 /// The camera node on `ctx` until its frames are done (or `--duration`).
-fn camera_on(
-    ctx: &RosContext,
-    net: &Net,
-    args: &CameraSource,
-    camera: Option<&std::path::Path>,
-    image_topic: &str,
-) -> Result<()> {
-    if !(args.fps.is_finite() && args.fps > 0.0) {
-        bail!("--fps {}: must be a positive number", args.fps);
-    }
-    let mut camera_file = match camera {
+fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
+    let image_topic = args.image_topic.as_str();
+    let mut camera_file = match &args.camera {
         Some(path) => Some(vlp_core::CameraInfo::load(path)?),
         None => None,
     };
@@ -520,7 +703,7 @@ fn camera_on(
             Frames::Files(files)
         }
     };
-    let node = ctx.node(&net.namespace, "vlp_camera")?;
+    let node = ctx.node_with_parameters(&net.namespace, CAMERA_NODE, &args.parameters())?;
     let publisher = RosPublisher::<Image>::new(&node, image_topic)?;
     let info_topic = vlp_ros::results::camera_info_topic(image_topic);
     let info_pub = match &camera_file {
@@ -566,6 +749,7 @@ fn camera_on(
             }
             publisher.publish(&vlp_ros::image_from_frame(&frame, header))?;
             sent += 1;
+            node.spin_parameters();
         }
         if !args.repeat {
             break;
@@ -732,17 +916,20 @@ fn locator(cli: &LocatorArgs) -> Result<()> {
 /// 2 s after the camera's last frame (or at `--duration`).
 fn together(args: &RunArgs) -> Result<()> {
     let settings = LocatorSettings::resolve(&args.locator)?;
+    // One parameter file for both nodes, as a launch file gives it; the
+    // camera publishes where the locator listens, with its camera file.
+    let camera = CameraSettings::resolve(
+        &args.source,
+        args.locator.params_file.as_deref(),
+        &args.locator.net.namespace,
+        Some(settings.camera.clone()),
+        Some(settings.image_topic.clone()),
+    )?;
     let ctx = args.locator.net.connection().open()?;
     let done: std::sync::Mutex<Option<Instant>> = std::sync::Mutex::new(None);
     std::thread::scope(|s| {
         let camera = s.spawn(|| {
-            let r = camera_on(
-                &ctx,
-                &args.locator.net,
-                &args.source,
-                Some(&settings.camera),
-                &settings.image_topic,
-            );
+            let r = camera_on(&ctx, &args.locator.net, &camera);
             if let Ok(mut d) = done.lock() {
                 *d = Some(Instant::now());
             }
@@ -1032,13 +1219,20 @@ mod tests {
         locator: LocatorArgs,
     }
 
-    fn settings(file: &str, flags: &[&str]) -> Result<LocatorSettings> {
+    /// The command line `--params-file FILE FLAGS...` parsed, `file`
+    /// written to a folder of its own (kept while the result is).
+    fn with_file<P: Parser>(file: &str, flags: &[&str]) -> (tempfile::TempDir, P) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("params.yaml");
         std::fs::write(&path, file).unwrap();
         let mut argv = vec!["vlp", "--params-file", path.to_str().unwrap()];
         argv.extend_from_slice(flags);
-        let cli = Cli::try_parse_from(argv).unwrap();
+        let cli = P::try_parse_from(argv).unwrap();
+        (dir, cli)
+    }
+
+    fn settings(file: &str, flags: &[&str]) -> Result<LocatorSettings> {
+        let (dir, cli) = with_file::<Cli>(file, flags);
         LocatorSettings::resolve(&cli.locator).map(|mut s| {
             // Paths relative to the file's folder, shown from it.
             let inside = |p: PathBuf| {
@@ -1088,6 +1282,81 @@ mod tests {
         let bad = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    camera_in_base: [0.3, 0]\n";
         let err = settings(bad, &[]).unwrap_err().to_string();
         assert!(err.contains("`camera_in_base`") && err.contains("[x, y, z]"), "{err}");
+    }
+
+    #[derive(Parser)]
+    struct CameraCli {
+        #[command(flatten)]
+        source: CameraSource,
+        #[arg(long)]
+        params_file: Option<PathBuf>,
+    }
+
+    fn camera_settings(file: &str, flags: &[&str]) -> Result<CameraSettings> {
+        let (dir, cli) = with_file::<CameraCli>(file, flags);
+        CameraSettings::resolve(&cli.source, cli.params_file.as_deref(), "/", None, None).map(|mut s| {
+            for f in &mut s.frames {
+                *f = f.strip_prefix(dir.path()).unwrap().to_path_buf();
+            }
+            s
+        })
+    }
+
+    #[test]
+    fn the_camera_node_s_entry_of_a_file_for_both_nodes() {
+        // One file for `vlp ros run`: the wildcard's locator settings are
+        // the locator's business, the camera takes its own entry.
+        let file = "/**:\n  ros__parameters:\n    max_bridge: 0.5\n    fps: 10.0\n\
+                    vlp_camera:\n  ros__parameters:\n    frames: [a.png, sub/b.png]\n    loop: true\n    frame_id: cam\n\
+                    vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n";
+        let s = camera_settings(file, &[]).unwrap();
+        assert_eq!(s.frames, vec![PathBuf::from("a.png"), PathBuf::from("sub/b.png")]);
+        assert_eq!(
+            (s.fps, s.repeat, s.frame_id.as_str(), s.wait),
+            (10.0, true, "cam", 10.0)
+        );
+        assert_eq!(s.image_topic, "/camera/image_raw");
+        // Flags win; a scenario on the command line replaces the file's frames.
+        let s = camera_settings(file, &["--fps", "30", "--scenario", "corridor"]).unwrap();
+        assert_eq!(
+            (s.fps, s.scenario.as_deref(), s.frames.len()),
+            (30.0, Some("corridor"), 0)
+        );
+        assert!(s.parameters().iter().any(|(k, _)| k == "scenario"));
+        // The locator's settings are not the camera's in its own entry, and
+        // a name neither node knows is an error even under the wildcard.
+        let own = "vlp_camera:\n  ros__parameters:\n    frames: a.png\n    max_bridge: 1\n";
+        let err = camera_settings(own, &[]).unwrap_err().to_string();
+        assert!(err.contains("unknown parameter `max_bridge` for /vlp_camera"), "{err}");
+        let typo = "/**:\n  ros__parameters:\n    fsp: 10\nvlp_camera:\n  ros__parameters:\n    frames: a.png\n";
+        let err = camera_settings(typo, &[]).unwrap_err().to_string();
+        assert!(err.contains("unknown parameter `fsp`"), "{err}");
+        let typed = "vlp_camera:\n  ros__parameters:\n    frames: a.png\n    loop: 2\n";
+        let err = camera_settings(typed, &[]).unwrap_err().to_string();
+        assert!(err.contains("`loop` is 2, not true or false"), "{err}");
+        // A scenario file is relative to the parameter file; a built-in is a name.
+        let file_scenario = "vlp_camera:\n  ros__parameters:\n    scenario: drive.toml\n";
+        let s = camera_settings(file_scenario, &[]).unwrap();
+        assert!(s.scenario.as_deref().unwrap().ends_with("/drive.toml"), "{s:?}");
+        assert_ne!(s.scenario.as_deref(), Some("drive.toml"));
+        let builtin = "vlp_camera:\n  ros__parameters:\n    scenario: corridor\n";
+        assert_eq!(
+            camera_settings(builtin, &[]).unwrap().scenario.as_deref(),
+            Some("corridor")
+        );
+        let none = "vlp_camera:\n  ros__parameters:\n    fps: 5\n";
+        let err = camera_settings(none, &[]).unwrap_err().to_string();
+        assert!(err.contains("no frames"), "{err}");
+    }
+
+    #[test]
+    fn the_locator_leaves_the_camera_s_wildcard_settings_alone() {
+        let file = "/**:\n  ros__parameters:\n    fps: 10.0\n    max_bridge: 0.5\n\
+                    vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n";
+        assert_eq!(settings(file, &[]).unwrap().max_bridge, 0.5);
+        let own = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    fps: 10.0\n";
+        let err = settings(own, &[]).unwrap_err().to_string();
+        assert!(err.contains("unknown parameter `fps`"), "{err}");
     }
 
     #[test]

@@ -270,15 +270,23 @@ fn camera_to_locator(together: bool) {
     // In one process the camera also sits off the robot's base: the poses
     // are then of the base, the camera's offset turned by the heading.
     let mount = if together { [0.2, -0.1] } else { [0.0, 0.0] };
+    // In one process both nodes take their settings from one parameter
+    // file, as a launch file gives them (paths relative to it).
+    let params = tmp.path().join("params.yaml");
+    std::fs::write(
+        &params,
+        "/**:\n  ros__parameters:\n    wait: 5.0\n    max_bridge: 1.0\n\
+         vlp_camera:\n  ros__parameters:\n    scenario: ideal.toml\n\
+         vlp_locator:\n  ros__parameters:\n    map: drive/map.toml\n    camera: drive/camera.yaml\n",
+    )
+    .unwrap();
     let nodes = if together {
         format!(
-            "timeout 40 {bin} ros run --scenario {ideal} --map {map} --camera {cam} --connect {endpoint} \
-             --wait 5 --duration 30 --camera-in-base {},{},0.3 > {clog} 2>&1",
+            "timeout 40 {bin} ros run --params-file {params} --connect {endpoint} \
+             --duration 30 --camera-in-base {},{},0.3 > {clog} 2>&1",
             mount[0],
             mount[1],
-            ideal = q(s(&ideal)),
-            map = q(s(&dir.join("map.toml"))),
-            cam = q(s(&dir.join("camera.yaml"))),
+            params = q(s(&params)),
             clog = q(s(&camera_log)),
         )
     } else {

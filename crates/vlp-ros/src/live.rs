@@ -195,6 +195,8 @@ pub enum Param {
     Text(String),
     /// `double_array`.
     DoubleArray(Vec<f64>),
+    /// `string_array`.
+    TextArray(Vec<String>),
 }
 
 impl Param {
@@ -206,6 +208,7 @@ impl Param {
             Self::Double(d) => V::Double(*d),
             Self::Text(s) => V::String(s.clone()),
             Self::DoubleArray(a) => V::DoubleArray(a.clone()),
+            Self::TextArray(a) => V::StringArray(a.clone()),
         }
     }
 }
