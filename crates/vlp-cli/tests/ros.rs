@@ -27,14 +27,11 @@ fn q(text: &str) -> String {
     format!("'{}'", text.replace('\'', "'\\''"))
 }
 
-#[test]
-fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
-    let Some(py) = python_peer("eclipse-zenoh and rosbags") else {
-        return;
-    };
-    let tmp = tempfile::tempdir().unwrap();
-    let scenario = drive_scenario(tmp.path(), 7);
-    let dir = tmp.path().join("drive");
+/// A simulated drive with the ideal camera in `tmp/drive`: its folder,
+/// truth and frames (in order).
+fn ideal_drive(tmp: &Path, seed: u64) -> (PathBuf, Vec<Value>, Vec<PathBuf>) {
+    let scenario = drive_scenario(tmp, seed);
+    let dir = tmp.join("drive");
     let out = vlp(&["simulate", s(&scenario), "-o", s(&dir), "--ideal"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let truth = json_lines(&std::fs::read_to_string(dir.join("truth.jsonl")).unwrap());
@@ -43,10 +40,67 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
         .map(|e| e.unwrap().path())
         .collect();
     frames.sort();
+    (dir, truth, frames)
+}
+
+/// In a private network namespace: `vlp` with `locator_args` in the
+/// background (connecting to the peer on `port`, its log in
+/// `tmp/locator.log`), and the Python peer sending `frames` from stamp 100
+/// at 15 frames/s after `peer_flags`, for at most `timeout_s`. The peer's
+/// JSON lines, the index of its "full round" line, and the locator's log.
+fn locator_with_peer(
+    tmp: &Path,
+    py: &Path,
+    locator_args: &str,
+    peer_flags: &str,
+    port: u16,
+    frames: &[PathBuf],
+    timeout_s: u32,
+) -> (Vec<Value>, usize, String) {
+    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
+    let log_file = tmp.join("locator.log");
+    let locator = format!(
+        "{} {locator_args} --connect tcp/127.0.0.1:{port} > {} 2>&1 & locator=$!;",
+        q(env!("CARGO_BIN_EXE_vlp")),
+        q(s(&log_file)),
+    );
+    let python = format!(
+        "{} {} {peer_flags} {port} 100 15 {}",
+        q(s(py)),
+        q(s(&peer)),
+        frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" ")
+    );
+    let script = format!(
+        "ip link set lo up && {locator} timeout {timeout_s} {python}; status=$?; kill $locator 2>/dev/null; wait; exit $status"
+    );
+    let out = Command::new("unshare")
+        .args(["-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let log = std::fs::read_to_string(&log_file).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "peer: {}\nlocator: {log}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
+    let full = lines
+        .iter()
+        .position(|l| l.get("round").is_some())
+        .unwrap_or_else(|| panic!("the peer never got a pose: {lines:?}\nlocator: {log}"));
+    (lines, full, log)
+}
+
+#[test]
+fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
+    let Some(py) = python_peer("eclipse-zenoh and rosbags") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, truth, frames) = ideal_drive(tmp.path(), 7);
     assert_eq!(frames.len(), truth.len());
 
     let port = 17447;
-    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
     // Every lamp warns of stairs: the robot is always near one.
     let map_file = dir.join("map.toml");
     let map = std::fs::read_to_string(&map_file).unwrap();
@@ -69,37 +123,18 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
          \x20   accel_sigma: 2\n    hazard_radius: 3.0\nother_node:\n  ros__parameters:\n    anything: 1\n",
     )
     .unwrap();
-    let locator = format!(
-        "{} ros locator --params-file {} --max-bridge 0.9 --connect tcp/127.0.0.1:{port} --duration 75 > {} 2>&1 & \
-         locator=$!;",
-        q(env!("CARGO_BIN_EXE_vlp")),
-        q(s(&params)),
-        q(s(&tmp.path().join("locator.log"))),
+    let (lines, full, log) = locator_with_peer(
+        tmp.path(),
+        &py,
+        &format!(
+            "ros locator --params-file {} --max-bridge 0.9 --duration 75",
+            q(s(&params))
+        ),
+        "",
+        port,
+        &frames,
+        90,
     );
-    let python = format!(
-        "{} {} {port} 100 15 {}",
-        q(s(&py)),
-        q(s(&peer)),
-        frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" ")
-    );
-    let script = format!(
-        "ip link set lo up && {locator} timeout 90 {python}; status=$?; kill $locator 2>/dev/null; wait; exit $status"
-    );
-    let out = Command::new("unshare")
-        .args(["-n", "sh", "-c", &script])
-        .output()
-        .expect("run unshare");
-    let log = std::fs::read_to_string(tmp.path().join("locator.log")).unwrap_or_default();
-    assert!(
-        out.status.success(),
-        "peer: {}\nlocator: {log}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
-    let full = lines
-        .iter()
-        .position(|l| l.get("round").is_some())
-        .unwrap_or_else(|| panic!("the peer never got a pose: {lines:?}\nlocator: {log}"));
     let start = lines[full]["start"].as_f64().unwrap();
     let service: Vec<&Value> = lines.iter().filter_map(|l| l.get("service")).collect();
     let poses: Vec<&Value> = lines[full + 1..].iter().filter(|l| l.get("t").is_some()).collect();
@@ -382,53 +417,22 @@ fn map_to_odom_corrects_a_peer_s_drifting_odometry() {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
-    let scenario = drive_scenario(tmp.path(), 5);
-    let dir = tmp.path().join("drive");
-    let out = vlp(&["simulate", s(&scenario), "-o", s(&dir), "--ideal"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let truth = json_lines(&std::fs::read_to_string(dir.join("truth.jsonl")).unwrap());
-    let mut frames: Vec<PathBuf> = std::fs::read_dir(dir.join("images"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    frames.sort();
-    let port = 17453;
-    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
+    let (dir, truth, frames) = ideal_drive(tmp.path(), 5);
     // odom_from_map: the odometry started 0.7 m off and 0.4 rad turned.
     let (dx, dy, dyaw) = (0.7, -0.3, 0.4_f64);
-    let locator = format!(
-        "{} ros locator --map {} --camera {} --odom-frame odom --transform-tolerance 0 \
-         --connect tcp/127.0.0.1:{port} --duration 60 > {} 2>&1 & locator=$!;",
-        q(env!("CARGO_BIN_EXE_vlp")),
-        q(s(&dir.join("map.toml"))),
-        q(s(&dir.join("camera.yaml"))),
-        q(s(&tmp.path().join("locator.log"))),
+    let (lines, full, log) = locator_with_peer(
+        tmp.path(),
+        &py,
+        &format!(
+            "ros locator --map {} --camera {} --odom-frame odom --transform-tolerance 0 --duration 60",
+            q(s(&dir.join("map.toml"))),
+            q(s(&dir.join("camera.yaml"))),
+        ),
+        &format!("--odom {dx},{dy},{dyaw} {}", q(s(&dir.join("truth.jsonl")))),
+        17453,
+        &frames,
+        80,
     );
-    let python = format!(
-        "{} {} --odom {dx},{dy},{dyaw} {} {port} 100 15 {}",
-        q(s(&py)),
-        q(s(&peer)),
-        q(s(&dir.join("truth.jsonl"))),
-        frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" ")
-    );
-    let script = format!(
-        "ip link set lo up && {locator} timeout 80 {python}; status=$?; kill $locator 2>/dev/null; wait; exit $status"
-    );
-    let out = Command::new("unshare")
-        .args(["-n", "sh", "-c", &script])
-        .output()
-        .expect("run unshare");
-    let log = std::fs::read_to_string(tmp.path().join("locator.log")).unwrap_or_default();
-    assert!(
-        out.status.success(),
-        "peer: {}\nlocator: {log}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
-    let full = lines
-        .iter()
-        .position(|l| l.get("round").is_some())
-        .unwrap_or_else(|| panic!("the peer never got a pose: {lines:?}\nlocator: {log}"));
     let tfs: Vec<&Value> = lines[full + 1..].iter().filter_map(|l| l.get("tf")).collect();
     let poses = lines[full + 1..].iter().filter(|l| l.get("t").is_some()).count();
     // The base keeps its one parent: nothing but map -> odom from vlp.

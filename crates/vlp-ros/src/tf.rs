@@ -382,19 +382,10 @@ mod tests {
     #[test]
     fn lookup_interpolates_waits_and_gives_up() {
         let mut b = OdomBuffer::new("odom", "base_link", 2.0);
+        let odom = |t, x, yaw| tf("odom", "base_link", t, Rigid::from_position_yaw([x, 0.0, 0.0], yaw));
         assert_eq!(b.lookup(1.0), Lookup::Later);
-        b.insert(&tf(
-            "odom",
-            "base_link",
-            1.0,
-            Rigid::from_position_yaw([0.0, 0.0, 0.0], 0.0),
-        ));
-        b.insert(&tf(
-            "odom",
-            "base_link",
-            1.1,
-            Rigid::from_position_yaw([0.1, 0.0, 0.0], 0.2),
-        ));
+        b.insert(&odom(1.0, 0.0, 0.0));
+        b.insert(&odom(1.1, 0.1, 0.2));
         // Others' transforms are not odometry.
         assert_eq!(b.insert(&tf("map", "odom", 1.2, Rigid::default())), 0);
         assert_eq!(b.insert(&tf("odom", "camera", 1.2, Rigid::default())), 0);
@@ -408,12 +399,7 @@ mod tests {
         assert_eq!(b.lookup(1.15), Lookup::Later);
         assert_eq!(b.lookup(0.9), Lookup::Never);
         // A later sample answers the waiting time; the window drops the old.
-        b.insert(&tf(
-            "odom",
-            "base_link",
-            3.5,
-            Rigid::from_position_yaw([1.0, 0.0, 0.0], 0.0),
-        ));
+        b.insert(&odom(3.5, 1.0, 0.0));
         assert_eq!(b.lookup(1.05), Lookup::Never);
         assert!(matches!(b.lookup(3.5), Lookup::Found(_)));
         // A bag played again: time far behind starts the buffer over.

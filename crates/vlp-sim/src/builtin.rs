@@ -124,19 +124,14 @@ fn paper(name: &str, description: &str, seed: u64, trajectory: Trajectory) -> Sc
 /// kind of installation errors, but its own lamps' errors (drawn from the
 /// scenario's seed), 10 frames a second.
 fn other_plant(name: &str, description: &str, seed: u64, map: LampMap, trajectory: Trajectory) -> ScenarioSpec {
+    let seed_platform = paper(name, description, seed, trajectory);
     ScenarioSpec {
-        name: name.into(),
-        description: description.into(),
-        seed,
-        frame_rate: 10.0,
-        camera: paper_camera(),
         installation: Installation {
             seed: None,
-            ..paper_installation()
+            ..seed_platform.installation
         },
-        sensor: SensorConfig::realistic(),
-        trajectory,
         map,
+        ..seed_platform
     }
 }
 
