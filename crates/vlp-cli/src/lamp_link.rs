@@ -51,16 +51,14 @@ pub fn read_commands(path: &Path) -> Result<Vec<CommandLine>> {
         let hex = field("frame")?
             .as_str()
             .with_context(|| format!("{}: `frame` is not a string", at()))?;
-        if hex.len() % 2 != 0 || hex.len() / 2 > COMMAND_MAX || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
-            bail!(
-                "{}: `frame` is not the hex of a command frame (at most {COMMAND_MAX} bytes)",
-                at()
-            );
-        }
-        let frame = (0..hex.len() / 2)
-            .map(|k| u8::from_str_radix(&hex[2 * k..2 * k + 2], 16))
-            .collect::<Result<Vec<u8>, _>>()
-            .with_context(|| format!("{}: `frame` is not hex", at()))?;
+        let frame = crate::lamps::from_hex(hex)
+            .filter(|frame| frame.len() <= COMMAND_MAX)
+            .with_context(|| {
+                format!(
+                    "{}: `frame` is not the hex of a command frame (at most {COMMAND_MAX} bytes)",
+                    at()
+                )
+            })?;
         out.push(CommandLine {
             line: i + 1,
             id: field("id")?

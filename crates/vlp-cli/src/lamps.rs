@@ -502,8 +502,7 @@ fn config(args: &ConfigArgs) -> Result<()> {
     for lamp in &all {
         let mac = MacAddress(lamp.mac).to_string();
         for (c, what, frame) in &lamp.frames {
-            let hex: String = frame.iter().map(|b| format!("{b:02x}")).collect();
-            let mut line = json!({"id": lamp.id, "mac": mac, "counter": c, "command": what, "frame": hex});
+            let mut line = json!({"id": lamp.id, "mac": mac, "counter": c, "command": what, "frame": to_hex(frame)});
             if let (true, Some(t)) = (*what == "set_tone", &lamp.timing) {
                 let r = t.registers();
                 line["timer"] = json!({
@@ -530,18 +529,30 @@ fn config(args: &ConfigArgs) -> Result<()> {
 
 fn read_key(path: &Path) -> Result<[u8; 32]> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the key file {}", path.display()))?;
-    let hex = text.trim();
-    if hex.len() != 64 || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
-        bail!(
-            "{}: a key is 64 hex digits (32 bytes); make one with `vlp lamps key`",
-            path.display()
-        );
+    from_hex(text.trim())
+        .and_then(|bytes| <[u8; 32]>::try_from(bytes).ok())
+        .with_context(|| {
+            format!(
+                "{}: a key is 64 hex digits (32 bytes); make one with `vlp lamps key`",
+                path.display()
+            )
+        })
+}
+
+/// Bytes as lower-case hex digits, two a byte.
+pub(crate) fn to_hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The bytes of a string of hex digits, two a byte; `None` for an odd
+/// count or anything that is not a hex digit.
+pub(crate) fn from_hex(hex: &str) -> Option<Vec<u8>> {
+    if !hex.len().is_multiple_of(2) || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return None;
     }
-    let mut key = [0u8; 32];
-    for (i, k) in key.iter_mut().enumerate() {
-        *k = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).with_context(|| format!("{}: not hex", path.display()))?;
-    }
-    Ok(key)
+    (0..hex.len() / 2)
+        .map(|k| u8::from_str_radix(&hex[2 * k..2 * k + 2], 16).ok())
+        .collect()
 }
 
 fn key(args: &KeyArgs) -> Result<()> {
@@ -550,7 +561,7 @@ fn key(args: &KeyArgs) -> Result<()> {
     std::fs::File::open("/dev/urandom")
         .and_then(|mut f| f.read_exact(&mut key))
         .context("cannot read /dev/urandom for the key")?;
-    let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
+    let hex = to_hex(&key);
     let mut options = std::fs::OpenOptions::new();
     options.write(true).create_new(true);
     #[cfg(unix)]
@@ -570,4 +581,35 @@ fn key(args: &KeyArgs) -> Result<()> {
         args.output.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn hex_round_trips_and_refuses_what_is_not_hex() {
+        let bytes = [0x00, 0x0f, 0xa5, 0xff];
+        assert_eq!(to_hex(&bytes), "000fa5ff");
+        assert_eq!(from_hex("000fa5ff").unwrap(), bytes);
+        assert_eq!(from_hex("000FA5FF").unwrap(), bytes);
+        assert_eq!(from_hex("").unwrap(), Vec::<u8>::new());
+        for bad in ["0", "0g", "+1", " 00", "éé"] {
+            assert_eq!(from_hex(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_key_file_is_64_hex_digits() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("site.key");
+        std::fs::write(&path, format!("{}\n", "ab".repeat(32))).unwrap();
+        assert_eq!(read_key(&path).unwrap(), [0xab; 32]);
+        for bad in ["ab".repeat(31), "ab".repeat(33), format!("{}zz", "ab".repeat(31))] {
+            std::fs::write(&path, bad).unwrap();
+            let err = format!("{:#}", read_key(&path).unwrap_err());
+            assert!(err.contains("64 hex digits"), "{err}");
+        }
+    }
 }

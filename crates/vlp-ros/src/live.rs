@@ -396,10 +396,7 @@ impl<M: Message> RosPublisher<M> {
             .put(msg.to_cdr())
             .attachment(attachment(sequence, &self.entity.gid))
             .wait()
-            .map_err(|e| LiveError::Transport {
-                topic: self.topic.clone(),
-                message: e.to_string(),
-            })
+            .map_err(|e| transport(&self.topic, e.to_string()))
     }
 }
 
@@ -477,11 +474,8 @@ impl ImageSubscription {
     /// one that does not decode or is of another type (the subscription
     /// goes on).
     pub fn try_take(&self) -> Result<Option<LiveImage>, LiveError> {
-        let error = |message: String| LiveError::Transport {
-            topic: self.topic.clone(),
-            message,
-        };
-        let Some(sample) = self.subscriber.try_recv().map_err(|e| error(e.to_string()))? else {
+        let error = |message: String| transport(&self.topic, message);
+        let Some(sample) = next_sample(&self.subscriber, &self.topic)? else {
             return Ok(None);
         };
         let payload = sample.payload().to_bytes();
@@ -497,6 +491,19 @@ impl ImageSubscription {
         }
         .map_err(|e| error(e.to_string()))
     }
+}
+
+/// A transport error on `topic`.
+fn transport(topic: &str, message: String) -> LiveError {
+    LiveError::Transport {
+        topic: topic.to_owned(),
+        message,
+    }
+}
+
+/// The next sample a subscription holds, if any.
+fn next_sample(subscriber: &Subscriber<RingChannelHandler<Sample>>, topic: &str) -> Result<Option<Sample>, LiveError> {
+    subscriber.try_recv().map_err(|e| transport(topic, e.to_string()))
 }
 
 /// A subscription to a topic of one message type, from publishers of any
@@ -533,16 +540,12 @@ impl<M: Message> RosSubscription<M> {
     /// The oldest message waiting, if any; `Err` for one that does not
     /// decode (the subscription goes on).
     pub fn try_take(&self) -> Result<Option<M>, LiveError> {
-        let error = |message: String| LiveError::Transport {
-            topic: self.topic.clone(),
-            message,
-        };
-        let Some(sample) = self.subscriber.try_recv().map_err(|e| error(e.to_string()))? else {
+        let Some(sample) = next_sample(&self.subscriber, &self.topic)? else {
             return Ok(None);
         };
         M::from_cdr(&sample.payload().to_bytes())
             .map(Some)
-            .map_err(|e| error(format!("{}: {e}", sample.key_expr())))
+            .map_err(|e| transport(&self.topic, format!("{}: {e}", sample.key_expr())))
     }
 }
 
@@ -602,10 +605,7 @@ impl PoseServer {
     /// from some peer is reported, never the end of the server).
     pub fn serve(&self, answer: impl Fn() -> GetPoseResponse) -> (usize, Vec<LiveError>) {
         let (mut served, mut errors) = (0, Vec::new());
-        let error = |message: String| LiveError::Transport {
-            topic: self.name.clone(),
-            message,
-        };
+        let error = |message: String| transport(&self.name, message);
         while let Ok(Some(query)) = self.queryable.try_recv() {
             // The reply echoes the request's sequence number and the
             // client's gid, as rmw_zenoh's clients match replies by them.

@@ -47,10 +47,10 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 impl Rigid {
     /// A pose on the floor: position and yaw about +z.
     pub fn from_position_yaw(position: [f64; 3], yaw: f64) -> Self {
-        let (s, c) = (0.5 * yaw).sin_cos();
+        let pose = Pose::from_position_yaw(position, yaw);
         Self {
-            translation: position,
-            rotation: [0.0, 0.0, s, c],
+            translation: pose.position,
+            rotation: pose.orientation,
         }
     }
 
