@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use rayon::prelude::*;
 use serde_json::{Value, json};
 use vlp_pipeline::{Located, Locator, LocatorConfig, Method};
 
@@ -81,34 +80,36 @@ pub fn run(args: &Args) -> Result<()> {
     let locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
     let Format::Jsonl = args.format;
 
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.jobs.unwrap_or(0))
-        .build()
-        .context("cannot start worker threads")?;
+    let workers = crate::stream::workers(args.jobs);
     let start = Instant::now();
-    let chunk = 4 * pool.current_num_threads().max(1);
-    let stdout = std::io::stdout();
+    let mut out = std::io::stdout().lock();
     let (mut located, mut total) = (0usize, 0usize);
-    let mut source = sources(args)?;
-    loop {
-        let batch: Vec<Source> = source.by_ref().take(chunk).collect();
-        if batch.is_empty() {
-            break;
-        }
-        total += batch.len();
-        let lines: Vec<(String, Option<String>)> =
-            pool.install(|| batch.par_iter().map_init(|| locator.clone(), locate_one).collect());
-        let mut out = stdout.lock();
-        for (line, error) in lines {
-            writeln!(out, "{line}").context("cannot write to stdout")?;
+    crate::stream::ordered(
+        sources(args)?,
+        workers,
+        || locator.clone(),
+        locate_one,
+        |src, result| {
+            total += 1;
+            let (line, error) = result.unwrap_or_else(|why| {
+                let image = src.name();
+                (
+                    json!({"image": image, "ok": false, "error": why}).to_string(),
+                    Some(format!("{image}: {why}")),
+                )
+            });
+            // One line at a time, so that a reader sees each frame as it is done.
+            writeln!(out, "{line}")
+                .and_then(|()| out.flush())
+                .context("cannot write to stdout")?;
             match error {
                 None => located += 1,
                 Some(e) if args.verbose => eprintln!("vlp locate: {e}"),
                 Some(_) => {}
             }
-        }
-        out.flush().context("cannot write to stdout")?;
-    }
+            Ok(())
+        },
+    )?;
     eprintln!(
         "vlp locate: located {located} of {total} frame(s) in {:.2} s",
         start.elapsed().as_secs_f64()
@@ -122,6 +123,16 @@ enum Source {
     File(PathBuf),
     Message(String, Box<vlp_ros::BagImage>),
     Bad(String, String),
+}
+
+impl Source {
+    /// The image's name in the output.
+    fn name(&self) -> String {
+        match self {
+            Source::File(path) => path.to_string_lossy().into_owned(),
+            Source::Message(name, _) | Source::Bad(name, _) => name.clone(),
+        }
+    }
 }
 
 fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = Source> + '_>> {
@@ -138,13 +149,11 @@ fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = Source> + '_>> {
 
 /// The JSON line of one image, and its error (if any) for diagnostics.
 fn locate_one(locator: &mut Locator, src: &Source) -> (String, Option<String>) {
-    let (image, frame) = match src {
-        Source::File(path) => (
-            path.to_string_lossy().into_owned(),
-            vlp_io::read_frame(path).map_err(|e| e.to_string()),
-        ),
-        Source::Message(name, m) => (name.clone(), m.decode().map_err(|e| e.to_string())),
-        Source::Bad(name, e) => (name.clone(), Err(e.clone())),
+    let image = src.name();
+    let frame = match src {
+        Source::File(path) => vlp_io::read_frame(path).map_err(|e| e.to_string()),
+        Source::Message(_, m) => m.decode().map_err(|e| e.to_string()),
+        Source::Bad(_, e) => Err(e.clone()),
     };
     let outcome = frame.and_then(|frame| locator.locate(&frame).map_err(|e| e.to_string()));
     let stamp = match src {

@@ -15,6 +15,7 @@ mod locate;
 #[cfg(feature = "ros2")]
 mod ros;
 mod simulate;
+mod stream;
 mod track;
 mod train;
 

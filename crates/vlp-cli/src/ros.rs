@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use vlp_pipeline::{LocatorConfig, TrackingConfig, TrackingLocator};
 use vlp_ros::live::{
-    Connection, GetPoseResponse, ImageSubscription, Param, PoseServer, RosContext, RosPublisher, RosSubscription,
+    Connection, GetPoseResponse, ImageSubscription, Param, PoseServer, RosContext, RosNode, RosPublisher,
+    RosSubscription, Settable,
 };
 use vlp_ros::msg::CameraInfo;
 use vlp_ros::msg::{
@@ -27,7 +28,7 @@ use vlp_track::{FilterConfig, PoseFilter, Source};
 pub enum Command {
     /// Locate the robot from a live image topic: publishes /vlp/pose, /tf, /vlp/path, /vlp/markers and serves /vlp/get_pose.
     Locator(LocatorArgs),
-    /// Publish image files (a folder, a list) or a scenario rendered live as sensor_msgs/Image, with camera_info.
+    /// Publish image files (a folder, a list), a scenario rendered live, or a V4L2 camera's frames as sensor_msgs/Image, with camera_info.
     Camera(CameraArgs),
     /// The camera node and the locator together in one process, on one Zenoh session.
     Run(RunArgs),
@@ -158,6 +159,75 @@ const LOCATOR_PARAMETERS: [&str; 14] = [
     "camera_in_base",
     "camera_yaw_in_base",
 ];
+
+/// The locator's parameters that `ros2 param set` may change while it
+/// runs (the others need a restart: they shape the nodes and the models).
+const LOCATOR_SETTABLE: [Settable; 4] = [
+    Settable {
+        name: "accel_sigma",
+        check: positive,
+    },
+    Settable {
+        name: "max_bridge",
+        check: positive,
+    },
+    Settable {
+        name: "hazard_radius",
+        check: positive,
+    },
+    Settable {
+        name: "transform_tolerance",
+        check: not_negative,
+    },
+];
+
+fn positive(p: &Param) -> std::result::Result<(), String> {
+    match p {
+        Param::Double(v) if v.is_finite() && *v > 0.0 => Ok(()),
+        Param::Double(v) => Err(format!("{v} is not a positive number")),
+        _ => Err("must be a double (write 2.0, not 2)".into()),
+    }
+}
+
+fn not_negative(p: &Param) -> std::result::Result<(), String> {
+    match p {
+        Param::Double(v) if v.is_finite() && *v >= 0.0 => Ok(()),
+        Param::Double(v) => Err(format!("{v} is not a number of seconds, 0 or more")),
+        _ => Err("must be a double (write 2.0, not 2)".into()),
+    }
+}
+
+/// Takes the settable parameters' current values into `args`; whether the
+/// filter's changed. Each change is logged.
+fn take_parameters(node: &RosNode, args: &mut LocatorSettings) -> bool {
+    let mut filter = false;
+    for s in LOCATOR_SETTABLE {
+        let Some(Param::Double(v)) = node.parameter(s.name) else {
+            continue;
+        };
+        let slot = match s.name {
+            "accel_sigma" => &mut args.accel_sigma,
+            "max_bridge" => &mut args.max_bridge,
+            "hazard_radius" => &mut args.hazard_radius,
+            _ => &mut args.transform_tolerance,
+        };
+        if *slot != v {
+            eprintln!("vlp ros locator: parameter {} set to {v} (was {})", s.name, *slot);
+            *slot = v;
+            filter |= matches!(s.name, "accel_sigma" | "max_bridge");
+        }
+    }
+    filter
+}
+
+/// The pose filter of the locator's settings.
+fn filter_config(args: &LocatorSettings) -> FilterConfig {
+    FilterConfig {
+        accel_sigma: args.accel_sigma,
+        max_bridge_s: args.max_bridge,
+        ..FilterConfig::default()
+    }
+}
 
 /// Three finite numbers.
 fn three(v: &[f64]) -> Option<[f64; 3]> {
@@ -423,7 +493,7 @@ pub struct CameraSource {
     /// Render the frames live from a scenario instead (a built-in, see `vlp simulate --list`, or a scenario TOML file), stamped and paced at the scenario's own frame times; its camera is published on camera_info.
     #[arg(long, value_name = "SCENARIO")]
     scenario: Option<String>,
-    /// Frames per second (image files) [default: 15].
+    /// Frames per second (image files; with --device, the rate asked of the camera) [default: 15; the camera's own rate].
     #[arg(long, value_name = "N")]
     fps: Option<f64>,
     /// The image's frame id [default: camera_optical].
@@ -435,6 +505,21 @@ pub struct CameraSource {
     /// Wait for a subscriber before the first frame, up to this many seconds [default: 10].
     #[arg(long, value_name = "S")]
     wait: Option<f64>,
+    /// Publish a V4L2 camera's frames instead, stamped as the driver hands them over (feature `v4l2`).
+    #[arg(long, value_name = "/dev/videoN", conflicts_with_all = ["frames", "scenario"])]
+    device: Option<PathBuf>,
+    /// With --device: the image width in pixels [default: the camera's].
+    #[arg(long, value_name = "PX")]
+    image_width: Option<u32>,
+    /// With --device: the image height in pixels [default: the camera's].
+    #[arg(long, value_name = "PX")]
+    image_height: Option<u32>,
+    /// With --device: a fixed exposure in microseconds, automatic exposure off (the stripes need a short one; the seed's camera used 100) [default: the camera's setting].
+    #[arg(long, value_name = "US")]
+    exposure_us: Option<f64>,
+    /// With --device: the pixel format's fourcc (GREY, Y10, Y12, Y16, YUYV, UYVY, RGB3, BGR3, MJPG, JPEG) [default: the first of these the camera offers].
+    #[arg(long, value_name = "FOURCC")]
+    pixel_format: Option<String>,
 }
 
 #[derive(clap::Args)]
@@ -443,7 +528,7 @@ pub struct CameraArgs {
     net: Net,
     #[command(flatten)]
     source: CameraSource,
-    /// A ROS 2 parameter file (YAML: `vlp_camera:` or `/**:`, then `ros__parameters:`) with any of frames, scenario, fps, frame_id, loop, wait, camera, image_topic; paths in it are relative to the file; flags on the command line win.
+    /// A ROS 2 parameter file (YAML: `vlp_camera:` or `/**:`, then `ros__parameters:`) with any of frames, scenario, device, fps, frame_id, loop, wait, camera, image_topic, image_width, image_height, exposure_us, pixel_format; paths in it are relative to the file; flags on the command line win.
     #[arg(long, value_name = "FILE")]
     params_file: Option<PathBuf>,
     /// The camera file (camera_info YAML) to publish on camera_info beside the image topic.
@@ -455,7 +540,7 @@ pub struct CameraArgs {
 }
 
 const CAMERA_NODE: &str = "vlp_camera";
-const CAMERA_PARAMETERS: [&str; 8] = [
+const CAMERA_PARAMETERS: [&str; 13] = [
     "frames",
     "scenario",
     "fps",
@@ -464,6 +549,11 @@ const CAMERA_PARAMETERS: [&str; 8] = [
     "wait",
     "camera",
     "image_topic",
+    "device",
+    "image_width",
+    "image_height",
+    "exposure_us",
+    "pixel_format",
 ];
 
 /// The camera node's settings: the command line over the parameter file
@@ -472,6 +562,7 @@ const CAMERA_PARAMETERS: [&str; 8] = [
 struct CameraSettings {
     frames: Vec<PathBuf>,
     scenario: Option<String>,
+    device: Option<LiveCamera>,
     fps: f64,
     frame_id: String,
     repeat: bool,
@@ -504,17 +595,72 @@ impl CameraSettings {
                 dir.join(&name).display().to_string()
             }
         });
-        let scenario = source.scenario.clone().or(from_file);
-        let frames = if !source.frames.is_empty() || source.scenario.is_some() {
+        let on_command_line = !source.frames.is_empty() || source.scenario.is_some() || source.device.is_some();
+        let scenario = source.scenario.clone().or(from_file.filter(|_| !on_command_line));
+        let frames = if on_command_line {
             source.frames.clone()
         } else {
             p.paths("frames")?
         };
-        if frames.is_empty() && scenario.is_none() {
-            bail!("no frames: give image files or folders, --scenario, or `frames` or `scenario` in --params-file");
+        let device = match source.device.clone() {
+            Some(d) => Some(d),
+            None if on_command_line => None,
+            // A device path is taken as it is (/dev/...), never relative to the file.
+            None => p.text("device")?.map(PathBuf::from),
+        };
+        let sources = usize::from(!frames.is_empty()) + usize::from(scenario.is_some()) + usize::from(device.is_some());
+        if sources == 0 {
+            bail!(
+                "no frames: give image files or folders, --scenario or --device, or `frames`, `scenario` or `device` in --params-file"
+            );
         }
-        if !frames.is_empty() && scenario.is_some() {
-            bail!("give frames or a scenario, not both (the parameter file has one, the command line the other)");
+        if sources > 1 {
+            bail!("give one of frames, a scenario and a device (the parameter file has one, the command line another)");
+        }
+        let whole = |key: &str, flag: Option<u32>| -> Result<Option<u32>> {
+            match flag {
+                Some(v) => Ok(Some(v)),
+                None => p
+                    .number(key)?
+                    .map(|v| {
+                        if v.fract() == 0.0 && v >= 1.0 && v <= f64::from(u32::MAX) {
+                            Ok(v as u32)
+                        } else {
+                            Err(anyhow::anyhow!(
+                                "{file}: parameter `{key}` is {v}, not a whole number of pixels"
+                            ))
+                        }
+                    })
+                    .transpose(),
+            }
+        };
+        let camera_flags = [
+            ("--image-width", source.image_width.is_some()),
+            ("--image-height", source.image_height.is_some()),
+            ("--exposure-us", source.exposure_us.is_some()),
+            ("--pixel-format", source.pixel_format.is_some()),
+        ];
+        if device.is_none()
+            && let Some((flag, _)) = camera_flags.iter().find(|(_, given)| *given)
+        {
+            bail!("{flag} is for a V4L2 camera: give --device too");
+        }
+        let device = match device {
+            Some(path) => Some(LiveCamera {
+                path,
+                width: whole("image_width", source.image_width)?,
+                height: whole("image_height", source.image_height)?,
+                // The camera's own rate unless one is asked for.
+                fps: source.fps.or(p.number("fps")?),
+                exposure_us: source.exposure_us.or(p.number("exposure_us")?),
+                pixel_format: source.pixel_format.clone().or(p.text("pixel_format")?),
+            }),
+            None => None,
+        };
+        if let Some(us) = device.as_ref().and_then(|d| d.exposure_us)
+            && !(us.is_finite() && us > 0.0)
+        {
+            bail!("exposure_us {us}: must be a positive number of microseconds");
         }
         let fps = source.fps.or(p.number("fps")?).unwrap_or(15.0);
         if !(fps.is_finite() && fps > 0.0) {
@@ -527,6 +673,7 @@ impl CameraSettings {
         Ok(Self {
             frames,
             scenario,
+            device,
             fps,
             frame_id: source
                 .frame_id
@@ -569,8 +716,33 @@ impl CameraSettings {
         if let Some(c) = &self.camera {
             out.push(("camera".to_owned(), Param::Text(path(c))));
         }
+        if let Some(d) = &self.device {
+            out.push(("device".to_owned(), Param::Text(d.path.display().to_string())));
+            for (key, v) in [("image_width", d.width), ("image_height", d.height)] {
+                if let Some(v) = v {
+                    out.push((key.to_owned(), Param::Integer(i64::from(v))));
+                }
+            }
+            if let Some(us) = d.exposure_us {
+                out.push(("exposure_us".to_owned(), Param::Double(us)));
+            }
+            if let Some(f) = &d.pixel_format {
+                out.push(("pixel_format".to_owned(), Param::Text(f.clone())));
+            }
+        }
         out
     }
+}
+
+/// A V4L2 camera for the camera node, as asked for.
+#[derive(Debug, Clone, PartialEq)]
+struct LiveCamera {
+    path: PathBuf,
+    width: Option<u32>,
+    height: Option<u32>,
+    fps: Option<f64>,
+    exposure_us: Option<f64>,
+    pixel_format: Option<String>,
 }
 
 #[derive(clap::Args)]
@@ -609,6 +781,8 @@ fn wall_time() -> f64 {
 /// Where the camera node's frames come from.
 enum Frames {
     Files(Vec<PathBuf>),
+    /// A V4L2 camera: endless, paced and stamped by the camera.
+    Live(device::Camera),
     Simulated {
         renderer: Box<vlp_sim::Renderer>,
         frames: Vec<vlp_sim::FrameSpec>,
@@ -622,6 +796,7 @@ enum Frames {
 impl Frames {
     fn len(&self) -> usize {
         match self {
+            Self::Live(_) => 0,
             Self::Files(f) => f.len(),
             Self::Simulated { frames, .. } => frames.len(),
         }
@@ -630,6 +805,7 @@ impl Frames {
     /// Frame `i` and its time from the first, seconds.
     fn get(&mut self, i: usize, fps: f64) -> Result<(vlp_core::Frame, f64)> {
         match self {
+            Self::Live(_) => bail!("a live camera's frames are read with `next`"),
             Self::Files(files) => {
                 let path = files.get(i).context("no such frame")?;
                 Ok((vlp_io::read_frame(path)?, i as f64 / fps))
@@ -656,6 +832,7 @@ impl Frames {
     /// The time of one pass, seconds (the next pass's stamps start after it).
     fn span_s(&self, fps: f64) -> f64 {
         match self {
+            Self::Live(_) => 0.0,
             Self::Files(f) => f.len() as f64 / fps,
             Self::Simulated { frames, .. } => {
                 let (first, last) = (frames.first().map_or(0.0, |f| f.t), frames.last().map_or(0.0, |f| f.t));
@@ -677,8 +854,8 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
         Some(path) => Some(vlp_core::CameraInfo::load(path)?),
         None => None,
     };
-    let mut source = match &args.scenario {
-        Some(name) => {
+    let mut source = match (&args.scenario, &args.device) {
+        (Some(name), _) => {
             let spec = match vlp_sim::builtin(name) {
                 Some(spec) => spec,
                 None if std::path::Path::new(name).exists() => vlp_sim::ScenarioSpec::load(name)?,
@@ -695,7 +872,8 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
                 image: vlp_core::Gray16::new(0, 0),
             }
         }
-        None => {
+        (None, Some(device)) => Frames::Live(device::open(device)?),
+        (None, None) => {
             let mut files = Vec::new();
             for p in &args.frames {
                 files.extend(crate::calibrate::image_files(p)?);
@@ -703,7 +881,7 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
             Frames::Files(files)
         }
     };
-    let node = ctx.node_with_parameters(&net.namespace, CAMERA_NODE, &args.parameters())?;
+    let node = ctx.node_with_parameters(&net.namespace, CAMERA_NODE, &args.parameters(), &[])?;
     let publisher = RosPublisher::<Image>::new(&node, image_topic)?;
     let info_topic = vlp_ros::results::camera_info_topic(image_topic);
     let info_pub = match &camera_file {
@@ -717,50 +895,131 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
     }
     let start = Instant::now();
     let t0 = wall_time();
-    eprintln!(
-        "vlp ros camera: publishing {} frame(s) on {image_topic}, stamps from {t0:.6} s",
-        source.len(),
-    );
-    let (mut sent, mut pass) = (0u64, 0.0);
-    'frames: loop {
-        for i in 0..source.len() {
-            if deadline.is_some_and(|d| Instant::now() >= d) {
-                break 'frames;
+    let publish = |frame: &vlp_core::Frame, stamp_s: f64| -> Result<()> {
+        let header = Header {
+            stamp: Time::from_secs(stamp_s),
+            frame_id: args.frame_id.clone(),
+        };
+        if let (Some(info_pub), Some(cam)) = (&info_pub, &camera_file) {
+            warn(info_pub.publish(&camera_info_message(cam, header.clone())));
+        }
+        publisher.publish(&vlp_ros::image_from_frame(frame, header))?;
+        node.spin_parameters();
+        Ok(())
+    };
+    let mut sent = 0u64;
+    if let Frames::Live(camera) = &mut source {
+        eprintln!("vlp ros camera: publishing {} on {image_topic}", camera.description());
+        while deadline.is_none_or(|d| Instant::now() < d) {
+            if let Some((frame, stamp_s)) = camera.next()? {
+                publish(&frame, stamp_s)?;
+                sent += 1;
             }
-            let (frame, offset_s) = match source.get(i, args.fps) {
-                Ok(f) => f,
-                Err(e) => {
-                    // One unreadable frame is skipped, the stream goes on.
-                    eprintln!("vlp ros camera: frame {i}: {e:#}");
-                    continue;
+        }
+    } else {
+        eprintln!(
+            "vlp ros camera: publishing {} frame(s) on {image_topic}, stamps from {t0:.6} s",
+            source.len(),
+        );
+        let mut pass = 0.0;
+        'frames: loop {
+            for i in 0..source.len() {
+                if deadline.is_some_and(|d| Instant::now() >= d) {
+                    break 'frames;
                 }
-            };
-            let t = pass + offset_s;
-            let due = start + Duration::from_secs_f64(t.max(0.0));
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
+                let (frame, offset_s) = match source.get(i, args.fps) {
+                    Ok(f) => f,
+                    Err(e) => {
+                        // One unreadable frame is skipped, the stream goes on.
+                        eprintln!("vlp ros camera: frame {i}: {e:#}");
+                        continue;
+                    }
+                };
+                let t = pass + offset_s;
+                let due = start + Duration::from_secs_f64(t.max(0.0));
+                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    std::thread::sleep(wait);
+                }
+                publish(&frame, t0 + t)?;
+                sent += 1;
             }
-            let header = Header {
-                stamp: Time::from_secs(t0 + t),
-                frame_id: args.frame_id.clone(),
-            };
-            if let (Some(info_pub), Some(cam)) = (&info_pub, &camera_file) {
-                warn(info_pub.publish(&camera_info_message(cam, header.clone())));
+            if !args.repeat {
+                break;
             }
-            publisher.publish(&vlp_ros::image_from_frame(&frame, header))?;
-            sent += 1;
-            node.spin_parameters();
+            pass += source.span_s(args.fps);
         }
-        if !args.repeat {
-            break;
-        }
-        pass += source.span_s(args.fps);
     }
     eprintln!(
         "vlp ros camera: {sent} frame(s) published on {image_topic} in {:.1} s",
         start.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// The camera node's V4L2 source (feature `v4l2`).
+#[cfg(all(feature = "v4l2", target_os = "linux"))]
+mod device {
+    use anyhow::Result;
+    use vlp_io::v4l2::{CameraConfig, CameraError, V4l2Camera};
+
+    pub struct Camera(V4l2Camera);
+
+    pub fn open(d: &super::LiveCamera) -> Result<Camera> {
+        let config = CameraConfig {
+            width: d.width,
+            height: d.height,
+            fps: d.fps,
+            exposure_us: d.exposure_us,
+            pixel_format: d.pixel_format.clone(),
+            ..CameraConfig::new(&d.path)
+        };
+        Ok(Camera(V4l2Camera::open(&config)?))
+    }
+
+    impl Camera {
+        pub fn description(&self) -> String {
+            format!("{} ({})", self.0.device().display(), self.0.description())
+        }
+
+        /// The next frame and its stamp; `None` for a damaged frame
+        /// (reported and skipped). A device that fails (unplugged) is an
+        /// error: the node ends.
+        pub fn next(&mut self) -> Result<Option<(vlp_core::Frame, f64)>> {
+            match self.0.next_frame() {
+                Ok(frame) => Ok(Some(frame)),
+                Err(e @ CameraError::Frame { .. }) => {
+                    eprintln!("vlp ros camera: {e}");
+                    Ok(None)
+                }
+                Err(e) => Err(e.into()),
+            }
+        }
+    }
+}
+
+/// Without the `v4l2` feature there is no camera to open.
+#[cfg(not(all(feature = "v4l2", target_os = "linux")))]
+mod device {
+    use anyhow::{Result, bail};
+
+    pub enum Camera {}
+
+    pub fn open(d: &super::LiveCamera) -> Result<Camera> {
+        bail!(
+            "--device {}: this vlp was built without V4L2 cameras (build it with `--features v4l2`, Linux only)",
+            d.path.display()
+        )
+    }
+
+    impl Camera {
+        pub fn description(&self) -> String {
+            match *self {}
+        }
+
+        pub fn next(&mut self) -> Result<Option<(vlp_core::Frame, f64)>> {
+            match *self {}
+        }
+    }
 }
 
 /// A message that could not be sent is reported; the node goes on.
@@ -948,6 +1207,8 @@ fn together(args: &RunArgs) -> Result<()> {
 
 /// The locator on `ctx` until `--duration`, or until `stop()`.
 fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop: &dyn Fn() -> bool) -> Result<()> {
+    // The settings as they are now: some may be set while the node runs.
+    let mut args = args.clone();
     let (map, camera) = crate::inputs::MapCamera {
         map: args.map.clone(),
         camera: args.camera.clone(),
@@ -962,18 +1223,11 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
     };
     let locator = crate::inputs::locator(map.clone(), &camera, cfg, args.model.as_deref())?;
     let new_tracker = || TrackingLocator::new(locator.clone(), TrackingConfig::default()).context("tracking settings");
-    let new_filter = || {
-        PoseFilter::new(FilterConfig {
-            accel_sigma: args.accel_sigma,
-            max_bridge_s: args.max_bridge,
-            ..FilterConfig::default()
-        })
-        .context("filter settings")
-    };
+    let new_filter = |args: &LocatorSettings| PoseFilter::new(filter_config(args)).context("filter settings");
     let mut tracking = new_tracker()?;
-    let mut filter = new_filter()?;
+    let mut filter = new_filter(&args)?;
 
-    let node = ctx.node_with_parameters(&cli.net.namespace, LOCATOR_NODE, &args.parameters())?;
+    let node = ctx.node_with_parameters(&cli.net.namespace, LOCATOR_NODE, &args.parameters(), &LOCATOR_SETTABLE)?;
     let images = ImageSubscription::new(&node, &args.image_topic)?;
     let pose_pub = RosPublisher::<PoseWithCovarianceStamped>::new(&node, topics::POSE)?;
     let tf_pub = RosPublisher::<TfMessage>::new(&node, topics::TF)?;
@@ -1039,6 +1293,12 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
             last_lamps = Some(Instant::now());
         }
         node.spin_parameters();
+        if take_parameters(&node, &mut args)
+            && let Err(e) = filter.reconfigure(filter_config(&args))
+        {
+            // The check above refuses what the filter would.
+            eprintln!("vlp ros locator: {e}");
+        }
         let (_, errors) = server.serve(|| match &latest.pose {
             Some((pose, at)) if at.elapsed().as_secs_f64() <= args.max_bridge => GetPoseResponse {
                 ok: true,
@@ -1078,7 +1338,7 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
                 }
             }
             health.odometry = Some(correction.buffer().newest());
-            publish_corrections(correction, last_t, &frames, args, &tf_pub, &mut health);
+            publish_corrections(correction, last_t, &frames, &args, &tf_pub, &mut health);
         }
         // The newest image waiting: a locator that fell behind drops the
         // older ones rather than answering late.
@@ -1106,7 +1366,7 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
         if last_t.is_some_and(|last| t < last) {
             // Time went back (a bag played again, a camera restarted): start over.
             tracking = new_tracker()?;
-            filter = new_filter()?;
+            filter = new_filter(&args)?;
             path.poses.clear();
         }
         last_t = Some(t);
@@ -1160,7 +1420,7 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
         match &mut odometry {
             Some((_, correction)) => {
                 correction.pose(t, Rigid::from_position_yaw(report.position, report.yaw));
-                publish_corrections(correction, Some(t), &frames, args, &tf_pub, &mut health);
+                publish_corrections(correction, Some(t), &frames, &args, &tf_pub, &mut health);
             }
             None => warn(tf_pub.publish(&report.tf_message(&frames))),
         }
@@ -1347,6 +1607,75 @@ mod tests {
         let none = "vlp_camera:\n  ros__parameters:\n    fps: 5\n";
         let err = camera_settings(none, &[]).unwrap_err().to_string();
         assert!(err.contains("no frames"), "{err}");
+    }
+
+    #[test]
+    fn a_v4l2_camera_from_the_file_or_the_flags() {
+        let file = "vlp_camera:\n  ros__parameters:\n    device: /dev/video3\n    image_width: 1280\n\
+                    \x20   image_height: 960\n    exposure_us: 100.0\n    pixel_format: GREY\n";
+        let s = camera_settings(file, &[]).unwrap();
+        let d = s.device.clone().unwrap();
+        assert_eq!(
+            d.path,
+            PathBuf::from("/dev/video3"),
+            "a device path is not relative to the file"
+        );
+        assert_eq!((d.width, d.height, d.fps), (Some(1280), Some(960), None));
+        assert_eq!((d.exposure_us, d.pixel_format.as_deref()), (Some(100.0), Some("GREY")));
+        let p = s.parameters();
+        assert!(p.contains(&("image_width".to_owned(), Param::Integer(1280))), "{p:?}");
+        assert!(
+            p.contains(&("device".to_owned(), Param::Text("/dev/video3".into()))),
+            "{p:?}"
+        );
+        // Flags win, and a device on the command line replaces the file's.
+        let s = camera_settings(file, &["--device", "/dev/video0", "--fps", "30", "--exposure-us", "50"]).unwrap();
+        let d = s.device.unwrap();
+        assert_eq!(
+            (d.path, d.fps, d.exposure_us),
+            (PathBuf::from("/dev/video0"), Some(30.0), Some(50.0))
+        );
+        // Frames and a device are one source too many; sizes are whole.
+        let both = "vlp_camera:\n  ros__parameters:\n    device: /dev/video3\n    frames: a.png\n";
+        let err = camera_settings(both, &[]).unwrap_err().to_string();
+        assert!(err.contains("give one of frames, a scenario and a device"), "{err}");
+        let half = "vlp_camera:\n  ros__parameters:\n    device: /dev/video3\n    image_width: 640.5\n";
+        let err = camera_settings(half, &[]).unwrap_err().to_string();
+        assert!(err.contains("`image_width` is 640.5, not a whole number"), "{err}");
+        let dark = "vlp_camera:\n  ros__parameters:\n    device: /dev/video3\n    exposure_us: -1.0\n";
+        let err = camera_settings(dark, &[]).unwrap_err().to_string();
+        assert!(err.contains("exposure_us -1"), "{err}");
+        let cli = CameraCli::try_parse_from(["vlp", "a.png", "--image-width", "640"]).unwrap();
+        let err = CameraSettings::resolve(&cli.source, None, "/", None, None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("--image-width is for a V4L2 camera: give --device too"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_camera_that_cannot_be_opened_is_named() {
+        let d = LiveCamera {
+            path: PathBuf::from("/dev/null"),
+            width: None,
+            height: None,
+            fps: None,
+            exposure_us: None,
+            pixel_format: None,
+        };
+        let Err(err) = device::open(&d) else {
+            panic!("/dev/null opened as a camera")
+        };
+        let err = format!("{err:#}");
+        #[cfg(all(feature = "v4l2", target_os = "linux"))]
+        assert!(err.starts_with("/dev/null: cannot"), "{err}");
+        #[cfg(not(all(feature = "v4l2", target_os = "linux")))]
+        assert!(
+            err.starts_with("--device /dev/null: this vlp was built without V4L2"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! `vlp track`: a frame sequence located and filtered over time (contract
-//! §6). Frames are read and decoded in parallel, a chunk at a time, then
-//! tracked, solved and filtered in order (the lamps' windows followed from
+//! §6). Frames are read and decoded on worker threads, a few at a time
+//! ([`crate::stream`]), while the ones before them are tracked, solved and
+//! filtered in order (the lamps' windows followed from
 //! frame to frame, [`vlp_pipeline::TrackingLocator`]): memory does not grow
 //! with the sequence. `--no-roi-tracking` searches every frame whole
 //! instead (in parallel, as `vlp locate` does). The frames come from image
@@ -13,7 +14,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use nalgebra::Vector3;
-use rayon::prelude::*;
 use serde_json::json;
 use vlp_core::Frame;
 use vlp_pipeline::{CameraMotion, FrameMode, LocateError, Located, LocatorConfig, TrackingConfig, TrackingLocator};
@@ -154,7 +154,7 @@ fn jobs(args: &Args) -> Result<Box<dyn Iterator<Item = Job>>> {
 
 pub fn run(args: &Args) -> Result<()> {
     let (map, camera) = args.files.load()?;
-    let mut source = jobs(args)?;
+    let source = jobs(args)?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
     let mut reporter = Reporter::new(&cfg);
@@ -184,58 +184,47 @@ pub fn run(args: &Args) -> Result<()> {
         ..FilterConfig::default()
     })
     .context("filter settings")?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.jobs.unwrap_or(0))
-        .build()
-        .context("cannot start worker threads")?;
-    let chunk = 4 * pool.current_num_threads().max(1);
-    let stdout = std::io::stdout();
+    let workers = crate::stream::workers(args.jobs);
+    let whole = args.no_roi_tracking;
+    // A worker's own locator only where it searches frames; decoding alone
+    // needs none (a clone is megabytes).
+    let worker_locator = whole.then(|| tracking.locator().clone());
+    let mut out = std::io::stdout().lock();
     let start = Instant::now();
     let (mut frames, mut measured, mut predicted, mut tracked) = (0usize, 0usize, 0usize, 0usize);
-    loop {
-        let batch: Vec<Job> = source.by_ref().take(chunk).collect();
-        if batch.is_empty() {
-            break;
-        }
-        frames += batch.len();
+    crate::stream::ordered(
+        source,
+        workers,
+        || worker_locator.clone(),
         // Reading and decoding (and, without ROI tracking, searching) the
-        // frames: independent, in parallel.
-        let whole = args.no_roi_tracking;
-        let read: Vec<Result<Input, String>> = pool.install(|| {
-            batch
-                .par_iter()
-                .map_init(
-                    // A worker's own locator only where it searches frames;
-                    // decoding alone needs none (a clone is megabytes).
-                    || whole.then(|| tracking.locator().clone()),
-                    |loc, job| {
-                        let t0 = Instant::now();
-                        let frame = match &job.load {
-                            Load::File(path) => vlp_io::read_frame(path).map_err(|e| e.to_string())?,
-                            Load::Message(m) => m.decode().map_err(|e| e.to_string())?,
-                            Load::Bad(e) => return Err(e.clone()),
-                        };
-                        match loc {
-                            Some(loc) => {
-                                let d = loc.detect(&frame).map_err(|e| e.to_string())?;
-                                Ok(Input::Detected(d, t0.elapsed()))
-                            }
-                            None => Ok(Input::Frame(frame)),
-                        }
-                    },
-                )
-                .collect()
-        });
+        // frames: independent, on the workers.
+        |loc, job| -> Result<Input, String> {
+            let t0 = Instant::now();
+            let frame = match &job.load {
+                Load::File(path) => vlp_io::read_frame(path).map_err(|e| e.to_string())?,
+                Load::Message(m) => m.decode().map_err(|e| e.to_string())?,
+                Load::Bad(e) => return Err(e.clone()),
+            };
+            match loc {
+                Some(loc) => {
+                    let d = loc.detect(&frame).map_err(|e| e.to_string())?;
+                    Ok(Input::Detected(d, t0.elapsed()))
+                }
+                None => Ok(Input::Frame(frame)),
+            }
+        },
         // Solving and filtering: in order, each frame with the motion the
         // filter predicts for it.
-        let mut out = stdout.lock();
-        for (job, input) in batch.iter().zip(read) {
+        |job, input| {
+            frames += 1;
+            let input = input.and_then(|r| r);
             let (image, t) = (&job.name, job.t);
             if let Load::Bad(e) = &job.load {
                 // No time, no pixels: reported, and the filter left alone.
                 writeln!(out, "{}", json!({"image": image, "ok": false, "error": e}))
+                    .and_then(|()| out.flush())
                     .context("cannot write to stdout")?;
-                continue;
+                return Ok(());
             }
             tracking.locator_mut().set_motion(motion_at(&filter, t));
             let located: Result<Located, String> = match input {
@@ -293,10 +282,12 @@ pub fn run(args: &Args) -> Result<()> {
                     json!({"image": image, "ok": false, "t": t, "error": error})
                 }
             };
-            writeln!(out, "{line}").context("cannot write to stdout")?;
-        }
-        out.flush().context("cannot write to stdout")?;
-    }
+            writeln!(out, "{line}")
+                .and_then(|()| out.flush())
+                .context("cannot write to stdout")?;
+            Ok(())
+        },
+    )?;
     if let Some(bag) = results {
         bag.finish()?;
     }

@@ -211,13 +211,32 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
         parameters["camera"].as_str().unwrap().ends_with("drive/camera.yaml"),
         "{parameters}"
     );
-    // A `ros2 param set` is refused, with the reason.
+    // `ros2 param set`: a settable parameter takes a good value while the
+    // node runs; a read-only one and a value out of range are refused, each
+    // with its reason.
     let set = &lines
         .iter()
         .find(|l| l.get("set_parameters").is_some())
         .unwrap_or_else(|| panic!("no answer to set_parameters: {lines:?}"))["set_parameters"];
-    assert_eq!(set[0]["successful"], false, "{set}");
-    assert!(set[0]["reason"].as_str().unwrap().contains("read-only"), "{set}");
+    assert_eq!(set[0]["name"], "hazard_radius", "{set}");
+    assert_eq!(set[0]["successful"], true, "{set}");
+    assert_eq!(set[1]["successful"], false, "{set}");
+    assert!(set[1]["reason"].as_str().unwrap().contains("read-only"), "{set}");
+    assert_eq!(set[2]["successful"], false, "{set}");
+    assert!(
+        set[2]["reason"].as_str().unwrap().contains("not a positive number"),
+        "{set}"
+    );
+    let after = &lines
+        .iter()
+        .find(|l| l.get("parameters_after").is_some())
+        .unwrap_or_else(|| panic!("no parameters after the set: {lines:?}"))["parameters_after"];
+    assert_eq!(after["hazard_radius"], 0.5, "{after}");
+    assert_eq!(after["map_frame"], "map", "{after}");
+    assert_eq!(after["max_bridge"], 0.9, "{after}");
+    // The node's loop took the new value (and only that one).
+    assert!(log.contains("parameter hazard_radius set to 0.5 (was 3)"), "{log}");
+    assert!(!log.contains("parameter max_bridge set"), "{log}");
     // The graph as a C++ node sees it: the peer listened only on each
     // type's exact Jazzy hash, so every topic that brought messages keyed
     // them with the right hash; the tokens put the entities in one node.

@@ -1,6 +1,7 @@
 //! Camera images between ROS messages and vlp frames.
 
-use vlp_core::{Frame, Image as Gray};
+use vlp_core::Frame;
+use vlp_io::raw::PixelLayout;
 
 use crate::msg::{CompressedImage, Header, Image};
 
@@ -9,7 +10,7 @@ use crate::msg::{CompressedImage, Header, Image};
 pub enum ImageMsgError {
     /// An encoding vlp does not read.
     #[error(
-        "encoding `{0}` is not read (mono8, 8UC1, mono16, 16UC1, rgb8, bgr8, rgba8, bgra8 are; debayer the image first)"
+        "encoding `{0}` is not read (mono8, 8UC1, mono16, 16UC1, rgb8, bgr8, rgba8, bgra8, yuv422, yuv422_yuy2 are; debayer the image first)"
     )]
     Encoding(String),
     /// Sizes that do not add up.
@@ -26,70 +27,32 @@ pub enum ImageMsgError {
 }
 
 /// The frame an `Image` message holds: grayscale as it is, colour as its
-/// luminance (Rec. 709 weights, as for colour image files).
+/// luminance (Rec. 709 weights, as for colour image files), 4:2:2 YUV as
+/// its Y ([`vlp_io::raw`]).
 pub fn frame_from_image(msg: &Image) -> Result<Frame, ImageMsgError> {
-    let (w, h) = (msg.width as usize, msg.height as usize);
-    let (channels, depth) = match msg.encoding.as_str() {
-        "mono8" | "8UC1" => (1, 1),
-        "mono16" | "16UC1" => (1, 2),
-        "rgb8" | "bgr8" | "8UC3" => (3, 1),
-        "rgba8" | "bgra8" | "8UC4" => (4, 1),
+    let layout = match msg.encoding.as_str() {
+        "mono8" | "8UC1" => PixelLayout::Gray8,
+        "mono16" | "16UC1" => PixelLayout::Gray16 {
+            big_endian: msg.is_bigendian != 0,
+            bits: 16,
+        },
+        "rgb8" | "8UC3" => PixelLayout::Colour8 {
+            bgr: false,
+            channels: 3,
+        },
+        "bgr8" => PixelLayout::Colour8 { bgr: true, channels: 3 },
+        "rgba8" | "8UC4" => PixelLayout::Colour8 {
+            bgr: false,
+            channels: 4,
+        },
+        "bgra8" => PixelLayout::Colour8 { bgr: true, channels: 4 },
+        // ROS's names: `yuv422` is UYVY, `yuv422_yuy2` YUYV.
+        "yuv422" | "uyvy" => PixelLayout::Uyvy,
+        "yuv422_yuy2" | "yuyv" => PixelLayout::Yuyv,
         other => return Err(ImageMsgError::Encoding(other.to_owned())),
     };
-    if w == 0 || h == 0 {
-        return Err(ImageMsgError::Size(format!("image is {w}x{h}")));
-    }
-    let row = w * channels * depth;
-    let step = msg.step as usize;
-    if step < row {
-        return Err(ImageMsgError::Size(format!(
-            "step {step} is shorter than a row of {w} {} pixels ({row} bytes)",
-            msg.encoding
-        )));
-    }
-    let needed = step * (h - 1) + row;
-    if msg.data.len() < needed {
-        return Err(ImageMsgError::Size(format!(
-            "{} bytes of data for {h} rows of step {step} ({needed} needed)",
-            msg.data.len()
-        )));
-    }
-    let rows = (0..h).map(|y| &msg.data[y * step..y * step + row]);
-    let size_err = |e: vlp_core::image::SizeError| ImageMsgError::Size(e.to_string());
-    let frame = match (channels, depth) {
-        (1, 1) => {
-            let mut px = Vec::with_capacity(w * h);
-            rows.for_each(|r| px.extend_from_slice(r));
-            Frame::Gray8(Gray::from_vec(msg.width, msg.height, px).map_err(size_err)?)
-        }
-        (1, _) => {
-            let big = msg.is_bigendian != 0;
-            let mut px = Vec::with_capacity(w * h);
-            for r in rows {
-                px.extend(r.chunks_exact(2).map(|b| {
-                    if big {
-                        u16::from_be_bytes([b[0], b[1]])
-                    } else {
-                        u16::from_le_bytes([b[0], b[1]])
-                    }
-                }));
-            }
-            Frame::Gray16(Gray::from_vec(msg.width, msg.height, px).map_err(size_err)?)
-        }
-        (c, _) => {
-            let bgr = msg.encoding.starts_with("bgr");
-            let mut px = Vec::with_capacity(w * h);
-            for r in rows {
-                px.extend(r.chunks_exact(c).map(|p| {
-                    let (red, blue) = if bgr { (p[2], p[0]) } else { (p[0], p[2]) };
-                    let y = 0.2126 * f32::from(red) + 0.7152 * f32::from(p[1]) + 0.0722 * f32::from(blue);
-                    y.round().clamp(0.0, 255.0) as u8
-                }));
-            }
-            Frame::Gray8(Gray::from_vec(msg.width, msg.height, px).map_err(size_err)?)
-        }
-    };
-    Ok(frame)
+    vlp_io::raw::frame_from_raw(layout, msg.width, msg.height, msg.step as usize, &msg.data)
+        .map_err(|e| ImageMsgError::Size(format!("{e} (step {}, encoding {})", msg.step, msg.encoding)))
 }
 
 /// The frame a `CompressedImage` holds (PNG, JPEG, TIFF or PGM bytes;
@@ -129,6 +92,7 @@ pub fn image_from_frame(frame: &Frame, header: Header) -> Image {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
+    use vlp_core::Image as Gray;
 
     fn msg(encoding: &str, w: u32, h: u32, step: u32, data: Vec<u8>) -> Image {
         Image {
@@ -170,6 +134,9 @@ mod tests {
         };
         assert_eq!(a.as_slice(), &[54]);
         assert_eq!(b.as_slice(), &[54]);
+        let yuv = frame_from_image(&msg("yuv422", 2, 1, 4, vec![128, 7, 128, 9])).unwrap();
+        let Frame::Gray8(y) = yuv else { panic!("not 8-bit") };
+        assert_eq!(y.as_slice(), &[7, 9]);
     }
 
     #[test]

@@ -125,19 +125,22 @@ pub struct RosContext {
 impl RosContext {
     /// A node `name` in `namespace`.
     pub fn node(&self, namespace: &str, name: &str) -> Result<RosNode, LiveError> {
-        self.node_with_parameters(namespace, name, &[])
+        self.node_with_parameters(namespace, name, &[], &[])
     }
 
     /// A node `name` in `namespace` that shows `parameters` through the
-    /// ROS 2 parameter services (`ros2 param list`, `get`, `describe`).
-    /// They are read-only: a request to set one is refused with the reason,
-    /// as the node's settings are fixed at start. Call
-    /// [`RosNode::spin_parameters`] from the node's loop.
+    /// ROS 2 parameter services (`ros2 param list`, `get`, `describe`,
+    /// `set`). Those named in `settable` may be set while the node runs
+    /// (the same type, a value their check passes; read the current one
+    /// with [`RosNode::parameter`]); the others are read-only: a request to
+    /// set one is refused with the reason, as they are fixed at start.
+    /// Call [`RosNode::spin_parameters`] from the node's loop.
     pub fn node_with_parameters(
         &self,
         namespace: &str,
         name: &str,
         parameters: &[(String, Param)],
+        settable: &[Settable],
     ) -> Result<RosNode, LiveError> {
         let node_name = NodeName::new(namespace, name)
             .map_err(|e| setup(format!("node name {namespace}/{name}"))(e.to_string()))?;
@@ -146,10 +149,21 @@ impl RosContext {
             options = options.declare_parameter(key, value.to_ros());
         }
         // The validator also sees the declared values as the node is made:
-        // those pass, any other value for one of them is refused.
-        let fixed: Vec<(String, ros2_client::ParameterValue)> =
-            parameters.iter().map(|(k, v)| (k.clone(), v.to_ros())).collect();
+        // those pass, any other value for a read-only one is refused. The
+        // store itself refuses a change of type.
+        let fixed: Vec<(String, ros2_client::ParameterValue)> = parameters
+            .iter()
+            .filter(|(k, _)| !settable.iter().any(|s| s.name == k))
+            .map(|(k, v)| (k.clone(), v.to_ros()))
+            .collect();
+        let checks: Vec<Settable> = settable.to_vec();
         options = options.parameter_validator(Box::new(move |name, value| {
+            if let Some(s) = checks.iter().find(|s| s.name == name) {
+                return match Param::from_ros(value) {
+                    Some(p) => (s.check)(&p).map_err(|why| format!("{name}: {why}")),
+                    None => Err(format!("{name}: a value of a type vlp does not use")),
+                };
+            }
             match fixed.iter().find(|(k, _)| k == name) {
                 Some((_, v)) if v != value => Err(format!("{name} is read-only: restart the node with the new value")),
                 _ => Ok(()),
@@ -199,7 +213,31 @@ pub enum Param {
     TextArray(Vec<String>),
 }
 
+/// A parameter that may be set while its node runs, with the check a new
+/// value must pass (its reason is the refusal's).
+#[derive(Debug, Clone, Copy)]
+pub struct Settable {
+    /// The parameter's name.
+    pub name: &'static str,
+    /// Whether a value is acceptable.
+    pub check: fn(&Param) -> Result<(), String>,
+}
+
 impl Param {
+    /// The value as vlp's type, `None` for the types vlp does not use.
+    fn from_ros(value: &ros2_client::ParameterValue) -> Option<Self> {
+        use ros2_client::ParameterValue as V;
+        Some(match value {
+            V::Boolean(b) => Self::Bool(*b),
+            V::Integer(i) => Self::Integer(*i),
+            V::Double(d) => Self::Double(*d),
+            V::String(s) => Self::Text(s.clone()),
+            V::DoubleArray(a) => Self::DoubleArray(a.clone()),
+            V::StringArray(a) => Self::TextArray(a.clone()),
+            _ => return None,
+        })
+    }
+
     fn to_ros(&self) -> ros2_client::ParameterValue {
         use ros2_client::ParameterValue as V;
         match self {
@@ -269,6 +307,12 @@ impl RosNode {
                 "a ROS name is /-separated parts of letters, digits and _, each not starting with a digit".into(),
             ))
         }
+    }
+
+    /// A parameter's current value (after any `ros2 param set`).
+    pub fn parameter(&self, name: &str) -> Option<Param> {
+        let server = self.node.parameter_server()?;
+        Param::from_ros(&server.get_parameter(name)?)
     }
 
     /// Answers the parameter requests waiting (never blocks).

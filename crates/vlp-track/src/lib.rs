@@ -134,6 +134,30 @@ fn wrap_state(x: &mut Vector6<f64>) {
 impl PoseFilter {
     /// Validates the settings.
     pub fn new(cfg: FilterConfig) -> Result<Self, ConfigError> {
+        Self::validate(&cfg)?;
+        Ok(Self {
+            cfg,
+            state: None,
+            last_measured_t: f64::NEG_INFINITY,
+            rejected: Vec::new(),
+        })
+    }
+
+    /// New settings from the next frame on (a node's parameters set while
+    /// it runs), keeping the track: the state and its covariance stay, the
+    /// motion model and the limits change.
+    pub fn reconfigure(&mut self, cfg: FilterConfig) -> Result<(), ConfigError> {
+        Self::validate(&cfg)?;
+        self.cfg = cfg;
+        Ok(())
+    }
+
+    /// The settings in use.
+    pub fn config(&self) -> &FilterConfig {
+        &self.cfg
+    }
+
+    fn validate(cfg: &FilterConfig) -> Result<(), ConfigError> {
         for (field, v) in [
             ("accel_sigma", cfg.accel_sigma),
             ("yaw_accel_sigma", cfg.yaw_accel_sigma),
@@ -146,12 +170,7 @@ impl PoseFilter {
                 return Err(ConfigError { field, value: v });
             }
         }
-        Ok(Self {
-            cfg,
-            state: None,
-            last_measured_t: f64::NEG_INFINITY,
-            rejected: Vec::new(),
-        })
+        Ok(())
     }
 
     /// The state predicted to `t` (without changing the filter), for
@@ -351,5 +370,29 @@ mod tests {
             })
             .is_err()
         );
+    }
+
+    #[test]
+    fn settings_changed_on_the_way_keep_the_track_and_take_effect() {
+        let mut f = PoseFilter::new(FilterConfig::default()).unwrap();
+        for k in 0..10 {
+            f.process(f64::from(k) * 0.1, Some(&m(1.0, 1.0, 0.0, 0.002))).unwrap();
+        }
+        // A shorter bridge: 0.5 s without a measurement is now too long.
+        let shorter = FilterConfig {
+            max_bridge_s: 0.3,
+            ..FilterConfig::default()
+        };
+        f.reconfigure(shorter).unwrap();
+        assert_eq!(f.config(), &shorter);
+        assert_eq!(f.process(1.1, None).unwrap().source, Source::Predicted);
+        assert!(matches!(f.process(1.4, None), Err(TrackError::Lost(..))));
+        // A bad setting is refused and the old ones stay.
+        let bad = FilterConfig {
+            accel_sigma: 0.0,
+            ..FilterConfig::default()
+        };
+        assert_eq!(f.reconfigure(bad).unwrap_err().field, "accel_sigma");
+        assert_eq!(f.config(), &shorter);
     }
 }

@@ -275,22 +275,39 @@ def main():
         fields = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value"}
         emit({"parameters": {
             n: getattr(v, fields[v.type]) if v.type in fields else None for n, v in zip(names, values)}})
-    # `ros2 param set /vlp_locator max_bridge 5.0`: refused, with the reason.
+    # `ros2 param set /vlp_locator ...`, three at once: a settable one to a
+    # good value (taken), a read-only one (refused) and a settable one out
+    # of range (refused), each with its result.
     T = store.types
-    value = T["rcl_interfaces/msg/ParameterValue"](
-        type=3, bool_value=False, integer_value=0, double_value=5.0, string_value="",
-        byte_array_value=np.zeros(0, dtype=np.uint8), bool_array_value=np.zeros(0, dtype=np.bool_), integer_array_value=np.zeros(0, dtype=np.int64),
-        double_array_value=np.zeros(0, dtype=np.float64), string_array_value=[])
+
+    def value(kind, double=0.0, text=""):
+        return T["rcl_interfaces/msg/ParameterValue"](
+            type=kind, bool_value=False, integer_value=0, double_value=double, string_value=text,
+            byte_array_value=np.zeros(0, dtype=np.uint8), bool_array_value=np.zeros(0, dtype=np.bool_),
+            integer_array_value=np.zeros(0, dtype=np.int64),
+            double_array_value=np.zeros(0, dtype=np.float64), string_array_value=[])
+    sets = [("hazard_radius", value(3, double=0.5)), ("map_frame", value(4, text="elsewhere")),
+            ("max_bridge", value(3, double=-1.0))]
     request = store.serialize_cdr(
-        T["vlp_test/msg/Set"](parameters=[T["rcl_interfaces/msg/Parameter"](name="max_bridge", value=value)]),
+        T["vlp_test/msg/Set"](parameters=[T["rcl_interfaces/msg/Parameter"](name=n, value=v) for n, v in sets]),
         "vlp_test/msg/Set")
     attachment = struct.pack("<qq", 3, time.time_ns()) + bytes([16]) + bytes(range(16))
     for reply in session.get(key("/vlp_locator/set_parameters", "rcl_interfaces/srv/SetParameters", set_parameters),
                              payload=bytes(request), attachment=attachment, timeout=5.0):
         if reply.ok is not None:
             results = store.deserialize_cdr(bytes(reply.ok.payload.to_bytes()), "vlp_test/msg/SetResults").results
-            emit({"set_parameters": [{"successful": bool(r.successful), "reason": r.reason}
-                                                 for r in results]})
+            emit({"set_parameters": [{"name": n, "successful": bool(r.successful), "reason": r.reason}
+                                     for (n, _), r in zip(sets, results)]})
+    # And `ros2 param get` again: the new value, the others as they were.
+    names = ["hazard_radius", "map_frame", "max_bridge"]
+    request = store.serialize_cdr(store.types["vlp_test/msg/Names"](names=names), "vlp_test/msg/Names")
+    attachment = struct.pack("<qq", 4, time.time_ns()) + bytes([16]) + bytes(range(16))
+    for reply in session.get(key("/vlp_locator/get_parameters", "rcl_interfaces/srv/GetParameters", get_parameters),
+                             payload=bytes(request), attachment=attachment, timeout=5.0):
+        if reply.ok is not None:
+            values = store.deserialize_cdr(bytes(reply.ok.payload.to_bytes()), "vlp_test/msg/Values").values
+            emit({"parameters_after": {
+                n: getattr(v, fields[v.type]) if v.type in fields else None for n, v in zip(names, values)}})
     time.sleep(1)
     tokens = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/0/**", timeout=3.0) if r.ok is not None]
     with lock:

@@ -1,0 +1,208 @@
+//! Frames processed in parallel and handed on in their order, as a stream.
+//!
+//! `vlp locate` and `vlp track` read, decode (and search) frames on worker
+//! threads and write (or track) them in input order on the calling thread.
+//! Each worker takes the next frame as soon as it is free, and the caller
+//! takes each result as soon as the ones before it are in: no batch waits
+//! for its slowest frame, and the caller's in-order work overlaps the
+//! workers' decoding. At most `window` frames are in flight, so memory does
+//! not grow with the stream.
+
+use std::collections::BTreeMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::{Mutex, mpsc};
+
+use anyhow::Result;
+
+/// Runs `work` on each item of `source` on `workers` threads (each with its
+/// own state from `init`) and gives each item with its result to `consume`
+/// on the calling thread, in the source's order. A `work` that panics gives
+/// that item an `Err` with the panic's message (its worker starts again
+/// from `init`), so one frame cannot stop the stream. An error from
+/// `consume` stops it: the frames in flight are finished and dropped.
+pub fn ordered<S, T, W>(
+    source: impl Iterator<Item = S>,
+    workers: usize,
+    init: impl Fn() -> W + Sync,
+    work: impl Fn(&mut W, &S) -> T + Sync,
+    mut consume: impl FnMut(S, Result<T, String>) -> Result<()>,
+) -> Result<()>
+where
+    S: Send,
+    T: Send,
+{
+    let workers = workers.max(1);
+    let window = 4 * workers;
+    let (job_tx, job_rx) = mpsc::channel::<(usize, S)>();
+    let job_rx = Mutex::new(job_rx);
+    let (done_tx, done_rx) = mpsc::channel::<(usize, S, Result<T, String>)>();
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            let done_tx = done_tx.clone();
+            let (job_rx, init, work) = (&job_rx, &init, &work);
+            scope.spawn(move || {
+                let mut state = init();
+                loop {
+                    // The lock is held only while waiting for the next job.
+                    let next = match job_rx.lock() {
+                        Ok(rx) => rx.recv(),
+                        Err(_) => return,
+                    };
+                    let Ok((i, item)) = next else { return };
+                    let result = catch_unwind(AssertUnwindSafe(|| work(&mut state, &item))).map_err(|panic| {
+                        // The state may be half-updated: start it again.
+                        state = init();
+                        let why = panic
+                            .downcast_ref::<&str>()
+                            .map(|s| s.to_string())
+                            .or_else(|| panic.downcast_ref::<String>().cloned())
+                            .unwrap_or_else(|| "no message".into());
+                        format!("internal error (a bug: please report it): the worker panicked: {why}")
+                    });
+                    if done_tx.send((i, item, result)).is_err() {
+                        return;
+                    }
+                }
+            });
+        }
+        drop(done_tx);
+        let mut source = source.fuse();
+        let mut waiting = BTreeMap::new();
+        let (mut sent, mut next) = (0usize, 0usize);
+        let outcome = loop {
+            while sent - next < window {
+                let Some(item) = source.next() else { break };
+                if job_tx.send((sent, item)).is_err() {
+                    break;
+                }
+                sent += 1;
+            }
+            if next == sent {
+                break Ok(());
+            }
+            let Ok((i, item, result)) = done_rx.recv() else {
+                break Err(anyhow::anyhow!("the worker threads stopped"));
+            };
+            waiting.insert(i, (item, result));
+            let mut failed = None;
+            while let Some((item, result)) = waiting.remove(&next) {
+                next += 1;
+                if let Err(e) = consume(item, result) {
+                    failed = Some(e);
+                    break;
+                }
+            }
+            if let Some(e) = failed {
+                break Err(e);
+            }
+        };
+        // Closing the job channel lets the workers finish.
+        drop(job_tx);
+        outcome
+    })
+}
+
+/// The number of worker threads: `jobs`, or all cores when it is `None`
+/// or 0.
+pub fn workers(jobs: Option<usize>) -> usize {
+    match jobs {
+        Some(n) if n > 0 => n,
+        _ => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use anyhow::bail;
+
+    #[test]
+    fn results_come_in_the_source_order_whatever_the_workers_take() {
+        for workers in [1, 2, 3, 8] {
+            let mut seen = Vec::new();
+            ordered(
+                0..200u64,
+                workers,
+                || (),
+                |_, &i| {
+                    // Uneven work, so that results finish out of order.
+                    std::thread::sleep(std::time::Duration::from_micros((i * 7919) % 13 * 50));
+                    i * i
+                },
+                |i, r| {
+                    seen.push((i, r.unwrap()));
+                    Ok(())
+                },
+            )
+            .unwrap();
+            assert_eq!(
+                seen,
+                (0..200u64).map(|i| (i, i * i)).collect::<Vec<_>>(),
+                "{workers} workers"
+            );
+        }
+    }
+
+    #[test]
+    fn a_panicking_item_is_an_error_and_the_stream_goes_on() {
+        let mut seen = Vec::new();
+        // The panic's message on stderr is expected here.
+        ordered(
+            0..20u32,
+            2,
+            || 0u32,
+            |calls, &i| {
+                *calls += 1;
+                assert!(i != 7, "item seven");
+                i
+            },
+            |i, r| {
+                seen.push((i, r.map_err(|e| e.contains("item seven"))));
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!(seen.len(), 20);
+        for (i, r) in seen {
+            assert_eq!(r, if i == 7 { Err(true) } else { Ok(i) });
+        }
+    }
+
+    #[test]
+    fn an_error_of_the_consumer_stops_the_stream_and_is_returned() {
+        let mut taken = 0;
+        let outcome = ordered(
+            0..1_000_000u32,
+            2,
+            || (),
+            |_, &i| i,
+            |i, _| {
+                taken += 1;
+                if i == 10 { bail!("stdout closed") } else { Ok(()) }
+            },
+        );
+        assert_eq!(outcome.unwrap_err().to_string(), "stdout closed");
+        assert_eq!(taken, 11);
+    }
+
+    #[test]
+    fn no_more_than_the_window_is_in_flight() {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let started = AtomicUsize::new(0);
+        let mut worst = 0;
+        ordered(
+            0..500usize,
+            3,
+            || (),
+            |_, _| started.fetch_add(1, Ordering::SeqCst),
+            |i, _| {
+                // Items started but not yet consumed (this one included).
+                worst = worst.max(started.load(Ordering::SeqCst) - i);
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert!(worst <= 12, "{worst} in flight for a window of 12");
+    }
+}

@@ -1,0 +1,399 @@
+//! Frames from a Linux camera through V4L2 (feature `v4l2`; `linuxvideo`,
+//! which calls the kernel's ioctls directly: no C library, no bindgen).
+//!
+//! Conventions: a frame is stamped with the host's wall clock (seconds
+//! since the Unix epoch) when the driver hands it over, so the stamp is
+//! late by the driver's latency (about one frame time on USB cameras):
+//! `linuxvideo` does not give the driver's own timestamp. Pixel formats
+//! are read as [`crate::raw`] says (grayscale keeps its depth, colour and
+//! YUV become luminance); MJPEG and JPEG frames are decoded.
+//!
+//! Rolling-shutter positioning needs the stripes: a short, fixed exposure
+//! (tens of microseconds, the seed's camera used 1/10000 s) and no
+//! automatic exposure. `exposure_us` sets both; without it the camera keeps
+//! what it has, and a camera on automatic exposure will wash the stripes
+//! out.
+
+use std::path::{Path, PathBuf};
+
+use linuxvideo::controls::Cid;
+use linuxvideo::format::{Format, PixFormat, PixelFormat};
+use linuxvideo::stream::ReadStream;
+use linuxvideo::{BufType, CapabilityFlags, Device, Fract};
+
+use crate::raw::{PixelLayout, RawFrameError, frame_from_raw};
+use crate::{Frame, ImageError};
+
+/// What to ask of the camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    /// The device, e.g. `/dev/video0`.
+    pub device: PathBuf,
+    /// Frame width in pixels (the device's current one when `None`).
+    pub width: Option<u32>,
+    /// Frame height in pixels (the device's current one when `None`).
+    pub height: Option<u32>,
+    /// Frames per second (the device's current rate when `None`).
+    pub fps: Option<f64>,
+    /// A fixed exposure in microseconds, automatic exposure off (the
+    /// device's setting kept when `None`).
+    pub exposure_us: Option<f64>,
+    /// The pixel format's fourcc, e.g. `GREY` (the first of
+    /// [`PREFERRED_FORMATS`] the device offers when `None`).
+    pub pixel_format: Option<String>,
+}
+
+impl CameraConfig {
+    /// The device with its current size, rate and exposure.
+    pub fn new(device: impl Into<PathBuf>) -> Self {
+        Self {
+            device: device.into(),
+            width: None,
+            height: None,
+            fps: None,
+            exposure_us: None,
+            pixel_format: None,
+        }
+    }
+}
+
+/// The pixel formats read, in the order they are chosen when the device
+/// offers several: luminance first (no conversion, and 8-bit as the seed's
+/// camera), then deeper luminance, YUV's Y, colour, and compressed last
+/// (JPEG's blocks blur the stripes).
+pub const PREFERRED_FORMATS: [&str; 10] = [
+    "GREY", "Y10 ", "Y12 ", "Y16 ", "YUYV", "UYVY", "RGB3", "BGR3", "MJPG", "JPEG",
+];
+
+/// How a fourcc's frames are read.
+fn layout_of(fourcc: &str) -> Option<Layout> {
+    let gray16 = |bits| {
+        Layout::Raw(PixelLayout::Gray16 {
+            big_endian: false,
+            bits,
+        })
+    };
+    Some(match fourcc {
+        "GREY" => Layout::Raw(PixelLayout::Gray8),
+        "Y10 " => gray16(10),
+        "Y12 " => gray16(12),
+        "Y16 " => gray16(16),
+        "YUYV" => Layout::Raw(PixelLayout::Yuyv),
+        "UYVY" => Layout::Raw(PixelLayout::Uyvy),
+        "RGB3" => Layout::Raw(PixelLayout::Colour8 {
+            bgr: false,
+            channels: 3,
+        }),
+        "BGR3" => Layout::Raw(PixelLayout::Colour8 { bgr: true, channels: 3 }),
+        "MJPG" | "JPEG" => Layout::Jpeg,
+        _ => return None,
+    })
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Layout {
+    Raw(PixelLayout),
+    Jpeg,
+}
+
+/// A camera that could not be opened or set up, or a frame that could not
+/// be read. Each names the device.
+#[derive(Debug, thiserror::Error)]
+pub enum CameraError {
+    /// A call to the device failed.
+    #[error("{device}: {what}: {source}")]
+    Device {
+        /// The device.
+        device: PathBuf,
+        /// What was being done.
+        what: String,
+        /// The kernel's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The device cannot give what vlp needs, or was asked for something
+    /// it does not do.
+    #[error("{device}: {message}")]
+    Setup {
+        /// The device.
+        device: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// One frame could not be read (the stream goes on).
+    #[error("{device}: frame {index}: {message}")]
+    Frame {
+        /// The device.
+        device: PathBuf,
+        /// The frame's number from 0.
+        index: u64,
+        /// Why.
+        message: String,
+    },
+}
+
+/// The fourcc as text (`GREY`, `Y10 `).
+fn fourcc_text(f: PixelFormat) -> String {
+    f.as_fourcc().iter().map(|&b| char::from(b)).collect()
+}
+
+/// The fourcc a user typed (`GREY`, `Y10`, `y16`): four characters, padded
+/// with spaces, upper case.
+pub fn fourcc_from_text(text: &str) -> Option<String> {
+    let t = text.trim().to_ascii_uppercase();
+    (!t.is_empty() && t.len() <= 4 && t.is_ascii()).then(|| format!("{t:<4}"))
+}
+
+/// An open camera, streaming.
+pub struct V4l2Camera {
+    device: PathBuf,
+    stream: ReadStream,
+    layout: Layout,
+    width: u32,
+    height: u32,
+    stride: usize,
+    fourcc: String,
+    fps: Option<f64>,
+    index: u64,
+}
+
+impl V4l2Camera {
+    /// Opens the device, sets the format, rate and exposure asked for, and
+    /// starts streaming.
+    pub fn open(config: &CameraConfig) -> Result<Self, CameraError> {
+        let path = config.device.clone();
+        let io = |what: &str| {
+            let path = path.clone();
+            let what = what.to_owned();
+            move |source| CameraError::Device {
+                device: path,
+                what,
+                source,
+            }
+        };
+        let setup = |message: String| CameraError::Setup {
+            device: path.clone(),
+            message,
+        };
+        let mut device = Device::open(&path).map_err(io("cannot open it as a V4L2 device"))?;
+        let caps = device.capabilities().map_err(io("cannot read its capabilities"))?;
+        let flags = caps.device_capabilities();
+        if !flags.contains(CapabilityFlags::VIDEO_CAPTURE) {
+            return Err(setup(format!(
+                "{} ({}) does not capture video (single-planar)",
+                caps.card(),
+                caps.driver()
+            )));
+        }
+        if !flags.contains(CapabilityFlags::STREAMING) {
+            return Err(setup(format!("{} ({}) does not stream", caps.card(), caps.driver())));
+        }
+        let mut offered = Vec::new();
+        for desc in device.formats(BufType::VIDEO_CAPTURE) {
+            offered.push(fourcc_text(
+                desc.map_err(io("cannot list its pixel formats"))?.pixel_format(),
+            ));
+        }
+        let wanted = match &config.pixel_format {
+            Some(text) => {
+                let f = fourcc_from_text(text).ok_or_else(|| setup(format!("pixel format `{text}`: not a fourcc")))?;
+                if layout_of(&f).is_none() {
+                    return Err(setup(format!(
+                        "pixel format `{}` is not read ({} are)",
+                        f.trim_end(),
+                        PREFERRED_FORMATS.map(str::trim_end).join(", ")
+                    )));
+                }
+                if !offered.contains(&f) {
+                    return Err(setup(format!(
+                        "pixel format `{}` is not offered (the device offers {})",
+                        f.trim_end(),
+                        offered.join(", ")
+                    )));
+                }
+                f
+            }
+            None => PREFERRED_FORMATS
+                .iter()
+                .find(|f| offered.iter().any(|o| o == *f))
+                .map(|f| (*f).to_owned())
+                .ok_or_else(|| {
+                    setup(format!(
+                        "none of its pixel formats ({}) is read ({} are)",
+                        offered.join(", "),
+                        PREFERRED_FORMATS.map(str::trim_end).join(", ")
+                    ))
+                })?,
+        };
+        let Format::VideoCapture(current) = device
+            .format(BufType::VIDEO_CAPTURE)
+            .map_err(io("cannot read its format"))?
+        else {
+            return Err(setup("the capture format is not single-planar".into()));
+        };
+        if let Some(us) = config.exposure_us {
+            if !(us.is_finite() && us > 0.0) {
+                return Err(setup(format!("exposure {us} us: must be a positive number")));
+            }
+            // V4L2_EXPOSURE_MANUAL; the absolute exposure is in 100 us units.
+            device
+                .write_control_raw(Cid::EXPOSURE_AUTO, 1)
+                .map_err(io("cannot turn automatic exposure off"))?;
+            let units = (us / 100.0).round().clamp(1.0, f64::from(i32::MAX)) as i32;
+            device
+                .write_control_raw(Cid::EXPOSURE_ABSOLUTE, units)
+                .map_err(io(&format!("cannot set the exposure to {units} x 100 us")))?;
+        }
+        let code: [u8; 4] = wanted
+            .as_bytes()
+            .try_into()
+            .map_err(|_| setup(format!("pixel format `{wanted}`: not four characters")))?;
+        let fourcc = PixelFormat::from_fourcc(code);
+        let asked = PixFormat::new(
+            config.width.unwrap_or(current.width()),
+            config.height.unwrap_or(current.height()),
+            fourcc,
+        );
+        let capture = device
+            .video_capture(asked)
+            .map_err(io(&format!("cannot set the format {wanted}")))?;
+        let got = capture.format();
+        let (got_width, got_height, bytes_per_line) = (got.width(), got.height(), got.bytes_per_line());
+        let got_fourcc = fourcc_text(got.pixel_format());
+        let layout = layout_of(&got_fourcc).ok_or_else(|| {
+            setup(format!(
+                "asked for {}, the driver chose {}, which is not read",
+                wanted.trim_end(),
+                got_fourcc.trim_end()
+            ))
+        })?;
+        for (name, asked, given) in [
+            ("width", config.width, got_width),
+            ("height", config.height, got_height),
+        ] {
+            if asked.is_some_and(|a| a != given) {
+                return Err(setup(format!(
+                    "asked for a {name} of {} pixels, the driver gives {given}",
+                    asked.unwrap_or(0)
+                )));
+            }
+        }
+        let fps = match config.fps {
+            Some(fps) if fps.is_finite() && fps > 0.0 => {
+                let interval = capture
+                    .set_frame_interval(Fract::new(1000, (fps * 1000.0).round() as u32))
+                    .map_err(io(&format!("cannot set {fps} frames per second")))?;
+                (interval.numerator() > 0).then(|| f64::from(interval.denominator()) / f64::from(interval.numerator()))
+            }
+            Some(fps) => return Err(setup(format!("{fps} frames per second: must be a positive number"))),
+            None => None,
+        };
+        let stride = match bytes_per_line {
+            0 => match layout {
+                Layout::Raw(l) => l.row_bytes(got_width as usize),
+                Layout::Jpeg => 0,
+            },
+            n => n as usize,
+        };
+        let stream = capture.into_stream().map_err(io("cannot start streaming"))?;
+        Ok(Self {
+            device: config.device.clone(),
+            stream,
+            layout,
+            width: got_width,
+            height: got_height,
+            stride,
+            fourcc: got_fourcc,
+            fps,
+            index: 0,
+        })
+    }
+
+    /// What the camera delivers, for logs: `2048x1536 GREY at 30 fps`.
+    pub fn description(&self) -> String {
+        let rate = self.fps.map_or(String::new(), |f| format!(" at {f:.3} fps"));
+        format!("{}x{} {}{rate}", self.width, self.height, self.fourcc.trim_end())
+    }
+
+    /// Waits for the next frame: the frame and its wall-clock stamp
+    /// (seconds since the Unix epoch). A frame the driver marks damaged,
+    /// or that does not decode, is an error of its own; the next call
+    /// reads the next frame. A failure of the device itself (unplugged) is
+    /// [`CameraError::Device`].
+    pub fn next_frame(&mut self) -> Result<(Frame, f64), CameraError> {
+        let index = self.index;
+        self.index += 1;
+        let (layout, width, height, stride) = (self.layout, self.width, self.height, self.stride);
+        let device = self.device.clone();
+        let read = self.stream.dequeue(|buf| {
+            let stamp = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64());
+            if buf.is_error() {
+                return Ok(Err("the driver marked it damaged".to_owned()));
+            }
+            let frame = match layout {
+                Layout::Raw(l) => frame_from_raw(l, width, height, stride, &buf).map_err(|RawFrameError(e)| e),
+                Layout::Jpeg => crate::decode_frame(&buf, &device).map_err(|e: ImageError| e.to_string()),
+            };
+            Ok(frame.map(|f| (f, stamp)))
+        });
+        match read {
+            Ok(Ok(frame)) => Ok(frame),
+            Ok(Err(message)) => Err(CameraError::Frame {
+                device: self.device.clone(),
+                index,
+                message,
+            }),
+            Err(source) => Err(CameraError::Device {
+                device: self.device.clone(),
+                what: format!("cannot read frame {index}"),
+                source,
+            }),
+        }
+    }
+
+    /// The device.
+    pub fn device(&self) -> &Path {
+        &self.device
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn open_err(path: &str) -> String {
+        match V4l2Camera::open(&CameraConfig::new(path)) {
+            Ok(_) => panic!("{path} opened as a camera"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn what_is_not_a_camera_is_named_and_refused() {
+        let e = open_err("/nonexistent/video9");
+        assert!(
+            e.starts_with("/nonexistent/video9: cannot open it as a V4L2 device"),
+            "{e}"
+        );
+        // A character device that is not V4L2: its capability query fails.
+        let e = open_err("/dev/null");
+        assert!(e.starts_with("/dev/null: cannot"), "{e}");
+    }
+
+    #[test]
+    fn every_preferred_format_is_read_and_typed_fourccs_are_padded() {
+        for f in PREFERRED_FORMATS {
+            assert!(layout_of(f).is_some(), "{f}");
+            assert_eq!(
+                fourcc_from_text(f.trim_end().to_ascii_lowercase().as_str()).as_deref(),
+                Some(f)
+            );
+        }
+        assert_eq!(fourcc_from_text("toolong"), None);
+        assert_eq!(fourcc_from_text(""), None);
+        assert!(layout_of("BA81").is_none(), "Bayer is not read");
+    }
+}
