@@ -6,6 +6,7 @@
 #[cfg(feature = "ble")]
 mod ble;
 mod calibrate;
+mod camera;
 mod demo;
 mod eval;
 mod inputs;
@@ -50,7 +51,7 @@ enum Command {
     /// Learn an LED-ID model for a map and camera from simulated lamps and/or labelled recordings
     Train(train::Args),
     /// Locate a frame sequence and filter it over time: one JSON line per frame with t, source and covariance
-    Track(track::Args),
+    Track(Box<track::Args>),
     /// The lamp registry and commissioning: check a map for a camera, plan tones, make signed lamp configuration commands
     #[command(subcommand)]
     Lamps(lamps::Command),

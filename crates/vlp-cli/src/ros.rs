@@ -118,7 +118,7 @@ pub struct LocatorArgs {
     /// The camera mount's yaw relative to the base, radians [default: 0].
     #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
     camera_yaw_in_base: Option<f64>,
-    /// Warn on /vlp/hazards of a lamp's hazard note while the robot is within this many metres of the point under it [default: 2].
+    /// Warn on /vlp/hazards of a lamp's hazard note while the robot is within this many metres of the point under it (0: none) [default: 2].
     #[arg(long, value_name = "M")]
     hazard_radius: Option<f64>,
 }
@@ -173,7 +173,7 @@ const LOCATOR_SETTABLE: [Settable; 4] = [
     },
     Settable {
         name: "hazard_radius",
-        check: positive,
+        check: not_negative,
     },
     Settable {
         name: "transform_tolerance",
@@ -192,7 +192,7 @@ fn positive(p: &Param) -> std::result::Result<(), String> {
 fn not_negative(p: &Param) -> std::result::Result<(), String> {
     match p {
         Param::Double(v) if v.is_finite() && *v >= 0.0 => Ok(()),
-        Param::Double(v) => Err(format!("{v} is not a number of seconds, 0 or more")),
+        Param::Double(v) => Err(format!("{v} is not a number, 0 or more")),
         _ => Err("must be a double (write 2.0, not 2)".into()),
     }
 }
@@ -414,7 +414,11 @@ impl LocatorSettings {
             },
             accel_sigma: args.accel_sigma.or(number("accel_sigma")?).unwrap_or(1.0),
             max_bridge: args.max_bridge.or(number("max_bridge")?).unwrap_or(1.0),
-            hazard_radius: args.hazard_radius.or(number("hazard_radius")?).unwrap_or(2.0),
+            hazard_radius: match args.hazard_radius.or(number("hazard_radius")?) {
+                Some(v) if v.is_finite() && v >= 0.0 => v,
+                Some(v) => bail!("hazard_radius {v}: must be a number of metres, 0 (no warnings) or more"),
+                None => 2.0,
+            },
             mount: CameraMount {
                 camera_in_base: match &args.camera_in_base {
                     Some(v) => three(v).context("--camera-in-base: three numbers, X,Y,Z")?,
@@ -505,21 +509,8 @@ pub struct CameraSource {
     /// Wait for a subscriber before the first frame, up to this many seconds [default: 10].
     #[arg(long, value_name = "S")]
     wait: Option<f64>,
-    /// Publish a V4L2 camera's frames instead, stamped as the driver hands them over (feature `v4l2`).
-    #[arg(long, value_name = "/dev/videoN", conflicts_with_all = ["frames", "scenario"])]
-    device: Option<PathBuf>,
-    /// With --device: the image width in pixels [default: the camera's].
-    #[arg(long, value_name = "PX")]
-    image_width: Option<u32>,
-    /// With --device: the image height in pixels [default: the camera's].
-    #[arg(long, value_name = "PX")]
-    image_height: Option<u32>,
-    /// With --device: a fixed exposure in microseconds, automatic exposure off (the stripes need a short one; the seed's camera used 100) [default: the camera's setting].
-    #[arg(long, value_name = "US")]
-    exposure_us: Option<f64>,
-    /// With --device: the pixel format's fourcc (GREY, Y10, Y12, Y16, YUYV, UYVY, RGB3, BGR3, MJPG, JPEG) [default: the first of these the camera offers].
-    #[arg(long, value_name = "FOURCC")]
-    pixel_format: Option<String>,
+    #[command(flatten)]
+    camera: crate::camera::DeviceArgs,
 }
 
 #[derive(clap::Args)]
@@ -562,7 +553,7 @@ const CAMERA_PARAMETERS: [&str; 13] = [
 struct CameraSettings {
     frames: Vec<PathBuf>,
     scenario: Option<String>,
-    device: Option<LiveCamera>,
+    device: Option<crate::camera::LiveCamera>,
     fps: f64,
     frame_id: String,
     repeat: bool,
@@ -595,14 +586,14 @@ impl CameraSettings {
                 dir.join(&name).display().to_string()
             }
         });
-        let on_command_line = !source.frames.is_empty() || source.scenario.is_some() || source.device.is_some();
+        let on_command_line = !source.frames.is_empty() || source.scenario.is_some() || source.camera.device.is_some();
         let scenario = source.scenario.clone().or(from_file.filter(|_| !on_command_line));
         let frames = if on_command_line {
             source.frames.clone()
         } else {
             p.paths("frames")?
         };
-        let device = match source.device.clone() {
+        let device = match source.camera.device.clone() {
             Some(d) => Some(d),
             None if on_command_line => None,
             // A device path is taken as it is (/dev/...), never relative to the file.
@@ -634,34 +625,25 @@ impl CameraSettings {
                     .transpose(),
             }
         };
-        let camera_flags = [
-            ("--image-width", source.image_width.is_some()),
-            ("--image-height", source.image_height.is_some()),
-            ("--exposure-us", source.exposure_us.is_some()),
-            ("--pixel-format", source.pixel_format.is_some()),
-        ];
-        if device.is_none()
-            && let Some((flag, _)) = camera_flags.iter().find(|(_, given)| *given)
-        {
-            bail!("{flag} is for a V4L2 camera: give --device too");
-        }
+        // The flags win over the file; camera flags without any device
+        // (on the command line or in the file) are an error.
+        let c = &source.camera;
         let device = match device {
-            Some(path) => Some(LiveCamera {
-                path,
-                width: whole("image_width", source.image_width)?,
-                height: whole("image_height", source.image_height)?,
-                // The camera's own rate unless one is asked for.
-                fps: source.fps.or(p.number("fps")?),
-                exposure_us: source.exposure_us.or(p.number("exposure_us")?),
-                pixel_format: source.pixel_format.clone().or(p.text("pixel_format")?),
-            }),
-            None => None,
+            Some(path) => {
+                let d = crate::camera::LiveCamera {
+                    path,
+                    width: whole("image_width", c.image_width)?,
+                    height: whole("image_height", c.image_height)?,
+                    // The camera's own rate unless one is asked for.
+                    fps: source.fps.or(p.number("fps")?),
+                    exposure_us: c.exposure_us.or(p.number("exposure_us")?),
+                    pixel_format: c.pixel_format.clone().or(p.text("pixel_format")?),
+                };
+                d.check()?;
+                Some(d)
+            }
+            None => c.live(None)?,
         };
-        if let Some(us) = device.as_ref().and_then(|d| d.exposure_us)
-            && !(us.is_finite() && us > 0.0)
-        {
-            bail!("exposure_us {us}: must be a positive number of microseconds");
-        }
         let fps = source.fps.or(p.number("fps")?).unwrap_or(15.0);
         if !(fps.is_finite() && fps > 0.0) {
             bail!("fps {fps}: must be a positive number");
@@ -734,17 +716,6 @@ impl CameraSettings {
     }
 }
 
-/// A V4L2 camera for the camera node, as asked for.
-#[derive(Debug, Clone, PartialEq)]
-struct LiveCamera {
-    path: PathBuf,
-    width: Option<u32>,
-    height: Option<u32>,
-    fps: Option<f64>,
-    exposure_us: Option<f64>,
-    pixel_format: Option<String>,
-}
-
 #[derive(clap::Args)]
 pub struct RunArgs {
     #[command(flatten)]
@@ -782,7 +753,7 @@ fn wall_time() -> f64 {
 enum Frames {
     Files(Vec<PathBuf>),
     /// A V4L2 camera: endless, paced and stamped by the camera.
-    Live(device::Camera),
+    Live(crate::camera::Camera),
     Simulated {
         renderer: Box<vlp_sim::Renderer>,
         frames: Vec<vlp_sim::FrameSpec>,
@@ -872,7 +843,7 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
                 image: vlp_core::Gray16::new(0, 0),
             }
         }
-        (None, Some(device)) => Frames::Live(device::open(device)?),
+        (None, Some(device)) => Frames::Live(crate::camera::open(device)?),
         (None, None) => {
             let mut files = Vec::new();
             for p in &args.frames {
@@ -911,9 +882,13 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
     if let Frames::Live(camera) = &mut source {
         eprintln!("vlp ros camera: publishing {} on {image_topic}", camera.description());
         while deadline.is_none_or(|d| Instant::now() < d) {
-            if let Some((frame, stamp_s)) = camera.next()? {
-                publish(&frame, stamp_s)?;
-                sent += 1;
+            match camera.next()? {
+                Ok((frame, stamp_s)) => {
+                    publish(&frame, stamp_s)?;
+                    sent += 1;
+                }
+                // A damaged frame is skipped; the stream goes on.
+                Err(why) => eprintln!("vlp ros camera: {why}"),
             }
         }
     } else {
@@ -954,72 +929,6 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
         start.elapsed().as_secs_f64()
     );
     Ok(())
-}
-
-/// The camera node's V4L2 source (feature `v4l2`).
-#[cfg(all(feature = "v4l2", target_os = "linux"))]
-mod device {
-    use anyhow::Result;
-    use vlp_io::v4l2::{CameraConfig, CameraError, V4l2Camera};
-
-    pub struct Camera(V4l2Camera);
-
-    pub fn open(d: &super::LiveCamera) -> Result<Camera> {
-        let config = CameraConfig {
-            width: d.width,
-            height: d.height,
-            fps: d.fps,
-            exposure_us: d.exposure_us,
-            pixel_format: d.pixel_format.clone(),
-            ..CameraConfig::new(&d.path)
-        };
-        Ok(Camera(V4l2Camera::open(&config)?))
-    }
-
-    impl Camera {
-        pub fn description(&self) -> String {
-            format!("{} ({})", self.0.device().display(), self.0.description())
-        }
-
-        /// The next frame and its stamp; `None` for a damaged frame
-        /// (reported and skipped). A device that fails (unplugged) is an
-        /// error: the node ends.
-        pub fn next(&mut self) -> Result<Option<(vlp_core::Frame, f64)>> {
-            match self.0.next_frame() {
-                Ok(frame) => Ok(Some(frame)),
-                Err(e @ CameraError::Frame { .. }) => {
-                    eprintln!("vlp ros camera: {e}");
-                    Ok(None)
-                }
-                Err(e) => Err(e.into()),
-            }
-        }
-    }
-}
-
-/// Without the `v4l2` feature there is no camera to open.
-#[cfg(not(all(feature = "v4l2", target_os = "linux")))]
-mod device {
-    use anyhow::{Result, bail};
-
-    pub enum Camera {}
-
-    pub fn open(d: &super::LiveCamera) -> Result<Camera> {
-        bail!(
-            "--device {}: this vlp was built without V4L2 cameras (build it with `--features v4l2`, Linux only)",
-            d.path.display()
-        )
-    }
-
-    impl Camera {
-        pub fn description(&self) -> String {
-            match *self {}
-        }
-
-        pub fn next(&mut self) -> Result<Option<(vlp_core::Frame, f64)>> {
-            match *self {}
-        }
-    }
 }
 
 /// A message that could not be sent is reported; the node goes on.
@@ -1445,7 +1354,12 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
         // The seed's §II-B: the lamps by stairs and large equipment warn
         // the robot as it comes near them.
         health.hazards.clear();
-        for (lamp, distance) in map.hazards_near([report.position[0], report.position[1]], args.hazard_radius) {
+        let near = if args.hazard_radius > 0.0 {
+            map.hazards_near([report.position[0], report.position[1]], args.hazard_radius)
+        } else {
+            Vec::new()
+        };
+        for (lamp, distance) in near {
             let note = lamp.hazard.as_deref().unwrap_or_default();
             let text = match &lamp.name {
                 Some(name) => format!("lamp {} ({name}): {note}, {distance:.2} m away", lamp.id),
@@ -1651,29 +1565,6 @@ mod tests {
             .to_string();
         assert!(
             err.contains("--image-width is for a V4L2 camera: give --device too"),
-            "{err}"
-        );
-    }
-
-    #[test]
-    fn a_camera_that_cannot_be_opened_is_named() {
-        let d = LiveCamera {
-            path: PathBuf::from("/dev/null"),
-            width: None,
-            height: None,
-            fps: None,
-            exposure_us: None,
-            pixel_format: None,
-        };
-        let Err(err) = device::open(&d) else {
-            panic!("/dev/null opened as a camera")
-        };
-        let err = format!("{err:#}");
-        #[cfg(all(feature = "v4l2", target_os = "linux"))]
-        assert!(err.starts_with("/dev/null: cannot"), "{err}");
-        #[cfg(not(all(feature = "v4l2", target_os = "linux")))]
-        assert!(
-            err.starts_with("--device /dev/null: this vlp was built without V4L2"),
             "{err}"
         );
     }

@@ -16,7 +16,9 @@ use anyhow::Result;
 
 /// Runs `work` on each item of `source` on `workers` threads (each with its
 /// own state from `init`) and gives each item with its result to `consume`
-/// on the calling thread, in the source's order. A `work` that panics gives
+/// on the calling thread, in the source's order, each as soon as it and
+/// those before it are done (a source that blocks, a camera, does not hold
+/// back the results already in). A `work` that panics gives
 /// that item an `Err` with the panic's message (its worker starts again
 /// from `init`), so one frame cannot stop the stream. An error from
 /// `consume` stops it: the frames in flight are finished and dropped.
@@ -68,32 +70,41 @@ where
         drop(done_tx);
         let mut source = source.fuse();
         let mut waiting = BTreeMap::new();
-        let (mut sent, mut next) = (0usize, 0usize);
-        let outcome = loop {
-            while sent - next < window {
-                let Some(item) = source.next() else { break };
-                if job_tx.send((sent, item)).is_err() {
-                    break;
+        let (mut sent, mut next, mut exhausted) = (0usize, 0usize, false);
+        let outcome = 'stream: loop {
+            // The results that are in, handed on in order, before anything
+            // waits: a live source (a camera) blocks in `next`, and its
+            // frames must not wait for the window to fill.
+            while let Ok((i, item, result)) = done_rx.try_recv() {
+                waiting.insert(i, (item, result));
+            }
+            while let Some((item, result)) = waiting.remove(&next) {
+                next += 1;
+                if let Err(e) = consume(item, result) {
+                    break 'stream Err(e);
                 }
-                sent += 1;
+            }
+            if !exhausted && sent - next < window {
+                match source.next() {
+                    Some(item) => {
+                        if job_tx.send((sent, item)).is_err() {
+                            break Err(anyhow::anyhow!("the worker threads stopped"));
+                        }
+                        sent += 1;
+                        continue;
+                    }
+                    None => exhausted = true,
+                }
             }
             if next == sent {
                 break Ok(());
             }
-            let Ok((i, item, result)) = done_rx.recv() else {
-                break Err(anyhow::anyhow!("the worker threads stopped"));
-            };
-            waiting.insert(i, (item, result));
-            let mut failed = None;
-            while let Some((item, result)) = waiting.remove(&next) {
-                next += 1;
-                if let Err(e) = consume(item, result) {
-                    failed = Some(e);
-                    break;
+            // The window is full, or the source is done: wait for a result.
+            match done_rx.recv() {
+                Ok((i, item, result)) => {
+                    waiting.insert(i, (item, result));
                 }
-            }
-            if let Some(e) = failed {
-                break Err(e);
+                Err(_) => break Err(anyhow::anyhow!("the worker threads stopped")),
             }
         };
         // Closing the job channel lets the workers finish.
@@ -204,5 +215,31 @@ mod tests {
         )
         .unwrap();
         assert!(worst <= 12, "{worst} in flight for a window of 12");
+    }
+
+    #[test]
+    fn a_slow_source_s_results_are_handed_on_without_waiting_for_the_window() {
+        use std::cell::Cell;
+        // A camera: each frame comes 20 ms after the last; the work is quick.
+        let produced = Cell::new(0usize);
+        let camera = (0..15usize).inspect(|_| {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            produced.set(produced.get() + 1);
+        });
+        let mut worst = 0;
+        ordered(
+            camera,
+            2,
+            || (),
+            |_, &i| i,
+            |i, _| {
+                // Frames read from the camera but not yet handed on.
+                worst = worst.max(produced.get() - i);
+                Ok(())
+            },
+        )
+        .unwrap();
+        // Not the window's 8: a frame waits for at most the next one or two.
+        assert!(worst <= 3, "a frame waited for {worst} frames");
     }
 }

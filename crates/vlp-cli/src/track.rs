@@ -8,8 +8,10 @@
 //! files or from a ROS 2 bag's image topic (`--bag`, `--topic`); the
 //! results can also be written to an MCAP file (`--mcap`).
 
+use std::cell::RefCell;
 use std::io::Write as _;
 use std::path::PathBuf;
+use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -24,12 +26,12 @@ pub struct Args {
     #[command(flatten)]
     files: crate::inputs::MapCamera,
     /// The frames, in order: image files, or folders of them (name order).
-    #[arg(required_unless_present = "bag", conflicts_with = "bag")]
+    #[arg(required_unless_present_any = ["bag", "device"], conflicts_with_all = ["bag", "device"])]
     frames: Vec<PathBuf>,
     /// A text file with one timestamp per frame (seconds, one a line, frame order).
-    #[arg(long, value_name = "TIMES.txt", conflicts_with_all = ["fps", "bag"])]
+    #[arg(long, value_name = "TIMES.txt", conflicts_with_all = ["fps", "bag", "device"])]
     times: Option<PathBuf>,
-    /// Frames per second: timestamps `i / N` from 0.
+    /// Frames per second: timestamps `i / N` from 0 (with --device, the rate asked of the camera).
     #[arg(long, value_name = "N", conflicts_with = "bag")]
     fps: Option<f64>,
     /// Read the frames from a ROS 2 bag (MCAP) instead: the images of `--topic`, timed by their header stamps.
@@ -38,6 +40,11 @@ pub struct Args {
     /// The bag's image topic (sensor_msgs/Image or CompressedImage).
     #[arg(long, value_name = "NAME", requires = "bag")]
     topic: Option<String>,
+    #[command(flatten)]
+    camera: crate::camera::DeviceArgs,
+    /// With --device: stop after this many frames (default: run until stopped).
+    #[arg(long, value_name = "N")]
+    max_frames: Option<u64>,
     /// Also write the results to this MCAP file: /vlp/pose, /tf, /vlp/path, /vlp/markers (for Foxglove, rviz tools, ros2 bag play).
     #[arg(long, value_name = "OUT.mcap")]
     mcap: Option<PathBuf>,
@@ -109,6 +116,8 @@ fn timestamps(args: &Args, n: usize) -> Result<Vec<f64>> {
 /// Where a frame comes from.
 enum Load {
     File(PathBuf),
+    /// A camera's frame, already in memory.
+    Frame(Frame),
     Message(Box<vlp_ros::BagImage>),
     /// A message that could not be read (reported, the stream goes on).
     Bad(String),
@@ -121,9 +130,44 @@ struct Job {
     load: Load,
 }
 
-/// The sequence's frames, streamed: files with their timestamps, or a
-/// bag's image messages with their stamps.
-fn jobs(args: &Args) -> Result<Box<dyn Iterator<Item = Job>>> {
+/// The sequence's frames, streamed: files with their timestamps, a bag's
+/// image messages with their stamps, or a camera's frames as they come
+/// (stamped by the host's clock; a camera that fails is put in `failed`).
+fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<dyn Iterator<Item = Job>>> {
+    if let Some(live) = args.camera.live(args.fps)? {
+        let mut camera: crate::camera::Camera = crate::camera::open(&live)?;
+        eprintln!("vlp track: reading {}", camera.description());
+        let (device, max, failed) = (live.path.display().to_string(), args.max_frames, failed.clone());
+        let mut index = 0u64;
+        return Ok(Box::new(std::iter::from_fn(move || {
+            if max.is_some_and(|m| index >= m) {
+                return None;
+            }
+            let name = format!("{device}#{index}");
+            index += 1;
+            match camera.next() {
+                Ok(Ok((frame, t))) => Some(Job {
+                    name,
+                    t,
+                    load: Load::Frame(frame),
+                }),
+                // One lost frame: its line says why, the stream goes on.
+                Ok(Err(why)) => Some(Job {
+                    name,
+                    t: f64::NAN,
+                    load: Load::Bad(why),
+                }),
+                // The camera is gone: the stream ends, and the run fails.
+                Err(e) => {
+                    *failed.borrow_mut() = Some(e);
+                    None
+                }
+            }
+        })));
+    }
+    if args.max_frames.is_some() {
+        bail!("--max-frames is for a camera (--device)");
+    }
     if let (Some(bag), Some(topic)) = (&args.bag, &args.topic) {
         return Ok(Box::new(crate::inputs::bag_frames(bag, topic)?.map(
             |(name, m)| match m {
@@ -154,7 +198,9 @@ fn jobs(args: &Args) -> Result<Box<dyn Iterator<Item = Job>>> {
 
 pub fn run(args: &Args) -> Result<()> {
     let (map, camera) = args.files.load()?;
-    let source = jobs(args)?;
+    // A camera that fails ends the stream; its error is the run's.
+    let failed = Rc::new(RefCell::new(None));
+    let source = jobs(args, &failed)?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
     let mut reporter = Reporter::new(&cfg);
@@ -200,17 +246,24 @@ pub fn run(args: &Args) -> Result<()> {
         // frames: independent, on the workers.
         |loc, job| -> Result<Input, String> {
             let t0 = Instant::now();
-            let frame = match &job.load {
-                Load::File(path) => vlp_io::read_frame(path).map_err(|e| e.to_string())?,
-                Load::Message(m) => m.decode().map_err(|e| e.to_string())?,
+            let decoded = match &job.load {
+                Load::File(path) => Some(vlp_io::read_frame(path).map_err(|e| e.to_string())?),
+                Load::Message(m) => Some(m.decode().map_err(|e| e.to_string())?),
+                // A camera's frame is in memory already.
+                Load::Frame(_) => None,
                 Load::Bad(e) => return Err(e.clone()),
+            };
+            let frame = match (&decoded, &job.load) {
+                (Some(f), _) | (None, Load::Frame(f)) => f,
+                (None, _) => return Err("no frame".into()),
             };
             match loc {
                 Some(loc) => {
-                    let d = loc.detect(&frame).map_err(|e| e.to_string())?;
+                    let d = loc.detect(frame).map_err(|e| e.to_string())?;
                     Ok(Input::Detected(d, t0.elapsed()))
                 }
-                None => Ok(Input::Frame(frame)),
+                // The tracker takes a camera's frame from its job.
+                None => Ok(decoded.map_or(Input::InJob, Input::Frame)),
             }
         },
         // Solving and filtering: in order, each frame with the motion the
@@ -218,7 +271,7 @@ pub fn run(args: &Args) -> Result<()> {
         |job, input| {
             frames += 1;
             let input = input.and_then(|r| r);
-            let (image, t) = (&job.name, job.t);
+            let (image, t) = (job.name.as_str(), job.t);
             if let Load::Bad(e) = &job.load {
                 // No time, no pixels: reported, and the filter left alone.
                 writeln!(out, "{}", json!({"image": image, "ok": false, "error": e}))
@@ -226,6 +279,10 @@ pub fn run(args: &Args) -> Result<()> {
                     .context("cannot write to stdout")?;
                 return Ok(());
             }
+            let input = match (input, job.load) {
+                (Ok(Input::InJob), Load::Frame(frame)) => Ok(Input::Frame(frame)),
+                (input, _) => input,
+            };
             tracking.locator_mut().set_motion(motion_at(&filter, t));
             let located: Result<Located, String> = match input {
                 Err(e) => Err(e),
@@ -238,6 +295,7 @@ pub fn run(args: &Args) -> Result<()> {
                     tracked += usize::from(out.mode == FrameMode::Tracked);
                     out.result.map_err(|e| e.to_string())
                 }
+                Ok(Input::InJob) => Err("no frame".into()),
             };
             let line = match filter.process(t, measurement(&located).as_ref()) {
                 Ok(f) => {
@@ -290,6 +348,9 @@ pub fn run(args: &Args) -> Result<()> {
     )?;
     if let Some(bag) = results {
         bag.finish()?;
+    }
+    if let Some(e) = failed.take() {
+        return Err(e.context(format!("after {frames} frame(s)")));
     }
     eprintln!(
         "vlp track: {frames} frame(s) in {:.2} s: {measured} measured, {predicted} predicted, {} without a pose; {tracked} from tracked windows",
@@ -369,6 +430,8 @@ impl Reporter {
 enum Input {
     /// Decoded, for the tracker.
     Frame(Frame),
+    /// A camera's frame, left in its job for the tracker.
+    InJob,
     /// Searched whole (without ROI tracking), with the time it took.
     Detected(vlp_vision::Detections, Duration),
 }

@@ -355,11 +355,18 @@ fn camera_to_locator(together: bool) {
             clog = q(s(&camera_log)),
         )
     };
+    // The nodes start once the peer has subscribed (at most 30 s): the
+    // camera node sends its first frame when the locator subscribes, and a
+    // peer still importing its libraries would miss that frame's
+    // camera_info.
+    let ready = tmp.path().join("peer.ready");
     let script = format!(
-        "ip link set lo up && (timeout 60 {py} {peer} --listen-only 30 {port} & peer=$!; sleep 1; {nodes}; \
+        "ip link set lo up && (VLP_PEER_READY={ready} timeout 60 {py} {peer} --listen-only 30 {port} & peer=$!; \
+         for i in $(seq 300); do [ -e {ready} ] && break; sleep 0.1; done; {nodes}; \
          status=$?; wait $peer; exit $status)",
         py = q(s(&py)),
         peer = q(s(&peer)),
+        ready = q(s(&ready)),
     );
     let out = Command::new("unshare")
         .args(["-n", "sh", "-c", &script])

@@ -142,6 +142,16 @@ fn track_writes_one_line_per_frame_with_time_source_and_covariance() {
         let err = fails(&args);
         assert!(err.contains(message), "{err}");
     }
+    // A camera that is not one is named (with or without the v4l2
+    // feature, each says why); camera flags need a camera.
+    let err = fails(&["track", "--map", s(&map), "--camera", s(&cam), "--device", "/dev/null"]);
+    assert!(err.contains("/dev/null"), "{err}");
+    for flags in [&["--max-frames", "3"], &["--exposure-us", "100"]] {
+        let mut args = vec!["track", "--map", s(&map), "--camera", s(&cam), "--fps", "1", s(&dir)];
+        args.extend(flags);
+        let err = fails(&args);
+        assert!(err.contains(flags[0]) && err.contains("--device"), "{err}");
+    }
 }
 
 #[test]

@@ -100,16 +100,16 @@ enum Layout {
 /// be read. Each names the device.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
-    /// A call to the device failed.
-    #[error("{device}: {what}: {source}")]
+    /// A call to the device failed. (The kernel's error is in the
+    /// message, not a `source` too: a chain printed whole says it once.)
+    #[error("{device}: {what}: {cause}")]
     Device {
         /// The device.
         device: PathBuf,
         /// What was being done.
         what: String,
         /// The kernel's error.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The device cannot give what vlp needs, or was asked for something
     /// it does not do.
@@ -165,10 +165,10 @@ impl V4l2Camera {
         let io = |what: &str| {
             let path = path.clone();
             let what = what.to_owned();
-            move |source| CameraError::Device {
+            move |cause| CameraError::Device {
                 device: path,
                 what,
-                source,
+                cause,
             }
         };
         let setup = |message: String| CameraError::Setup {
@@ -345,10 +345,10 @@ impl V4l2Camera {
                 index,
                 message,
             }),
-            Err(source) => Err(CameraError::Device {
+            Err(cause) => Err(CameraError::Device {
                 device: self.device.clone(),
                 what: format!("cannot read frame {index}"),
-                source,
+                cause,
             }),
         }
     }

@@ -26,6 +26,7 @@ what /camera/camera_info and vlp's topics bring for SECONDS.
 """
 
 import json
+import os
 import math
 import struct
 import sys
@@ -183,6 +184,10 @@ def main():
     for topic, typ in TOPICS.items():
         subscribers.append(session.declare_subscriber(key(topic, typ, store.hash_rihs01(typ)), counter(topic, typ)))
     pub = session.declare_publisher(key("/camera/image_raw", "sensor_msgs/msg/Image", store.hash_rihs01("sensor_msgs/msg/Image")))
+    # Subscribed: a test that starts vlp's nodes after this file appears
+    # loses no message to a peer slow to start (a loaded machine).
+    if os.environ.get("VLP_PEER_READY"):
+        open(os.environ["VLP_PEER_READY"], "w").close()
     tf_pub = session.declare_publisher(key("/tf", TOPICS["/tf"], store.hash_rihs01(TOPICS["/tf"])))
     T = store.types
 
