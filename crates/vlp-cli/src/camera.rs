@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+pub use vlp_io::camera::CameraConfig;
 
 /// The flags of a V4L2 camera.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -30,8 +31,8 @@ impl DeviceArgs {
     /// The camera asked for on the command line (`fps` the rate to ask
     /// of it), `None` without `--device`; the camera's flags without it
     /// are an error.
-    pub fn live(&self, fps: Option<f64>) -> Result<Option<LiveCamera>> {
-        let Some(path) = self.device.clone() else {
+    pub fn live(&self, fps: Option<f64>) -> Result<Option<CameraConfig>> {
+        let Some(device) = self.device.clone() else {
             let flags = [
                 ("--image-width", self.image_width.is_some()),
                 ("--image-height", self.image_height.is_some()),
@@ -43,70 +44,30 @@ impl DeviceArgs {
             }
             return Ok(None);
         };
-        let camera = LiveCamera {
-            path,
+        let camera = CameraConfig {
             width: self.image_width,
             height: self.image_height,
             fps,
             exposure_us: self.exposure_us,
             pixel_format: self.pixel_format.clone(),
+            ..CameraConfig::new(device)
         };
         camera.check()?;
         Ok(Some(camera))
     }
 }
 
-/// A V4L2 camera, as asked for.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LiveCamera {
-    pub path: PathBuf,
-    pub width: Option<u32>,
-    pub height: Option<u32>,
-    /// The rate to ask of the camera (its own when `None`).
-    pub fps: Option<f64>,
-    pub exposure_us: Option<f64>,
-    pub pixel_format: Option<String>,
-}
-
-impl LiveCamera {
-    /// The numbers are ones a camera can be asked for.
-    pub fn check(&self) -> Result<()> {
-        if let Some(us) = self.exposure_us
-            && !(us.is_finite() && us > 0.0)
-        {
-            anyhow::bail!("exposure_us {us}: must be a positive number of microseconds");
-        }
-        if let Some(fps) = self.fps
-            && !(fps.is_finite() && fps > 0.0)
-        {
-            anyhow::bail!("fps {fps}: must be a positive number");
-        }
-        if self.width == Some(0) || self.height == Some(0) {
-            anyhow::bail!("an image size of 0 pixels");
-        }
-        Ok(())
-    }
-}
-
 #[cfg(all(feature = "v4l2", target_os = "linux"))]
 mod device {
     use anyhow::Result;
-    use vlp_io::v4l2::{CameraConfig, CameraError, V4l2Camera};
+    use vlp_io::v4l2::{CameraError, V4l2Camera};
 
     /// An open camera, streaming.
     pub struct Camera(V4l2Camera);
 
     /// Opens the camera and starts it streaming.
-    pub fn open(d: &super::LiveCamera) -> Result<Camera> {
-        let config = CameraConfig {
-            width: d.width,
-            height: d.height,
-            fps: d.fps,
-            exposure_us: d.exposure_us,
-            pixel_format: d.pixel_format.clone(),
-            ..CameraConfig::new(&d.path)
-        };
-        Ok(Camera(V4l2Camera::open(&config)?))
+    pub fn open(config: &super::CameraConfig) -> Result<Camera> {
+        Ok(Camera(V4l2Camera::open(config)?))
     }
 
     impl Camera {
@@ -137,10 +98,10 @@ mod device {
     pub enum Camera {}
 
     /// Says how to build vlp with cameras.
-    pub fn open(d: &super::LiveCamera) -> Result<Camera> {
+    pub fn open(config: &super::CameraConfig) -> Result<Camera> {
         bail!(
             "--device {}: this vlp was built without V4L2 cameras (build it with `--features v4l2`, Linux only)",
-            d.path.display()
+            config.device.display()
         )
     }
 

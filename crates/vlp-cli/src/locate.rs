@@ -88,11 +88,10 @@ pub fn run(args: &Args) -> Result<()> {
         sources(args)?,
         workers,
         || locator.clone(),
-        locate_one,
-        |src, result| {
+        |locator, image: &String, src| locate_one(locator, image, src),
+        |image, result| {
             total += 1;
             let (line, error) = result.unwrap_or_else(|why| {
-                let image = src.name();
                 (
                     json!({"image": image, "ok": false, "error": why}).to_string(),
                     Some(format!("{image}: {why}")),
@@ -117,52 +116,40 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// One image to locate: a file, or a bag's message (with its name in the
-/// output, `BAG:TOPIC#INDEX`, and its stamp).
+/// One image to locate: a file, or a bag's message (named in the output
+/// `BAG:TOPIC#INDEX`, with its stamp), or a message that could not be read.
 enum Source {
     File(PathBuf),
-    Message(String, Box<vlp_ros::BagImage>),
-    Bad(String, String),
+    Message(Box<vlp_ros::BagImage>),
+    Bad(String),
 }
 
-impl Source {
-    /// The image's name in the output.
-    fn name(&self) -> String {
-        match self {
-            Source::File(path) => path.to_string_lossy().into_owned(),
-            Source::Message(name, _) | Source::Bad(name, _) => name.clone(),
-        }
-    }
-}
-
-fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = Source> + '_>> {
+/// The images, each with its name in the output.
+fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = (String, Source)> + '_>> {
     let (Some(bag), Some(topic)) = (&args.bag, &args.topic) else {
-        return Ok(Box::new(args.images.iter().cloned().map(Source::File)));
+        return Ok(Box::new(args.images.iter().map(|path| {
+            (path.to_string_lossy().into_owned(), Source::File(path.clone()))
+        })));
     };
     Ok(Box::new(crate::inputs::bag_frames(bag, topic)?.map(
         |(name, m)| match m {
-            Ok(m) => Source::Message(name, m),
-            Err(e) => Source::Bad(name, e),
+            Ok(m) => (name, Source::Message(m)),
+            Err(e) => (name, Source::Bad(e)),
         },
     )))
 }
 
 /// The JSON line of one image, and its error (if any) for diagnostics.
-fn locate_one(locator: &mut Locator, src: &Source) -> (String, Option<String>) {
-    let image = src.name();
-    let frame = match src {
-        Source::File(path) => vlp_io::read_frame(path).map_err(|e| e.to_string()),
-        Source::Message(_, m) => m.decode().map_err(|e| e.to_string()),
-        Source::Bad(_, e) => Err(e.clone()),
+fn locate_one(locator: &mut Locator, image: &str, src: Source) -> (String, Option<String>) {
+    let (frame, stamp) = match src {
+        Source::File(path) => (vlp_io::read_frame(&path).map_err(|e| e.to_string()), None),
+        Source::Message(m) => (m.decode().map_err(|e| e.to_string()), Some(m.stamp_s)),
+        Source::Bad(e) => (Err(e), None),
     };
     let outcome = frame.and_then(|frame| locator.locate(&frame).map_err(|e| e.to_string()));
-    let stamp = match src {
-        Source::Message(_, m) => Some(m.stamp_s),
-        _ => None,
-    };
     let mut line = match &outcome {
         Ok(loc) => {
-            let mut line = success_line(&image, loc);
+            let mut line = success_line(image, loc);
             add_hazards(
                 &mut line,
                 locator.map(),

@@ -553,7 +553,7 @@ const CAMERA_PARAMETERS: [&str; 13] = [
 struct CameraSettings {
     frames: Vec<PathBuf>,
     scenario: Option<String>,
-    device: Option<crate::camera::LiveCamera>,
+    device: Option<crate::camera::CameraConfig>,
     fps: f64,
     frame_id: String,
     repeat: bool,
@@ -630,14 +630,14 @@ impl CameraSettings {
         let c = &source.camera;
         let device = match device {
             Some(path) => {
-                let d = crate::camera::LiveCamera {
-                    path,
+                let d = crate::camera::CameraConfig {
                     width: whole("image_width", c.image_width)?,
                     height: whole("image_height", c.image_height)?,
                     // The camera's own rate unless one is asked for.
                     fps: source.fps.or(p.number("fps")?),
                     exposure_us: c.exposure_us.or(p.number("exposure_us")?),
                     pixel_format: c.pixel_format.clone().or(p.text("pixel_format")?),
+                    ..crate::camera::CameraConfig::new(path)
                 };
                 d.check()?;
                 Some(d)
@@ -699,7 +699,7 @@ impl CameraSettings {
             out.push(("camera".to_owned(), Param::Text(path(c))));
         }
         if let Some(d) = &self.device {
-            out.push(("device".to_owned(), Param::Text(d.path.display().to_string())));
+            out.push(("device".to_owned(), Param::Text(d.device.display().to_string())));
             for (key, v) in [("image_width", d.width), ("image_height", d.height)] {
                 if let Some(v) = v {
                     out.push((key.to_owned(), Param::Integer(i64::from(v))));
@@ -1530,7 +1530,7 @@ mod tests {
         let s = camera_settings(file, &[]).unwrap();
         let d = s.device.clone().unwrap();
         assert_eq!(
-            d.path,
+            d.device,
             PathBuf::from("/dev/video3"),
             "a device path is not relative to the file"
         );
@@ -1546,7 +1546,7 @@ mod tests {
         let s = camera_settings(file, &["--device", "/dev/video0", "--fps", "30", "--exposure-us", "50"]).unwrap();
         let d = s.device.unwrap();
         assert_eq!(
-            (d.path, d.fps, d.exposure_us),
+            (d.device, d.fps, d.exposure_us),
             (PathBuf::from("/dev/video0"), Some(30.0), Some(50.0))
         );
         // Frames and a device are one source too many; sizes are whole.

@@ -15,29 +15,33 @@ use std::sync::{Mutex, mpsc};
 use anyhow::Result;
 
 /// Runs `work` on each item of `source` on `workers` threads (each with its
-/// own state from `init`) and gives each item with its result to `consume`
-/// on the calling thread, in the source's order, each as soon as it and
-/// those before it are done (a source that blocks, a camera, does not hold
-/// back the results already in). A `work` that panics gives
-/// that item an `Err` with the panic's message (its worker starts again
-/// from `init`), so one frame cannot stop the stream. An error from
-/// `consume` stops it: the frames in flight are finished and dropped.
-pub fn ordered<S, T, W>(
-    source: impl Iterator<Item = S>,
+/// own state from `init`) and gives each item's label with its result to
+/// `consume` on the calling thread, in the source's order, each as soon as
+/// it and those before it are done (a source that blocks, a camera, does
+/// not hold back the results already in). An item is a label `M` (a
+/// frame's name and time: the worker sees it, the consumer gets it back)
+/// and a payload `P` that the worker takes (a path, or a frame already in
+/// memory, moved and never copied). A `work` that panics gives that item
+/// an `Err` with the panic's message (its worker starts again from
+/// `init`), so one frame cannot stop the stream. An error from `consume`
+/// stops it: the frames in flight are finished and dropped.
+pub fn ordered<M, P, T, W>(
+    source: impl Iterator<Item = (M, P)>,
     workers: usize,
     init: impl Fn() -> W + Sync,
-    work: impl Fn(&mut W, &S) -> T + Sync,
-    mut consume: impl FnMut(S, Result<T, String>) -> Result<()>,
+    work: impl Fn(&mut W, &M, P) -> T + Sync,
+    mut consume: impl FnMut(M, Result<T, String>) -> Result<()>,
 ) -> Result<()>
 where
-    S: Send,
+    M: Send,
+    P: Send,
     T: Send,
 {
     let workers = workers.max(1);
     let window = 4 * workers;
-    let (job_tx, job_rx) = mpsc::channel::<(usize, S)>();
+    let (job_tx, job_rx) = mpsc::channel::<(usize, M, P)>();
     let job_rx = Mutex::new(job_rx);
-    let (done_tx, done_rx) = mpsc::channel::<(usize, S, Result<T, String>)>();
+    let (done_tx, done_rx) = mpsc::channel::<(usize, M, Result<T, String>)>();
     std::thread::scope(|scope| {
         for _ in 0..workers {
             let done_tx = done_tx.clone();
@@ -50,18 +54,19 @@ where
                         Ok(rx) => rx.recv(),
                         Err(_) => return,
                     };
-                    let Ok((i, item)) = next else { return };
-                    let result = catch_unwind(AssertUnwindSafe(|| work(&mut state, &item))).map_err(|panic| {
-                        // The state may be half-updated: start it again.
-                        state = init();
-                        let why = panic
-                            .downcast_ref::<&str>()
-                            .map(|s| s.to_string())
-                            .or_else(|| panic.downcast_ref::<String>().cloned())
-                            .unwrap_or_else(|| "no message".into());
-                        format!("internal error (a bug: please report it): the worker panicked: {why}")
-                    });
-                    if done_tx.send((i, item, result)).is_err() {
+                    let Ok((i, label, payload)) = next else { return };
+                    let result =
+                        catch_unwind(AssertUnwindSafe(|| work(&mut state, &label, payload))).map_err(|panic| {
+                            // The state may be half-updated: start it again.
+                            state = init();
+                            let why = panic
+                                .downcast_ref::<&str>()
+                                .map(|s| s.to_string())
+                                .or_else(|| panic.downcast_ref::<String>().cloned())
+                                .unwrap_or_else(|| "no message".into());
+                            format!("internal error (a bug: please report it): the worker panicked: {why}")
+                        });
+                    if done_tx.send((i, label, result)).is_err() {
                         return;
                     }
                 }
@@ -75,19 +80,19 @@ where
             // The results that are in, handed on in order, before anything
             // waits: a live source (a camera) blocks in `next`, and its
             // frames must not wait for the window to fill.
-            while let Ok((i, item, result)) = done_rx.try_recv() {
-                waiting.insert(i, (item, result));
+            while let Ok((i, label, result)) = done_rx.try_recv() {
+                waiting.insert(i, (label, result));
             }
-            while let Some((item, result)) = waiting.remove(&next) {
+            while let Some((label, result)) = waiting.remove(&next) {
                 next += 1;
-                if let Err(e) = consume(item, result) {
+                if let Err(e) = consume(label, result) {
                     break 'stream Err(e);
                 }
             }
             if !exhausted && sent - next < window {
                 match source.next() {
-                    Some(item) => {
-                        if job_tx.send((sent, item)).is_err() {
+                    Some((label, payload)) => {
+                        if job_tx.send((sent, label, payload)).is_err() {
                             break Err(anyhow::anyhow!("the worker threads stopped"));
                         }
                         sent += 1;
@@ -101,8 +106,8 @@ where
             }
             // The window is full, or the source is done: wait for a result.
             match done_rx.recv() {
-                Ok((i, item, result)) => {
-                    waiting.insert(i, (item, result));
+                Ok((i, label, result)) => {
+                    waiting.insert(i, (label, result));
                 }
                 Err(_) => break Err(anyhow::anyhow!("the worker threads stopped")),
             }
@@ -133,10 +138,10 @@ mod tests {
         for workers in [1, 2, 3, 8] {
             let mut seen = Vec::new();
             ordered(
-                0..200u64,
+                (0..200u64).map(|i| (i, i)),
                 workers,
                 || (),
-                |_, &i| {
+                |_, _, i| {
                     // Uneven work, so that results finish out of order.
                     std::thread::sleep(std::time::Duration::from_micros((i * 7919) % 13 * 50));
                     i * i
@@ -160,10 +165,10 @@ mod tests {
         let mut seen = Vec::new();
         // The panic's message on stderr is expected here.
         ordered(
-            0..20u32,
+            (0..20u32).map(|i| (i, i)),
             2,
             || 0u32,
-            |calls, &i| {
+            |calls, _, i| {
                 *calls += 1;
                 assert!(i != 7, "item seven");
                 i
@@ -184,10 +189,10 @@ mod tests {
     fn an_error_of_the_consumer_stops_the_stream_and_is_returned() {
         let mut taken = 0;
         let outcome = ordered(
-            0..1_000_000u32,
+            (0..1_000_000u32).map(|i| (i, ())),
             2,
             || (),
-            |_, &i| i,
+            |_, &i, ()| i,
             |i, _| {
                 taken += 1;
                 if i == 10 { bail!("stdout closed") } else { Ok(()) }
@@ -203,10 +208,10 @@ mod tests {
         let started = AtomicUsize::new(0);
         let mut worst = 0;
         ordered(
-            0..500usize,
+            (0..500usize).map(|i| (i, ())),
             3,
             || (),
-            |_, _| started.fetch_add(1, Ordering::SeqCst),
+            |_, _, ()| started.fetch_add(1, Ordering::SeqCst),
             |i, _| {
                 // Items started but not yet consumed (this one included).
                 worst = worst.max(started.load(Ordering::SeqCst) - i);
@@ -228,10 +233,10 @@ mod tests {
         });
         let mut worst = 0;
         ordered(
-            camera,
+            camera.map(|i| (i, ())),
             2,
             || (),
-            |_, &i| i,
+            |_, &i, ()| i,
             |i, _| {
                 // Frames read from the camera but not yet handed on.
                 worst = worst.max(produced.get() - i);
@@ -241,5 +246,26 @@ mod tests {
         .unwrap();
         // Not the window's 8: a frame waits for at most the next one or two.
         assert!(worst <= 3, "a frame waited for {worst} frames");
+    }
+
+    #[test]
+    fn a_payload_is_moved_to_its_worker_not_copied() {
+        // A camera's frame is megabytes: its buffer must reach the worker as it is.
+        let mut moved = 0;
+        ordered(
+            (0..50usize).map(|i| {
+                let frame = vec![i as u8; 4096];
+                (frame.as_ptr() as usize, frame)
+            }),
+            2,
+            || (),
+            |_, &at, frame: Vec<u8>| frame.as_ptr() as usize == at,
+            |_, same| {
+                moved += usize::from(same.unwrap());
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!(moved, 50);
     }
 }

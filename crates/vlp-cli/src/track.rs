@@ -123,21 +123,21 @@ enum Load {
     Bad(String),
 }
 
-/// One frame of the sequence: its name in the output, its time, its bytes.
+/// One frame of the sequence as the output names it: its name, and its
+/// time (none for a message or camera frame that could not be read).
 struct Job {
     name: String,
-    t: f64,
-    load: Load,
+    t: Option<f64>,
 }
 
 /// The sequence's frames, streamed: files with their timestamps, a bag's
 /// image messages with their stamps, or a camera's frames as they come
 /// (stamped by the host's clock; a camera that fails is put in `failed`).
-fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<dyn Iterator<Item = Job>>> {
+fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<dyn Iterator<Item = (Job, Load)>>> {
     if let Some(live) = args.camera.live(args.fps)? {
         let mut camera: crate::camera::Camera = crate::camera::open(&live)?;
         eprintln!("vlp track: reading {}", camera.description());
-        let (device, max, failed) = (live.path.display().to_string(), args.max_frames, failed.clone());
+        let (device, max, failed) = (live.device.display().to_string(), args.max_frames, failed.clone());
         let mut index = 0u64;
         return Ok(Box::new(std::iter::from_fn(move || {
             if max.is_some_and(|m| index >= m) {
@@ -146,17 +146,9 @@ fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<
             let name = format!("{device}#{index}");
             index += 1;
             match camera.next() {
-                Ok(Ok((frame, t))) => Some(Job {
-                    name,
-                    t,
-                    load: Load::Frame(frame),
-                }),
+                Ok(Ok((frame, t))) => Some((Job { name, t: Some(t) }, Load::Frame(frame))),
                 // One lost frame: its line says why, the stream goes on.
-                Ok(Err(why)) => Some(Job {
-                    name,
-                    t: f64::NAN,
-                    load: Load::Bad(why),
-                }),
+                Ok(Err(why)) => Some((Job { name, t: None }, Load::Bad(why))),
                 // The camera is gone: the stream ends, and the run fails.
                 Err(e) => {
                     *failed.borrow_mut() = Some(e);
@@ -171,16 +163,14 @@ fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<
     if let (Some(bag), Some(topic)) = (&args.bag, &args.topic) {
         return Ok(Box::new(crate::inputs::bag_frames(bag, topic)?.map(
             |(name, m)| match m {
-                Ok(m) => Job {
-                    name,
-                    t: m.stamp_s,
-                    load: Load::Message(m),
-                },
-                Err(e) => Job {
-                    name,
-                    t: f64::NAN,
-                    load: Load::Bad(e),
-                },
+                Ok(m) => (
+                    Job {
+                        name,
+                        t: Some(m.stamp_s),
+                    },
+                    Load::Message(m),
+                ),
+                Err(e) => (Job { name, t: None }, Load::Bad(e)),
             },
         )));
     }
@@ -189,10 +179,9 @@ fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<
         frames.extend(crate::calibrate::image_files(p)?);
     }
     let times = timestamps(args, frames.len())?;
-    Ok(Box::new(frames.into_iter().zip(times).map(|(path, t)| Job {
-        name: path.to_string_lossy().into_owned(),
-        t,
-        load: Load::File(path),
+    Ok(Box::new(frames.into_iter().zip(times).map(|(path, t)| {
+        let name = path.to_string_lossy().into_owned();
+        (Job { name, t: Some(t) }, Load::File(path))
     })))
 }
 
@@ -244,26 +233,21 @@ pub fn run(args: &Args) -> Result<()> {
         || worker_locator.clone(),
         // Reading and decoding (and, without ROI tracking, searching) the
         // frames: independent, on the workers.
-        |loc, job| -> Result<Input, String> {
+        |loc, _, load| -> Result<Input, String> {
             let t0 = Instant::now();
-            let decoded = match &job.load {
-                Load::File(path) => Some(vlp_io::read_frame(path).map_err(|e| e.to_string())?),
-                Load::Message(m) => Some(m.decode().map_err(|e| e.to_string())?),
+            let frame = match load {
+                Load::File(path) => vlp_io::read_frame(&path).map_err(|e| e.to_string())?,
+                Load::Message(m) => m.decode().map_err(|e| e.to_string())?,
                 // A camera's frame is in memory already.
-                Load::Frame(_) => None,
-                Load::Bad(e) => return Err(e.clone()),
-            };
-            let frame = match (&decoded, &job.load) {
-                (Some(f), _) | (None, Load::Frame(f)) => f,
-                (None, _) => return Err("no frame".into()),
+                Load::Frame(frame) => frame,
+                Load::Bad(e) => return Err(e),
             };
             match loc {
                 Some(loc) => {
-                    let d = loc.detect(frame).map_err(|e| e.to_string())?;
+                    let d = loc.detect(&frame).map_err(|e| e.to_string())?;
                     Ok(Input::Detected(d, t0.elapsed()))
                 }
-                // The tracker takes a camera's frame from its job.
-                None => Ok(decoded.map_or(Input::InJob, Input::Frame)),
+                None => Ok(Input::Frame(frame)),
             }
         },
         // Solving and filtering: in order, each frame with the motion the
@@ -271,17 +255,14 @@ pub fn run(args: &Args) -> Result<()> {
         |job, input| {
             frames += 1;
             let input = input.and_then(|r| r);
-            let (image, t) = (job.name.as_str(), job.t);
-            if let Load::Bad(e) = &job.load {
+            let image = job.name.as_str();
+            let Some(t) = job.t else {
                 // No time, no pixels: reported, and the filter left alone.
+                let e = input.err().unwrap_or_default();
                 writeln!(out, "{}", json!({"image": image, "ok": false, "error": e}))
                     .and_then(|()| out.flush())
                     .context("cannot write to stdout")?;
                 return Ok(());
-            }
-            let input = match (input, job.load) {
-                (Ok(Input::InJob), Load::Frame(frame)) => Ok(Input::Frame(frame)),
-                (input, _) => input,
             };
             tracking.locator_mut().set_motion(motion_at(&filter, t));
             let located: Result<Located, String> = match input {
@@ -295,7 +276,6 @@ pub fn run(args: &Args) -> Result<()> {
                     tracked += usize::from(out.mode == FrameMode::Tracked);
                     out.result.map_err(|e| e.to_string())
                 }
-                Ok(Input::InJob) => Err("no frame".into()),
             };
             let line = match filter.process(t, measurement(&located).as_ref()) {
                 Ok(f) => {
@@ -430,8 +410,6 @@ impl Reporter {
 enum Input {
     /// Decoded, for the tracker.
     Frame(Frame),
-    /// A camera's frame, left in its job for the tracker.
-    InJob,
     /// Searched whole (without ROI tracking), with the time it took.
     Detected(vlp_vision::Detections, Duration),
 }

@@ -1,7 +1,7 @@
 //! Image files and cameras for vlp: decoding frames (PNG, JPEG, TIFF, PGM;
 //! 8 or 16 bit; colour converted to luminance) and writing them; raw pixel
-//! buffers as frames ([`raw`]); with the `v4l2` feature, frames from a
-//! Linux camera (module `v4l2`).
+//! buffers as frames ([`raw`]); a camera's settings ([`camera`]) and, with
+//! the `v4l2` feature, frames from a Linux camera (module `v4l2`).
 //!
 //! Conventions: a decoded frame keeps its bit depth ([`Frame`]); errors name
 //! the file.
@@ -15,6 +15,7 @@ use vlp_core::{Gray8, Gray16};
 
 pub use vlp_core::Frame;
 
+pub mod camera;
 mod png_gray;
 pub mod raw;
 #[cfg(all(feature = "v4l2", target_os = "linux"))]

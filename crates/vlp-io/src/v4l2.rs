@@ -21,49 +21,9 @@ use linuxvideo::format::{Format, PixFormat, PixelFormat};
 use linuxvideo::stream::ReadStream;
 use linuxvideo::{BufType, CapabilityFlags, Device, Fract};
 
+pub use crate::camera::{CameraConfig, PREFERRED_FORMATS, fourcc_from_text};
 use crate::raw::{PixelLayout, RawFrameError, frame_from_raw};
 use crate::{Frame, ImageError};
-
-/// What to ask of the camera.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CameraConfig {
-    /// The device, e.g. `/dev/video0`.
-    pub device: PathBuf,
-    /// Frame width in pixels (the device's current one when `None`).
-    pub width: Option<u32>,
-    /// Frame height in pixels (the device's current one when `None`).
-    pub height: Option<u32>,
-    /// Frames per second (the device's current rate when `None`).
-    pub fps: Option<f64>,
-    /// A fixed exposure in microseconds, automatic exposure off (the
-    /// device's setting kept when `None`).
-    pub exposure_us: Option<f64>,
-    /// The pixel format's fourcc, e.g. `GREY` (the first of
-    /// [`PREFERRED_FORMATS`] the device offers when `None`).
-    pub pixel_format: Option<String>,
-}
-
-impl CameraConfig {
-    /// The device with its current size, rate and exposure.
-    pub fn new(device: impl Into<PathBuf>) -> Self {
-        Self {
-            device: device.into(),
-            width: None,
-            height: None,
-            fps: None,
-            exposure_us: None,
-            pixel_format: None,
-        }
-    }
-}
-
-/// The pixel formats read, in the order they are chosen when the device
-/// offers several: luminance first (no conversion, and 8-bit as the seed's
-/// camera), then deeper luminance, YUV's Y, colour, and compressed last
-/// (JPEG's blocks blur the stripes).
-pub const PREFERRED_FORMATS: [&str; 10] = [
-    "GREY", "Y10 ", "Y12 ", "Y16 ", "YUYV", "UYVY", "RGB3", "BGR3", "MJPG", "JPEG",
-];
 
 /// How a fourcc's frames are read.
 fn layout_of(fourcc: &str) -> Option<Layout> {
@@ -137,13 +97,6 @@ fn fourcc_text(f: PixelFormat) -> String {
     f.as_fourcc().iter().map(|&b| char::from(b)).collect()
 }
 
-/// The fourcc a user typed (`GREY`, `Y10`, `y16`): four characters, padded
-/// with spaces, upper case.
-pub fn fourcc_from_text(text: &str) -> Option<String> {
-    let t = text.trim().to_ascii_uppercase();
-    (!t.is_empty() && t.len() <= 4 && t.is_ascii()).then(|| format!("{t:<4}"))
-}
-
 /// An open camera, streaming.
 pub struct V4l2Camera {
     device: PathBuf,
@@ -175,6 +128,7 @@ impl V4l2Camera {
             device: path.clone(),
             message,
         };
+        config.check().map_err(|e| setup(e.to_string()))?;
         let mut device = Device::open(&path).map_err(io("cannot open it as a V4L2 device"))?;
         let caps = device.capabilities().map_err(io("cannot read its capabilities"))?;
         let flags = caps.device_capabilities();
@@ -196,14 +150,8 @@ impl V4l2Camera {
         }
         let wanted = match &config.pixel_format {
             Some(text) => {
+                // (`check` above refused what is not a fourcc vlp reads.)
                 let f = fourcc_from_text(text).ok_or_else(|| setup(format!("pixel format `{text}`: not a fourcc")))?;
-                if layout_of(&f).is_none() {
-                    return Err(setup(format!(
-                        "pixel format `{}` is not read ({} are)",
-                        f.trim_end(),
-                        PREFERRED_FORMATS.map(str::trim_end).join(", ")
-                    )));
-                }
                 if !offered.contains(&f) {
                     return Err(setup(format!(
                         "pixel format `{}` is not offered (the device offers {})",
@@ -232,9 +180,6 @@ impl V4l2Camera {
             return Err(setup("the capture format is not single-planar".into()));
         };
         if let Some(us) = config.exposure_us {
-            if !(us.is_finite() && us > 0.0) {
-                return Err(setup(format!("exposure {us} us: must be a positive number")));
-            }
             // V4L2_EXPOSURE_MANUAL; the absolute exposure is in 100 us units.
             device
                 .write_control_raw(Cid::EXPOSURE_AUTO, 1)
@@ -384,16 +329,10 @@ mod tests {
     }
 
     #[test]
-    fn every_preferred_format_is_read_and_typed_fourccs_are_padded() {
+    fn every_preferred_format_is_read() {
         for f in PREFERRED_FORMATS {
             assert!(layout_of(f).is_some(), "{f}");
-            assert_eq!(
-                fourcc_from_text(f.trim_end().to_ascii_lowercase().as_str()).as_deref(),
-                Some(f)
-            );
         }
-        assert_eq!(fourcc_from_text("toolong"), None);
-        assert_eq!(fourcc_from_text(""), None);
         assert!(layout_of("BA81").is_none(), "Bayer is not read");
     }
 }

@@ -1,15 +1,12 @@
 //! `vlp simulate` end to end: the scenario folder, determinism, and
 //! regeneration from the written `scenario.toml`.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
 use vlp_core::{CameraInfo, FrameTruth, LampMap};
 
-mod common;
-use common::vlp;
+use crate::common::vlp;
 
 fn ok(args: &[&str]) -> Output {
     let out = vlp(args);

@@ -1,16 +1,13 @@
 //! `vlp locate` as the contract (§4) fixes it: one JSON line per image in
 //! input order, `ok:false` lines for frames that cannot be located while
 //! the run goes on, a non-zero exit only for unusable options and files.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use std::path::Path;
 use std::process::Output;
 
 use serde_json::Value;
 use vlp_core::FrameTruth;
 
-mod common;
-use common::vlp;
+use crate::common::vlp;
 
 fn lines(out: &Output) -> Vec<Value> {
     String::from_utf8(out.stdout.clone())

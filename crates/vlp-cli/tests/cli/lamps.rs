@@ -1,14 +1,11 @@
 //! The lamp side against the pipeline: each lamp's firmware edge schedule
 //! (vlp-lamp, on a BLE SoC's timer) rendered by the simulator as that
 //! lamp's light, and `vlp locate` recognises every lamp as itself.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
-mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
-use common::{json_lines, s, vlp};
+use crate::common::{json_lines, s, vlp};
 use vlp_core::{Gray16, Modulation as MapModulation};
 use vlp_lamp::{Timer, ToneTiming};
 use vlp_sim::{Renderer, Waveform, builtin};

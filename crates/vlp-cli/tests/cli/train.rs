@@ -1,10 +1,7 @@
 //! `vlp train`, `vlp locate --model`, `vlp eval --model` and `vlp track` end to end.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use vlp_core::LampMap;
 
-mod common;
-use common::{drive_scenario, s, vlp};
+use crate::common::{drive_scenario, s, vlp};
 
 fn ok(args: &[&str]) -> String {
     let out = vlp(args);

@@ -1,12 +1,9 @@
 //! `vlp calibrate` (contract §5), `vlp eval` and `vlp demo` end to end.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
 use std::path::Path;
 
 use vlp_core::{CameraInfo, LampMap};
 
-mod common;
-use common::{s, vlp};
+use crate::common::{s, vlp};
 
 fn ok(args: &[&str]) -> String {
     succeeds(vlp(args))

@@ -7,14 +7,10 @@
 //! and `pillow`, named by `VLP_PYTHON` (`.ci/run` makes one and sets
 //! `VLP_REQUIRE_PEERS`, under which a missing peer fails the test).
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{drive_scenario, python_peer, s, vlp};
+use crate::common::{drive_scenario, python_peer, s, vlp};
 use serde_json::Value;
 
 fn peer(python: &Path, script: &str, args: &[&str]) -> String {

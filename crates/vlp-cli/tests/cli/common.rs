@@ -1,7 +1,7 @@
 //! What the CLI tests share: running the `vlp` binary, a path as text, the
-//! seed's platform with a driving robot, the Python peers. Each test
-//! binary uses a part of it.
-#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! seed's platform with a driving robot, the Python peers.
+// Without the `ros2` feature, the part only the ROS test uses is unused.
+#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -11,14 +11,11 @@
 //! (`.ci/run` provides both).
 
 #![cfg(feature = "ros2")]
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-
-mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{drive_scenario, json_lines, python_peer, s, vlp};
+use crate::common::{drive_scenario, json_lines, python_peer, s, vlp};
 use serde_json::Value;
 
 /// One JSON value per line (truth files, the peer's output).
