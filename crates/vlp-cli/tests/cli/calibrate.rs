@@ -3,15 +3,7 @@ use std::path::Path;
 
 use vlp_core::{CameraInfo, LampMap};
 
-use crate::common::{s, vlp};
-
-fn ok(args: &[&str]) -> String {
-    succeeds(vlp(args))
-}
-
-fn fails(args: &[&str]) -> String {
-    refused(vlp(args))
-}
+use crate::common::{fails, ok, refused, s, succeeds, vlp};
 
 /// `vlp calibrate METHOD --map MAP --camera CAM REST...`.
 fn calibrate(method: &str, dir: &Path, rest: &[&str]) -> std::process::Output {
@@ -19,20 +11,6 @@ fn calibrate(method: &str, dir: &Path, rest: &[&str]) -> std::process::Output {
     let mut args = vec!["calibrate", method, "--map", s(&map), "--camera", s(&cam)];
     args.extend_from_slice(rest);
     vlp(&args)
-}
-
-fn succeeds(out: std::process::Output) -> String {
-    assert!(
-        out.status.success(),
-        "vlp failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
-fn refused(out: std::process::Output) -> String {
-    assert!(!out.status.success(), "should have failed");
-    String::from_utf8(out.stderr).unwrap()
 }
 
 /// The principal point a corrected file has, less the nominal one, is

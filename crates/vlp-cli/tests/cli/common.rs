@@ -1,5 +1,6 @@
-//! What the CLI tests share: running the `vlp` binary, a path as text, the
-//! seed's platform with a driving robot, the Python peers.
+//! What the CLI tests share: running the `vlp` binary (to succeed or to
+//! fail), a path as text, the seed's platform with a driving robot, the
+//! Python peers.
 // Without the `ros2` feature, the part only the ROS test uses is unused.
 #![allow(dead_code)]
 
@@ -12,6 +13,38 @@ pub fn vlp(args: &[&str]) -> Output {
         .args(args)
         .output()
         .expect("run vlp")
+}
+
+/// Runs `vlp args`, which must succeed, and returns its stdout.
+pub fn ok(args: &[&str]) -> String {
+    let out = vlp(args);
+    assert!(
+        out.status.success(),
+        "vlp {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Runs `vlp args`, which must fail, and returns its stderr.
+pub fn fails(args: &[&str]) -> String {
+    refused(vlp(args))
+}
+
+/// The stdout of a run that must have succeeded.
+pub fn succeeds(out: Output) -> String {
+    assert!(
+        out.status.success(),
+        "vlp failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// The stderr of a run that must have failed.
+pub fn refused(out: Output) -> String {
+    assert!(!out.status.success(), "vlp should have failed");
+    String::from_utf8(out.stderr).unwrap()
 }
 
 /// The JSON objects of a text of JSON lines.

@@ -2,21 +2,10 @@
 //! regeneration from the written `scenario.toml`.
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Output;
 
 use vlp_core::{CameraInfo, FrameTruth, LampMap};
 
-use crate::common::vlp;
-
-fn ok(args: &[&str]) -> Output {
-    let out = vlp(args);
-    assert!(
-        out.status.success(),
-        "vlp {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use crate::common::{ok, vlp};
 
 fn examples() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples")
@@ -130,8 +119,7 @@ fn output_folders_are_replaced_or_refused() {
 fn a_user_scenario_with_map_and_camera_files() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = examples().join("scenarios/paper-platform-slow-robot.toml");
-    let out = ok(&["simulate", scenario.to_str().unwrap(), "--print"]);
-    let text = String::from_utf8(out.stdout).unwrap();
+    let text = ok(&["simulate", scenario.to_str().unwrap(), "--print"]);
     assert!(text.contains("kind = \"path\"") && text.contains("speck_rate = 300.0"));
     // The printed scenario is self-contained and runs as it is.
     let printed = tmp.path().join("printed.toml");
@@ -156,7 +144,7 @@ fn bad_scenarios_are_named() {
     assert!(err.contains("paper-gird") && err.contains("paper-grid"), "{err}");
 
     let tmp = tempfile::tempdir().unwrap();
-    let text = String::from_utf8(ok(&["simulate", "paper-dispersion", "--print"]).stdout).unwrap();
+    let text = ok(&["simulate", "paper-dispersion", "--print"]);
     let bad = tmp.path().join("bad.toml");
     let out_dir = tmp.path().join("x");
     // Each broken scenario fails, naming the file and what is wrong.

@@ -1,23 +1,7 @@
 //! `vlp train`, `vlp locate --model`, `vlp eval --model` and `vlp track` end to end.
 use vlp_core::LampMap;
 
-use crate::common::{drive_scenario, s, vlp};
-
-fn ok(args: &[&str]) -> String {
-    let out = vlp(args);
-    assert!(
-        out.status.success(),
-        "vlp {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
-fn fails(args: &[&str]) -> String {
-    let out = vlp(args);
-    assert!(!out.status.success(), "vlp {args:?} should have failed");
-    String::from_utf8(out.stderr).unwrap()
-}
+use crate::common::{drive_scenario, fails, ok, s, vlp};
 
 #[test]
 fn a_trained_model_locates_is_scored_and_is_refused_for_another_map() {
