@@ -9,6 +9,8 @@ use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use vlp_pipeline::{Located, Locator, LocatorConfig, Method};
 
+use crate::inputs::Load;
+
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum Format {
     /// One JSON object per line.
@@ -116,37 +118,24 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// One image to locate: a file, or a bag's message (named in the output
-/// `BAG:TOPIC#INDEX`, with its stamp), or a message that could not be read.
-enum Source {
-    File(PathBuf),
-    Message(Box<vlp_ros::BagImage>),
-    Bad(String),
-}
-
 /// The images, each with its name in the output.
-fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = (String, Source)> + '_>> {
+fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = (String, Load)> + '_>> {
     let (Some(bag), Some(topic)) = (&args.bag, &args.topic) else {
-        return Ok(Box::new(args.images.iter().map(|path| {
-            (path.to_string_lossy().into_owned(), Source::File(path.clone()))
-        })));
+        return Ok(Box::new(
+            args.images
+                .iter()
+                .map(|path| (path.to_string_lossy().into_owned(), Load::File(path.clone()))),
+        ));
     };
-    Ok(Box::new(crate::inputs::bag_frames(bag, topic)?.map(
-        |(name, m)| match m {
-            Ok(m) => (name, Source::Message(m)),
-            Err(e) => (name, Source::Bad(e)),
-        },
-    )))
+    Ok(Box::new(crate::inputs::bag_frames(bag, topic)?))
 }
 
 /// The JSON line of one image, and its error (if any) for diagnostics.
-fn locate_one(locator: &mut Locator, image: &str, src: Source) -> (String, Option<String>) {
-    let (frame, stamp) = match src {
-        Source::File(path) => (vlp_io::read_frame(&path).map_err(|e| e.to_string()), None),
-        Source::Message(m) => (m.decode().map_err(|e| e.to_string()), Some(m.stamp_s)),
-        Source::Bad(e) => (Err(e), None),
-    };
-    let outcome = frame.and_then(|frame| locator.locate(&frame).map_err(|e| e.to_string()));
+fn locate_one(locator: &mut Locator, image: &str, src: Load) -> (String, Option<String>) {
+    let stamp = src.stamp_s();
+    let outcome = src
+        .frame()
+        .and_then(|frame| locator.locate(&frame).map_err(|e| e.to_string()));
     let mut line = match &outcome {
         Ok(loc) => {
             let mut line = success_line(image, loc);

@@ -21,6 +21,8 @@ use vlp_core::Frame;
 use vlp_pipeline::{CameraMotion, FrameMode, LocateError, Located, LocatorConfig, TrackingConfig, TrackingLocator};
 use vlp_track::{FilterConfig, Measurement, PoseFilter, Source};
 
+use crate::inputs::Load;
+
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
@@ -113,16 +115,6 @@ fn timestamps(args: &Args, n: usize) -> Result<Vec<f64>> {
     }
 }
 
-/// Where a frame comes from.
-enum Load {
-    File(PathBuf),
-    /// A camera's frame, already in memory.
-    Frame(Frame),
-    Message(Box<vlp_ros::BagImage>),
-    /// A message that could not be read (reported, the stream goes on).
-    Bad(String),
-}
-
 /// One frame of the sequence as the output names it: its name, and its
 /// time (none for a message or camera frame that could not be read).
 struct Job {
@@ -161,18 +153,10 @@ fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<
         bail!("--max-frames is for a camera (--device)");
     }
     if let (Some(bag), Some(topic)) = (&args.bag, &args.topic) {
-        return Ok(Box::new(crate::inputs::bag_frames(bag, topic)?.map(
-            |(name, m)| match m {
-                Ok(m) => (
-                    Job {
-                        name,
-                        t: Some(m.stamp_s),
-                    },
-                    Load::Message(m),
-                ),
-                Err(e) => (Job { name, t: None }, Load::Bad(e)),
-            },
-        )));
+        return Ok(Box::new(crate::inputs::bag_frames(bag, topic)?.map(|(name, load)| {
+            let t = load.stamp_s();
+            (Job { name, t }, load)
+        })));
     }
     let mut frames = Vec::new();
     for p in &args.frames {
@@ -235,13 +219,7 @@ pub fn run(args: &Args) -> Result<()> {
         // frames: independent, on the workers.
         |loc, _, load| -> Result<Input, String> {
             let t0 = Instant::now();
-            let frame = match load {
-                Load::File(path) => vlp_io::read_frame(&path).map_err(|e| e.to_string())?,
-                Load::Message(m) => m.decode().map_err(|e| e.to_string())?,
-                // A camera's frame is in memory already.
-                Load::Frame(frame) => frame,
-                Load::Bad(e) => return Err(e),
-            };
+            let frame = load.frame()?;
             match loc {
                 Some(loc) => {
                     let d = loc.detect(&frame).map_err(|e| e.to_string())?;

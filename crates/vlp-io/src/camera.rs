@@ -54,8 +54,9 @@ impl CameraConfig {
     }
 
     /// The settings are ones a camera can be asked for, and the pixel
-    /// format (if given) is one vlp reads.
-    pub fn check(&self) -> Result<(), CameraConfigError> {
+    /// format (if given) is one vlp reads: that format, as its entry of
+    /// [`PREFERRED_FORMATS`].
+    pub fn check(&self) -> Result<Option<&'static str>, CameraConfigError> {
         let invalid = |setting, value: String, why: &str| CameraConfigError {
             setting,
             value,
@@ -80,21 +81,20 @@ impl CameraConfig {
                 return Err(invalid(setting, "0".into(), "must be at least 1 pixel"));
             }
         }
-        if let Some(text) = &self.pixel_format {
-            let read = PREFERRED_FORMATS.map(str::trim_end).join(", ");
-            match fourcc_from_text(text) {
-                None => return Err(invalid("pixel_format", format!("`{text}`"), "not a fourcc")),
-                Some(f) if !PREFERRED_FORMATS.contains(&f.as_str()) => {
-                    return Err(invalid(
-                        "pixel_format",
-                        format!("`{}`", f.trim_end()),
-                        &format!("not read ({read} are)"),
-                    ));
-                }
-                Some(_) => {}
-            }
+        let Some(text) = &self.pixel_format else {
+            return Ok(None);
+        };
+        let Some(f) = fourcc_from_text(text) else {
+            return Err(invalid("pixel_format", format!("`{text}`"), "not a fourcc"));
+        };
+        match PREFERRED_FORMATS.iter().find(|p| **p == f) {
+            Some(p) => Ok(Some(*p)),
+            None => Err(invalid(
+                "pixel_format",
+                format!("`{}`", f.trim_end()),
+                &format!("not read ({} are)", PREFERRED_FORMATS.map(str::trim_end).join(", ")),
+            )),
         }
-        Ok(())
     }
 }
 
@@ -140,7 +140,8 @@ mod tests {
             pixel_format: Some("y16".into()),
             ..CameraConfig::new("/dev/video0")
         };
-        assert_eq!(ok.check(), Ok(()));
+        assert_eq!(ok.check(), Ok(Some("Y16 ")));
+        assert_eq!(CameraConfig::new("/dev/video0").check(), Ok(None));
         let cases = [
             (
                 CameraConfig {

@@ -21,7 +21,7 @@ use linuxvideo::format::{Format, PixFormat, PixelFormat};
 use linuxvideo::stream::ReadStream;
 use linuxvideo::{BufType, CapabilityFlags, Device, Fract};
 
-pub use crate::camera::{CameraConfig, PREFERRED_FORMATS, fourcc_from_text};
+use crate::camera::{CameraConfig, PREFERRED_FORMATS};
 use crate::raw::{PixelLayout, RawFrameError, frame_from_raw};
 use crate::{Frame, ImageError};
 
@@ -128,7 +128,7 @@ impl V4l2Camera {
             device: path.clone(),
             message,
         };
-        config.check().map_err(|e| setup(e.to_string()))?;
+        let asked_format = config.check().map_err(|e| setup(e.to_string()))?;
         let mut device = Device::open(&path).map_err(io("cannot open it as a V4L2 device"))?;
         let caps = device.capabilities().map_err(io("cannot read its capabilities"))?;
         let flags = caps.device_capabilities();
@@ -148,11 +148,9 @@ impl V4l2Camera {
                 desc.map_err(io("cannot list its pixel formats"))?.pixel_format(),
             ));
         }
-        let wanted = match &config.pixel_format {
-            Some(text) => {
-                // (`check` above refused what is not a fourcc vlp reads.)
-                let f = fourcc_from_text(text).ok_or_else(|| setup(format!("pixel format `{text}`: not a fourcc")))?;
-                if !offered.contains(&f) {
+        let wanted: &str = match asked_format {
+            Some(f) => {
+                if !offered.iter().any(|o| o == f) {
                     return Err(setup(format!(
                         "pixel format `{}` is not offered (the device offers {})",
                         f.trim_end(),
@@ -164,7 +162,7 @@ impl V4l2Camera {
             None => PREFERRED_FORMATS
                 .iter()
                 .find(|f| offered.iter().any(|o| o == *f))
-                .map(|f| (*f).to_owned())
+                .copied()
                 .ok_or_else(|| {
                     setup(format!(
                         "none of its pixel formats ({}) is read ({} are)",
@@ -189,10 +187,11 @@ impl V4l2Camera {
                 .write_control_raw(Cid::EXPOSURE_ABSOLUTE, units)
                 .map_err(io(&format!("cannot set the exposure to {units} x 100 us")))?;
         }
-        let code: [u8; 4] = wanted
-            .as_bytes()
-            .try_into()
-            .map_err(|_| setup(format!("pixel format `{wanted}`: not four characters")))?;
+        // Each of PREFERRED_FORMATS is four ASCII characters.
+        let mut code = [b' '; 4];
+        for (c, b) in code.iter_mut().zip(wanted.bytes()) {
+            *c = b;
+        }
         let fourcc = PixelFormat::from_fourcc(code);
         let asked = PixFormat::new(
             config.width.unwrap_or(current.width()),
