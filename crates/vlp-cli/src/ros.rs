@@ -1,5 +1,5 @@
 //! `vlp ros`: the seed's loosely coupled nodes (Fig. 6) on a live ROS 2
-//! graph over Zenoh (`rmw_zenoh`'s wire format): `camera` publishes frames
+//! graph over Zenoh (`rmw_zenoh`'s wire format) or DDS (`--middleware dds`): `camera` publishes frames
 //! as `sensor_msgs/Image`, `locator` turns an image topic into poses,
 //! `/tf`, a path, markers and the location service. Built with the `ros2`
 //! feature.
@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use vlp_pipeline::{LocatorConfig, TrackingConfig, TrackingLocator};
 use vlp_ros::live::{
-    Connection, GetPoseResponse, ImageSubscription, Param, PoseServer, RosContext, RosNode, RosPublisher,
-    RosSubscription, Settable,
+    Connection, DdsOptions, GetPoseResponse, ImageSubscription, Middleware, Param, PoseServer, RosContext, RosNode,
+    RosPublisher, RosSubscription, ServiceStyle, Settable,
 };
 use vlp_ros::msg::CameraInfo;
 use vlp_ros::msg::{
@@ -30,7 +30,7 @@ pub enum Command {
     Locator(LocatorArgs),
     /// Publish image files (a folder, a list), a scenario rendered live, or a V4L2 camera's frames as sensor_msgs/Image, with camera_info.
     Camera(CameraArgs),
-    /// The camera node and the locator together in one process, on one Zenoh session.
+    /// The camera node and the locator together in one process, on one middleware session.
     Run(RunArgs),
 }
 
@@ -46,6 +46,15 @@ pub struct Net {
     /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7448.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
+    /// The middleware: zenoh (rmw_zenoh_cpp's wire format) or dds (what rmw_fastrtps_cpp and rmw_cyclonedds_cpp speak; a build with the ros2-dds feature).
+    #[arg(long, value_enum, default_value_t = MiddlewareArg::Zenoh)]
+    middleware: MiddlewareArg,
+    /// DDS: the address of a local interface to use (repeatable; default all). 127.0.0.1 keeps discovery and data on this machine, as it is when ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST or ROS_LOCALHOST_ONLY=1 and no address is given.
+    #[arg(long, value_name = "IP")]
+    dds_interface: Vec<std::net::IpAddr>,
+    /// DDS: how service replies are matched to requests, as the peers' middleware does it: fastdds (rmw_fastrtps_cpp, ROS 2's default) or cyclone (rmw_cyclonedds_cpp). Default: cyclone when RMW_IMPLEMENTATION is rmw_cyclonedds_cpp, else fastdds.
+    #[arg(long, value_enum, value_name = "STYLE")]
+    dds_services: Option<ServicesArg>,
     /// Node namespace.
     #[arg(long, value_name = "NS", default_value = "/")]
     namespace: String,
@@ -54,13 +63,56 @@ pub struct Net {
     duration: Option<f64>,
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum MiddlewareArg {
+    Zenoh,
+    Dds,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ServicesArg {
+    Fastdds,
+    Cyclone,
+}
+
 impl Net {
-    fn connection(&self) -> Connection {
-        Connection {
+    fn connection(&self) -> Result<Connection> {
+        let env = |key: &str| std::env::var(key).unwrap_or_default();
+        let middleware = match self.middleware {
+            MiddlewareArg::Zenoh => {
+                if !self.dds_interface.is_empty() || self.dds_services.is_some() {
+                    bail!("--dds-interface and --dds-services are for --middleware dds");
+                }
+                Middleware::Zenoh
+            }
+            MiddlewareArg::Dds => {
+                if !self.connect.is_empty() || !self.listen.is_empty() {
+                    bail!(
+                        "--connect and --listen are Zenoh endpoints: DDS finds its peers by discovery \
+                         (--dds-interface chooses where)"
+                    );
+                }
+                let mut interfaces = self.dds_interface.clone();
+                if interfaces.is_empty()
+                    && (env("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST" || env("ROS_LOCALHOST_ONLY") == "1")
+                {
+                    interfaces.push(std::net::Ipv4Addr::LOCALHOST.into());
+                }
+                let services = match self.dds_services {
+                    Some(ServicesArg::Cyclone) => ServiceStyle::Cyclone,
+                    Some(ServicesArg::Fastdds) => ServiceStyle::FastDds,
+                    None if env("RMW_IMPLEMENTATION") == "rmw_cyclonedds_cpp" => ServiceStyle::Cyclone,
+                    None => ServiceStyle::FastDds,
+                };
+                Middleware::Dds(DdsOptions { interfaces, services })
+            }
+        };
+        Ok(Connection {
             domain_id: self.domain_id,
             connect: self.connect.clone(),
             listen: self.listen.clone(),
-        }
+            middleware,
+        })
     }
 
     fn deadline(&self) -> Result<Option<Instant>> {
@@ -735,7 +787,7 @@ pub fn run(command: &Command) -> Result<()> {
                 args.camera.clone(),
                 args.image_topic.clone(),
             )?;
-            let ctx = args.net.connection().open()?;
+            let ctx = args.net.connection()?.open()?;
             camera_on(&ctx, &args.net, &settings)
         }
         Command::Run(args) => together(args),
@@ -1075,7 +1127,7 @@ struct Latest {
 
 fn locator(cli: &LocatorArgs) -> Result<()> {
     let args = LocatorSettings::resolve(cli)?;
-    let ctx = cli.net.connection().open()?;
+    let ctx = cli.net.connection()?.open()?;
     locator_on(&ctx, cli, &args, &|| false)
 }
 
@@ -1093,7 +1145,7 @@ fn together(args: &RunArgs) -> Result<()> {
         Some(settings.camera.clone()),
         Some(settings.image_topic.clone()),
     )?;
-    let ctx = args.locator.net.connection().open()?;
+    let ctx = args.locator.net.connection()?.open()?;
     let done: std::sync::Mutex<Option<Instant>> = std::sync::Mutex::new(None);
     std::thread::scope(|s| {
         let camera = s.spawn(|| {
@@ -1391,6 +1443,47 @@ mod tests {
     struct Cli {
         #[command(flatten)]
         locator: LocatorArgs,
+    }
+
+    #[derive(Parser)]
+    struct NetCli {
+        #[command(flatten)]
+        net: Net,
+    }
+
+    fn connection(args: &[&str]) -> Result<Connection> {
+        NetCli::try_parse_from(std::iter::once("vlp").chain(args.iter().copied()))?
+            .net
+            .connection()
+    }
+
+    #[test]
+    fn the_middleware_and_its_own_flags() {
+        assert_eq!(connection(&[]).unwrap().middleware, Middleware::Zenoh);
+        let dds = connection(&[
+            "--middleware",
+            "dds",
+            "--dds-interface",
+            "127.0.0.1",
+            "--dds-services",
+            "cyclone",
+        ])
+        .unwrap();
+        assert_eq!(
+            dds.middleware,
+            Middleware::Dds(DdsOptions {
+                interfaces: vec![std::net::Ipv4Addr::LOCALHOST.into()],
+                services: ServiceStyle::Cyclone,
+            })
+        );
+        // Each middleware's flags are refused with the other.
+        let err = connection(&["--dds-interface", "127.0.0.1"]).unwrap_err().to_string();
+        assert!(err.contains("--middleware dds"), "{err}");
+        let err = connection(&["--middleware", "dds", "--connect", "tcp/127.0.0.1:7447"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("Zenoh endpoints"), "{err}");
+        assert!(connection(&["--middleware", "dds", "--dds-interface", "lo"]).is_err());
     }
 
     /// The command line `--params-file FILE FLAGS...` parsed, `file`

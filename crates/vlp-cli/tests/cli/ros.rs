@@ -492,3 +492,145 @@ fn map_to_odom_corrects_a_peer_s_drifting_odometry() {
         worst * 1e3
     );
 }
+
+/// `vlp ros locator --middleware dds` against Eclipse Cyclone DDS (the DDS
+/// of `rmw_cyclonedds_cpp`, from its Python binding): the peer publishes a
+/// drive's frames as `sensor_msgs/Image`, decodes the `/vlp/pose` messages
+/// with its own types, asks `/vlp/get_pose` as an `rmw_cyclonedds` client
+/// does, and lists what DDS discovery shows. Loopback only, in a private
+/// network namespace: the peer has multicast off and 127.0.0.1 as its one
+/// peer; vlp uses the loopback interface alone.
+#[cfg(feature = "ros2-dds")]
+#[test]
+fn poses_over_dds_from_a_cyclone_peer_s_images_match_the_truth() {
+    let Some(py) = python_peer("cyclonedds and pillow") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, truth, frames) = ideal_drive(tmp.path(), 5);
+    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/dds_peer.py");
+    let log_file = tmp.path().join("locator.log");
+    let script = format!(
+        "ip link set lo up && {bin} ros locator --middleware dds --dds-interface 127.0.0.1 --dds-services cyclone \
+         --map {map} --camera {camera} --duration 100 > {log} 2>&1 & locator=$!; \
+         timeout 110 {py} {peer} 100 15 {frames}; status=$?; kill $locator 2>/dev/null; wait; exit $status",
+        bin = q(env!("CARGO_BIN_EXE_vlp")),
+        map = q(s(&dir.join("map.toml"))),
+        camera = q(s(&dir.join("camera.yaml"))),
+        log = q(s(&log_file)),
+        py = q(s(&py)),
+        peer = q(s(&peer)),
+        frames = frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" "),
+    );
+    let out = Command::new("unshare")
+        .args(["-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let log = std::fs::read_to_string(&log_file).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "peer: {}\nlocator: {log}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
+    let full = lines
+        .iter()
+        .position(|l| l.get("round").is_some())
+        .unwrap_or_else(|| panic!("the peer never got a pose: {lines:?}\nlocator: {log}"));
+    let start = lines[full]["start"].as_f64().unwrap();
+    let poses: Vec<&Value> = lines[full + 1..].iter().filter(|l| l.get("t").is_some()).collect();
+    assert!(
+        poses.len() * 10 >= truth.len() * 8,
+        "{} poses for {} frames\nlocator: {log}",
+        poses.len(),
+        truth.len()
+    );
+    let mut worst: f64 = 0.0;
+    for p in &poses {
+        let i = ((p["t"].as_f64().unwrap() - start) * 15.0).round() as usize;
+        let t = &truth[i];
+        let err = (p["x"].as_f64().unwrap() - t["x"].as_f64().unwrap())
+            .hypot(p["y"].as_f64().unwrap() - t["y"].as_f64().unwrap());
+        assert!(err < 0.02, "frame {i}: pose {p} is {err} m from the truth {t}");
+        worst = worst.max(err);
+        assert_eq!(p["frame"], "map");
+        let v: Vec<f64> = p["variances"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(v.iter().all(|&v| v > 0.0), "a zero variance: {p}");
+    }
+    // The location request, matched by rmw_cyclonedds' header.
+    let answer = &lines
+        .iter()
+        .find_map(|l| l.get("service"))
+        .unwrap_or_else(|| panic!("no answer to the location request: {lines:?}\nlocator: {log}"));
+    assert_eq!(answer["guid_echoed"], true, "{answer}");
+    assert!(
+        answer["ok"] == true || answer["message"].as_str().unwrap().starts_with("no pose for"),
+        "{answer}"
+    );
+    let same = poses
+        .iter()
+        .find(|p| (p["t"].as_f64().unwrap() - answer["t"].as_f64().unwrap()).abs() < 1e-6)
+        .unwrap_or_else(|| panic!("the service's pose {answer} was never published"));
+    for key in ["x", "y", "yaw"] {
+        assert!(
+            (answer[key].as_f64().unwrap() - same[key].as_f64().unwrap()).abs() < 1e-9,
+            "{answer}\n{same}"
+        );
+    }
+    // What DDS discovery shows: vlp's topics with ROS 2's names and types.
+    let endpoints = lines
+        .iter()
+        .find_map(|l| l.get("endpoints"))
+        .unwrap_or_else(|| panic!("no endpoints from the peer: {lines:?}"));
+    let has = |kind: &str, topic: &str, ty: &str| {
+        endpoints
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["kind"] == kind && e["topic"] == topic && e["type"] == ty)
+    };
+    for (kind, topic, ty) in [
+        (
+            "publication",
+            "rt/vlp/pose",
+            "geometry_msgs::msg::dds_::PoseWithCovarianceStamped_",
+        ),
+        ("publication", "rt/tf", "tf2_msgs::msg::dds_::TFMessage_"),
+        ("publication", "rt/vlp/path", "nav_msgs::msg::dds_::Path_"),
+        (
+            "publication",
+            "rt/vlp/markers",
+            "visualization_msgs::msg::dds_::MarkerArray_",
+        ),
+        (
+            "publication",
+            "rt/diagnostics",
+            "diagnostic_msgs::msg::dds_::DiagnosticArray_",
+        ),
+        (
+            "publication",
+            "rr/vlp/get_poseReply",
+            "vlp_msgs::srv::dds_::GetPose_Response_",
+        ),
+        ("subscription", "rt/camera/image_raw", "sensor_msgs::msg::dds_::Image_"),
+        (
+            "subscription",
+            "rq/vlp/get_poseRequest",
+            "vlp_msgs::srv::dds_::GetPose_Request_",
+        ),
+    ] {
+        assert!(has(kind, topic, ty), "no {kind} of {topic} ({ty}): {endpoints}");
+    }
+    eprintln!(
+        "{} poses for {} frames over DDS, at most {:.2} mm from the truth; location request: ok {}",
+        poses.len(),
+        truth.len(),
+        worst * 1e3,
+        answer["ok"],
+    );
+}

@@ -1,23 +1,12 @@
-//! Live ROS 2 over Zenoh in the wire format of `rmw_zenoh` (ROS 2 Jazzy
-//! and later): data on `<domain>/<name>/<type>/<type hash>`, a liveliness
-//! token per node and entity under `@ros2_lv` for the ROS graph, CDR
-//! payloads with `rmw_zenoh`'s attachment (sequence number, source time,
-//! gid). No ROS installation is needed.
-//!
-//! The node itself, its graph view and its parameter services come from
-//! `ros2-client`'s Zenoh backend. vlp's publishers, subscriptions and its
-//! service are its own, on the same Zenoh session and node: `ros2-client`
-//! 0.12 puts a placeholder where a REP-2016 type hash belongs for most
-//! types, and a C++ node only hears keys with the exact hash. Here every
-//! key and token carries the hash computed from the message's definition
-//! ([`crate::typehash`]). Subscriptions listen on any hash (and on both
-//! `Image` and `CompressedImage`), so vlp hears every publisher.
+//! The Zenoh backend: `rmw_zenoh`'s keys, liveliness tokens and
+//! attachments (see the module above for the layout).
 
 use std::marker::PhantomData;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+use ros2_client::NodeName;
+use ros2_client::zenoh::{Context, ContextOptions};
 use sha2::{Digest, Sha256};
 use zenoh::Wait;
 use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
@@ -26,89 +15,42 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
-use crate::msg::{CompressedImage, Image, Message, PoseWithCovarianceStamped, get_pose};
+use super::{Connection, GetPoseResponse, LiveError, LiveImage, Param, Settable, dds_name, hash_of, setup, transport};
+use crate::msg::{CompressedImage, Image, Message, get_pose};
 use crate::typehash;
 
-/// What went wrong on the ROS 2 side.
-#[derive(Debug, thiserror::Error)]
-pub enum LiveError {
-    /// The Zenoh session or a ROS entity could not be made.
-    #[error("{what}: {message}")]
-    Setup {
-        /// What was being made.
-        what: String,
-        /// The middleware's message.
-        message: String,
-    },
-    /// A message could not be sent or taken.
-    #[error("{topic}: {message}")]
-    Transport {
-        /// The topic or service.
-        topic: String,
-        /// The middleware's message.
-        message: String,
-    },
+fn config(c: &Connection) -> Result<Option<zenoh::Config>, LiveError> {
+    if c.connect.is_empty() && c.listen.is_empty() {
+        return Ok(None);
+    }
+    let mut cfg = zenoh::Config::default();
+    let json = |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(","));
+    let mut set = |key: &str, value: &str| {
+        cfg.insert_json5(key, value)
+            .map_err(|e| setup(format!("zenoh setting {key} = {value}"))(e.to_string()))
+    };
+    set("mode", "\"peer\"")?;
+    // Explicit endpoints: no multicast discovery, no gossip (nothing
+    // is sent anywhere the endpoints do not name).
+    set("scouting/multicast/enabled", "false")?;
+    set("scouting/gossip/enabled", "false")?;
+    set("connect/endpoints", &json(&c.connect))?;
+    set("listen/endpoints", &json(&c.listen))?;
+    Ok(Some(cfg))
 }
 
-fn setup(what: impl Into<String>) -> impl FnOnce(String) -> LiveError {
-    let what = what.into();
-    move |message| LiveError::Setup { what, message }
-}
-
-/// How to reach the robot's ROS 2 graph.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Connection {
-    /// The ROS domain id (`ROS_DOMAIN_ID`).
-    pub domain_id: u16,
-    /// Zenoh endpoints to connect to (a router, `tcp/192.168.1.10:7447`, or
-    /// a peer). Empty with `listen` empty: the session is configured as
-    /// `rmw_zenoh` configures its own, from `ZENOH_SESSION_CONFIG_URI` and
-    /// `ZENOH_CONFIG_OVERRIDE` (by default a peer that connects to the
-    /// router at `tcp/localhost:7447`).
-    pub connect: Vec<String>,
-    /// Zenoh endpoints to listen on (peers connect here).
-    pub listen: Vec<String>,
-}
-
-impl Connection {
-    fn config(&self) -> Result<Option<zenoh::Config>, LiveError> {
-        if self.connect.is_empty() && self.listen.is_empty() {
-            return Ok(None);
-        }
-        let mut c = zenoh::Config::default();
-        let json = |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(","));
-        let mut set = |key: &str, value: &str| {
-            c.insert_json5(key, value)
-                .map_err(|e| setup(format!("zenoh setting {key} = {value}"))(e.to_string()))
-        };
-        set("mode", "\"peer\"")?;
-        // Explicit endpoints: no multicast discovery, no gossip (nothing
-        // is sent anywhere the endpoints do not name).
-        set("scouting/multicast/enabled", "false")?;
-        set("scouting/gossip/enabled", "false")?;
-        set("connect/endpoints", &json(&self.connect))?;
-        set("listen/endpoints", &json(&self.listen))?;
-        Ok(Some(c))
+/// Opens the Zenoh session, for one or more nodes.
+pub(super) fn open(c: &Connection) -> Result<RosContext, LiveError> {
+    let mut options = ContextOptions::new().domain_id(c.domain_id);
+    if let Some(cfg) = config(c)? {
+        options = options.zenoh_config(cfg);
     }
-
-    /// Opens the Zenoh session, for one or more nodes.
-    pub fn open(&self) -> Result<RosContext, LiveError> {
-        let mut options = ContextOptions::new().domain_id(self.domain_id);
-        if let Some(c) = self.config()? {
-            options = options.zenoh_config(c);
-        }
-        let context = Context::with_options(options).map_err(|e| setup("zenoh session")(e.to_string()))?;
-        Ok(RosContext {
-            context,
-            domain_id: self.domain_id,
-            next_node: Arc::new(Mutex::new(0)),
-        })
-    }
-
-    /// Opens the Zenoh session and a node `name` in `namespace`.
-    pub fn node(&self, namespace: &str, name: &str) -> Result<RosNode, LiveError> {
-        self.open()?.node(namespace, name)
-    }
+    let context = Context::with_options(options).map_err(|e| setup("zenoh session")(e.to_string()))?;
+    Ok(RosContext {
+        context,
+        domain_id: c.domain_id,
+        next_node: Arc::new(Mutex::new(0)),
+    })
 }
 
 /// A Zenoh session holding nodes. Nodes of one process share it, and what
@@ -123,11 +65,6 @@ pub struct RosContext {
 }
 
 impl RosContext {
-    /// A node `name` in `namespace`.
-    pub fn node(&self, namespace: &str, name: &str) -> Result<RosNode, LiveError> {
-        self.node_with_parameters(namespace, name, &[], &[])
-    }
-
     /// A node `name` in `namespace` that shows `parameters` through the
     /// ROS 2 parameter services (`ros2 param list`, `get`, `describe`,
     /// `set`). Those named in `settable` may be set while the node runs
@@ -144,31 +81,7 @@ impl RosContext {
     ) -> Result<RosNode, LiveError> {
         let node_name = NodeName::new(namespace, name)
             .map_err(|e| setup(format!("node name {namespace}/{name}"))(e.to_string()))?;
-        let mut options = NodeOptions::new().enable_rosout(false);
-        for (key, value) in parameters {
-            options = options.declare_parameter(key, value.to_ros());
-        }
-        // The validator also sees the declared values as the node is made:
-        // those pass, any other value for a read-only one is refused. The
-        // store itself refuses a change of type.
-        let fixed: Vec<(String, ros2_client::ParameterValue)> = parameters
-            .iter()
-            .filter(|(k, _)| !settable.iter().any(|s| s.name == k))
-            .map(|(k, v)| (k.clone(), v.to_ros()))
-            .collect();
-        let checks: Vec<Settable> = settable.to_vec();
-        options = options.parameter_validator(Box::new(move |name, value| {
-            if let Some(s) = checks.iter().find(|s| s.name == name) {
-                return match Param::from_ros(value) {
-                    Some(p) => (s.check)(&p).map_err(|why| format!("{name}: {why}")),
-                    None => Err(format!("{name}: a value of a type vlp does not use")),
-                };
-            }
-            match fixed.iter().find(|(k, _)| k == name) {
-                Some((_, v)) if v != value => Err(format!("{name} is read-only: restart the node with the new value")),
-                _ => Ok(()),
-            }
-        }));
+        let options = super::node_options(parameters, settable);
         let mut next = self
             .next_node
             .lock()
@@ -193,61 +106,6 @@ impl RosContext {
             node,
             _context: self.context.clone(),
         })
-    }
-}
-
-/// A ROS 2 parameter's value.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Param {
-    /// `bool`.
-    Bool(bool),
-    /// `integer`.
-    Integer(i64),
-    /// `double`.
-    Double(f64),
-    /// `string`.
-    Text(String),
-    /// `double_array`.
-    DoubleArray(Vec<f64>),
-    /// `string_array`.
-    TextArray(Vec<String>),
-}
-
-/// A parameter that may be set while its node runs, with the check a new
-/// value must pass (its reason is the refusal's).
-#[derive(Debug, Clone, Copy)]
-pub struct Settable {
-    /// The parameter's name.
-    pub name: &'static str,
-    /// Whether a value is acceptable.
-    pub check: fn(&Param) -> Result<(), String>,
-}
-
-impl Param {
-    /// The value as vlp's type, `None` for the types vlp does not use.
-    fn from_ros(value: &ros2_client::ParameterValue) -> Option<Self> {
-        use ros2_client::ParameterValue as V;
-        Some(match value {
-            V::Boolean(b) => Self::Bool(*b),
-            V::Integer(i) => Self::Integer(*i),
-            V::Double(d) => Self::Double(*d),
-            V::String(s) => Self::Text(s.clone()),
-            V::DoubleArray(a) => Self::DoubleArray(a.clone()),
-            V::StringArray(a) => Self::TextArray(a.clone()),
-            _ => return None,
-        })
-    }
-
-    fn to_ros(&self) -> ros2_client::ParameterValue {
-        use ros2_client::ParameterValue as V;
-        match self {
-            Self::Bool(b) => V::Boolean(*b),
-            Self::Integer(i) => V::Integer(*i),
-            Self::Double(d) => V::Double(*d),
-            Self::Text(s) => V::String(s.clone()),
-            Self::DoubleArray(a) => V::DoubleArray(a.clone()),
-            Self::TextArray(a) => V::StringArray(a.clone()),
-        }
     }
 }
 
@@ -285,28 +143,9 @@ impl RosNode {
         self.node.fully_qualified_name()
     }
 
-    /// A name resolved against the node's namespace (absolute names are
-    /// kept), checked to be a ROS name.
-    pub fn resolve(&self, name: &str) -> Result<String, LiveError> {
-        let full = if name.starts_with('/') {
-            name.to_owned()
-        } else {
-            format!("{}/{name}", self.namespace.trim_end_matches('/'))
-        };
-        let ok = full.len() > 1
-            && !full.ends_with('/')
-            && !full.contains("//")
-            && full[1..].split('/').all(|part| {
-                part.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
-                    && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-            });
-        if ok {
-            Ok(full)
-        } else {
-            Err(setup(format!("name {name}"))(
-                "a ROS name is /-separated parts of letters, digits and _, each not starting with a digit".into(),
-            ))
-        }
+    /// The node's namespace.
+    pub fn namespace(&self) -> &str {
+        &self.namespace
     }
 
     /// A parameter's current value (after any `ros2 param set`).
@@ -324,7 +163,7 @@ impl RosNode {
 
     /// Subscriptions the graph shows on `topic` (resolved).
     pub fn subscribers(&self, topic: &str) -> usize {
-        self.resolve(topic).map_or(0, |t| self.node.subscription_count(&t))
+        self.node.subscription_count(topic)
     }
 
     /// Declares an entity of `kind` (`MP`, `MS`, `SS`) on `name` (resolved)
@@ -364,18 +203,6 @@ impl RosNode {
     }
 }
 
-/// `pkg/msg/Type` as DDS names it: `pkg::msg::dds_::Type_`.
-fn dds_name(type_name: &str) -> String {
-    let mut parts: Vec<&str> = type_name.split('/').collect();
-    let last = parts.pop().unwrap_or_default();
-    format!("{}::dds_::{last}_", parts.join("::"))
-}
-
-fn hash_of<M: Message>() -> Result<String, LiveError> {
-    typehash::message_hash(M::TYPE, M::DEFINITION)
-        .map_err(|e| setup(format!("type hash of {}", M::TYPE))(e.to_string()))
-}
-
 /// `rmw_zenoh`'s attachment: sequence number and source time (i64 LE),
 /// then the gid as a length-prefixed array (zenoh-ext's layout).
 fn attachment(sequence: i64, gid: &[u8; 16]) -> Vec<u8> {
@@ -411,16 +238,15 @@ pub struct RosPublisher<M: Message> {
 
 impl<M: Message> RosPublisher<M> {
     /// Advertises `topic` on `node`.
-    pub fn new(node: &RosNode, topic: &str) -> Result<Self, LiveError> {
-        let name = node.resolve(topic)?;
-        let entity = node.entity("MP", &name, &dds_name(M::TYPE), &hash_of::<M>()?)?;
+    pub fn new(node: &RosNode, name: &str) -> Result<Self, LiveError> {
+        let entity = node.entity("MP", name, &dds_name(M::TYPE), &hash_of::<M>()?)?;
         let publisher = node
             .session
             .declare_publisher(entity.key.clone())
             .wait()
             .map_err(|e| setup(format!("publisher {name}"))(e.to_string()))?;
         Ok(Self {
-            topic: name,
+            topic: name.to_owned(),
             publisher,
             entity,
             sequence: AtomicI64::new(0),
@@ -444,41 +270,6 @@ impl<M: Message> RosPublisher<M> {
     }
 }
 
-/// An image from the camera topic.
-#[derive(Debug, Clone)]
-pub enum LiveImage {
-    /// `sensor_msgs/Image`.
-    Raw(Image),
-    /// `sensor_msgs/CompressedImage` (PNG or JPEG).
-    Compressed(CompressedImage),
-}
-
-impl LiveImage {
-    /// The header stamp, seconds.
-    pub fn stamp_s(&self) -> f64 {
-        match self {
-            Self::Raw(m) => m.header.stamp.as_secs(),
-            Self::Compressed(m) => m.header.stamp.as_secs(),
-        }
-    }
-
-    /// The header's frame id (the camera's optical frame).
-    pub fn frame_id(&self) -> &String {
-        match self {
-            Self::Raw(m) => &m.header.frame_id,
-            Self::Compressed(m) => &m.header.frame_id,
-        }
-    }
-
-    /// The frame it carries.
-    pub fn to_frame(&self) -> Result<vlp_core::Frame, crate::ImageMsgError> {
-        match self {
-            Self::Raw(m) => crate::frame_from_image(m),
-            Self::Compressed(m) => crate::frame_from_compressed(m),
-        }
-    }
-}
-
 /// A subscription to an image topic: `sensor_msgs/Image` or
 /// `sensor_msgs/CompressedImage` from publishers of any type hash. Only
 /// the newest image is kept: a locator that falls behind takes the latest
@@ -491,12 +282,11 @@ pub struct ImageSubscription {
 
 impl ImageSubscription {
     /// Subscribes to `topic` on `node`.
-    pub fn new(node: &RosNode, topic: &str) -> Result<Self, LiveError> {
-        let name = node.resolve(topic)?;
-        let raw = node.entity("MS", &name, &dds_name(Image::TYPE), &hash_of::<Image>()?)?;
+    pub fn new(node: &RosNode, name: &str) -> Result<Self, LiveError> {
+        let raw = node.entity("MS", name, &dds_name(Image::TYPE), &hash_of::<Image>()?)?;
         let compressed = node.entity(
             "MS",
-            &name,
+            name,
             &dds_name(CompressedImage::TYPE),
             &hash_of::<CompressedImage>()?,
         )?;
@@ -508,7 +298,7 @@ impl ImageSubscription {
             .wait()
             .map_err(|e| setup(format!("subscription {name}"))(e.to_string()))?;
         Ok(Self {
-            topic: name,
+            topic: name.to_owned(),
             subscriber,
             _tokens: [raw, compressed],
         })
@@ -537,14 +327,6 @@ impl ImageSubscription {
     }
 }
 
-/// A transport error on `topic`.
-fn transport(topic: &str, message: String) -> LiveError {
-    LiveError::Transport {
-        topic: topic.to_owned(),
-        message,
-    }
-}
-
 /// The next sample a subscription holds, if any.
 fn next_sample(subscriber: &Subscriber<RingChannelHandler<Sample>>, topic: &str) -> Result<Option<Sample>, LiveError> {
     subscriber.try_recv().map_err(|e| transport(topic, e.to_string()))
@@ -562,10 +344,9 @@ pub struct RosSubscription<M: Message> {
 
 impl<M: Message> RosSubscription<M> {
     /// Subscribes to `topic` on `node`.
-    pub fn new(node: &RosNode, topic: &str, depth: usize) -> Result<Self, LiveError> {
-        let name = node.resolve(topic)?;
+    pub fn new(node: &RosNode, name: &str, depth: usize) -> Result<Self, LiveError> {
         let dds_type = dds_name(M::TYPE);
-        let token = node.entity("MS", &name, &dds_type, &hash_of::<M>()?)?;
+        let token = node.entity("MS", name, &dds_type, &hash_of::<M>()?)?;
         let key = format!("{}/{}/{dds_type}/*", node.domain_id, name.trim_matches('/'));
         let subscriber = node
             .session
@@ -574,7 +355,7 @@ impl<M: Message> RosSubscription<M> {
             .wait()
             .map_err(|e| setup(format!("subscription {name}"))(e.to_string()))?;
         Ok(Self {
-            topic: name,
+            topic: name.to_owned(),
             subscriber,
             _token: token,
             _m: PhantomData,
@@ -593,29 +374,6 @@ impl<M: Message> RosSubscription<M> {
     }
 }
 
-/// The response of the seed's location request, `vlp_msgs/srv/GetPose`
-/// (see [`get_pose`]).
-pub struct GetPoseResponse {
-    /// A pose is known and current.
-    pub ok: bool,
-    /// The latest pose (zeros with `ok` false).
-    pub pose: PoseWithCovarianceStamped,
-    /// Why there is no current pose, or empty.
-    pub message: String,
-}
-
-impl GetPoseResponse {
-    fn encode(&self) -> Vec<u8> {
-        let mut w = crate::cdr::CdrWriter::new();
-        w.bool(self.ok);
-        // The pose's fields follow as its own encoding does, aligned from
-        // the start of the payload like everything else.
-        self.pose.write(&mut w);
-        w.string(&self.message);
-        w.finish()
-    }
-}
-
 /// A server of `vlp_msgs/srv/GetPose`.
 pub struct PoseServer {
     name: String,
@@ -626,11 +384,10 @@ pub struct PoseServer {
 impl PoseServer {
     /// Offers the service `name` on `node`.
     pub fn new(node: &RosNode, name: &str) -> Result<Self, LiveError> {
-        let name = node.resolve(name)?;
         let hash = typehash::service_hash(get_pose::TYPE, get_pose::REQUEST, get_pose::RESPONSE)
             .map_err(|e| setup(format!("type hash of {}", get_pose::TYPE))(e.to_string()))?;
         let dds = dds_name(get_pose::TYPE);
-        let entity = node.entity("SS", &name, &dds, &hash)?;
+        let entity = node.entity("SS", name, &dds, &hash)?;
         let queryable = node
             .session
             .declare_queryable(entity.key.clone())
@@ -638,7 +395,7 @@ impl PoseServer {
             .wait()
             .map_err(|e| setup(format!("service {name}"))(e.to_string()))?;
         Ok(Self {
-            name,
+            name: name.to_owned(),
             queryable,
             _entity: entity,
         })
