@@ -280,18 +280,28 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
 
 #[test]
 fn the_camera_node_renders_a_scenario_that_the_locator_locates() {
-    camera_to_locator(false);
+    camera_to_locator(false, false);
 }
 
 #[test]
 fn camera_and_locator_in_one_process() {
-    camera_to_locator(true);
+    camera_to_locator(true, false);
+}
+
+/// Over DDS: `vlp ros camera` and `vlp ros locator` as two processes on
+/// loopback, with the Cyclone DDS peer decoding the poses and the
+/// camera_info.
+#[cfg(feature = "ros2-dds")]
+#[test]
+fn the_camera_node_and_the_locator_over_dds() {
+    camera_to_locator(false, true);
 }
 
 /// `vlp ros camera --scenario` and `vlp ros locator` as two processes, or
-/// `vlp ros run` with both on one session, with a Python peer listening.
-fn camera_to_locator(together: bool) {
-    let Some(py) = python_peer("eclipse-zenoh and rosbags") else {
+/// `vlp ros run` with both on one session, with a Python peer listening:
+/// over Zenoh, or with `dds` over DDS (loopback only) and the Cyclone peer.
+fn camera_to_locator(together: bool, dds: bool) {
+    let Some(py) = python_peer("eclipse-zenoh, cyclonedds and rosbags") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -314,8 +324,23 @@ fn camera_to_locator(together: bool) {
     // the locator as well as to the Python peer (a full mesh; a router
     // would do it in a real installation).
     let locator_end = format!("tcp/127.0.0.1:{}", port + 1);
-    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
+    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join(if dds {
+        "tests/peers/dds_peer.py"
+    } else {
+        "tests/peers/zenoh_peer.py"
+    });
     let bin = q(env!("CARGO_BIN_EXE_vlp"));
+    // DDS discovers its peers itself: every node on loopback alone.
+    let dds_net = "--middleware dds --dds-interface 127.0.0.1";
+    let (camera_net, locator_net, run_net) = if dds {
+        (dds_net.to_owned(), dds_net.to_owned(), dds_net.to_owned())
+    } else {
+        (
+            format!("--connect {endpoint} --connect {locator_end}"),
+            format!("--connect {endpoint} --listen {locator_end}"),
+            format!("--connect {endpoint}"),
+        )
+    };
     let camera_log = tmp.path().join("camera.log");
     let locator_log = tmp.path().join("locator.log");
     // In one process the camera also sits off the robot's base: the poses
@@ -333,7 +358,7 @@ fn camera_to_locator(together: bool) {
     .unwrap();
     let nodes = if together {
         format!(
-            "timeout 40 {bin} ros run --params-file {params} --connect {endpoint} \
+            "timeout 40 {bin} ros run --params-file {params} {run_net} \
              --duration 30 --camera-in-base {},{},0.3 > {clog} 2>&1",
             mount[0],
             mount[1],
@@ -342,9 +367,9 @@ fn camera_to_locator(together: bool) {
         )
     } else {
         format!(
-            "{bin} ros locator --map {map} --camera {cam} --connect {endpoint} --listen {locator_end} --duration 28 \
-             > {llog} 2>&1 & timeout 40 {bin} ros camera --scenario {ideal} --connect {endpoint} \
-             --connect {locator_end} --wait 20 > {clog} 2>&1",
+            "{bin} ros locator --map {map} --camera {cam} {locator_net} --duration 28 \
+             > {llog} 2>&1 & timeout 40 {bin} ros camera --scenario {ideal} {camera_net} \
+             --wait 20 > {clog} 2>&1",
             map = q(s(&dir.join("map.toml"))),
             cam = q(s(&dir.join("camera.yaml"))),
             ideal = q(s(&ideal)),
@@ -358,12 +383,13 @@ fn camera_to_locator(together: bool) {
     // camera_info.
     let ready = tmp.path().join("peer.ready");
     let script = format!(
-        "ip link set lo up && (VLP_PEER_READY={ready} timeout 60 {py} {peer} --listen-only 30 {port} & peer=$!; \
+        "ip link set lo up && (VLP_PEER_READY={ready} timeout 60 {py} {peer} --listen-only 30 {port_arg} & peer=$!; \
          for i in $(seq 300); do [ -e {ready} ] && break; sleep 0.1; done; {nodes}; \
          status=$?; wait $peer; exit $status)",
         py = q(s(&py)),
         peer = q(s(&peer)),
         ready = q(s(&ready)),
+        port_arg = if dds { String::new() } else { port.to_string() },
     );
     let out = Command::new("unshare")
         .args(["-n", "sh", "-c", &script])
@@ -422,8 +448,9 @@ fn camera_to_locator(together: bool) {
         "{counts}"
     );
     eprintln!(
-        "camera node from a scenario ({}): {} poses for {} frames, at most {:.2} mm from the truth; {counts}",
+        "camera node from a scenario ({}{}): {} poses for {} frames, at most {:.2} mm from the truth; {counts}",
         if together { "one process" } else { "two processes" },
+        if dds { ", DDS" } else { "" },
         poses.len(),
         truth.len(),
         worst * 1e3

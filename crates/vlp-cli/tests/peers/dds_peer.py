@@ -15,6 +15,11 @@ may be discovered after the first frames), then once more in full, asks
 DDS discovery shows for vlp's participant.
 
     dds_peer.py START FPS FRAME.png...
+    dds_peer.py --listen-only SECONDS
+
+With --listen-only it publishes nothing: it prints the poses it receives,
+and at the end how many /vlp/pose and /camera/camera_info messages came,
+for SECONDS or until 3 s after the last pose.
 """
 
 import json
@@ -99,6 +104,30 @@ class PoseWithCovarianceStamped(IdlStruct, typename="geometry_msgs::msg::dds_::P
 
 
 @dataclass
+class RegionOfInterest(IdlStruct, typename="sensor_msgs::msg::dds_::RegionOfInterest_"):
+    x_offset: t.uint32
+    y_offset: t.uint32
+    height: t.uint32
+    width: t.uint32
+    do_rectify: bool
+
+
+@dataclass
+class CameraInfo(IdlStruct, typename="sensor_msgs::msg::dds_::CameraInfo_"):
+    header: Header
+    height: t.uint32
+    width: t.uint32
+    distortion_model: str
+    d: t.sequence[float]
+    k: t.array[float, 9]
+    r: t.array[float, 9]
+    p: t.array[float, 12]
+    binning_x: t.uint32
+    binning_y: t.uint32
+    roi: RegionOfInterest
+
+
+@dataclass
 class GetPoseRequest(IdlStruct, typename="vlp_msgs::srv::dds_::GetPose_Request_"):
     # rmw_cyclonedds' header, then the request's one placeholder octet.
     client_guid: t.uint64
@@ -123,7 +152,44 @@ def seconds(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def pose_line(m):
+    q = m.pose.pose.orientation
+    return {
+        "t": seconds(m.header.stamp),
+        "frame": m.header.frame_id,
+        "x": m.pose.pose.position.x,
+        "y": m.pose.pose.position.y,
+        "z": m.pose.pose.position.z,
+        "yaw": 2 * math.atan2(q.z, q.w),
+        "variances": [float(m.pose.covariance[7 * i]) for i in range(6)],
+    }
+
+
+def listen_only(seconds_):
+    dp = DomainParticipant(0)
+    reliable = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)), Policy.History.KeepLast(64))
+    poses = DataReader(dp, Topic(dp, "rt/vlp/pose", PoseWithCovarianceStamped), reliable)
+    infos = DataReader(dp, Topic(dp, "rt/camera/camera_info", CameraInfo), reliable)
+    if os.environ.get("VLP_PEER_READY"):
+        open(os.environ["VLP_PEER_READY"], "w").close()
+    counts = {"/vlp/pose": 0, "/camera/camera_info": 0}
+    deadline, last = time.time() + seconds_, None
+    while time.time() < deadline and (last is None or time.time() - last < 3.0):
+        for m in poses.take(64):
+            counts["/vlp/pose"] += 1
+            last = time.time()
+            emit(pose_line(m))
+        for m in infos.take(64):
+            if m.width > 0 and m.k[0] > 0:
+                counts["/camera/camera_info"] += 1
+        time.sleep(0.05)
+    emit({"counts": counts})
+
+
 def main():
+    if sys.argv[1] == "--listen-only":
+        listen_only(float(sys.argv[2]))
+        return
     start, fps, files = float(sys.argv[1]), float(sys.argv[2]), sys.argv[3:]
     frames = [Pil.open(p).convert("L") for p in files]
     frames = [(f.size, f.tobytes()) for f in frames]
@@ -137,16 +203,7 @@ def main():
 
     def take_poses():
         for m in poses.take(64):
-            q = m.pose.pose.orientation
-            line = {
-                "t": seconds(m.header.stamp),
-                "frame": m.header.frame_id,
-                "x": m.pose.pose.position.x,
-                "y": m.pose.pose.position.y,
-                "z": m.pose.pose.position.z,
-                "yaw": 2 * math.atan2(q.z, q.w),
-                "variances": [float(m.pose.covariance[7 * i]) for i in range(6)],
-            }
+            line = pose_line(m)
             got.append(line)
             emit(line)
 
