@@ -55,20 +55,31 @@ fn locator_with_peer(
     timeout_s: u32,
 ) -> (Vec<Value>, usize, String) {
     let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
-    let log_file = tmp.join("locator.log");
-    let locator = format!(
-        "{} {locator_args} --connect tcp/127.0.0.1:{port} > {} 2>&1 & locator=$!;",
-        q(env!("CARGO_BIN_EXE_vlp")),
-        q(s(&log_file)),
-    );
     let python = format!(
         "{} {} {peer_flags} {port} 100 15 {}",
         q(s(py)),
         q(s(&peer)),
         frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" ")
     );
+    run_with_peer(
+        tmp,
+        &format!("{locator_args} --connect tcp/127.0.0.1:{port}"),
+        &python,
+        timeout_s,
+    )
+}
+
+/// In a private network namespace with only loopback: `vlp` with
+/// `locator_args` in the background (its log in `tmp/locator.log`), and
+/// the `peer` command for at most `timeout_s`. The peer's JSON lines, the
+/// index of its "full round" line, and the locator's log.
+fn run_with_peer(tmp: &Path, locator_args: &str, peer: &str, timeout_s: u32) -> (Vec<Value>, usize, String) {
+    let log_file = tmp.join("locator.log");
     let script = format!(
-        "ip link set lo up && {locator} timeout {timeout_s} {python}; status=$?; kill $locator 2>/dev/null; wait; exit $status"
+        "ip link set lo up && {} {locator_args} > {} 2>&1 & locator=$!; \
+         timeout {timeout_s} {peer}; status=$?; kill $locator 2>/dev/null; wait; exit $status",
+        q(env!("CARGO_BIN_EXE_vlp")),
+        q(s(&log_file)),
     );
     let out = Command::new("unshare")
         .args(["-n", "sh", "-c", &script])
@@ -86,6 +97,64 @@ fn locator_with_peer(
         .position(|l| l.get("round").is_some())
         .unwrap_or_else(|| panic!("the peer never got a pose: {lines:?}\nlocator: {log}"));
     (lines, full, log)
+}
+
+/// The poses of the peer's full round (from stamp `start`, 15 frames/s):
+/// (nearly) every frame answered, each pose within 2 cm of the truth of
+/// its frame (the ideal camera locates to about a millimetre), in `map`,
+/// with real variances. The poses and the worst error.
+fn full_round<'a>(lines: &'a [Value], full: usize, truth: &[Value], log: &str) -> (Vec<&'a Value>, f64) {
+    let start = lines[full]["start"].as_f64().unwrap();
+    // A pose of an earlier round's frame may come after the round began
+    // (a loaded machine): it is not this round's.
+    let poses: Vec<&Value> = lines[full + 1..]
+        .iter()
+        .filter(|l| l.get("t").and_then(Value::as_f64).is_some_and(|t| t >= start - 1e-6))
+        .collect();
+    assert!(
+        poses.len() * 10 >= truth.len() * 8,
+        "{} poses for {} frames\nlocator: {log}",
+        poses.len(),
+        truth.len()
+    );
+    let mut worst: f64 = 0.0;
+    for p in &poses {
+        let i = ((p["t"].as_f64().unwrap() - start) * 15.0).round() as usize;
+        let t = &truth[i];
+        let err = (p["x"].as_f64().unwrap() - t["x"].as_f64().unwrap())
+            .hypot(p["y"].as_f64().unwrap() - t["y"].as_f64().unwrap());
+        assert!(err < 0.02, "frame {i}: pose {p} is {err} m from the truth {t}");
+        worst = worst.max(err);
+        assert_eq!(p["frame"], "map");
+        let v: Vec<f64> = p["variances"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(v.iter().all(|&v| v > 0.0), "a zero variance: {p}");
+    }
+    (poses, worst)
+}
+
+/// The location request's answer gives one of the published poses (it may
+/// be answered before the last frame is processed; `ok` says whether the
+/// pose is current).
+fn answer_was_published(answer: &Value, poses: &[&Value]) {
+    let same = poses
+        .iter()
+        .find(|p| (p["t"].as_f64().unwrap() - answer["t"].as_f64().unwrap()).abs() < 1e-6)
+        .unwrap_or_else(|| panic!("the service's pose {answer} was never published"));
+    for key in ["x", "y", "yaw"] {
+        assert!(
+            (answer[key].as_f64().unwrap() - same[key].as_f64().unwrap()).abs() < 1e-9,
+            "{answer}\n{same}"
+        );
+    }
+    assert!(
+        answer["ok"] == true || answer["message"].as_str().unwrap().starts_with("no pose for"),
+        "{answer}"
+    );
 }
 
 #[test]
@@ -132,27 +201,9 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
         &frames,
         90,
     );
-    let start = lines[full]["start"].as_f64().unwrap();
     let service: Vec<&Value> = lines.iter().filter_map(|l| l.get("service")).collect();
-    let poses: Vec<&Value> = lines[full + 1..].iter().filter(|l| l.get("t").is_some()).collect();
-    // The full round: (nearly) every frame answered, each pose within
-    // 2 cm of the truth of its frame (the ideal camera locates to about a
-    // millimetre), in `map`, with real variances.
-    assert!(
-        poses.len() * 10 >= truth.len() * 8,
-        "{} poses for {} frames\nlocator: {log}",
-        poses.len(),
-        truth.len()
-    );
-    let mut worst: f64 = 0.0;
+    let (poses, worst) = full_round(&lines, full, &truth, &log);
     for p in &poses {
-        let i = ((p["t"].as_f64().unwrap() - start) * 15.0).round() as usize;
-        let t = &truth[i];
-        let err = (p["x"].as_f64().unwrap() - t["x"].as_f64().unwrap())
-            .hypot(p["y"].as_f64().unwrap() - t["y"].as_f64().unwrap());
-        assert!(err < 0.02, "frame {i}: pose {p} is {err} m from the truth {t}");
-        worst = worst.max(err);
-        assert_eq!(p["frame"], "map");
         assert!(
             p["key"]
                 .as_str()
@@ -160,13 +211,6 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
                 .starts_with("0/vlp/pose/geometry_msgs::msg::dds_::PoseWithCovarianceStamped_/"),
             "{p}"
         );
-        let v: Vec<f64> = p["variances"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        assert!(v.iter().all(|&v| v > 0.0), "a zero variance: {p}");
     }
     // The location request answers with the latest pose.
     let [answer] = service[..] else {
@@ -175,26 +219,11 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
             service.len()
         )
     };
-    // (It may be answered before the last frame is processed: the pose it
-    // gives is one that was published; `ok` says whether it is current.)
     assert!(
         answer["key"].as_str().unwrap().starts_with("0/vlp/get_pose/"),
         "{answer}"
     );
-    let same = poses
-        .iter()
-        .find(|p| (p["t"].as_f64().unwrap() - answer["t"].as_f64().unwrap()).abs() < 1e-6)
-        .unwrap_or_else(|| panic!("the service's pose {answer} was never published"));
-    for key in ["x", "y", "yaw"] {
-        assert!(
-            (answer[key].as_f64().unwrap() - same[key].as_f64().unwrap()).abs() < 1e-9,
-            "{answer}\n{same}"
-        );
-    }
-    assert!(
-        answer["ok"] == true || answer["message"].as_str().unwrap().starts_with("no pose for"),
-        "{answer}"
-    );
+    answer_was_published(answer, &poses);
     // The node's parameters, through rcl_interfaces/srv/GetParameters.
     let parameters = &lines
         .iter()
@@ -438,10 +467,14 @@ fn camera_to_locator(together: bool, dds: bool) {
         assert!(err < 0.02, "pose {p} is {err} m from the truth {truth}");
         worst = worst.max(err);
     }
-    let counts = &lines
-        .iter()
-        .find(|l| l.get("counts").is_some())
-        .unwrap_or_else(|| panic!("no counts from the peer: {lines:?}"))["counts"];
+    let errors: Vec<&Value> = lines.iter().filter_map(|l| l.get("error")).collect();
+    assert!(errors.is_empty(), "the peer failed: {errors:?}");
+    let counts = &lines.iter().find(|l| l.get("counts").is_some()).unwrap_or_else(|| {
+        panic!(
+            "no counts from the peer: {lines:?}\npeer: {}\ncamera: {camera}\nlocator: {locator}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })["counts"];
     // camera_info with each image, under sensor_msgs/CameraInfo's Jazzy hash.
     assert!(
         counts["/camera/camera_info"].as_u64().unwrap() >= truth.len() as u64,
@@ -536,79 +569,31 @@ fn poses_over_dds_from_a_cyclone_peer_s_images_match_the_truth() {
     let tmp = tempfile::tempdir().unwrap();
     let (dir, truth, frames) = ideal_drive(tmp.path(), 5);
     let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/dds_peer.py");
-    let log_file = tmp.path().join("locator.log");
-    let script = format!(
-        "ip link set lo up && {bin} ros locator --middleware dds --dds-interface 127.0.0.1 --dds-services cyclone \
-         --map {map} --camera {camera} --duration 100 > {log} 2>&1 & locator=$!; \
-         timeout 110 {py} {peer} 100 15 {frames}; status=$?; kill $locator 2>/dev/null; wait; exit $status",
-        bin = q(env!("CARGO_BIN_EXE_vlp")),
-        map = q(s(&dir.join("map.toml"))),
-        camera = q(s(&dir.join("camera.yaml"))),
-        log = q(s(&log_file)),
-        py = q(s(&py)),
-        peer = q(s(&peer)),
-        frames = frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" "),
+    let python = format!(
+        "{} {} 100 15 {}",
+        q(s(&py)),
+        q(s(&peer)),
+        frames.iter().map(|p| q(s(p))).collect::<Vec<_>>().join(" ")
     );
-    let out = Command::new("unshare")
-        .args(["-n", "sh", "-c", &script])
-        .output()
-        .expect("run unshare");
-    let log = std::fs::read_to_string(&log_file).unwrap_or_default();
-    assert!(
-        out.status.success(),
-        "peer: {}\nlocator: {log}",
-        String::from_utf8_lossy(&out.stderr)
+    let (lines, full, log) = run_with_peer(
+        tmp.path(),
+        &format!(
+            "ros locator --middleware dds --dds-interface 127.0.0.1 --dds-services cyclone \
+             --map {} --camera {} --duration 100",
+            q(s(&dir.join("map.toml"))),
+            q(s(&dir.join("camera.yaml"))),
+        ),
+        &python,
+        110,
     );
-    let lines = json_lines(&String::from_utf8(out.stdout).unwrap());
-    let full = lines
-        .iter()
-        .position(|l| l.get("round").is_some())
-        .unwrap_or_else(|| panic!("the peer never got a pose: {lines:?}\nlocator: {log}"));
-    let start = lines[full]["start"].as_f64().unwrap();
-    let poses: Vec<&Value> = lines[full + 1..].iter().filter(|l| l.get("t").is_some()).collect();
-    assert!(
-        poses.len() * 10 >= truth.len() * 8,
-        "{} poses for {} frames\nlocator: {log}",
-        poses.len(),
-        truth.len()
-    );
-    let mut worst: f64 = 0.0;
-    for p in &poses {
-        let i = ((p["t"].as_f64().unwrap() - start) * 15.0).round() as usize;
-        let t = &truth[i];
-        let err = (p["x"].as_f64().unwrap() - t["x"].as_f64().unwrap())
-            .hypot(p["y"].as_f64().unwrap() - t["y"].as_f64().unwrap());
-        assert!(err < 0.02, "frame {i}: pose {p} is {err} m from the truth {t}");
-        worst = worst.max(err);
-        assert_eq!(p["frame"], "map");
-        let v: Vec<f64> = p["variances"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        assert!(v.iter().all(|&v| v > 0.0), "a zero variance: {p}");
-    }
+    let (poses, worst) = full_round(&lines, full, &truth, &log);
     // The location request, matched by rmw_cyclonedds' header.
     let answer = &lines
         .iter()
         .find_map(|l| l.get("service"))
         .unwrap_or_else(|| panic!("no answer to the location request: {lines:?}\nlocator: {log}"));
     assert_eq!(answer["guid_echoed"], true, "{answer}");
-    assert!(
-        answer["ok"] == true || answer["message"].as_str().unwrap().starts_with("no pose for"),
-        "{answer}"
-    );
-    let same = poses
-        .iter()
-        .find(|p| (p["t"].as_f64().unwrap() - answer["t"].as_f64().unwrap()).abs() < 1e-6)
-        .unwrap_or_else(|| panic!("the service's pose {answer} was never published"));
-    for key in ["x", "y", "yaw"] {
-        assert!(
-            (answer[key].as_f64().unwrap() - same[key].as_f64().unwrap()).abs() < 1e-9,
-            "{answer}\n{same}"
-        );
-    }
+    answer_was_published(answer, &poses);
     // What DDS discovery shows: vlp's topics with ROS 2's names and types.
     let endpoints = lines
         .iter()

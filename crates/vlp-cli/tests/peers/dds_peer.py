@@ -40,6 +40,7 @@ from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, B
 from cyclonedds.core import Qos, Policy  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
 from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.internal import InvalidSample  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
@@ -144,6 +145,12 @@ class GetPoseResponse(IdlStruct, typename="vlp_msgs::srv::dds_::GetPose_Response
     message: str
 
 
+def valid(samples):
+    """The samples with data: a writer that leaves (a node's end) is told
+    to readers as a sample without any."""
+    return [m for m in samples if not isinstance(m, InvalidSample)]
+
+
 def emit(obj):
     print(json.dumps(obj), flush=True)
 
@@ -174,16 +181,21 @@ def listen_only(seconds_):
         open(os.environ["VLP_PEER_READY"], "w").close()
     counts = {"/vlp/pose": 0, "/camera/camera_info": 0}
     deadline, last = time.time() + seconds_, None
-    while time.time() < deadline and (last is None or time.time() - last < 3.0):
-        for m in poses.take(64):
-            counts["/vlp/pose"] += 1
-            last = time.time()
-            emit(pose_line(m))
-        for m in infos.take(64):
-            if m.width > 0 and m.k[0] > 0:
-                counts["/camera/camera_info"] += 1
-        time.sleep(0.05)
-    emit({"counts": counts})
+    try:
+        while time.time() < deadline and (last is None or time.time() - last < 3.0):
+            for m in valid(poses.take(64)):
+                counts["/vlp/pose"] += 1
+                last = time.time()
+                emit(pose_line(m))
+            for m in valid(infos.take(64)):
+                if m.width > 0 and m.k[0] > 0:
+                    counts["/camera/camera_info"] += 1
+            time.sleep(0.05)
+    except Exception as e:
+        emit({"error": repr(e)})
+        raise
+    finally:
+        emit({"counts": counts})
 
 
 def main():
@@ -202,7 +214,7 @@ def main():
     got = []
 
     def take_poses():
-        for m in poses.take(64):
+        for m in valid(poses.take(64)):
             line = pose_line(m)
             got.append(line)
             emit(line)
@@ -222,19 +234,16 @@ def main():
     start += len(frames) / fps + 10.0
     emit({"round": "full", "start": start})
     send_all(start)
-    end = time.time() + 3
-    while time.time() < end:
-        take_poses()
-        time.sleep(0.1)
 
-    # The location request, as an rmw_cyclonedds client sends it.
+    # The location request, as an rmw_cyclonedds client sends it, while
+    # the last frame's pose is current.
     guid = 0x1234_5678_9ABC_DEF0
     answered = False
     for attempt in range(1, 6):
         requests.write(GetPoseRequest(client_guid=guid, sequence=attempt, structure_needs_at_least_one_member=0))
         end = time.time() + 2
         while time.time() < end and not answered:
-            for r in replies.take(8):
+            for r in valid(replies.take(8)):
                 if r.sequence != attempt:
                     continue
                 pose = r.pose.pose.pose
@@ -248,6 +257,10 @@ def main():
             time.sleep(0.05)
         if answered:
             break
+    end = time.time() + 3
+    while time.time() < end:
+        take_poses()
+        time.sleep(0.1)
 
     # What the DDS discovery shows of the other participant's endpoints.
     endpoints = []

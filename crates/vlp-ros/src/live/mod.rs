@@ -558,6 +558,10 @@ impl<M: Message + 'static> RosSubscription<M> {
     }
 }
 
+/// A flood of bad requests is cut off at this many errors a call to
+/// `serve`; the rest wait for the next call.
+const MAX_SERVE_ERRORS: usize = 64;
+
 /// A server of `vlp_msgs/srv/GetPose`.
 pub struct PoseServer(ServerImpl);
 

@@ -527,7 +527,7 @@ impl PoseServer {
                 Ok(None) => break,
                 Err(e) => {
                     errors.push(error(format!("a request that could not be read: {e}")));
-                    if errors.len() > 64 {
+                    if errors.len() > super::MAX_SERVE_ERRORS {
                         break;
                     }
                     continue;
@@ -537,7 +537,7 @@ impl PoseServer {
                 Ok(()) => served += 1,
                 Err(e) => errors.push(error(e.to_string())),
             }
-            if errors.len() > 64 {
+            if errors.len() > super::MAX_SERVE_ERRORS {
                 break;
             }
         }

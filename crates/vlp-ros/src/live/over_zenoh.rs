@@ -65,13 +65,7 @@ pub struct RosContext {
 }
 
 impl RosContext {
-    /// A node `name` in `namespace` that shows `parameters` through the
-    /// ROS 2 parameter services (`ros2 param list`, `get`, `describe`,
-    /// `set`). Those named in `settable` may be set while the node runs
-    /// (the same type, a value their check passes; read the current one
-    /// with [`RosNode::parameter`]); the others are read-only: a request to
-    /// set one is refused with the reason, as they are fixed at start.
-    /// Call [`RosNode::spin_parameters`] from the node's loop.
+    /// See [`super::RosContext::node_with_parameters`].
     pub fn node_with_parameters(
         &self,
         namespace: &str,
@@ -432,7 +426,7 @@ impl PoseServer {
                 Ok(()) => served += 1,
                 Err(e) => errors.push(error(e.to_string())),
             }
-            if errors.len() > 64 {
+            if errors.len() > super::MAX_SERVE_ERRORS {
                 break;
             }
         }
