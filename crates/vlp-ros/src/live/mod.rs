@@ -562,6 +562,27 @@ impl<M: Message + 'static> RosSubscription<M> {
 /// `serve`; the rest wait for the next call.
 const MAX_SERVE_ERRORS: usize = 64;
 
+/// The loop of both backends' `serve`: takes requests from `next` (`None`
+/// when none waits, `Some(Err(why))` for one that cannot be answered)
+/// and answers each with `reply`, until none waits or
+/// [`MAX_SERVE_ERRORS`] requests have failed. How many were answered,
+/// and each failure as `error` words it.
+fn serve_each<R>(
+    mut next: impl FnMut() -> Option<Result<R, String>>,
+    mut reply: impl FnMut(R) -> Result<(), String>,
+    error: impl Fn(String) -> LiveError,
+) -> (usize, Vec<LiveError>) {
+    let (mut served, mut errors) = (0, Vec::new());
+    while errors.len() < MAX_SERVE_ERRORS {
+        let Some(request) = next() else { break };
+        match request.and_then(&mut reply) {
+            Ok(()) => served += 1,
+            Err(why) => errors.push(error(why)),
+        }
+    }
+    (served, errors)
+}
+
 /// A server of `vlp_msgs/srv/GetPose`.
 pub struct PoseServer(ServerImpl);
 
@@ -597,18 +618,45 @@ impl PoseServer {
     }
 }
 
-/// The CDR body of a payload: the part after the four-byte encapsulation
-/// header (what a DDS writer frames itself).
-#[cfg_attr(not(feature = "dds"), allow(dead_code))]
-fn body(mut payload: Vec<u8>) -> Vec<u8> {
-    payload.drain(..payload.len().min(4));
-    payload
-}
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
+
+    #[test]
+    fn a_flood_of_bad_requests_is_cut_off_and_the_rest_wait() {
+        // 100 requests waiting, every third one good.
+        let mut waiting: std::collections::VecDeque<usize> = (0..100).collect();
+        let (mut replies, error) = (0, |why: String| transport("/vlp/get_pose", why));
+        let mut next = || {
+            waiting.pop_front().map(|i| {
+                if i % 3 == 0 {
+                    Ok(i)
+                } else {
+                    Err(format!("request {i} is bad"))
+                }
+            })
+        };
+        let reply = |_| {
+            replies += 1;
+            Ok(())
+        };
+        let (served, errors) = serve_each(&mut next, reply, error);
+        assert_eq!(errors.len(), MAX_SERVE_ERRORS);
+        // The 64th bad request is number 95 (two in each three from 0).
+        assert!(errors[63].to_string().contains("request 95 is bad"), "{}", errors[63]);
+        assert_eq!((served, replies), (32, 32));
+        assert_eq!(waiting.len(), 4, "the requests after the cut wait for the next call");
+        // A reply that fails counts as an error too; an empty queue ends it.
+        let mut two = vec![Ok(1), Ok(2)].into_iter();
+        let (served, errors) = serve_each(
+            || two.next(),
+            |i| if i == 2 { Err("gone".into()) } else { Ok(()) },
+            error,
+        );
+        assert_eq!((served, errors.len()), (1, 1));
+        assert!(errors[0].to_string().contains("gone"));
+    }
 
     #[test]
     fn names_resolve_against_the_namespace() {

@@ -24,9 +24,7 @@ use serde::de::{SeqAccess, Visitor};
 use serde::ser::SerializeTuple;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use super::{
-    DdsOptions, GetPoseResponse, LiveError, LiveImage, Param, ServiceStyle, Settable, body, setup_err, transport,
-};
+use super::{DdsOptions, GetPoseResponse, LiveError, LiveImage, Param, ServiceStyle, Settable, setup_err, transport};
 use crate::msg::{CompressedImage, Header, Image, Message, Time, get_pose};
 
 /// A DDS participant holding nodes.
@@ -519,30 +517,27 @@ impl PoseServer {
     }
 
     pub(super) fn serve(&self, answer: impl Fn() -> GetPoseResponse) -> (usize, Vec<LiveError>) {
-        let (mut served, mut errors) = (0, Vec::new());
-        let error = |message: String| transport(&self.name, message);
-        loop {
-            let (id, _) = match self.server.receive_request() {
-                Ok(Some(request)) => request,
-                Ok(None) => break,
-                Err(e) => {
-                    errors.push(error(format!("a request that could not be read: {e}")));
-                    if errors.len() > super::MAX_SERVE_ERRORS {
-                        break;
-                    }
-                    continue;
-                }
-            };
-            match self.server.send_response(id, RawCdr(body(answer().encode()))) {
-                Ok(()) => served += 1,
-                Err(e) => errors.push(error(e.to_string())),
-            }
-            if errors.len() > super::MAX_SERVE_ERRORS {
-                break;
-            }
-        }
-        (served, errors)
+        super::serve_each(
+            || match self.server.receive_request() {
+                Ok(None) => None,
+                Ok(Some((id, _))) => Some(Ok(id)),
+                Err(e) => Some(Err(format!("a request that could not be read: {e}"))),
+            },
+            |id| {
+                self.server
+                    .send_response(id, RawCdr(body(answer().encode())))
+                    .map_err(|e| e.to_string())
+            },
+            |message| transport(&self.name, message),
+        )
     }
+}
+
+/// The CDR body of a payload: the part after the four-byte encapsulation
+/// header (what a DDS writer frames itself).
+fn body(mut payload: Vec<u8>) -> Vec<u8> {
+    payload.drain(..payload.len().min(4));
+    payload
 }
 
 #[cfg(test)]

@@ -399,38 +399,34 @@ impl PoseServer {
     /// answered, and the requests that could not be (a malformed request
     /// from some peer is reported, never the end of the server).
     pub fn serve(&self, answer: impl Fn() -> GetPoseResponse) -> (usize, Vec<LiveError>) {
-        let (mut served, mut errors) = (0, Vec::new());
-        let error = |message: String| transport(&self.name, message);
-        while let Ok(Some(query)) = self.queryable.try_recv() {
-            // The reply echoes the request's sequence number and the
-            // client's gid, as rmw_zenoh's clients match replies by them.
-            let request = query
-                .attachment()
-                .map(|a| a.to_bytes())
-                .and_then(|a| parse_attachment(&a));
-            let Some((sequence, gid)) = request else {
-                errors.push(error("a request without rmw_zenoh's attachment".into()));
-                continue;
-            };
-            if let Some(p) = query.payload()
-                && let Err(e) = crate::cdr::CdrReader::new(&p.to_bytes())
-            {
-                errors.push(error(format!("a request that is not CDR: {e}")));
-                continue;
-            }
-            match query
-                .reply(query.key_expr().clone(), answer().encode())
-                .attachment(attachment(sequence, &gid))
-                .wait()
-            {
-                Ok(()) => served += 1,
-                Err(e) => errors.push(error(e.to_string())),
-            }
-            if errors.len() > super::MAX_SERVE_ERRORS {
-                break;
-            }
-        }
-        (served, errors)
+        super::serve_each(
+            || {
+                let query = self.queryable.try_recv().ok().flatten()?;
+                // The reply echoes the request's sequence number and the
+                // client's gid, as rmw_zenoh's clients match replies by them.
+                let request = query
+                    .attachment()
+                    .map(|a| a.to_bytes())
+                    .and_then(|a| parse_attachment(&a));
+                let Some((sequence, gid)) = request else {
+                    return Some(Err("a request without rmw_zenoh's attachment".into()));
+                };
+                if let Some(p) = query.payload()
+                    && let Err(e) = crate::cdr::CdrReader::new(&p.to_bytes())
+                {
+                    return Some(Err(format!("a request that is not CDR: {e}")));
+                }
+                Some(Ok((query, sequence, gid)))
+            },
+            |(query, sequence, gid)| {
+                query
+                    .reply(query.key_expr().clone(), answer().encode())
+                    .attachment(attachment(sequence, &gid))
+                    .wait()
+                    .map_err(|e| e.to_string())
+            },
+            |message| transport(&self.name, message),
+        )
     }
 }
 
