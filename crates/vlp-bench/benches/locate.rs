@@ -62,6 +62,10 @@ fn locate(c: &mut Criterion) {
     group.bench_function("PNG decoding of that frame (vlp-io)", |b| {
         b.iter(|| vlp_io::decode_frame(&png, path).unwrap())
     });
+    // As `vlp locate` decodes a sequence: each frame's buffer handed back.
+    group.bench_function("the same, each frame recycled (vlp_io::recycle)", |b| {
+        b.iter(|| vlp_io::recycle(vlp_io::decode_frame(&png, path).unwrap()))
+    });
     // The general decoder vlp-io uses for other files, for comparison.
     group.bench_function("the same PNG through the image crate's decoder", |b| {
         b.iter(|| image::load_from_memory(&png).unwrap())

@@ -222,8 +222,9 @@ pub fn run(args: &Args) -> Result<()> {
             let frame = load.frame()?;
             match loc {
                 Some(loc) => {
-                    let d = loc.detect(&frame).map_err(|e| e.to_string())?;
-                    Ok(Input::Detected(d, t0.elapsed()))
+                    let d = loc.detect(&frame).map_err(|e| e.to_string());
+                    vlp_io::recycle(frame);
+                    Ok(Input::Detected(d?, t0.elapsed()))
                 }
                 None => Ok(Input::Frame(frame)),
             }

@@ -79,6 +79,16 @@ pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
     })
 }
 
+/// Hands a frame that is no longer needed back to this thread's PNG
+/// decoder: the next grayscale PNG that [`read_frame`] or [`decode_frame`]
+/// decodes on this thread fills its buffer, instead of allocating and
+/// zeroing one of its own (3 MB for the seed's camera). Dropping a frame
+/// instead is always correct; a loop over a sequence's files that hands
+/// each frame back when it is done with it saves a pass over the frame.
+pub fn recycle(frame: Frame) {
+    png_gray::recycle(frame);
+}
+
 thread_local! {
     static FILE: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
 }

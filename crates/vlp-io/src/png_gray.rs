@@ -2,11 +2,13 @@
 //! 16-bit grayscale, not interlaced. Decoding these is most of the cost of
 //! locating a frame from a file, and most of that is inflating the image
 //! data: libdeflate inflates it in one call into a buffer of the size the
-//! header fixes (kept per thread), and the rows are unfiltered into the
-//! frame, Sub rows (the common filter of noisy images) sixteen bytes at a
-//! time. Every chunk's CRC and the zlib header are checked; the inflated
-//! data's Adler-32 is not recomputed (the CRCs already cover every
-//! compressed byte; the `png` crate skips it by default too). A frame of
+//! header fixes, the rows are unfiltered where they lie (Sub rows, the
+//! common filter of noisy images, sixteen bytes at a time), and that
+//! buffer becomes the 8-bit frame's; [`recycle`] gives it back for the
+//! next frame decoded on the same thread. Every chunk's CRC and the zlib
+//! header are checked; the inflated data's Adler-32 is not recomputed (the
+//! CRCs already cover every compressed byte; the `png` crate skips it by
+//! default too). A frame of
 //! the seed's camera decodes about 30 % faster than through the `image`
 //! crate (BENCHMARKS.md). Any other PNG (colour, palette, interlaced,
 //! other depths) is left to the general decoder: [`decode`] returns `None`
@@ -133,119 +135,175 @@ pub(crate) fn decode(bytes: &[u8]) -> Option<Result<Frame, String>> {
         }
         _ => return Some(Err(format!("image data is only {} bytes", data.len()))),
     };
-    // The inflated data (filter bytes and rows) in a buffer kept per
-    // thread: a frame's 3 MB are not allocated and faulted in every time.
-    RAW.with_borrow_mut(|raw| {
-        raw.resize(raw_len, 0);
-        let mut inflater = libdeflater::Decompressor::new();
-        match inflater.deflate_decompress(deflate, raw) {
-            Ok(n) if n == raw_len => {}
-            Ok(n) => return Some(Err(format!("image data holds {n} bytes, the header says {raw_len}"))),
-            Err(e) => return Some(Err(format!("image data cannot be inflated: {e:?}"))),
+    // The inflated data (filter bytes and rows) go into this thread's
+    // spare buffer, are unfiltered where they lie, and the buffer becomes
+    // the frame's: no second 3 MB buffer, no pass zeroing one. A caller
+    // that hands frames back ([`recycle`]) has the same buffer reused.
+    let mut buf = SPARE.take();
+    let out = inflate_and_unfilter(deflate, &mut buf, raw_len, stride, bpp);
+    let result = match out {
+        Err(e) => Err(e),
+        Ok(()) if depth == 8 => match Image::from_vec(w, h, buf) {
+            Ok(img) => return Some(Ok(Frame::Gray8(img))),
+            Err(e) => return Some(Err(e.to_string())),
+        },
+        Ok(()) => {
+            let pixels = buf.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
+            Image::from_vec(w, h, pixels)
+                .map(Frame::Gray16)
+                .map_err(|e| e.to_string())
         }
-        let mut bytes_out = Vec::with_capacity(stride * h as usize);
-        if let Err(e) = unfilter(raw, &mut bytes_out, stride, bpp) {
-            return Some(Err(e));
-        }
-        let frame = if depth == 8 {
-            Image::from_vec(w, h, bytes_out).map(Frame::Gray8)
-        } else {
-            let pixels = bytes_out
-                .chunks_exact(2)
-                .map(|b| u16::from_be_bytes([b[0], b[1]]))
-                .collect();
-            Image::from_vec(w, h, pixels).map(Frame::Gray16)
-        };
-        Some(frame.map_err(|e| e.to_string()))
-    })
+    };
+    SPARE.set(buf);
+    Some(result)
+}
+
+/// Inflates `deflate` into `buf` (which must come to `raw_len` bytes) and
+/// undoes the row filters in place, leaving `buf` the image's rows.
+fn inflate_and_unfilter(
+    deflate: &[u8],
+    buf: &mut Vec<u8>,
+    raw_len: usize,
+    stride: usize,
+    bpp: usize,
+) -> Result<(), String> {
+    // A recycled buffer already has its length: only a new one is zeroed.
+    buf.resize(raw_len, 0);
+    let mut inflater = libdeflater::Decompressor::new();
+    match inflater.deflate_decompress(deflate, buf) {
+        Ok(n) if n == raw_len => {}
+        Ok(n) => return Err(format!("image data holds {n} bytes, the header says {raw_len}")),
+        Err(e) => return Err(format!("image data cannot be inflated: {e:?}")),
+    }
+    unfilter(buf, stride, bpp)?;
+    buf.truncate(raw_len - raw_len / (stride + 1));
+    Ok(())
 }
 
 thread_local! {
-    static RAW: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+    static SPARE: std::cell::Cell<Vec<u8>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
-/// Undoes the PNG row filters: `raw` is `(stride + 1) * h` bytes (each
-/// row's filter type, then its bytes), `out` receives the `stride * h`
-/// image bytes (grown a row at a time, so each row is written while it is
-/// in cache rather than zeroed in a pass of its own first).
-fn unfilter(raw: &[u8], out: &mut Vec<u8>, stride: usize, bpp: usize) -> Result<(), String> {
-    let zeros = vec![0u8; stride];
-    let rows: Vec<&[u8]> = raw.chunks_exact(stride + 1).collect();
-    let mut y = 0;
-    while y < rows.len() {
-        let row = rows[y];
-        out.resize((y + 1) * stride, 0);
-        let (done, rest) = out.split_at_mut(y * stride);
-        let prev = if y == 0 { &zeros[..] } else { &done[(y - 1) * stride..] };
-        let line = &mut rest[..stride];
-        let (kind, src) = (row[0], &row[1..]);
-        match kind {
-            0 => line.copy_from_slice(src),
-            // A running sum per byte of a sample (no bounds checks).
-            1 => sub_row(line, src, bpp),
-            2 => {
-                for ((v, &s), &p) in line.iter_mut().zip(src).zip(prev) {
-                    *v = s.wrapping_add(p);
+/// Gives a decoded frame's buffer back to this thread's PNG decoder, so
+/// that the next frame decoded on this thread fills it instead of
+/// allocating (and zeroing) one of its own. Only 8-bit frames are kept.
+pub(crate) fn recycle(frame: Frame) {
+    if let Frame::Gray8(img) = frame {
+        let v = img.into_vec();
+        // An unusually large frame does not stay resident afterwards.
+        if v.capacity() <= 64 << 20 {
+            SPARE.with(|spare| {
+                let old = spare.take();
+                spare.set(if v.capacity() >= old.capacity() { v } else { old });
+            });
+        }
+    }
+}
+
+/// Undoes the PNG row filters in place: `buf` holds `(stride + 1) * h`
+/// bytes (each row's filter type, then its bytes) and is left with the
+/// `stride * h` image bytes at its start. Row `y` moves `y + 1` bytes
+/// towards the start as it is unfiltered; each of its bytes (and each
+/// 16-byte block) is read before the write of it lands, and nothing later
+/// rows read is written, so one buffer serves as both.
+fn unfilter(buf: &mut [u8], stride: usize, bpp: usize) -> Result<(), String> {
+    let h = buf.len() / (stride + 1);
+    for y in 0..h {
+        let dst = y * stride;
+        let (done, rest) = buf.split_at_mut(dst);
+        // `rest` starts with this row's destination; its source, after the
+        // filter byte, starts `shift` bytes on.
+        let shift = y + 1;
+        let kind = rest[y];
+        let prev: &[u8] = if y == 0 { &[] } else { &done[dst - stride..] };
+        match (kind, prev.is_empty()) {
+            (0, _) => rest.copy_within(shift..shift + stride, 0),
+            (1, _) => sub_row(rest, shift, stride, bpp),
+            (2, true) => rest.copy_within(shift..shift + stride, 0),
+            (2, false) => up_row(rest, shift, prev),
+            (3, _) => {
+                for i in 0..stride {
+                    let left = if i >= bpp { u16::from(rest[i - bpp]) } else { 0 };
+                    let up = prev.get(i).map_or(0, |&p| u16::from(p));
+                    rest[i] = rest[shift + i].wrapping_add(((left + up) / 2) as u8);
                 }
             }
-            3 => {
+            (4, _) => {
                 for i in 0..stride {
-                    let left = if i >= bpp { u16::from(line[i - bpp]) } else { 0 };
-                    line[i] = src[i].wrapping_add(((left + u16::from(prev[i])) / 2) as u8);
-                }
-            }
-            4 => {
-                for i in 0..stride {
+                    let up = prev.get(i).copied().unwrap_or(0);
                     let (a, c) = if i >= bpp {
-                        (line[i - bpp], prev[i - bpp])
+                        (rest[i - bpp], prev.get(i - bpp).copied().unwrap_or(0))
                     } else {
                         (0, 0)
                     };
-                    line[i] = src[i].wrapping_add(paeth(a, prev[i], c));
+                    rest[i] = rest[shift + i].wrapping_add(paeth(a, up, c));
                 }
             }
-            k => return Err(format!("row {y} has filter type {k} (0 to 4 exist)")),
+            (k, _) => return Err(format!("row {y} has filter type {k} (0 to 4 exist)")),
         }
-        y += 1;
     }
     Ok(())
 }
 
-/// Undoes the Sub filter of a row of `bpp`-byte samples (1 or 2): each
-/// byte plus the one `bpp` before it, a running sum. On x86-64 sixteen
-/// bytes at a time: their prefix sum in three or four shifted vector adds,
-/// plus the total of the bytes before them, which is the only dependency
-/// from one block to the next (one add). A byte at a time is bound at one
-/// store per byte; this takes half the time on the seed's frames.
-fn sub_row(line: &mut [u8], src: &[u8], bpp: usize) {
-    let n = line.len().min(src.len());
+/// Undoes the Up filter of a row in place: the row's filtered bytes start
+/// at `row[shift..]`, its unfiltered bytes (each plus the one above it, in
+/// `prev`) go to `row[..prev.len()]`. Sixteen at a time through a copy, so
+/// that the overlap of source and destination does not keep the adds
+/// from being vector ones.
+fn up_row(row: &mut [u8], shift: usize, prev: &[u8]) {
+    let n = prev.len();
+    let mut at = 0;
+    while at + 16 <= n {
+        let (Some(src), Some(up)) = (row.get(shift + at..shift + at + 16), prev.get(at..at + 16)) else {
+            break;
+        };
+        let mut block = [0u8; 16];
+        for ((b, &s), &u) in block.iter_mut().zip(src).zip(up) {
+            *b = s.wrapping_add(u);
+        }
+        row[at..at + 16].copy_from_slice(&block);
+        at += 16;
+    }
+    for i in at..n {
+        row[i] = row[shift + i].wrapping_add(prev[i]);
+    }
+}
+
+/// Undoes the Sub filter of a row of `bpp`-byte samples (1 or 2) in place:
+/// the row's `n` filtered bytes start at `row[shift..]` and its unfiltered
+/// bytes go to `row[..n]`. Each byte is itself plus the one `bpp` before
+/// it, a running sum. On x86-64 sixteen bytes at a time: their prefix sum
+/// in three or four shifted vector adds, plus the total of the bytes before
+/// them, which is the only dependency from one block to the next (one
+/// add). A byte at a time is bound at one store per byte; this takes half
+/// the time on the seed's frames.
+fn sub_row(row: &mut [u8], shift: usize, n: usize, bpp: usize) {
     #[cfg(target_arch = "x86_64")]
-    let done = sub_row_sse2(&mut line[..n], &src[..n], bpp);
+    let done = sub_row_sse2(row, shift, n, bpp);
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
-    if done == 0 {
-        line[..bpp.min(n)].copy_from_slice(&src[..bpp.min(n)]);
-    }
-    for i in done.max(bpp)..n {
-        line[i] = src[i].wrapping_add(line[i - bpp]);
+    for i in done..n {
+        let left = if i >= bpp { row[i - bpp] } else { 0 };
+        row[i] = row[shift + i].wrapping_add(left);
     }
 }
 
 /// The vector part of [`sub_row`]: the whole 16-byte blocks, returning how
 /// many bytes it unfiltered.
 #[cfg(target_arch = "x86_64")]
-fn sub_row_sse2(line: &mut [u8], src: &[u8], bpp: usize) -> usize {
+fn sub_row_sse2(row: &mut [u8], shift: usize, n: usize, bpp: usize) -> usize {
     use safe_arch::{
         add_i8_m128i, byte_shl_imm_u128_m128i, load_unaligned_m128i, m128i, shuffle_ai_f32_all_m128i,
         shuffle_ai_i16_h64all_m128i, store_unaligned_m128i, unpack_high_i8_m128i,
     };
     let mut carry = m128i::default();
-    let mut blocks = 0;
-    for (o, s) in line.chunks_exact_mut(16).zip(src.chunks_exact(16)) {
-        let (Ok(o), Ok(s)) = (<&mut [u8; 16]>::try_from(o), <&[u8; 16]>::try_from(s)) else {
-            break;
+    let blocks = n / 16;
+    for k in 0..blocks {
+        let at = 16 * k;
+        let Some(Ok(s)) = row.get(shift + at..shift + at + 16).map(<[u8; 16]>::try_from) else {
+            return at;
         };
-        let mut v = load_unaligned_m128i(s);
+        let mut v = load_unaligned_m128i(&s);
         if bpp == 1 {
             v = add_i8_m128i(v, byte_shl_imm_u128_m128i::<1>(v));
         }
@@ -255,9 +313,11 @@ fn sub_row_sse2(line: &mut [u8], src: &[u8], bpp: usize) -> usize {
         // The block's own total (its last sample) in every sample's place.
         let last = if bpp == 1 { unpack_high_i8_m128i(v, v) } else { v };
         let total = shuffle_ai_f32_all_m128i::<0xFF>(shuffle_ai_i16_h64all_m128i::<0xFF>(last));
-        store_unaligned_m128i(o, add_i8_m128i(v, carry));
+        let mut o = [0u8; 16];
+        store_unaligned_m128i(&mut o, add_i8_m128i(v, carry));
+        // The source block is read: the store may overwrite it.
+        row[at..at + 16].copy_from_slice(&o);
         carry = add_i8_m128i(carry, total);
-        blocks += 1;
     }
     blocks * 16
 }
@@ -307,7 +367,15 @@ mod tests {
 
     #[test]
     fn matches_the_general_decoder_for_every_filter_and_depth() {
-        let (w, h) = (67u32, 41u32);
+        // Rows are unfiltered in place, each moved back by its index plus
+        // one: wide images (source and destination overlap), tall ones
+        // (they stop overlapping), and rows not a whole number of blocks.
+        for (w, h) in [(67u32, 41u32), (5, 40), (16, 3), (33, 70), (1, 1)] {
+            each_filter_matches(w, h);
+        }
+    }
+
+    fn each_filter_matches(w: u32, h: u32) {
         for filter in [
             FilterType::NoFilter,
             FilterType::Sub,
@@ -319,9 +387,15 @@ mod tests {
             let g8 = pattern((w * h) as usize);
             let png = encode(&g8, w, h, ExtendedColorType::L8, filter);
             let Some(Ok(Frame::Gray8(img))) = decode(&png) else {
-                panic!("8-bit {filter:?}")
+                panic!("8-bit {filter:?}, {w}x{h}")
             };
-            assert_eq!(img.as_slice(), &g8[..], "8-bit, {filter:?}");
+            assert_eq!(img.as_slice(), &g8[..], "8-bit, {filter:?}, {w}x{h}");
+            // A recycled buffer (of another size) gives the same pixels.
+            recycle(Frame::Gray8(img));
+            let Some(Ok(Frame::Gray8(again))) = decode(&png) else {
+                panic!("8-bit {filter:?}, {w}x{h}, recycled")
+            };
+            assert_eq!(again.as_slice(), &g8[..], "8-bit, {filter:?}, {w}x{h}, recycled");
             let g16 = pattern((2 * w * h) as usize);
             let png = encode(&g16, w, h, ExtendedColorType::L16, filter);
             let Some(Ok(Frame::Gray16(img))) = decode(&png) else {
@@ -329,7 +403,7 @@ mod tests {
             };
             // The encoder takes 16-bit samples in native byte order.
             let expected: Vec<u16> = g16.chunks_exact(2).map(|b| u16::from_ne_bytes([b[0], b[1]])).collect();
-            assert_eq!(img.as_slice(), &expected[..], "16-bit, {filter:?}");
+            assert_eq!(img.as_slice(), &expected[..], "16-bit, {filter:?}, {w}x{h}");
         }
     }
 
@@ -338,13 +412,18 @@ mod tests {
         let src = pattern(300);
         for bpp in [1, 2] {
             for n in 0..=src.len() {
-                let mut line = vec![0u8; n];
-                sub_row(&mut line, &src[..n], bpp);
                 let mut expected = src[..n].to_vec();
                 for i in bpp..n {
                     expected[i] = expected[i].wrapping_add(expected[i - bpp]);
                 }
-                assert_eq!(line, expected, "{n} bytes, {bpp} per sample");
+                // In place, the source `shift` bytes after the destination:
+                // overlapping it (shifts below n) or not.
+                for shift in [1, 2, 15, 16, 17, 333] {
+                    let mut row = vec![0xA5u8; shift];
+                    row.extend_from_slice(&src[..n]);
+                    sub_row(&mut row, shift, n, bpp);
+                    assert_eq!(row[..n], expected[..], "{n} bytes, {bpp} per sample, shifted {shift}");
+                }
             }
         }
     }
