@@ -72,7 +72,7 @@ pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
             })?;
         let frame = decode_frame(bytes, path);
         // An unusually large file does not stay resident afterwards.
-        if bytes.capacity() > 64 << 20 {
+        if bytes.capacity() > KEPT_BUFFER_MAX {
             *bytes = Vec::new();
         }
         frame
@@ -88,6 +88,10 @@ pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
 pub fn recycle(frame: Frame) {
     png_gray::recycle(frame);
 }
+
+/// The largest buffer a thread keeps for the next frame (a file's bytes,
+/// a decoded frame's pixels): an unusually large one is let go.
+const KEPT_BUFFER_MAX: usize = 64 << 20;
 
 thread_local! {
     static FILE: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };

@@ -191,7 +191,7 @@ pub(crate) fn recycle(frame: Frame) {
     if let Frame::Gray8(img) = frame {
         let v = img.into_vec();
         // An unusually large frame does not stay resident afterwards.
-        if v.capacity() <= 64 << 20 {
+        if v.capacity() <= crate::KEPT_BUFFER_MAX {
             SPARE.with(|spare| {
                 let old = spare.take();
                 spare.set(if v.capacity() >= old.capacity() { v } else { old });
