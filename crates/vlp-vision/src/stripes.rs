@@ -10,9 +10,10 @@
 //! Saturated pixels clip the profile at the sensor's ceiling; the model
 //! clips too, so a saturated lamp's duty is not biased by its bright edges.
 //! The fit starts from a harmonic periodogram and a grid over duty and
-//! phase, and refines all five parameters by Levenberg-Marquardt.
+//! phase, and refines all five parameters by Levenberg-Marquardt with the
+//! model's analytic derivatives.
 
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use vlp_geom::lm;
 
 /// One lamp's row profile: the mean of its interior pixels, row by row.
@@ -160,6 +161,37 @@ pub fn on_fraction(r: f64, period: f64, duty: f64, phase: f64, exposure_rows: f6
     period * (b - a) / exposure_rows
 }
 
+/// [`on_fraction`] and its derivatives by the period, the duty and the
+/// phase. `W` is piecewise linear, so these are exact away from the
+/// waveform's edges (where they are one-sided), unlike differences whose
+/// step straddles an edge. An instant exposure's fraction is a step
+/// function: flat, so its derivatives are zero.
+fn on_fraction_gradient(r: f64, period: f64, duty: f64, phase: f64, exposure_rows: f64) -> (f64, [f64; 3]) {
+    if exposure_rows <= 1e-9 {
+        return (on_fraction(r, period, duty, phase, 0.0), [0.0; 3]);
+    }
+    let a = (r - phase) / period;
+    let b = (r + exposure_rows - phase) / period;
+    // W(y), dW/dy (the square wave itself) and dW/dD at y.
+    let w = |y: f64| {
+        let f = y.floor();
+        let t = y - f;
+        let up = if t < duty { 1.0 } else { 0.0 };
+        (f * duty + t.min(duty), up, f + 1.0 - up)
+    };
+    let ((wa, ua, da), (wb, ub, db)) = (w(a), w(b));
+    let inv_e = 1.0 / exposure_rows;
+    let rise = wb - wa;
+    (
+        period * rise * inv_e,
+        [
+            (rise - (ub * b - ua * a)) * inv_e,
+            period * (db - da) * inv_e,
+            (ua - ub) * inv_e,
+        ],
+    )
+}
+
 struct Waveform<'a> {
     profile: &'a RowProfile,
     cfg: &'a StripeConfig,
@@ -176,6 +208,39 @@ impl Waveform<'_> {
             None => (p[0], p[1], p[2], p[3], p[4]),
         }
     }
+
+    /// Each row's residual times `scale`, into `out[..rows]`.
+    fn scaled_residuals(&self, p: &DVector<f64>, scale: f64, out: &mut [f64]) {
+        let (off, amp, period, duty, phase) = self.unpack(p);
+        let duty = duty.clamp(0.0, 1.0);
+        let rows = self.profile.rows.iter().zip(&self.profile.values);
+        for (o, (&r, &v)) in out.iter_mut().zip(rows) {
+            let m = (off + amp * on_fraction(r, period.max(1.0), duty, phase, self.cfg.exposure_rows))
+                .min(self.cfg.ceiling);
+            *o = (m - v) * scale;
+        }
+    }
+
+    /// Each row's derivatives by the parameters times `scale`, into the
+    /// first rows of `out`. The period and duty are clamped as in the
+    /// residuals, so beyond the clamps they have no effect; a row the
+    /// ceiling clips depends on nothing.
+    fn scaled_jacobian(&self, p: &DVector<f64>, scale: f64, out: &mut DMatrix<f64>) {
+        let (off, amp, period, duty, phase) = self.unpack(p);
+        let (period, period_on) = if period >= 1.0 { (period, 1.0) } else { (1.0, 0.0) };
+        let duty_on = if (0.0..=1.0).contains(&duty) { 1.0 } else { 0.0 };
+        let duty = duty.clamp(0.0, 1.0);
+        let fixed = self.amplitude.is_some();
+        for (i, &r) in self.profile.rows.iter().enumerate() {
+            let (g, [dp, dd, dphi]) = on_fraction_gradient(r, period, duty, phase, self.cfg.exposure_rows);
+            let live = if off + amp * g < self.cfg.ceiling { scale } else { 0.0 };
+            let a = live * amp;
+            let row = [live, live * g, a * dp * period_on, a * dd * duty_on, a * dphi];
+            for (k, &d) in row.iter().enumerate().filter(|&(k, _)| !(fixed && k == 1)) {
+                out[(i, if fixed && k > 1 { k - 1 } else { k })] = d;
+            }
+        }
+    }
 }
 
 impl lm::Problem for Waveform<'_> {
@@ -183,13 +248,10 @@ impl lm::Problem for Waveform<'_> {
         self.profile.rows.len()
     }
     fn residuals(&self, p: &DVector<f64>, out: &mut DVector<f64>) {
-        let (off, amp, period, duty, phase) = self.unpack(p);
-        let duty = duty.clamp(0.0, 1.0);
-        for (i, (&r, &v)) in self.profile.rows.iter().zip(&self.profile.values).enumerate() {
-            let m = (off + amp * on_fraction(r, period.max(1.0), duty, phase, self.cfg.exposure_rows))
-                .min(self.cfg.ceiling);
-            out[i] = m - v;
-        }
+        self.scaled_residuals(p, 1.0, out.as_mut_slice());
+    }
+    fn jacobian(&self, p: &DVector<f64>, out: &mut DMatrix<f64>) {
+        self.scaled_jacobian(p, 1.0, out);
     }
 }
 
@@ -318,14 +380,36 @@ impl PhaseGrid {
     fn levels(&self, k: u32, profile: &RowProfile, cfg: &StripeConfig) -> (f64, f64, f64) {
         let at = self.len - k as usize * self.sub % self.len;
         let (n, sv, svv) = self.kept;
-        let (mut sg, mut sgg, mut sgv) = (0.0, 0.0, 0.0);
-        for ((&b, &keep), &v) in self.base.iter().zip(&self.keep).zip(&profile.values) {
-            let gi = self.table[b + at];
-            let kg = keep * gi;
-            sg += kg;
-            sgg += kg * gi;
-            sgv += kg * v;
+        // The table holds this phase's fractions from `at` on. Four rows
+        // a step in four sets of sums, so that the adds do not wait on
+        // each other.
+        let table = self.table.get(at..).unwrap_or(&[]);
+        let fraction = |b: usize| table.get(b).copied().unwrap_or(0.0);
+        let (mut sg, mut sgg, mut sgv) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        let (base, keep, values) = (
+            self.base.chunks_exact(4),
+            self.keep.chunks_exact(4),
+            profile.values.chunks_exact(4),
+        );
+        let tail = base.remainder().iter().zip(keep.remainder()).zip(values.remainder());
+        for ((b, k), v) in base.zip(keep).zip(values) {
+            for l in 0..4 {
+                let gi = fraction(b[l]);
+                let kg = k[l] * gi;
+                sg[l] += kg;
+                sgg[l] += kg * gi;
+                sgv[l] += kg * v[l];
+            }
         }
+        for ((&b, &k), &v) in tail {
+            let gi = fraction(b);
+            let kg = k * gi;
+            sg[0] += kg;
+            sgg[0] += kg * gi;
+            sgv[0] += kg * v;
+        }
+        let total = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+        let (sg, sgg, sgv) = (total(sg), total(sgg), total(sgv));
         let det = n * sgg - sg * sg;
         let (off, amp) = if det.abs() > 1e-9 {
             let amp = (n * sgv - sg * sv) / det;
@@ -339,15 +423,22 @@ impl PhaseGrid {
             // Nothing clipped: the least-squares residual in closed form.
             return (off, amp, (svv - off * sv - amp * sgv).max(0.0));
         }
-        let cost: f64 = self
-            .base
-            .iter()
-            .zip(&profile.values)
-            .map(|(&b, &v)| {
-                let m = (off + amp * self.table[b + at]).min(cfg.ceiling);
-                (m - v) * (m - v)
-            })
-            .sum();
+        let misfit = |b: usize, v: f64| {
+            let m = (off + amp * fraction(b)).min(cfg.ceiling);
+            (m - v) * (m - v)
+        };
+        let mut cost = [0.0; 4];
+        let (base, values) = (self.base.chunks_exact(4), profile.values.chunks_exact(4));
+        let tail = base.remainder().iter().zip(values.remainder());
+        for (b, v) in base.zip(values) {
+            for l in 0..4 {
+                cost[l] += misfit(b[l], v[l]);
+            }
+        }
+        for (&b, &v) in tail {
+            cost[0] += misfit(b, v);
+        }
+        let cost = total(cost);
         (off, amp, cost)
     }
 }
@@ -834,13 +925,16 @@ impl lm::Problem for Hypothesis<'_> {
     }
     fn residuals(&self, p: &DVector<f64>, out: &mut DVector<f64>) {
         let n = self.wave.profile.rows.len();
-        let mut data = DVector::zeros(n);
-        self.wave.residuals(p, &mut data);
-        for i in 0..n {
-            out[i] = data[i] / self.sigma;
-        }
+        self.wave.scaled_residuals(p, 1.0 / self.sigma, out.as_mut_slice());
         out[n] = (p[2] - self.prior[0].0) / self.prior[0].1;
         out[n + 1] = (p[3] - self.prior[1].0) / self.prior[1].1;
+    }
+    fn jacobian(&self, p: &DVector<f64>, out: &mut DMatrix<f64>) {
+        let n = self.wave.profile.rows.len();
+        self.wave.scaled_jacobian(p, 1.0 / self.sigma, out);
+        out.rows_mut(n, 2).fill(0.0);
+        out[(n, 2)] = 1.0 / self.prior[0].1;
+        out[(n + 1, 3)] = 1.0 / self.prior[1].1;
     }
 }
 
@@ -980,6 +1074,65 @@ mod tests {
                 "{fk}: {} vs {expected}",
                 power[k]
             );
+        }
+    }
+
+    proptest::proptest! {
+        /// The analytic Jacobian the fits use is the residuals' derivative:
+        /// it matches central differences at every row whose exposure's
+        /// ends are clear of the waveform's edges (where the model is
+        /// linear within the differences' step), clipped rows included.
+        #[test]
+        fn the_waveform_jacobian_matches_central_differences(
+            period in 2.5f64..60.0,
+            duty in 0.1f64..0.9,
+            phase in 0.0f64..60.0,
+            exposure in 0.2f64..8.0,
+            off in 0.0f64..60.0,
+            amp in 20.0f64..400.0,
+            ceiling in proptest::prop_oneof![proptest::strategy::Just(f64::INFINITY), 150.0f64..255.0],
+        ) {
+            let profile = synth(period, duty, phase, exposure, 120, ceiling, amp);
+            let cfg = StripeConfig { exposure_rows: exposure, ..cfg(ceiling) };
+            let wave = Waveform { profile: &profile, cfg: &cfg, amplitude: None };
+            // Evaluated off the truth, so that the residuals are not zero.
+            let p = DVector::from_vec(vec![off, amp * 0.9, period * 1.01, duty * 0.97, phase + 0.3]);
+            let mut analytic = DMatrix::zeros(120, 5);
+            lm::Problem::jacobian(&wave, &p, &mut analytic);
+            let (mut plus, mut minus) = (DVector::zeros(120), DVector::zeros(120));
+            // A step large enough that the rounding of W(b) - W(a) (a
+            // difference of two large numbers when the exposure is short)
+            // stays well below the tolerance, small enough to stay on
+            // one linear piece of W away from edges.
+            let h = 1e-5;
+            let mut compared = 0;
+            for k in 0..5 {
+                let (mut q, mut r) = (p.clone(), p.clone());
+                q[k] += h;
+                r[k] -= h;
+                lm::Problem::residuals(&wave, &q, &mut plus);
+                lm::Problem::residuals(&wave, &r, &mut minus);
+                for (i, &row) in profile.rows.iter().enumerate() {
+                    let (pp, dd, ph) = (p[2], p[3], p[4]);
+                    let m = p[0] + p[1] * on_fraction(row, pp, dd, ph, exposure);
+                    let near_edge = [(row - ph) / pp, (row + exposure - ph) / pp].iter().any(|&y| {
+                        let t = y - y.floor();
+                        t.min(1.0 - t) < 2e-3 || (t - dd).abs() < 2e-3
+                    });
+                    if near_edge || (m - ceiling).abs() < 1e-3 {
+                        continue;
+                    }
+                    let numeric = (plus[i] - minus[i]) / (2.0 * h);
+                    let tol = 1e-4 * (1.0 + numeric.abs());
+                    proptest::prop_assert!(
+                        (analytic[(i, k)] - numeric).abs() < tol,
+                        "row {row}, parameter {k}: analytic {}, numeric {numeric}",
+                        analytic[(i, k)]
+                    );
+                    compared += 1;
+                }
+            }
+            proptest::prop_assert!(compared > 300, "only {compared} entries compared");
         }
     }
 
