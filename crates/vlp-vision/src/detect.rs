@@ -614,7 +614,7 @@ impl Detector {
 
     /// Median and robust sigma of the coarse grid, and its brightest block.
     fn background<T: Sample>(&mut self) -> (f64, f64, f64) {
-        let max = self.coarse.iter().copied().fold(f32::MIN, f32::max);
+        let max = max_non_negative(self.coarse.iter().copied());
         let n = self.coarse.len();
         let mid = n / 2;
         if T::MAX <= 255.0 {
@@ -846,7 +846,7 @@ impl Detector {
             // Most rows hold nothing above the gate: one vectorisable scan
             // clears them.
             let row = &self.coarse[y * cw..(y + 1) * cw];
-            if row.iter().copied().fold(f32::MIN, f32::max) <= gate {
+            if max_non_negative(row.iter().copied()) <= gate {
                 self.labels[y * cw..(y + 1) * cw].fill(0);
                 continue;
             }
@@ -1057,7 +1057,7 @@ impl Detector {
         for (y, row) in (y0..=y1).zip(rows_of()) {
             // Dark rows (the off stripes, the rows around the lamp) are
             // passed over by one vectorisable scan.
-            if row.iter().map(|v| v.value()).fold(f32::MIN, f32::max) <= threshold {
+            if max_non_negative(row.iter().map(|v| v.value())) <= threshold {
                 continue;
             }
             type Run = Option<(u32, u32)>;
@@ -1349,6 +1349,17 @@ impl Detector {
     }
 }
 
+/// The largest of non-negative values (`f32::MIN` for none), by their bit
+/// patterns: those of floats of one sign order as the floats do, and an
+/// integer maximum vectorises where `f32::max`, which must mind NaN, does
+/// not. A scan of the coarse grid's rows is one such maximum per row.
+fn max_non_negative(values: impl Iterator<Item = f32>) -> f32 {
+    values
+        .map(|v| v.to_bits() as i32)
+        .max()
+        .map_or(f32::MIN, |b| f32::from_bits(b as u32))
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -1401,6 +1412,26 @@ mod tests {
             }
         }
         (means, hist)
+    }
+
+    proptest::proptest! {
+        /// The bit-pattern maximum the row scans use is `f32::max`'s for
+        /// non-negative values: zero, subnormals, integers, the largest.
+        #[test]
+        fn the_bitwise_maximum_is_the_maximum_of_non_negative_values(
+            values in proptest::collection::vec(
+                proptest::prop_oneof![
+                    proptest::strategy::Just(0.0f32),
+                    proptest::strategy::Just(f32::MIN_POSITIVE / 4.0),
+                    proptest::strategy::Just(f32::MAX),
+                    0.0f32..70_000.0,
+                ],
+                0..40,
+            )
+        ) {
+            let plain = values.iter().copied().fold(f32::MIN, f32::max);
+            proptest::prop_assert_eq!(max_non_negative(values.into_iter()).to_bits(), plain.to_bits());
+        }
     }
 
     #[test]

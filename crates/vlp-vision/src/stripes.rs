@@ -322,7 +322,7 @@ struct PhaseGrid {
     base: Vec<usize>,
     /// Two cycles of the waveform, so that a row's entry at any phase is
     /// `base + len - shift` without a wrap-around test.
-    table: Vec<f64>,
+    table: Box<[f64; TABLE_CAP]>,
     /// 1 for the rows below the ceiling (those the levels are fitted to),
     /// 0 for clipped ones.
     keep: Vec<f64>,
@@ -331,9 +331,17 @@ struct PhaseGrid {
     kept: (f64, f64, f64),
 }
 
+/// Most phase steps a [`PhaseGrid`] takes, and table entries per step.
+const MAX_PHASES: u32 = 160;
+const SUB_STEPS: usize = 4;
+/// A grid's table holds two cycles: a power of two at least that long.
+const TABLE_CAP: usize = (2 * MAX_PHASES as usize * SUB_STEPS).next_power_of_two();
+
 impl PhaseGrid {
     fn new(profile: &RowProfile, cfg: &StripeConfig, period: f64, phases: u32) -> Self {
-        let sub = 4;
+        let sub = SUB_STEPS;
+        // The table's size holds this many phases at most.
+        let phases = phases.min(MAX_PHASES);
         let len = phases as usize * sub;
         let scale = len as f64 / period;
         let base = profile
@@ -358,7 +366,7 @@ impl PhaseGrid {
             len,
             sub,
             base,
-            table: vec![0.0; 2 * len],
+            table: Box::new([0.0; TABLE_CAP]),
             keep,
             kept,
         }
@@ -383,8 +391,10 @@ impl PhaseGrid {
         // The table holds this phase's fractions from `at` on. Four rows
         // a step in four sets of sums, so that the adds do not wait on
         // each other.
-        let table = self.table.get(at..).unwrap_or(&[]);
-        let fraction = |b: usize| table.get(b).copied().unwrap_or(0.0);
+        // `b + at` is below `2 len`, within the table: the mask only
+        // tells the compiler so.
+        let table = &*self.table;
+        let fraction = |b: usize| table[(b + at) & (TABLE_CAP - 1)];
         let (mut sg, mut sgg, mut sgv) = ([0.0; 4], [0.0; 4], [0.0; 4]);
         let (base, keep, values) = (
             self.base.chunks_exact(4),
@@ -525,7 +535,7 @@ fn saturated_runs(profile: &RowProfile, cfg: &StripeConfig, off: f64, period: f6
 
 /// Phase starts for a period: every half row (at least 24, at most 160).
 fn phase_steps(period: f64) -> u32 {
-    ((2.0 * period).ceil() as u32).clamp(24, 160)
+    ((2.0 * period).ceil() as u32).clamp(24, MAX_PHASES)
 }
 
 /// Start points for the free fit: the three strongest peaks of the
