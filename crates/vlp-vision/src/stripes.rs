@@ -146,8 +146,15 @@ pub enum StripeError {
 
 /// `W(y)`: integral of the unit square wave of duty `d` from 0 to `y` cycles.
 fn wave_integral(y: f64, d: f64) -> f64 {
+    wave_integral_and_slopes(y, d).0
+}
+
+/// `W(y)`, `dW/dy` (the square wave itself: 1 on, 0 off) and `dW/dd`.
+fn wave_integral_and_slopes(y: f64, d: f64) -> (f64, f64, f64) {
     let f = y.floor();
-    f * d + (y - f).min(d)
+    let t = y - f;
+    let on = if t < d { 1.0 } else { 0.0 };
+    (f * d + t.min(d), on, f + 1.0 - on)
 }
 
 /// Fraction of the exposure `[r, r + e]` during which the lamp is on.
@@ -172,14 +179,7 @@ fn on_fraction_gradient(r: f64, period: f64, duty: f64, phase: f64, exposure_row
     }
     let a = (r - phase) / period;
     let b = (r + exposure_rows - phase) / period;
-    // W(y), dW/dy (the square wave itself) and dW/dD at y.
-    let w = |y: f64| {
-        let f = y.floor();
-        let t = y - f;
-        let up = if t < duty { 1.0 } else { 0.0 };
-        (f * duty + t.min(duty), up, f + 1.0 - up)
-    };
-    let ((wa, ua, da), (wb, ub, db)) = (w(a), w(b));
+    let ((wa, ua, da), (wb, ub, db)) = (wave_integral_and_slopes(a, duty), wave_integral_and_slopes(b, duty));
     let inv_e = 1.0 / exposure_rows;
     let rise = wb - wa;
     (
@@ -192,26 +192,22 @@ fn on_fraction_gradient(r: f64, period: f64, duty: f64, phase: f64, exposure_row
     )
 }
 
+/// The waveform model of a profile; its parameters are
+/// (off, amplitude, period, duty, phase).
 struct Waveform<'a> {
     profile: &'a RowProfile,
     cfg: &'a StripeConfig,
-    /// The amplitude, when held fixed (then the parameters are
-    /// (off, period, duty, phase)).
-    amplitude: Option<f64>,
 }
 
 impl Waveform<'_> {
     /// (off, amplitude, period, duty, phase) of a parameter vector.
-    fn unpack(&self, p: &DVector<f64>) -> (f64, f64, f64, f64, f64) {
-        match self.amplitude {
-            Some(a) => (p[0], a, p[1], p[2], p[3]),
-            None => (p[0], p[1], p[2], p[3], p[4]),
-        }
+    fn unpack(p: &DVector<f64>) -> (f64, f64, f64, f64, f64) {
+        (p[0], p[1], p[2], p[3], p[4])
     }
 
     /// Each row's residual times `scale`, into `out[..rows]`.
     fn scaled_residuals(&self, p: &DVector<f64>, scale: f64, out: &mut [f64]) {
-        let (off, amp, period, duty, phase) = self.unpack(p);
+        let (off, amp, period, duty, phase) = Self::unpack(p);
         let duty = duty.clamp(0.0, 1.0);
         let rows = self.profile.rows.iter().zip(&self.profile.values);
         for (o, (&r, &v)) in out.iter_mut().zip(rows) {
@@ -226,18 +222,17 @@ impl Waveform<'_> {
     /// residuals, so beyond the clamps they have no effect; a row the
     /// ceiling clips depends on nothing.
     fn scaled_jacobian(&self, p: &DVector<f64>, scale: f64, out: &mut DMatrix<f64>) {
-        let (off, amp, period, duty, phase) = self.unpack(p);
+        let (off, amp, period, duty, phase) = Self::unpack(p);
         let (period, period_on) = if period >= 1.0 { (period, 1.0) } else { (1.0, 0.0) };
         let duty_on = if (0.0..=1.0).contains(&duty) { 1.0 } else { 0.0 };
         let duty = duty.clamp(0.0, 1.0);
-        let fixed = self.amplitude.is_some();
         for (i, &r) in self.profile.rows.iter().enumerate() {
             let (g, [dp, dd, dphi]) = on_fraction_gradient(r, period, duty, phase, self.cfg.exposure_rows);
             let live = if off + amp * g < self.cfg.ceiling { scale } else { 0.0 };
             let a = live * amp;
             let row = [live, live * g, a * dp * period_on, a * dd * duty_on, a * dphi];
-            for (k, &d) in row.iter().enumerate().filter(|&(k, _)| !(fixed && k == 1)) {
-                out[(i, if fixed && k > 1 { k - 1 } else { k })] = d;
+            for (k, &d) in row.iter().enumerate() {
+                out[(i, k)] = d;
             }
         }
     }
@@ -314,10 +309,10 @@ fn harmonic_power(rows: &[f64], centred: &[f64], f: [f64; FREQS]) -> [f64; FREQS
 /// points for the least-squares fit, so the table's rounding (an eighth of
 /// a row at most) is harmless; the fit itself uses the exact model.
 struct PhaseGrid {
+    /// Phase steps over a cycle ([`phase_steps`] of the period).
+    phases: u32,
     /// Table entries per cycle.
     len: usize,
-    /// Entries per phase step.
-    sub: usize,
     /// Each row's position in the cycle at phase 0, in table entries.
     base: Vec<usize>,
     /// Two cycles of the waveform, so that a row's entry at any phase is
@@ -331,18 +326,17 @@ struct PhaseGrid {
     kept: (f64, f64, f64),
 }
 
-/// Most phase steps a [`PhaseGrid`] takes, and table entries per step.
+/// Most phase steps a [`PhaseGrid`] takes ([`phase_steps`]' bound), and
+/// table entries per step.
 const MAX_PHASES: u32 = 160;
 const SUB_STEPS: usize = 4;
 /// A grid's table holds two cycles: a power of two at least that long.
 const TABLE_CAP: usize = (2 * MAX_PHASES as usize * SUB_STEPS).next_power_of_two();
 
 impl PhaseGrid {
-    fn new(profile: &RowProfile, cfg: &StripeConfig, period: f64, phases: u32) -> Self {
-        let sub = SUB_STEPS;
-        // The table's size holds this many phases at most.
-        let phases = phases.min(MAX_PHASES);
-        let len = phases as usize * sub;
+    fn new(profile: &RowProfile, cfg: &StripeConfig, period: f64) -> Self {
+        let phases = phase_steps(period);
+        let len = phases as usize * SUB_STEPS;
         let scale = len as f64 / period;
         let base = profile
             .rows
@@ -363,8 +357,8 @@ impl PhaseGrid {
             }
         }
         Self {
+            phases,
             len,
-            sub,
             base,
             table: Box::new([0.0; TABLE_CAP]),
             keep,
@@ -386,13 +380,12 @@ impl PhaseGrid {
     /// the rows below the ceiling, and the cost of the clipped model. The
     /// rows' exposure fractions are looked up as they are used.
     fn levels(&self, k: u32, profile: &RowProfile, cfg: &StripeConfig) -> (f64, f64, f64) {
-        let at = self.len - k as usize * self.sub % self.len;
+        let at = self.len - k as usize * SUB_STEPS % self.len;
         let (n, sv, svv) = self.kept;
-        // The table holds this phase's fractions from `at` on. Four rows
-        // a step in four sets of sums, so that the adds do not wait on
-        // each other.
-        // `b + at` is below `2 len`, within the table: the mask only
-        // tells the compiler so.
+        // A row's fraction at this phase is entry `b + at`, below `2 len`
+        // and so within the table: the mask only tells the compiler so.
+        // Four rows a step in four sets of sums, so that the adds do not
+        // wait on each other.
         let table = &*self.table;
         let fraction = |b: usize| table[(b + at) & (TABLE_CAP - 1)];
         let (mut sg, mut sgg, mut sgv) = ([0.0; 4], [0.0; 4], [0.0; 4]);
@@ -587,8 +580,8 @@ fn free_starts(
         // phase, so the grid must start within about half a row of it.
         // Coarse to fine: duties 0.1 apart and phases a row apart, then
         // the duties and half-row phases around the best of those.
-        let phases = phase_steps(period);
-        let mut grid = PhaseGrid::new(profile, cfg, period, phases);
+        let mut grid = PhaseGrid::new(profile, cfg, period);
+        let phases = grid.phases;
         let try_at = |grid: &PhaseGrid, di: u32, pi: u32, start: &mut (f64, f64, f64, f64, f64)| {
             let (off, amp, cost) = grid.levels(pi, profile, cfg);
             if amp > 0.0 && cost < start.0 {
@@ -671,8 +664,8 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
     let mut starts: Vec<(f64, f64, f64, f64, f64, f64)> = Vec::with_capacity(3);
     if let Some(hint) = hint {
         let period = hint.period_rows;
-        let phases = phase_steps(period);
-        let mut grid = PhaseGrid::new(profile, cfg, period, phases);
+        let mut grid = PhaseGrid::new(profile, cfg, period);
+        let phases = grid.phases;
         grid.set_duty(period, hint.duty, cfg.exposure_rows);
         let mut start = (f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0);
         for pi in 0..phases {
@@ -716,11 +709,7 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
         if cost > 4.0 * least + 1e-9 {
             continue;
         }
-        let problem = Waveform {
-            profile,
-            cfg,
-            amplitude: None,
-        };
+        let problem = Waveform { profile, cfg };
         let sol = lm::solve(
             &problem,
             DVector::from_vec(vec![off, amp, period, duty, phase]),
@@ -970,8 +959,8 @@ pub fn test_tone(
     let sigma = free.rms.max((1.0f64 / 12.0).sqrt());
     // Starts on a fine phase grid, ranked by the cheap linear fit of the
     // levels; the best few are refined.
-    let phases = phase_steps(period_rows);
-    let mut grid = PhaseGrid::new(profile, cfg, period_rows, phases);
+    let mut grid = PhaseGrid::new(profile, cfg, period_rows);
+    let phases = grid.phases;
     grid.set_duty(period_rows, duty, cfg.exposure_rows);
     let mut starts: Vec<(f64, f64, f64, f64)> = (0..phases)
         .filter_map(|pi| {
@@ -982,11 +971,7 @@ pub fn test_tone(
         .collect();
     starts.sort_by(|a, b| a.0.total_cmp(&b.0));
     let h = Hypothesis {
-        wave: Waveform {
-            profile,
-            cfg,
-            amplitude: None,
-        },
+        wave: Waveform { profile, cfg },
         sigma,
         prior: [
             (period_rows, period_tolerance.max(1e-6)),
@@ -1104,7 +1089,7 @@ mod tests {
         ) {
             let profile = synth(period, duty, phase, exposure, 120, ceiling, amp);
             let cfg = StripeConfig { exposure_rows: exposure, ..cfg(ceiling) };
-            let wave = Waveform { profile: &profile, cfg: &cfg, amplitude: None };
+            let wave = Waveform { profile: &profile, cfg: &cfg };
             // Evaluated off the truth, so that the residuals are not zero.
             let p = DVector::from_vec(vec![off, amp * 0.9, period * 1.01, duty * 0.97, phase + 0.3]);
             let mut analytic = DMatrix::zeros(120, 5);
