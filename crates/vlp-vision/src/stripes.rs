@@ -1109,12 +1109,17 @@ mod tests {
                 lm::Problem::residuals(&wave, &r, &mut minus);
                 for (i, &row) in profile.rows.iter().enumerate() {
                     let (pp, dd, ph) = (p[2], p[3], p[4]);
-                    let m = p[0] + p[1] * on_fraction(row, pp, dd, ph, exposure);
                     let near_edge = [(row - ph) / pp, (row + exposure - ph) / pp].iter().any(|&y| {
                         let t = y - y.floor();
                         t.min(1.0 - t) < 2e-3 || (t - dd).abs() < 2e-3
                     });
-                    if near_edge || (m - ceiling).abs() < 1e-3 {
+                    // The ceiling's kink moves with the model, by up to the
+                    // derivative times the step: a row clipped on one side
+                    // of the step and not on the other has no central
+                    // difference to compare with.
+                    let clipped =
+                        |x: &DVector<f64>| x[0] + x[1] * on_fraction(row, x[2], x[3], x[4], exposure) >= ceiling;
+                    if near_edge || clipped(&q) != clipped(&p) || clipped(&r) != clipped(&p) {
                         continue;
                     }
                     let numeric = (plus[i] - minus[i]) / (2.0 * h);
