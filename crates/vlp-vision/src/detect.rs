@@ -297,8 +297,9 @@ const HIST_BINS: usize = 4097;
 /// columns of the band's four `rows` at a time: the rows' bytes widened
 /// and added as 16-bit lanes, then pairs of columns, then pairs of pairs.
 /// One pass where the columns' sums used to be stored and read back, and
-/// 30 % less time. How many blocks it did.
-#[cfg(target_arch = "x86_64")]
+/// 30 % less time. How many blocks it did. For x86-64 builds without SSSE3
+/// (a `target-cpu` below the workspace's `x86-64-v2`); see [`blocks_ssse3`].
+#[cfg(all(target_arch = "x86_64", any(test, not(target_feature = "ssse3"))))]
 fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
     use safe_arch::{
         add_i16_m128i, add_i32_m128i, byte_shr_imm_u128_m128i, cast_to_m128_from_m128i, cast_to_m128i_from_m128,
@@ -347,6 +348,50 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
     4 * quads
 }
 
+/// [`blocks_sse2`] where SSSE3 is enabled at compile time (the workspace's
+/// `x86-64-v2` baseline, `.cargo/config.toml`): each row's adjacent
+/// columns summed by one multiply-add of bytes (`pmaddubsw`), then pairs
+/// of pairs by one of 16-bit lanes, which leaves the four blocks' sums in
+/// order; about half the instructions of the SSE2 path.
+#[cfg(all(target_arch = "x86_64", target_feature = "ssse3"))]
+fn blocks_ssse3(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
+    use safe_arch::{
+        add_i16_m128i, convert_to_m128_from_i32_m128i, load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i,
+        mul_m128, mul_u8i8_add_horizontal_saturating_m128i, set_splat_i8_m128i, set_splat_i16_m128i, set_splat_m128,
+        store_unaligned_m128,
+    };
+    let ones8 = set_splat_i8_m128i(1);
+    let ones16 = set_splat_i16_m128i(1);
+    let sixteenth = set_splat_m128(1.0 / 16.0);
+    let quads = rows.iter().map(|r| r.len() / 16).min().unwrap_or(0).min(out.len() / 4);
+    for k in 0..quads {
+        let at = 16 * k;
+        // Pair sums are at most 510 and four rows' 2040: no saturation.
+        let mut pairs = m128i::default();
+        for row in rows {
+            let Some(Ok(bytes)) = row.get(at..at + 16).map(<[u8; 16]>::try_from) else {
+                return 4 * k;
+            };
+            pairs = add_i16_m128i(
+                pairs,
+                mul_u8i8_add_horizontal_saturating_m128i(load_unaligned_m128i(&bytes), ones8),
+            );
+        }
+        let sums = mul_i16_horizontal_add_m128i(pairs, ones16);
+        let mut means = [0f32; 4];
+        store_unaligned_m128(&mut means, mul_m128(convert_to_m128_from_i32_m128i(sums), sixteenth));
+        if let Some(o) = out.get_mut(4 * k..4 * k + 4) {
+            o.copy_from_slice(&means);
+        }
+        for sum in <[i32; 4]>::from(sums) {
+            if let Some(bin) = hist.get_mut((sum as usize).min(HIST_BINS - 1)) {
+                *bin += 1;
+            }
+        }
+    }
+    4 * quads
+}
+
 /// The LED-ROI detector for one camera; buffers are reused across frames.
 #[derive(Debug, Clone)]
 pub struct Detector {
@@ -360,6 +405,12 @@ pub struct Detector {
     band16: Vec<u16>,
     /// Histogram of block means in 1/16 sample units (8-bit frames).
     hist: Vec<u32>,
+    /// The brightest block of each coarse row, taken while the row is
+    /// made: the gate's row scans and the frame's brightest block read
+    /// these instead of the grid again.
+    row_max: Vec<f32>,
+    /// Component labels of the coarse blocks; valid only in rows marked
+    /// in `row_lit` (other rows are not written).
     labels: Vec<u32>,
     /// Coarse rows with a block above the gate.
     row_lit: Vec<bool>,
@@ -505,6 +556,7 @@ impl Detector {
             band: vec![0; model.width as usize],
             band16: vec![0; model.width as usize],
             hist: Vec::new(),
+            row_max: vec![0.0; ch],
             labels: vec![0; cw * ch],
             row_lit: Vec::new(),
             parent: Vec::new(),
@@ -553,7 +605,12 @@ impl Detector {
                 let hist = &mut self.hist[..HIST_BINS];
                 // Sixteen columns (four blocks) at a time where vectors
                 // exist; the rest (and other targets) below.
-                #[cfg(target_arch = "x86_64")]
+                #[cfg(all(target_arch = "x86_64", target_feature = "ssse3"))]
+                let done = match (T::as_bytes(r0), T::as_bytes(r1), T::as_bytes(r2), T::as_bytes(r3)) {
+                    (Some(a), Some(b1), Some(c2), Some(d)) => blocks_ssse3([a, b1, c2, d], out, hist),
+                    _ => 0,
+                };
+                #[cfg(all(target_arch = "x86_64", not(target_feature = "ssse3")))]
                 let done = match (T::as_bytes(r0), T::as_bytes(r1), T::as_bytes(r2), T::as_bytes(r3)) {
                     (Some(a), Some(b1), Some(c2), Some(d)) => blocks_sse2([a, b1, c2, d], out, hist),
                     _ => 0,
@@ -570,6 +627,9 @@ impl Detector {
                     let sum = chunk[0] + chunk[1] + chunk[2] + chunk[3];
                     *o = f32::from(sum) * (1.0 / 16.0);
                     hist[usize::from(sum).min(HIST_BINS - 1)] += 1;
+                }
+                if let Some(m) = self.row_max.get_mut(by) {
+                    *m = max_non_negative(self.coarse[by * cw..(by + 1) * cw].iter().copied());
                 }
                 continue;
             }
@@ -609,12 +669,15 @@ impl Detector {
                     self.hist[(q as usize).min(HIST_BINS - 1)] += 1;
                 }
             }
+            if let Some(m) = self.row_max.get_mut(by) {
+                *m = max_non_negative(self.coarse[by * cw..(by + 1) * cw].iter().copied());
+            }
         }
     }
 
     /// Median and robust sigma of the coarse grid, and its brightest block.
     fn background<T: Sample>(&mut self) -> (f64, f64, f64) {
-        let max = max_non_negative(self.coarse.iter().copied());
+        let max = max_non_negative(self.row_max.iter().copied());
         let n = self.coarse.len();
         let mid = n / 2;
         if T::MAX <= 255.0 {
@@ -843,14 +906,13 @@ impl Detector {
         self.row_lit.clear();
         self.row_lit.resize(ch, false);
         for y in 0..ch {
-            // Most rows hold nothing above the gate: one vectorisable scan
-            // clears them.
-            let row = &self.coarse[y * cw..(y + 1) * cw];
-            if max_non_negative(row.iter().copied()) <= gate {
-                self.labels[y * cw..(y + 1) * cw].fill(0);
+            // Most rows hold nothing above the gate: their brightest block
+            // tells, and their labels are neither written nor read.
+            if self.row_max.get(y).is_none_or(|&m| m <= gate) {
                 continue;
             }
             self.row_lit[y] = true;
+            let above_lit = y > 0 && self.row_lit[y - 1];
             for x in 0..cw {
                 let i = y * cw + x;
                 if self.coarse[i] <= gate {
@@ -860,9 +922,9 @@ impl Detector {
                 let mut label = 0u32;
                 let neighbours = [
                     (x > 0).then(|| i - 1),
-                    (y > 0 && x > 0).then(|| i - cw - 1),
-                    (y > 0).then(|| i - cw),
-                    (y > 0 && x + 1 < cw).then(|| i - cw + 1),
+                    (above_lit && x > 0).then(|| i - cw - 1),
+                    above_lit.then(|| i - cw),
+                    (above_lit && x + 1 < cw).then(|| i - cw + 1),
                 ];
                 for n in neighbours.into_iter().flatten() {
                     let l = self.labels[n];
@@ -1452,6 +1514,42 @@ mod tests {
             let (means, hist) = plain(&data, w as usize, h as usize);
             assert_eq!(det.coarse, means, "{w} x {h}");
             assert_eq!(det.hist[..HIST_BINS], hist[..], "{w} x {h}");
+            let cw = w.div_ceil(4) as usize;
+            let row_max: Vec<f32> = means
+                .chunks(cw)
+                .map(|r| r.iter().copied().fold(0.0, f32::max))
+                .collect();
+            assert_eq!(det.row_max, row_max, "{w} x {h}");
+        }
+    }
+
+    /// Both vector paths of the whole-block grid (the SSE2 one, and the
+    /// SSSE3 one where it is compiled) against plain sums, on random bytes
+    /// and on saturated rows (sums of 4080, the most a 16-bit lane or a
+    /// byte pair's multiply-add meets).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_vector_block_sums_match_plain_sums() {
+        let w = 2048;
+        let mut s: u32 = 99;
+        let mut random = || {
+            s = s.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+            (s >> 24) as u8
+        };
+        let bands: [Vec<u8>; 3] = [(0..4 * w).map(|_| random()).collect(), vec![255; 4 * w], vec![0; 4 * w]];
+        for band in &bands {
+            let (means, plain_hist) = plain(band, w, 4);
+            let rows: [&[u8]; 4] = std::array::from_fn(|r| &band[r * w..(r + 1) * w]);
+            type Path = fn([&[u8]; 4], &mut [f32], &mut [u32]) -> usize;
+            let mut paths: Vec<(&str, Path)> = vec![("sse2", blocks_sse2)];
+            #[cfg(target_feature = "ssse3")]
+            paths.push(("ssse3", blocks_ssse3));
+            for (name, path) in paths {
+                let (mut out, mut hist) = (vec![0.0; w / 4], vec![0u32; HIST_BINS]);
+                assert_eq!(path(rows, &mut out, &mut hist), w / 4, "{name}");
+                assert_eq!(out, means, "{name}");
+                assert_eq!(hist, plain_hist, "{name}");
+            }
         }
     }
 }
