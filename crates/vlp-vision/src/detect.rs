@@ -303,13 +303,11 @@ const HIST_BINS: usize = 4097;
 fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
     use safe_arch::{
         add_i16_m128i, add_i32_m128i, byte_shr_imm_u128_m128i, cast_to_m128_from_m128i, cast_to_m128i_from_m128,
-        convert_to_m128_from_i32_m128i, load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i, mul_m128,
-        set_splat_i16_m128i, set_splat_m128, shuffle_abi_f32_all_m128, store_unaligned_m128, unpack_high_i8_m128i,
-        unpack_low_i8_m128i,
+        load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i, set_splat_i16_m128i, shuffle_abi_f32_all_m128,
+        unpack_high_i8_m128i, unpack_low_i8_m128i,
     };
     let zero = m128i::default();
     let ones = set_splat_i16_m128i(1);
-    let sixteenth = set_splat_m128(1.0 / 16.0);
     let quads = rows.iter().map(|r| r.len() / 16).min().unwrap_or(0).min(out.len() / 4);
     for k in 0..quads {
         let at = 16 * k;
@@ -334,18 +332,30 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
             cast_to_m128_from_m128i(lo),
             cast_to_m128_from_m128i(hi),
         ));
-        let mut means = [0f32; 4];
-        store_unaligned_m128(&mut means, mul_m128(convert_to_m128_from_i32_m128i(sums), sixteenth));
-        if let Some(o) = out.get_mut(4 * k..4 * k + 4) {
-            o.copy_from_slice(&means);
-        }
-        for sum in <[i32; 4]>::from(sums) {
-            if let Some(bin) = hist.get_mut((sum as usize).min(HIST_BINS - 1)) {
-                *bin += 1;
-            }
-        }
+        put_blocks(sums, out.get_mut(4 * k..4 * k + 4), hist);
     }
     4 * quads
+}
+
+/// Four whole blocks' sums (in order, in the lanes of `sums`): their means
+/// to `out` and a count in each one's histogram bin.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn put_blocks(sums: safe_arch::m128i, out: Option<&mut [f32]>, hist: &mut [u32]) {
+    use safe_arch::{convert_to_m128_from_i32_m128i, mul_m128, set_splat_m128, store_unaligned_m128};
+    let mut means = [0f32; 4];
+    store_unaligned_m128(
+        &mut means,
+        mul_m128(convert_to_m128_from_i32_m128i(sums), set_splat_m128(1.0 / 16.0)),
+    );
+    if let Some(o) = out {
+        o.copy_from_slice(&means);
+    }
+    for sum in <[i32; 4]>::from(sums) {
+        if let Some(bin) = hist.get_mut((sum as usize).min(HIST_BINS - 1)) {
+            *bin += 1;
+        }
+    }
 }
 
 /// [`blocks_sse2`] where SSSE3 is enabled at compile time (the workspace's
@@ -356,13 +366,11 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
 #[cfg(all(target_arch = "x86_64", target_feature = "ssse3"))]
 fn blocks_ssse3(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
     use safe_arch::{
-        add_i16_m128i, convert_to_m128_from_i32_m128i, load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i,
-        mul_m128, mul_u8i8_add_horizontal_saturating_m128i, set_splat_i8_m128i, set_splat_i16_m128i, set_splat_m128,
-        store_unaligned_m128,
+        add_i16_m128i, load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i,
+        mul_u8i8_add_horizontal_saturating_m128i, set_splat_i8_m128i, set_splat_i16_m128i,
     };
     let ones8 = set_splat_i8_m128i(1);
     let ones16 = set_splat_i16_m128i(1);
-    let sixteenth = set_splat_m128(1.0 / 16.0);
     let quads = rows.iter().map(|r| r.len() / 16).min().unwrap_or(0).min(out.len() / 4);
     for k in 0..quads {
         let at = 16 * k;
@@ -378,16 +386,7 @@ fn blocks_ssse3(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
             );
         }
         let sums = mul_i16_horizontal_add_m128i(pairs, ones16);
-        let mut means = [0f32; 4];
-        store_unaligned_m128(&mut means, mul_m128(convert_to_m128_from_i32_m128i(sums), sixteenth));
-        if let Some(o) = out.get_mut(4 * k..4 * k + 4) {
-            o.copy_from_slice(&means);
-        }
-        for sum in <[i32; 4]>::from(sums) {
-            if let Some(bin) = hist.get_mut((sum as usize).min(HIST_BINS - 1)) {
-                *bin += 1;
-            }
-        }
+        put_blocks(sums, out.get_mut(4 * k..4 * k + 4), hist);
     }
     4 * quads
 }
