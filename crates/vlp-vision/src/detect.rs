@@ -1540,9 +1540,10 @@ mod tests {
             let (means, plain_hist) = plain(band, w, 4);
             let rows: [&[u8]; 4] = std::array::from_fn(|r| &band[r * w..(r + 1) * w]);
             type Path = fn([&[u8]; 4], &mut [f32], &mut [u32]) -> usize;
-            let mut paths: Vec<(&str, Path)> = vec![("sse2", blocks_sse2)];
             #[cfg(target_feature = "ssse3")]
-            paths.push(("ssse3", blocks_ssse3));
+            let paths: [(&str, Path); 2] = [("sse2", blocks_sse2), ("ssse3", blocks_ssse3)];
+            #[cfg(not(target_feature = "ssse3"))]
+            let paths: [(&str, Path); 1] = [("sse2", blocks_sse2)];
             for (name, path) in paths {
                 let (mut out, mut hist) = (vec![0.0; w / 4], vec![0u32; HIST_BINS]);
                 assert_eq!(path(rows, &mut out, &mut hist), w / 4, "{name}");
