@@ -337,6 +337,19 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
     4 * quads
 }
 
+/// The whole-block path of the coarse grid for the instructions this build
+/// may use: [`blocks_ssse3`] where SSSE3 is compiled in, [`blocks_sse2`]
+/// where not.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn blocks_vector(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
+    #[cfg(target_feature = "ssse3")]
+    let done = blocks_ssse3(rows, out, hist);
+    #[cfg(not(target_feature = "ssse3"))]
+    let done = blocks_sse2(rows, out, hist);
+    done
+}
+
 /// Four whole blocks' sums (in order, in the lanes of `sums`): their means
 /// to `out` and a count in each one's histogram bin.
 #[cfg(target_arch = "x86_64")]
@@ -604,14 +617,9 @@ impl Detector {
                 let hist = &mut self.hist[..HIST_BINS];
                 // Sixteen columns (four blocks) at a time where vectors
                 // exist; the rest (and other targets) below.
-                #[cfg(all(target_arch = "x86_64", target_feature = "ssse3"))]
+                #[cfg(target_arch = "x86_64")]
                 let done = match (T::as_bytes(r0), T::as_bytes(r1), T::as_bytes(r2), T::as_bytes(r3)) {
-                    (Some(a), Some(b1), Some(c2), Some(d)) => blocks_ssse3([a, b1, c2, d], out, hist),
-                    _ => 0,
-                };
-                #[cfg(all(target_arch = "x86_64", not(target_feature = "ssse3")))]
-                let done = match (T::as_bytes(r0), T::as_bytes(r1), T::as_bytes(r2), T::as_bytes(r3)) {
-                    (Some(a), Some(b1), Some(c2), Some(d)) => blocks_sse2([a, b1, c2, d], out, hist),
+                    (Some(a), Some(b1), Some(c2), Some(d)) => blocks_vector([a, b1, c2, d], out, hist),
                     _ => 0,
                 };
                 #[cfg(not(target_arch = "x86_64"))]
@@ -627,47 +635,45 @@ impl Detector {
                     *o = f32::from(sum) * (1.0 / 16.0);
                     hist[usize::from(sum).min(HIST_BINS - 1)] += 1;
                 }
-                if let Some(m) = self.row_max.get_mut(by) {
-                    *m = max_non_negative(self.coarse[by * cw..(by + 1) * cw].iter().copied());
-                }
-                continue;
-            }
-            if eight_bit {
-                // 16-bit lanes hold up to 257 rows of 8-bit samples: twice
-                // the lanes per instruction of 32-bit ones.
-                self.band16.fill(0);
-                for row in band.chunks_exact(w) {
-                    for (acc, v) in self.band16.iter_mut().zip(row) {
-                        *acc += v.raw() as u16;
-                    }
-                }
-                for (acc, v) in self.band.iter_mut().zip(&self.band16) {
-                    *acc = u32::from(*v);
-                }
             } else {
-                self.band.fill(0);
-                for row in band.chunks_exact(w) {
-                    for (acc, v) in self.band.iter_mut().zip(row) {
-                        *acc += v.raw();
+                if eight_bit {
+                    // 16-bit lanes hold up to 257 rows of 8-bit samples: twice
+                    // the lanes per instruction of 32-bit ones.
+                    self.band16.fill(0);
+                    for row in band.chunks_exact(w) {
+                        for (acc, v) in self.band16.iter_mut().zip(row) {
+                            *acc += v.raw() as u16;
+                        }
+                    }
+                    for (acc, v) in self.band.iter_mut().zip(&self.band16) {
+                        *acc = u32::from(*v);
+                    }
+                } else {
+                    self.band.fill(0);
+                    for row in band.chunks_exact(w) {
+                        for (acc, v) in self.band.iter_mut().zip(row) {
+                            *acc += v.raw();
+                        }
+                    }
+                }
+                for (bx, (chunk, o)) in self.band.chunks(b).zip(out.iter_mut()).enumerate() {
+                    // Edge blocks are partial: divide by their own pixel count.
+                    let count = (rows * (w - bx * b).min(b)) as u32;
+                    let sum = chunk.iter().sum::<u32>();
+                    *o = sum as f32 / count as f32;
+                    if eight_bit {
+                        // The mean in 1/16 sample units (the sum itself for a
+                        // whole 4 x 4 block).
+                        let q = if count == 16 {
+                            sum
+                        } else {
+                            (sum * 16 + count / 2) / count
+                        };
+                        self.hist[(q as usize).min(HIST_BINS - 1)] += 1;
                     }
                 }
             }
-            for (bx, (chunk, o)) in self.band.chunks(b).zip(out.iter_mut()).enumerate() {
-                // Edge blocks are partial: divide by their own pixel count.
-                let count = (rows * (w - bx * b).min(b)) as u32;
-                let sum = chunk.iter().sum::<u32>();
-                *o = sum as f32 / count as f32;
-                if eight_bit {
-                    // The mean in 1/16 sample units (the sum itself for a
-                    // whole 4 x 4 block).
-                    let q = if count == 16 {
-                        sum
-                    } else {
-                        (sum * 16 + count / 2) / count
-                    };
-                    self.hist[(q as usize).min(HIST_BINS - 1)] += 1;
-                }
-            }
+            // Taken while the row just made is in cache.
             if let Some(m) = self.row_max.get_mut(by) {
                 *m = max_non_negative(self.coarse[by * cw..(by + 1) * cw].iter().copied());
             }
