@@ -306,17 +306,20 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
         load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i, set_splat_i16_m128i, shuffle_abi_f32_all_m128,
         unpack_high_i8_m128i, unpack_low_i8_m128i,
     };
+    let Some(hist) = whole_block_bins(hist) else {
+        return 0;
+    };
     let zero = m128i::default();
     let ones = set_splat_i16_m128i(1);
-    let quads = rows.iter().map(|r| r.len() / 16).min().unwrap_or(0).min(out.len() / 4);
-    for k in 0..quads {
-        let at = 16 * k;
+    let [r0, r1, r2, r3] = rows.map(|r| r.chunks_exact(16));
+    let mut done = 0;
+    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.chunks_exact_mut(4)) {
         let (mut lo, mut hi) = (zero, zero);
-        for row in rows {
-            let Some(Ok(bytes)) = row.get(at..at + 16).map(<[u8; 16]>::try_from) else {
-                return 4 * k;
+        for bytes in [a, b, c, d] {
+            let Ok(bytes) = <&[u8; 16]>::try_from(bytes) else {
+                return done;
             };
-            let v = load_unaligned_m128i(&bytes);
+            let v = load_unaligned_m128i(bytes);
             lo = add_i16_m128i(lo, unpack_low_i8_m128i(v, zero));
             hi = add_i16_m128i(hi, unpack_high_i8_m128i(v, zero));
         }
@@ -332,9 +335,10 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
             cast_to_m128_from_m128i(lo),
             cast_to_m128_from_m128i(hi),
         ));
-        put_blocks(sums, out.get_mut(4 * k..4 * k + 4), hist);
+        put_blocks(sums, o, hist);
+        done += 4;
     }
-    4 * quads
+    done
 }
 
 /// The whole-block path of the coarse grid for the instructions this build
@@ -354,21 +358,31 @@ fn blocks_vector(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
 /// to `out` and a count in each one's histogram bin.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn put_blocks(sums: safe_arch::m128i, out: Option<&mut [f32]>, hist: &mut [u32]) {
+fn put_blocks(sums: safe_arch::m128i, out: &mut [f32], hist: &mut [u32; WHOLE_BLOCK_BINS]) {
     use safe_arch::{convert_to_m128_from_i32_m128i, mul_m128, set_splat_m128, store_unaligned_m128};
     let mut means = [0f32; 4];
     store_unaligned_m128(
         &mut means,
         mul_m128(convert_to_m128_from_i32_m128i(sums), set_splat_m128(1.0 / 16.0)),
     );
-    if let Some(o) = out {
-        o.copy_from_slice(&means);
-    }
+    out.copy_from_slice(&means);
     for sum in <[i32; 4]>::from(sums) {
-        if let Some(bin) = hist.get_mut((sum as usize).min(HIST_BINS - 1)) {
-            *bin += 1;
-        }
+        // A whole block's sum is at most 16 * 255 = 4080: the mask keeps
+        // it as it is and spares a bounds check per block.
+        hist[sum as usize & (WHOLE_BLOCK_BINS - 1)] += 1;
     }
+}
+
+/// Histogram bins a whole 4 x 4 block of 8-bit samples can reach (its sum,
+/// at most 4080), rounded up to a power of two so that a mask bounds them.
+#[cfg(target_arch = "x86_64")]
+const WHOLE_BLOCK_BINS: usize = 4096;
+
+/// The first [`WHOLE_BLOCK_BINS`] bins of `hist`, as a fixed-size array
+/// (`None` if it is shorter: the caller's scalar path does the blocks).
+#[cfg(target_arch = "x86_64")]
+fn whole_block_bins(hist: &mut [u32]) -> Option<&mut [u32; WHOLE_BLOCK_BINS]> {
+    hist.get_mut(..WHOLE_BLOCK_BINS).and_then(|h| h.try_into().ok())
 }
 
 /// [`blocks_sse2`] where SSSE3 is enabled at compile time (the workspace's
@@ -382,26 +396,30 @@ fn blocks_ssse3(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
         add_i16_m128i, load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i,
         mul_u8i8_add_horizontal_saturating_m128i, set_splat_i8_m128i, set_splat_i16_m128i,
     };
+    let Some(hist) = whole_block_bins(hist) else {
+        return 0;
+    };
     let ones8 = set_splat_i8_m128i(1);
     let ones16 = set_splat_i16_m128i(1);
-    let quads = rows.iter().map(|r| r.len() / 16).min().unwrap_or(0).min(out.len() / 4);
-    for k in 0..quads {
-        let at = 16 * k;
+    let [r0, r1, r2, r3] = rows.map(|r| r.chunks_exact(16));
+    let mut done = 0;
+    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.chunks_exact_mut(4)) {
         // Pair sums are at most 510 and four rows' 2040: no saturation.
         let mut pairs = m128i::default();
-        for row in rows {
-            let Some(Ok(bytes)) = row.get(at..at + 16).map(<[u8; 16]>::try_from) else {
-                return 4 * k;
+        for bytes in [a, b, c, d] {
+            let Ok(bytes) = <&[u8; 16]>::try_from(bytes) else {
+                return done;
             };
             pairs = add_i16_m128i(
                 pairs,
-                mul_u8i8_add_horizontal_saturating_m128i(load_unaligned_m128i(&bytes), ones8),
+                mul_u8i8_add_horizontal_saturating_m128i(load_unaligned_m128i(bytes), ones8),
             );
         }
         let sums = mul_i16_horizontal_add_m128i(pairs, ones16);
-        put_blocks(sums, out.get_mut(4 * k..4 * k + 4), hist);
+        put_blocks(sums, o, hist);
+        done += 4;
     }
-    4 * quads
+    done
 }
 
 /// The LED-ROI detector for one camera; buffers are reused across frames.
