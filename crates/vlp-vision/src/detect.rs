@@ -311,14 +311,11 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
     };
     let zero = m128i::default();
     let ones = set_splat_i16_m128i(1);
-    let [r0, r1, r2, r3] = rows.map(|r| r.chunks_exact(16));
+    let [r0, r1, r2, r3] = rows.map(|r| r.as_chunks::<16>().0.iter());
     let mut done = 0;
-    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.chunks_exact_mut(4)) {
+    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.as_chunks_mut::<4>().0) {
         let (mut lo, mut hi) = (zero, zero);
         for bytes in [a, b, c, d] {
-            let Ok(bytes) = <&[u8; 16]>::try_from(bytes) else {
-                return done;
-            };
             let v = load_unaligned_m128i(bytes);
             lo = add_i16_m128i(lo, unpack_low_i8_m128i(v, zero));
             hi = add_i16_m128i(hi, unpack_high_i8_m128i(v, zero));
@@ -358,14 +355,12 @@ fn blocks_vector(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
 /// to `out` and a count in each one's histogram bin.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn put_blocks(sums: safe_arch::m128i, out: &mut [f32], hist: &mut [u32; WHOLE_BLOCK_BINS]) {
+fn put_blocks(sums: safe_arch::m128i, out: &mut [f32; 4], hist: &mut [u32; WHOLE_BLOCK_BINS]) {
     use safe_arch::{convert_to_m128_from_i32_m128i, mul_m128, set_splat_m128, store_unaligned_m128};
-    let mut means = [0f32; 4];
     store_unaligned_m128(
-        &mut means,
+        out,
         mul_m128(convert_to_m128_from_i32_m128i(sums), set_splat_m128(1.0 / 16.0)),
     );
-    out.copy_from_slice(&means);
     for sum in <[i32; 4]>::from(sums) {
         // A whole block's sum is at most 16 * 255 = 4080: the mask keeps
         // it as it is and spares a bounds check per block.
@@ -401,15 +396,12 @@ fn blocks_ssse3(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
     };
     let ones8 = set_splat_i8_m128i(1);
     let ones16 = set_splat_i16_m128i(1);
-    let [r0, r1, r2, r3] = rows.map(|r| r.chunks_exact(16));
+    let [r0, r1, r2, r3] = rows.map(|r| r.as_chunks::<16>().0.iter());
     let mut done = 0;
-    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.chunks_exact_mut(4)) {
+    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.as_chunks_mut::<4>().0) {
         // Pair sums are at most 510 and four rows' 2040: no saturation.
         let mut pairs = m128i::default();
         for bytes in [a, b, c, d] {
-            let Ok(bytes) = <&[u8; 16]>::try_from(bytes) else {
-                return done;
-            };
             pairs = add_i16_m128i(
                 pairs,
                 mul_u8i8_add_horizontal_saturating_m128i(load_unaligned_m128i(bytes), ones8),
