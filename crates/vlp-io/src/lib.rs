@@ -63,14 +63,15 @@ pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
     // about the same size, so after the first they are read without an
     // allocation (and its page faults) each.
     FILE.with_borrow_mut(|bytes| {
-        bytes.clear();
-        std::fs::File::open(path)
-            .and_then(|mut f| f.read_to_end(bytes))
-            .map_err(|e| ImageError::Io {
-                file: path.into(),
-                source: e,
-            })?;
-        let frame = decode_frame(bytes, path);
+        let io_err = |e| ImageError::Io {
+            file: path.into(),
+            source: e,
+        };
+        let mut file = std::fs::File::open(path).map_err(io_err)?;
+        let size = file.metadata().map_or(0, |m| m.len());
+        let start = read_start(bytes, usize::try_from(size).unwrap_or(0));
+        file.read_to_end(bytes).map_err(io_err)?;
+        let frame = decode_frame(bytes.get(start..).unwrap_or_default(), path);
         // An unusually large file does not stay resident afterwards.
         if bytes.capacity() > KEPT_BUFFER_MAX {
             *bytes = Vec::new();
@@ -95,6 +96,23 @@ const KEPT_BUFFER_MAX: usize = 64 << 20;
 
 thread_local! {
     static FILE: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Where a file's bytes go in `bytes`: the buffer is emptied and made
+/// large enough for `size` bytes (and the end-of-file probe) starting at a
+/// 64-byte boundary, which is returned, with the bytes before it filled so
+/// that the next read appends there. The kernel's copy of a file from the
+/// page cache is a `rep movsb`, which on AMD Zen 3 runs about four times
+/// slower into a destination 16 bytes off a 32-byte boundary, where the
+/// allocator's blocks start (0.50 against 0.12 ms for a frame's 830 KB,
+/// measured; BENCHMARKS.md).
+fn read_start(bytes: &mut Vec<u8>, size: usize) -> usize {
+    const ALIGN: usize = 64;
+    bytes.clear();
+    bytes.reserve(size.saturating_add(ALIGN + 64));
+    let start = bytes.as_ptr().align_offset(ALIGN).min(ALIGN - 1);
+    bytes.resize(start, 0);
+    start
 }
 
 /// Decodes frame bytes; `path` names them in errors and hints the format.
@@ -189,6 +207,33 @@ mod tests {
         let img16 = Gray16::from_vec(64, 48, data16).unwrap();
         write_file(&p, &encode_png16(&img16, &p).unwrap()).unwrap();
         assert!(read_frame(&p).unwrap() == Frame::Gray16(img16));
+    }
+
+    #[test]
+    fn files_are_read_to_a_64_byte_boundary_whatever_the_buffer_held() {
+        // Buffers of every length and capacity before, and files of sizes
+        // around the reserve, smaller and larger than the one before.
+        let mut bytes = Vec::new();
+        for (held, size) in [(0usize, 0usize), (5, 830_000), (830_100, 17), (3, 1 << 20), (64, 65)] {
+            bytes.extend(std::iter::repeat_n(7u8, held));
+            let start = read_start(&mut bytes, size);
+            assert!(start < 64);
+            assert_eq!(bytes.len(), start, "held {held}, size {size}");
+            assert_eq!((bytes.as_ptr() as usize + start) % 64, 0, "held {held}, size {size}");
+            assert!(bytes.capacity() >= start + size + 64, "held {held}, size {size}");
+        }
+        // And a file read through it comes back whole, as the decoder sees it.
+        let dir = tempfile::tempdir().unwrap();
+        let data: Vec<u8> = (0..97u32 * 13).map(|i| (i * 31 % 256) as u8).collect();
+        let img = Gray8::from_vec(97, 13, data).unwrap();
+        let p = dir.path().join("odd.png");
+        write_file(&p, &encode_png8(&img, &p).unwrap()).unwrap();
+        for _ in 0..3 {
+            assert!(read_frame(&p).unwrap() == Frame::Gray8(img.clone()));
+        }
+        let empty = dir.path().join("empty.png");
+        write_file(&empty, &[]).unwrap();
+        assert!(matches!(read_frame(&empty), Err(ImageError::Empty { .. })));
     }
 
     #[test]
