@@ -69,7 +69,7 @@ pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
         };
         let mut file = std::fs::File::open(path).map_err(io_err)?;
         let size = file.metadata().map_or(0, |m| m.len());
-        let start = read_start(bytes, usize::try_from(size).unwrap_or(0));
+        let start = aligned_start(bytes, usize::try_from(size).unwrap_or(0));
         file.read_to_end(bytes).map_err(io_err)?;
         let frame = decode_frame(bytes.get(start..).unwrap_or_default(), path);
         // An unusually large file does not stay resident afterwards.
@@ -106,7 +106,7 @@ thread_local! {
 /// slower into a destination 16 bytes off a 32-byte boundary, where the
 /// allocator's blocks start (0.50 against 0.12 ms for a frame's 830 KB,
 /// measured; BENCHMARKS.md).
-fn read_start(bytes: &mut Vec<u8>, size: usize) -> usize {
+fn aligned_start(bytes: &mut Vec<u8>, size: usize) -> usize {
     const ALIGN: usize = 64;
     bytes.clear();
     bytes.reserve(size.saturating_add(ALIGN + 64));
@@ -216,7 +216,7 @@ mod tests {
         let mut bytes = Vec::new();
         for (held, size) in [(0usize, 0usize), (5, 830_000), (830_100, 17), (3, 1 << 20), (64, 65)] {
             bytes.extend(std::iter::repeat_n(7u8, held));
-            let start = read_start(&mut bytes, size);
+            let start = aligned_start(&mut bytes, size);
             assert!(start < 64);
             assert_eq!(bytes.len(), start, "held {held}, size {size}");
             assert_eq!((bytes.as_ptr() as usize + start) % 64, 0, "held {held}, size {size}");

@@ -511,14 +511,28 @@ mod tests {
 
     #[test]
     fn image_data_split_over_several_chunks_is_joined() {
-        let g8 = pattern(67 * 41);
-        let png = encode(&g8, 67, 41, ExtendedColorType::L8, FilterType::Adaptive);
-        for parts in [1, 2, 5] {
-            let split = rechunk(&png, parts, |_| {});
-            let Some(Ok(Frame::Gray8(img))) = decode(&split) else {
-                panic!("{parts} IDAT chunks")
-            };
-            assert_eq!(img.as_slice(), &g8[..], "{parts} IDAT chunks");
+        // The joining buffer is kept for the next file: larger and smaller
+        // images in turn, a damaged one between, get none of another's bytes.
+        let images: Vec<(Vec<u8>, Vec<u8>)> = [(67u32, 41u32), (9, 5), (130, 77)]
+            .iter()
+            .map(|&(w, h)| {
+                let g8 = pattern((w * h) as usize);
+                let png = encode(&g8, w, h, ExtendedColorType::L8, FilterType::Adaptive);
+                (g8, png)
+            })
+            .collect();
+        for round in 0..2 {
+            for (g8, png) in &images {
+                for parts in [1, 2, 5, 3] {
+                    let split = rechunk(png, parts, |_| {});
+                    let Some(Ok(Frame::Gray8(img))) = decode(&split) else {
+                        panic!("{parts} IDAT chunks")
+                    };
+                    assert_eq!(img.as_slice(), &g8[..], "{parts} IDAT chunks, round {round}");
+                }
+                let damaged = rechunk(png, 4, |d| d.truncate(d.len() / 2));
+                assert!(matches!(decode(&damaged), Some(Err(_))), "half the image data decoded");
+            }
         }
     }
 
