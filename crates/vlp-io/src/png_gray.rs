@@ -511,8 +511,8 @@ mod tests {
 
     #[test]
     fn image_data_split_over_several_chunks_is_joined() {
-        // The joining buffer is kept for the next file: larger and smaller
-        // images in turn, a damaged one between, get none of another's bytes.
+        // Larger and smaller images in turn, a damaged one between, each
+        // split into 1 to 5 chunks: each decodes to its own pixels.
         let images: Vec<(Vec<u8>, Vec<u8>)> = [(67u32, 41u32), (9, 5), (130, 77)]
             .iter()
             .map(|&(w, h)| {
