@@ -306,16 +306,11 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
         load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i, set_splat_i16_m128i, shuffle_abi_f32_all_m128,
         unpack_high_i8_m128i, unpack_low_i8_m128i,
     };
-    let Some(hist) = whole_block_bins(hist) else {
-        return 0;
-    };
     let zero = m128i::default();
     let ones = set_splat_i16_m128i(1);
-    let [r0, r1, r2, r3] = rows.map(|r| r.as_chunks::<16>().0.iter());
-    let mut done = 0;
-    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.as_chunks_mut::<4>().0) {
+    each_quad(rows, out, hist, |quad| {
         let (mut lo, mut hi) = (zero, zero);
-        for bytes in [a, b, c, d] {
+        for bytes in quad {
             let v = load_unaligned_m128i(bytes);
             lo = add_i16_m128i(lo, unpack_low_i8_m128i(v, zero));
             hi = add_i16_m128i(hi, unpack_high_i8_m128i(v, zero));
@@ -328,14 +323,11 @@ fn blocks_sse2(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
         );
         let lo = add_i32_m128i(lo, byte_shr_imm_u128_m128i::<4>(lo));
         let hi = add_i32_m128i(hi, byte_shr_imm_u128_m128i::<4>(hi));
-        let sums = cast_to_m128i_from_m128(shuffle_abi_f32_all_m128::<0b10_00_10_00>(
+        cast_to_m128i_from_m128(shuffle_abi_f32_all_m128::<0b10_00_10_00>(
             cast_to_m128_from_m128i(lo),
             cast_to_m128_from_m128i(hi),
-        ));
-        put_blocks(sums, o, hist);
-        done += 4;
-    }
-    done
+        ))
+    })
 }
 
 /// The whole-block path of the coarse grid for the instructions this build
@@ -351,34 +343,49 @@ fn blocks_vector(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
     done
 }
 
-/// Four whole blocks' sums (in order, in the lanes of `sums`): their means
-/// to `out` and a count in each one's histogram bin.
+/// The loop both vector paths share: for each sixteen columns of the
+/// band's four `rows` (as long as `out` has room), `sums_of` gives the four
+/// whole blocks' sums (in order, in its lanes); their means go to `out`
+/// and a count to each one's histogram bin. How many blocks it did: none
+/// if `hist` has fewer than [`WHOLE_BLOCK_BINS`] bins (the caller's scalar
+/// path does them).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn put_blocks(sums: safe_arch::m128i, out: &mut [f32; 4], hist: &mut [u32; WHOLE_BLOCK_BINS]) {
+fn each_quad(
+    rows: [&[u8]; 4],
+    out: &mut [f32],
+    hist: &mut [u32],
+    sums_of: impl Fn([&[u8; 16]; 4]) -> safe_arch::m128i,
+) -> usize {
     use safe_arch::{convert_to_m128_from_i32_m128i, mul_m128, set_splat_m128, store_unaligned_m128};
-    store_unaligned_m128(
-        out,
-        mul_m128(convert_to_m128_from_i32_m128i(sums), set_splat_m128(1.0 / 16.0)),
-    );
-    for sum in <[i32; 4]>::from(sums) {
-        // A whole block's sum is at most 16 * 255 = 4080: the mask keeps
-        // it as it is and spares a bounds check per block.
-        hist[sum as usize & (WHOLE_BLOCK_BINS - 1)] += 1;
+    let Some(hist) = hist
+        .get_mut(..WHOLE_BLOCK_BINS)
+        .and_then(|h| <&mut [u32; WHOLE_BLOCK_BINS]>::try_from(h).ok())
+    else {
+        return 0;
+    };
+    let [r0, r1, r2, r3] = rows.map(|r| r.as_chunks::<16>().0.iter());
+    let mut done = 0;
+    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.as_chunks_mut::<4>().0) {
+        let sums = sums_of([a, b, c, d]);
+        store_unaligned_m128(
+            o,
+            mul_m128(convert_to_m128_from_i32_m128i(sums), set_splat_m128(1.0 / 16.0)),
+        );
+        for sum in <[i32; 4]>::from(sums) {
+            // A whole block's sum is at most 16 * 255 = 4080: the mask
+            // keeps it as it is and spares a bounds check per block.
+            hist[sum as usize & (WHOLE_BLOCK_BINS - 1)] += 1;
+        }
+        done += 4;
     }
+    done
 }
 
 /// Histogram bins a whole 4 x 4 block of 8-bit samples can reach (its sum,
 /// at most 4080), rounded up to a power of two so that a mask bounds them.
 #[cfg(target_arch = "x86_64")]
 const WHOLE_BLOCK_BINS: usize = 4096;
-
-/// The first [`WHOLE_BLOCK_BINS`] bins of `hist`, as a fixed-size array
-/// (`None` if it is shorter: the caller's scalar path does the blocks).
-#[cfg(target_arch = "x86_64")]
-fn whole_block_bins(hist: &mut [u32]) -> Option<&mut [u32; WHOLE_BLOCK_BINS]> {
-    hist.get_mut(..WHOLE_BLOCK_BINS).and_then(|h| h.try_into().ok())
-}
 
 /// [`blocks_sse2`] where SSSE3 is enabled at compile time (the workspace's
 /// `x86-64-v2` baseline, `.cargo/config.toml`): each row's adjacent
@@ -391,27 +398,19 @@ fn blocks_ssse3(rows: [&[u8]; 4], out: &mut [f32], hist: &mut [u32]) -> usize {
         add_i16_m128i, load_unaligned_m128i, m128i, mul_i16_horizontal_add_m128i,
         mul_u8i8_add_horizontal_saturating_m128i, set_splat_i8_m128i, set_splat_i16_m128i,
     };
-    let Some(hist) = whole_block_bins(hist) else {
-        return 0;
-    };
     let ones8 = set_splat_i8_m128i(1);
     let ones16 = set_splat_i16_m128i(1);
-    let [r0, r1, r2, r3] = rows.map(|r| r.as_chunks::<16>().0.iter());
-    let mut done = 0;
-    for ((((a, b), c), d), o) in r0.zip(r1).zip(r2).zip(r3).zip(out.as_chunks_mut::<4>().0) {
+    each_quad(rows, out, hist, |quad| {
         // Pair sums are at most 510 and four rows' 2040: no saturation.
         let mut pairs = m128i::default();
-        for bytes in [a, b, c, d] {
+        for bytes in quad {
             pairs = add_i16_m128i(
                 pairs,
                 mul_u8i8_add_horizontal_saturating_m128i(load_unaligned_m128i(bytes), ones8),
             );
         }
-        let sums = mul_i16_horizontal_add_m128i(pairs, ones16);
-        put_blocks(sums, o, hist);
-        done += 4;
-    }
-    done
+        mul_i16_horizontal_add_m128i(pairs, ones16)
+    })
 }
 
 /// The LED-ROI detector for one camera; buffers are reused across frames.
