@@ -1077,11 +1077,24 @@ impl Detector {
         let bins = 256usize;
         let mut hist = vec![0u32; bins];
         let (lo, hi, scale, at_max) = if T::MAX <= 255.0 {
-            let mut raw = [0u32; 256];
+            // Four partial counts, summed after: a lamp's window holds long
+            // runs of one level (its saturated disk, the dark ceiling), and
+            // increments of one counter would each wait on the last.
+            let mut parts = [[0u32; 256]; 4];
             for row in rows_of() {
-                for v in row {
-                    raw[(v.raw() as usize).min(255)] += 1;
+                let mut quads = row.chunks_exact(4);
+                for q in &mut quads {
+                    for (part, v) in parts.iter_mut().zip(q) {
+                        part[(v.raw() as usize).min(255)] += 1;
+                    }
                 }
+                for v in quads.remainder() {
+                    parts[0][(v.raw() as usize).min(255)] += 1;
+                }
+            }
+            let mut raw = [0u32; 256];
+            for (k, c) in raw.iter_mut().enumerate() {
+                *c = parts.iter().map(|p| p[k]).sum();
             }
             let lo = raw.iter().position(|&c| c > 0).unwrap_or(0);
             let hi = raw.iter().rposition(|&c| c > 0).unwrap_or(0);
@@ -1260,7 +1273,9 @@ impl Detector {
             let (uc, vc) = (0.5 * (umin + umax), 0.5 * (vmin + vmax));
             let (au, av) = (0.5 * (umax - umin), 0.5 * (vmax - vmin));
             let mut profile = RowProfile::default();
-            let mut buf: Vec<f32> = Vec::with_capacity(2 * au as usize + 4);
+            // The samples as integers: they order as their values do, and an
+            // integer comparison is cheaper than `f32::total_cmp`.
+            let mut buf: Vec<u32> = Vec::with_capacity(2 * au as usize + 4);
             let r_lo = (vc - 0.92 * av).ceil().max(0.0) as u32;
             let r_hi = (vc + 0.92 * av).floor().min(f64::from(h - 1)).max(0.0) as u32;
             for y in r_lo..=r_hi {
@@ -1272,19 +1287,15 @@ impl Detector {
                     continue;
                 }
                 buf.clear();
-                buf.extend((c0..=c1 as u32).map(|x| at(x, y)));
+                buf.extend((c0..=c1 as u32).map(|x| data[y as usize * w as usize + x as usize].raw()));
                 if buf.len() < 3 {
                     continue;
                 }
-                // The middle 60 % by two selections (no full sort).
+                // The middle 60 %.
                 let cut = buf.len() / 5;
-                let len = buf.len();
-                if cut > 0 {
-                    buf.select_nth_unstable_by(cut, f32::total_cmp);
-                    buf[cut..].select_nth_unstable_by(len - 2 * cut - 1, f32::total_cmp);
-                }
-                let kept = &buf[cut..len - cut];
-                let mean = kept.iter().map(|&v| f64::from(v)).sum::<f64>() / kept.len() as f64;
+                let Some(mean) = trimmed_mean(&mut buf, cut) else {
+                    continue;
+                };
                 profile.rows.push(f64::from(y));
                 profile.values.push(mean);
             }
@@ -1425,6 +1436,43 @@ impl Detector {
     }
 }
 
+/// The mean of `samples` less their `cut` smallest and `cut` largest: the
+/// mean of `sorted[cut..len - cut]`, whatever their order (`None` when
+/// nothing is left). Samples within 256 levels of each other (a row across
+/// a lamp, whose pixels share one exposure) are counted, in one pass and a
+/// walk over their range; others take two selections.
+fn trimmed_mean(samples: &mut [u32], cut: usize) -> Option<f64> {
+    let len = samples.len();
+    let kept = len.checked_sub(2 * cut).filter(|&k| k > 0)?;
+    let (lo, hi) = samples
+        .iter()
+        .fold((u32::MAX, 0), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    if hi - lo < 256 {
+        let mut counts = [0u32; 256];
+        for &v in samples.iter() {
+            // `v - lo` is below 256: the mask only tells the compiler so.
+            counts[(v - lo) as usize & 255] += 1;
+        }
+        let (end, mut below, mut sum) = (cut + kept, 0usize, 0u64);
+        for (level, &n) in (lo..).zip(&counts[..=(hi - lo) as usize]) {
+            let take = (below + n as usize).min(end).saturating_sub(below.max(cut));
+            sum += take as u64 * u64::from(level);
+            below += n as usize;
+            if below >= end {
+                break;
+            }
+        }
+        // Exact: a sum of integers far below 2^53, as the selection's is.
+        return Some(sum as f64 / kept as f64);
+    }
+    if cut > 0 {
+        samples.select_nth_unstable(cut);
+        samples[cut..].select_nth_unstable(kept - 1);
+    }
+    let middle = samples.get(cut..cut + kept)?;
+    Some(middle.iter().map(|&v| f64::from(v)).sum::<f64>() / kept as f64)
+}
+
 /// The largest of non-negative values (`f32::MIN` for none), by their bit
 /// patterns: those of floats of one sign order as the floats do, and an
 /// integer maximum vectorises where `f32::max`, which must mind NaN, does
@@ -1508,6 +1556,35 @@ mod tests {
             let plain = values.iter().copied().fold(f32::MIN, f32::max);
             proptest::prop_assert_eq!(max_non_negative(values.into_iter()).to_bits(), plain.to_bits());
         }
+    }
+
+    proptest::proptest! {
+        /// The trimmed mean, counted or selected, is the mean of the
+        /// sorted samples less `cut` at each end: rows within 256 levels
+        /// (counted), wider ones (selected), with ties and any cut.
+        #[test]
+        fn the_trimmed_mean_is_that_of_the_sorted_middle(
+            base in 0u32..60_000,
+            spread in proptest::prop_oneof![1u32..4, 4u32..256, 256u32..5_000],
+            offsets in proptest::collection::vec(0u32..5_000, 1..90),
+            cut_share in 0.0f64..0.5,
+        ) {
+            let mut samples: Vec<u32> = offsets.iter().map(|o| base + o % spread).collect();
+            let cut = ((samples.len() as f64 * cut_share) as usize).min((samples.len() - 1) / 2);
+            let mut sorted = samples.clone();
+            sorted.sort_unstable();
+            let middle = &sorted[cut..sorted.len() - cut];
+            let want = middle.iter().map(|&v| f64::from(v)).sum::<f64>() / middle.len() as f64;
+            let got = trimmed_mean(&mut samples, cut);
+            proptest::prop_assert_eq!(got.map(f64::to_bits), Some(want.to_bits()));
+        }
+    }
+
+    #[test]
+    fn a_trimmed_mean_of_nothing_left_is_none() {
+        assert_eq!(trimmed_mean(&mut [], 0), None);
+        assert_eq!(trimmed_mean(&mut [3, 4], 1), None);
+        assert_eq!(trimmed_mean(&mut [3, 9, 4], 1), Some(4.0));
     }
 
     #[test]

@@ -316,8 +316,10 @@ struct PhaseGrid {
     /// Each row's position in the cycle at phase 0, in table entries.
     base: Vec<usize>,
     /// Two cycles of the waveform, so that a row's entry at any phase is
-    /// `base + len - shift` without a wrap-around test.
-    table: Box<[f64; TABLE_CAP]>,
+    /// `base + len - shift` without a wrap-around test. On the stack (16
+    /// KB): a grid is made per stripe fit, and a heap block of this size
+    /// came back from the allocator as fresh pages, each faulted in again.
+    table: [f64; TABLE_CAP],
     /// 1 for the rows below the ceiling (those the levels are fitted to),
     /// 0 for clipped ones.
     keep: Vec<f64>,
@@ -360,7 +362,7 @@ impl PhaseGrid {
             phases,
             len,
             base,
-            table: Box::new([0.0; TABLE_CAP]),
+            table: [0.0; TABLE_CAP],
             keep,
             kept,
         }
@@ -386,7 +388,7 @@ impl PhaseGrid {
         // and so within the table: the mask only tells the compiler so.
         // Four rows a step in four sets of sums, so that the adds do not
         // wait on each other.
-        let table = &*self.table;
+        let table = &self.table;
         let fraction = |b: usize| table[(b + at) & (TABLE_CAP - 1)];
         let (mut sg, mut sgg, mut sgv) = ([0.0; 4], [0.0; 4], [0.0; 4]);
         let (base, keep, values) = (

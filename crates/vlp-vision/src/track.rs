@@ -141,6 +141,8 @@ pub struct RoiTrack {
     samples: Vec<f32>,
     /// Back-projection per integer level.
     lut: Vec<f32>,
+    /// The histogram vote ([`vote`]) per integer level.
+    votes: Vec<(usize, usize, f32)>,
     /// Target histogram of the lamp's disk (normalised).
     target: Vec<f64>,
     /// Back-projection weight per bin: the part of the disk's histogram the
@@ -187,36 +189,68 @@ fn span(c: f64, a: f64, n: i64) -> std::ops::RangeInclusive<i64> {
 /// least that much of its disk, and a few radiation hits or hot pixels do
 /// not set the scale).
 fn scale_level<T: Sample>(img: &Image<T>, c: Vector2<f64>, a: f64, r: f64, step: usize, buf: &mut Vec<f32>) -> f32 {
-    let (w, h) = (i64::from(img.width()), i64::from(img.height()));
-    let data = img.as_slice();
-    buf.clear();
-    for y in span(c.y, a, h).step_by(step) {
-        for x in span(c.x, a, w).step_by(step) {
-            buf.push(data[(y * w + x) as usize].value());
-        }
-    }
-    if buf.is_empty() {
-        return 0.0;
-    }
     let lit = 0.25 * std::f64::consts::PI * (r / step as f64).powi(2);
-    let above = ((0.5 * lit) as usize).clamp(1, buf.len());
+    let above_of = |n: usize| ((0.5 * lit) as usize).clamp(1, n);
     if T::MAX <= 255.0 {
-        // 8-bit samples: counted, not selected.
-        let mut counts = [0usize; 256];
-        for &v in buf.iter() {
-            counts[(v as usize).min(255)] += 1;
+        // 8-bit samples: counted straight into a histogram, not selected;
+        // rows in turn into two partial counts, so that a run of one level
+        // does not make each increment wait on the last.
+        let mut parts = [[0u32; 256]; 2];
+        let mut n = 0;
+        for (k, (_, row)) in sampled_rows(img, c, a, step).enumerate() {
+            let part = &mut parts[k & 1];
+            for v in row.iter().step_by(step) {
+                part[(v.raw() as usize).min(255)] += 1;
+                n += 1;
+            }
         }
+        let counts: [u32; 256] = std::array::from_fn(|k| parts[0][k] + parts[1][k]);
+        if n == 0 {
+            return 0.0;
+        }
+        let above = above_of(n);
         let mut seen = 0;
         for (level, &c) in counts.iter().enumerate().rev() {
-            seen += c;
+            seen += c as usize;
             if seen >= above {
                 return level as f32;
             }
         }
         return 0.0;
     }
-    let k = buf.len() - above;
+    buf.clear();
+    for (_, row) in sampled_rows(img, c, a, step) {
+        buf.extend(row.iter().step_by(step).map(|v| v.value()));
+    }
+    if buf.is_empty() {
+        return 0.0;
+    }
+    let k = buf.len() - above_of(buf.len());
     *buf.select_nth_unstable_by(k, f32::total_cmp).1
+}
+
+/// The rows of the box of half side `a` around `c` that a grid of stride
+/// `step` samples, each with its row index and the box's part of the row
+/// (whose first sample is the grid's first column): empty for a box
+/// outside the frame.
+fn sampled_rows<T: Sample>(
+    img: &Image<T>,
+    c: Vector2<f64>,
+    a: f64,
+    step: usize,
+) -> impl Iterator<Item = (i64, &[T])> {
+    let (w, h) = (i64::from(img.width()), i64::from(img.height()));
+    let (xs, ys) = (span(c.x, a, w), span(c.y, a, h));
+    let cols = if xs.is_empty() {
+        0..0
+    } else {
+        *xs.start() as usize..*xs.end() as usize + 1
+    };
+    let data = img.as_slice();
+    ys.step_by(step).filter_map(move |y| {
+        let row = data.get(y as usize * w as usize..)?;
+        Some((y, row.get(cols.clone()).filter(|r| !r.is_empty())?))
+    })
 }
 
 /// Pixel stride for a lamp of radius `r`: about 16 samples across it.
@@ -303,6 +337,7 @@ impl RoiTrack {
             radius_px: r,
             samples,
             lut: Vec::new(),
+            votes: Vec::new(),
             target: disk,
             weight,
             fill,
@@ -404,6 +439,9 @@ impl RoiTrack {
         // The back-projection of every level up to the scale's ceiling, as
         // a table for integer samples below 4096 (8- to 12-bit sensors).
         let lut_len = if T::MAX <= 4095.0 { T::MAX as usize + 1 } else { 0 };
+        let bins = self.weight.len();
+        self.votes.clear();
+        self.votes.extend((0..lut_len).map(|v| vote(v as f32, top, bins)));
         self.lut.clear();
         self.lut
             .extend((0..lut_len).map(|v| read_votes(&self.weight, v as f32, top)));
@@ -423,12 +461,12 @@ impl RoiTrack {
             if xs.is_empty() || ys.is_empty() {
                 return None;
             }
+            let x0 = *xs.start();
             let (mut m00, mut m10, mut m01) = (0.0f64, 0.0f64, 0.0f64);
-            for y in ys.step_by(step) {
-                let row = &data[(y * w) as usize..((y + 1) * w) as usize];
+            for (y, row) in sampled_rows(img, c, a, step) {
                 let (mut s, mut sx) = (0.0f32, 0.0f32);
-                for x in xs.clone().step_by(step) {
-                    let wt = weight(row[x as usize]);
+                for (x, &v) in (x0..).step_by(step).zip(row.iter().step_by(step)) {
+                    let wt = weight(v);
                     s += wt;
                     sx += wt * x as f32;
                 }
@@ -461,7 +499,13 @@ impl RoiTrack {
             for x in span(c.x, r, w).step_by(step) {
                 let d = Vector2::new(x as f64, y as f64) - c;
                 if d.norm_squared() <= r * r {
-                    add_vote(&mut hist, data[(y * w + x) as usize].value(), top);
+                    let v = data[(y * w + x) as usize];
+                    let (lo, hi, t) = match self.votes.get(v.raw() as usize) {
+                        Some(&vote) => vote,
+                        None => vote(v.value(), top, hist.len()),
+                    };
+                    hist[lo] += f64::from(1.0 - t);
+                    hist[hi] += f64::from(t);
                     n += 1.0;
                 }
             }
@@ -536,5 +580,53 @@ impl RoiTrack {
         let d = centre_px - self.centre_px();
         s.try_inverse()
             .map_or(f64::INFINITY, |inv| (d.transpose() * inv * d)[0].max(0.0).sqrt())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        /// The 8-bit scale is counted and the 16-bit one selected: the same
+        /// samples give the same level either way, for boxes inside the
+        /// frame, across its border and outside it, at any stride.
+        #[test]
+        fn the_counted_scale_is_the_selected_one(
+            seed in 0u32..1000,
+            cx in -30.0f64..100.0,
+            cy in -30.0f64..80.0,
+            a in 0.5f64..40.0,
+            r in 1.0f64..30.0,
+            step in 1usize..6,
+            levels in 1u32..256,
+        ) {
+            let (w, h) = (90u32, 70u32);
+            let mut s = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
+            let bytes: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    s = s.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                    ((s >> 16) % levels) as u8
+                })
+                .collect();
+            let wide: Vec<u16> = bytes.iter().map(|&v| u16::from(v)).collect();
+            let (narrow, wide) = (Image::from_vec(w, h, bytes).unwrap(), Image::from_vec(w, h, wide).unwrap());
+            let c = Vector2::new(cx, cy);
+            let mut buf = Vec::new();
+            let counted = scale_level(&narrow, c, a, r, step, &mut buf);
+            let selected = scale_level(&wide, c, a, r, step, &mut buf);
+            proptest::prop_assert_eq!(counted.to_bits(), selected.to_bits());
+        }
+    }
+
+    #[test]
+    fn the_sampled_rows_are_the_box_inside_the_frame() {
+        let img = Image::from_vec(5, 4, (0u8..20).collect()).unwrap();
+        let rows: Vec<(i64, Vec<u8>)> = sampled_rows(&img, Vector2::new(3.6, 1.0), 1.2, 2)
+            .map(|(y, r)| (y, r.to_vec()))
+            .collect();
+        // Columns 2 to 4 (5 is outside), rows 0 and 2 of 0 to 3 (step 2).
+        assert_eq!(rows, vec![(0, vec![2, 3, 4]), (2, vec![12, 13, 14])]);
+        assert_eq!(sampled_rows(&img, Vector2::new(-9.0, 1.0), 2.0, 1).count(), 0);
     }
 }
