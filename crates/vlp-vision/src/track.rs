@@ -172,7 +172,11 @@ fn add_vote(hist: &mut [f64], v: f32, top: f32) {
 
 /// A per-bin table read at a sample's level, with the same linear voting.
 fn read_votes(table: &[f32], v: f32, top: f32) -> f32 {
-    let (lo, hi, t) = vote(v, top, table.len());
+    read_vote(table, vote(v, top, table.len()))
+}
+
+/// A per-bin table read at a vote ([`vote`]).
+fn read_vote(table: &[f32], (lo, hi, t): (usize, usize, f32)) -> f32 {
     table[lo] * (1.0 - t) + table[hi] * t
 }
 
@@ -444,7 +448,7 @@ impl RoiTrack {
         self.votes.extend((0..lut_len).map(|v| vote(v as f32, top, bins)));
         self.lut.clear();
         self.lut
-            .extend((0..lut_len).map(|v| read_votes(&self.weight, v as f32, top)));
+            .extend(self.votes.iter().map(|&vote| read_vote(&self.weight, vote)));
         let (lut, table) = (&self.lut, &self.weight);
         let weight = |v: T| match lut.get(v.raw() as usize) {
             Some(&w) => w,
