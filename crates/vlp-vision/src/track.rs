@@ -237,12 +237,7 @@ fn scale_level<T: Sample>(img: &Image<T>, c: Vector2<f64>, a: f64, r: f64, step:
 /// `step` samples, each with its row index and the box's part of the row
 /// (whose first sample is the grid's first column): empty for a box
 /// outside the frame.
-fn sampled_rows<T: Sample>(
-    img: &Image<T>,
-    c: Vector2<f64>,
-    a: f64,
-    step: usize,
-) -> impl Iterator<Item = (i64, &[T])> {
+fn sampled_rows<T: Sample>(img: &Image<T>, c: Vector2<f64>, a: f64, step: usize) -> impl Iterator<Item = (i64, &[T])> {
     let (w, h) = (i64::from(img.width()), i64::from(img.height()));
     let (xs, ys) = (span(c.x, a, w), span(c.y, a, h));
     let cols = if xs.is_empty() {
