@@ -89,6 +89,9 @@ pub fn run(args: &Args) -> Result<()> {
     crate::stream::ordered(
         sources(args)?,
         workers,
+        // Four frames a worker: files decode at uneven speeds, and a
+        // worker never waits for the slowest frame in flight.
+        4 * workers,
         || locator.clone(),
         |locator, image: &String, src| locate_one(locator, image, src),
         |image, result| {

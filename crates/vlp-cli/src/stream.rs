@@ -15,7 +15,8 @@ use std::sync::{Mutex, mpsc};
 use anyhow::Result;
 
 /// Runs `work` on each item of `source` on `workers` threads (each with its
-/// own state from `init`) and gives each item's label with its result to
+/// own state from `init`), with at most `window` items (at least one)
+/// started and not yet consumed, and gives each item's label with its result to
 /// `consume` on the calling thread, in the source's order, each as soon as
 /// it and those before it are done (a source that blocks, a camera, does
 /// not hold back the results already in). An item is a label `M` (a
@@ -28,6 +29,7 @@ use anyhow::Result;
 pub fn ordered<M, P, T, W>(
     source: impl Iterator<Item = (M, P)>,
     workers: usize,
+    window: usize,
     init: impl Fn() -> W + Sync,
     work: impl Fn(&mut W, &M, P) -> T + Sync,
     mut consume: impl FnMut(M, Result<T, String>) -> Result<()>,
@@ -37,8 +39,7 @@ where
     P: Send,
     T: Send,
 {
-    let workers = workers.max(1);
-    let window = 4 * workers;
+    let (workers, window) = (workers.max(1), window.max(1));
     let (job_tx, job_rx) = mpsc::channel::<(usize, M, P)>();
     let job_rx = Mutex::new(job_rx);
     let (done_tx, done_rx) = mpsc::channel::<(usize, M, Result<T, String>)>();
@@ -140,6 +141,7 @@ mod tests {
             ordered(
                 (0..200u64).map(|i| (i, i)),
                 workers,
+                4 * workers,
                 || (),
                 |_, _, i| {
                     // Uneven work, so that results finish out of order.
@@ -167,6 +169,7 @@ mod tests {
         ordered(
             (0..20u32).map(|i| (i, i)),
             2,
+            8,
             || 0u32,
             |calls, _, i| {
                 *calls += 1;
@@ -191,6 +194,7 @@ mod tests {
         let outcome = ordered(
             (0..1_000_000u32).map(|i| (i, ())),
             2,
+            8,
             || (),
             |_, &i, ()| i,
             |i, _| {
@@ -210,6 +214,7 @@ mod tests {
         ordered(
             (0..500usize).map(|i| (i, ())),
             3,
+            5,
             || (),
             |_, _, ()| started.fetch_add(1, Ordering::SeqCst),
             |i, _| {
@@ -219,7 +224,7 @@ mod tests {
             },
         )
         .unwrap();
-        assert!(worst <= 12, "{worst} in flight for a window of 12");
+        assert!(worst <= 5, "{worst} in flight for a window of 5");
     }
 
     #[test]
@@ -235,6 +240,7 @@ mod tests {
         ordered(
             camera.map(|i| (i, ())),
             2,
+            8,
             || (),
             |_, &i, ()| i,
             |i, _| {
@@ -258,6 +264,7 @@ mod tests {
                 (frame.as_ptr() as usize, frame)
             }),
             2,
+            8,
             || (),
             |_, &at, frame: Vec<u8>| frame.as_ptr() as usize == at,
             |_, same| {

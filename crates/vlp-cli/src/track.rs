@@ -214,6 +214,11 @@ pub fn run(args: &Args) -> Result<()> {
     crate::stream::ordered(
         source,
         workers,
+        // Two frames a worker: the in-order tracking takes a fraction of a
+        // frame's decoding, so the workers stay busy, and each frame in
+        // flight is megabytes (peak memory 23 to 30 MB over 50 and 500
+        // corridor frames, against 23 to 36 MB with four; BENCHMARKS.md).
+        2 * workers,
         || worker_locator.clone(),
         // Reading and decoding (and, without ROI tracking, searching) the
         // frames: independent, on the workers.
