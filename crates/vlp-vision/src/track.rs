@@ -165,7 +165,11 @@ fn vote(v: f32, top: f32, bins: usize) -> (usize, usize, f32) {
 
 /// Adds a sample's linear vote to `hist`.
 fn add_vote(hist: &mut [f64], v: f32, top: f32) {
-    let (lo, hi, t) = vote(v, top, hist.len());
+    add_vote_at(hist, vote(v, top, hist.len()));
+}
+
+/// Adds a vote ([`vote`]) to `hist`.
+fn add_vote_at(hist: &mut [f64], (lo, hi, t): (usize, usize, f32)) {
     hist[lo] += f64::from(1.0 - t);
     hist[hi] += f64::from(t);
 }
@@ -499,12 +503,10 @@ impl RoiTrack {
                 let d = Vector2::new(x as f64, y as f64) - c;
                 if d.norm_squared() <= r * r {
                     let v = data[(y * w + x) as usize];
-                    let (lo, hi, t) = match self.votes.get(v.raw() as usize) {
-                        Some(&vote) => vote,
-                        None => vote(v.value(), top, hist.len()),
-                    };
-                    hist[lo] += f64::from(1.0 - t);
-                    hist[hi] += f64::from(t);
+                    match self.votes.get(v.raw() as usize) {
+                        Some(&vote) => add_vote_at(&mut hist, vote),
+                        None => add_vote(&mut hist, v.value(), top),
+                    }
                     n += 1.0;
                 }
             }
