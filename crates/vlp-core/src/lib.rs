@@ -20,5 +20,5 @@ pub mod truth;
 pub use camera::CameraInfo;
 pub use error::{FormatError, Origin};
 pub use image::{Frame, Gray8, Gray16, Image};
-pub use map::{Lamp, LampMap, MacAddress, Modulation};
+pub use map::{Lamp, LampMap, LampShape, MacAddress, Modulation, Tolerance};
 pub use truth::{FrameTruth, LedTruth, nearest_led, normalize_angle};

@@ -24,6 +24,60 @@ pub const CONFUSABLE_FREQUENCY_REL: f64 = 0.005;
 /// See [`CONFUSABLE_FREQUENCY_REL`].
 pub const CONFUSABLE_DUTY: f64 = 0.02;
 
+/// How far a real lamp's tone may be from the map's (contract §2, §3):
+/// the frequency relative to the nominal one, the duty absolute.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerance {
+    /// `|f_real - f| <= frequency * f`.
+    pub frequency: f64,
+    /// `|d_real - d| <= duty`.
+    pub duty: f64,
+}
+
+impl Tolerance {
+    /// The contract's default: 1 % in frequency, 0.04 in duty.
+    pub const DEFAULT: Tolerance = Tolerance {
+        frequency: 0.01,
+        duty: 0.04,
+    };
+    /// The widest relative frequency tolerance a map may declare.
+    pub const MAX_FREQUENCY: f64 = 0.25;
+    /// The widest duty tolerance a map may declare.
+    pub const MAX_DUTY: f64 = 0.3;
+}
+
+impl Default for Tolerance {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// The outline of a lamp's emitting surface, facing straight down.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LampShape {
+    /// A disk of the lamp's `diameter`.
+    Disk,
+    /// A rectangle (a panel or a linear fixture).
+    Rectangle {
+        /// Along its length axis, metres.
+        length: f64,
+        /// Across it, metres (at most the length).
+        width: f64,
+        /// The length axis from world +x, about +z, radians.
+        yaw: f64,
+    },
+}
+
+impl LampShape {
+    /// The name used in the map file.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            LampShape::Disk => "disk",
+            LampShape::Rectangle { .. } => "rectangle",
+        }
+    }
+}
+
 /// How a lamp's light is modulated: the LED-ID it carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Modulation {
@@ -99,10 +153,13 @@ impl std::fmt::Display for MacAddress {
 pub struct Lamp {
     /// The LED-ID, unique in the map.
     pub id: u16,
-    /// Centre of the emitting disk, metres, world frame.
+    /// Centre of the emitting surface, metres, world frame.
     pub position: [f64; 3],
-    /// Diameter of the disk, metres.
+    /// Diameter of the disk, metres. For a rectangle, that of the disk of
+    /// the same area: what the size of its image says of its distance.
     pub diameter: f64,
+    /// Disk or rectangle.
+    pub shape: LampShape,
     /// The signal it sends.
     pub modulation: Modulation,
     /// Intensity while "off", as a fraction of "on" (0 = fully off).
@@ -113,6 +170,14 @@ pub struct Lamp {
     pub name: Option<String>,
     /// A warning the lamp stands for (stairs, large equipment...).
     pub hazard: Option<String>,
+    /// This lamp's own relative frequency tolerance (the map's where
+    /// `None`).
+    pub frequency_tolerance: Option<f64>,
+    /// This lamp's own duty tolerance (the map's where `None`).
+    pub duty_tolerance: Option<f64>,
+    /// Standard deviation of the position, metres `[x, y, z]` (a surveyed
+    /// map's; `None` where not known).
+    pub position_sigma: Option<[f64; 3]>,
 }
 
 impl Lamp {
@@ -127,6 +192,32 @@ impl Lamp {
             mac: None,
             name: None,
             hazard: None,
+            shape: LampShape::Disk,
+            frequency_tolerance: None,
+            duty_tolerance: None,
+            position_sigma: None,
+        }
+    }
+
+    /// A rectangular tone lamp (`length` x `width` metres, its length axis
+    /// at `yaw` from world +x) with the contract's defaults.
+    pub fn rectangle(id: u16, position: [f64; 3], size: [f64; 2], yaw: f64, frequency_hz: f64, duty: f64) -> Self {
+        Self {
+            shape: LampShape::Rectangle {
+                length: size[0],
+                width: size[1],
+                yaw,
+            },
+            ..Self::tone(id, position, equal_area_diameter(size), frequency_hz, duty)
+        }
+    }
+
+    /// The largest extent of the emitting surface, metres: the diameter of
+    /// a disk, the diagonal of a rectangle.
+    pub fn extent_m(&self) -> f64 {
+        match self.shape {
+            LampShape::Disk => self.diameter,
+            LampShape::Rectangle { length, width, .. } => length.hypot(width),
         }
     }
 
@@ -167,12 +258,43 @@ impl Lamp {
 #[derive(Debug, Clone, PartialEq)]
 pub struct LampMap {
     lamps: Vec<Lamp>,
+    /// The tolerance of every lamp that does not declare its own.
+    tolerance: Tolerance,
 }
 
 impl LampMap {
     /// Validates a list of lamps (the same rules as for a file).
     pub fn new(lamps: Vec<Lamp>) -> Result<Self, FormatError> {
-        Self::validated(lamps, &Origin::file("<map>"))
+        Self::validated(lamps, Tolerance::DEFAULT, &Origin::file("<map>"))
+    }
+
+    /// Validates a list of lamps with a map-wide tone tolerance.
+    pub fn with_tolerance(lamps: Vec<Lamp>, tolerance: Tolerance) -> Result<Self, FormatError> {
+        Self::validated(lamps, tolerance, &Origin::file("<map>"))
+    }
+
+    /// The map-wide tone tolerance (`[tolerance]`, or the contract's default).
+    pub fn tolerance(&self) -> Tolerance {
+        self.tolerance
+    }
+
+    /// The tone tolerance of one lamp: its own keys, the map's for the
+    /// others.
+    pub fn tolerance_of(&self, lamp: &Lamp) -> Tolerance {
+        Tolerance {
+            frequency: lamp.frequency_tolerance.unwrap_or(self.tolerance.frequency),
+            duty: lamp.duty_tolerance.unwrap_or(self.tolerance.duty),
+        }
+    }
+
+    /// Whether two tone lamps' tolerance bands overlap (contract §2: lamps
+    /// seen together that cannot be told apart); `false` for coded lamps.
+    pub fn bands_overlap(&self, a: &Lamp, b: &Lamp) -> bool {
+        let (Some((fa, da)), Some((fb, db))) = (a.tone_params(), b.tone_params()) else {
+            return false;
+        };
+        let (ta, tb) = (self.tolerance_of(a), self.tolerance_of(b));
+        (fa - fb).abs() <= ta.frequency * fa + tb.frequency * fb && (da - db).abs() <= ta.duty + tb.duty
     }
 
     /// The lamps, in file order.
@@ -222,6 +344,20 @@ impl LampMap {
                 d,
                 l.off_level
             ));
+            // Written only where set, so that the fingerprints of maps
+            // without them stay as they were.
+            if let LampShape::Rectangle { length, width, yaw } = l.shape {
+                text.push_str(&format!("rect|{length:?}|{width:?}|{yaw:?};"));
+            }
+            if l.frequency_tolerance.is_some() || l.duty_tolerance.is_some() {
+                text.push_str(&format!("tol|{:?}|{:?};", l.frequency_tolerance, l.duty_tolerance));
+            }
+        }
+        if self.tolerance != Tolerance::DEFAULT {
+            text.push_str(&format!(
+                "tolerance|{:?}|{:?};",
+                self.tolerance.frequency, self.tolerance.duty
+            ));
         }
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         for b in text.bytes() {
@@ -250,11 +386,11 @@ impl LampMap {
             message: e.to_string().trim_end().to_string(),
         })?;
         for key in table.keys() {
-            if key != "lamp" {
+            if key != "lamp" && key != "tolerance" {
                 return Err(FormatError::field(
                     &origin,
                     key,
-                    "unknown top-level key (a map has only `[[lamp]]` tables)",
+                    "unknown top-level key (a map has `[tolerance]` and `[[lamp]]` tables)",
                 ));
             }
         }
@@ -264,6 +400,17 @@ impl LampMap {
     /// Reads the `[[lamp]]` tables of a parsed TOML document (a map file,
     /// or another file that embeds a map, such as a scenario).
     pub fn from_toml_table(table: &toml::Table, origin: &Origin) -> Result<Self, FormatError> {
+        let tolerance = match table.get("tolerance") {
+            None => Tolerance::DEFAULT,
+            Some(toml::Value::Table(t)) => parse_tolerance_table(t, origin)?,
+            Some(_) => {
+                return Err(FormatError::field(
+                    origin,
+                    "tolerance",
+                    "must be a table (`[tolerance]` with `frequency` and `duty`)",
+                ));
+            }
+        };
         let Some(list) = table.get("lamp") else {
             return Err(FormatError::field(
                 origin,
@@ -289,12 +436,17 @@ impl LampMap {
             };
             lamps.push(parse_lamp(t, index, origin)?);
         }
-        Self::validated(lamps, origin)
+        Self::validated(lamps, tolerance, origin)
     }
 
     /// The map as TOML text, in the layout of the contract.
     pub fn to_toml_string(&self) -> String {
         let mut s = String::new();
+        if self.tolerance != Tolerance::DEFAULT {
+            let _ = writeln!(s, "[tolerance]");
+            let _ = writeln!(s, "frequency = {}", fmt_f64(self.tolerance.frequency));
+            let _ = writeln!(s, "duty = {}\n", fmt_f64(self.tolerance.duty));
+        }
         for (i, lamp) in self.lamps.iter().enumerate() {
             if i > 0 {
                 s.push('\n');
@@ -302,7 +454,16 @@ impl LampMap {
             s.push_str("[[lamp]]\n");
             let _ = writeln!(s, "id = {}", lamp.id);
             let _ = writeln!(s, "position = {}", fmt_list(&lamp.position));
-            let _ = writeln!(s, "diameter = {}", fmt_f64(lamp.diameter));
+            match lamp.shape {
+                LampShape::Disk => {
+                    let _ = writeln!(s, "diameter = {}", fmt_f64(lamp.diameter));
+                }
+                LampShape::Rectangle { length, width, yaw } => {
+                    let _ = writeln!(s, "shape = \"rectangle\"");
+                    let _ = writeln!(s, "size = {}", fmt_list(&[length, width]));
+                    let _ = writeln!(s, "yaw = {}", fmt_f64(yaw));
+                }
+            }
             let _ = writeln!(s, "modulation = \"{}\"", lamp.modulation.kind());
             match lamp.modulation {
                 Modulation::Tone { frequency_hz, duty } => {
@@ -325,6 +486,15 @@ impl LampMap {
             }
             if let Some(hazard) = &lamp.hazard {
                 let _ = writeln!(s, "hazard = {}", toml_string(hazard));
+            }
+            if let Some(t) = lamp.frequency_tolerance {
+                let _ = writeln!(s, "frequency_tolerance = {}", fmt_f64(t));
+            }
+            if let Some(t) = lamp.duty_tolerance {
+                let _ = writeln!(s, "duty_tolerance = {}", fmt_f64(t));
+            }
+            if let Some(sigma) = lamp.position_sigma {
+                let _ = writeln!(s, "position_sigma = {}", fmt_list(&sigma));
             }
         }
         s
@@ -363,7 +533,8 @@ impl LampMap {
         Ok(())
     }
 
-    fn validated(lamps: Vec<Lamp>, origin: &Origin) -> Result<Self, FormatError> {
+    fn validated(lamps: Vec<Lamp>, tolerance: Tolerance, origin: &Origin) -> Result<Self, FormatError> {
+        validate_tolerance(tolerance, origin, "tolerance.frequency", "tolerance.duty")?;
         if lamps.is_empty() {
             return Err(FormatError::field(origin, "lamp", "a map needs at least one lamp"));
         }
@@ -404,13 +575,83 @@ impl LampMap {
                 }
             }
         }
-        Ok(Self { lamps })
+        Ok(Self { lamps, tolerance })
     }
+}
+
+/// The diameter of the disk whose area is that of a `length x width`
+/// rectangle.
+pub fn equal_area_diameter(size: [f64; 2]) -> f64 {
+    2.0 * (size[0] * size[1] / std::f64::consts::PI).sqrt()
+}
+
+fn validate_tolerance(t: Tolerance, here: &Origin, f_field: &str, d_field: &str) -> Result<(), FormatError> {
+    if !(t.frequency.is_finite() && t.frequency > 0.0 && t.frequency <= Tolerance::MAX_FREQUENCY) {
+        return Err(FormatError::field(
+            here,
+            f_field,
+            format!(
+                "{} is out of range (0, {}] (a relative frequency tolerance)",
+                t.frequency,
+                Tolerance::MAX_FREQUENCY
+            ),
+        ));
+    }
+    if !(t.duty.is_finite() && t.duty > 0.0 && t.duty <= Tolerance::MAX_DUTY) {
+        return Err(FormatError::field(
+            here,
+            d_field,
+            format!("{} is out of range (0, {}]", t.duty, Tolerance::MAX_DUTY),
+        ));
+    }
+    Ok(())
+}
+
+fn parse_tolerance_table(t: &toml::Table, origin: &Origin) -> Result<Tolerance, FormatError> {
+    let here = origin.item("[tolerance]");
+    for key in t.keys() {
+        if key != "frequency" && key != "duty" {
+            return Err(FormatError::field(&here, key, "unknown field (known: frequency, duty)"));
+        }
+    }
+    let fields = Fields { t, origin: &here };
+    Ok(Tolerance {
+        frequency: fields.opt_float("frequency")?.unwrap_or(Tolerance::DEFAULT.frequency),
+        duty: fields.opt_float("duty")?.unwrap_or(Tolerance::DEFAULT.duty),
+    })
 }
 
 fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
     if lamp.position.iter().any(|v| !v.is_finite()) {
         return Err(FormatError::field(here, "position", "values must be finite"));
+    }
+    if let LampShape::Rectangle { length, width, yaw } = lamp.shape {
+        if !(length.is_finite() && width.is_finite() && width > 0.0 && width <= length && length <= 20.0) {
+            return Err(FormatError::field(
+                here,
+                "size",
+                format!("[{length}, {width}] m: need 0 < width <= length <= 20 m"),
+            ));
+        }
+        if !yaw.is_finite() {
+            return Err(FormatError::field(here, "yaw", "must be finite"));
+        }
+    }
+    if lamp.frequency_tolerance.is_some() || lamp.duty_tolerance.is_some() {
+        let own = Tolerance {
+            frequency: lamp.frequency_tolerance.unwrap_or(Tolerance::DEFAULT.frequency),
+            duty: lamp.duty_tolerance.unwrap_or(Tolerance::DEFAULT.duty),
+        };
+        validate_tolerance(own, here, "frequency_tolerance", "duty_tolerance")?;
+    }
+    if let Some(sigma) = lamp.position_sigma
+        && !sigma.iter().all(|v| v.is_finite() && *v >= 0.0)
+    {
+        return Err(FormatError::field(
+            here,
+            "position_sigma",
+            "values must be finite and >= 0 (metres)",
+        ));
     }
     if !(lamp.diameter.is_finite() && lamp.diameter > 0.0 && lamp.diameter <= 10.0) {
         return Err(FormatError::field(
@@ -470,10 +711,16 @@ fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
     Ok(())
 }
 
-const LAMP_KEYS: [&str; 12] = [
+const LAMP_KEYS: [&str; 18] = [
     "id",
     "position",
     "diameter",
+    "shape",
+    "size",
+    "yaw",
+    "frequency_tolerance",
+    "duty_tolerance",
+    "position_sigma",
     "modulation",
     "frequency",
     "duty",
@@ -502,7 +749,46 @@ fn parse_lamp(t: &toml::Table, index: usize, file: &Origin) -> Result<Lamp, Form
     let id =
         u16::try_from(id).map_err(|_| FormatError::field(&here, "id", format!("{id} is out of range 0..=65535")))?;
     let position = fields.vec3("position")?;
-    let diameter = fields.float("diameter")?;
+    let (shape, diameter) = match fields.opt_string("shape")?.as_deref() {
+        None | Some("disk") => {
+            for key in ["size", "yaw"] {
+                if t.contains_key(key) {
+                    return Err(FormatError::field(
+                        &here,
+                        key,
+                        "not a field of a disk (a `shape = \"rectangle\"` lamp has `size` and `yaw`)",
+                    ));
+                }
+            }
+            (LampShape::Disk, fields.float("diameter")?)
+        }
+        Some("rectangle") => {
+            if t.contains_key("diameter") {
+                return Err(FormatError::field(
+                    &here,
+                    "diameter",
+                    "not a field of a rectangle (it has `size = [length, width]`)",
+                ));
+            }
+            let size = fields.list::<2>("size", "[length, width]")?;
+            let yaw = fields.opt_float("yaw")?.unwrap_or(0.0);
+            (
+                LampShape::Rectangle {
+                    length: size[0],
+                    width: size[1],
+                    yaw,
+                },
+                equal_area_diameter(size),
+            )
+        }
+        Some(other) => {
+            return Err(FormatError::field(
+                &here,
+                "shape",
+                format!("unknown shape `{other}` (supported: \"disk\", \"rectangle\")"),
+            ));
+        }
+    };
     let kind = fields.opt_string("modulation")?.unwrap_or_else(|| "tone".into());
     let modulation = match kind.as_str() {
         "tone" => Modulation::Tone {
@@ -545,15 +831,36 @@ fn parse_lamp(t: &toml::Table, index: usize, file: &Origin) -> Result<Lamp, Form
                 .map_err(|m| FormatError::field(&here, "mac", m))?,
         ),
     };
+    let frequency_tolerance = fields.opt_float("frequency_tolerance")?;
+    let duty_tolerance = fields.opt_float("duty_tolerance")?;
+    if (frequency_tolerance.is_some() || duty_tolerance.is_some()) && matches!(modulation, Modulation::Code { .. }) {
+        return Err(FormatError::field(
+            &here,
+            if t.contains_key("frequency_tolerance") {
+                "frequency_tolerance"
+            } else {
+                "duty_tolerance"
+            },
+            "not a field of a `code` lamp (its frame carries its id, not a tone)",
+        ));
+    }
+    let position_sigma = match t.get("position_sigma") {
+        None => None,
+        Some(_) => Some(fields.vec3("position_sigma")?),
+    };
     Ok(Lamp {
         id,
         position,
         diameter,
+        shape,
         modulation,
         off_level,
         mac,
         name: fields.opt_string("name")?,
         hazard: fields.opt_string("hazard")?,
+        frequency_tolerance,
+        duty_tolerance,
+        position_sigma,
     })
 }
 
@@ -594,12 +901,16 @@ impl Fields<'_> {
     }
 
     fn vec3(&self, key: &str) -> Result<[f64; 3], FormatError> {
+        self.list::<3>(key, "[x, y, z]")
+    }
+
+    fn list<const N: usize>(&self, key: &str, form: &str) -> Result<[f64; N], FormatError> {
         let v = self.get(key)?;
         let arr = v
             .as_array()
-            .filter(|a| a.len() == 3)
-            .ok_or_else(|| FormatError::field(self.origin, key, "must be an array of 3 numbers [x, y, z]"))?;
-        let mut out = [0.0; 3];
+            .filter(|a| a.len() == N)
+            .ok_or_else(|| FormatError::field(self.origin, key, format!("must be an array of {N} numbers {form}")))?;
+        let mut out = [0.0; N];
         for (o, item) in out.iter_mut().zip(arr) {
             *o = self.number(key, item)?;
         }
