@@ -29,9 +29,12 @@ pub struct Args {
     /// Turn off the random sensor effects: shot and read noise, hot pixels, radiation.
     #[arg(long)]
     no_noise: bool,
-    /// A perfect installation: no principal-point offset, tilt, focal or lamp position error.
+    /// A perfect installation: no principal-point offset, tilt, focal, lamp position or tone error (the lamps keep their profiles).
     #[arg(long)]
     ideal: bool,
+    /// Ideal lamps: every lamp flat and the lens in focus (to compare a plant of real lamps with).
+    #[arg(long)]
+    flat_lamps: bool,
     /// Multiply the radiation rates (specks and streaks per frame).
     #[arg(long, value_name = "FACTOR")]
     radiation_scale: Option<f64>,
@@ -77,7 +80,27 @@ fn load_spec(args: &Args) -> Result<ScenarioSpec> {
         spec.sensor = spec.sensor.without_noise();
     }
     if args.ideal {
-        spec.installation = Installation::default();
+        spec.installation = Installation {
+            lamp_profile: spec.installation.lamp_profile,
+            lamps: spec
+                .installation
+                .lamps
+                .iter()
+                .map(|l| vlp_sim::LampInstallation {
+                    frequency_offset: None,
+                    duty_offset: None,
+                    ..l.clone()
+                })
+                .collect(),
+            ..Installation::default()
+        };
+    }
+    if args.flat_lamps {
+        spec.installation.lamp_profile = vlp_sim::RadianceProfile::Flat;
+        for l in &mut spec.installation.lamps {
+            l.profile = None;
+        }
+        spec.sensor.defocus_px = 0.0;
     }
     if let Some(k) = args.radiation_scale {
         if !(k.is_finite() && k >= 0.0) {

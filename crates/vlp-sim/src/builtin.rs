@@ -13,7 +13,8 @@ use std::f64::consts::PI;
 
 use vlp_core::{Lamp, LampMap};
 
-use crate::scenario::{CameraSpec, Heading, Installation, ScenarioSpec, Trajectory};
+use crate::lamp::RadianceProfile;
+use crate::scenario::{CameraSpec, Heading, Installation, LampInstallation, ScenarioSpec, Trajectory};
 use crate::sensor::SensorConfig;
 
 /// The built-ins: name and one line about each.
@@ -37,6 +38,14 @@ pub const BUILTINS: &[(&str, &str)] = &[
     (
         "coded-plant",
         "220 coded lamps (OOK-1 frames, 8-bit IDs) 0.75 m apart over a 15 x 8 m hall, the seed's camera; 10 x 5 points, 2 random headings each",
+    ),
+    (
+        "real-lamps",
+        "a plant ceiling of real lamps, 2.6 to 6 m above the camera: diffuse, flat, LED-array and frosted disks, panels and linear fixtures, their drivers off their tones by up to 90 % of the map's tolerance, a defocused lens, 16-bit frames; 7 x 5 points, 3 random headings each",
+    ),
+    (
+        "paper-grid-diffuse",
+        "the seed's grid under diffuse lamps that glow past their rims, a lens 1.2 px out of focus, 16-bit frames, the focal length and distortion a little further off, the lamps' tones off by up to 90 % of the map's tolerance",
     ),
 ];
 
@@ -103,6 +112,7 @@ pub fn paper_installation() -> Installation {
         lamp_brightness_sigma: 0.05,
         lamp_frequency_sigma: 2e-4,
         lamp_duty_sigma: 0.003,
+        ..Installation::default()
     }
 }
 
@@ -207,6 +217,103 @@ fn coded_plant() -> ScenarioSpec {
     )
 }
 
+/// Real lamps under one ceiling: every radiance profile and both shapes,
+/// 2.6 to 6 m above the camera (each at least 2 stripe periods tall in its
+/// image), tones spread so that no two tolerance bands overlap; the
+/// installation is otherwise perfect, so that what is measured is the
+/// lamps' effect.
+fn real_lamps() -> ScenarioSpec {
+    use RadianceProfile::{Diffuse, Flat, LedArray, Panel};
+    let z = PAPER_CAMERA_HEIGHT;
+    // (id, [x, y], height above the camera, shape, profile, frequency, duty)
+    type Row = (
+        u16,
+        [f64; 2],
+        f64,
+        Option<([f64; 2], f64)>,
+        f64,
+        RadianceProfile,
+        f64,
+        f64,
+    );
+    let rows: [Row; 12] = [
+        (1, [0.0, 0.0], 2.6, None, 0.15, Diffuse, 2000.0, 0.5),
+        (2, [2.0, 0.0], 2.6, None, 0.15, Flat, 2600.0, 0.35),
+        (3, [4.0, 0.0], 3.5, None, 0.2, LedArray, 3400.0, 0.6),
+        (4, [6.0, 0.0], 4.5, Some(([0.6, 0.6], 0.0)), 0.0, Panel, 1500.0, 0.5),
+        (5, [0.0, 2.0], 3.0, Some(([1.2, 0.15], 0.3)), 0.0, Diffuse, 4200.0, 0.45),
+        (6, [2.0, 2.0], 6.0, Some(([0.6, 0.3], 1.0)), 0.0, LedArray, 5200.0, 0.4),
+        (7, [4.0, 2.0], 4.0, None, 0.3, Panel, 3000.0, 0.7),
+        (8, [6.0, 2.0], 6.0, None, 0.25, Diffuse, 6000.0, 0.5),
+        (9, [0.0, 4.0], 2.6, Some(([0.6, 0.15], 1.2)), 0.0, Flat, 2300.0, 0.65),
+        (10, [2.0, 4.0], 3.0, None, 0.15, Diffuse, 4800.0, 0.3),
+        (11, [4.0, 4.0], 2.6, None, 0.15, LedArray, 3800.0, 0.45),
+        (12, [6.0, 4.0], 5.0, Some(([1.2, 0.3], -0.5)), 0.0, Panel, 2000.0, 0.3),
+    ];
+    let mut lamps = Vec::new();
+    let mut own = Vec::new();
+    for (id, [x, y], above, rect, diameter, profile, f, duty) in rows {
+        let position = [x, y, z + above];
+        let mut lamp = match rect {
+            Some((size, yaw)) => Lamp::rectangle(id, position, size, yaw, f, duty),
+            None => Lamp::tone(id, position, diameter, f, duty),
+        };
+        lamp.name = Some(format!("real-{id:02}"));
+        lamps.push(lamp);
+        own.push(LampInstallation {
+            id,
+            profile: Some(profile),
+            frequency_offset: None,
+            duty_offset: None,
+        });
+    }
+    let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
+    let mut sensor = SensorConfig::realistic();
+    sensor.defocus_px = 1.2;
+    sensor.bit_depth = 16;
+    sensor.lamp_level = 0.9;
+    ScenarioSpec {
+        name: "real-lamps".into(),
+        description: BUILTINS[5].1.into(),
+        seed: 6,
+        frame_rate: 10.0,
+        camera: paper_camera(),
+        installation: Installation {
+            seed: Some(6),
+            lamp_brightness_sigma: 0.05,
+            lamp_tone_offset: 0.9,
+            lamps: own,
+            ..Installation::default()
+        },
+        sensor,
+        trajectory: Trajectory::Grid {
+            x: [0.0, 6.0],
+            y: [0.0, 4.0],
+            nx: 7,
+            ny: 5,
+            frames_per_point: 3,
+            z,
+            yaw: Heading::Random("random".into()),
+        },
+        map,
+    }
+}
+
+/// The seed's grid, harder: diffuse lamps, defocus, 16 bits, and the lens
+/// further from its nominal file.
+fn paper_grid_diffuse() -> ScenarioSpec {
+    let mut spec = builtin("paper-grid").unwrap_or_else(|| unreachable!("a built-in"));
+    spec.name = "paper-grid-diffuse".into();
+    spec.description = BUILTINS[6].1.into();
+    spec.installation.lamp_profile = RadianceProfile::Diffuse;
+    spec.installation.lamp_tone_offset = 0.9;
+    spec.installation.focal_length_error = 0.004;
+    spec.installation.distortion_error = [0.004, -0.002, 0.0, 0.0, 0.0];
+    spec.sensor.defocus_px = 1.2;
+    spec.sensor.bit_depth = 16;
+    spec
+}
+
 /// A built-in scenario by name.
 pub fn builtin(name: &str) -> Option<ScenarioSpec> {
     let half = 1.46 / 12.0;
@@ -250,6 +357,8 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
         ),
         "corridor" => corridor(),
         "coded-plant" => coded_plant(),
+        "real-lamps" => real_lamps(),
+        "paper-grid-diffuse" => paper_grid_diffuse(),
         _ => return None,
     })
 }

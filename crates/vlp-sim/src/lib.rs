@@ -10,17 +10,21 @@
 //! ([`rng`]), so a seed fixes every frame bit for bit, in any order and on
 //! any number of threads.
 //!
-//! What is modelled, per lamp: a flat emitting disk (exact coverage of each
-//! pixel's footprint, supersampled on the edge) whose opaque housing hides
-//! the lamps behind it (a lower lamp in front of a higher one; the hidden
-//! lamp's truth is then not `complete`), lens distortion, the tone
-//! integrated exactly over each row's exposure, cos^4 vignetting, a halo of
-//! scattered light; per sensor: ambient light, shot and read noise, black
-//! level, saturation, fixed hot pixels, radiation specks and streaks. Errors
-//! of a real installation: principal-point offset, mount tilt, focal-length
+//! What is modelled, per lamp: an emitting disk or rectangle (exact
+//! coverage of each pixel's footprint, supersampled on the edge), flat or
+//! with a real lamp's radiance (a diffuser's falloff and glow, LED chips
+//! behind a clear cover, a frosted panel; [`lamp`]), whose opaque housing
+//! hides the lamps behind it (a lower lamp in front of a higher one; the
+//! hidden lamp's truth is then not `complete`), lens distortion and
+//! defocus, the tone (off the map's by the lamp's fixed offset) integrated
+//! exactly over each row's exposure, cos^4 vignetting, a halo of scattered
+//! light; per sensor: ambient light, shot and read noise, black level,
+//! saturation, fixed hot pixels, radiation specks and streaks. Errors of a
+//! real installation: principal-point offset, mount tilt, focal-length
 //! error, lamp position errors ([`scenario::Installation`]).
 
 pub mod builtin;
+pub mod lamp;
 pub mod render;
 pub mod rng;
 pub mod scenario;
@@ -28,7 +32,8 @@ pub mod sensor;
 pub mod waveform;
 
 pub use builtin::{BUILTINS, builtin};
+pub use lamp::{Emitter, RadianceProfile};
 pub use render::{FrameSpec, Renderer, RendererConfig, SimError, SimLamp};
-pub use scenario::{CameraSpec, Heading, Installation, Scenario, ScenarioSpec, Trajectory};
+pub use scenario::{CameraSpec, Heading, Installation, LampInstallation, Scenario, ScenarioSpec, Trajectory};
 pub use sensor::SensorConfig;
 pub use waveform::Waveform;

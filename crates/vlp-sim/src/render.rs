@@ -1,20 +1,25 @@
 //! The rolling-shutter renderer.
 //!
-//! Per lamp: a flat, downward-facing, uniformly bright disk. Per row r: the
+//! Per lamp: a downward-facing disk or rectangle, uniformly bright or with
+//! a real lamp's radiance profile ([`crate::lamp`]). Per row r: the
 //! exposure window `[t_r, t_r + exposure_time]`, `t_r = t0 + r * line_time`,
 //! over which the lamp's waveform is integrated exactly, and the camera pose
 //! at the window's midpoint (a moving camera sees its rows from different
 //! places). Per pixel: the fraction of the pixel's footprint on the lamp's
 //! plane that lies inside the disk, found from the pixel's corner rays
 //! (through the lens model, so distortion is exact) and, where the disk's
-//! edge crosses the pixel, from `supersampling^2` sub-pixel rays. Lamps are
-//! drawn nearest first; each is hidden where nearer ones already cover a
-//! pixel (the housings are opaque).
+//! edge crosses the pixel, from `supersampling^2` sub-pixel rays (every
+//! pixel of a lamp whose radiance has fine detail, such as LED chips). The
+//! lens's defocus blurs that image before the rows are modulated: the tone
+//! is in the light, the row's exposure in the sensor, so a blurred lamp
+//! keeps sharp stripes. Lamps are drawn nearest first; each is hidden where
+//! nearer ones already cover a pixel (the housings are opaque).
 
 use nalgebra::{Rotation3, Vector2, Vector3};
-use vlp_core::{Gray16, LedTruth};
+use vlp_core::{Gray16, LampShape, LedTruth};
 use vlp_geom::{CameraModel, CameraPose};
 
+use crate::lamp::{Emitter, RadianceProfile};
 use crate::rng::{Stream, stream};
 use crate::sensor::{SensorConfig, add_radiation, expose, hot_pixels};
 use crate::waveform::Waveform;
@@ -24,12 +29,36 @@ use crate::waveform::Waveform;
 pub struct SimLamp {
     /// LED-ID (reported in the truth).
     pub id: u16,
-    /// True centre of the disk, world frame, metres.
+    /// True centre of the emitting surface, world frame, metres.
     pub position: Vector3<f64>,
-    /// Disk radius, metres.
+    /// Disk radius, metres (for a rectangle, that of the disk of equal
+    /// area; its outline is `shape`'s).
     pub radius: f64,
+    /// Disk or rectangle.
+    pub shape: LampShape,
+    /// How its surface shines.
+    pub profile: RadianceProfile,
     /// Brightness relative to the sensor's `lamp_level` (1 = nominal).
     pub brightness: f64,
+}
+
+impl SimLamp {
+    /// A flat disk of `radius` metres at nominal brightness.
+    pub fn disk(id: u16, position: Vector3<f64>, radius: f64) -> Self {
+        Self {
+            id,
+            position,
+            radius,
+            shape: LampShape::Disk,
+            profile: RadianceProfile::Flat,
+            brightness: 1.0,
+        }
+    }
+
+    /// The lamp's outline and radiance.
+    pub fn emitter(&self) -> Emitter {
+        Emitter::new(self.shape, self.radius, self.profile)
+    }
 }
 
 /// Everything fixed for a run: the true camera, the true lamps, the sensor.
@@ -303,28 +332,38 @@ impl Renderer {
         self.cfg.camera.project(&pc)
     }
 
-    fn boundary_pixels(&self, lamp: &SimLamp, pose: &CameraPose) -> Option<Vec<Vector2<f64>>> {
-        (0..BOUNDARY_POINTS)
-            .map(|k| {
-                let a = std::f64::consts::TAU * k as f64 / BOUNDARY_POINTS as f64;
-                let p = lamp.position + Vector3::new(lamp.radius * a.cos(), lamp.radius * a.sin(), 0.0);
-                self.project(pose, &p)
-            })
+    /// The outline grown by `grow` metres, projected.
+    fn boundary_pixels(&self, lamp: &SimLamp, pose: &CameraPose, grow: f64) -> Option<Vec<Vector2<f64>>> {
+        if lamp.shape == LampShape::Disk && grow == 0.0 {
+            // The flat renderer's own points, bit for bit.
+            return (0..BOUNDARY_POINTS)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / BOUNDARY_POINTS as f64;
+                    let p = lamp.position + Vector3::new(lamp.radius * a.cos(), lamp.radius * a.sin(), 0.0);
+                    self.project(pose, &p)
+                })
+                .collect();
+        }
+        lamp.emitter()
+            .boundary(BOUNDARY_POINTS, grow)
+            .into_iter()
+            .map(|q| self.project(pose, &(lamp.position + Vector3::new(q.x, q.y, 0.0))))
             .collect()
     }
 
     /// The pixels the lamp (and its halo) can touch during the frame.
     fn lamp_rect(&self, lamp: &SimLamp, frame: &FrameSpec) -> Option<Rect> {
         let h = f64::from(self.cfg.camera.height);
-        let margin = 2.0
-            + if self.cfg.sensor.bloom_strength > 0.0 {
+        let margin =
+            2.0 + if self.cfg.sensor.bloom_strength > 0.0 {
                 4.0 * self.cfg.sensor.bloom_sigma_px
             } else {
                 0.0
-            };
+            } + 4.0 * self.cfg.sensor.defocus_px;
+        let reach = lamp.emitter().reach();
         let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
         for row in [0.0, (h - 1.0) / 2.0, h - 1.0] {
-            let pts = self.boundary_pixels(lamp, &self.row_pose(frame, row))?;
+            let pts = self.boundary_pixels(lamp, &self.row_pose(frame, row), reach)?;
             for p in pts {
                 lo = lo.inf(&p);
                 hi = hi.sup(&p);
@@ -375,6 +414,9 @@ impl Renderer {
         self.coverage.resize(rw * rh, 0.0);
         let s = self.cfg.sensor.supersampling as usize;
         let r2 = lamp.radius * lamp.radius;
+        let emitter = lamp.emitter();
+        let disk = lamp.shape == LampShape::Disk;
+        let (flat, fine, reach) = (emitter.is_flat(), emitter.is_fine(), emitter.reach());
         for j in 0..rh {
             let row = rect.v0 + j;
             let pose = self.row_pose(frame, row as f64);
@@ -391,6 +433,22 @@ impl Renderer {
                     pose.position.y + t * d.y - lamp.position.y,
                 ))
             };
+            // The mean of `weight` over the pixel's sub-pixel rays.
+            let supersample = |c: &[Vector2<f64>; 4], weight: &dyn Fn(Vector2<f64>) -> f64| {
+                let mut sum = 0.0;
+                for sj in 0..s {
+                    let fy = (sj as f64 + 0.5) / s as f64;
+                    let left = c[0] + (c[2] - c[0]) * fy;
+                    let right = c[1] + (c[3] - c[1]) * fy;
+                    for si in 0..s {
+                        let fx = (si as f64 + 0.5) / s as f64;
+                        if let Some(p) = hit(left + (right - left) * fx) {
+                            sum += weight(p);
+                        }
+                    }
+                }
+                sum / (s * s) as f64
+            };
             for i in 0..rw {
                 let c = [
                     self.corners[j * (rw + 1) + i],
@@ -402,33 +460,61 @@ impl Renderer {
                     continue;
                 };
                 let hits = [h0, h1, h2, h3];
-                let d2 = hits.map(|p| p.norm_squared());
-                let cov = if d2.iter().all(|&d| d <= r2) {
-                    // The disk is convex: all corners inside -> the pixel is.
-                    1.0
-                } else {
-                    let diag = (hits[0] - hits[3]).norm().max((hits[1] - hits[2]).norm());
-                    let nearest = d2.iter().copied().fold(f64::INFINITY, f64::min).sqrt();
-                    if nearest - lamp.radius > diag {
-                        0.0
+                let diag = (hits[0] - hits[3]).norm().max((hits[1] - hits[2]).norm());
+                let cov = if flat && disk {
+                    let d2 = hits.map(|p| p.norm_squared());
+                    if d2.iter().all(|&d| d <= r2) {
+                        // The disk is convex: all corners inside -> the pixel is.
+                        1.0
                     } else {
-                        let mut inside = 0usize;
-                        for sj in 0..s {
-                            let fy = (sj as f64 + 0.5) / s as f64;
-                            let left = c[0] + (c[2] - c[0]) * fy;
-                            let right = c[1] + (c[3] - c[1]) * fy;
-                            for si in 0..s {
-                                let fx = (si as f64 + 0.5) / s as f64;
-                                if hit(left + (right - left) * fx).is_some_and(|p| p.norm_squared() <= r2) {
-                                    inside += 1;
+                        let nearest = d2.iter().copied().fold(f64::INFINITY, f64::min).sqrt();
+                        if nearest - lamp.radius > diag {
+                            0.0
+                        } else {
+                            let mut inside = 0usize;
+                            for sj in 0..s {
+                                let fy = (sj as f64 + 0.5) / s as f64;
+                                let left = c[0] + (c[2] - c[0]) * fy;
+                                let right = c[1] + (c[3] - c[1]) * fy;
+                                for si in 0..s {
+                                    let fx = (si as f64 + 0.5) / s as f64;
+                                    if hit(left + (right - left) * fx).is_some_and(|p| p.norm_squared() <= r2) {
+                                        inside += 1;
+                                    }
                                 }
                             }
+                            inside as f64 / (s * s) as f64
                         }
-                        inside as f64 / (s * s) as f64
+                    }
+                } else {
+                    let sd = hits.map(|p| emitter.signed_distance(p));
+                    let nearest = sd.iter().copied().fold(f64::INFINITY, f64::min);
+                    let farthest = sd.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    if nearest > diag + reach {
+                        0.0
+                    } else if flat {
+                        if farthest <= 0.0 {
+                            1.0
+                        } else {
+                            supersample(&c, &|p| f64::from(u8::from(emitter.contains(p))))
+                        }
+                    } else if !fine && (farthest < -diag || nearest > diag) {
+                        // Wholly inside or wholly in the glow: the smooth
+                        // radiance at the pixel's centre.
+                        emitter.radiance((hits[0] + hits[1] + hits[2] + hits[3]) / 4.0)
+                    } else {
+                        supersample(&c, &|p| emitter.radiance(p))
                     }
                 };
                 self.coverage[j * rw + i] = cov as f32;
             }
+        }
+        if self.cfg.sensor.defocus_px > 0.0 {
+            // The lens's blur of the lamp's image; the rows are modulated
+            // after it, in the sensor.
+            let kernel = gaussian_kernel(self.cfg.sensor.defocus_px);
+            gaussian_blur(&self.coverage, &mut self.blurred, &mut self.scratch, rw, rh, &kernel);
+            std::mem::swap(&mut self.coverage, &mut self.blurred);
         }
         // What nearer lamps hide of this one, and what this one hides of
         // the lamps behind it.
@@ -500,7 +586,7 @@ impl Renderer {
         if !cam.contains(px) {
             return None;
         }
-        let boundary = self.boundary_pixels(lamp, &self.row_pose(frame, row))?;
+        let boundary = self.boundary_pixels(lamp, &self.row_pose(frame, row), 0.0)?;
         let complete = boundary.iter().all(|p| cam.contains(*p));
         let radius_px = boundary.iter().map(|p| (p - px).norm()).sum::<f64>() / boundary.len() as f64;
         Some(LedTruth {

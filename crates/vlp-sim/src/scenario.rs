@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use vlp_core::{CameraInfo, FormatError, LampMap, Origin};
 use vlp_geom::{CameraModel, mount_from_rotation_vector};
 
+use crate::lamp::RadianceProfile;
 use crate::render::{FrameSpec, RendererConfig, SimLamp};
 use crate::rng::{Stream, stream};
 use crate::sensor::SensorConfig;
@@ -110,6 +111,43 @@ pub struct Installation {
     /// Standard deviation of each lamp's true duty cycle about the map's
     /// (driver rise and fall times), absolute.
     pub lamp_duty_sigma: f64,
+    /// The radiance profile of every lamp that `lamps` does not give one.
+    #[serde(skip_serializing_if = "is_flat")]
+    pub lamp_profile: RadianceProfile,
+    /// Each lamp's driver is off its nominal tone by a fixed offset, drawn
+    /// uniformly within this fraction of the lamp's tolerance band (the
+    /// map's), in frequency and in duty: 1 reaches the band's edges.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub lamp_tone_offset: f64,
+    /// Lamps that differ from the rest.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lamps: Vec<LampInstallation>,
+}
+
+/// One lamp's own installation: its profile and its driver's exact tone
+/// offset, where given.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LampInstallation {
+    /// The lamp's id in the map.
+    pub id: u16,
+    /// Its radiance profile.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub profile: Option<RadianceProfile>,
+    /// Its real frequency relative to the map's: `f * (1 + offset)`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frequency_offset: Option<f64>,
+    /// Its real duty minus the map's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duty_offset: Option<f64>,
+}
+
+fn is_flat(p: &RadianceProfile) -> bool {
+    *p == RadianceProfile::Flat
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// A fixed heading, or a random one per frame.
@@ -238,6 +276,9 @@ struct SpecFile {
     /// The `[[lamp]]` tables, read by the map's own parser.
     #[serde(default, skip_serializing)]
     lamp: Option<toml::Value>,
+    /// The map's `[tolerance]`, read by the map's own parser.
+    #[serde(default, skip_serializing)]
+    tolerance: Option<toml::Value>,
 }
 
 fn default_frame_rate() -> f64 {
@@ -299,6 +340,14 @@ impl ScenarioSpec {
             message: e.to_string().trim_end().to_string(),
         })?;
         let lamps = spec.lamp.take();
+        let tolerance = spec.tolerance.take();
+        if tolerance.is_some() && spec.map_file.is_some() {
+            return Err(field_err(
+                &origin,
+                "tolerance",
+                "a `map_file` has its own `[tolerance]`: give it there",
+            ));
+        }
         let map = match (&spec.map_file, lamps) {
             (Some(_), Some(_)) => {
                 return Err(field_err(
@@ -311,6 +360,9 @@ impl ScenarioSpec {
             (None, Some(lamps)) => {
                 let mut t = toml::Table::new();
                 t.insert("lamp".into(), lamps);
+                if let Some(tolerance) = tolerance {
+                    t.insert("tolerance".into(), tolerance);
+                }
                 LampMap::from_toml_table(&t, &origin)?
             }
             (None, None) => {
@@ -368,6 +420,7 @@ impl ScenarioSpec {
             sensor: self.sensor.clone(),
             trajectory: self.trajectory.clone(),
             lamp: None,
+            tolerance: None,
         };
         // Plain data always serialises.
         let head = toml::to_string(&file).unwrap_or_default();
@@ -418,6 +471,33 @@ impl ScenarioSpec {
                     &format!("installation.{name}"),
                     format!("{s}{unit} is out of range [0, 1]"),
                 ));
+            }
+        }
+        if !(inst.lamp_tone_offset.is_finite() && (0.0..=10.0).contains(&inst.lamp_tone_offset)) {
+            return Err(field_err(
+                origin,
+                "installation.lamp_tone_offset",
+                format!("{} is out of range [0, 10] (tolerance bands)", inst.lamp_tone_offset),
+            ));
+        }
+        for (k, l) in inst.lamps.iter().enumerate() {
+            let field = |name: &str| format!("installation.lamps[{k}].{name}");
+            if self.map.get(l.id).is_none() {
+                return Err(field_err(origin, &field("id"), format!("no lamp {} in the map", l.id)));
+            }
+            if inst.lamps[..k].iter().any(|o| o.id == l.id) {
+                return Err(field_err(origin, &field("id"), format!("lamp {} listed twice", l.id)));
+            }
+            for (name, v) in [("frequency_offset", l.frequency_offset), ("duty_offset", l.duty_offset)] {
+                if let Some(v) = v
+                    && !(v.is_finite() && v.abs() < 0.5)
+                {
+                    return Err(field_err(
+                        origin,
+                        &field(name),
+                        format!("{v} is out of range (-0.5, 0.5)"),
+                    ));
+                }
             }
         }
         let heading_ok = |h: &Heading| match h {
@@ -543,13 +623,33 @@ impl ScenarioSpec {
                 .tone_params()
                 .or(l.code_params().map(|(r, _)| (r, f64::NAN)))
                 .unwrap_or((1.0, 0.5));
-            let f = f * (1.0 + gauss(&mut rng, inst.lamp_frequency_sigma)).max(0.5);
-            let duty = (duty + gauss(&mut rng, inst.lamp_duty_sigma)).clamp(0.01, 0.99);
+            let mut f = f * (1.0 + gauss(&mut rng, inst.lamp_frequency_sigma)).max(0.5);
+            let mut duty = duty + gauss(&mut rng, inst.lamp_duty_sigma);
+            // The driver's fixed offset (drawn after the draws above, so
+            // that a scenario without it keeps its lamps).
+            let own = inst.lamps.iter().find(|o| o.id == l.id);
+            let tolerance = self.map.tolerance_of(l);
+            let (mut f_off, mut d_off) = (0.0, 0.0);
+            if inst.lamp_tone_offset > 0.0 {
+                f_off = inst.lamp_tone_offset * tolerance.frequency * rng.random_range(-1.0..=1.0);
+                d_off = inst.lamp_tone_offset * tolerance.duty * rng.random_range(-1.0..=1.0);
+            }
+            if let Some(o) = own {
+                f_off = o.frequency_offset.unwrap_or(f_off);
+                d_off = o.duty_offset.unwrap_or(d_off);
+            }
+            if l.tone_params().is_some() {
+                f *= 1.0 + f_off;
+                duty += d_off;
+            }
+            let duty = duty.clamp(0.01, 0.99);
             true_tones.push((f, duty));
             lamps.push(SimLamp {
                 id: l.id,
                 position: p,
                 radius: l.diameter / 2.0,
+                shape: l.shape,
+                profile: own.and_then(|o| o.profile).unwrap_or(inst.lamp_profile),
                 brightness,
             });
         }

@@ -24,6 +24,10 @@ pub struct SensorConfig {
     pub bloom_strength: f64,
     /// Width (standard deviation, pixels) of the halo.
     pub bloom_sigma_px: f64,
+    /// The lens's defocus blur of the lamps' images (Gaussian standard
+    /// deviation, pixels; 0: in focus).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub defocus_px: f64,
     /// Photon shot noise on.
     pub shot_noise: bool,
     /// Electrons at saturation.
@@ -53,6 +57,10 @@ pub struct SensorConfig {
     pub pattern_seed: u64,
 }
 
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 impl Default for SensorConfig {
     fn default() -> Self {
         Self::realistic()
@@ -70,6 +78,7 @@ impl SensorConfig {
             ambient: 0.02,
             bloom_strength: 0.05,
             bloom_sigma_px: 6.0,
+            defocus_px: 0.0,
             shot_noise: true,
             full_well_e: 10_000.0,
             read_noise_e: 8.0,
@@ -129,6 +138,9 @@ impl SensorConfig {
         pos("ambient", self.ambient)?;
         pos("bloom_strength", self.bloom_strength)?;
         pos("bloom_sigma_px", self.bloom_sigma_px)?;
+        if !(self.defocus_px.is_finite() && (0.0..=20.0).contains(&self.defocus_px)) {
+            return Err(("defocus_px", format!("{} is out of range [0, 20] px", self.defocus_px)));
+        }
         if self.bloom_strength > 0.0 && !(self.bloom_sigma_px > 0.0 && self.bloom_sigma_px <= 100.0) {
             return Err((
                 "bloom_sigma_px",

@@ -106,12 +106,7 @@ fn region_centroid(cam: &CameraModel, pose: &CameraPose, lamp: &SimLamp) -> Vect
 }
 
 fn lamp(id: u16, x: f64, y: f64, z: f64, diameter: f64) -> SimLamp {
-    SimLamp {
-        id,
-        position: Vector3::new(x, y, z),
-        radius: diameter / 2.0,
-        brightness: 1.0,
-    }
+    SimLamp::disk(id, Vector3::new(x, y, z), diameter / 2.0)
 }
 
 fn steady_lamps() -> Vec<SimLamp> {

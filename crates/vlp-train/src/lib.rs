@@ -30,7 +30,7 @@ use vlp_core::{CameraInfo, Gray16, LampMap, LedTruth};
 use vlp_geom::{CameraModel, CameraPose};
 use vlp_recognize::TrainingSample;
 use vlp_recognize::trained::{ModelTone, features_for, model_tones};
-use vlp_sim::{FrameSpec, Renderer, RendererConfig, SensorConfig, SimLamp, Waveform};
+use vlp_sim::{FrameSpec, RadianceProfile, Renderer, RendererConfig, SensorConfig, SimLamp, Waveform};
 use vlp_vision::{Detections, Detector, DetectorConfig};
 
 /// What the simulated samples cover.
@@ -57,6 +57,11 @@ pub struct SampleConfig {
     pub hot_pixel_fraction: [f64; 2],
     /// Standard deviation of the lamps' true positions about the map, m.
     pub lamp_position_sigma_m: f64,
+    /// How the lamps may shine (one drawn per sample for all its lamps):
+    /// a plant of diffusers or panels is best trained on them.
+    pub profiles: Vec<RadianceProfile>,
+    /// Range of the lens's defocus blur, pixels.
+    pub defocus_px: [f64; 2],
     /// The sensor the variations are applied to.
     pub sensor: SensorConfig,
     /// Seed of every choice.
@@ -77,6 +82,8 @@ impl SampleConfig {
             extra_dark_level: [0.0, 0.08],
             hot_pixel_fraction: [5e-5, 5e-4],
             lamp_position_sigma_m: 0.005,
+            profiles: vec![RadianceProfile::Flat],
+            defocus_px: [0.0, 0.0],
             sensor: SensorConfig::realistic(),
             seed: 1,
         }
@@ -99,10 +106,18 @@ impl SampleConfig {
             ("streak_rate", self.streak_rate),
             ("extra_dark_level", self.extra_dark_level),
             ("hot_pixel_fraction", self.hot_pixel_fraction),
+            ("defocus_px", self.defocus_px),
         ] {
             if !range(r) {
                 return bad(f);
             }
+        }
+        if self.profiles.is_empty() || self.defocus_px[1] > 20.0 {
+            return bad(if self.profiles.is_empty() {
+                "profiles"
+            } else {
+                "defocus_px"
+            });
         }
         for (f, v) in [
             ("frequency_tolerance", self.frequency_tolerance),
@@ -317,10 +332,9 @@ fn one_window(
         pos.x += gauss(&mut rng, cfg.lamp_position_sigma_m);
         pos.y += gauss(&mut rng, cfg.lamp_position_sigma_m);
         sim_lamps.push(SimLamp {
-            id: l.id,
-            position: pos,
-            radius: l.diameter / 2.0,
+            shape: l.shape,
             brightness: (1.0 + gauss(&mut rng, 0.05)).max(0.2),
+            ..SimLamp::disk(l.id, pos, l.diameter / 2.0)
         });
         // The trained model knows tone lamps; a coded neighbour is drawn
         // lit, unmodulated.
@@ -337,6 +351,13 @@ fn one_window(
             off_level: l.off_level,
         });
     }
+    // The lamps' kind and the lens's focus (drawn after the rest, so that a
+    // flat, focused configuration draws what it always drew).
+    let profile = cfg.profiles[rng.random_range(0..cfg.profiles.len())];
+    for l in &mut sim_lamps {
+        l.profile = profile;
+    }
+    sensor.defocus_px = uniform(&mut rng, cfg.defocus_px);
     let projections: Vec<(Vector2<f64>, f64)> = sim_lamps
         .iter()
         .filter_map(|l| {

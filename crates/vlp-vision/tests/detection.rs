@@ -41,12 +41,7 @@ fn tone(frequency_hz: f64, duty: f64, phase_s: f64) -> Waveform {
 }
 
 fn lamp(id: u16, x: f64, y: f64) -> SimLamp {
-    SimLamp {
-        id,
-        position: Vector3::new(x, y, 2.85),
-        radius: 0.075,
-        brightness: 1.0,
-    }
+    SimLamp::disk(id, Vector3::new(x, y, 2.85), 0.075)
 }
 
 /// Over many random stripe phases and lamp positions, the measured centre
@@ -77,6 +72,10 @@ fn striped_lamp_centres_are_unbiased() {
             du.push(reg.centre_px.x - t.u);
             dv.push(reg.centre_px.y - t.v);
             let period = 1.0 / (freq * LINE_TIME);
+            println!(
+                "DBG {tone_index} {i} {:.4} {:.4} {:.4} {:.4}",
+                reg.stripes.period_rows, reg.stripes.duty, reg.stripes.duty_sigma, reg.stripes.period_sigma_rows
+            );
             assert!(
                 (reg.stripes.period_rows - period).abs() < 0.02 * period,
                 "{:?}",
@@ -303,20 +302,10 @@ fn stacked_lamps_in_one_candidate_are_both_found() {
         // A near lamp (2.6 m above the camera, radius ~32 px) and a far
         // one (5 m, ~16 px), the far one straight above in the image with
         // `gap_px` between their disks.
-        let near = SimLamp {
-            id: 1,
-            position: Vector3::new(0.0, 0.0, 2.85),
-            radius: 0.075,
-            brightness: 1.0,
-        };
+        let near = SimLamp::disk(1, Vector3::new(0.0, 0.0, 2.85), 0.075);
         let z_far = 5.25;
         let v_far = -(32.0 + gap_px + 16.5);
-        let far = SimLamp {
-            id: 2,
-            position: Vector3::new(0.0, v_far / 1100.0 * (z_far - 0.25), z_far),
-            radius: 0.075,
-            brightness: 1.0,
-        };
+        let far = SimLamp::disk(2, Vector3::new(0.0, v_far / 1100.0 * (z_far - 0.25), z_far), 0.075);
         let mut r = renderer(vec![near, far], SensorConfig::realistic(), 40 + i as u64);
         let spec = frame(
             i as u32,

@@ -18,12 +18,7 @@ fn detector() -> Detector {
 }
 
 fn one_lamp() -> Renderer {
-    let lamp = SimLamp {
-        id: 1,
-        position: Vector3::new(0.0, 0.0, 2.85),
-        radius: 0.075,
-        brightness: 1.0,
-    };
+    let lamp = SimLamp::disk(1, Vector3::new(0.0, 0.0, 2.85), 0.075);
     renderer(vec![lamp], SensorConfig::default(), 5)
 }
 
