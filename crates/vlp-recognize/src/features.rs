@@ -68,14 +68,21 @@ pub struct Crossings {
 }
 
 /// Finds where the profile crosses half-way between the fitted on and off
-/// levels. Row `r` integrates `[r, r + E]`, so a rising edge at row time
-/// `t` is crossed at `t - E / 2` and a falling one likewise: run lengths
-/// between crossings are not biased by the exposure.
+/// levels, the on level following the lamp's fitted envelope (a real
+/// lamp's edges are dimmer than its middle: a level fixed for the whole
+/// lamp is crossed late near its rim, which shortens the edges' spacing).
+/// Row `r` integrates `[r, r + E]`, so a rising edge at row time `t` is
+/// crossed at `t - E / 2` and a falling one likewise: run lengths between
+/// crossings are not biased by the exposure.
 pub fn crossings(region: &LampRegion) -> Crossings {
     let p = &region.profile;
     let s = &region.stripes;
-    let on = s.on_level.min(region.stripe_config.ceiling);
-    let thr = s.off_level + 0.5 * (on - s.off_level);
+    let ceiling = region.stripe_config.ceiling;
+    let envelope = vlp_vision::Envelope::of(p, &region.stripe_config);
+    let half_level = |r: f64| {
+        let on = (s.off_level + (s.on_level - s.off_level) * envelope.level(r, s.envelope)).min(ceiling);
+        s.off_level + 0.5 * (on - s.off_level)
+    };
     let mut out = Crossings::default();
     // (position, rising) of each crossing, and the segment it is in.
     let mut cross: Vec<(f64, bool, usize)> = Vec::new();
@@ -87,7 +94,7 @@ pub fn crossings(region: &LampRegion) -> Crossings {
     }
     let mut run_start = p.rows[0];
     let mut run_complete_start = false;
-    let mut above = p.values[0] > thr;
+    let mut above = p.values[0] > half_level(p.rows[0]);
     let mut on_runs = (0.0, 0usize);
     let mut off_runs = (0.0, 0usize);
     let mut close_run = |start: f64, end: f64, complete: bool, above: bool, out: &mut Crossings| {
@@ -115,12 +122,18 @@ pub fn crossings(region: &LampRegion) -> Crossings {
             segment += 1;
             run_start = r1;
             run_complete_start = false;
-            above = v1 > thr;
+            above = v1 > half_level(r1);
             continue;
         }
-        let now_above = v1 > thr;
+        let (t0, t1) = (half_level(r0), half_level(r1));
+        let now_above = v1 > t1;
         if now_above != above {
-            let x = r0 + (thr - v0) / (v1 - v0) * (r1 - r0);
+            // Where the profile meets the (linearly varying) half level.
+            let x = if t0 == t1 {
+                r0 + (t0 - v0) / (v1 - v0) * (r1 - r0)
+            } else {
+                r0 + (t0 - v0) / ((v1 - t1) - (v0 - t0)) * (r1 - r0)
+            };
             close_run(run_start, x, run_complete_start, above, &mut out);
             cross.push((x, now_above, segment));
             run_start = x;
@@ -232,6 +245,7 @@ mod tests {
             ray: Vector2::zeros(),
             centre_sigma_px: 0.1,
             radius_px: 20.0,
+            outline: vlp_vision::Outline::Circle,
             outline_rms_px: 0.1,
             edge_points: 40,
             bbox: [0, 0, 1, 1],
@@ -249,6 +263,7 @@ mod tests {
                 rows: 30,
                 rms: 1.0,
                 quality: 0.99,
+                envelope: [0.0; vlp_vision::stripes::ENVELOPE_TERMS],
             },
             profile: RowProfile { rows, values },
             stripe_config: StripeConfig {

@@ -29,6 +29,7 @@ use vlp_geom::CameraModel;
 
 use crate::circle::{CircleFit, fit_robust};
 use crate::otsu::otsu;
+use crate::rectangle::{RectangleFit, fit_rectangle};
 use crate::stripes::{
     RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, fit_stripes, fit_stripes_near,
 };
@@ -102,6 +103,9 @@ pub struct DetectorConfig {
     /// has coded lamps, whose frames are not one period repeated): its
     /// features then say the period was not measured.
     pub keep_unstriped: bool,
+    /// Fit rectangles as well as circles to the outlines (the map has
+    /// panels or linear fixtures); the better fit is the region's outline.
+    pub rectangles: bool,
 }
 
 impl DetectorConfig {
@@ -112,6 +116,7 @@ impl DetectorConfig {
         // The contract's band: 500 Hz up to 1 / (4 line_time).
         let (mut min_period, mut max_period, mut dark) = (3.0_f64, 1.0 / (500.0 * lt), 0.85 / (500.0 * lt));
         let mut keep_unstriped = false;
+        let rectangles = map.is_some_and(|m| m.lamps().iter().any(|l| l.shape != vlp_core::LampShape::Disk));
         if let Some(map) = map {
             let tones: Vec<(f64, f64)> = map.lamps().iter().filter_map(|l| l.tone_params()).collect();
             if !tones.is_empty() {
@@ -140,6 +145,7 @@ impl DetectorConfig {
             min_period_rows: min_period.max(2.5),
             max_period_rows: max_period,
             keep_unstriped,
+            rectangles,
         }
     }
 
@@ -178,8 +184,11 @@ pub struct LampRegion {
     pub ray: Vector2<f64>,
     /// Standard deviation of the centre, pixels.
     pub centre_sigma_px: f64,
-    /// Radius of the outline, undistorted pixels.
+    /// Radius of the outline, undistorted pixels (for a rectangle, that of
+    /// the disk of the same area).
     pub radius_px: f64,
+    /// The outline's shape.
+    pub outline: Outline,
     /// RMS distance of the edge points from the fitted outline, pixels.
     pub outline_rms_px: f64,
     /// Edge points used in the outline fit.
@@ -194,6 +203,66 @@ pub struct LampRegion {
     pub profile: RowProfile,
     /// The stripe model's settings for this region (exposure, ceiling).
     pub stripe_config: StripeConfig,
+}
+
+/// The shape of a region's outline, in the undistorted image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outline {
+    /// A circle of the region's radius.
+    Circle,
+    /// A rectangle (a panel or a linear fixture).
+    Rectangle {
+        /// Half its length and half its width, pixels.
+        half_px: [f64; 2],
+        /// Its length axis from the image's +u towards +v, radians in
+        /// (-pi/2, pi/2].
+        angle_rad: f64,
+    },
+}
+
+/// An outline fitted to a candidate's edge points.
+#[derive(Debug, Clone, Copy)]
+enum Fitted {
+    Circle(CircleFit),
+    Rectangle(RectangleFit),
+}
+
+impl Fitted {
+    fn centre(&self) -> Vector2<f64> {
+        match self {
+            Fitted::Circle(c) => c.centre,
+            Fitted::Rectangle(r) => r.centre,
+        }
+    }
+
+    fn radius(&self) -> f64 {
+        match self {
+            Fitted::Circle(c) => c.radius,
+            Fitted::Rectangle(r) => r.equal_area_radius(),
+        }
+    }
+
+    /// `count` points on the outline, undistorted pixels.
+    fn perimeter(&self, count: usize) -> Vec<Vector2<f64>> {
+        match self {
+            Fitted::Circle(c) => (0..count)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / count as f64;
+                    c.centre + c.radius * Vector2::new(a.cos(), a.sin())
+                })
+                .collect(),
+            Fitted::Rectangle(r) => {
+                let corners = r.corners();
+                let per_side = count.div_ceil(4);
+                (0..4)
+                    .flat_map(|k| {
+                        let (p, q) = (corners[k], corners[(k + 1) % 4]);
+                        (0..per_side).map(move |j| p + (q - p) * (j as f64 / per_side as f64))
+                    })
+                    .collect()
+            }
+        }
+    }
 }
 
 /// Why a candidate is not a lamp.
@@ -1244,24 +1313,22 @@ impl Detector {
                 ideal.push(self.model.to_pixel(n));
             }
         }
-        let finish = |fit: CircleFit, span: f64| -> Result<LampRegion, RejectReason> {
-            let diameter = 2.0 * fit.radius;
+        let finish = |fit: Fitted, span: f64| -> Result<LampRegion, RejectReason> {
+            let diameter = 2.0 * fit.radius();
             if diameter < self.cfg.min_diameter_px {
                 return Err(RejectReason::TooSmall);
             }
             if diameter > self.cfg.max_diameter_px {
                 return Err(RejectReason::TooLarge);
             }
-            let ray = self.model.from_pixel(fit.centre);
+            let ray = self.model.from_pixel(fit.centre());
             let centre_px = self.model.to_pixel(self.model.distort(ray));
 
             // The row profile inside the outline (in the distorted frame).
-            let outline: Vec<Vector2<f64>> = (0..24)
-                .map(|k| {
-                    let a = std::f64::consts::TAU * f64::from(k) / 24.0;
-                    let p = fit.centre + fit.radius * Vector2::new(a.cos(), a.sin());
-                    self.model.to_pixel(self.model.distort(self.model.from_pixel(p)))
-                })
+            let outline: Vec<Vector2<f64>> = fit
+                .perimeter(24)
+                .into_iter()
+                .map(|p| self.model.to_pixel(self.model.distort(self.model.from_pixel(p))))
                 .collect();
             let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
             for p in &outline {
@@ -1272,6 +1339,28 @@ impl Detector {
             }
             let (uc, vc) = (0.5 * (umin + umax), 0.5 * (vmin + vmax));
             let (au, av) = (0.5 * (umax - umin), 0.5 * (vmax - vmin));
+            // The middle of each row's chord: of the ellipse of the outline's
+            // extents for a circle, of the outline's polygon for a rectangle.
+            let chord = |y: f64| -> Option<(f64, f64)> {
+                match fit {
+                    Fitted::Circle(_) => {
+                        let t = (y - vc) / av;
+                        Some((uc, 0.7 * au * (1.0 - t * t).max(0.0).sqrt()))
+                    }
+                    Fitted::Rectangle(_) => {
+                        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                        for (k, p) in outline.iter().enumerate() {
+                            let q = outline[(k + 1) % outline.len()];
+                            if (p.y - y) * (q.y - y) <= 0.0 && p.y != q.y {
+                                let x = p.x + (q.x - p.x) * (y - p.y) / (q.y - p.y);
+                                lo = lo.min(x);
+                                hi = hi.max(x);
+                            }
+                        }
+                        (hi > lo).then_some((0.5 * (lo + hi), 0.7 * 0.5 * (hi - lo)))
+                    }
+                }
+            };
             let mut profile = RowProfile::default();
             // The samples as integers: they order as their values do, and an
             // integer comparison is cheaper than `f32::total_cmp`.
@@ -1279,10 +1368,11 @@ impl Detector {
             let r_lo = (vc - 0.92 * av).ceil().max(0.0) as u32;
             let r_hi = (vc + 0.92 * av).floor().min(f64::from(h - 1)).max(0.0) as u32;
             for y in r_lo..=r_hi {
-                let t = (f64::from(y) - vc) / av;
-                let half = 0.7 * au * (1.0 - t * t).max(0.0).sqrt();
-                let c0 = (uc - half).ceil().max(0.0) as u32;
-                let c1 = (uc + half).floor().min(f64::from(w - 1));
+                let Some((mid, half)) = chord(f64::from(y)) else {
+                    continue;
+                };
+                let c0 = (mid - half).ceil().max(0.0) as u32;
+                let c1 = (mid + half).floor().min(f64::from(w - 1));
                 if c1 < f64::from(c0) {
                     continue;
                 }
@@ -1333,27 +1423,44 @@ impl Detector {
                 }
                 Err(e) => return Err(RejectReason::NoStripes(e)),
             };
-            Ok(LampRegion {
-                centre_px,
-                ray,
+            let (centre_sigma_px, rms, inliers, shape) = match fit {
                 // An outline seen over less than the disk's radius in rows (a
                 // lit stripe on the rim) fixes the centre less well than its
                 // fit's scatter says: the rows next to a tangent are the least
                 // exact, and there are few others. Its uncertainty is floored
                 // so that the solver leans on the lamps seen whole.
-                centre_sigma_px: fit
-                    .centre_sigma
-                    .x
-                    .max(fit.centre_sigma.y)
-                    .max(0.02)
-                    .max(if span < fit.radius {
-                        0.25 * fit.radius / span.max(1.0)
-                    } else {
-                        0.0
-                    }),
-                radius_px: fit.radius,
-                outline_rms_px: fit.rms,
-                edge_points: fit.inliers,
+                Fitted::Circle(c) => (
+                    c.centre_sigma
+                        .x
+                        .max(c.centre_sigma.y)
+                        .max(0.02)
+                        .max(if span < c.radius {
+                            0.25 * c.radius / span.max(1.0)
+                        } else {
+                            0.0
+                        }),
+                    c.rms,
+                    c.inliers,
+                    Outline::Circle,
+                ),
+                Fitted::Rectangle(r) => (
+                    r.centre_sigma.x.max(r.centre_sigma.y).max(0.02),
+                    r.rms,
+                    r.inliers,
+                    Outline::Rectangle {
+                        half_px: r.half,
+                        angle_rad: r.angle,
+                    },
+                ),
+            };
+            Ok(LampRegion {
+                centre_px,
+                ray,
+                centre_sigma_px,
+                radius_px: fit.radius(),
+                outline: shape,
+                outline_rms_px: rms,
+                edge_points: inliers,
                 bbox: [x0, y0, x1, y1],
                 clipped,
                 stripes,
@@ -1362,15 +1469,31 @@ impl Detector {
             })
         };
         let all = ideal.clone();
-        match self.fit_outline(&mut ideal) {
-            Ok((fit, span)) => Ok(vec![finish(fit, span)?]),
+        let circle = self.fit_outline(&mut ideal);
+        if self.cfg.rectangles {
+            // A panel's or a linear fixture's outline: taken where it fits
+            // the edges better than any circle.
+            let (lo, hi) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.y), hi.max(p.y))
+            });
+            let mut pts = all.clone();
+            let rect = fit_rectangle(&mut pts, lo, hi, self.cfg.max_dark_run_rows, 0.3)
+                .filter(|r| r.rms <= 0.5 + 0.05 * r.half[1] && r.inliers * 10 >= all.len() * 8);
+            match (rect, &circle) {
+                (Some(r), Ok((c, _))) if r.rms < c.rms => return Ok(vec![finish(Fitted::Rectangle(r), hi - lo)?]),
+                (Some(r), Err(_)) => return Ok(vec![finish(Fitted::Rectangle(r), hi - lo)?]),
+                _ => {}
+            }
+        }
+        match circle {
+            Ok((fit, span)) => Ok(vec![finish(Fitted::Circle(fit), span)?]),
             Err(RejectReason::NoOutline(why)) => {
                 // Two lamps whose images touch side by side make one
                 // candidate whose edge points lie on two circles.
                 let pair = two_circles(&all, 0.5 * self.cfg.min_diameter_px, 0.5 * self.cfg.max_diameter_px);
                 let found: Vec<LampRegion> = pair
                     .into_iter()
-                    .filter_map(|(fit, span)| finish(fit, span).ok())
+                    .filter_map(|(fit, span)| finish(Fitted::Circle(fit), span).ok())
                     .collect();
                 if found.len() == 2 {
                     Ok(found)
@@ -1513,6 +1636,7 @@ mod tests {
             min_period_rows: 8.0,
             max_period_rows: 40.0,
             keep_unstriped: false,
+            rectangles: false,
         };
         Detector::new(cfg, model).unwrap()
     }

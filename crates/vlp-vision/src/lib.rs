@@ -16,12 +16,15 @@
 pub mod circle;
 pub mod detect;
 pub mod otsu;
+pub mod rectangle;
 pub mod stripes;
 pub mod track;
 
-pub use detect::{DetectError, Detections, Detector, DetectorConfig, LampRegion, RejectReason, Rejected, Sample};
+pub use detect::{
+    DetectError, Detections, Detector, DetectorConfig, LampRegion, Outline, RejectReason, Rejected, Sample,
+};
 pub use stripes::{
-    RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, ToneTest, fit_stripes, fit_stripes_near,
-    free_residuals, test_tone,
+    Envelope, RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, ToneTest, fit_stripes,
+    fit_stripes_near, free_residuals, test_tone,
 };
 pub use track::{CamShiftResult, RoiConfig, RoiTrack, TrackError};

@@ -9,9 +9,16 @@
 //! `W(y) = floor(y) D + min(frac(y), D)` (the square wave's integral).
 //! Saturated pixels clip the profile at the sensor's ceiling; the model
 //! clips too, so a saturated lamp's duty is not biased by its bright edges.
+//! A real lamp is not a flat disk: a diffuser falls off towards its rim,
+//! LED chips and a chord that shortens towards the top and bottom make the
+//! rows' lit level vary, so the amplitude is an envelope over the rows,
+//! `A (1 + e1 x + e2 x^2 + e3 x^3 + e4 x^4)` with `x` the row's place in
+//! the profile from -1 to 1 ([`Envelope`]); a flat model reads the stripes of a short lamp
+//! whose edges are dimmer than its middle a few percent off in period.
 //! The fit starts from a harmonic periodogram and a grid over duty and
-//! phase, and refines all five parameters by Levenberg-Marquardt with the
-//! model's analytic derivatives.
+//! phase, and refines the parameters by Levenberg-Marquardt with the
+//! model's analytic derivatives: the five of a flat lamp, then the
+//! envelope's with them.
 
 use nalgebra::{DMatrix, DVector};
 use vlp_geom::lm;
@@ -52,6 +59,67 @@ pub struct StripeFeatures {
     pub rms: f64,
     /// Fraction of the profile's variance the waveform explains (0..1).
     pub quality: f64,
+    /// The amplitude's envelope over the rows, `[e1, ..]` ([`Envelope`]);
+    /// zero where not fitted (a clipped or short profile).
+    pub envelope: [f64; ENVELOPE_TERMS],
+}
+
+/// Where a profile's rows sit in its envelope: row `r` at
+/// `x = (r - centre) / half`, from -1 at the first row to 1 at the last.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Envelope {
+    centre: f64,
+    inv_half: f64,
+    /// Whether the profile's envelope is fitted at all.
+    pub fitted: bool,
+}
+
+/// Powers of `x` in the envelope, from the first: a lamp's light falls
+/// off towards its rim as a raised cosine or faster, which a parabola
+/// alone leaves visibly out at the rim.
+pub const ENVELOPE_TERMS: usize = 6;
+
+/// Fewest rows whose envelope is fitted: below that its two parameters
+/// trade against the waveform's.
+const ENVELOPE_MIN_ROWS: usize = 16;
+
+impl Envelope {
+    /// The envelope frame of a profile. A profile with clipped rows keeps a
+    /// flat amplitude: its plateau hides the lamp's level, and so any
+    /// envelope of it.
+    pub fn of(profile: &RowProfile, cfg: &StripeConfig) -> Self {
+        let (first, last) = (
+            profile.rows.first().copied().unwrap_or(0.0),
+            profile.rows.last().copied().unwrap_or(0.0),
+        );
+        let clipped = profile.values.iter().any(|&v| v >= cfg.ceiling * 0.999);
+        Self {
+            centre: 0.5 * (first + last),
+            inv_half: 1.0 / (0.5 * (last - first)).max(1.0),
+            fitted: profile.rows.len() >= ENVELOPE_MIN_ROWS && !clipped,
+        }
+    }
+
+    /// The envelope `1 + e1 x + e2 x^2 + ..` at row `r`: the lamp's lit
+    /// level there relative to the profile's middle.
+    pub fn level(&self, r: f64, e: [f64; ENVELOPE_TERMS]) -> f64 {
+        self.at(r, e).0
+    }
+
+    /// `1 + e1 x + e2 x^2 + ..` at row `r`, and `x`.
+    fn at(&self, r: f64, e: [f64; ENVELOPE_TERMS]) -> (f64, f64) {
+        let x = (r - self.centre) * self.inv_half;
+        (envelope_at(x, e), x)
+    }
+}
+
+fn envelope_at(x: f64, e: [f64; ENVELOPE_TERMS]) -> f64 {
+    let (mut w, mut xp) = (1.0, 1.0);
+    for c in e {
+        xp *= x;
+        w += c * xp;
+    }
+    w
 }
 
 impl StripeFeatures {
@@ -104,6 +172,7 @@ pub fn unmeasured(profile: &RowProfile) -> Option<StripeFeatures> {
         rows: n,
         rms: 0.0,
         quality: 0.0,
+        envelope: [0.0; ENVELOPE_TERMS],
     })
 }
 
@@ -193,25 +262,42 @@ fn on_fraction_gradient(r: f64, period: f64, duty: f64, phase: f64, exposure_row
 }
 
 /// The waveform model of a profile; its parameters are
-/// (off, amplitude, period, duty, phase).
+/// (off, amplitude, period, duty, phase), then the envelope's (e1, ..)
+/// where `envelope.fitted` and the parameter vector has them.
 struct Waveform<'a> {
     profile: &'a RowProfile,
     cfg: &'a StripeConfig,
+    envelope: Envelope,
 }
 
-impl Waveform<'_> {
+impl<'a> Waveform<'a> {
+    fn new(profile: &'a RowProfile, cfg: &'a StripeConfig) -> Self {
+        Self {
+            profile,
+            cfg,
+            envelope: Envelope::of(profile, cfg),
+        }
+    }
+
     /// (off, amplitude, period, duty, phase) of a parameter vector.
     fn unpack(p: &DVector<f64>) -> (f64, f64, f64, f64, f64) {
         (p[0], p[1], p[2], p[3], p[4])
+    }
+
+    /// The envelope's parameters (zero for a flat model's vector).
+    fn shape(p: &DVector<f64>) -> [f64; ENVELOPE_TERMS] {
+        std::array::from_fn(|k| p.get(5 + k).copied().unwrap_or(0.0))
     }
 
     /// Each row's residual times `scale`, into `out[..rows]`.
     fn scaled_residuals(&self, p: &DVector<f64>, scale: f64, out: &mut [f64]) {
         let (off, amp, period, duty, phase) = Self::unpack(p);
         let duty = duty.clamp(0.0, 1.0);
+        let e = Self::shape(p);
         let rows = self.profile.rows.iter().zip(&self.profile.values);
         for (o, (&r, &v)) in out.iter_mut().zip(rows) {
-            let m = (off + amp * on_fraction(r, period.max(1.0), duty, phase, self.cfg.exposure_rows))
+            let (w, _) = self.envelope.at(r, e);
+            let m = (off + amp * w * on_fraction(r, period.max(1.0), duty, phase, self.cfg.exposure_rows))
                 .min(self.cfg.ceiling);
             *o = (m - v) * scale;
         }
@@ -226,13 +312,25 @@ impl Waveform<'_> {
         let (period, period_on) = if period >= 1.0 { (period, 1.0) } else { (1.0, 0.0) };
         let duty_on = if (0.0..=1.0).contains(&duty) { 1.0 } else { 0.0 };
         let duty = duty.clamp(0.0, 1.0);
+        let e = Self::shape(p);
+        let terms = p.len().saturating_sub(5).min(ENVELOPE_TERMS);
         for (i, &r) in self.profile.rows.iter().enumerate() {
             let (g, [dp, dd, dphi]) = on_fraction_gradient(r, period, duty, phase, self.cfg.exposure_rows);
-            let live = if off + amp * g < self.cfg.ceiling { scale } else { 0.0 };
-            let a = live * amp;
-            let row = [live, live * g, a * dp * period_on, a * dd * duty_on, a * dphi];
+            let (w, x) = self.envelope.at(r, e);
+            let live = if off + amp * w * g < self.cfg.ceiling {
+                scale
+            } else {
+                0.0
+            };
+            let a = live * amp * w;
+            let row = [live, live * w * g, a * dp * period_on, a * dd * duty_on, a * dphi];
             for (k, &d) in row.iter().enumerate() {
                 out[(i, k)] = d;
+            }
+            let mut xp = 1.0;
+            for k in 0..terms {
+                xp *= x;
+                out[(i, 5 + k)] = live * amp * g * xp;
             }
         }
     }
@@ -711,7 +809,7 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
         if cost > 4.0 * least + 1e-9 {
             continue;
         }
-        let problem = Waveform { profile, cfg };
+        let problem = Waveform::new(profile, cfg);
         let sol = lm::solve(
             &problem,
             DVector::from_vec(vec![off, amp, period, duty, phase]),
@@ -726,12 +824,66 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
             best = Some((sol.cost, sol));
         }
     }
-    let Some((cost, sol)) = best else {
+    let Some((mut cost, mut sol)) = best else {
         return Err(StripeError::NoStripes {
             quality: 0.0,
             contrast: 0.0,
         });
     };
+    // The lamp's envelope, from the flat model's waveform: the fits nest,
+    // so the period and duty move only as far as the lamp's uneven light
+    // had pulled them, and their uncertainties grow by what the envelope's
+    // freedom costs. The envelope with the best Bayesian information
+    // criterion is taken: a short lamp's few periods cannot pay for a fine
+    // envelope, which would trade against the waveform. Where the next
+    // coarser or finer envelope reads another period or duty, that
+    // difference is the model's own uncertainty, added to the fit's.
+    let problem = Waveform::new(profile, cfg);
+    let mut envelope = [0.0; ENVELOPE_TERMS];
+    let mut model_spread = (0.0f64, 0.0f64);
+    if problem.envelope.fitted {
+        let bic = |cost: f64, params: usize| {
+            let n = n as f64;
+            n * (cost / n).max(1e-6).ln() + params as f64 * n.ln()
+        };
+        // (score, solution) of each envelope tried, coarse to fine; each
+        // starts from the one before (a coarse envelope that dips below
+        // zero at the rim is no lamp's, but starts the finer one well).
+        let mut tried = vec![(bic(cost, 5), sol)];
+        let mut start = tried[0].1.params.clone();
+        for terms in (2..=ENVELOPE_TERMS).step_by(2) {
+            let shaped = lm::solve(
+                &problem,
+                DVector::from_iterator(
+                    5 + terms,
+                    start.iter().copied().chain(std::iter::repeat(0.0)).take(5 + terms),
+                ),
+                lm::Options {
+                    max_iterations: if hint.is_some() { 8 } else { 40 },
+                    relative_tolerance: 1e-10,
+                },
+            );
+            let e = Waveform::shape(&shaped.params);
+            start = shaped.params.clone();
+            if (-10..=10).all(|k| envelope_at(f64::from(k) / 10.0, e) > 0.05) && shaped.cost.is_finite() {
+                tried.push((bic(shaped.cost, 5 + terms), shaped));
+            }
+        }
+        let best = (0..tried.len())
+            .min_by(|&i, &j| tried[i].0.total_cmp(&tried[j].0))
+            .unwrap_or(0);
+        for j in [best.wrapping_sub(1), best + 1] {
+            if let Some((_, other)) = tried.get(j) {
+                let (a, b) = (&tried[best].1.params, &other.params);
+                model_spread.0 = model_spread.0.max((a[2] - b[2]).abs());
+                model_spread.1 = model_spread.1.max((a[3] - b[3]).abs());
+            }
+        }
+        let (_, chosen) = tried.swap_remove(best);
+        envelope = Waveform::shape(&chosen.params);
+        cost = chosen.cost;
+        sol = chosen;
+    }
     let params = [
         sol.params[0],
         sol.params[1],
@@ -739,15 +891,68 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
         sol.params[3],
         sol.params[4],
     ];
-    let spread = Spread::Normal(sol.normal_inverse.as_ref().map(|inv| (inv[(2, 2)], inv[(3, 3)])));
-    finish(profile, cfg, span, sst, cost, params, spread)
+    // The rows' misfit is neither white nor even where the model leaves
+    // something out (an envelope finer than a parabola, a halo, the blur
+    // of the edge rows): neighbouring residuals share their sign, and the
+    // fit's uncertainty, which assumes them independent and alike, is too
+    // small. The period's and duty's variances are the larger of the
+    // fit's and a heteroscedasticity and autocorrelation consistent
+    // (Newey-West) estimate, over the correlation length of a stripe.
+    let spread = Spread::Normal(sol.normal_inverse.as_ref().map(|inv| {
+        // Samples are integers: their quantization (1/12 of a unit
+        // squared) is the least noise there is, so a perfect fit of a
+        // degenerate profile (one on-run seen, edges all at one sub-row
+        // phase) still reports the uncertainty its geometry leaves.
+        let var = (cost / (n as f64 - sol.params.len() as f64).max(1.0)).max(1.0 / 12.0);
+        let classical = (var * inv[(2, 2)], var * inv[(3, 3)]);
+        let robust = robust_variances(&problem, &sol.params, &sol.residuals, inv, sol.params[2]);
+        // A singular fit (a saturated lamp's hidden level) can leave a
+        // variance that is not positive: undetermined, not certain.
+        let pick = |c: f64, r: f64, model: f64| if c > 0.0 { c.max(r) + model * model } else { f64::NAN };
+        (
+            pick(classical.0, robust.0, model_spread.0),
+            pick(classical.1, robust.1, model_spread.1),
+        )
+    }));
+    let mut features = finish(profile, cfg, span, sst, cost, params, spread)?;
+    features.envelope = envelope;
+    Ok(features)
+}
+
+/// The period's and duty's variances by the sandwich `H^-1 S H^-1`, `H`
+/// the normal matrix (its inverse `inv`), `S` the Newey-West estimate of
+/// the residuals' covariance seen through the Jacobian, with Bartlett
+/// weights over lags up to two periods of rows.
+fn robust_variances(
+    problem: &Waveform<'_>,
+    params: &DVector<f64>,
+    residuals: &DVector<f64>,
+    inv: &DMatrix<f64>,
+    period: f64,
+) -> (f64, f64) {
+    let (n, m) = (problem.profile.rows.len(), params.len());
+    let mut jac = DMatrix::zeros(n, m);
+    lm::Problem::jacobian(problem, params, &mut jac);
+    // Scores: each row's gradient times its residual.
+    let mut scores = jac;
+    for (i, r) in residuals.iter().take(n).enumerate() {
+        scores.row_mut(i).scale_mut(*r);
+    }
+    let mut meat = scores.transpose() * &scores;
+    let lags = ((2.0 * period).ceil() as usize).clamp(1, n / 2);
+    for l in 1..=lags {
+        let w = 1.0 - l as f64 / (lags as f64 + 1.0);
+        let cross = scores.rows(l, n - l).transpose() * scores.rows(0, n - l);
+        meat += (&cross + cross.transpose()) * w;
+    }
+    let cov = inv * meat * inv;
+    (cov[(2, 2)].max(0.0), cov[(3, 3)].max(0.0))
 }
 
 /// Where a waveform's period and duty uncertainties come from.
 #[derive(Clone, Copy)]
 enum Spread {
-    /// The fit's `(J^T J)^-1` diagonal for period and duty (unit variance),
-    /// `None` where singular.
+    /// The fit's variances of period and duty, `None` where singular.
     Normal(Option<(f64, f64)>),
     /// The period's standard deviation (rows) from the crossings' spacing;
     /// the duty's is the bound a row's placing leaves.
@@ -775,13 +980,8 @@ fn finish(
         0.0
     };
     let rms = (cost / n as f64).sqrt();
-    // Samples are integers: their quantization (1/12 of a unit squared) is
-    // the least noise there is, so a perfect fit of a degenerate profile
-    // (one on-run seen, edges all at one sub-row phase) still reports the
-    // uncertainty its geometry leaves.
-    let var = (cost / (n as f64 - 5.0).max(1.0)).max(1.0 / 12.0);
     let (mut period_sigma, mut duty_sigma) = match spread {
-        Spread::Normal(Some((pp, dd))) => ((pp * var).sqrt(), (dd * var).sqrt()),
+        Spread::Normal(Some((pp, dd))) => (pp.sqrt(), dd.sqrt()),
         Spread::Normal(None) => (f64::INFINITY, f64::INFINITY),
         Spread::Crossings(sd) => (sd, f64::INFINITY),
     };
@@ -867,6 +1067,7 @@ fn finish(
         rows: n,
         rms,
         quality,
+        envelope: [0.0; ENVELOPE_TERMS],
     })
 }
 
@@ -972,8 +1173,10 @@ pub fn test_tone(
         })
         .collect();
     starts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let wave = Waveform::new(profile, cfg);
+    let shaped = wave.envelope.fitted;
     let h = Hypothesis {
-        wave: Waveform { profile, cfg },
+        wave,
         sigma,
         prior: [
             (period_rows, period_tolerance.max(1e-6)),
@@ -982,9 +1185,14 @@ pub fn test_tone(
     };
     let (mut best, mut best_prior, mut best_residuals) = (f64::INFINITY, 0.0, Vec::new());
     for &(_, off, amp, phase) in starts.iter().take(3) {
+        // The lamp's envelope is fitted with its tone, as in the free fit.
+        let mut start = vec![off, amp, period_rows, duty, phase];
+        if shaped {
+            start.extend(free.envelope);
+        }
         let s = lm::solve(
             &h,
-            DVector::from_vec(vec![off, amp, period_rows, duty, phase]),
+            DVector::from_vec(start),
             lm::Options {
                 max_iterations: 40,
                 relative_tolerance: 1e-8,
@@ -1008,13 +1216,15 @@ pub fn test_tone(
 /// Row residuals (sample units) of a region's free waveform: the reference
 /// every [`test_tone`] of that region is compared with.
 pub fn free_residuals(profile: &RowProfile, cfg: &StripeConfig, free: &StripeFeatures) -> Vec<f64> {
+    let envelope = Envelope::of(profile, cfg);
     profile
         .rows
         .iter()
         .zip(&profile.values)
         .map(|(&r, &v)| {
             let g = on_fraction(r, free.period_rows, free.duty, free.phase_rows, cfg.exposure_rows);
-            (free.off_level + (free.on_level - free.off_level) * g).min(cfg.ceiling) - v
+            let (w, _) = envelope.at(r, free.envelope);
+            (free.off_level + (free.on_level - free.off_level) * w * g).min(cfg.ceiling) - v
         })
         .collect()
 }
@@ -1091,7 +1301,7 @@ mod tests {
         ) {
             let profile = synth(period, duty, phase, exposure, 120, ceiling, amp);
             let cfg = StripeConfig { exposure_rows: exposure, ..cfg(ceiling) };
-            let wave = Waveform { profile: &profile, cfg: &cfg };
+            let wave = Waveform::new(&profile, &cfg);
             // Evaluated off the truth, so that the residuals are not zero.
             let p = DVector::from_vec(vec![off, amp * 0.9, period * 1.01, duty * 0.97, phase + 0.3]);
             let mut analytic = DMatrix::zeros(120, 5);

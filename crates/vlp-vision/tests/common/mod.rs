@@ -40,6 +40,7 @@ pub fn detector_config() -> DetectorConfig {
         min_period_rows: 8.0,
         max_period_rows: 40.0,
         keep_unstriped: false,
+        rectangles: false,
     }
 }
 

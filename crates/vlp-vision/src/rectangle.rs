@@ -1,0 +1,274 @@
+//! Rectangle fits to edge points: the outline of a panel or a linear
+//! fixture in the undistorted image.
+//!
+//! A lamp facing down and a camera looking up keep a rectangle a rectangle
+//! (up to the mount's small tilt). Its edge points come from the ends of
+//! lit rows, so a side parallel to the rows gives none: where two sides are
+//! nearly horizontal, their place is bounded only by the first and last lit
+//! rows, within a dark stripe. Those rows enter as weak bounds of that
+//! width, and the fit's covariance says how well the centre is then known.
+
+use nalgebra::{DMatrix, DVector, Vector2};
+use vlp_geom::lm;
+
+/// A rectangle fitted to edge points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RectangleFit {
+    /// Centre, in the points' coordinates.
+    pub centre: Vector2<f64>,
+    /// Half the length and half the width (`half[0] >= half[1]`).
+    pub half: [f64; 2],
+    /// The length axis from +x towards +y, radians in (-pi/2, pi/2].
+    pub angle: f64,
+    /// Standard deviations of the centre (x, y).
+    pub centre_sigma: Vector2<f64>,
+    /// RMS distance of the inliers from the outline.
+    pub rms: f64,
+    /// Points kept.
+    pub inliers: usize,
+}
+
+impl RectangleFit {
+    /// The four corners, counter-clockwise in the points' axes.
+    pub fn corners(&self) -> [Vector2<f64>; 4] {
+        let (c, s) = (self.angle.cos(), self.angle.sin());
+        let u = Vector2::new(c, s) * self.half[0];
+        let w = Vector2::new(-s, c) * self.half[1];
+        [
+            self.centre - u - w,
+            self.centre + u - w,
+            self.centre + u + w,
+            self.centre - u + w,
+        ]
+    }
+
+    /// The radius of the disk of the same area.
+    pub fn equal_area_radius(&self) -> f64 {
+        (4.0 * self.half[0] * self.half[1] / std::f64::consts::PI).sqrt()
+    }
+}
+
+/// Signed distance of `p` to the rectangle `(cx, cy, angle, a, b)`.
+fn signed_distance(p: Vector2<f64>, params: &[f64]) -> f64 {
+    let (cx, cy, angle, a, b) = (params[0], params[1], params[2], params[3], params[4]);
+    let (c, s) = (angle.cos(), angle.sin());
+    let d = p - Vector2::new(cx, cy);
+    let q = Vector2::new(
+        (c * d.x + s * d.y).abs() - a.abs(),
+        (-s * d.x + c * d.y).abs() - b.abs(),
+    );
+    Vector2::new(q.x.max(0.0), q.y.max(0.0)).norm() + q.x.max(q.y).min(0.0)
+}
+
+/// The lowest and highest y of the rectangle's corners.
+fn y_extent(params: &[f64]) -> (f64, f64) {
+    let (angle, a, b) = (params[2], params[3].abs(), params[4].abs());
+    let reach = (a * angle.sin()).abs() + (b * angle.cos()).abs();
+    (params[1] - reach, params[1] + reach)
+}
+
+struct Outline<'a> {
+    points: &'a [Vector2<f64>],
+    /// Where the outline's top and bottom are expected (half a dark stripe
+    /// beyond the first and last lit rows' outer edges), and the weight of
+    /// that expectation against one edge point's distance.
+    rows: (f64, f64, f64),
+}
+
+impl lm::Problem for Outline<'_> {
+    fn residual_count(&self) -> usize {
+        self.points.len() + 2
+    }
+    fn residuals(&self, p: &DVector<f64>, out: &mut DVector<f64>) {
+        let params = p.as_slice();
+        for (o, q) in out.iter_mut().zip(self.points) {
+            *o = signed_distance(*q, params);
+        }
+        let (top, bottom, weight) = self.rows;
+        let (lo, hi) = y_extent(params);
+        let n = self.points.len();
+        out[n] = (lo - top) * weight;
+        out[n + 1] = (hi - bottom) * weight;
+    }
+}
+
+/// Fits a rectangle to `points` (left and right ends of lit rows), the lit
+/// rows spanning `first_row..=last_row`, a dark stripe at most
+/// `dark_rows` tall; points more than `3 * max(rms, floor)` from the first
+/// fit are dropped and the fit repeated. `None` for fewer than 8 points or
+/// a fit that does not converge to a real rectangle.
+pub fn fit_rectangle(
+    points: &mut Vec<Vector2<f64>>,
+    first_row: f64,
+    last_row: f64,
+    dark_rows: f64,
+    floor: f64,
+) -> Option<RectangleFit> {
+    if points.len() < 8 {
+        return None;
+    }
+    let start = moments_start(points)?;
+    // The outline lies between the lit rows' outer edges and a dark
+    // stripe beyond them: uniform over that stripe, as a Gaussian of its
+    // mean and deviation, weighed against edge points of `floor` noise.
+    let stripe = dark_rows.max(1.0);
+    let weight = floor / (stripe / 12f64.sqrt());
+    let rows = (first_row - 0.5 - 0.5 * stripe, last_row + 0.5 + 0.5 * stripe, weight);
+    let mut fit = solve(points, rows, start)?;
+    let cut = 3.0 * fit.1.max(floor);
+    let before = points.len();
+    points.retain(|p| signed_distance(*p, fit.0.as_slice()).abs() <= cut);
+    if points.len() < 8 {
+        return None;
+    }
+    if points.len() < before {
+        fit = solve(points, rows, fit.0)?;
+    }
+    let (params, rms, cov) = fit;
+    let (mut a, mut b, mut angle) = (params[3].abs(), params[4].abs(), params[2]);
+    if b > a {
+        std::mem::swap(&mut a, &mut b);
+        angle += std::f64::consts::FRAC_PI_2;
+    }
+    // The length axis in (-pi/2, pi/2].
+    angle = -(std::f64::consts::FRAC_PI_2 - angle).rem_euclid(std::f64::consts::PI) + std::f64::consts::FRAC_PI_2;
+    if !(a.is_finite() && b > 0.5 && angle.is_finite()) {
+        return None;
+    }
+    let sigma = cov.map_or(Vector2::repeat(f64::INFINITY), |c| {
+        Vector2::new(c[(0, 0)].max(0.0).sqrt(), c[(1, 1)].max(0.0).sqrt())
+    });
+    Some(RectangleFit {
+        centre: Vector2::new(params[0], params[1]),
+        half: [a, b],
+        angle,
+        centre_sigma: sigma,
+        rms,
+        inliers: points.len(),
+    })
+}
+
+/// Parameters, RMS edge distance and the centre's covariance.
+type Solved = (DVector<f64>, f64, Option<DMatrix<f64>>);
+
+fn solve(points: &[Vector2<f64>], rows: (f64, f64, f64), start: DVector<f64>) -> Option<Solved> {
+    let problem = Outline { points, rows };
+    let sol = lm::solve(
+        &problem,
+        start,
+        lm::Options {
+            max_iterations: 60,
+            relative_tolerance: 1e-10,
+        },
+    );
+    if !sol.params.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let n = points.len();
+    let sse: f64 = sol.residuals.rows(0, n).iter().map(|r| r * r).sum();
+    let rms = (sse / n as f64).sqrt();
+    let var = (sse / (n as f64 - 5.0).max(1.0)).max(1e-4);
+    let cov = sol
+        .normal_inverse
+        .map(|inv| inv.fixed_view::<2, 2>(0, 0).into_owned() * var);
+    Some((sol.params, rms, cov.map(|c| DMatrix::from_fn(2, 2, |i, j| c[(i, j)]))))
+}
+
+/// A start from the points' second moments: their principal axis, and the
+/// extents along it and across it.
+fn moments_start(points: &[Vector2<f64>]) -> Option<DVector<f64>> {
+    let n = points.len() as f64;
+    let mean = points.iter().sum::<Vector2<f64>>() / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let d = p - mean;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let (c, s) = (angle.cos(), angle.sin());
+    let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
+    for p in points {
+        let d = p - mean;
+        let q = Vector2::new(c * d.x + s * d.y, -s * d.x + c * d.y);
+        lo = lo.inf(&q);
+        hi = hi.sup(&q);
+    }
+    let mid = (lo + hi) / 2.0;
+    let centre = mean + Vector2::new(c * mid.x - s * mid.y, s * mid.x + c * mid.y);
+    let half = (hi - lo) / 2.0;
+    (half.x.is_finite() && half.y.is_finite())
+        .then(|| DVector::from_vec(vec![centre.x, centre.y, angle, half.x.max(1.0), half.y.max(1.0)]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The ends of the rows `rows` of a filled rectangle.
+    fn row_ends(fit: &RectangleFit, rows: impl Iterator<Item = f64>) -> Vec<Vector2<f64>> {
+        let corners = fit.corners();
+        let mut out = Vec::new();
+        for y in rows {
+            let mut xs = Vec::new();
+            for k in 0..4 {
+                let (p, q) = (corners[k], corners[(k + 1) % 4]);
+                if (p.y - y) * (q.y - y) < 0.0 {
+                    xs.push(p.x + (q.x - p.x) * (y - p.y) / (q.y - p.y));
+                }
+            }
+            if xs.len() == 2 {
+                out.push(Vector2::new(xs[0].min(xs[1]), y));
+                out.push(Vector2::new(xs[0].max(xs[1]), y));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_tilted_rectangle_is_found_from_its_lit_rows() {
+        let truth = RectangleFit {
+            centre: Vector2::new(400.3, 300.7),
+            half: [120.0, 20.0],
+            angle: 0.4,
+            centre_sigma: Vector2::zeros(),
+            rms: 0.0,
+            inliers: 0,
+        };
+        // Lit stripes: 10 rows on, 8 off.
+        let rows = (0..800).map(f64::from).filter(|y| (y.rem_euclid(18.0)) < 10.0);
+        let mut pts = row_ends(&truth, rows);
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), p| (l.min(p.y), h.max(p.y)));
+        let fit = fit_rectangle(&mut pts, lo, hi, 8.0, 0.3).unwrap();
+        // Exact edge points fix it; the soft row bounds move it by little.
+        assert!((fit.centre - truth.centre).norm() < 0.02, "{fit:?}");
+        assert!(
+            (fit.half[0] - 120.0).abs() < 0.05 && (fit.half[1] - 20.0).abs() < 0.05,
+            "{fit:?}"
+        );
+        assert!((fit.angle - 0.4).abs() < 1e-3, "{}", fit.angle);
+        assert!(fit.rms < 0.02, "{fit:?}");
+    }
+
+    #[test]
+    fn a_level_rectangle_s_height_is_only_bounded_by_its_lit_rows() {
+        let truth = RectangleFit {
+            centre: Vector2::new(200.0, 150.0),
+            half: [60.0, 30.0],
+            angle: 0.0,
+            centre_sigma: Vector2::zeros(),
+            rms: 0.0,
+            inliers: 0,
+        };
+        let rows = (121..=179).map(f64::from);
+        let mut pts = row_ends(&truth, rows);
+        let fit = fit_rectangle(&mut pts, 121.0, 179.0, 12.0, 0.3).unwrap();
+        assert!((fit.centre.x - 200.0).abs() < 1e-3, "{fit:?}");
+        assert!((fit.centre.y - 150.0).abs() < 1.0, "{fit:?}");
+        // Left and right edges fix x well; y rests on the soft bounds.
+        assert!(fit.centre_sigma.y > 5.0 * fit.centre_sigma.x, "{:?}", fit.centre_sigma);
+    }
+}
