@@ -30,12 +30,18 @@ pub struct Args {
     /// Labelled recordings to learn from as well: folders with `truth.jsonl` (the simulator's format) and the images it names.
     #[arg(long, value_name = "DIR")]
     recording: Vec<PathBuf>,
-    /// A lamp's frequency may be off its nominal value by this fraction (oscillator tolerance).
-    #[arg(long, value_name = "FRACTION", default_value_t = 0.005)]
-    frequency_tolerance: f64,
-    /// A lamp's duty may be off its nominal value by this much.
-    #[arg(long, value_name = "DUTY", default_value_t = 0.02)]
-    duty_tolerance: f64,
+    /// A lamp's frequency may be off its nominal value by this fraction (default: the map's `[tolerance]`).
+    #[arg(long, value_name = "FRACTION")]
+    frequency_tolerance: Option<f64>,
+    /// A lamp's duty may be off its nominal value by this much (default: the map's `[tolerance]`).
+    #[arg(long, value_name = "DUTY")]
+    duty_tolerance: Option<f64>,
+    /// How the simulated lamps shine, one drawn per window: flat, diffuse, led-array, panel (comma-separated).
+    #[arg(long, value_name = "PROFILE,...", default_value = "flat", value_delimiter = ',')]
+    profiles: Vec<vlp_sim::RadianceProfile>,
+    /// Range of the simulated lens's defocus blur, pixels: MAX or MIN,MAX.
+    #[arg(long, value_name = "[MIN,]MAX", default_value = "0")]
+    defocus: String,
     /// Least share of the trees that must agree on a lamp.
     #[arg(long, value_name = "SHARE", default_value_t = 0.7)]
     min_votes: f64,
@@ -48,6 +54,20 @@ pub struct Args {
     /// Worker threads (default: all cores).
     #[arg(short, long)]
     jobs: Option<usize>,
+}
+
+/// `MAX` (from 0) or `MIN,MAX` pixels.
+fn parse_defocus(text: &str) -> Result<[f64; 2]> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v >= 0.0))
+        .collect::<Option<_>>()
+        .with_context(|| format!("--defocus {text}: not pixels >= 0"))?;
+    match values.as_slice() {
+        [max] => Ok([0.0, *max]),
+        [min, max] if min <= max => Ok([*min, *max]),
+        _ => bail!("--defocus {text}: give MAX or MIN,MAX"),
+    }
 }
 
 /// `Z` (then Z +- 0.05 m) or `MIN,MAX`.
@@ -130,6 +150,18 @@ pub fn run(args: &Args) -> Result<()> {
         .num_threads(args.jobs.unwrap_or(0))
         .build()
         .context("cannot start worker threads")?;
+    // The map says how far its lamps' real tones may stray: the model
+    // learns that spread unless told another.
+    let frequency_tolerance = args.frequency_tolerance.unwrap_or(map.tolerance().frequency);
+    let duty_tolerance = args.duty_tolerance.unwrap_or(map.tolerance().duty);
+    for (flag, v) in [
+        ("--frequency-tolerance", frequency_tolerance),
+        ("--duty-tolerance", duty_tolerance),
+    ] {
+        if !(v.is_finite() && (0.0..0.5).contains(&v)) {
+            bail!("{flag} {v}: out of range [0, 0.5)");
+        }
+    }
     let start = Instant::now();
     let mut samples = Vec::new();
     let mut stats = SampleStats::default();
@@ -138,8 +170,10 @@ pub fn run(args: &Args) -> Result<()> {
         let mut cfg = SampleConfig::at_height(0.0);
         cfg.camera_height_m = height;
         cfg.samples_per_lamp = args.samples;
-        cfg.frequency_tolerance = args.frequency_tolerance;
-        cfg.duty_tolerance = args.duty_tolerance;
+        cfg.frequency_tolerance = frequency_tolerance;
+        cfg.duty_tolerance = duty_tolerance;
+        cfg.profiles = args.profiles.clone();
+        cfg.defocus_px = parse_defocus(&args.defocus)?;
         cfg.seed = args.seed;
         eprintln!(
             "vlp train: rendering {} windows of {} lamps (camera at {:.2}-{:.2} m)...",
@@ -151,7 +185,7 @@ pub fn run(args: &Args) -> Result<()> {
         let (s, st) = pool.install(|| simulate_samples(&map, &camera, &cfg))?;
         sources.push(format!(
             "simulated: {} windows per lamp, camera at {:.2}-{:.2} m, tones +-{} / +-{}, seed {}",
-            args.samples, height[0], height[1], args.frequency_tolerance, args.duty_tolerance, args.seed
+            args.samples, height[0], height[1], frequency_tolerance, duty_tolerance, args.seed
         ));
         samples.extend(s);
         stats = st;
@@ -170,8 +204,8 @@ pub fn run(args: &Args) -> Result<()> {
         trees: args.trees,
         seed: args.seed,
         settings: ModelSettings {
-            frequency_tolerance: args.frequency_tolerance.max(1e-4),
-            duty_tolerance: args.duty_tolerance.max(1e-3),
+            frequency_tolerance: frequency_tolerance.max(1e-4),
+            duty_tolerance: duty_tolerance.max(1e-3),
             min_votes: args.min_votes,
             ..ModelSettings::default()
         },

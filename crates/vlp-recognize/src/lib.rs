@@ -6,18 +6,20 @@
 //!
 //! The [`LedClassifier`] trait is the seam between recognisers; this crate
 //! has the seed's proximity method ([`Proximity`]): the nearest lamp of the
-//! map in (frequency, duty) space. Each lamp has a gate: its tolerance
-//! (oscillator drift, the camera's line-time error), shrunk to at most half
-//! the way to its nearest neighbour in the map so that no two gates
-//! overlap, widened by the measurement's own uncertainty. A region outside
-//! every gate, or inside two (its measurement too uncertain to tell the
-//! lamps apart), is unknown: never forced onto a lamp.
+//! map in (frequency, duty) space. Each lamp has a gate: its tolerance band
+//! from the map (`[tolerance]` or the lamp's own: how far its driver's real
+//! tone may be from the nominal one), shrunk where it would overlap a
+//! neighbour's band (a commissioning error that `vlp lamps check` reports)
+//! until the two only touch, and widened by the measurement's own
+//! uncertainty. A region outside every gate, or inside two (its
+//! measurement too uncertain to tell the lamps apart), is unknown: never
+//! forced onto a lamp.
 //!
 //! [`Trained`] is the learned recogniser (issue 5): bagged decision trees
 //! over the features of [`features`], trained for one map and camera
 //! ([`TrainedModel::fit`]), with the same refusal rules.
 
-use vlp_core::{CameraInfo, LampMap};
+use vlp_core::{CameraInfo, LampMap, Tolerance};
 use vlp_vision::LampRegion;
 
 pub mod code;
@@ -57,14 +59,10 @@ pub trait LedClassifier: Send + Sync {
     fn name(&self) -> &'static str;
 }
 
-/// Gate widths of the proximity recogniser.
+/// Gate widths of the proximity recogniser (the tolerances themselves are
+/// the map's).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProximityConfig {
-    /// A lamp's frequency may be off its nominal value by this fraction
-    /// (oscillator tolerance and drift, and the camera's line-time error).
-    pub frequency_tolerance: f64,
-    /// A lamp's duty may be off its nominal value by this much.
-    pub duty_tolerance: f64,
     /// Measurement standard deviations added to each gate.
     pub sigmas: f64,
     /// When the features leave two or more lamps possible, each lamp's
@@ -80,8 +78,6 @@ pub struct ProximityConfig {
 impl Default for ProximityConfig {
     fn default() -> Self {
         Self {
-            frequency_tolerance: 0.01,
-            duty_tolerance: 0.04,
             sigmas: 3.0,
             accept_chi2: 16.0,
             decision_chi2: 16.0,
@@ -99,13 +95,23 @@ pub struct ConfigError {
     pub value: f64,
 }
 
+/// One tone lamp's gate.
+#[derive(Debug, Clone, Copy)]
+struct Gate {
+    id: u16,
+    frequency_hz: f64,
+    duty: f64,
+    /// The lamp's tolerance band, shrunk where it would overlap another's.
+    tolerance: Tolerance,
+}
+
 /// The seed's proximity method.
 #[derive(Debug, Clone)]
 pub struct Proximity {
     cfg: ProximityConfig,
     line_time_s: f64,
-    /// (id, frequency, duty, gate scale in 0..=1).
-    tones: Vec<(u16, f64, f64, f64)>,
+    /// The tone lamps and their gates.
+    tones: Vec<Gate>,
     /// Coded lamps: (id, rows per chip, bits).
     codes: Vec<(u16, f64, u32)>,
 }
@@ -114,8 +120,6 @@ impl Proximity {
     /// A recogniser for the map's tone lamps seen by `camera`.
     pub fn new(map: &LampMap, camera: &CameraInfo, cfg: ProximityConfig) -> Result<Self, ConfigError> {
         for (field, v) in [
-            ("frequency_tolerance", cfg.frequency_tolerance),
-            ("duty_tolerance", cfg.duty_tolerance),
             ("sigmas", cfg.sigmas),
             ("accept_chi2", cfg.accept_chi2),
             ("decision_chi2", cfg.decision_chi2),
@@ -124,10 +128,10 @@ impl Proximity {
                 return Err(ConfigError { field, value: v });
             }
         }
-        let nominal: Vec<(u16, f64, f64)> = map
+        let nominal: Vec<(u16, f64, f64, Tolerance)> = map
             .lamps()
             .iter()
-            .filter_map(|l| l.tone_params().map(|(f, d)| (l.id, f, d)))
+            .filter_map(|l| l.tone_params().map(|(f, d)| (l.id, f, d, map.tolerance_of(l))))
             .collect();
         let codes = map
             .lamps()
@@ -139,13 +143,25 @@ impl Proximity {
             .collect();
         let tones = nominal
             .iter()
-            .map(|&(id, f, d)| {
-                let nearest = nominal
+            .map(|&(id, f, d, t)| {
+                // Two bands overlap where both their frequency and their duty
+                // intervals do; scaled by `s`, they would just touch.
+                let scale = nominal
                     .iter()
                     .filter(|o| o.0 != id)
-                    .map(|&(_, g, e)| ((f - g) / (cfg.frequency_tolerance * f)).hypot((d - e) / cfg.duty_tolerance))
-                    .fold(f64::INFINITY, f64::min);
-                (id, f, d, (0.5 * nearest).min(1.0))
+                    .map(|&(_, g, e, u)| {
+                        ((f - g).abs() / (t.frequency * f + u.frequency * g)).max((d - e).abs() / (t.duty + u.duty))
+                    })
+                    .fold(1.0, f64::min);
+                Gate {
+                    id,
+                    frequency_hz: f,
+                    duty: d,
+                    tolerance: Tolerance {
+                        frequency: scale * t.frequency,
+                        duty: scale * t.duty,
+                    },
+                }
             })
             .collect();
         Ok(Self {
@@ -190,12 +206,11 @@ impl Proximity {
     }
 
     /// Normalized distance of a measured tone to a lamp's: 1 at the edge
-    /// of the lamp's gate.
-    fn distance(&self, f: f64, f_sigma: f64, d: f64, d_sigma: f64, lamp: (f64, f64, f64)) -> f64 {
-        let (lf, ld, scale) = lamp;
-        let gf = scale * self.cfg.frequency_tolerance * lf + self.cfg.sigmas * f_sigma;
-        let gd = scale * self.cfg.duty_tolerance + self.cfg.sigmas * d_sigma;
-        ((f - lf) / gf).hypot((d - ld) / gd)
+    /// of the lamp's gate (its band widened by the measurement's sigmas).
+    fn distance(&self, f: f64, f_sigma: f64, d: f64, d_sigma: f64, gate: &Gate) -> f64 {
+        let gf = gate.tolerance.frequency * gate.frequency_hz + self.cfg.sigmas * f_sigma;
+        let gd = gate.tolerance.duty + self.cfg.sigmas * d_sigma;
+        ((f - gate.frequency_hz).abs() / gf).max((d - gate.duty).abs() / gd)
     }
 }
 
@@ -207,18 +222,18 @@ impl Proximity {
     fn test_candidates(&self, region: &LampRegion, candidates: &[u16], tone: &str) -> Recognition {
         let mut tested: Vec<(vlp_vision::ToneTest, u16)> = Vec::new();
         for &id in candidates.iter().take(MAX_TESTED) {
-            let Some(&(_, f, d, scale)) = self.tones.iter().find(|t| t.0 == id) else {
+            let Some(gate) = self.tones.iter().find(|t| t.id == id) else {
                 continue;
             };
-            let period = 1.0 / (f * self.line_time_s);
+            let period = 1.0 / (gate.frequency_hz * self.line_time_s);
             let t = vlp_vision::test_tone(
                 &region.profile,
                 &region.stripe_config,
                 &region.stripes,
                 period,
-                scale * self.cfg.frequency_tolerance * period,
-                d,
-                scale * self.cfg.duty_tolerance,
+                gate.tolerance.frequency * period,
+                gate.duty,
+                gate.tolerance.duty,
             );
             tested.push((t, id));
         }
@@ -309,7 +324,7 @@ impl Proximity {
         let mut ranked: Vec<(f64, u16)> = self
             .tones
             .iter()
-            .map(|&(id, lf, ld, scale)| (self.distance(f, fs, s.duty, s.duty_sigma, (lf, ld, scale)), id))
+            .map(|g| (self.distance(f, fs, s.duty, s.duty_sigma, g), g.id))
             .filter(|(d, _)| d.is_finite())
             .collect();
         ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -454,6 +469,64 @@ mod tests {
         // A measurement too uncertain to tell them apart is not forced.
         assert!(matches!(
             p.classify(&region(3000.5, 0.35, 0.5)),
+            Recognition::Unknown { .. }
+        ));
+    }
+
+    #[test]
+    fn a_lamp_is_named_anywhere_in_its_own_band_and_only_there() {
+        // A driver 5 % fast: outside the default band of 1 %, inside a
+        // lamp's own 6 %; at the band's corner in frequency and duty too.
+        let mut lamps = map().lamps().to_vec();
+        let default = Proximity::new(&map(), &camera(), ProximityConfig::default()).unwrap();
+        assert!(matches!(
+            default.classify(&region(2100.0, 0.5, 0.01)),
+            Recognition::Unknown { .. }
+        ));
+        lamps[0].frequency_tolerance = Some(0.06);
+        lamps[0].duty_tolerance = Some(0.08);
+        let own = Proximity::new(&LampMap::new(lamps).unwrap(), &camera(), ProximityConfig::default()).unwrap();
+        for (f, d) in [(2100.0, 0.5), (1890.0, 0.43), (2110.0, 0.575)] {
+            assert!(
+                matches!(own.classify(&region(f, d, 0.01)), Recognition::Lamp { id: 1, .. }),
+                "{f} {d}"
+            );
+        }
+        assert!(matches!(
+            own.classify(&region(2150.0, 0.5, 0.01)),
+            Recognition::Unknown { .. }
+        ));
+    }
+
+    #[test]
+    fn overlapping_bands_are_shrunk_until_they_touch() {
+        // Two lamps 2 % apart with bands of 3 % each (a commissioning
+        // error): each gate is shrunk to a third, to 1 %, so that they only
+        // touch, halfway.
+        let wide = LampMap::with_tolerance(
+            vec![
+                Lamp::tone(1, [0.0; 3], 0.15, 2000.0, 0.5),
+                Lamp::tone(2, [1.0, 0.0, 0.0], 0.15, 2040.0, 0.5),
+            ],
+            Tolerance {
+                frequency: 0.03,
+                duty: 0.04,
+            },
+        )
+        .unwrap();
+        let p = Proximity::new(&wide, &camera(), ProximityConfig::default()).unwrap();
+        assert!(matches!(
+            p.classify(&region(2003.0, 0.5, 0.001)),
+            Recognition::Lamp { id: 1, .. }
+        ));
+        // In both unshrunk bands, in lamp 2's gate only.
+        assert!(matches!(
+            p.classify(&region(2030.0, 0.5, 0.001)),
+            Recognition::Lamp { id: 2, .. }
+        ));
+        // In lamp 1's band, outside its gate.
+        assert!(matches!(
+            p.classify(&region(1975.0, 0.5, 0.001)),
             Recognition::Unknown { .. }
         ));
     }

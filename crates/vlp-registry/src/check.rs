@@ -21,8 +21,8 @@ pub enum Severity {
 pub struct Finding {
     /// How bad.
     pub severity: Severity,
-    /// A short machine-readable kind (`confusable`, `merge`, `band`,
-    /// `hazard`, `firmware`, `commissioning`).
+    /// A short machine-readable kind (`confusable`, `tolerance`, `merge`,
+    /// `band`, `hazard`, `firmware`, `commissioning`).
     pub kind: &'static str,
     /// The lamps concerned (ids).
     pub lamps: Vec<u16>,
@@ -135,7 +135,7 @@ pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
     }
     for (i, a) in lamps.iter().enumerate() {
         for b in &lamps[i + 1..] {
-            pair(a, b, v, &mut out);
+            pair(map, a, b, v, &mut out);
         }
     }
     for h in &cfg.hazards {
@@ -168,11 +168,36 @@ pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
     out
 }
 
-fn pair(a: &Lamp, b: &Lamp, v: &Viewing, out: &mut Vec<Finding>) {
+fn pair(map: &LampMap, a: &Lamp, b: &Lamp, v: &Viewing, out: &mut Vec<Finding>) {
     let s = (a.position[0] - b.position[0]).hypot(a.position[1] - b.position[1]);
     let z = a.position[2].max(b.position[2]);
     if s > v.covisible_distance(z) {
         return;
+    }
+    if map.bands_overlap(a, b)
+        && let (Some(ta), Some(tb)) = (a.tone_params(), b.tone_params())
+    {
+        let (ua, ub) = (map.tolerance_of(a), map.tolerance_of(b));
+        out.push(Finding {
+            severity: Severity::Error,
+            kind: "tolerance",
+            lamps: vec![a.id, b.id],
+            message: format!(
+                "lamps {} and {} can be in one frame ({s:.2} m apart) and their tolerance bands overlap: \
+                 {} Hz +-{:.1} % duty {} +-{} against {} Hz +-{:.1} % duty {} +-{} \
+                 (a real tone of one could be the other's: narrow the tolerances or change a tone)",
+                a.id,
+                b.id,
+                ta.0,
+                100.0 * ua.frequency,
+                ta.1,
+                ua.duty,
+                tb.0,
+                100.0 * ub.frequency,
+                tb.1,
+                ub.duty
+            ),
+        });
     }
     let rows = v
         .rows_spanned(a.diameter, a.position[2])

@@ -5,12 +5,14 @@
 //!
 //! The candidates are a grid in (frequency, duty) whose neighbours are
 //! exactly separable for the smallest lamp image of the plant (see
-//! [`Viewing::separation`]); lamps are then coloured greedily, the most
+//! [`Viewing::separation`]); two tones are apart when the camera tells
+//! them apart and their tolerance bands do not overlap. Lamps are then
+//! coloured greedily, the most
 //! constrained first (most already-toned lamps in view, then most lamps in
 //! view), each taking the free tone farthest from the tones it can be seen
 //! with, and on ties the one farthest from every tone given so far.
 
-use vlp_core::{Lamp, LampMap};
+use vlp_core::{Lamp, LampMap, Tolerance};
 
 use crate::Viewing;
 use crate::check::duty_range;
@@ -29,6 +31,9 @@ pub struct PlanConfig {
     /// Highest frequency used as a fraction of the camera's band limit
     /// (1/(4 line_time)), below 1 to keep stripes clear of 4 rows.
     pub band_fraction: f64,
+    /// How far the lamps' real tones may stray from the planned ones: lamps
+    /// in one frame get tones whose tolerance bands do not overlap.
+    pub tolerance: Tolerance,
 }
 
 impl PlanConfig {
@@ -41,6 +46,7 @@ impl PlanConfig {
             first_id: 1,
             min_frequency_hz: 1000.0,
             band_fraction: 0.9,
+            tolerance: Tolerance::DEFAULT,
         }
     }
 }
@@ -129,6 +135,12 @@ pub fn plan(positions: &[[f64; 3]], cfg: &PlanConfig) -> Result<(LampMap, PlanRe
                 .collect()
         })
         .collect();
+    // Told apart by the camera, and their bands apart (1 where they touch).
+    let tol = cfg.tolerance;
+    let separation = |a: (f64, f64), b: (f64, f64)| {
+        let bands = ((a.0 - b.0).abs() / (tol.frequency * (a.0 + b.0))).max((a.1 - b.1).abs() / (2.0 * tol.duty));
+        v.separation(a, b, rows).min(bands)
+    };
     let mut assigned: Vec<Option<usize>> = vec![None; n];
     let mut used = vec![false; tones.len()];
     let mut min_covisible = f64::INFINITY;
@@ -147,12 +159,12 @@ pub fn plan(positions: &[[f64; 3]], cfg: &PlanConfig) -> Result<(LampMap, PlanRe
             }
             let near = covisible[i]
                 .iter()
-                .filter_map(|&j| assigned[j].map(|kj| v.separation(t, tones[kj], rows)))
+                .filter_map(|&j| assigned[j].map(|kj| separation(t, tones[kj])))
                 .fold(f64::INFINITY, f64::min);
             let all = assigned
                 .iter()
                 .flatten()
-                .map(|&kj| v.separation(t, tones[kj], rows))
+                .map(|&kj| separation(t, tones[kj]))
                 .fold(f64::INFINITY, f64::min);
             // Far from the lamps in view (capped: beyond 3 thresholds no
             // better), then from every tone.
@@ -190,7 +202,7 @@ pub fn plan(positions: &[[f64; 3]], cfg: &PlanConfig) -> Result<(LampMap, PlanRe
             l
         })
         .collect();
-    let map = LampMap::new(lamps).map_err(|e| PlanError::Invalid(e.to_string()))?;
+    let map = LampMap::with_tolerance(lamps, cfg.tolerance).map_err(|e| PlanError::Invalid(e.to_string()))?;
     Ok((
         map,
         PlanReport {
