@@ -1,6 +1,7 @@
 //! `vlp eval`: scores positioning results against a scenario's truth, with
 //! a report and the seed's plots.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -40,6 +41,9 @@ pub struct ScenarioFiles {
     pub dir: PathBuf,
     pub truth: Vec<FrameTruth>,
     pub frame_size: Option<(u32, u32)>,
+    /// Each lamp's true tone, from the folder's `scenario.toml` (empty
+    /// without one).
+    pub true_tones: HashMap<u16, (f64, f64)>,
 }
 
 pub fn load_truth(path: &Path) -> Result<ScenarioFiles> {
@@ -59,7 +63,26 @@ pub fn load_truth(path: &Path) -> Result<ScenarioFiles> {
     let frame_size = CameraInfo::load(dir.join("camera.yaml"))
         .ok()
         .map(|c| (c.width, c.height));
-    Ok(ScenarioFiles { dir, truth, frame_size })
+    // The real tones are the simulator's to know: the scenario that made
+    // the folder regenerates them.
+    let true_tones = vlp_sim::ScenarioSpec::load(dir.join("scenario.toml"))
+        .and_then(|spec| spec.resolve())
+        .map(|s| {
+            s.spec
+                .map
+                .lamps()
+                .iter()
+                .zip(&s.true_tones)
+                .map(|(l, &t)| (l.id, t))
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok(ScenarioFiles {
+        dir,
+        truth,
+        frame_size,
+        true_tones,
+    })
 }
 
 /// A located frame as `vlp eval` scores it.
@@ -76,6 +99,12 @@ pub fn located_frame(image: String, outcome: &Result<Located, String>, time_s: O
                     id: l.id,
                     u: l.centre_px.x,
                     v: l.centre_px.y,
+                    tone: Some(vlp_eval::ToneReading {
+                        frequency_hz: l.tone.frequency_hz,
+                        frequency_sigma_hz: l.tone.frequency_sigma_hz,
+                        duty: l.tone.duty,
+                        duty_sigma: l.tone.duty_sigma,
+                    }),
                 })
                 .collect(),
             unknown: loc.unknown.iter().map(|u| (u.centre_px.x, u.centre_px.y)).collect(),
@@ -142,9 +171,10 @@ pub fn run(args: &Args) -> Result<()> {
         };
         let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
         let results = vlp_eval::parse_results(&text, &file)?;
-        scores.push(
-            vlp_eval::score(&label, &sc.truth, &results, sc.frame_size).with_context(|| file.display().to_string())?,
-        );
+        let mut score =
+            vlp_eval::score(&label, &sc.truth, &results, sc.frame_size).with_context(|| file.display().to_string())?;
+        score.readings = vlp_eval::lamp_readings(&sc.truth, &results, &sc.true_tones);
+        scores.push(score);
     }
     if args.located.is_empty() {
         let map_path = args.map.clone().unwrap_or_else(|| sc.dir.join("map.toml"));
@@ -197,7 +227,9 @@ pub fn run(args: &Args) -> Result<()> {
                 start.elapsed().as_secs_f64(),
                 pool.current_num_threads()
             );
-            scores.push(vlp_eval::score(label, &sc.truth, &results, sc.frame_size)?);
+            let mut score = vlp_eval::score(label, &sc.truth, &results, sc.frame_size)?;
+            score.readings = vlp_eval::lamp_readings(&sc.truth, &results, &sc.true_tones);
+            scores.push(score);
         }
     } else if args.model.is_some() {
         bail!("--model is for running the pipeline; with --located the results are scored as they are");

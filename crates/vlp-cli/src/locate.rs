@@ -191,7 +191,13 @@ pub(crate) fn add_hazards(line: &mut Value, map: &vlp_core::LampMap, loc: &Locat
 
 pub(crate) fn success_line(image: &str, loc: &Located) -> Value {
     let p = &loc.pose;
-    let point = |l: &vlp_pipeline::RecognisedLed| json!({"id": l.id, "u": l.centre_px.x, "v": l.centre_px.y});
+    // The tone each lamp's stripes read: what `vlp lamps measure` and a
+    // commissioning engineer look at.
+    let point = |l: &vlp_pipeline::RecognisedLed| {
+        json!({"id": l.id, "u": l.centre_px.x, "v": l.centre_px.y,
+               "frequency": l.tone.frequency_hz, "frequency_sigma": l.tone.frequency_sigma_hz,
+               "duty": l.tone.duty, "duty_sigma": l.tone.duty_sigma})
+    };
     let leds: Vec<Value> = loc.leds.iter().map(point).collect();
     let cov = p.covariance_xy_yaw();
     let covariance: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| cov[(i, j)]).collect()).collect();

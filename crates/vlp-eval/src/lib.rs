@@ -48,6 +48,53 @@ pub struct LedPoint {
     pub u: f64,
     /// Image point, distorted pixels.
     pub v: f64,
+    /// The tone its stripes read, where the result gives it.
+    pub tone: Option<ToneReading>,
+}
+
+/// A lamp's tone as a result reads it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ToneReading {
+    /// Hertz.
+    pub frequency_hz: f64,
+    /// Standard deviation, hertz.
+    pub frequency_sigma_hz: f64,
+    /// On fraction.
+    pub duty: f64,
+    /// Standard deviation of the duty.
+    pub duty_sigma: f64,
+}
+
+/// How well the identified lamps' own readings match the truth: their
+/// image points and, where the true tones are known, their tones.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LampReadings {
+    /// Identified whole lamps read.
+    pub lamps: usize,
+    /// Mean of (measured - true) image point, pixels `[du, dv]`: the
+    /// centre's bias.
+    pub centre_bias_px: [f64; 2],
+    /// RMS distance of the measured point from the true one, pixels.
+    pub centre_rms_px: f64,
+    /// Lamps whose tone was compared with its true one.
+    pub toned: usize,
+    /// Mean relative frequency error, `(f - f_true) / f_true`.
+    pub frequency_bias: f64,
+    /// RMS relative frequency error.
+    pub frequency_rms: f64,
+    /// Mean duty error.
+    pub duty_bias: f64,
+    /// RMS duty error.
+    pub duty_rms: f64,
+    /// Fraction of lamps whose true frequency and duty are both within 3
+    /// of their reported sigmas.
+    pub within_3_sigma: f64,
+    /// Fraction whose true frequency is within 3 of its sigmas.
+    pub frequency_within_3_sigma: f64,
+    /// Fraction whose true duty is within 3 of its sigmas.
+    pub duty_within_3_sigma: f64,
+    /// The same, lamp by lamp (by id; `per_lamp` of each is empty).
+    pub per_lamp: Vec<(u16, LampReadings)>,
 }
 
 /// One frame's positioning result (a line of `vlp locate`).
@@ -103,8 +150,22 @@ pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalE
                     .as_u64()
                     .and_then(|id| u16::try_from(id).ok())
                     .ok_or_else(|| err("a lamp without an integer `id`".into()))?;
+                let tone = match (
+                    l["frequency"].as_f64(),
+                    l["frequency_sigma"].as_f64(),
+                    l["duty"].as_f64(),
+                    l["duty_sigma"].as_f64(),
+                ) {
+                    (Some(frequency_hz), Some(frequency_sigma_hz), Some(duty), Some(duty_sigma)) => Some(ToneReading {
+                        frequency_hz,
+                        frequency_sigma_hz,
+                        duty,
+                        duty_sigma,
+                    }),
+                    _ => None,
+                };
                 match (l["u"].as_f64(), l["v"].as_f64()) {
-                    (Some(u), Some(vv)) => leds.push(LedPoint { id, u, v: vv }),
+                    (Some(u), Some(vv)) => leds.push(LedPoint { id, u, v: vv, tone }),
                     _ => return Err(err(format!("lamp {id} without `u` and `v`"))),
                 }
             }
@@ -252,6 +313,10 @@ pub struct Score {
     pub time_ms: Option<Stats>,
     /// The reasons frames were not located, with their counts, most common first.
     pub failures: Vec<(String, usize)>,
+    /// The identified lamps' image points and tones against the truth
+    /// ([`lamp_readings`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub readings: Option<LampReadings>,
     /// Each located frame.
     #[serde(skip)]
     pub per_frame: Vec<FrameScore>,
@@ -397,8 +462,77 @@ pub fn score(
         z_error_mm: Stats::of(&z_errors).map(|s| s.scaled(1e3)),
         time_ms: Stats::of(&times),
         failures,
+        readings: None,
         per_frame,
     })
+}
+
+/// The readings of the whole lamps that results identified (right id, the
+/// point within [`ID_TOLERANCE_PX`] of the truth's), against the truth's
+/// image points and, where `true_tones` gives them (id to true frequency
+/// and duty), the lamps' real tones. `None` without such a lamp.
+pub fn lamp_readings(
+    truth: &[FrameTruth],
+    results: &[LocatedFrame],
+    true_tones: &HashMap<u16, (f64, f64)>,
+) -> Option<LampReadings> {
+    let by_image: HashMap<&str, usize> = truth.iter().enumerate().map(|(i, t)| (t.image.as_str(), i)).collect();
+    // Per lamp: (du, dv, d, tone errors (f, duty, both within 3 sigma)).
+    type Reading = (f64, f64, f64, Option<(f64, f64, bool, bool)>);
+    let mut by_lamp: std::collections::BTreeMap<u16, Vec<Reading>> = std::collections::BTreeMap::new();
+    for r in results {
+        let Some(t) = match_truth(&r.image, &by_image).map(|i| &truth[i]) else {
+            continue;
+        };
+        for led in &r.leds {
+            let Some((l, d)) = vlp_core::nearest_led(&t.leds, led.u, led.v) else {
+                continue;
+            };
+            if l.id != led.id || d >= ID_TOLERANCE_PX || !l.complete {
+                continue;
+            }
+            let tone = match (led.tone, true_tones.get(&l.id)) {
+                (Some(tone), Some(&(f, duty))) if duty.is_finite() => {
+                    let ok_f = (tone.frequency_hz - f).abs() <= 3.0 * tone.frequency_sigma_hz;
+                    let ok_d = (tone.duty - duty).abs() <= 3.0 * tone.duty_sigma;
+                    Some(((tone.frequency_hz - f) / f, tone.duty - duty, ok_f, ok_d))
+                }
+                _ => None,
+            };
+            by_lamp
+                .entry(l.id)
+                .or_default()
+                .push((led.u - l.u, led.v - l.v, d, tone));
+        }
+    }
+    let summary = |readings: &[Reading], per_lamp: Vec<(u16, LampReadings)>| {
+        let n = readings.len() as f64;
+        let tones: Vec<(f64, f64, bool, bool)> = readings.iter().filter_map(|r| r.3).collect();
+        let m = tones.len().max(1) as f64;
+        LampReadings {
+            lamps: readings.len(),
+            centre_bias_px: [
+                readings.iter().map(|r| r.0).sum::<f64>() / n,
+                readings.iter().map(|r| r.1).sum::<f64>() / n,
+            ],
+            centre_rms_px: (readings.iter().map(|r| r.2 * r.2).sum::<f64>() / n).sqrt(),
+            toned: tones.len(),
+            frequency_bias: tones.iter().map(|t| t.0).sum::<f64>() / m,
+            frequency_rms: (tones.iter().map(|t| t.0 * t.0).sum::<f64>() / m).sqrt(),
+            duty_bias: tones.iter().map(|t| t.1).sum::<f64>() / m,
+            duty_rms: (tones.iter().map(|t| t.1 * t.1).sum::<f64>() / m).sqrt(),
+            within_3_sigma: tones.iter().filter(|t| t.2 && t.3).count() as f64 / m,
+            frequency_within_3_sigma: tones.iter().filter(|t| t.2).count() as f64 / m,
+            duty_within_3_sigma: tones.iter().filter(|t| t.3).count() as f64 / m,
+            per_lamp,
+        }
+    };
+    let all: Vec<Reading> = by_lamp.values().flatten().copied().collect();
+    if all.is_empty() {
+        return None;
+    }
+    let per_lamp = by_lamp.iter().map(|(&id, r)| (id, summary(r, Vec::new()))).collect();
+    Some(summary(&all, per_lamp))
 }
 
 /// The truth frame whose image the result's path ends with.
@@ -485,6 +619,50 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
             sc.regions,
             pct(sc.wrong_ids, sc.regions)
         );
+    }
+    if scores.iter().any(|sc| sc.readings.is_some()) {
+        let _ = writeln!(
+            s,
+            "\n| readings | lamps | centre bias (u, v) | centre RMS | lamps with true tones | frequency bias | frequency RMS | duty bias | duty RMS | true tone within 3 sigma (frequency, duty) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        );
+        for sc in scores {
+            let Some(r) = &sc.readings else { continue };
+            let _ = writeln!(
+                s,
+                "| {} | {} | ({:+.3}, {:+.3}) px | {:.3} px | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
+                sc.label,
+                r.lamps,
+                r.centre_bias_px[0],
+                r.centre_bias_px[1],
+                r.centre_rms_px,
+                r.toned,
+                100.0 * r.frequency_bias,
+                100.0 * r.frequency_rms,
+                r.duty_bias,
+                r.duty_rms,
+                100.0 * r.within_3_sigma,
+                100.0 * r.frequency_within_3_sigma,
+                100.0 * r.duty_within_3_sigma
+            );
+            for (id, l) in &r.per_lamp {
+                let _ = writeln!(
+                    s,
+                    "| lamp {id} | {} | ({:+.3}, {:+.3}) px | {:.3} px | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
+                    l.lamps,
+                    l.centre_bias_px[0],
+                    l.centre_bias_px[1],
+                    l.centre_rms_px,
+                    l.toned,
+                    100.0 * l.frequency_bias,
+                    100.0 * l.frequency_rms,
+                    l.duty_bias,
+                    l.duty_rms,
+                    100.0 * l.within_3_sigma,
+                    100.0 * l.frequency_within_3_sigma,
+                    100.0 * l.duty_within_3_sigma
+                );
+            }
+        }
     }
     for sc in scores.iter().filter(|sc| !sc.failures.is_empty()) {
         let _ = writeln!(s, "\nNot located ({}):\n", sc.label);

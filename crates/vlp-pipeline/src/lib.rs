@@ -95,11 +95,40 @@ pub struct RecognisedLed {
     pub confidence: f64,
     /// Used by the position solver (false: rejected as inconsistent).
     pub used: bool,
+    /// The tone its stripes read.
+    pub tone: MeasuredTone,
+}
+
+/// A lamp's tone as its stripes read it, with its uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredTone {
+    /// Hertz.
+    pub frequency_hz: f64,
+    /// Standard deviation, hertz.
+    pub frequency_sigma_hz: f64,
+    /// On fraction.
+    pub duty: f64,
+    /// Standard deviation of the duty.
+    pub duty_sigma: f64,
+}
+
+impl MeasuredTone {
+    /// The tone of a region's stripes for a camera of this line time.
+    pub fn of(region: &LampRegion, line_time_s: f64) -> Self {
+        let s = &region.stripes;
+        Self {
+            frequency_hz: s.frequency_hz(line_time_s),
+            frequency_sigma_hz: s.frequency_sigma_hz(line_time_s),
+            duty: s.duty,
+            duty_sigma: s.duty_sigma,
+        }
+    }
 }
 
 impl RecognisedLed {
-    /// Lamp `id` seen as `region` (not yet used by a solver).
-    pub fn from_region(id: u16, confidence: f64, region: &LampRegion) -> Self {
+    /// Lamp `id` seen as `region` (not yet used by a solver), by a camera
+    /// of this line time.
+    pub fn from_region(id: u16, confidence: f64, region: &LampRegion, line_time_s: f64) -> Self {
         Self {
             id,
             centre_px: region.centre_px,
@@ -108,6 +137,7 @@ impl RecognisedLed {
             clipped: region.clipped,
             confidence,
             used: false,
+            tone: MeasuredTone::of(region, line_time_s),
         }
     }
 }
@@ -493,9 +523,10 @@ impl Locator {
         };
         for region in regions {
             match self.classifier.classify(region) {
-                Recognition::Lamp { id, confidence } if self.map.get(id).is_some() => {
-                    found.push((RecognisedLed::from_region(id, confidence, region), region))
-                }
+                Recognition::Lamp { id, confidence } if self.map.get(id).is_some() => found.push((
+                    RecognisedLed::from_region(id, confidence, region, self.line_time_s),
+                    region,
+                )),
                 Recognition::Lamp { id, .. } => {
                     unknown.push(unknown_region(region, format!("lamp {id} is not in the map")))
                 }

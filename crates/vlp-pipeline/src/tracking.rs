@@ -331,7 +331,12 @@ impl TrackingLocator {
             tr.roi.correct(&region);
             tr.hint = hint_of(&region).or(tr.hint);
             tr.age += 1;
-            leds.push(RecognisedLed::from_region(tr.id, tr.confidence, &region));
+            leds.push(RecognisedLed::from_region(
+                tr.id,
+                tr.confidence,
+                &region,
+                self.locator.line_time_s(),
+            ));
             regions.push(region);
             kept.push(tr);
         }
@@ -413,7 +418,7 @@ impl TrackingLocator {
                 age: 0,
                 rho: None,
             });
-            leds.push(RecognisedLed::from_region(id, 1.0, &region));
+            leds.push(RecognisedLed::from_region(id, 1.0, &region, self.locator.line_time_s()));
             regions.push(region);
         }
     }
