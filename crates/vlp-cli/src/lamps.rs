@@ -24,6 +24,8 @@ pub enum Command {
     Capacity(CapacityArgs),
     /// Make a new random installation key (32 bytes, hex) for `vlp lamps config`.
     Key(KeyArgs),
+    /// Measure each lamp's real tone over recordings, each lamp identified by where it is (the frame's pose from its recognised lamps, or a known place), and write the map with the measured tones and the tolerances they justify.
+    Measure(MeasureArgs),
     /// Send the commands of `vlp lamps config` to the lamps over Bluetooth LE (feature `ble`), or to simulated lamps (`--dry-run`): in order, each lamp's signed reply checked; a lamp stops at its first refused command, so it is never committed half-configured. One JSON line per lamp.
     Send(SendArgs),
 }
@@ -50,6 +52,27 @@ impl Viewpoint {
         }
         Ok(Viewing::new(&camera, self.camera_height))
     }
+}
+
+#[derive(clap::Args)]
+pub struct MeasureArgs {
+    #[command(flatten)]
+    files: crate::inputs::MapCamera,
+    /// Frames (image files, or folders of them) of the lamps to measure.
+    #[arg(required = true)]
+    recordings: Vec<PathBuf>,
+    /// The camera's known place, X,Y (its optical centre's floor position, metres) or X,Y,YAW (radians): the lamps are identified from there instead of from each frame's recognised lamps.
+    #[arg(long, value_name = "X,Y[,YAW]")]
+    at: Option<String>,
+    /// Relative frequency drift to allow for beyond the measurement (temperature, ageing).
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.002)]
+    frequency_drift: f64,
+    /// Duty drift to allow for beyond the measurement.
+    #[arg(long, value_name = "DUTY", default_value_t = 0.01)]
+    duty_drift: f64,
+    /// The measured map to write (TOML).
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -199,6 +222,7 @@ pub fn run(command: &Command) -> Result<()> {
         Command::Key(a) => key(a),
         Command::Capacity(a) => capacity(a),
         Command::Send(a) => send(a),
+        Command::Measure(a) => measure(a),
     }
 }
 
@@ -580,6 +604,117 @@ fn key(args: &KeyArgs) -> Result<()> {
         "vlp lamps key: a new installation key in {} (keep it secret: it configures every lamp)",
         args.output.display()
     );
+    Ok(())
+}
+
+/// `X,Y` or `X,Y,YAW`.
+fn parse_place(text: &str) -> Result<vlp_pipeline::measure::KnownPlace> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+        .collect::<Option<_>>()
+        .with_context(|| format!("--at {text}: not numbers"))?;
+    match v.as_slice() {
+        [x, y] => Ok(vlp_pipeline::measure::KnownPlace {
+            xy: [*x, *y],
+            yaw: None,
+        }),
+        [x, y, yaw] => Ok(vlp_pipeline::measure::KnownPlace {
+            xy: [*x, *y],
+            yaw: Some(*yaw),
+        }),
+        _ => bail!("--at {text}: give X,Y or X,Y,YAW"),
+    }
+}
+
+fn measure(args: &MeasureArgs) -> Result<()> {
+    use vlp_pipeline::measure::{FrameOutcome, MeasureConfig, ToneSurvey};
+    let (map, camera) = args.files.load()?;
+    let place = args.at.as_deref().map(parse_place).transpose()?;
+    for (flag, v) in [
+        ("--frequency-drift", args.frequency_drift),
+        ("--duty-drift", args.duty_drift),
+    ] {
+        if !(v.is_finite() && (0.0..0.2).contains(&v)) {
+            bail!("{flag} {v}: out of range [0, 0.2)");
+        }
+    }
+    let cfg = MeasureConfig {
+        frequency_drift: args.frequency_drift,
+        duty_drift: args.duty_drift,
+        ..MeasureConfig::default()
+    };
+    let mut locator =
+        vlp_pipeline::Locator::new(map.clone(), &camera, vlp_pipeline::LocatorConfig::new(&camera, &map))?;
+    let mut survey = ToneSurvey::new(cfg);
+    let mut files = Vec::new();
+    for r in &args.recordings {
+        files.extend(crate::calibrate::image_files(r)?);
+    }
+    let (mut read, mut skipped) = (0usize, 0usize);
+    for f in &files {
+        let frame = match vlp_io::read_frame(f) {
+            Ok(frame) => frame,
+            Err(e) => {
+                eprintln!("vlp lamps measure: {}: {e}", f.display());
+                skipped += 1;
+                continue;
+            }
+        };
+        match survey.add_frame(&mut locator, &frame, place)? {
+            FrameOutcome::Read(ids) => {
+                read += 1;
+                if ids.is_empty() {
+                    eprintln!("vlp lamps measure: {}: no lamp identified", f.display());
+                }
+            }
+            FrameOutcome::Skipped(why) => {
+                skipped += 1;
+                eprintln!("vlp lamps measure: {}: skipped: {why}", f.display());
+            }
+        }
+    }
+    let tones = survey.tones();
+    let measured = survey.measured_map(&map)?;
+    eprintln!(
+        "vlp lamps measure: {read} frame(s) read, {skipped} skipped; {} of {} lamp(s) measured",
+        tones.len(),
+        map.lamps().len()
+    );
+    for l in map.lamps() {
+        let Some((f0, d0)) = l.tone_params() else { continue };
+        match (tones.iter().find(|t| t.id == l.id), measured.get(l.id)) {
+            (Some(t), Some(m)) => {
+                let band = measured.tolerance_of(m);
+                eprintln!(
+                    "  lamp {}: {:.1} Hz +- {:.1} ({:+.2} % off {f0} Hz), duty {:.4} +- {:.4} ({:+.4} off {d0}), {} reading(s); band +-{:.2} %, +-{:.3}",
+                    l.id,
+                    t.frequency_hz,
+                    t.frequency_sigma_hz,
+                    100.0 * (t.frequency_hz / f0 - 1.0),
+                    t.duty,
+                    t.duty_sigma,
+                    t.duty - d0,
+                    t.readings,
+                    100.0 * band.frequency,
+                    band.duty
+                );
+            }
+            _ => eprintln!("  lamp {}: never identified: its tone is the map's", l.id),
+        }
+    }
+    for (i, a) in measured.lamps().iter().enumerate() {
+        for b in &measured.lamps()[i + 1..] {
+            if measured.bands_overlap(a, b) {
+                eprintln!(
+                    "vlp lamps measure: warning: lamps {} and {} have overlapping bands: `vlp lamps check` says whether they are ever seen together",
+                    a.id, b.id
+                );
+            }
+        }
+    }
+    measured.save(&args.output)?;
+    eprintln!("vlp lamps measure: wrote {}", args.output.display());
     Ok(())
 }
 

@@ -23,6 +23,7 @@ use vlp_geom::{
 use vlp_recognize::{LedClassifier, Proximity, ProximityConfig, Recognition};
 use vlp_vision::{DetectError, Detections, Detector, DetectorConfig, LampRegion};
 
+pub mod measure;
 pub mod tracking;
 pub use tracking::{FrameMode, TrackedFrame, TrackedLamp, TrackingConfig, TrackingLocator};
 
@@ -338,6 +339,11 @@ impl Locator {
     /// The recogniser.
     pub fn classifier(&self) -> &dyn LedClassifier {
         self.classifier.as_ref()
+    }
+
+    /// The camera's fixed tilt in its mount (identity without one).
+    pub fn mount(&self) -> nalgebra::Rotation3<f64> {
+        self.solver.mount
     }
 
     /// The map.

@@ -122,3 +122,36 @@ fn the_rig_s_other_photo_names_no_lamp_wrong() {
 
 /// A point of the map (x, y) or the image (u, v).
 type Point = (f64, f64);
+
+/// Commissioning on a real photo: the rig's nominal map (its default 1 %
+/// band names none of these lamps, whose drivers are 0.5 to 5 % off), the
+/// camera under the rig's centre, each lamp identified by the layout; the
+/// measured map then names all five.
+#[test]
+fn the_rig_s_real_tones_are_measured_at_a_known_place() {
+    let Some(path) = photo("x_0_y_1.27.jpg") else { return };
+    let camera = CameraInfo::load(root().join("examples/luxapose-test-rig/camera.yaml")).unwrap();
+    let rig = LampMap::load(root().join("examples/luxapose-test-rig/map.toml")).unwrap();
+    let nominal = LampMap::new(rig.lamps().to_vec()).unwrap();
+    let frame = vlp_io::read_frame(&path).unwrap();
+    let mut plain = Locator::new(nominal.clone(), &camera, LocatorConfig::new(&camera, &nominal)).unwrap();
+    assert!(plain.observe(&frame).unwrap().leds.len() < 2);
+    let mut survey = vlp_pipeline::measure::ToneSurvey::new(Default::default());
+    let place = vlp_pipeline::measure::KnownPlace {
+        xy: [0.0, 0.0],
+        yaw: None,
+    };
+    let outcome = survey.add_frame(&mut plain, &frame, Some(place)).unwrap();
+    println!("{outcome:?}");
+    let measured = survey.measured_map(&nominal).unwrap();
+    let mut loc = Locator::new(measured.clone(), &camera, LocatorConfig::new(&camera, &measured)).unwrap();
+    let obs = loc.observe(&frame).unwrap();
+    for l in &obs.leds {
+        let (_, _, id) = X0_Y127
+            .iter()
+            .find(|(u, v, _)| (l.centre_px.x - u).hypot(l.centre_px.y - v) < 5.0)
+            .unwrap();
+        assert_eq!(l.id, *id);
+    }
+    assert_eq!(obs.leds.len(), 5, "unknown: {:?}", obs.unknown);
+}
