@@ -157,3 +157,31 @@ fn plots_are_pngs_with_content() {
     let e = plot_cdf(Path::new("/nonexistent/dir/cdf.png"), "x", &scores).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/dir/cdf.png"));
 }
+
+/// The identified whole lamps' readings against the truth, by hand: lamp
+/// 1 is read in every frame with a point 0.3 and 0 px right and a tone
+/// 1 % high (inside 3 sigma once, outside once); lamps named wrong, cut by
+/// the border or without a tone are left out of the tone figures.
+#[test]
+fn lamp_readings_by_hand() {
+    let results = parse_results(
+        r#"{"image":"run/images/f0000.png","ok":true,"x":1.0,"y":2.0,"yaw":3.1,"leds":[{"id":1,"u":100.3,"v":200.0,"frequency":2020.0,"frequency_sigma":10.0,"duty":0.51,"duty_sigma":0.01},{"id":2,"u":900.0,"v":500.0}]}
+{"image":"run/images/f0001.png","ok":true,"x":1.0,"y":2.0,"yaw":3.1,"leds":[{"id":1,"u":100.0,"v":200.0,"frequency":2020.0,"frequency_sigma":2.0,"duty":0.5,"duty_sigma":0.01},{"id":3,"u":900.0,"v":500.0,"frequency":3000.0,"frequency_sigma":1.0,"duty":0.5,"duty_sigma":0.01}]}
+"#,
+        Path::new("r.jsonl"),
+    )
+    .unwrap();
+    let tones = [(1u16, (2000.0, 0.5)), (2, (3000.0, 0.4))].into_iter().collect();
+    let r = vlp_eval::lamp_readings(&truth(), &results, &tones).unwrap();
+    // Lamp 1 twice and lamp 2 once (its point, without a tone); lamp 3's
+    // name is wrong there.
+    assert_eq!(r.lamps, 3);
+    assert!((r.centre_bias_px[0] - 0.1).abs() < 1e-12 && r.centre_bias_px[1].abs() < 1e-12);
+    assert_eq!(r.toned, 2);
+    assert!((r.frequency_bias - 0.01).abs() < 1e-12);
+    assert!((r.duty_bias - 0.005).abs() < 1e-12);
+    // 20 Hz off: within 3 x 10 Hz, not within 3 x 2 Hz.
+    assert!((r.frequency_within_3_sigma - 0.5).abs() < 1e-12 && (r.within_3_sigma - 0.5).abs() < 1e-12);
+    assert_eq!(r.per_lamp.len(), 2);
+    assert_eq!(r.per_lamp[0].0, 1);
+}
