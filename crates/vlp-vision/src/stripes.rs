@@ -938,12 +938,26 @@ fn robust_variances(
     for (i, r) in residuals.iter().take(n).enumerate() {
         scores.row_mut(i).scale_mut(*r);
     }
-    let mut meat = scores.transpose() * &scores;
+    // Bartlett weights 1 - k / (L + 1) are a box of L + 1 rows convolved
+    // with itself: the weighted sum over all pairs of rows is the sum of
+    // the outer products of the scores' sums over every window of L + 1
+    // rows (partial ones at the ends), over L + 1. Prefix sums make each
+    // window one subtraction: O(n) products, not O(n L).
     let lags = ((2.0 * period).ceil() as usize).clamp(1, n / 2);
-    for l in 1..=lags {
-        let w = 1.0 - l as f64 / (lags as f64 + 1.0);
-        let cross = scores.rows(l, n - l).transpose() * scores.rows(0, n - l);
-        meat += (&cross + cross.transpose()) * w;
+    let mut prefix = DMatrix::<f64>::zeros(n + 1, m);
+    for i in 0..n {
+        for k in 0..m {
+            prefix[(i + 1, k)] = prefix[(i, k)] + scores[(i, k)];
+        }
+    }
+    let mut meat = DMatrix::<f64>::zeros(m, m);
+    let mut window = DVector::<f64>::zeros(m);
+    for start in 0..n + lags {
+        let (lo, hi) = (start.saturating_sub(lags), start.min(n - 1) + 1);
+        for k in 0..m {
+            window[k] = prefix[(hi, k)] - prefix[(lo, k)];
+        }
+        meat.ger(1.0 / (lags as f64 + 1.0), &window, &window, 1.0);
     }
     let cov = inv * meat * inv;
     (cov[(2, 2)].max(0.0), cov[(3, 3)].max(0.0))
