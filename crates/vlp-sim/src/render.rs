@@ -471,19 +471,9 @@ impl Renderer {
                         if nearest - lamp.radius > diag {
                             0.0
                         } else {
-                            let mut inside = 0usize;
-                            for sj in 0..s {
-                                let fy = (sj as f64 + 0.5) / s as f64;
-                                let left = c[0] + (c[2] - c[0]) * fy;
-                                let right = c[1] + (c[3] - c[1]) * fy;
-                                for si in 0..s {
-                                    let fx = (si as f64 + 0.5) / s as f64;
-                                    if hit(left + (right - left) * fx).is_some_and(|p| p.norm_squared() <= r2) {
-                                        inside += 1;
-                                    }
-                                }
-                            }
-                            inside as f64 / (s * s) as f64
+                            // A count of the rays inside (sums of ones are
+                            // exact).
+                            supersample(&c, &|p| f64::from(u8::from(p.norm_squared() <= r2)))
                         }
                     }
                 } else {
