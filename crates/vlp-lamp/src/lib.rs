@@ -14,7 +14,8 @@
 //!   characteristic (`docs/lamp-protocol.md`).
 //! - [`code`]: coded OOK frames (preamble, Manchester-coded ID and CRC-4)
 //!   for plants with more lamps than tones, and their chip schedule.
-//! - [`crypto`]: SHA-256, HMAC-SHA-256 and CRC-32.
+//! - [`crypto`]: SHA-256, HMAC-SHA-256, a constant-time compare and CRC-32
+//!   (RustCrypto's and `crc`'s, without std).
 //!
 //! Conventions: frequencies in millihertz and duty cycles in basis points
 //! (1/10000) as integers, so that a chip without a floating-point unit

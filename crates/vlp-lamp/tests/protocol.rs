@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use proptest::prelude::*;
-use vlp_lamp::crypto::{crc32, hmac_sha256, sha256};
+use vlp_lamp::crypto::{crc32, hmac_sha256};
 use vlp_lamp::protocol::{COMMAND_MAX, REPLY_MAX};
 use vlp_lamp::*;
 
@@ -215,14 +215,6 @@ proptest! {
         let out = lamp.handle(&signed, &mut reply);
         prop_assert!(out.result.is_err(), "a changed frame was accepted: {:?}", out.result);
         prop_assert_eq!(*lamp.staged(), LampConfig::UNCONFIGURED);
-    }
-
-    /// Our SHA-256 agrees with the RustCrypto one on any input.
-    #[test]
-    fn sha256_agrees_with_rustcrypto(data in proptest::collection::vec(any::<u8>(), 0..300)) {
-        use sha2::Digest;
-        let theirs: [u8; 32] = sha2::Sha256::digest(&data).into();
-        prop_assert_eq!(sha256(&data), theirs);
     }
 }
 
