@@ -283,7 +283,12 @@ fn register<'a, 'r>(
         let d = a.norm_squared();
         Vector2::new((n.x * a.x + n.y * a.y) / d, (n.y * a.x - n.x * a.y) / d)
     };
-    let lamps: Vec<(&Lamp, Vector2<f64>)> = map
+    // Only lamps the camera could see from the place (within the widest
+    // ray seen, at the lamps' height above the floor, with a margin for the
+    // place's error): a plant's map of hundreds of lamps would make the
+    // pairings below too many. At most the nearest 40.
+    let widest = regions.iter().map(|r| r.ray.norm()).fold(0.0, f64::max);
+    let mut lamps: Vec<(&Lamp, Vector2<f64>)> = map
         .lamps()
         .iter()
         .map(|l| {
@@ -292,7 +297,10 @@ fn register<'a, 'r>(
                 Vector2::new(l.position[0] - place.xy[0], l.position[1] - place.xy[1]),
             )
         })
+        .filter(|(l, a)| a.norm() <= 1.5 * widest * l.position[2].abs() + 1.0)
         .collect();
+    lamps.sort_by(|a, b| a.1.norm().total_cmp(&b.1.norm()));
+    lamps.truncate(40);
     let tones: Vec<f64> = regions.iter().map(|r| r.stripes.frequency_hz(line_time_s)).collect();
     type Pairs = Vec<(usize, usize)>;
     let mut best: Option<(usize, f64, f64, Pairs)> = None;
