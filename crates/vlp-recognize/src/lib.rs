@@ -15,7 +15,7 @@
 //! measurement too uncertain to tell the lamps apart), is unknown: never
 //! forced onto a lamp.
 //!
-//! [`Trained`] is the learned recogniser (issue 5): bagged decision trees
+//! [`Trained`] is the learned recogniser: bagged decision trees
 //! over the features of [`features`], trained for one map and camera
 //! ([`TrainedModel::fit`]), with the same refusal rules.
 
