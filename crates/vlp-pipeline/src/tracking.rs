@@ -161,6 +161,7 @@ fn hint_of(region: &LampRegion) -> Option<StripeHint> {
     (s.period_rows.is_finite() && s.period_rows > 2.0).then_some(StripeHint {
         period_rows: s.period_rows,
         duty: s.duty.clamp(0.05, 0.95),
+        envelope: s.envelope,
     })
 }
 
@@ -395,6 +396,7 @@ impl TrackingLocator {
             let hint = lamp.tone_params().map(|(tone, duty)| StripeHint {
                 period_rows: 1.0 / (tone * line_time),
                 duty,
+                envelope: [0.0; vlp_vision::stripes::ENVELOPE_TERMS],
             });
             let Ok(found) = self.locator.detector().analyze_window(img, window, hint) else {
                 continue;

@@ -549,14 +549,25 @@ impl PhaseGrid {
 /// Sub-row crossings of `level` between consecutive rows, with their
 /// direction (true: rising).
 fn crossings(profile: &RowProfile, level: f64) -> Vec<(f64, bool)> {
+    crossings_along(profile, |_| level)
+}
+
+/// Crossings of a level that varies with the row (a lamp's half level
+/// along its envelope), the level taken as straight between two rows.
+fn crossings_along(profile: &RowProfile, level: impl Fn(f64) -> f64) -> Vec<(f64, bool)> {
     let mut out = Vec::new();
     for (w, r) in profile.values.windows(2).zip(profile.rows.windows(2)) {
         let ((a, b), (ra, rb)) = ((w[0], w[1]), (r[0], r[1]));
         if rb - ra != 1.0 {
             continue;
         }
-        if (a < level) != (b < level) {
-            let t = (level - a) / (b - a);
+        let (la, lb) = (level(ra), level(rb));
+        if (a < la) != (b < lb) {
+            let t = if la == lb {
+                (la - a) / (b - a)
+            } else {
+                (la - a) / ((b - lb) - (a - la))
+            };
             out.push((ra + t, b > a));
         }
     }
@@ -724,6 +735,9 @@ pub struct StripeHint {
     pub period_rows: f64,
     /// Duty (on fraction).
     pub duty: f64,
+    /// The lamp's envelope over its rows, as the last full fit read it
+    /// ([`StripeFeatures::envelope`]; zero for a flat lamp).
+    pub envelope: [f64; ENVELOPE_TERMS],
 }
 
 /// Fits the on-off waveform to a row profile.
@@ -778,14 +792,29 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
         if start.0.is_finite() {
             // A tracked lamp: its levels and phase from the grid, its period
             // from the crossings of the half level. Where those agree with
-            // the hint, the waveform is read without the iterative fit.
+            // the hint, the waveform is read without the iterative fit. A
+            // real lamp's dimmer rim would cross a level fixed for the
+            // whole lamp late, and read the period short: where the lamp's
+            // envelope is known (from its last full fit) and the profile is
+            // below the sensor's ceiling, the half level follows it.
             let (cost, off, amp, _, duty, phase) = start;
-            let half = 0.5 * (off + (off + amp).min(cfg.ceiling));
-            if let Some((p, sd, spacings)) = crossing_period(&crossings(profile, half), period)
+            let frame = Envelope::of(profile, cfg);
+            let mean_w = profile.rows.iter().map(|&r| frame.level(r, hint.envelope)).sum::<f64>() / n as f64;
+            let shaped = frame.fitted && hint.envelope.iter().any(|&e| e != 0.0) && mean_w > 0.05;
+            let (amp, carried) = if shaped {
+                (amp / mean_w, hint.envelope)
+            } else {
+                (amp, [0.0; ENVELOPE_TERMS])
+            };
+            let half_at = |r: f64| {
+                let w = if shaped { frame.level(r, carried) } else { 1.0 };
+                0.5 * (off + (off + amp * w).min(cfg.ceiling))
+            };
+            if let Some((p, sd, spacings)) = crossing_period(&crossings_along(profile, half_at), period)
                 && spacings >= 2
                 && (p - period).abs() <= 0.05 * period
             {
-                return finish(
+                let mut features = finish(
                     profile,
                     cfg,
                     span,
@@ -793,7 +822,9 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
                     cost,
                     [off, amp, p, duty, phase],
                     Spread::Crossings(sd),
-                );
+                )?;
+                features.envelope = carried;
+                return Ok(features);
             }
             starts.push(start);
         }

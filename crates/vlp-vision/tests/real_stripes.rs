@@ -95,3 +95,58 @@ fn a_diffuser_s_falling_light_does_not_bias_its_tone() {
     assert!(worst.0 < 0.003 && worst.1 < 0.01, "{worst:?}");
     assert!(f_in == n && d_in == n, "{f_in} {d_in} of {n}");
 }
+
+/// A tracked diffuse lamp: its stripes read from the crossings of the
+/// half level (no iterative fit), the level following the envelope its
+/// last full fit read, so that its dimmer rim does not shorten the period.
+#[test]
+fn a_tracked_diffuser_s_period_follows_its_envelope() {
+    use vlp_vision::stripes::{StripeHint, fit_stripes_near};
+    let (exposure, span, period, duty) = (1.08, 64usize, 18.0, 0.45);
+    let profile = |phase: f64| {
+        let mut p = RowProfile::default();
+        for r in 0..span {
+            let x = (r as f64 - 0.5 * (span as f64 - 1.0)) / (0.5 * span as f64);
+            let level = 0.4 + 0.6 * 0.5 * (1.0 + (std::f64::consts::PI * x).cos());
+            p.rows.push(600.0 + r as f64);
+            p.values
+                .push(20.0 + 900.0 * level * on_fraction(r as f64, period, duty, phase, exposure));
+        }
+        p
+    };
+    let cfg = StripeConfig {
+        exposure_rows: exposure,
+        min_period_rows: 8.0,
+        max_period_rows: 60.0,
+        ceiling: f64::INFINITY,
+    };
+    let first = fit_stripes(&profile(0.0), &cfg).unwrap();
+    assert!(first.envelope.iter().any(|&e| e != 0.0));
+    let (mut flat_worst, mut shaped_worst) = (0.0f64, 0.0f64);
+    for step in 1..12 {
+        let p = profile(period * f64::from(step) / 12.0);
+        let hint = StripeHint {
+            period_rows: first.period_rows,
+            duty: first.duty,
+            envelope: first.envelope,
+        };
+        let shaped = fit_stripes_near(&p, &cfg, hint).unwrap();
+        let flat = fit_stripes_near(
+            &p,
+            &cfg,
+            StripeHint {
+                envelope: [0.0; 6],
+                ..hint
+            },
+        )
+        .unwrap();
+        shaped_worst = shaped_worst.max((shaped.period_rows / period - 1.0).abs());
+        flat_worst = flat_worst.max((flat.period_rows / period - 1.0).abs());
+    }
+    println!(
+        "worst period error: {:.3} % along the envelope, {:.3} % at a fixed level",
+        100.0 * shaped_worst,
+        100.0 * flat_worst
+    );
+    assert!(shaped_worst < 0.003, "{shaped_worst}");
+}

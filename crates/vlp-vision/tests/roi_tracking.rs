@@ -54,6 +54,7 @@ fn a_moving_lamp_is_followed_and_its_image_velocity_learned() {
     let mut hint = Some(StripeHint {
         period_rows: region.stripes.period_rows,
         duty: region.stripes.duty,
+        envelope: region.stripes.envelope,
     });
     for k in 1..12u32 {
         let t = f64::from(k) / fps;
@@ -75,6 +76,7 @@ fn a_moving_lamp_is_followed_and_its_image_velocity_learned() {
         hint = Some(StripeHint {
             period_rows: tracked.stripes.period_rows,
             duty: tracked.stripes.duty,
+            envelope: tracked.stripes.envelope,
         });
     }
     // The lamp moves by -fx * v / Zc in u: about -126 px/s here.
