@@ -145,6 +145,8 @@ pub struct Renderer {
     field_r2: f64,
     /// The halo's blur kernel.
     kernel: Vec<f32>,
+    /// The lens's defocus kernel (empty when in focus).
+    defocus: Vec<f32>,
     hot: Vec<(usize, f32)>,
     /// Ambient light after vignetting, plus hot-pixel dark signal.
     base: Vec<f32>,
@@ -219,6 +221,11 @@ impl Renderer {
             } else {
                 Vec::new()
             },
+            defocus: if cfg.sensor.defocus_px > 0.0 {
+                gaussian_kernel(cfg.sensor.defocus_px)
+            } else {
+                Vec::new()
+            },
             occluded: vec![0f32; w * h],
             cfg,
             hot,
@@ -237,6 +244,7 @@ impl Renderer {
             cfg: self.cfg.clone(),
             field_r2: self.field_r2,
             kernel: self.kernel.clone(),
+            defocus: self.defocus.clone(),
             hot: self.hot.clone(),
             base: self.base.clone(),
             signal: vec![0f32; self.signal.len()],
@@ -334,16 +342,6 @@ impl Renderer {
 
     /// The outline grown by `grow` metres, projected.
     fn boundary_pixels(&self, lamp: &SimLamp, pose: &CameraPose, grow: f64) -> Option<Vec<Vector2<f64>>> {
-        if lamp.shape == LampShape::Disk && grow == 0.0 {
-            // The flat renderer's own points, bit for bit.
-            return (0..BOUNDARY_POINTS)
-                .map(|k| {
-                    let a = std::f64::consts::TAU * k as f64 / BOUNDARY_POINTS as f64;
-                    let p = lamp.position + Vector3::new(lamp.radius * a.cos(), lamp.radius * a.sin(), 0.0);
-                    self.project(pose, &p)
-                })
-                .collect();
-        }
         lamp.emitter()
             .boundary(BOUNDARY_POINTS, grow)
             .into_iter()
@@ -413,9 +411,7 @@ impl Renderer {
         self.coverage.clear();
         self.coverage.resize(rw * rh, 0.0);
         let s = self.cfg.sensor.supersampling as usize;
-        let r2 = lamp.radius * lamp.radius;
         let emitter = lamp.emitter();
-        let disk = lamp.shape == LampShape::Disk;
         let (flat, fine, reach) = (emitter.is_flat(), emitter.is_fine(), emitter.reach());
         for j in 0..rh {
             let row = rect.v0 + j;
@@ -461,29 +457,17 @@ impl Renderer {
                 };
                 let hits = [h0, h1, h2, h3];
                 let diag = (hits[0] - hits[3]).norm().max((hits[1] - hits[2]).norm());
-                let cov = if flat && disk {
-                    let d2 = hits.map(|p| p.norm_squared());
-                    if d2.iter().all(|&d| d <= r2) {
-                        // The disk is convex: all corners inside -> the pixel is.
-                        1.0
-                    } else {
-                        let nearest = d2.iter().copied().fold(f64::INFINITY, f64::min).sqrt();
-                        if nearest - lamp.radius > diag {
-                            0.0
-                        } else {
-                            // A count of the rays inside (sums of ones are
-                            // exact).
-                            supersample(&c, &|p| f64::from(u8::from(p.norm_squared() <= r2)))
-                        }
-                    }
-                } else {
+                let cov = {
                     let sd = hits.map(|p| emitter.signed_distance(p));
                     let nearest = sd.iter().copied().fold(f64::INFINITY, f64::min);
                     let farthest = sd.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                     if nearest > diag + reach {
                         0.0
                     } else if flat {
-                        if farthest <= 0.0 {
+                        // The outline is convex: all corners inside -> the
+                        // pixel is. Else a count of the rays inside (sums of
+                        // ones are exact).
+                        if hits.iter().all(|p| emitter.contains(*p)) {
                             1.0
                         } else {
                             supersample(&c, &|p| f64::from(u8::from(emitter.contains(p))))
@@ -499,11 +483,17 @@ impl Renderer {
                 self.coverage[j * rw + i] = cov as f32;
             }
         }
-        if self.cfg.sensor.defocus_px > 0.0 {
+        if !self.defocus.is_empty() {
             // The lens's blur of the lamp's image; the rows are modulated
             // after it, in the sensor.
-            let kernel = gaussian_kernel(self.cfg.sensor.defocus_px);
-            gaussian_blur(&self.coverage, &mut self.blurred, &mut self.scratch, rw, rh, &kernel);
+            gaussian_blur(
+                &self.coverage,
+                &mut self.blurred,
+                &mut self.scratch,
+                rw,
+                rh,
+                &self.defocus,
+            );
             std::mem::swap(&mut self.coverage, &mut self.blurred);
         }
         // What nearer lamps hide of this one, and what this one hides of
