@@ -1479,10 +1479,10 @@ impl Detector {
             let mut pts = all.clone();
             let rect = fit_rectangle(&mut pts, lo, hi, self.cfg.max_dark_run_rows, 0.3)
                 .filter(|r| r.rms <= 0.5 + 0.05 * r.half[1] && r.inliers * 10 >= all.len() * 8);
-            match (rect, &circle) {
-                (Some(r), Ok((c, _))) if r.rms < c.rms => return Ok(vec![finish(Fitted::Rectangle(r), hi - lo)?]),
-                (Some(r), Err(_)) => return Ok(vec![finish(Fitted::Rectangle(r), hi - lo)?]),
-                _ => {}
+            if let Some(r) = rect
+                && circle.as_ref().map_or(true, |(c, _)| r.rms < c.rms)
+            {
+                return Ok(vec![finish(Fitted::Rectangle(r), hi - lo)?]);
             }
         }
         match circle {

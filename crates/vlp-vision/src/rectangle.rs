@@ -8,7 +8,7 @@
 //! rows, within a dark stripe. Those rows enter as weak bounds of that
 //! width, and the fit's covariance says how well the centre is then known.
 
-use nalgebra::{DMatrix, DVector, Vector2};
+use nalgebra::{DVector, Vector2};
 use vlp_geom::lm;
 
 /// A rectangle fitted to edge points.
@@ -124,7 +124,7 @@ pub fn fit_rectangle(
     if points.len() < before {
         fit = solve(points, rows, fit.0)?;
     }
-    let (params, rms, cov) = fit;
+    let (params, rms, sigma) = fit;
     let (mut a, mut b, mut angle) = (params[3].abs(), params[4].abs(), params[2]);
     if b > a {
         std::mem::swap(&mut a, &mut b);
@@ -135,21 +135,19 @@ pub fn fit_rectangle(
     if !(a.is_finite() && b > 0.5 && angle.is_finite()) {
         return None;
     }
-    let sigma = cov.map_or(Vector2::repeat(f64::INFINITY), |c| {
-        Vector2::new(c[(0, 0)].max(0.0).sqrt(), c[(1, 1)].max(0.0).sqrt())
-    });
     Some(RectangleFit {
         centre: Vector2::new(params[0], params[1]),
         half: [a, b],
         angle,
-        centre_sigma: sigma,
+        centre_sigma: sigma.unwrap_or(Vector2::repeat(f64::INFINITY)),
         rms,
         inliers: points.len(),
     })
 }
 
-/// Parameters, RMS edge distance and the centre's covariance.
-type Solved = (DVector<f64>, f64, Option<DMatrix<f64>>);
+/// Parameters, RMS edge distance and the centre's standard deviations
+/// (`None` where the fit is singular).
+type Solved = (DVector<f64>, f64, Option<Vector2<f64>>);
 
 fn solve(points: &[Vector2<f64>], rows: (f64, f64, f64), start: DVector<f64>) -> Option<Solved> {
     let problem = Outline { points, rows };
@@ -168,10 +166,10 @@ fn solve(points: &[Vector2<f64>], rows: (f64, f64, f64), start: DVector<f64>) ->
     let sse: f64 = sol.residuals.rows(0, n).iter().map(|r| r * r).sum();
     let rms = (sse / n as f64).sqrt();
     let var = (sse / (n as f64 - 5.0).max(1.0)).max(1e-4);
-    let cov = sol
+    let sigma = sol
         .normal_inverse
-        .map(|inv| inv.fixed_view::<2, 2>(0, 0).into_owned() * var);
-    Some((sol.params, rms, cov.map(|c| DMatrix::from_fn(2, 2, |i, j| c[(i, j)]))))
+        .map(|inv| Vector2::new((inv[(0, 0)] * var).max(0.0).sqrt(), (inv[(1, 1)] * var).max(0.0).sqrt()));
+    Some((sol.params, rms, sigma))
 }
 
 /// A start from the points' second moments: their principal axis, and the

@@ -12,9 +12,10 @@
 //! A real lamp is not a flat disk: a diffuser falls off towards its rim,
 //! LED chips and a chord that shortens towards the top and bottom make the
 //! rows' lit level vary, so the amplitude is an envelope over the rows,
-//! `A (1 + e1 x + e2 x^2 + e3 x^3 + e4 x^4)` with `x` the row's place in
-//! the profile from -1 to 1 ([`Envelope`]); a flat model reads the stripes of a short lamp
-//! whose edges are dimmer than its middle a few percent off in period.
+//! `A (1 + e1 x + e2 x^2 + ..)` of up to [`ENVELOPE_TERMS`] powers, `x` the
+//! row's place in the profile from -1 to 1 ([`Envelope`]); a flat model
+//! reads the stripes of a short lamp whose edges are dimmer than its
+//! middle a few percent off in period.
 //! The fit starts from a harmonic periodogram and a grid over duty and
 //! phase, and refines the parameters by Levenberg-Marquardt with the
 //! model's analytic derivatives: the five of a flat lamp, then the
@@ -79,8 +80,8 @@ pub struct Envelope {
 /// alone leaves visibly out at the rim.
 pub const ENVELOPE_TERMS: usize = 6;
 
-/// Fewest rows whose envelope is fitted: below that its two parameters
-/// trade against the waveform's.
+/// Fewest rows whose envelope is fitted: below that its parameters trade
+/// against the waveform's.
 const ENVELOPE_MIN_ROWS: usize = 16;
 
 impl Envelope {
@@ -775,6 +776,8 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
             contrast: 0.0,
         });
     }
+    // The model, with the profile's envelope frame, built once.
+    let problem = Waveform::new(profile, cfg);
     let mut starts: Vec<(f64, f64, f64, f64, f64, f64)> = Vec::with_capacity(3);
     if let Some(hint) = hint {
         let period = hint.period_rows;
@@ -798,9 +801,13 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
             // envelope is known (from its last full fit) and the profile is
             // below the sensor's ceiling, the half level follows it.
             let (cost, off, amp, _, duty, phase) = start;
-            let frame = Envelope::of(profile, cfg);
-            let mean_w = profile.rows.iter().map(|&r| frame.level(r, hint.envelope)).sum::<f64>() / n as f64;
-            let shaped = frame.fitted && hint.envelope.iter().any(|&e| e != 0.0) && mean_w > 0.05;
+            let frame = problem.envelope;
+            let mean_w = if frame.fitted && hint.envelope.iter().any(|&e| e != 0.0) {
+                profile.rows.iter().map(|&r| frame.level(r, hint.envelope)).sum::<f64>() / n as f64
+            } else {
+                0.0
+            };
+            let shaped = mean_w > 0.05;
             let (amp, carried) = if shaped {
                 (amp / mean_w, hint.envelope)
             } else {
@@ -840,7 +847,6 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
         if cost > 4.0 * least + 1e-9 {
             continue;
         }
-        let problem = Waveform::new(profile, cfg);
         let sol = lm::solve(
             &problem,
             DVector::from_vec(vec![off, amp, period, duty, phase]),
@@ -869,7 +875,6 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
     // envelope, which would trade against the waveform. Where the next
     // coarser or finer envelope reads another period or duty, that
     // difference is the model's own uncertainty, added to the fit's.
-    let problem = Waveform::new(profile, cfg);
     let mut envelope = [0.0; ENVELOPE_TERMS];
     let mut model_spread = (0.0f64, 0.0f64);
     if problem.envelope.fitted {
