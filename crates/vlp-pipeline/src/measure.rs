@@ -111,7 +111,7 @@ impl ToneSurvey {
         frame: &Frame,
         place: Option<KnownPlace>,
     ) -> Result<FrameOutcome, LocateError> {
-        let det = locator.detect(frame).map_err(|e| LocateError::Config(e.to_string()))?;
+        let det = locator.detect(frame)?;
         let model = *locator.detector().model();
         let line_time_s = locator.line_time_s();
         let found = match place {
