@@ -155,3 +155,81 @@ fn the_rig_s_real_tones_are_measured_at_a_known_place() {
     }
     assert_eq!(obs.leds.len(), 5, "unknown: {:?}", obs.unknown);
 }
+
+/// An independent reading of a lamp's stripe period, rows: a plain count
+/// of stripe edges. The rows' mean over the lamp's middle columns crosses
+/// a tenth of its brightest row upwards at each stripe's rising edge and
+/// downwards at its falling edge (interpolated between rows). The gaps
+/// between stripes are near black and the edges steep (the exposure is
+/// three rows), so a low level finds them where the lamp's brightness,
+/// falling off inside each stripe, does not move them. Only edges in the
+/// inner four fifths of the lamp's height count: nearer its rim the lamp's
+/// outline, not a stripe, ends the light. The period is the span from the
+/// first rising edge to the last over the stripe pairs between them, and
+/// the same for falling edges, pooled. Nothing here comes from the stripe
+/// fit the locator uses (only the lamp's centre and radius do).
+fn stripe_period_by_edge_count(frame: &vlp_core::Frame, u: f64, v: f64, radius: f64) -> Option<f64> {
+    let vlp_core::Frame::Gray8(image) = frame else {
+        return None;
+    };
+    let half_width = (radius / 3.0).max(2.0);
+    let (u0, u1) = ((u - half_width).max(0.0) as u32, (u + half_width) as u32);
+    let (v0, v1) = (
+        (v - radius).max(0.0) as u32,
+        ((v + radius) as u32).min(image.height() - 1),
+    );
+    let profile: Vec<f64> = (v0..=v1)
+        .map(|r| {
+            let row = image.row(r).unwrap();
+            let cols = &row[u0 as usize..=(u1 as usize).min(row.len() - 1)];
+            cols.iter().map(|&p| f64::from(p)).sum::<f64>() / cols.len() as f64
+        })
+        .collect();
+    let level = 0.1 * profile.iter().fold(0f64, |m, &p| m.max(p));
+    let (mut rising, mut falling) = (Vec::new(), Vec::new());
+    for (i, pair) in profile.windows(2).enumerate() {
+        let (a, b) = (pair[0] - level, pair[1] - level);
+        if (a < 0.0) == (b < 0.0) {
+            continue;
+        }
+        let row = f64::from(v0) + i as f64 + a / (a - b);
+        if (row - v).abs() < 0.8 * radius {
+            if a < 0.0 { rising.push(row) } else { falling.push(row) }
+        }
+    }
+    let span = |e: &[f64]| {
+        if e.len() >= 2 {
+            (e[e.len() - 1] - e[0], (e.len() - 1) as f64)
+        } else {
+            (0.0, 0.0)
+        }
+    };
+    let (a, b) = (span(&rising), span(&falling));
+    (a.1 + b.1 > 0.0).then(|| (a.0 + b.0) / (a.1 + b.1))
+}
+
+/// Each named lamp's tone agrees with the edge count within 2 %.
+#[test]
+fn the_rig_s_tones_agree_with_a_count_of_stripe_edges() {
+    let Some(path) = photo("x_0_y_1.27.jpg") else { return };
+    let camera = CameraInfo::load(root().join("examples/luxapose-test-rig/camera.yaml")).unwrap();
+    let line_time_s = camera.line_time_s;
+    let mut loc = rig();
+    let frame = vlp_io::read_frame(&path).unwrap();
+    let obs = loc.observe(&frame).unwrap();
+    assert_eq!(obs.leds.len(), 5, "unknown: {:?}", obs.unknown);
+    for l in &obs.leds {
+        let period = stripe_period_by_edge_count(&frame, l.centre_px.x, l.centre_px.y, l.radius_px)
+            .unwrap_or_else(|| panic!("lamp {}: too few stripe edges to count", l.id));
+        let counted_hz = 1.0 / (period * line_time_s);
+        let off = l.tone.frequency_hz / counted_hz - 1.0;
+        println!(
+            "lamp {}: fit {:.0} Hz, edge count {:.0} Hz ({:+.2} %)",
+            l.id,
+            l.tone.frequency_hz,
+            counted_hz,
+            100.0 * off
+        );
+        assert!(off.abs() < 0.02, "lamp {}: {off:+.4}", l.id);
+    }
+}
