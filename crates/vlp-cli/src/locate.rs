@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use serde_json::{Value, json};
-use vlp_pipeline::{Located, Locator, LocatorConfig, Method};
+use vlp_core::record::FrameRecord;
+use vlp_pipeline::{Locator, LocatorConfig, Method};
 
 use crate::inputs::Load;
 
@@ -98,7 +98,7 @@ pub fn run(args: &Args) -> Result<()> {
             total += 1;
             let (line, error) = result.unwrap_or_else(|why| {
                 (
-                    json!({"image": image, "ok": false, "error": why}).to_string(),
+                    FrameRecord::failed(image.as_str(), why.as_str()).to_json_line(),
                     Some(format!("{image}: {why}")),
                 )
             });
@@ -144,83 +144,15 @@ fn locate_one(locator: &mut Locator, image: &str, src: Load) -> (String, Option<
     });
     let mut line = match &outcome {
         Ok(loc) => {
-            let mut line = success_line(image, loc);
-            add_hazards(
-                &mut line,
-                locator.map(),
-                loc,
-                [loc.pose.position.x, loc.pose.position.y],
-            );
+            let mut line = loc.record(image);
+            line.hazards = loc.hazards(locator.map(), [loc.pose.position.x, loc.pose.position.y]);
             line
         }
-        Err(error) => json!({"image": image, "ok": false, "error": error}),
+        Err(error) => FrameRecord::failed(image, error.as_str()),
     };
-    if let Some(t) = stamp {
-        line["t"] = json!(t);
-    }
+    line.t_s = stamp;
     match outcome {
-        Ok(_) => (line.to_string(), None),
-        Err(error) => (line.to_string(), Some(format!("{image}: {error}"))),
+        Ok(_) => (line.to_json_line(), None),
+        Err(error) => (line.to_json_line(), Some(format!("{image}: {error}"))),
     }
-}
-
-/// Adds `hazards` to a located frame's line: each recognised lamp whose
-/// map entry carries a hazard note, with its note and its horizontal
-/// distance from `xy` (the reported position) to the point under it,
-/// nearest first (the seed's §II-B: lamps by stairs and large equipment
-/// warn the robot). Nothing is added when no recognised lamp has one.
-pub(crate) fn add_hazards(line: &mut Value, map: &vlp_core::LampMap, loc: &Located, xy: [f64; 2]) {
-    let mut near: Vec<(u16, &str, f64)> = loc
-        .leds
-        .iter()
-        .filter_map(|l| map.get(l.id))
-        .filter_map(|m| {
-            let note = m.hazard.as_deref()?;
-            Some((m.id, note, (m.position[0] - xy[0]).hypot(m.position[1] - xy[1])))
-        })
-        .collect();
-    if near.is_empty() {
-        return;
-    }
-    near.sort_by(|a, b| a.2.total_cmp(&b.2));
-    line["hazards"] = near
-        .into_iter()
-        .map(|(id, note, d)| json!({"id": id, "hazard": note, "distance": d}))
-        .collect();
-}
-
-pub(crate) fn success_line(image: &str, loc: &Located) -> Value {
-    let p = &loc.pose;
-    // The tone each lamp's stripes read: what `vlp lamps measure` and a
-    // commissioning engineer look at.
-    let point = |l: &vlp_pipeline::RecognisedLed| {
-        json!({"id": l.id, "u": l.centre_px.x, "v": l.centre_px.y,
-               "frequency": l.tone.frequency_hz, "frequency_sigma": l.tone.frequency_sigma_hz,
-               "duty": l.tone.duty, "duty_sigma": l.tone.duty_sigma})
-    };
-    let leds: Vec<Value> = loc.leds.iter().map(point).collect();
-    let cov = p.covariance_xy_yaw();
-    let covariance: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| cov[(i, j)]).collect()).collect();
-    let mut obj = json!({
-        "image": image,
-        "ok": true,
-        "x": p.position.x,
-        "y": p.position.y,
-    });
-    if p.z_estimated {
-        obj["z"] = json!(p.position.z);
-    }
-    obj["yaw"] = json!(p.yaw);
-    obj["leds"] = Value::Array(leds);
-    obj["covariance"] = json!(covariance);
-    obj["reprojection_px"] = json!(p.reprojection_rms_px);
-    if !loc.rejected.is_empty() {
-        obj["rejected_leds"] = Value::Array(loc.rejected.iter().map(point).collect());
-    }
-    if !loc.unknown.is_empty() {
-        let unknown =
-            |u: &vlp_pipeline::UnknownRegion| json!({"u": u.centre_px.x, "v": u.centre_px.y, "reason": u.reason});
-        obj["unknown_leds"] = Value::Array(loc.unknown.iter().map(unknown).collect());
-    }
-    obj
 }

@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use nalgebra::Vector3;
-use serde_json::json;
 use vlp_core::Frame;
+use vlp_core::record::{FrameRecord, PoseSource};
 use vlp_pipeline::{CameraMotion, FrameMode, LocateError, Located, LocatorConfig, TrackingConfig, TrackingLocator};
 use vlp_track::{FilterConfig, Measurement, PoseFilter, Source};
 
@@ -243,7 +243,7 @@ pub fn run(args: &Args) -> Result<()> {
             let Some(t) = job.t else {
                 // No time, no pixels: reported, and the filter left alone.
                 let e = input.err().unwrap_or_default();
-                writeln!(out, "{}", json!({"image": image, "ok": false, "error": e}))
+                writeln!(out, "{}", FrameRecord::failed(image, e).to_json_line())
                     .and_then(|()| out.flush())
                     .context("cannot write to stdout")?;
                 return Ok(());
@@ -263,28 +263,29 @@ pub fn run(args: &Args) -> Result<()> {
             };
             let line = match filter.process(t, measurement(&located).as_ref()) {
                 Ok(f) => {
-                    let mut obj = match &located {
-                        Ok(l) => crate::locate::success_line(image, l),
-                        Err(_) => json!({"image": image, "ok": true, "leds": []}),
+                    let xy_yaw = [f.state[0], f.state[1], f.state[2]];
+                    let mut line = match &located {
+                        Ok(l) => l.record(image),
+                        Err(_) => FrameRecord::located(image, xy_yaw, Vec::new()),
                     };
-                    obj["x"] = json!(f.state[0]);
-                    obj["y"] = json!(f.state[1]);
-                    obj["yaw"] = json!(f.state[2]);
-                    obj["t"] = json!(t);
-                    obj["source"] = json!(f.source.as_str());
-                    let cov: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| f.covariance[(i, j)]).collect()).collect();
-                    obj["covariance"] = json!(cov);
-                    obj["velocity"] = json!([f.state[3], f.state[4]]);
-                    obj["yaw_rate"] = json!(f.state[5]);
+                    [line.x, line.y, line.yaw] = xy_yaw.map(Some);
+                    line.t_s = Some(t);
+                    line.source = Some(match f.source {
+                        Source::Measured => PoseSource::Measured,
+                        Source::Predicted => PoseSource::Predicted,
+                    });
+                    line.covariance = Some(std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])));
+                    line.velocity_m_s = Some([f.state[3], f.state[4]]);
+                    line.yaw_rate_rad_s = Some(f.state[5]);
                     if let Ok(l) = &located
                         && !f.rejected_measurement
                     {
-                        crate::locate::add_hazards(&mut obj, tracking.locator_mut().map(), l, [f.state[0], f.state[1]]);
+                        line.hazards = l.hazards(tracking.locator_mut().map(), [f.state[0], f.state[1]]);
                     }
                     if f.rejected_measurement {
-                        obj["note"] = json!("this frame's pose jumped beyond what the robot can do: left out");
+                        line.note = Some("this frame's pose jumped beyond what the robot can do: left out".into());
                     } else if let (Source::Predicted, Err(e)) = (f.source, &located) {
-                        obj["note"] = json!(format!("not measured: {e}"));
+                        line.note = Some(format!("not measured: {e}"));
                     }
                     match f.source {
                         Source::Measured => measured += 1,
@@ -294,16 +295,19 @@ pub fn run(args: &Args) -> Result<()> {
                     if let (Some(bag), Some(report)) = (results.as_mut(), report) {
                         bag.record(&report)?;
                     }
-                    obj
+                    line
                 }
                 Err(e) => {
                     let error = match &located {
                         Err(why) => format!("{why}; {e}"),
                         Ok(_) => e.to_string(),
                     };
-                    json!({"image": image, "ok": false, "t": t, "error": error})
+                    let mut line = FrameRecord::failed(image, error);
+                    line.t_s = Some(t);
+                    line
                 }
             };
+            let line = line.to_json_line();
             writeln!(out, "{line}")
                 .and_then(|()| out.flush())
                 .context("cannot write to stdout")?;

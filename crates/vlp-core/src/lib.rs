@@ -15,6 +15,7 @@ pub mod error;
 pub mod image;
 pub mod map;
 pub mod num;
+pub mod record;
 pub mod truth;
 
 pub use camera::CameraInfo;

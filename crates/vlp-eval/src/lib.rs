@@ -128,34 +128,17 @@ pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalE
             line: i + 1,
             message,
         };
-        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| err(e.to_string()))?;
-        let image = v["image"]
-            .as_str()
-            .ok_or_else(|| err("no `image` string".into()))?
-            .to_owned();
-        let ok = v["ok"].as_bool().ok_or_else(|| err("no `ok` boolean".into()))?;
-        let num = |k: &str| v[k].as_f64();
-        let pose = if ok {
-            match (num("x"), num("y"), num("yaw")) {
-                (Some(x), Some(y), Some(yaw)) => Some([x, y, yaw]),
-                _ => return Err(err("`ok` is true but `x`, `y` or `yaw` is missing".into())),
-            }
-        } else {
-            None
-        };
-        let mut leds = Vec::new();
-        if let Some(list) = v["leds"].as_array() {
-            for l in list {
-                let id = l["id"]
-                    .as_u64()
-                    .and_then(|id| u16::try_from(id).ok())
-                    .ok_or_else(|| err("a lamp without an integer `id`".into()))?;
-                let tone = match (
-                    l["frequency"].as_f64(),
-                    l["frequency_sigma"].as_f64(),
-                    l["duty"].as_f64(),
-                    l["duty_sigma"].as_f64(),
-                ) {
+        let r = vlp_core::record::FrameRecord::parse_line(line).map_err(|e| err(e.to_string()))?;
+        let pose = r.xy_yaw();
+        let leds = r
+            .leds
+            .unwrap_or_default()
+            .into_iter()
+            .map(|l| LedPoint {
+                id: l.id,
+                u: l.u,
+                v: l.v,
+                tone: match (l.frequency_hz, l.frequency_sigma_hz, l.duty, l.duty_sigma) {
                     (Some(frequency_hz), Some(frequency_sigma_hz), Some(duty), Some(duty_sigma)) => Some(ToneReading {
                         frequency_hz,
                         frequency_sigma_hz,
@@ -163,30 +146,17 @@ pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalE
                         duty_sigma,
                     }),
                     _ => None,
-                };
-                match (l["u"].as_f64(), l["v"].as_f64()) {
-                    (Some(u), Some(vv)) => leds.push(LedPoint { id, u, v: vv, tone }),
-                    _ => return Err(err(format!("lamp {id} without `u` and `v`"))),
-                }
-            }
-        }
-        let mut unknown = Vec::new();
-        if let Some(list) = v["unknown_leds"].as_array() {
-            for l in list {
-                match (l["u"].as_f64(), l["v"].as_f64()) {
-                    (Some(u), Some(vv)) => unknown.push((u, vv)),
-                    _ => return Err(err("an unknown lamp region without `u` and `v`".into())),
-                }
-            }
-        }
+                },
+            })
+            .collect();
         out.push(LocatedFrame {
-            image,
             pose,
-            z: num("z"),
+            z: r.z,
             leds,
-            unknown,
-            error: v["error"].as_str().map(str::to_owned),
-            time_s: num("time_s"),
+            unknown: r.unknown_leds.iter().map(|u| (u.u, u.v)).collect(),
+            error: r.error,
+            time_s: r.time_s,
+            image: r.image,
         });
     }
     Ok(out)

@@ -119,7 +119,7 @@ fn results_that_do_not_fit_the_truth_are_refused() {
         ("not json", "line 1"),
         (
             "{\"image\":\"a\",\"ok\":false,\"leds\":[{\"id\":70000,\"u\":1,\"v\":2}]}",
-            "integer `id`",
+            "`leds[0].id`",
         ),
     ] {
         let e = parse_results(text, Path::new("out/l.jsonl")).unwrap_err().to_string();

@@ -24,6 +24,7 @@ use vlp_recognize::{LedClassifier, Proximity, ProximityConfig, Recognition};
 use vlp_vision::{DetectError, Detections, Detector, DetectorConfig, LampRegion};
 
 pub mod measure;
+mod record;
 pub mod tracking;
 pub use tracking::{FrameMode, TrackedFrame, TrackedLamp, TrackingConfig, TrackingLocator};
 
