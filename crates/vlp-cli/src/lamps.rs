@@ -300,9 +300,7 @@ fn ble_link(args: &SendArgs) -> Result<Box<dyn crate::lamp_link::LampLink>> {
 
 #[cfg(not(feature = "ble"))]
 fn ble_link(_: &SendArgs) -> Result<Box<dyn crate::lamp_link::LampLink>> {
-    bail!(
-        "this vlp is built without Bluetooth: build it with `--features ble` (needs libdbus-1-dev), or check the file with --dry-run"
-    )
+    bail!("this vlp is built without Bluetooth: build it with `--features ble`, or check the file with --dry-run")
 }
 
 fn capacity(args: &CapacityArgs) -> Result<()> {
