@@ -110,43 +110,13 @@ fn parse_spot(s: &str) -> Result<([f64; 2], PathBuf), String> {
     Ok((parse_xy(xy)?, PathBuf::from(path)))
 }
 
-/// Image files of a path: the path itself, or a folder's image files in
-/// name order (a scenario folder's `images/` when it has one).
-pub(crate) fn image_files(path: &Path) -> Result<Vec<PathBuf>> {
-    if !path.is_dir() {
-        return Ok(vec![path.to_path_buf()]);
-    }
-    let dir = if path.join("images").is_dir() {
-        path.join("images")
-    } else {
-        path.to_path_buf()
-    };
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .with_context(|| format!("cannot read the folder {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                matches!(
-                    e.to_ascii_lowercase().as_str(),
-                    "png" | "jpg" | "jpeg" | "tif" | "tiff" | "pgm"
-                )
-            })
-        })
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        bail!("{}: no image files (png, jpg, tiff, pgm) in it", dir.display());
-    }
-    Ok(files)
-}
-
 /// The recognised lamps of each image of `paths` (files, or folders of
 /// them); an image that cannot be read or shows no lamp is left out, with
 /// its reason on stderr.
 fn observe(s: &Setup, paths: &[PathBuf]) -> Result<Vec<FrameLamps>> {
     let mut images = Vec::new();
     for p in paths {
-        images.extend(image_files(p)?);
+        images.extend(vlp_app::source::image_files(p)?);
     }
     let results: Vec<Result<FrameLamps, String>> = s.pool.install(|| {
         images

@@ -647,7 +647,7 @@ fn measure(args: &MeasureArgs) -> Result<()> {
     let mut survey = ToneSurvey::new(cfg);
     let mut files = Vec::new();
     for r in &args.recordings {
-        files.extend(crate::calibrate::image_files(r)?);
+        files.extend(vlp_app::source::image_files(r)?);
     }
     let (mut read, mut skipped) = (0usize, 0usize);
     for f in &files {

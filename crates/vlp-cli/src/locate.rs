@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use vlp_core::record::FrameRecord;
 use vlp_pipeline::{Locator, LocatorConfig, Method};
 
-use crate::inputs::Load;
+use vlp_app::source::Load;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum Format {
@@ -82,11 +82,11 @@ pub fn run(args: &Args) -> Result<()> {
     let locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
     let Format::Jsonl = args.format;
 
-    let workers = crate::stream::workers(args.jobs);
+    let workers = vlp_app::stream::workers(args.jobs);
     let start = Instant::now();
     let mut out = std::io::stdout().lock();
     let (mut located, mut total) = (0usize, 0usize);
-    crate::stream::ordered(
+    vlp_app::stream::ordered(
         sources(args)?,
         workers,
         // Four frames a worker: files decode at uneven speeds, and a
@@ -94,7 +94,7 @@ pub fn run(args: &Args) -> Result<()> {
         4 * workers,
         || locator.clone(),
         |locator, image: &String, src| locate_one(locator, image, src),
-        |image, result| {
+        |image, result| -> Result<()> {
             total += 1;
             let (line, error) = result.unwrap_or_else(|why| {
                 (
@@ -130,7 +130,7 @@ fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = (String, Load)> + '_>>
                 .map(|path| (path.to_string_lossy().into_owned(), Load::File(path.clone()))),
         ));
     };
-    Ok(Box::new(crate::inputs::bag_frames(bag, topic)?))
+    Ok(Box::new(vlp_app::source::bag_frames(bag, topic)?))
 }
 
 /// The JSON line of one image, and its error (if any) for diagnostics.

@@ -16,7 +16,6 @@ mod locate;
 #[cfg(feature = "ros2")]
 mod ros;
 mod simulate;
-mod stream;
 mod track;
 mod train;
 

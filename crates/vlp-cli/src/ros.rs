@@ -8,21 +8,18 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use vlp_pipeline::{LocatorConfig, TrackingConfig, TrackingLocator};
+use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output, Range};
+use vlp_app::sequence::Sequence;
+use vlp_pipeline::{LocatorConfig, TrackingConfig};
 use vlp_ros::live::{
-    Connection, DdsOptions, GetPoseResponse, ImageSubscription, Middleware, Param, PoseServer, RosContext, RosNode,
-    RosPublisher, RosSubscription, ServiceStyle, Settable,
+    Connection, DdsOptions, ImageSubscription, Middleware, Param, PoseServer, RosContext, RosPublisher,
+    RosSubscription, ServiceStyle, Settable,
 };
 use vlp_ros::msg::CameraInfo;
 use vlp_ros::msg::{
-    DiagnosticArray, DiagnosticStatus, Header, Image, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped,
-    StringMsg, TfMessage, Time, TransformStamped,
+    DiagnosticArray, Header, Image, MarkerArray, Path, PoseWithCovarianceStamped, StringMsg, TfMessage, Time,
 };
-use vlp_ros::results::{
-    CameraMount, PoseReport, RosFrames, camera_info_message, lamp_markers, recognised_markers, topics,
-};
-use vlp_ros::tf::{OdomCorrection, Rigid};
-use vlp_track::{FilterConfig, PoseFilter, Source};
+use vlp_ros::results::{CameraMount, RosFrames, camera_info_message, topics};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -213,71 +210,30 @@ const LOCATOR_PARAMETERS: [&str; 14] = [
 ];
 
 /// The locator's parameters that `ros2 param set` may change while it
-/// runs (the others need a restart: they shape the nodes and the models).
+/// runs ([`LiveParameter`]; the others need a restart: they shape the
+/// nodes and the models), each with the middleware's check of its range.
 const LOCATOR_SETTABLE: [Settable; 4] = [
-    Settable {
-        name: "accel_sigma",
-        check: positive,
-    },
-    Settable {
-        name: "max_bridge",
-        check: positive,
-    },
-    Settable {
-        name: "hazard_radius",
-        check: not_negative,
-    },
-    Settable {
-        name: "transform_tolerance",
-        check: not_negative,
-    },
+    settable(LiveParameter::AccelSigma),
+    settable(LiveParameter::MaxBridge),
+    settable(LiveParameter::HazardRadius),
+    settable(LiveParameter::TransformTolerance),
 ];
 
-fn positive(p: &Param) -> std::result::Result<(), String> {
+const fn settable(p: LiveParameter) -> Settable {
+    Settable {
+        name: p.name(),
+        check: match p.range() {
+            Range::Positive => |v| double(v).and_then(|v| Range::Positive.check(v)),
+            Range::NotNegative => |v| double(v).and_then(|v| Range::NotNegative.check(v)),
+        },
+    }
+}
+
+/// A double parameter's value.
+fn double(p: &Param) -> std::result::Result<f64, String> {
     match p {
-        Param::Double(v) if v.is_finite() && *v > 0.0 => Ok(()),
-        Param::Double(v) => Err(format!("{v} is not a positive number")),
+        Param::Double(v) => Ok(*v),
         _ => Err("must be a double (write 2.0, not 2)".into()),
-    }
-}
-
-fn not_negative(p: &Param) -> std::result::Result<(), String> {
-    match p {
-        Param::Double(v) if v.is_finite() && *v >= 0.0 => Ok(()),
-        Param::Double(v) => Err(format!("{v} is not a number, 0 or more")),
-        _ => Err("must be a double (write 2.0, not 2)".into()),
-    }
-}
-
-/// Takes the settable parameters' current values into `args`; whether the
-/// filter's changed. Each change is logged.
-fn take_parameters(node: &RosNode, args: &mut LocatorSettings) -> bool {
-    let mut filter = false;
-    for s in LOCATOR_SETTABLE {
-        let Some(Param::Double(v)) = node.parameter(s.name) else {
-            continue;
-        };
-        let slot = match s.name {
-            "accel_sigma" => &mut args.accel_sigma,
-            "max_bridge" => &mut args.max_bridge,
-            "hazard_radius" => &mut args.hazard_radius,
-            _ => &mut args.transform_tolerance,
-        };
-        if *slot != v {
-            eprintln!("vlp ros locator: parameter {} set to {v} (was {})", s.name, *slot);
-            *slot = v;
-            filter |= matches!(s.name, "accel_sigma" | "max_bridge");
-        }
-    }
-    filter
-}
-
-/// The pose filter of the locator's settings.
-fn filter_config(args: &LocatorSettings) -> FilterConfig {
-    FilterConfig {
-        accel_sigma: args.accel_sigma,
-        max_bridge_s: args.max_bridge,
-        ..FilterConfig::default()
     }
 }
 
@@ -899,7 +855,7 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
         (None, None) => {
             let mut files = Vec::new();
             for p in &args.frames {
-                files.extend(crate::calibrate::image_files(p)?);
+                files.extend(vlp_app::source::image_files(p)?);
             }
             Frames::Files(files)
         }
@@ -990,141 +946,6 @@ fn warn(sent: Result<(), vlp_ros::live::LiveError>) {
     }
 }
 
-/// What `/diagnostics` reports, counted over each period of a second.
-#[derive(Default)]
-struct Health {
-    received: u64,
-    image_errors: u64,
-    measured: u64,
-    predicted: u64,
-    unlocated: u64,
-    busy_s: f64,
-    worst_s: f64,
-    last_image: Option<Instant>,
-    last: String,
-    lamps: usize,
-    total_received: u64,
-    total_published: u64,
-    hazards: Vec<String>,
-    /// With odometry: `map -> odom` corrections published, poses that got
-    /// none (in the period), and the odometry's newest stamp.
-    corrections: u64,
-    uncorrected: u64,
-    odometry: Option<Option<f64>>,
-}
-
-impl Health {
-    /// The status of the period, then a fresh period.
-    fn report(&mut self, topic: &str, period_s: f64, hardware: &str) -> DiagnosticStatus {
-        let (level, message) = match self.last_image {
-            None => (DiagnosticStatus::STALE, format!("no image on {topic} yet")),
-            Some(at) if at.elapsed().as_secs_f64() > 2.0 => (
-                DiagnosticStatus::STALE,
-                format!("no image on {topic} for {:.1} s", at.elapsed().as_secs_f64()),
-            ),
-            Some(_) if self.image_errors > 0 && self.received == self.image_errors => (
-                DiagnosticStatus::ERROR,
-                format!("no image could be read: {}", self.last),
-            ),
-            Some(_) if self.unlocated > 0 || self.predicted > 0 || self.image_errors > 0 => {
-                (DiagnosticStatus::WARN, self.last.clone())
-            }
-            Some(_) if self.uncorrected > 0 => (
-                DiagnosticStatus::WARN,
-                match self.odometry {
-                    Some(None) => "no odometry on /tf: map -> odom not published".to_owned(),
-                    _ => format!("{} pose(s) without odometry of their time", self.uncorrected),
-                },
-            ),
-            Some(_) => (DiagnosticStatus::OK, self.last.clone()),
-        };
-        let processed = (self.measured + self.predicted + self.unlocated).max(1);
-        let values = [
-            ("images per second", format!("{:.1}", self.received as f64 / period_s)),
-            ("measured", self.measured.to_string()),
-            ("predicted", self.predicted.to_string()),
-            ("not located", self.unlocated.to_string()),
-            ("unreadable images", self.image_errors.to_string()),
-            ("lamps in view", self.lamps.to_string()),
-            (
-                "mean time per image, ms",
-                format!("{:.2}", self.busy_s * 1e3 / processed as f64),
-            ),
-            ("longest time per image, ms", format!("{:.2}", self.worst_s * 1e3)),
-            ("images received", self.total_received.to_string()),
-            ("poses published", self.total_published.to_string()),
-            ("hazards near", self.hazards.join("; ")),
-        ]
-        .map(|(k, v)| (k.to_owned(), v));
-        let mut values = values.to_vec();
-        if let Some(newest) = self.odometry {
-            values.push(("map -> odom published".into(), self.corrections.to_string()));
-            values.push(("poses without odometry".into(), self.uncorrected.to_string()));
-            values.push((
-                "newest odometry, s".into(),
-                newest.map_or_else(|| "none".into(), |t| format!("{t:.3}")),
-            ));
-        }
-        *self = Self {
-            last_image: self.last_image,
-            last: std::mem::take(&mut self.last),
-            lamps: self.lamps,
-            total_received: self.total_received,
-            total_published: self.total_published,
-            hazards: std::mem::take(&mut self.hazards),
-            odometry: self.odometry,
-            ..Self::default()
-        };
-        DiagnosticStatus {
-            level,
-            name: "vlp: locator".into(),
-            message,
-            hardware_id: hardware.to_owned(),
-            values,
-        }
-    }
-}
-
-/// Publishes the `map -> odom` corrections that the odometry now answers,
-/// stamped `transform_tolerance` ahead of their time; counts the poses it
-/// gave up on.
-fn publish_corrections(
-    correction: &mut OdomCorrection,
-    now: Option<f64>,
-    frames: &RosFrames,
-    args: &LocatorSettings,
-    tf_pub: &RosPublisher<TfMessage>,
-    health: &mut Health,
-) {
-    let Some(now) = now else {
-        return;
-    };
-    let before = correction.dropped();
-    let ready = correction.ready(now);
-    health.uncorrected += correction.dropped() - before;
-    let Some(odom) = &args.odom_frame else {
-        return;
-    };
-    for (t, map_from_odom) in ready {
-        health.corrections += 1;
-        warn(tf_pub.publish(&TfMessage {
-            transforms: vec![TransformStamped {
-                header: Header {
-                    stamp: Time::from_secs(t + args.transform_tolerance),
-                    frame_id: frames.map.clone(),
-                },
-                child_frame_id: odom.clone(),
-                transform: map_from_odom.to_pose(),
-            }],
-        }));
-    }
-}
-
-/// The last pose published, for the location service.
-struct Latest {
-    pose: Option<(PoseWithCovarianceStamped, Instant)>,
-}
-
 fn locator(cli: &LocatorArgs) -> Result<()> {
     let args = LocatorSettings::resolve(cli)?;
     let ctx = cli.net.connection()?.open()?;
@@ -1168,25 +989,27 @@ fn together(args: &RunArgs) -> Result<()> {
 
 /// The locator on `ctx` until `--duration`, or until `stop()`.
 fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop: &dyn Fn() -> bool) -> Result<()> {
-    // The settings as they are now: some may be set while the node runs.
-    let mut args = args.clone();
-    let (map, camera) = crate::inputs::MapCamera {
-        map: args.map.clone(),
-        camera: args.camera.clone(),
-    }
-    .load()?;
+    let (map, camera) = vlp_app::setup::map_and_camera(&args.map, &args.camera)?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
-    let mut reporter = crate::track::Reporter::new(&cfg);
-    let frames = RosFrames {
-        map: args.map_frame.clone(),
-        robot: args.robot_frame.clone(),
-    };
     let locator = crate::inputs::locator(map.clone(), &camera, cfg, args.model.as_deref())?;
-    let new_tracker = || TrackingLocator::new(locator.clone(), TrackingConfig::default()).context("tracking settings");
-    let new_filter = |args: &LocatorSettings| PoseFilter::new(filter_config(args)).context("filter settings");
-    let mut tracking = new_tracker()?;
-    let mut filter = new_filter(&args)?;
+    let live = LiveSettings {
+        accel_sigma_m_s2: args.accel_sigma,
+        max_bridge_s: args.max_bridge,
+        hazard_radius_m: args.hazard_radius,
+        transform_tolerance_s: args.transform_tolerance,
+    };
+    let sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), live.filter())?;
+    let config = NodeConfig {
+        frames: RosFrames {
+            map: args.map_frame.clone(),
+            robot: args.robot_frame.clone(),
+        },
+        image_topic: args.image_topic.clone(),
+        odom_frame: args.odom_frame.clone(),
+        mount: args.mount,
+    };
+    let mut logic = LocatorNode::new(sequence, map, config, live, Instant::now());
 
     let node = ctx.node_with_parameters(&cli.net.namespace, LOCATOR_NODE, &args.parameters(), &LOCATOR_SETTABLE)?;
     let images = ImageSubscription::new(&node, &args.image_topic)?;
@@ -1198,36 +1021,24 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
     let hazard_pub = RosPublisher::<StringMsg>::new(&node, topics::HAZARDS)?;
     // REP 105 beside odometry: the odometry's odom -> base from /tf in,
     // the correction map -> odom out (the base keeps its one parent).
-    let mut odometry = match &args.odom_frame {
-        Some(odom) => Some((
-            RosSubscription::<TfMessage>::new(&node, topics::TF, 1024)?,
-            OdomCorrection::new(odom, &args.robot_frame, 0.5),
-        )),
-        None => None,
+    let odometry = match logic.wants_odometry() {
+        true => Some(RosSubscription::<TfMessage>::new(&node, topics::TF, 1024)?),
+        false => None,
     };
-    // When each hazard lamp was last warned of: once a second while near.
-    let mut warned: std::collections::HashMap<u16, Instant> = std::collections::HashMap::new();
     let server = PoseServer::new(&node, "/vlp/get_pose")?;
-    let mut health = Health {
-        odometry: odometry.as_ref().map(|_| None),
-        ..Health::default()
-    };
-    let mut last_diag = Instant::now();
-    let mut hardware = String::new();
     let deadline = cli.net.deadline()?;
-
-    let mut path = Path {
-        header: Header {
-            stamp: Time::default(),
-            frame_id: frames.map.clone(),
-        },
-        poses: Vec::new(),
+    let publish = |outputs: Vec<Output>| {
+        for o in outputs {
+            warn(match &o {
+                Output::Pose(m) => pose_pub.publish(m),
+                Output::Tf(m) => tf_pub.publish(m),
+                Output::Path(m) => path_pub.publish(m),
+                Output::Markers(m) => marker_pub.publish(m),
+                Output::Hazard(m) => hazard_pub.publish(m),
+                Output::Diagnostics(m) => diag_pub.publish(m),
+            });
+        }
     };
-    let mut latest = Latest { pose: None };
-    let mut last_t: Option<f64> = None;
-    let mut last_path = Instant::now();
-    let mut last_lamps: Option<Instant> = None;
-    let (mut received, mut published) = (0u64, 0u64);
     eprintln!(
         "vlp ros locator: listening on {} (domain {})",
         args.image_topic, cli.net.domain_id
@@ -1236,70 +1047,30 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
         if deadline.is_some_and(|d| Instant::now() >= d) || stop() {
             break;
         }
-        let period = last_diag.elapsed().as_secs_f64();
-        if period >= 1.0 {
-            let status = health.report(&args.image_topic, period, &hardware);
-            warn(diag_pub.publish(&DiagnosticArray {
-                header: Header {
-                    stamp: Time::from_secs(wall_time()),
-                    frame_id: String::new(),
-                },
-                status: vec![status],
-            }));
-            last_diag = Instant::now();
-        }
-        // The map's lamps every few seconds, for viewers that join late.
-        if last_lamps.is_none_or(|t| t.elapsed() >= Duration::from_secs(5)) {
-            warn(marker_pub.publish(&lamp_markers(&map, &frames, wall_time())));
-            last_lamps = Some(Instant::now());
-        }
+        publish(logic.tick(Instant::now(), wall_time()));
         node.spin_parameters();
-        if take_parameters(&node, &mut args)
-            && let Err(e) = filter.reconfigure(filter_config(&args))
-        {
-            // The check above refuses what the filter would.
-            eprintln!("vlp ros locator: {e}");
-        }
-        let (_, errors) = server.serve(|| match &latest.pose {
-            Some((pose, at)) if at.elapsed().as_secs_f64() <= args.max_bridge => GetPoseResponse {
-                ok: true,
-                pose: pose.clone(),
-                message: String::new(),
-            },
-            Some((pose, at)) => GetPoseResponse {
-                ok: false,
-                pose: pose.clone(),
-                message: format!("no pose for {:.1} s", at.elapsed().as_secs_f64()),
-            },
-            None => GetPoseResponse {
-                ok: false,
-                pose: PoseReport {
-                    t: 0.0,
-                    position: [0.0; 3],
-                    yaw: 0.0,
-                    covariance_xy_yaw: [[0.0; 3]; 3],
-                    z_variance: 0.0,
-                    lamps: Vec::new(),
+        for p in LiveParameter::ALL {
+            if let Some(Param::Double(v)) = node.parameter(p.name()) {
+                match logic.set_parameter(p, v) {
+                    Ok(Some(note)) => eprintln!("vlp ros locator: {note}"),
+                    Ok(None) => {}
+                    // The middleware's check refuses what the node would.
+                    Err(e) => eprintln!("vlp ros locator: {}: {e}", p.name()),
                 }
-                .pose_message(&frames),
-                message: "no pose yet".into(),
-            },
-        });
+            }
+        }
+        let (_, errors) = server.serve(|| logic.get_pose(Instant::now()));
         for e in errors {
             eprintln!("vlp ros locator: {e}");
         }
-        if let Some((sub, correction)) = &mut odometry {
+        if let Some(sub) = &odometry {
             loop {
                 match sub.try_take() {
-                    Ok(Some(tf)) => {
-                        correction.odometry(&tf);
-                    }
+                    Ok(Some(tf)) => publish(logic.odometry(&tf)),
                     Ok(None) => break,
                     Err(e) => eprintln!("vlp ros locator: {e}"),
                 }
             }
-            health.odometry = Some(correction.buffer().newest());
-            publish_corrections(correction, last_t, &frames, &args, &tf_pub, &mut health);
         }
         // The newest image waiting: a locator that fell behind drops the
         // older ones rather than answering late.
@@ -1318,117 +1089,13 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
             std::thread::sleep(Duration::from_millis(2));
             continue;
         };
-        received += 1;
-        let begun = Instant::now();
-        health.received += 1;
-        health.total_received += 1;
-        health.last_image = Some(begun);
-        let t = msg.stamp_s();
-        if last_t.is_some_and(|last| t < last) {
-            // Time went back (a bag played again, a camera restarted): start over.
-            tracking = new_tracker()?;
-            filter = new_filter(&args)?;
-            path.poses.clear();
+        let frame = msg.to_frame().map_err(|e| e.to_string());
+        publish(logic.image(Instant::now(), msg.stamp_s(), frame, msg.frame_id()));
+        for note in logic.take_log() {
+            eprintln!("vlp ros locator: {note}");
         }
-        last_t = Some(t);
-        let frame = match msg.to_frame() {
-            Ok(f) => f,
-            Err(e) => {
-                eprintln!("vlp ros locator: image at {t:.3} s: {e}");
-                health.image_errors += 1;
-                health.last = format!("image at {t:.3} s: {e}");
-                continue;
-            }
-        };
-        hardware.clone_from(msg.frame_id());
-        tracking.locator_mut().set_motion(crate::track::motion_at(&filter, t));
-        let located = tracking.process(&frame, t).result;
-        let filtered = filter.process(t, crate::track::measurement(&located).as_ref());
-        let busy = begun.elapsed().as_secs_f64();
-        health.busy_s += busy;
-        health.worst_s = health.worst_s.max(busy);
-        // The camera's pose, then the base's (the contract reports the
-        // optical centre; ROS wants base_link).
-        let report = filtered
-            .as_ref()
-            .ok()
-            .and_then(|f| reporter.report(t, f, &located))
-            .map(|r| r.base_pose(&args.mount));
-        let (Ok(f), Some(report)) = (filtered, report) else {
-            // Neither measured nor honestly predictable: nothing published.
-            health.unlocated += 1;
-            health.lamps = located.as_ref().map_or(0, |p| p.leds.len());
-            health.last = match &located {
-                Err(e) => format!("not located: {e}"),
-                Ok(_) => "not located".into(),
-            };
-            continue;
-        };
-        match f.source {
-            Source::Measured => {
-                health.measured += 1;
-                health.last = format!("located with {} lamp(s)", report.lamps.len());
-            }
-            Source::Predicted => {
-                health.predicted += 1;
-                health.last = "bridging by prediction: fewer than 2 lamps recognised".into();
-            }
-        }
-        health.lamps = report.lamps.len();
-        health.total_published += 1;
-        let pose = report.pose_message(&frames);
-        warn(pose_pub.publish(&pose));
-        match &mut odometry {
-            Some((_, correction)) => {
-                correction.pose(t, Rigid::from_position_yaw(report.position, report.yaw));
-                publish_corrections(correction, Some(t), &frames, &args, &tf_pub, &mut health);
-            }
-            None => warn(tf_pub.publish(&report.tf_message(&frames))),
-        }
-        warn(marker_pub.publish(&recognised_markers(&map, &report, &frames)));
-        // The path: a pose every 0.1 s at most, the last 10 to 11 minutes,
-        // so that a node that runs for days does not grow.
-        if path.poses.last().is_none_or(|p| t - p.header.stamp.as_secs() >= 0.1) {
-            path.poses.push(PoseStamped {
-                header: pose.header.clone(),
-                pose: pose.pose,
-            });
-            // Trimmed a minute at a time, not a pose at a time.
-            if path.poses.len() > 6600 {
-                path.poses.drain(..600);
-            }
-        }
-        path.header.stamp = pose.header.stamp;
-        if last_path.elapsed() >= Duration::from_secs(1) {
-            warn(path_pub.publish(&path));
-            last_path = Instant::now();
-        }
-        // The seed's §II-B: the lamps by stairs and large equipment warn
-        // the robot as it comes near them.
-        health.hazards.clear();
-        let near = if args.hazard_radius > 0.0 {
-            map.hazards_near([report.position[0], report.position[1]], args.hazard_radius)
-        } else {
-            Vec::new()
-        };
-        for (lamp, distance) in near {
-            let note = lamp.hazard.as_deref().unwrap_or_default();
-            let text = match &lamp.name {
-                Some(name) => format!("lamp {} ({name}): {note}, {distance:.2} m away", lamp.id),
-                None => format!("lamp {}: {note}, {distance:.2} m away", lamp.id),
-            };
-            if warned
-                .get(&lamp.id)
-                .is_none_or(|at| at.elapsed() >= Duration::from_secs(1))
-            {
-                warn(hazard_pub.publish(&StringMsg { data: text.clone() }));
-                warned.insert(lamp.id, Instant::now());
-            }
-            health.hazards.push(text);
-        }
-        latest.pose = Some((pose, Instant::now()));
-        published += 1;
     }
+    let (received, published) = logic.counts();
     eprintln!("vlp ros locator: {received} image(s) received, {published} pose(s) published");
     Ok(())
 }

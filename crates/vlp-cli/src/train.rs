@@ -4,14 +4,13 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use vlp_core::{CameraInfo, FrameTruth, LampMap};
 use vlp_pipeline::{Locator, LocatorConfig};
 use vlp_recognize::trained::model_tones;
-use vlp_recognize::{FitConfig, LedClassifier, ModelSettings, Trained, TrainedModel, TrainingSample};
+use vlp_recognize::{FitConfig, ModelSettings, TrainedModel, TrainingSample};
 use vlp_train::{SampleConfig, SampleStats, label_regions, simulate_samples};
 
 #[derive(clap::Args)]
@@ -93,13 +92,6 @@ fn parse_height(text: &str) -> Result<[f64; 2]> {
         }
         _ => bail!("--height {text}: give Z or MIN,MAX"),
     }
-}
-
-/// Reads a model file for this map and camera as a recogniser.
-pub fn load_model(path: &Path, map: &LampMap, camera: &CameraInfo) -> Result<Arc<dyn LedClassifier>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the model {}", path.display()))?;
-    let model = TrainedModel::from_json(&text, &path.display().to_string(), map, camera)?;
-    Ok(Arc::new(Trained::new(model, camera)))
 }
 
 /// Labels the regions of a recording's frames from its truth file.

@@ -320,6 +320,31 @@ impl ResultsBag {
     }
 }
 
+/// The response of the seed's location request, `vlp_msgs/srv/GetPose`
+/// (see [`crate::msg::get_pose`]). Plain data: the node logic makes it
+/// without a middleware.
+pub struct GetPoseResponse {
+    /// A pose is known and current.
+    pub ok: bool,
+    /// The latest pose (zeros with `ok` false).
+    pub pose: PoseWithCovarianceStamped,
+    /// Why there is no current pose, or empty.
+    pub message: String,
+}
+
+impl GetPoseResponse {
+    /// The response's CDR payload.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut w = crate::cdr::CdrWriter::new();
+        w.bool(self.ok);
+        // The pose's fields follow as its own encoding does, aligned from
+        // the start of the payload like everything else.
+        crate::msg::Message::write(&self.pose, &mut w);
+        w.string(&self.message);
+        w.finish()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

@@ -24,7 +24,7 @@
 
 use ros2_client::NodeOptions;
 
-use crate::msg::{CompressedImage, Image, Message, PoseWithCovarianceStamped};
+use crate::msg::{CompressedImage, Image, Message};
 use crate::typehash;
 
 #[cfg(feature = "dds")]
@@ -219,29 +219,7 @@ fn transport(topic: &str, message: String) -> LiveError {
     }
 }
 
-/// The response of the seed's location request, `vlp_msgs/srv/GetPose`
-/// (see [`crate::msg::get_pose`]).
-pub struct GetPoseResponse {
-    /// A pose is known and current.
-    pub ok: bool,
-    /// The latest pose (zeros with `ok` false).
-    pub pose: PoseWithCovarianceStamped,
-    /// Why there is no current pose, or empty.
-    pub message: String,
-}
-
-impl GetPoseResponse {
-    /// The response's CDR payload.
-    fn encode(&self) -> Vec<u8> {
-        let mut w = crate::cdr::CdrWriter::new();
-        w.bool(self.ok);
-        // The pose's fields follow as its own encoding does, aligned from
-        // the start of the payload like everything else.
-        self.pose.write(&mut w);
-        w.string(&self.message);
-        w.finish()
-    }
-}
+pub use crate::results::GetPoseResponse;
 
 fn setup_err(what: &str, message: impl std::fmt::Display) -> LiveError {
     setup(what)(message.to_string())

@@ -12,7 +12,11 @@ use std::collections::BTreeMap;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Mutex, mpsc};
 
-use anyhow::Result;
+/// The worker threads stopped before the stream ended (they cannot, but
+/// for a panic outside `work`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("the worker threads stopped")]
+pub struct WorkersStopped;
 
 /// Runs `work` on each item of `source` on `workers` threads (each with its
 /// own state from `init`), with at most `window` items (at least one)
@@ -25,19 +29,21 @@ use anyhow::Result;
 /// memory, moved and never copied). A `work` that panics gives that item
 /// an `Err` with the panic's message (its worker starts again from
 /// `init`), so one frame cannot stop the stream. An error from `consume`
-/// stops it: the frames in flight are finished and dropped.
-pub fn ordered<M, P, T, W>(
+/// stops it: the frames in flight are finished and dropped, and the error
+/// is returned.
+pub fn ordered<M, P, T, W, E>(
     source: impl Iterator<Item = (M, P)>,
     workers: usize,
     window: usize,
     init: impl Fn() -> W + Sync,
     work: impl Fn(&mut W, &M, P) -> T + Sync,
-    mut consume: impl FnMut(M, Result<T, String>) -> Result<()>,
-) -> Result<()>
+    mut consume: impl FnMut(M, Result<T, String>) -> Result<(), E>,
+) -> Result<(), E>
 where
     M: Send,
     P: Send,
     T: Send,
+    E: From<WorkersStopped>,
 {
     let (workers, window) = (workers.max(1), window.max(1));
     let (job_tx, job_rx) = mpsc::channel::<(usize, M, P)>();
@@ -94,7 +100,7 @@ where
                 match source.next() {
                     Some((label, payload)) => {
                         if job_tx.send((sent, label, payload)).is_err() {
-                            break Err(anyhow::anyhow!("the worker threads stopped"));
+                            break Err(WorkersStopped.into());
                         }
                         sent += 1;
                         continue;
@@ -110,7 +116,7 @@ where
                 Ok((i, label, result)) => {
                     waiting.insert(i, (label, result));
                 }
-                Err(_) => break Err(anyhow::anyhow!("the worker threads stopped")),
+                Err(_) => break Err(WorkersStopped.into()),
             }
         };
         // Closing the job channel lets the workers finish.
@@ -150,7 +156,7 @@ mod tests {
                 },
                 |i, r| {
                     seen.push((i, r.unwrap()));
-                    Ok(())
+                    anyhow::Ok(())
                 },
             )
             .unwrap();
@@ -178,7 +184,7 @@ mod tests {
             },
             |i, r| {
                 seen.push((i, r.map_err(|e| e.contains("item seven"))));
-                Ok(())
+                anyhow::Ok(())
             },
         )
         .unwrap();
@@ -199,7 +205,11 @@ mod tests {
             |_, &i, ()| i,
             |i, _| {
                 taken += 1;
-                if i == 10 { bail!("stdout closed") } else { Ok(()) }
+                if i == 10 {
+                    bail!("stdout closed")
+                } else {
+                    anyhow::Ok(())
+                }
             },
         );
         assert_eq!(outcome.unwrap_err().to_string(), "stdout closed");
@@ -220,7 +230,7 @@ mod tests {
             |i, _| {
                 // Items started but not yet consumed (this one included).
                 worst = worst.max(started.load(Ordering::SeqCst) - i);
-                Ok(())
+                anyhow::Ok(())
             },
         )
         .unwrap();
@@ -246,7 +256,7 @@ mod tests {
             |i, _| {
                 // Frames read from the camera but not yet handed on.
                 worst = worst.max(produced.get() - i);
-                Ok(())
+                anyhow::Ok(())
             },
         )
         .unwrap();
@@ -269,7 +279,7 @@ mod tests {
             |_, &at, frame: Vec<u8>| frame.as_ptr() as usize == at,
             |_, same| {
                 moved += usize::from(same.unwrap());
-                Ok(())
+                anyhow::Ok(())
             },
         )
         .unwrap();

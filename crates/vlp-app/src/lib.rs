@@ -1,0 +1,74 @@
+//! The application layer of vlp, between the algorithm crates and the
+//! binary: where frames come from ([`source`]), the ordered parallel
+//! stream that reads and decodes them ([`stream`]), the setting up of a
+//! locator from its files ([`setup`]), a sequence located and filtered
+//! over time ([`sequence`]), and the ROS 2 locator node's logic as a state
+//! machine ([`locator_node`]): messages in, messages out, the middleware
+//! left to `vlp-ros`. Nothing here knows of a terminal or a middleware, so
+//! all of it is tested without either.
+
+pub mod locator_node;
+pub mod sequence;
+pub mod setup;
+pub mod source;
+pub mod stream;
+
+use std::path::PathBuf;
+
+/// Why an application step could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    /// A map, camera or truth file that is not what its format says.
+    #[error(transparent)]
+    Format(#[from] vlp_core::FormatError),
+    /// A file or folder that cannot be read.
+    #[error("cannot read {}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A folder given as frames without an image file in it.
+    #[error("{}: no image files (png, jpg, tiff, pgm) in it", dir.display())]
+    NoImages {
+        /// The folder.
+        dir: PathBuf,
+    },
+    /// A bad line of a timestamps file.
+    #[error("{}: line {line}: {message}", file.display())]
+    Times {
+        /// The file.
+        file: PathBuf,
+        /// From 1.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A timestamps file with a time for each frame but not as many.
+    #[error("{}: {times} timestamps for {frames} frames", file.display())]
+    TimesCount {
+        /// The file.
+        file: PathBuf,
+        /// Times in it.
+        times: usize,
+        /// Frames in the sequence.
+        frames: usize,
+    },
+    /// A bag that cannot be read.
+    #[error(transparent)]
+    Bag(#[from] vlp_ros::BagError),
+    /// A trained model that cannot be used with the map and camera.
+    #[error(transparent)]
+    Model(#[from] vlp_recognize::ModelError),
+    /// Settings the locator refuses.
+    #[error("cannot set up the locator")]
+    Locator(#[source] vlp_pipeline::LocateError),
+    /// Settings the lamp tracker refuses.
+    #[error("tracking settings")]
+    Tracking(#[source] vlp_pipeline::LocateError),
+    /// Settings the pose filter refuses.
+    #[error("filter settings")]
+    Filter(#[source] vlp_track::ConfigError),
+}

@@ -1,0 +1,610 @@
+//! The ROS 2 locator node's logic, as a state machine: images, odometry
+//! and parameter changes in; poses, `/tf`, the path, markers, hazard
+//! warnings, diagnostics and the location service's answers out. The
+//! middleware (Zenoh or DDS) stays in `vlp-ros`; the node there feeds this
+//! and publishes what it gives back, so everything here is tested without
+//! one. Time is passed in (`now`), never read, so that a test can say what
+//! a second of silence does.
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use vlp_core::{Frame, LampMap};
+use vlp_ros::msg::{
+    DiagnosticArray, DiagnosticStatus, Header, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped, StringMsg,
+    TfMessage, Time, TransformStamped,
+};
+use vlp_ros::results::{CameraMount, GetPoseResponse, PoseReport, RosFrames, lamp_markers, recognised_markers};
+use vlp_ros::tf::{OdomCorrection, Rigid};
+use vlp_track::{FilterConfig, Source};
+
+use crate::sequence::{Input, Sequence};
+
+/// The locator's parameters that may change while it runs (`ros2 param
+/// set`); the others shape the node and its models and need a restart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LiveParameter {
+    /// `accel_sigma`: the filter's acceleration, m/s^2.
+    AccelSigma,
+    /// `max_bridge`: longest stretch bridged by prediction, seconds.
+    MaxBridge,
+    /// `hazard_radius`: how near a hazard lamp warns, metres.
+    HazardRadius,
+    /// `transform_tolerance`: how far ahead `map -> odom` is stamped,
+    /// seconds.
+    TransformTolerance,
+}
+
+/// What values a live parameter takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Range {
+    /// Finite and above 0.
+    Positive,
+    /// Finite, 0 or more.
+    NotNegative,
+}
+
+impl Range {
+    /// Whether `v` is in the range; why not, when it is not.
+    pub fn check(self, v: f64) -> Result<(), String> {
+        match self {
+            Range::Positive if v.is_finite() && v > 0.0 => Ok(()),
+            Range::Positive => Err(format!("{v} is not a positive number")),
+            Range::NotNegative if v.is_finite() && v >= 0.0 => Ok(()),
+            Range::NotNegative => Err(format!("{v} is not a number, 0 or more")),
+        }
+    }
+}
+
+impl LiveParameter {
+    /// Every live parameter.
+    pub const ALL: [LiveParameter; 4] = [
+        LiveParameter::AccelSigma,
+        LiveParameter::MaxBridge,
+        LiveParameter::HazardRadius,
+        LiveParameter::TransformTolerance,
+    ];
+
+    /// Its ROS 2 name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            LiveParameter::AccelSigma => "accel_sigma",
+            LiveParameter::MaxBridge => "max_bridge",
+            LiveParameter::HazardRadius => "hazard_radius",
+            LiveParameter::TransformTolerance => "transform_tolerance",
+        }
+    }
+
+    /// The values it takes.
+    pub const fn range(self) -> Range {
+        match self {
+            LiveParameter::AccelSigma | LiveParameter::MaxBridge => Range::Positive,
+            LiveParameter::HazardRadius | LiveParameter::TransformTolerance => Range::NotNegative,
+        }
+    }
+
+    /// Whether the pose filter uses it.
+    fn shapes_filter(self) -> bool {
+        matches!(self, LiveParameter::AccelSigma | LiveParameter::MaxBridge)
+    }
+}
+
+/// The locator's settings that may change while it runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiveSettings {
+    /// The filter's acceleration standard deviation, m/s^2.
+    pub accel_sigma_m_s2: f64,
+    /// Longest stretch without a measured pose bridged by prediction, and
+    /// how old a pose the location service still calls current, seconds.
+    pub max_bridge_s: f64,
+    /// Warn of a lamp's hazard note within this distance, metres (0: never).
+    pub hazard_radius_m: f64,
+    /// How far ahead of its image's time `map -> odom` is stamped, seconds.
+    pub transform_tolerance_s: f64,
+}
+
+impl LiveSettings {
+    /// The value of `p`.
+    pub fn get(&self, p: LiveParameter) -> f64 {
+        match p {
+            LiveParameter::AccelSigma => self.accel_sigma_m_s2,
+            LiveParameter::MaxBridge => self.max_bridge_s,
+            LiveParameter::HazardRadius => self.hazard_radius_m,
+            LiveParameter::TransformTolerance => self.transform_tolerance_s,
+        }
+    }
+
+    fn slot(&mut self, p: LiveParameter) -> &mut f64 {
+        match p {
+            LiveParameter::AccelSigma => &mut self.accel_sigma_m_s2,
+            LiveParameter::MaxBridge => &mut self.max_bridge_s,
+            LiveParameter::HazardRadius => &mut self.hazard_radius_m,
+            LiveParameter::TransformTolerance => &mut self.transform_tolerance_s,
+        }
+    }
+
+    /// The pose filter these settings ask for.
+    pub fn filter(&self) -> FilterConfig {
+        FilterConfig {
+            accel_sigma: self.accel_sigma_m_s2,
+            max_bridge_s: self.max_bridge_s,
+            ..FilterConfig::default()
+        }
+    }
+}
+
+/// The node's fixed settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeConfig {
+    /// The map's and the robot's frames.
+    pub frames: RosFrames,
+    /// The image topic, for the diagnostics' messages.
+    pub image_topic: String,
+    /// The odometry's frame: publish `map -> odom` corrections instead of
+    /// `map -> base`.
+    pub odom_frame: Option<String>,
+    /// The camera in the base frame: the poses are the base's.
+    pub mount: CameraMount,
+}
+
+/// A message for the node to publish.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// On `/vlp/pose`.
+    Pose(Box<PoseWithCovarianceStamped>),
+    /// On `/tf`.
+    Tf(TfMessage),
+    /// On `/vlp/path`.
+    Path(Path),
+    /// On `/vlp/markers`.
+    Markers(MarkerArray),
+    /// On `/vlp/hazards`.
+    Hazard(StringMsg),
+    /// On `/diagnostics`.
+    Diagnostics(DiagnosticArray),
+}
+
+/// A note for the node's log.
+pub type LogLine = String;
+
+/// The locator node's state between messages.
+pub struct LocatorNode {
+    sequence: Sequence,
+    map: LampMap,
+    config: NodeConfig,
+    live: LiveSettings,
+    odometry: Option<OdomCorrection>,
+    health: Health,
+    hardware: String,
+    path: Path,
+    latest: Option<(PoseWithCovarianceStamped, Instant)>,
+    last_t: Option<f64>,
+    last_diagnostics: Instant,
+    last_path: Instant,
+    last_lamps: Option<Instant>,
+    warned: HashMap<u16, Instant>,
+    received: u64,
+    published: u64,
+    log: Vec<LogLine>,
+}
+
+/// An error with its causes, `a: b: c`.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text = format!("{text}: {c}");
+        cause = c.source();
+    }
+    text
+}
+
+/// How long a `map -> odom` correction waits for odometry of its time.
+const ODOMETRY_WAIT_S: f64 = 0.5;
+/// The path keeps a pose every this many seconds at most ...
+const PATH_STEP_S: f64 = 0.1;
+/// ... up to this many, then drops the oldest minute (`PATH_TRIM`): the
+/// last 10 to 11 minutes, so that a node that runs for days does not grow.
+const PATH_MAX: usize = 6600;
+const PATH_TRIM: usize = 600;
+
+impl LocatorNode {
+    /// A node over `sequence` (whose locator has `map`), started at `now`.
+    pub fn new(sequence: Sequence, map: LampMap, config: NodeConfig, live: LiveSettings, now: Instant) -> Self {
+        let odometry = config
+            .odom_frame
+            .as_ref()
+            .map(|odom| OdomCorrection::new(odom, &config.frames.robot, ODOMETRY_WAIT_S));
+        let health = Health {
+            odometry: odometry.as_ref().map(|_| None),
+            ..Health::default()
+        };
+        let path = Path {
+            header: Header {
+                stamp: Time::default(),
+                frame_id: config.frames.map.clone(),
+            },
+            poses: Vec::new(),
+        };
+        Self {
+            sequence,
+            map,
+            config,
+            live,
+            odometry,
+            health,
+            hardware: String::new(),
+            path,
+            latest: None,
+            last_t: None,
+            last_diagnostics: now,
+            last_path: now,
+            last_lamps: None,
+            warned: HashMap::new(),
+            received: 0,
+            published: 0,
+            log: Vec::new(),
+        }
+    }
+
+    /// The notes for the node's log since the last call (images that did
+    /// not decode, a sequence that could not start over).
+    pub fn take_log(&mut self) -> Vec<LogLine> {
+        std::mem::take(&mut self.log)
+    }
+
+    /// The live settings now.
+    pub fn live(&self) -> LiveSettings {
+        self.live
+    }
+
+    /// Images received and poses published so far.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.received, self.published)
+    }
+
+    /// Whether the node reads odometry (`/tf` in).
+    pub fn wants_odometry(&self) -> bool {
+        self.odometry.is_some()
+    }
+
+    /// A live parameter's new value (already checked against its range by
+    /// the middleware); a log line when it changed. An out-of-range value
+    /// is refused here too.
+    pub fn set_parameter(&mut self, p: LiveParameter, v: f64) -> Result<Option<LogLine>, String> {
+        p.range().check(v)?;
+        let was = self.live.get(p);
+        if was == v {
+            return Ok(None);
+        }
+        *self.live.slot(p) = v;
+        if p.shapes_filter() {
+            self.sequence
+                .reconfigure_filter(self.live.filter())
+                .map_err(|e| chain(&e))?;
+        }
+        Ok(Some(format!("parameter {} set to {v} (was {was})", p.name())))
+    }
+
+    /// What is due at `now` (`wall_s`: the wall clock, seconds, for the
+    /// stamps): the diagnostics once a second, the map's lamps every five
+    /// seconds (for viewers that join late).
+    pub fn tick(&mut self, now: Instant, wall_s: f64) -> Vec<Output> {
+        let mut out = Vec::new();
+        let period = now.saturating_duration_since(self.last_diagnostics).as_secs_f64();
+        if period >= 1.0 {
+            let status = self
+                .health
+                .report(&self.config.image_topic, period, &self.hardware, now);
+            out.push(Output::Diagnostics(DiagnosticArray {
+                header: Header {
+                    stamp: Time::from_secs(wall_s),
+                    frame_id: String::new(),
+                },
+                status: vec![status],
+            }));
+            self.last_diagnostics = now;
+        }
+        if self
+            .last_lamps
+            .is_none_or(|t| now.saturating_duration_since(t) >= Duration::from_secs(5))
+        {
+            out.push(Output::Markers(lamp_markers(&self.map, &self.config.frames, wall_s)));
+            self.last_lamps = Some(now);
+        }
+        out
+    }
+
+    /// The location service's answer at `now`: the latest pose, current if
+    /// it is no older than `max_bridge`.
+    pub fn get_pose(&self, now: Instant) -> GetPoseResponse {
+        match &self.latest {
+            Some((pose, at)) => {
+                let age = now.saturating_duration_since(*at).as_secs_f64();
+                GetPoseResponse {
+                    ok: age <= self.live.max_bridge_s,
+                    pose: pose.clone(),
+                    message: if age <= self.live.max_bridge_s {
+                        String::new()
+                    } else {
+                        format!("no pose for {age:.1} s")
+                    },
+                }
+            }
+            None => GetPoseResponse {
+                ok: false,
+                pose: PoseReport {
+                    t: 0.0,
+                    position: [0.0; 3],
+                    yaw: 0.0,
+                    covariance_xy_yaw: [[0.0; 3]; 3],
+                    z_variance: 0.0,
+                    lamps: Vec::new(),
+                }
+                .pose_message(&self.config.frames),
+                message: "no pose yet".into(),
+            },
+        }
+    }
+
+    /// A `/tf` message heard (the odometry's `odom -> base`, among
+    /// others); the corrections it lets out.
+    pub fn odometry(&mut self, tf: &TfMessage) -> Vec<Output> {
+        let Some(correction) = &mut self.odometry else {
+            return Vec::new();
+        };
+        correction.odometry(tf);
+        self.health.odometry = Some(correction.buffer().newest());
+        self.corrections(self.last_t)
+    }
+
+    /// An image, stamped `t_s`, from the camera `frame_id` (`Err`: it did
+    /// not decode), received at `now`.
+    pub fn image(&mut self, now: Instant, t_s: f64, frame: Result<Frame, String>, frame_id: &str) -> Vec<Output> {
+        let begun = Instant::now();
+        self.received += 1;
+        self.health.received += 1;
+        self.health.total_received += 1;
+        self.health.last_image = Some(now);
+        let mut out = Vec::new();
+        if self.last_t.is_some_and(|last| t_s < last) {
+            // Time went back (a bag played again, a camera restarted): start over.
+            if let Err(e) = self.sequence.restart() {
+                // The settings were accepted once: they cannot be refused now.
+                self.health.last = format!("cannot start over: {}", chain(&e));
+                self.log.push(self.health.last.clone());
+                return out;
+            }
+            self.path.poses.clear();
+        }
+        self.last_t = Some(t_s);
+        let frame = match frame {
+            Ok(f) => f,
+            Err(e) => {
+                self.health.image_errors += 1;
+                self.health.last = format!("image at {t_s:.3} s: {e}");
+                self.log.push(self.health.last.clone());
+                return out;
+            }
+        };
+        self.hardware = frame_id.to_owned();
+        let step = self.sequence.step(t_s, Input::Frame(frame));
+        let busy = begun.elapsed().as_secs_f64();
+        self.health.busy_s += busy;
+        self.health.worst_s = self.health.worst_s.max(busy);
+        // The camera's pose, then the base's (the contract reports the
+        // optical centre; ROS wants base_link).
+        let (Ok(f), Some(report)) = (
+            &step.filtered,
+            step.report.as_ref().map(|r| r.base_pose(&self.config.mount)),
+        ) else {
+            // Neither measured nor honestly predictable: nothing published.
+            self.health.unlocated += 1;
+            self.health.lamps = step.located.as_ref().map_or(0, |p| p.leds.len());
+            self.health.last = match &step.located {
+                Err(e) => format!("not located: {e}"),
+                Ok(_) => "not located".into(),
+            };
+            return out;
+        };
+        match f.source {
+            Source::Measured => {
+                self.health.measured += 1;
+                self.health.last = format!("located with {} lamp(s)", report.lamps.len());
+            }
+            Source::Predicted => {
+                self.health.predicted += 1;
+                self.health.last = "bridging by prediction: fewer than 2 lamps recognised".into();
+            }
+        }
+        self.health.lamps = report.lamps.len();
+        self.health.total_published += 1;
+        let pose = report.pose_message(&self.config.frames);
+        out.push(Output::Pose(Box::new(pose.clone())));
+        match &mut self.odometry {
+            Some(correction) => {
+                correction.pose(t_s, Rigid::from_position_yaw(report.position, report.yaw));
+                out.extend(self.corrections(Some(t_s)));
+            }
+            None => out.push(Output::Tf(report.tf_message(&self.config.frames))),
+        }
+        out.push(Output::Markers(recognised_markers(
+            &self.map,
+            &report,
+            &self.config.frames,
+        )));
+        if self
+            .path
+            .poses
+            .last()
+            .is_none_or(|p| t_s - p.header.stamp.as_secs() >= PATH_STEP_S)
+        {
+            self.path.poses.push(PoseStamped {
+                header: pose.header.clone(),
+                pose: pose.pose,
+            });
+            if self.path.poses.len() > PATH_MAX {
+                self.path.poses.drain(..PATH_TRIM);
+            }
+        }
+        self.path.header.stamp = pose.header.stamp;
+        if now.saturating_duration_since(self.last_path) >= Duration::from_secs(1) {
+            out.push(Output::Path(self.path.clone()));
+            self.last_path = now;
+        }
+        out.extend(self.hazards(now, [report.position[0], report.position[1]]));
+        self.latest = Some((pose, now));
+        self.published += 1;
+        out
+    }
+
+    /// The seed's §II-B: the lamps by stairs and large equipment warn the
+    /// robot as it comes near them, each once a second at most.
+    fn hazards(&mut self, now: Instant, xy: [f64; 2]) -> Vec<Output> {
+        self.health.hazards.clear();
+        let mut out = Vec::new();
+        if self.live.hazard_radius_m <= 0.0 {
+            return out;
+        }
+        for (lamp, distance) in self.map.hazards_near(xy, self.live.hazard_radius_m) {
+            let note = lamp.hazard.as_deref().unwrap_or_default();
+            let text = match &lamp.name {
+                Some(name) => format!("lamp {} ({name}): {note}, {distance:.2} m away", lamp.id),
+                None => format!("lamp {}: {note}, {distance:.2} m away", lamp.id),
+            };
+            if self
+                .warned
+                .get(&lamp.id)
+                .is_none_or(|at| now.saturating_duration_since(*at) >= Duration::from_secs(1))
+            {
+                out.push(Output::Hazard(StringMsg { data: text.clone() }));
+                self.warned.insert(lamp.id, now);
+            }
+            self.health.hazards.push(text);
+        }
+        out
+    }
+
+    /// The `map -> odom` corrections that the odometry now answers, stamped
+    /// `transform_tolerance` ahead of their time; counts the poses it gave
+    /// up on.
+    fn corrections(&mut self, now: Option<f64>) -> Vec<Output> {
+        let (Some(correction), Some(now), Some(odom)) = (&mut self.odometry, now, &self.config.odom_frame) else {
+            return Vec::new();
+        };
+        let before = correction.dropped();
+        let ready = correction.ready(now);
+        self.health.uncorrected += correction.dropped() - before;
+        ready
+            .into_iter()
+            .map(|(t, map_from_odom)| {
+                self.health.corrections += 1;
+                Output::Tf(TfMessage {
+                    transforms: vec![TransformStamped {
+                        header: Header {
+                            stamp: Time::from_secs(t + self.live.transform_tolerance_s),
+                            frame_id: self.config.frames.map.clone(),
+                        },
+                        child_frame_id: odom.clone(),
+                        transform: map_from_odom.to_pose(),
+                    }],
+                })
+            })
+            .collect()
+    }
+}
+
+/// What the node saw in the current diagnostics period.
+#[derive(Default)]
+struct Health {
+    received: u64,
+    image_errors: u64,
+    measured: u64,
+    predicted: u64,
+    unlocated: u64,
+    busy_s: f64,
+    worst_s: f64,
+    last_image: Option<Instant>,
+    last: String,
+    lamps: usize,
+    total_received: u64,
+    total_published: u64,
+    hazards: Vec<String>,
+    /// With odometry: `map -> odom` corrections published, poses that got
+    /// none (in the period), and the odometry's newest stamp.
+    corrections: u64,
+    uncorrected: u64,
+    odometry: Option<Option<f64>>,
+}
+
+impl Health {
+    /// The status of the period, then a fresh period.
+    fn report(&mut self, topic: &str, period_s: f64, hardware: &str, now: Instant) -> DiagnosticStatus {
+        let (level, message) = match self
+            .last_image
+            .map(|at| now.saturating_duration_since(at).as_secs_f64())
+        {
+            None => (DiagnosticStatus::STALE, format!("no image on {topic} yet")),
+            Some(quiet) if quiet > 2.0 => (DiagnosticStatus::STALE, format!("no image on {topic} for {quiet:.1} s")),
+            Some(_) if self.image_errors > 0 && self.received == self.image_errors => (
+                DiagnosticStatus::ERROR,
+                format!("no image could be read: {}", self.last),
+            ),
+            Some(_) if self.unlocated > 0 || self.predicted > 0 || self.image_errors > 0 => {
+                (DiagnosticStatus::WARN, self.last.clone())
+            }
+            Some(_) if self.uncorrected > 0 => (
+                DiagnosticStatus::WARN,
+                match self.odometry {
+                    Some(None) => "no odometry on /tf: map -> odom not published".to_owned(),
+                    _ => format!("{} pose(s) without odometry of their time", self.uncorrected),
+                },
+            ),
+            Some(_) => (DiagnosticStatus::OK, self.last.clone()),
+        };
+        let processed = (self.measured + self.predicted + self.unlocated).max(1);
+        let values = [
+            ("images per second", format!("{:.1}", self.received as f64 / period_s)),
+            ("measured", self.measured.to_string()),
+            ("predicted", self.predicted.to_string()),
+            ("not located", self.unlocated.to_string()),
+            ("unreadable images", self.image_errors.to_string()),
+            ("lamps in view", self.lamps.to_string()),
+            (
+                "mean time per image, ms",
+                format!("{:.2}", self.busy_s * 1e3 / processed as f64),
+            ),
+            ("longest time per image, ms", format!("{:.2}", self.worst_s * 1e3)),
+            ("images received", self.total_received.to_string()),
+            ("poses published", self.total_published.to_string()),
+            ("hazards near", self.hazards.join("; ")),
+        ]
+        .map(|(k, v)| (k.to_owned(), v));
+        let mut values = values.to_vec();
+        if let Some(newest) = self.odometry {
+            values.push(("map -> odom published".into(), self.corrections.to_string()));
+            values.push(("poses without odometry".into(), self.uncorrected.to_string()));
+            values.push((
+                "newest odometry, s".into(),
+                newest.map_or_else(|| "none".into(), |t| format!("{t:.3}")),
+            ));
+        }
+        *self = Self {
+            last_image: self.last_image,
+            last: std::mem::take(&mut self.last),
+            lamps: self.lamps,
+            total_received: self.total_received,
+            total_published: self.total_published,
+            hazards: std::mem::take(&mut self.hazards),
+            odometry: self.odometry,
+            ..Self::default()
+        };
+        DiagnosticStatus {
+            level,
+            name: "vlp: locator".into(),
+            message,
+            hardware_id: hardware.to_owned(),
+            values,
+        }
+    }
+}

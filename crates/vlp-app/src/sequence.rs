@@ -1,0 +1,244 @@
+//! A frame sequence located and filtered over time: the lamps' windows
+//! followed from frame to frame ([`TrackingLocator`]), each frame solved
+//! with the motion the pose filter predicts for it (a moving rolling-shutter
+//! camera sees its rows from different places), the filter bridging frames
+//! without a measurement, and the height carried for the ROS 2 report.
+//! `vlp track`, the ROS 2 locator node and their tests drive the same
+//! [`Sequence`].
+
+use std::time::Duration;
+
+use nalgebra::Vector3;
+use vlp_core::record::{FrameRecord, PoseSource};
+use vlp_core::{Frame, LampMap};
+use vlp_pipeline::{
+    CameraMotion, FrameMode, LocateError, Located, Locator, LocatorConfig, TrackingConfig, TrackingLocator,
+};
+use vlp_track::{FilterConfig, Filtered, Measurement, PoseFilter, Source, TrackError};
+
+use crate::AppError;
+
+/// One frame of a sequence, as a worker delivers it.
+pub enum Input {
+    /// Decoded, for the lamp tracker.
+    Frame(Frame),
+    /// Searched whole already (without ROI tracking), with the time it took.
+    Detected(vlp_vision::Detections, Duration),
+    /// Not readable: why.
+    Unreadable(String),
+}
+
+/// Why a frame gave no measurement of its own.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FrameFailure {
+    /// The frame could not be read or decoded.
+    #[error("{0}")]
+    Unreadable(String),
+    /// The frame was read but not located.
+    #[error(transparent)]
+    Locate(#[from] LocateError),
+}
+
+/// What a sequence made of one frame.
+#[derive(Debug)]
+pub struct Step {
+    /// The frame's time, seconds.
+    pub t_s: f64,
+    /// The frame located on its own, or why not.
+    pub located: Result<Located, FrameFailure>,
+    /// The filtered pose (measured or bridged), or why there is none.
+    pub filtered: Result<Filtered, TrackError>,
+    /// The ROS 2 report of the camera's pose (`None` until a frame has
+    /// been located: no height yet, or when the filter gives no pose).
+    pub report: Option<vlp_ros::PoseReport>,
+    /// The lamps were found in tracked windows, not by a full search.
+    pub tracked: bool,
+}
+
+/// A sequence's locator, tracker, filter and reporter, built once.
+pub struct Sequence {
+    tracking: TrackingLocator,
+    filter: PoseFilter,
+    reporter: Reporter,
+    tracking_cfg: TrackingConfig,
+    filter_cfg: FilterConfig,
+}
+
+impl Sequence {
+    /// A sequence over `locator` (whose config gives the reporter the
+    /// map's survey error, for a given height).
+    pub fn new(
+        locator: Locator,
+        locator_cfg: &LocatorConfig,
+        tracking_cfg: TrackingConfig,
+        filter_cfg: FilterConfig,
+    ) -> Result<Self, AppError> {
+        Ok(Self {
+            tracking: TrackingLocator::new(locator, tracking_cfg).map_err(AppError::Tracking)?,
+            filter: PoseFilter::new(filter_cfg).map_err(AppError::Filter)?,
+            reporter: Reporter::new(locator_cfg),
+            tracking_cfg,
+            filter_cfg,
+        })
+    }
+
+    /// The locator (its map, its config).
+    pub fn locator(&self) -> &Locator {
+        self.tracking.locator()
+    }
+
+    /// Starts again (time went back: a bag played again, a camera
+    /// restarted): no lamp tracked, no pose; the last height is kept until
+    /// a frame is located.
+    pub fn restart(&mut self) -> Result<(), AppError> {
+        let locator = self.tracking.locator().clone();
+        self.tracking = TrackingLocator::new(locator, self.tracking_cfg).map_err(AppError::Tracking)?;
+        self.filter = PoseFilter::new(self.filter_cfg).map_err(AppError::Filter)?;
+        Ok(())
+    }
+
+    /// New filter settings, the track kept.
+    pub fn reconfigure_filter(&mut self, cfg: FilterConfig) -> Result<(), AppError> {
+        self.filter.reconfigure(cfg).map_err(AppError::Filter)?;
+        self.filter_cfg = cfg;
+        Ok(())
+    }
+
+    /// The frame at `t_s`, in time order.
+    pub fn step(&mut self, t_s: f64, input: Input) -> Step {
+        self.tracking.locator_mut().set_motion(motion_at(&self.filter, t_s));
+        let mut tracked = false;
+        let located = match input {
+            Input::Unreadable(why) => Err(FrameFailure::Unreadable(why)),
+            Input::Detected(d, dt) => self
+                .tracking
+                .locator_mut()
+                .locate_detections(&d, dt)
+                .map_err(FrameFailure::from),
+            Input::Frame(frame) => {
+                let out = self.tracking.process(&frame, t_s);
+                tracked = out.mode == FrameMode::Tracked;
+                out.result.map_err(FrameFailure::from)
+            }
+        };
+        let filtered = self.filter.process(t_s, measurement(&located).as_ref());
+        let report = filtered
+            .as_ref()
+            .ok()
+            .and_then(|f| self.reporter.report(t_s, f, &located));
+        Step {
+            t_s,
+            located,
+            filtered,
+            report,
+            tracked,
+        }
+    }
+}
+
+impl Step {
+    /// The frame's line (`vlp track`): the filtered pose with its
+    /// covariance, velocity and turn rate, the frame's own lamps, the
+    /// hazards near the filtered position (`map`'s notes), and a note when
+    /// the pose is not this frame's own measurement.
+    pub fn record(&self, image: &str, map: &LampMap) -> FrameRecord {
+        let f = match &self.filtered {
+            Ok(f) => f,
+            Err(e) => {
+                let error = match &self.located {
+                    Err(why) => format!("{why}; {e}"),
+                    Ok(_) => e.to_string(),
+                };
+                let mut line = FrameRecord::failed(image, error);
+                line.t_s = Some(self.t_s);
+                return line;
+            }
+        };
+        let xy_yaw = [f.state[0], f.state[1], f.state[2]];
+        let mut line = match &self.located {
+            Ok(l) => l.record(image),
+            Err(_) => FrameRecord::located(image, xy_yaw, Vec::new()),
+        };
+        [line.x, line.y, line.yaw] = xy_yaw.map(Some);
+        line.t_s = Some(self.t_s);
+        line.source = Some(match f.source {
+            Source::Measured => PoseSource::Measured,
+            Source::Predicted => PoseSource::Predicted,
+        });
+        line.covariance = Some(std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])));
+        line.velocity_m_s = Some([f.state[3], f.state[4]]);
+        line.yaw_rate_rad_s = Some(f.state[5]);
+        if let Ok(l) = &self.located
+            && !f.rejected_measurement
+        {
+            line.hazards = l.hazards(map, [f.state[0], f.state[1]]);
+        }
+        if f.rejected_measurement {
+            line.note = Some("this frame's pose jumped beyond what the robot can do: left out".into());
+        } else if let (Source::Predicted, Err(e)) = (f.source, &self.located) {
+            line.note = Some(format!("not measured: {e}"));
+        }
+        line
+    }
+}
+
+/// The velocity and turn rate the filter predicts at `t`: what the solver
+/// needs to see each lamp from where the camera was when its row was
+/// exposed.
+fn motion_at(filter: &PoseFilter, t: f64) -> Option<CameraMotion> {
+    filter.predict_at(t).map(|x| CameraMotion {
+        velocity_m_s: [x[3], x[4]],
+        yaw_rate_rad_s: x[5],
+    })
+}
+
+/// A located frame as the filter's measurement.
+fn measurement<E>(located: &Result<Located, E>) -> Option<Measurement> {
+    located.as_ref().ok().map(|l| Measurement {
+        pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
+        covariance: l.pose.covariance_xy_yaw(),
+    })
+}
+
+/// Turns the filter's output into the ROS 2 pose report (MCAP, live
+/// topics). The filter tracks x, y and yaw; the height comes from the last
+/// located frame: estimated with its variance, or given, trusted to the
+/// map's survey error.
+struct Reporter {
+    given_height_variance: f64,
+    height: Option<(f64, f64)>,
+}
+
+impl Reporter {
+    fn new(cfg: &LocatorConfig) -> Self {
+        Self {
+            given_height_variance: cfg.lamp_position_sigma_m.powi(2),
+            height: None,
+        }
+    }
+
+    /// The report of the frame at `t`; `None` until a frame has been located
+    /// (no height yet).
+    fn report<E>(&mut self, t: f64, f: &Filtered, located: &Result<Located, E>) -> Option<vlp_ros::PoseReport> {
+        if let Ok(l) = located {
+            let z_variance = if l.pose.z_estimated {
+                l.pose.covariance[(3, 3)]
+            } else {
+                self.given_height_variance
+            };
+            self.height = Some((l.pose.position.z, z_variance));
+        }
+        let (z, z_variance) = self.height?;
+        Some(vlp_ros::PoseReport {
+            t,
+            position: [f.state[0], f.state[1], z],
+            yaw: f.state[2],
+            covariance_xy_yaw: std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])),
+            z_variance,
+            lamps: match located {
+                Ok(l) if !f.rejected_measurement => l.leds.iter().map(|l| l.id).collect(),
+                _ => Vec::new(),
+            },
+        })
+    }
+}

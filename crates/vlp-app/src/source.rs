@@ -1,0 +1,188 @@
+//! Where frames come from: image files and folders of them, a ROS 2 bag's
+//! image topic, a camera's frames already in memory. A source is read in
+//! order on the calling thread and yields a [`Load`] per frame; the
+//! reading and decoding happen on a worker ([`Load::frame`]), in parallel
+//! with the other frames' ([`crate::stream::ordered`]).
+
+use std::path::{Path, PathBuf};
+
+use vlp_core::Frame;
+
+use crate::AppError;
+
+/// One frame to be read. Made as the source is read, in order; loaded on a
+/// worker ([`Load::frame`]).
+pub enum Load {
+    /// An image file.
+    File(PathBuf),
+    /// A bag's image message.
+    Message(Box<vlp_ros::BagImage>),
+    /// A camera's frame, already in memory.
+    Frame(Frame),
+    /// A frame that could not be read: reported, and the stream goes on.
+    Bad(String),
+}
+
+impl Load {
+    /// The frame, read and decoded, or why it could not be.
+    pub fn frame(self) -> Result<Frame, String> {
+        match self {
+            Load::File(path) => vlp_io::read_frame(&path).map_err(|e| e.to_string()),
+            Load::Message(m) => m.decode().map_err(|e| e.to_string()),
+            Load::Frame(frame) => Ok(frame),
+            Load::Bad(why) => Err(why),
+        }
+    }
+
+    /// The stamp a bag's message carries, in seconds.
+    pub fn stamp_s(&self) -> Option<f64> {
+        match self {
+            Load::Message(m) => Some(m.stamp_s),
+            _ => None,
+        }
+    }
+}
+
+/// One message of a bag's image topic: its name in the output
+/// (`BAG:TOPIC#INDEX`) and the message, or why it could not be read.
+pub type BagFrame = (String, Load);
+
+/// The image messages of `topic` in `bag`, streamed. A bag without that
+/// topic (or not a bag at all) is an error before the first frame; a
+/// message that does not decode, or later damage, is an item's error.
+pub fn bag_frames(bag: &Path, topic: &str) -> Result<impl Iterator<Item = BagFrame> + use<>, AppError> {
+    let mut images = vlp_ros::BagImages::open(bag, topic)?.peekable();
+    if let Some(Err(e)) = images.peek()
+        && !matches!(e, vlp_ros::BagError::Message { .. })
+        && let Some(Err(e)) = images.next()
+    {
+        return Err(e.into());
+    }
+    let prefix = format!("{}:{topic}", bag.display());
+    Ok(images.map(move |m| match m {
+        Ok(m) => (format!("{prefix}#{}", m.index), Load::Message(Box::new(m))),
+        Err(vlp_ros::BagError::Message { index, source, .. }) => {
+            (format!("{prefix}#{index}"), Load::Bad(source.to_string()))
+        }
+        Err(e) => (prefix.clone(), Load::Bad(e.to_string())),
+    }))
+}
+
+/// The image files `path` stands for: itself, or a folder's image files
+/// (its `images/` subfolder's, when it has one: a scenario or recording
+/// folder) in name order. A folder without any is an error.
+pub fn image_files(path: &Path) -> Result<Vec<PathBuf>, AppError> {
+    if !path.is_dir() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let dir = if path.join("images").is_dir() {
+        path.join("images")
+    } else {
+        path.to_path_buf()
+    };
+    let entries = std::fs::read_dir(&dir).map_err(|source| AppError::Io {
+        path: dir.clone(),
+        source,
+    })?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                matches!(
+                    e.to_ascii_lowercase().as_str(),
+                    "png" | "jpg" | "jpeg" | "tif" | "tiff" | "pgm"
+                )
+            })
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(AppError::NoImages { dir });
+    }
+    Ok(files)
+}
+
+/// The image files of several paths, in order ([`image_files`] of each).
+pub fn all_image_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, AppError> {
+    let mut files = Vec::new();
+    for p in paths {
+        files.extend(image_files(p)?);
+    }
+    Ok(files)
+}
+
+/// A timestamps file: one time in seconds a line, in frame order, not
+/// going back; blank lines and `#` comments are skipped. `frames` is how
+/// many the sequence has.
+pub fn read_times(path: &Path, frames: usize) -> Result<Vec<f64>, AppError> {
+    let text = std::fs::read_to_string(path).map_err(|source| AppError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let bad = |line: usize, message: String| AppError::Times {
+        file: path.to_path_buf(),
+        line,
+        message,
+    };
+    let mut times = Vec::with_capacity(frames);
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let t: f64 = line
+            .parse()
+            .ok()
+            .filter(|t: &f64| t.is_finite())
+            .ok_or_else(|| bad(i + 1, format!("`{line}` is not a time in seconds")))?;
+        if let Some(&last) = times.last()
+            && t < last
+        {
+            return Err(bad(i + 1, format!("time {t} is before the previous one ({last})")));
+        }
+        times.push(t);
+    }
+    if times.len() != frames {
+        return Err(AppError::TimesCount {
+            file: path.to_path_buf(),
+            times: times.len(),
+            frames,
+        });
+    }
+    Ok(times)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn times_are_checked_line_by_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.txt");
+        std::fs::write(&path, "# stamps\n0.0\n\n0.1\n0.25\n").unwrap();
+        assert_eq!(read_times(&path, 3).unwrap(), vec![0.0, 0.1, 0.25]);
+        let e = read_times(&path, 4).unwrap_err().to_string();
+        assert!(e.contains("3 timestamps for 4 frames"), "{e}");
+        std::fs::write(&path, "0.0\n0.2\n0.1\n").unwrap();
+        let e = read_times(&path, 3).unwrap_err().to_string();
+        assert!(e.contains("line 3") && e.contains("before the previous"), "{e}");
+        std::fs::write(&path, "0.0\nnan\n").unwrap();
+        let e = read_times(&path, 2).unwrap_err().to_string();
+        assert!(e.contains("line 2") && e.contains("`nan`"), "{e}");
+    }
+
+    #[test]
+    fn a_folder_stands_for_its_images_in_name_order() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in ["b.png", "a.PGM", "notes.txt", "c.jpg"] {
+            std::fs::write(dir.path().join(name), b"").unwrap();
+        }
+        let files = image_files(dir.path()).unwrap();
+        let names: Vec<_> = files.iter().map(|p| p.file_name().unwrap().to_str().unwrap()).collect();
+        assert_eq!(names, ["a.PGM", "b.png", "c.jpg"]);
+        let empty = tempfile::tempdir().unwrap();
+        assert!(matches!(image_files(empty.path()), Err(AppError::NoImages { .. })));
+    }
+}

@@ -1,0 +1,316 @@
+//! The ROS 2 locator node's logic, driven as the middleware would drive it
+//! but without one: the corridor's simulated frames in, the messages it
+//! would publish out, the clock passed in so that silence can be staged.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::time::{Duration, Instant};
+
+use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output};
+use vlp_app::sequence::Sequence;
+use vlp_core::Frame;
+use vlp_pipeline::{Locator, LocatorConfig, TrackingConfig};
+use vlp_ros::msg::{DiagnosticStatus, Header, Pose, TfMessage, Time, TransformStamped};
+use vlp_ros::results::{CameraMount, RosFrames};
+use vlp_sim::{Renderer, builtin};
+
+const LIVE: LiveSettings = LiveSettings {
+    accel_sigma_m_s2: 1.0,
+    max_bridge_s: 1.0,
+    hazard_radius_m: 2.0,
+    transform_tolerance_s: 0.1,
+};
+
+/// The corridor's frames `range`, rendered: (time, true x, y, frame).
+struct Corridor {
+    node: LocatorNode,
+    frames: Vec<(f64, [f64; 2], Frame)>,
+    start: Instant,
+    t_first: f64,
+}
+
+fn corridor(range: std::ops::Range<usize>, odom_frame: Option<&str>) -> Corridor {
+    // The plant as built: no installation errors, so that the truth is
+    // what the map says.
+    let mut spec = builtin("corridor").unwrap();
+    spec.installation = Default::default();
+    let sc = spec.resolve().unwrap();
+    let map = sc.spec.map.clone();
+    let cfg = LocatorConfig::new(&sc.camera, &map);
+    let locator = Locator::new(map.clone(), &sc.camera, cfg).unwrap();
+    let sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), LIVE.filter()).unwrap();
+    let config = NodeConfig {
+        frames: RosFrames {
+            map: "map".into(),
+            robot: "base_link".into(),
+        },
+        image_topic: "/camera/image_raw".into(),
+        odom_frame: odom_frame.map(str::to_owned),
+        mount: CameraMount::default(),
+    };
+    let start = Instant::now();
+    let node = LocatorNode::new(sequence, map, config, LIVE, start);
+    let mut r = Renderer::new(sc.renderer.clone()).unwrap();
+    let t_first = sc.frames[range.start].t;
+    let frames = sc.frames[range]
+        .iter()
+        .map(|f| {
+            let (img, _) = r.render(f).unwrap();
+            (
+                f.t,
+                [f.position.x, f.position.y],
+                Frame::Gray8(img.to_gray8_saturating()),
+            )
+        })
+        .collect();
+    Corridor {
+        node,
+        frames,
+        start,
+        t_first,
+    }
+}
+
+impl Corridor {
+    /// The node's clock at stream time `t` (the first frame's at 0.5 s).
+    fn at(&self, t: f64) -> Instant {
+        self.start + Duration::from_secs_f64(0.5 + t - self.t_first)
+    }
+}
+
+fn poses(out: &[Output]) -> Vec<&Pose> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Pose(p) => Some(&p.pose),
+            _ => None,
+        })
+        .collect()
+}
+
+fn tf_children(out: &[Output]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Tf(m) => Some(m.transforms.iter().map(|t| t.child_frame_id.clone())),
+            _ => None,
+        })
+        .flatten()
+        .collect()
+}
+
+fn diagnostics(out: &[Output]) -> Option<&DiagnosticStatus> {
+    out.iter().find_map(|o| match o {
+        Output::Diagnostics(d) => d.status.first(),
+        _ => None,
+    })
+}
+
+#[test]
+fn located_frames_give_pose_tf_markers_path_and_an_answer_that_goes_stale() {
+    let mut c = corridor(0..15, None);
+    let frames = std::mem::take(&mut c.frames);
+    assert!(!c.node.get_pose(c.start).ok);
+    assert_eq!(c.node.get_pose(c.start).message, "no pose yet");
+    let (mut published, mut paths) = (0, 0);
+    let mut last = c.start;
+    for (t, truth, frame) in frames {
+        let now = c.at(t);
+        let out = c.node.image(now, t, Ok(frame), "camera");
+        for p in poses(&out) {
+            published += 1;
+            let off = (p.position[0] - truth[0]).hypot(p.position[1] - truth[1]);
+            assert!(off < 0.05, "t {t}: {off:.3} m from the truth");
+        }
+        if !poses(&out).is_empty() {
+            assert_eq!(tf_children(&out), ["base_link"], "map -> base_link without odometry");
+            assert!(out.iter().any(|o| matches!(o, Output::Markers(_))));
+        }
+        paths += out.iter().filter(|o| matches!(o, Output::Path(_))).count();
+        last = now;
+    }
+    assert!(published >= 12, "{published} of 15 frames published");
+    // 1.4 s of frames: the path once a second.
+    assert_eq!(paths, 1);
+    assert_eq!(c.node.counts(), (15, published));
+    assert!(c.node.get_pose(last + Duration::from_millis(900)).ok);
+    let stale = c.node.get_pose(last + Duration::from_millis(1500));
+    assert!(!stale.ok);
+    assert_eq!(stale.message, "no pose for 1.5 s");
+}
+
+#[test]
+fn diagnostics_go_from_stale_to_ok_and_back_with_silence() {
+    let mut c = corridor(0..4, None);
+    let first = c.start + Duration::from_secs(1);
+    let out = c.node.tick(first, 1.0);
+    let d = diagnostics(&out).unwrap();
+    assert_eq!(
+        (d.level, d.message.as_str()),
+        (DiagnosticStatus::STALE, "no image on /camera/image_raw yet")
+    );
+    // The map's lamps go out with the first tick, then every 5 s.
+    assert!(out.iter().any(|o| matches!(o, Output::Markers(_))));
+    assert!(
+        !c.node
+            .tick(first + Duration::from_millis(100), 1.1)
+            .iter()
+            .any(|o| matches!(o, Output::Markers(_)))
+    );
+    let frames = std::mem::take(&mut c.frames);
+    let mut now = first;
+    for (i, (t, _, frame)) in frames.into_iter().enumerate() {
+        now = first + Duration::from_millis(100 * i as u64);
+        c.node.image(now, t, Ok(frame), "camera");
+    }
+    let d = diagnostics(&c.node.tick(now + Duration::from_millis(800), 2.0))
+        .unwrap()
+        .clone();
+    assert_eq!(d.level, DiagnosticStatus::OK, "{d:?}");
+    assert_eq!(d.hardware_id, "camera");
+    assert!(d.message.starts_with("located with"), "{}", d.message);
+    let d = diagnostics(&c.node.tick(now + Duration::from_secs(3), 3.0))
+        .unwrap()
+        .clone();
+    assert_eq!(d.level, DiagnosticStatus::STALE);
+    assert_eq!(d.message, "no image on /camera/image_raw for 3.0 s");
+}
+
+#[test]
+fn an_image_that_does_not_decode_is_logged_and_publishes_nothing() {
+    let mut c = corridor(0..0, None);
+    let now = c.start + Duration::from_millis(200);
+    let out = c.node.image(now, 0.0, Err("truncated PNG".into()), "camera");
+    assert!(out.is_empty(), "{out:?}");
+    assert_eq!(c.node.take_log(), ["image at 0.000 s: truncated PNG"]);
+    assert!(c.node.take_log().is_empty());
+    let d = diagnostics(&c.node.tick(now + Duration::from_secs(1), 1.0))
+        .unwrap()
+        .clone();
+    assert_eq!(d.level, DiagnosticStatus::ERROR);
+    assert_eq!(d.message, "no image could be read: image at 0.000 s: truncated PNG");
+}
+
+#[test]
+fn time_going_back_starts_the_track_and_the_path_over() {
+    let mut c = corridor(0..12, None);
+    let frames = std::mem::take(&mut c.frames);
+    let replay: Vec<_> = frames[..3].iter().map(|(t, x, f)| (*t, *x, f.clone())).collect();
+    let mut now = c.start;
+    for (t, _, frame) in frames {
+        now = c.at(t);
+        c.node.image(now, t, Ok(frame), "camera");
+    }
+    // The bag played again from its start, two seconds on.
+    let mut path = None;
+    for (i, (t, truth, frame)) in replay.into_iter().enumerate() {
+        let at = now + Duration::from_millis(2000 + 100 * i as u64);
+        let out = c.node.image(at, t, Ok(frame), "camera");
+        let p = poses(&out);
+        assert_eq!(p.len(), 1, "frame at {t} s after the replay");
+        let off = (p[0].position[0] - truth[0]).hypot(p[0].position[1] - truth[1]);
+        assert!(off < 0.05, "{off}");
+        path = path.or(out.into_iter().find_map(|o| match o {
+            Output::Path(p) => Some(p),
+            _ => None,
+        }));
+    }
+    // The first path after the replay holds its one pose, not the run before.
+    let path = path.unwrap();
+    assert_eq!(path.poses.len(), 1, "{:?}", path.poses.len());
+    assert!(path.poses[0].header.stamp.as_secs() < 0.05);
+}
+
+#[test]
+fn live_parameters_are_checked_and_changes_logged() {
+    let mut c = corridor(0..0, None);
+    assert!(c.node.set_parameter(LiveParameter::MaxBridge, 0.0).is_err());
+    assert!(c.node.set_parameter(LiveParameter::AccelSigma, f64::NAN).is_err());
+    assert!(c.node.set_parameter(LiveParameter::TransformTolerance, -0.1).is_err());
+    assert_eq!(c.node.live(), LIVE, "a refused value changes nothing");
+    assert_eq!(
+        c.node
+            .set_parameter(LiveParameter::HazardRadius, 0.0)
+            .unwrap()
+            .as_deref(),
+        Some("parameter hazard_radius set to 0 (was 2)")
+    );
+    assert_eq!(c.node.set_parameter(LiveParameter::HazardRadius, 0.0).unwrap(), None);
+    c.node.set_parameter(LiveParameter::MaxBridge, 3.0).unwrap();
+    assert_eq!(c.node.live().max_bridge_s, 3.0);
+    let names: Vec<&str> = LiveParameter::ALL.iter().map(|p| p.name()).collect();
+    assert_eq!(
+        names,
+        ["accel_sigma", "max_bridge", "hazard_radius", "transform_tolerance"]
+    );
+}
+
+#[test]
+fn a_hazard_lamp_warns_at_most_once_a_second() {
+    // Frames near lamp 108 (x = 15.4 m, "stairs ahead").
+    let mut c = corridor(125..145, None);
+    let frames = std::mem::take(&mut c.frames);
+    let span = frames.last().unwrap().0 - frames[0].0;
+    let mut warnings = Vec::new();
+    for (t, _, frame) in frames {
+        let now = c.at(t);
+        for o in c.node.image(now, t, Ok(frame), "camera") {
+            if let Output::Hazard(m) = o {
+                warnings.push((t, m.data));
+            }
+        }
+    }
+    assert!(!warnings.is_empty());
+    for (t, text) in &warnings {
+        assert!(
+            text.starts_with("lamp 108 (corridor-07): stairs ahead, "),
+            "{t}: {text}"
+        );
+    }
+    for pair in warnings.windows(2) {
+        assert!(pair[1].0 - pair[0].0 >= 0.999, "{warnings:?}");
+    }
+    assert!(warnings.len() <= 1 + span as usize, "{warnings:?}");
+}
+
+#[test]
+fn with_odometry_the_node_publishes_map_to_odom_once_the_odometry_answers() {
+    let mut c = corridor(0..8, Some("odom"));
+    let frames = std::mem::take(&mut c.frames);
+    let (t0, t1) = (frames[0].0, frames.last().unwrap().0);
+    let mut now = c.start;
+    let mut out = Vec::new();
+    for (t, _, frame) in frames {
+        now = c.at(t);
+        out.extend(c.node.image(now, t, Ok(frame), "camera"));
+    }
+    assert!(!poses(&out).is_empty());
+    assert!(
+        tf_children(&out).is_empty(),
+        "no map -> base_link beside odometry, and no odometry yet"
+    );
+    // Odometry standing still at the origin, over the frames' times.
+    let sample = |t: f64| TfMessage {
+        transforms: vec![TransformStamped {
+            header: Header {
+                stamp: Time::from_secs(t),
+                frame_id: "odom".into(),
+            },
+            child_frame_id: "base_link".into(),
+            transform: Pose {
+                position: [0.0; 3],
+                orientation: [0.0, 0.0, 0.0, 1.0],
+            },
+        }],
+    };
+    let mut corrections = c.node.odometry(&sample(t0 - 0.1));
+    corrections.extend(c.node.odometry(&sample(t1 + 0.1)));
+    let children = tf_children(&corrections);
+    assert!(!children.is_empty(), "the poses that waited are answered");
+    assert!(children.iter().all(|c| c == "odom"), "{children:?}");
+    let d = diagnostics(&c.node.tick(now + Duration::from_secs(1), 2.0))
+        .unwrap()
+        .clone();
+    assert!(
+        d.values.iter().any(|(k, v)| k == "map -> odom published" && v != "0"),
+        "{:?}",
+        d.values
+    );
+}
