@@ -227,7 +227,7 @@ pub fn run(command: &Command) -> Result<()> {
 }
 
 fn send(args: &SendArgs) -> Result<()> {
-    use crate::lamp_link::{LampLink, SimulatedLamps, read_commands, send_all};
+    use vlp_registry::send::{LampLink, SimulatedLamps, read_commands, send_all};
     let key = read_key(&args.key)?;
     let mut commands = read_commands(&args.commands)?;
     if !args.only.is_empty() {
@@ -257,6 +257,9 @@ fn send(args: &SendArgs) -> Result<()> {
         ble_link(args)?
     };
     let outcomes = send_all(&commands, &key, link.as_mut());
+    for e in outcomes.iter().filter_map(|o| o.disconnect_error.as_deref()) {
+        eprintln!("vlp lamps send: {e}");
+    }
     let mut text = String::new();
     for o in &outcomes {
         let line = json!({
@@ -293,13 +296,13 @@ fn send(args: &SendArgs) -> Result<()> {
 }
 
 #[cfg(feature = "ble")]
-fn ble_link(args: &SendArgs) -> Result<Box<dyn crate::lamp_link::LampLink>> {
-    let link = crate::ble::BleLink::open(args.adapter, std::time::Duration::from_secs_f64(args.timeout))?;
+fn ble_link(args: &SendArgs) -> Result<Box<dyn vlp_registry::send::LampLink>> {
+    let link = vlp_registry::ble::BleLink::open(args.adapter, std::time::Duration::from_secs_f64(args.timeout))?;
     Ok(Box::new(link))
 }
 
 #[cfg(not(feature = "ble"))]
-fn ble_link(_: &SendArgs) -> Result<Box<dyn crate::lamp_link::LampLink>> {
+fn ble_link(_: &SendArgs) -> Result<Box<dyn vlp_registry::send::LampLink>> {
     bail!("this vlp is built without Bluetooth: build it with `--features ble`, or check the file with --dry-run")
 }
 
@@ -524,7 +527,7 @@ fn config(args: &ConfigArgs) -> Result<()> {
     for lamp in &all {
         let mac = MacAddress(lamp.mac).to_string();
         for (c, what, frame) in &lamp.frames {
-            let mut line = json!({"id": lamp.id, "mac": mac, "counter": c, "command": what, "frame": to_hex(frame)});
+            let mut line = json!({"id": lamp.id, "mac": mac, "counter": c, "command": what, "frame": vlp_registry::send::to_hex(frame)});
             if let (true, Some(t)) = (*what == "set_tone", &lamp.timing) {
                 let r = t.registers();
                 line["timer"] = json!({
@@ -551,7 +554,7 @@ fn config(args: &ConfigArgs) -> Result<()> {
 
 fn read_key(path: &Path) -> Result<[u8; 32]> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the key file {}", path.display()))?;
-    from_hex(text.trim())
+    vlp_registry::send::from_hex(text.trim())
         .and_then(|bytes| <[u8; 32]>::try_from(bytes).ok())
         .with_context(|| {
             format!(
@@ -561,29 +564,13 @@ fn read_key(path: &Path) -> Result<[u8; 32]> {
         })
 }
 
-/// Bytes as lower-case hex digits, two a byte.
-pub(crate) fn to_hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// The bytes of a string of hex digits, two a byte; `None` for an odd
-/// count or anything that is not a hex digit.
-pub(crate) fn from_hex(hex: &str) -> Option<Vec<u8>> {
-    if !hex.len().is_multiple_of(2) || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return None;
-    }
-    (0..hex.len() / 2)
-        .map(|k| u8::from_str_radix(&hex[2 * k..2 * k + 2], 16).ok())
-        .collect()
-}
-
 fn key(args: &KeyArgs) -> Result<()> {
     use std::io::{Read as _, Write as _};
     let mut key = [0u8; 32];
     std::fs::File::open("/dev/urandom")
         .and_then(|mut f| f.read_exact(&mut key))
         .context("cannot read /dev/urandom for the key")?;
-    let hex = to_hex(&key);
+    let hex = vlp_registry::send::to_hex(&key);
     let mut options = std::fs::OpenOptions::new();
     options.write(true).create_new(true);
     #[cfg(unix)]
@@ -720,18 +707,6 @@ fn measure(args: &MeasureArgs) -> Result<()> {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-
-    #[test]
-    fn hex_round_trips_and_refuses_what_is_not_hex() {
-        let bytes = [0x00, 0x0f, 0xa5, 0xff];
-        assert_eq!(to_hex(&bytes), "000fa5ff");
-        assert_eq!(from_hex("000fa5ff").unwrap(), bytes);
-        assert_eq!(from_hex("000FA5FF").unwrap(), bytes);
-        assert_eq!(from_hex("").unwrap(), Vec::<u8>::new());
-        for bad in ["0", "0g", "+1", " 00", "éé"] {
-            assert_eq!(from_hex(bad), None, "{bad}");
-        }
-    }
 
     #[test]
     fn a_key_file_is_64_hex_digits() {

@@ -3,14 +3,11 @@
 //! Output that a program reads goes to stdout; progress and diagnostics go
 //! to stderr.
 
-#[cfg(feature = "ble")]
-mod ble;
 mod calibrate;
 mod camera;
 mod demo;
 mod eval;
 mod inputs;
-mod lamp_link;
 mod lamps;
 mod locate;
 #[cfg(feature = "ros2")]

@@ -9,6 +9,9 @@
 //!   be seen together are far apart in tone.
 //! - [`mod@commission`]: each lamp's signed configuration commands
 //!   (`vlp-lamp`'s protocol), to send with any BLE tool.
+//! - [`mod@send`]: those commands sent, each reply checked, over a
+//!   [`send::LampLink`]: lamps simulated by the firmware's logic, or
+//!   Bluetooth LE ([`mod@ble`], feature `ble`).
 //!
 //! Conventions: SI units and the `map` frame of the contract; a lamp is
 //! seen by a camera looking straight up from `camera_height_m` above the
@@ -17,9 +20,12 @@
 //! separation is measured in what the camera sees: cycles of stripe drift
 //! across a lamp's image for frequency, rows of on-run length for duty.
 
+#[cfg(feature = "ble")]
+pub mod ble;
 pub mod check;
 pub mod commission;
 pub mod plan;
+pub mod send;
 
 pub use check::{CheckConfig, Finding, Hazard, Severity, check};
 pub use commission::{CommissionError, LampCommands, commission};

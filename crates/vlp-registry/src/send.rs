@@ -1,15 +1,14 @@
-//! `vlp lamps send`: the signed configuration commands of `vlp lamps
-//! config`, written to each lamp in order over a [`LampLink`], each reply
+//! Sending the signed configuration commands of `vlp lamps config` to
+//! lamps: each lamp's commands in order over a [`LampLink`], each reply
 //! checked (the lamp signs it) before the next command goes.
 //!
-//! Two links: Bluetooth LE (feature `ble`, the `ble` module), and lamps
+//! Two links: Bluetooth LE (feature `ble`, [`crate::ble`]), and lamps
 //! simulated in this process by the firmware's own logic (`vlp-lamp`), for
 //! a dry run of a commissioning file before anyone climbs a ladder.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
 use vlp_core::MacAddress;
 use vlp_lamp::protocol::{COMMAND_MAX, Lamp, ProtocolError, REPLY_MAX, decode_reply, lamp_key};
 use vlp_lamp::{Boot, Timer};
@@ -31,66 +30,138 @@ pub struct CommandLine {
     pub frame: Vec<u8>,
 }
 
+/// A commands file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum CommandsError {
+    /// It cannot be read.
+    #[error("cannot read {}: {source}", file.display())]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A line that is not a command.
+    #[error("{}: line {line}: {message}", file.display())]
+    Line {
+        /// The file.
+        file: PathBuf,
+        /// From 1.
+        line: usize,
+        /// What is wrong, naming the field.
+        message: String,
+    },
+    /// A file without a command.
+    #[error("{}: no commands", file.display())]
+    Empty {
+        /// The file.
+        file: PathBuf,
+    },
+}
+
 /// Reads a commands file (JSON lines of `vlp lamps config`); errors name
 /// the file, the line and the field.
-pub fn read_commands(path: &Path) -> Result<Vec<CommandLine>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+pub fn read_commands(path: &Path) -> Result<Vec<CommandLine>, CommandsError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CommandsError::Io {
+        file: path.to_path_buf(),
+        source,
+    })?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
-        let at = || format!("{}: line {}", path.display(), i + 1);
-        let v: serde_json::Value = serde_json::from_str(line).with_context(|| format!("{}: not JSON", at()))?;
-        let field = |k: &str| v.get(k).with_context(|| format!("{}: no `{k}`", at()));
-        let mac: MacAddress = field("mac")?
-            .as_str()
-            .with_context(|| format!("{}: `mac` is not a string", at()))?
-            .parse()
-            .map_err(|e: String| anyhow::anyhow!("{}: `mac`: {e}", at()))?;
-        let hex = field("frame")?
-            .as_str()
-            .with_context(|| format!("{}: `frame` is not a string", at()))?;
-        let frame = crate::lamps::from_hex(hex)
+        let bad = |message: String| CommandsError::Line {
+            file: path.to_path_buf(),
+            line: i + 1,
+            message,
+        };
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| bad(format!("not JSON: {e}")))?;
+        let field = |k: &str| v.get(k).ok_or_else(|| bad(format!("no `{k}`")));
+        let text = |k: &str| field(k)?.as_str().ok_or_else(|| bad(format!("`{k}` is not a string")));
+        let number = |k: &str, what: &str| field(k)?.as_u64().ok_or_else(|| bad(format!("`{k}` is not {what}")));
+        let mac: MacAddress = text("mac")?.parse().map_err(|e: String| bad(format!("`mac`: {e}")))?;
+        let frame = from_hex(text("frame")?)
             .filter(|frame| frame.len() <= COMMAND_MAX)
-            .with_context(|| {
-                format!(
-                    "{}: `frame` is not the hex of a command frame (at most {COMMAND_MAX} bytes)",
-                    at()
-                )
+            .ok_or_else(|| {
+                bad(format!(
+                    "`frame` is not the hex of a command frame (at most {COMMAND_MAX} bytes)"
+                ))
             })?;
         out.push(CommandLine {
             line: i + 1,
-            id: field("id")?
-                .as_u64()
-                .with_context(|| format!("{}: `id` is not an LED-ID", at()))?,
+            id: number("id", "an LED-ID")?,
             mac: mac.0,
-            command: field("command")?
-                .as_str()
-                .with_context(|| format!("{}: `command` is not a string", at()))?
-                .to_owned(),
-            counter: field("counter")?
-                .as_u64()
-                .with_context(|| format!("{}: `counter` is not a number", at()))?,
+            command: text("command")?.to_owned(),
+            counter: number("counter", "a number")?,
             frame,
         });
     }
     if out.is_empty() {
-        bail!("{}: no commands", path.display());
+        return Err(CommandsError::Empty {
+            file: path.to_path_buf(),
+        });
     }
     Ok(out)
+}
+
+/// Bytes as lower-case hex.
+pub fn to_hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Hex (either case, two digits a byte) as bytes; `None` if it is not.
+pub fn from_hex(hex: &str) -> Option<Vec<u8>> {
+    if !hex.len().is_multiple_of(2) || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return None;
+    }
+    (0..hex.len() / 2)
+        .map(|k| u8::from_str_radix(&hex[2 * k..2 * k + 2], 16).ok())
+        .collect()
+}
+
+/// Why a link could not reach a lamp or exchange a frame with it.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// An exchange without a connected lamp.
+    #[error("no lamp connected")]
+    NotConnected,
+    /// The lamp was not found in time.
+    #[error("not seen advertising the lamp service within {0:?}")]
+    NotFound(std::time::Duration),
+    /// A step that took longer than the link's timeout.
+    #[error("{0} timed out")]
+    Timeout(&'static str),
+    /// A step the transport refused, with its reason.
+    #[error("{what}: {message}")]
+    Transport {
+        /// What was being done (`cannot connect`, `the write failed`).
+        what: String,
+        /// The transport's reason.
+        message: String,
+    },
+}
+
+impl LinkError {
+    /// A transport's refusal of `what`.
+    pub fn transport(what: impl Into<String>, why: impl std::fmt::Display) -> Self {
+        LinkError::Transport {
+            what: what.into(),
+            message: why.to_string(),
+        }
+    }
 }
 
 /// A way to reach lamps: connect to one by MAC, write frames to its
 /// configuration characteristic and read its replies.
 pub trait LampLink {
     /// Connects to the lamp with `mac`.
-    fn connect(&mut self, mac: [u8; 6]) -> Result<()>;
+    fn connect(&mut self, mac: [u8; 6]) -> Result<(), LinkError>;
     /// Writes one command frame to the connected lamp and returns its
     /// reply frame.
-    fn exchange(&mut self, frame: &[u8]) -> Result<Vec<u8>>;
+    fn exchange(&mut self, frame: &[u8]) -> Result<Vec<u8>, LinkError>;
     /// Ends the connection (errors are only reported).
-    fn disconnect(&mut self) -> Result<()>;
+    fn disconnect(&mut self) -> Result<(), LinkError>;
 }
 
 /// Lamps fresh from the factory (blank stores), run by the firmware's
@@ -116,14 +187,13 @@ impl SimulatedLamps {
     }
 
     /// The simulated lamp with `mac`, if it was configured.
-    #[cfg(test)]
     pub fn lamp(&self, mac: [u8; 6]) -> Option<&Lamp> {
         self.lamps.get(&mac)
     }
 }
 
 impl LampLink for SimulatedLamps {
-    fn connect(&mut self, mac: [u8; 6]) -> Result<()> {
+    fn connect(&mut self, mac: [u8; 6]) -> Result<(), LinkError> {
         let (key, timer) = (lamp_key(&self.installation_key, mac), self.timer);
         self.lamps
             .entry(mac)
@@ -132,17 +202,17 @@ impl LampLink for SimulatedLamps {
         Ok(())
     }
 
-    fn exchange(&mut self, frame: &[u8]) -> Result<Vec<u8>> {
+    fn exchange(&mut self, frame: &[u8]) -> Result<Vec<u8>, LinkError> {
         let lamp = self
             .current
             .and_then(|mac| self.lamps.get_mut(&mac))
-            .context("no lamp connected")?;
+            .ok_or(LinkError::NotConnected)?;
         let mut reply = [0u8; REPLY_MAX];
         let outcome = lamp.handle(frame, &mut reply);
         Ok(reply[..outcome.reply_len].to_vec())
     }
 
-    fn disconnect(&mut self) -> Result<()> {
+    fn disconnect(&mut self) -> Result<(), LinkError> {
         self.current = None;
         Ok(())
     }
@@ -161,6 +231,9 @@ pub struct LampOutcome {
     pub commands: usize,
     /// Why it stopped before its last command, if it did.
     pub error: Option<String>,
+    /// Why it did not disconnect cleanly, if it did not (its commands
+    /// stand).
+    pub disconnect_error: Option<String>,
 }
 
 /// Sends each lamp its commands in file order (lamps in the order they
@@ -184,40 +257,41 @@ pub fn send_all(commands: &[CommandLine], installation_key: &[u8; 32], link: &mu
                 accepted: Vec::new(),
                 commands: mine.len(),
                 error: None,
+                disconnect_error: None,
             };
             if let Err(e) = link.connect(mac) {
-                outcome.error = Some(format!("cannot connect: {e:#}"));
+                outcome.error = Some(format!("cannot connect: {e}"));
                 return outcome;
             }
             let key = lamp_key(installation_key, mac);
             for c in mine {
-                let result = link.exchange(&c.frame).and_then(|reply| {
+                let result = link.exchange(&c.frame).map_err(|e| e.to_string()).and_then(|reply| {
                     let r = decode_reply(&key, mac, &reply)
-                        .map_err(|e| anyhow::anyhow!("its reply does not open with the installation's key: {e}"))?;
+                        .map_err(|e| format!("its reply does not open with the installation's key: {e}"))?;
                     // A refusal first: a damaged frame's reply echoes the
                     // counter as the lamp read it.
                     if r.status != 0 {
-                        bail!(
+                        return Err(format!(
                             "refused: {} (status {})",
                             ProtocolError::describe_code(r.status),
                             r.status
-                        );
+                        ));
                     }
                     if r.counter != c.counter {
-                        bail!("the reply is to counter {}, not {}", r.counter, c.counter);
+                        return Err(format!("the reply is to counter {}, not {}", r.counter, c.counter));
                     }
                     Ok(())
                 });
                 match result {
                     Ok(()) => outcome.accepted.push(c.command.clone()),
                     Err(e) => {
-                        outcome.error = Some(format!("line {}, {}: {e:#}", c.line, c.command));
+                        outcome.error = Some(format!("line {}, {}: {e}", c.line, c.command));
                         break;
                     }
                 }
             }
             if let Err(e) = link.disconnect() {
-                eprintln!("vlp lamps send: {}: disconnect: {e:#}", MacAddress(mac));
+                outcome.disconnect_error = Some(format!("{}: disconnect: {e}", MacAddress(mac)));
             }
             outcome
         })
@@ -236,7 +310,7 @@ mod tests {
     fn commands() -> (vlp_core::LampMap, Vec<CommandLine>) {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper/map.toml");
         let map = vlp_core::LampMap::load(&path).unwrap();
-        let all = vlp_registry::commission(&map, &KEY, &Timer::BLE_SOC, 1000).unwrap();
+        let all = crate::commission(&map, &KEY, &Timer::BLE_SOC, 1000).unwrap();
         let mut lines = Vec::new();
         for lamp in all {
             for (counter, what, frame) in lamp.frames {
@@ -316,15 +390,26 @@ mod tests {
     }
 
     #[test]
+    fn hex_round_trips_and_refuses_what_is_not_hex() {
+        let bytes = [0x00, 0x0f, 0xa5, 0xff];
+        assert_eq!(to_hex(&bytes), "000fa5ff");
+        assert_eq!(from_hex("000FA5FF").unwrap(), bytes);
+        assert_eq!(from_hex("").unwrap(), Vec::<u8>::new());
+        for bad in ["0", "0g", "+1", " 00", "éé"] {
+            assert_eq!(from_hex(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
     fn a_commands_file_names_its_bad_line_and_field() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.jsonl");
         let good = r#"{"id": 1, "mac": "C0:4A:00:00:00:01", "counter": 5, "command": "commit", "frame": "00ff"}"#;
         std::fs::write(&path, format!("{good}\n{}\n", good.replace("C0:4A", "C0-4A"))).unwrap();
-        let err = format!("{:#}", read_commands(&path).unwrap_err());
+        let err = read_commands(&path).unwrap_err().to_string();
         assert!(err.contains("line 2") && err.contains("`mac`"), "{err}");
         std::fs::write(&path, good.replace("00ff", "0g")).unwrap();
-        let err = format!("{:#}", read_commands(&path).unwrap_err());
+        let err = read_commands(&path).unwrap_err().to_string();
         assert!(err.contains("line 1") && err.contains("`frame`"), "{err}");
         std::fs::write(&path, format!("{good}\n")).unwrap();
         assert_eq!(read_commands(&path).unwrap()[0].frame, vec![0, 255]);
