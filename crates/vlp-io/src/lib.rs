@@ -20,6 +20,8 @@ mod png_gray;
 pub mod raw;
 #[cfg(all(feature = "v4l2", target_os = "linux"))]
 pub mod v4l2;
+#[cfg(target_arch = "x86_64")]
+mod wavefront;
 
 /// A frame file that could not be read or written.
 #[derive(Debug, thiserror::Error)]

@@ -2,8 +2,9 @@
 //! 16-bit grayscale, not interlaced. Decoding these is most of the cost of
 //! locating a frame from a file, and most of that is inflating the image
 //! data: libdeflate inflates it in one call into a buffer of the size the
-//! header fixes, the rows are unfiltered where they lie (Sub rows, the
-//! common filter of noisy images, sixteen bytes at a time), and that
+//! header fixes, the rows are unfiltered where they lie (Sub and Up rows
+//! sixteen bytes at a time; 8-bit Average and Paeth rows sixteen rows at a
+//! time, as a diagonal front: `wavefront`), and that
 //! buffer becomes the 8-bit frame's; [`recycle`] gives it back for the
 //! next frame decoded on the same thread. Every chunk's CRC and the zlib
 //! header are checked; the inflated data's Adler-32 is not recomputed (the
@@ -208,7 +209,23 @@ pub(crate) fn recycle(frame: Frame) {
 /// rows read is written, so one buffer serves as both.
 fn unfilter(buf: &mut [u8], stride: usize, bpp: usize) -> Result<(), String> {
     let h = buf.len() / (stride + 1);
-    for y in 0..h {
+    #[cfg(target_arch = "x86_64")]
+    let mut scratch: Option<crate::wavefront::Scratch> = None;
+    let mut y = 0;
+    while y < h {
+        // Average and Paeth rows of 8-bit images: sixteen rows at once
+        // (`wavefront`), whatever the filters of the others among them.
+        #[cfg(target_arch = "x86_64")]
+        if bpp == 1 {
+            let band = crate::wavefront::BAND.min(h - y);
+            let kinds = (y..y + band).map(|r| buf[r * (stride + 1)]);
+            if kinds.clone().any(|k| k == 3 || k == 4) && kinds.clone().all(|k| k <= 4) {
+                let s = scratch.get_or_insert_with(|| crate::wavefront::Scratch::new(stride));
+                crate::wavefront::unfilter_band(buf, y, band, stride, s);
+                y += band;
+                continue;
+            }
+        }
         let dst = y * stride;
         let (done, rest) = buf.split_at_mut(dst);
         // `rest` starts with this row's destination; its source, after the
@@ -241,6 +258,7 @@ fn unfilter(buf: &mut [u8], stride: usize, bpp: usize) -> Result<(), String> {
             }
             (k, _) => return Err(format!("row {y} has filter type {k} (0 to 4 exist)")),
         }
+        y += 1;
     }
     Ok(())
 }
