@@ -36,6 +36,20 @@ fn encode(img: &vlp_core::Gray8, filter: png::Filter) -> Vec<u8> {
     out
 }
 
+/// The file's image data (its IDAT chunks joined) without the zlib
+/// wrapper: what every decoder must inflate.
+fn deflate_stream(png: &[u8]) -> Vec<u8> {
+    let (mut pos, mut data) = (8, Vec::new());
+    while pos + 8 <= png.len() {
+        let len = u32::from_be_bytes(png[pos..pos + 4].try_into().unwrap()) as usize;
+        if &png[pos + 4..pos + 8] == b"IDAT" {
+            data.extend_from_slice(&png[pos + 8..pos + 8 + len]);
+        }
+        pos += 12 + len;
+    }
+    data[2..data.len() - 4].to_vec()
+}
+
 fn decoders(c: &mut Criterion) {
     let img = frame();
     let mut files: Vec<(String, Vec<u8>)> = vec![(
@@ -70,6 +84,16 @@ fn decoders(c: &mut Criterion) {
         group.sample_size(30);
         group.bench_function("vlp-io", |b| {
             b.iter(|| vlp_io::recycle(vlp_io::decode_frame(bytes, Path::new(name)).unwrap()))
+        });
+        // The floor under vlp-io: inflating alone, into a buffer kept.
+        let stream = deflate_stream(bytes);
+        let mut inflated = vec![0u8; ours.as_slice().len() + ours.height() as usize];
+        group.bench_function("inflating alone (libdeflate)", |b| {
+            b.iter(|| {
+                libdeflater::Decompressor::new()
+                    .deflate_decompress(&stream, &mut inflated)
+                    .unwrap()
+            })
         });
         group.bench_function("zune-png", |b| {
             b.iter(|| {
