@@ -11,7 +11,7 @@
 //!   (`vlp-lamp`'s protocol), to send with any BLE tool.
 //! - [`mod@send`]: those commands sent, each reply checked, over a
 //!   [`send::LampLink`]: lamps simulated by the firmware's logic, or
-//!   Bluetooth LE ([`mod@ble`], feature `ble`).
+//!   Bluetooth LE (`ble`, feature `ble`).
 //!
 //! Conventions: SI units and the `map` frame of the contract; a lamp is
 //! seen by a camera looking straight up from `camera_height_m` above the

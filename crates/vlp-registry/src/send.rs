@@ -2,7 +2,7 @@
 //! lamps: each lamp's commands in order over a [`LampLink`], each reply
 //! checked (the lamp signs it) before the next command goes.
 //!
-//! Two links: Bluetooth LE (feature `ble`, [`crate::ble`]), and lamps
+//! Two links: Bluetooth LE (feature `ble`, `crate::ble`), and lamps
 //! simulated in this process by the firmware's own logic (`vlp-lamp`), for
 //! a dry run of a commissioning file before anyone climbs a ladder.
 
