@@ -18,6 +18,7 @@ use vlp_ros::results::{CameraMount, GetPoseResponse, PoseReport, RosFrames, lamp
 use vlp_ros::tf::{OdomCorrection, Rigid};
 use vlp_track::{FilterConfig, Source};
 
+use crate::AppError;
 use crate::sequence::{Input, Sequence};
 
 /// The locator's parameters that may change while it runs (`ros2 param
@@ -44,14 +45,38 @@ pub enum Range {
     NotNegative,
 }
 
+/// A value outside a parameter's range.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("{value} is not {}", match range { Range::Positive => "a positive number", Range::NotNegative => "a number, 0 or more" })]
+pub struct OutOfRange {
+    /// The value refused.
+    pub value: f64,
+    /// The range it is not in.
+    pub range: Range,
+}
+
+/// Why a live parameter's new value was not taken.
+#[derive(Debug, thiserror::Error)]
+pub enum ParameterError {
+    /// Outside the parameter's range.
+    #[error(transparent)]
+    OutOfRange(#[from] OutOfRange),
+    /// The filter refused the settings it makes.
+    #[error(transparent)]
+    Filter(#[from] AppError),
+}
+
 impl Range {
-    /// Whether `v` is in the range; why not, when it is not.
-    pub fn check(self, v: f64) -> Result<(), String> {
-        match self {
-            Range::Positive if v.is_finite() && v > 0.0 => Ok(()),
-            Range::Positive => Err(format!("{v} is not a positive number")),
-            Range::NotNegative if v.is_finite() && v >= 0.0 => Ok(()),
-            Range::NotNegative => Err(format!("{v} is not a number, 0 or more")),
+    /// Whether `v` is in the range.
+    pub fn check(self, v: f64) -> Result<(), OutOfRange> {
+        let inside = match self {
+            Range::Positive => v.is_finite() && v > 0.0,
+            Range::NotNegative => v.is_finite() && v >= 0.0,
+        };
+        if inside {
+            Ok(())
+        } else {
+            Err(OutOfRange { value: v, range: self })
         }
     }
 }
@@ -271,18 +296,18 @@ impl LocatorNode {
     /// A live parameter's new value (already checked against its range by
     /// the middleware); a log line when it changed. An out-of-range value
     /// is refused here too.
-    pub fn set_parameter(&mut self, p: LiveParameter, v: f64) -> Result<Option<LogLine>, String> {
+    pub fn set_parameter(&mut self, p: LiveParameter, v: f64) -> Result<Option<LogLine>, ParameterError> {
         p.range().check(v)?;
         let was = self.live.get(p);
         if was == v {
             return Ok(None);
         }
-        *self.live.slot(p) = v;
+        let mut live = self.live;
+        *live.slot(p) = v;
         if p.shapes_filter() {
-            self.sequence
-                .reconfigure_filter(self.live.filter())
-                .map_err(|e| chain(&e))?;
+            self.sequence.reconfigure_filter(live.filter())?;
         }
+        self.live = live;
         Ok(Some(format!("parameter {} set to {v} (was {was})", p.name())))
     }
 
@@ -358,35 +383,45 @@ impl LocatorNode {
         self.corrections(self.last_t)
     }
 
-    /// An image, stamped `t_s`, from the camera `frame_id` (`Err`: it did
-    /// not decode), received at `now`.
-    pub fn image(&mut self, now: Instant, t_s: f64, frame: Result<Frame, String>, frame_id: &str) -> Vec<Output> {
-        let begun = Instant::now();
+    /// An image that did not decode, stamped `t_s`, received at `now`:
+    /// counted, and logged with `why`.
+    pub fn unreadable_image(&mut self, now: Instant, t_s: f64, why: &str) {
+        if self.arrived(now, t_s) {
+            self.health.image_errors += 1;
+            self.health.last = format!("image at {t_s:.3} s: {why}");
+            self.log.push(self.health.last.clone());
+        }
+    }
+
+    /// An image's arrival at `now`, stamped `t_s`: counted, and the
+    /// sequence started over if time went back (a bag played again, a
+    /// camera restarted). False if it could not be.
+    fn arrived(&mut self, now: Instant, t_s: f64) -> bool {
         self.received += 1;
         self.health.received += 1;
         self.health.total_received += 1;
         self.health.last_image = Some(now);
-        let mut out = Vec::new();
         if self.last_t.is_some_and(|last| t_s < last) {
-            // Time went back (a bag played again, a camera restarted): start over.
             if let Err(e) = self.sequence.restart() {
                 // The settings were accepted once: they cannot be refused now.
                 self.health.last = format!("cannot start over: {}", chain(&e));
                 self.log.push(self.health.last.clone());
-                return out;
+                return false;
             }
             self.path.poses.clear();
         }
         self.last_t = Some(t_s);
-        let frame = match frame {
-            Ok(f) => f,
-            Err(e) => {
-                self.health.image_errors += 1;
-                self.health.last = format!("image at {t_s:.3} s: {e}");
-                self.log.push(self.health.last.clone());
-                return out;
-            }
-        };
+        true
+    }
+
+    /// An image, stamped `t_s`, from the camera `frame_id`, received at
+    /// `now`: what to publish.
+    pub fn image(&mut self, now: Instant, t_s: f64, frame: Frame, frame_id: &str) -> Vec<Output> {
+        let begun = Instant::now();
+        let mut out = Vec::new();
+        if !self.arrived(now, t_s) {
+            return out;
+        }
         self.hardware = frame_id.to_owned();
         let step = self.sequence.step(t_s, Input::Frame(frame));
         let busy = begun.elapsed().as_secs_f64();

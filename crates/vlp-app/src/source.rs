@@ -23,14 +23,29 @@ pub enum Load {
     Bad(String),
 }
 
+/// Why a frame could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    /// The image file is missing, unreadable or not an image.
+    #[error(transparent)]
+    File(#[from] vlp_io::ImageError),
+    /// The bag's message does not hold an image vlp reads.
+    #[error(transparent)]
+    Message(#[from] vlp_ros::image::ImageMsgError),
+    /// The source could not give the frame (a damaged bag message, a
+    /// camera's lost frame), with its reason.
+    #[error("{0}")]
+    Source(String),
+}
+
 impl Load {
     /// The frame, read and decoded, or why it could not be.
-    pub fn frame(self) -> Result<Frame, String> {
+    pub fn frame(self) -> Result<Frame, LoadError> {
         match self {
-            Load::File(path) => vlp_io::read_frame(&path).map_err(|e| e.to_string()),
-            Load::Message(m) => m.decode().map_err(|e| e.to_string()),
+            Load::File(path) => Ok(vlp_io::read_frame(&path)?),
+            Load::Message(m) => Ok(m.decode()?),
             Load::Frame(frame) => Ok(frame),
-            Load::Bad(why) => Err(why),
+            Load::Bad(why) => Err(LoadError::Source(why)),
         }
     }
 

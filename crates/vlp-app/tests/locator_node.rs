@@ -113,7 +113,7 @@ fn located_frames_give_pose_tf_markers_path_and_an_answer_that_goes_stale() {
     let mut last = c.start;
     for (t, truth, frame) in frames {
         let now = c.at(t);
-        let out = c.node.image(now, t, Ok(frame), "camera");
+        let out = c.node.image(now, t, frame, "camera");
         for p in poses(&out) {
             published += 1;
             let off = (p.position[0] - truth[0]).hypot(p.position[1] - truth[1]);
@@ -158,7 +158,7 @@ fn diagnostics_go_from_stale_to_ok_and_back_with_silence() {
     let mut now = first;
     for (i, (t, _, frame)) in frames.into_iter().enumerate() {
         now = first + Duration::from_millis(100 * i as u64);
-        c.node.image(now, t, Ok(frame), "camera");
+        c.node.image(now, t, frame, "camera");
     }
     let d = diagnostics(&c.node.tick(now + Duration::from_millis(800), 2.0))
         .unwrap()
@@ -177,8 +177,7 @@ fn diagnostics_go_from_stale_to_ok_and_back_with_silence() {
 fn an_image_that_does_not_decode_is_logged_and_publishes_nothing() {
     let mut c = corridor(0..0, None);
     let now = c.start + Duration::from_millis(200);
-    let out = c.node.image(now, 0.0, Err("truncated PNG".into()), "camera");
-    assert!(out.is_empty(), "{out:?}");
+    c.node.unreadable_image(now, 0.0, "truncated PNG");
     assert_eq!(c.node.take_log(), ["image at 0.000 s: truncated PNG"]);
     assert!(c.node.take_log().is_empty());
     let d = diagnostics(&c.node.tick(now + Duration::from_secs(1), 1.0))
@@ -196,13 +195,13 @@ fn time_going_back_starts_the_track_and_the_path_over() {
     let mut now = c.start;
     for (t, _, frame) in frames {
         now = c.at(t);
-        c.node.image(now, t, Ok(frame), "camera");
+        c.node.image(now, t, frame, "camera");
     }
     // The bag played again from its start, two seconds on.
     let mut path = None;
     for (i, (t, truth, frame)) in replay.into_iter().enumerate() {
         let at = now + Duration::from_millis(2000 + 100 * i as u64);
-        let out = c.node.image(at, t, Ok(frame), "camera");
+        let out = c.node.image(at, t, frame, "camera");
         let p = poses(&out);
         assert_eq!(p.len(), 1, "frame at {t} s after the replay");
         let off = (p[0].position[0] - truth[0]).hypot(p[0].position[1] - truth[1]);
@@ -251,7 +250,7 @@ fn a_hazard_lamp_warns_at_most_once_a_second() {
     let mut warnings = Vec::new();
     for (t, _, frame) in frames {
         let now = c.at(t);
-        for o in c.node.image(now, t, Ok(frame), "camera") {
+        for o in c.node.image(now, t, frame, "camera") {
             if let Output::Hazard(m) = o {
                 warnings.push((t, m.data));
             }
@@ -279,7 +278,7 @@ fn with_odometry_the_node_publishes_map_to_odom_once_the_odometry_answers() {
     let mut out = Vec::new();
     for (t, _, frame) in frames {
         now = c.at(t);
-        out.extend(c.node.image(now, t, Ok(frame), "camera"));
+        out.extend(c.node.image(now, t, frame, "camera"));
     }
     assert!(!poses(&out).is_empty());
     assert!(

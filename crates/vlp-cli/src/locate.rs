@@ -136,7 +136,7 @@ fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = (String, Load)> + '_>>
 /// The JSON line of one image, and its error (if any) for diagnostics.
 fn locate_one(locator: &mut Locator, image: &str, src: Load) -> (String, Option<String>) {
     let stamp = src.stamp_s();
-    let outcome = src.frame().and_then(|frame| {
+    let outcome = src.frame().map_err(|e| e.to_string()).and_then(|frame| {
         let located = locator.locate(&frame).map_err(|e| e.to_string());
         // The next file this worker decodes fills this frame's buffer.
         vlp_io::recycle(frame);

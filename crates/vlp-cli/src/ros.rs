@@ -223,8 +223,8 @@ const fn settable(p: LiveParameter) -> Settable {
     Settable {
         name: p.name(),
         check: match p.range() {
-            Range::Positive => |v| double(v).and_then(|v| Range::Positive.check(v)),
-            Range::NotNegative => |v| double(v).and_then(|v| Range::NotNegative.check(v)),
+            Range::Positive => |v| double(v).and_then(|v| Range::Positive.check(v).map_err(|e| e.to_string())),
+            Range::NotNegative => |v| double(v).and_then(|v| Range::NotNegative.check(v).map_err(|e| e.to_string())),
         },
     }
 }
@@ -1089,8 +1089,10 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
             std::thread::sleep(Duration::from_millis(2));
             continue;
         };
-        let frame = msg.to_frame().map_err(|e| e.to_string());
-        publish(logic.image(Instant::now(), msg.stamp_s(), frame, msg.frame_id()));
+        match msg.to_frame() {
+            Ok(frame) => publish(logic.image(Instant::now(), msg.stamp_s(), frame, msg.frame_id())),
+            Err(e) => logic.unreadable_image(Instant::now(), msg.stamp_s(), &e.to_string()),
+        }
         for note in logic.take_log() {
             eprintln!("vlp ros locator: {note}");
         }

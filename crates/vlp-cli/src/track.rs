@@ -192,7 +192,7 @@ pub fn run(args: &Args) -> Result<()> {
             let t0 = Instant::now();
             let frame = match load.frame() {
                 Ok(frame) => frame,
-                Err(why) => return Input::Unreadable(why),
+                Err(why) => return Input::Unreadable(why.to_string()),
             };
             match loc {
                 Some(loc) => {
