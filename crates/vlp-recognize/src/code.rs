@@ -22,6 +22,39 @@ pub struct Decoded {
     pub frames: usize,
 }
 
+/// Why no coded frame was read from a lamp's rows.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CodeError {
+    /// Too few rows to look at.
+    #[error("{0} rows: too few for a coded frame")]
+    TooFewRows(usize),
+    /// The lamp spans fewer rows than a frame needs.
+    #[error("the lamp spans {rows:.0} rows, a frame of {chips} chips needs {rows_needed:.0}")]
+    TooShort {
+        /// Rows the lamp spans.
+        rows: f64,
+        /// Chips in a frame.
+        chips: usize,
+        /// Rows a frame needs (with the exposure).
+        rows_needed: f64,
+    },
+    /// The rows are all alike.
+    #[error("no on/off contrast")]
+    NoContrast,
+    /// No chip phase could be scored.
+    #[error("no chip phase")]
+    NoChipPhase,
+    /// Two whole frames spell different IDs.
+    #[error("frames disagree: {0} and {1}")]
+    FramesDisagree(u32, u32),
+    /// Not one whole frame fits in the rows.
+    #[error("no whole frame in the rows")]
+    NoWholeFrame,
+    /// Whole frames fit but none decodes; the last reason.
+    #[error("no frame reads: {0}")]
+    NoFrameReads(String),
+}
+
 /// Reads an OOK-1 frame of `bits` ID bits at `rows_per_chip` from a row
 /// profile whose rows integrate over `exposure_rows`.
 pub fn decode_profile(
@@ -29,27 +62,27 @@ pub fn decode_profile(
     exposure_rows: f64,
     rows_per_chip: f64,
     bits: u32,
-) -> Result<Decoded, String> {
+) -> Result<Decoded, CodeError> {
     let n = profile.values.len();
     let chips_per_frame = vlp_lamp::code::frame_chips(bits);
     if n < 4 || !(rows_per_chip > 0.0) {
-        return Err(format!("{n} rows: too few for a coded frame"));
+        return Err(CodeError::TooFewRows(n));
     }
     let (first, last) = (profile.rows[0], profile.rows[n - 1]);
     let span_chips = (last - first + 1.0 - exposure_rows.max(0.0)) / rows_per_chip;
     if span_chips < chips_per_frame as f64 {
-        return Err(format!(
-            "the lamp spans {:.0} rows, a frame of {chips_per_frame} chips needs {:.0}",
-            last - first + 1.0,
-            chips_per_frame as f64 * rows_per_chip + exposure_rows
-        ));
+        return Err(CodeError::TooShort {
+            rows: last - first + 1.0,
+            chips: chips_per_frame,
+            rows_needed: chips_per_frame as f64 * rows_per_chip + exposure_rows,
+        });
     }
     let mut sorted = profile.values.clone();
     sorted.sort_by(f64::total_cmp);
     let (off, on) = (sorted[n / 10], sorted[n - 1 - n / 10]);
     let half = 0.5 * (on - off);
     if !(half > 0.0) {
-        return Err("no on/off contrast".into());
+        return Err(CodeError::NoContrast);
     }
     let mid = 0.5 * (on + off);
     let z: Vec<f64> = profile.values.iter().map(|v| (v - mid) / half).collect();
@@ -70,7 +103,7 @@ pub fn decode_profile(
         }
     }
     let Some((phase, _)) = best else {
-        return Err("no chip phase".into());
+        return Err(CodeError::NoChipPhase);
     };
     chip_means(&profile.rows, &z, phase, rows_per_chip, e, &mut sums);
     let chips: Vec<Option<f64>> = sums.iter().map(|s| (s.1 > 0).then(|| s.0 / s.1 as f64)).collect();
@@ -86,7 +119,7 @@ pub fn decode_profile(
         match vlp_lamp::code::decode(&bits_read, bits) {
             Ok(id) => {
                 if found.is_some_and(|f| f != id) {
-                    return Err(format!("frames disagree: {} and {id}", found.unwrap_or(id)));
+                    return Err(CodeError::FramesDisagree(found.unwrap_or(id), id));
                 }
                 found = Some(id);
                 frames += 1;
@@ -101,8 +134,8 @@ pub fn decode_profile(
             margin: margin.min(1.0),
             frames,
         }),
-        None if last_error.is_empty() => Err("no whole frame in the rows".into()),
-        None => Err(format!("no frame reads: {last_error}")),
+        None if last_error.is_empty() => Err(CodeError::NoWholeFrame),
+        None => Err(CodeError::NoFrameReads(last_error)),
     }
 }
 

@@ -26,7 +26,7 @@ pub mod code;
 pub mod features;
 pub mod trained;
 
-pub use trained::{FitConfig, ModelError, ModelSettings, Trained, TrainedModel, TrainingSample};
+pub use trained::{FitConfig, ModelError, ModelSettings, Trained, TrainedModel, TrainingSample, Undecided};
 
 /// Most lamps whose tones are tested against one region's profile.
 const MAX_TESTED: usize = 16;
@@ -199,7 +199,7 @@ impl Proximity {
                         None => why.push(format!("a frame spells {}, no coded lamp of the map", d.id)),
                     }
                 }
-                Err(e) => why.push(e),
+                Err(e) => why.push(e.to_string()),
             }
         }
         Err(why.join("; "))

@@ -537,35 +537,27 @@ impl TrainedModel {
     }
 
     /// The decision on a feature vector: `(lamp, vote share)` or why not.
-    pub fn decide(&self, features: &[f64]) -> Result<(u16, f64), String> {
+    pub fn decide(&self, features: &[f64]) -> Result<(u16, f64), Undecided> {
         let votes = self.votes(features);
         let mut order: Vec<usize> = (0..votes.len()).collect();
         order.sort_by(|&a, &b| votes[b].total_cmp(&votes[a]));
-        let name = |c: usize| match self.classes.get(c).copied().flatten() {
-            Some(id) => format!("lamp {id}"),
-            None => "not a lamp".to_owned(),
-        };
         let top = order.first().copied().unwrap_or(0);
         let share = votes.get(top).copied().unwrap_or(0.0);
-        let runner = order.get(1).map_or(String::new(), |&c| {
-            format!(
-                ", then {} {:.0} %",
-                name(c),
-                100.0 * votes.get(c).copied().unwrap_or(0.0)
+        let runner_up = order.get(1).map(|&c| {
+            (
+                self.classes.get(c).copied().flatten(),
+                votes.get(c).copied().unwrap_or(0.0),
             )
         });
         let Some(id) = self.classes.get(top).copied().flatten() else {
-            return Err(format!(
-                "model: not a lamp ({:.0} % of the trees{runner})",
-                100.0 * share
-            ));
+            return Err(Undecided::NotALamp { share, runner_up });
         };
         if share < self.settings.min_votes {
-            return Err(format!("model: votes split: lamp {id} {:.0} %{runner}", 100.0 * share));
+            return Err(Undecided::Split { id, share, runner_up });
         }
         // The gate of the named lamp, where the stripes measure a period.
         let Some(tone) = self.tones.iter().find(|t| t.id == id) else {
-            return Err(format!("model: lamp {id} is not in its tone list"));
+            return Err(Undecided::NoTone { id });
         };
         let get = |i: usize| features.get(i).copied().unwrap_or(f64::NAN);
         let rel = get(ix::PERIOD_REL_SIGMA).exp();
@@ -588,16 +580,75 @@ impl TrainedModel {
             let gate_d = s.duty_tolerance + s.sigmas * duty_sigma;
             let by_edges = edges && within(edge_f, 0.3 / period);
             if !((within(fit_f, rel) || by_edges) && (duty - tone.duty).abs() <= gate_d) {
-                return Err(format!(
-                    "model: lamp {id} ({:.0} %) but the stripes read {fit_f:.0} Hz (edges {edge_f:.0} Hz), duty {duty:.3}, outside its gate ({:.0} Hz +- {:.1} %, {:.3} +- {gate_d:.3})",
-                    100.0 * share,
-                    tone.frequency_hz,
-                    100.0 * s.frequency_tolerance,
-                    tone.duty
-                ));
+                return Err(Undecided::OutsideGate {
+                    id,
+                    share,
+                    frequency_hz: fit_f,
+                    edge_frequency_hz: edge_f,
+                    duty,
+                    gate: (tone.frequency_hz, s.frequency_tolerance, tone.duty, gate_d),
+                });
             }
         }
         Ok((id, share))
+    }
+}
+
+/// Why the model names no lamp for a region.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Undecided {
+    /// Most trees say it is not a lamp.
+    #[error("model: not a lamp ({:.0} % of the trees{})", 100.0 * share, runner(runner_up))]
+    NotALamp {
+        /// The trees' share that says so.
+        share: f64,
+        /// The next class (a lamp's ID, or not a lamp) and its share.
+        runner_up: Option<(Option<u16>, f64)>,
+    },
+    /// The trees are split: the top lamp has too few votes.
+    #[error("model: votes split: lamp {id} {:.0} %{}", 100.0 * share, runner(runner_up))]
+    Split {
+        /// The top lamp.
+        id: u16,
+        /// Its share of the votes.
+        share: f64,
+        /// The next class and its share.
+        runner_up: Option<(Option<u16>, f64)>,
+    },
+    /// The model names a lamp its tone list lacks (a damaged model).
+    #[error("model: lamp {id} is not in its tone list")]
+    NoTone {
+        /// The lamp.
+        id: u16,
+    },
+    /// The named lamp's tone gate refuses what the stripes read.
+    #[error(
+        "model: lamp {id} ({:.0} %) but the stripes read {frequency_hz:.0} Hz (edges {edge_frequency_hz:.0} Hz), duty {duty:.3}, outside its gate ({:.0} Hz +- {:.1} %, {:.3} +- {:.3})",
+        100.0 * share, gate.0, 100.0 * gate.1, gate.2, gate.3
+    )]
+    OutsideGate {
+        /// The lamp named.
+        id: u16,
+        /// Its share of the votes.
+        share: f64,
+        /// The frequency the waveform fit reads, hertz.
+        frequency_hz: f64,
+        /// The frequency the stripe edges read, hertz.
+        edge_frequency_hz: f64,
+        /// The duty read.
+        duty: f64,
+        /// The lamp's gate: frequency (Hz), relative tolerance, duty, duty
+        /// half-width.
+        gate: (f64, f64, f64, f64),
+    },
+}
+
+/// `, then lamp 7 12 %` for the runner-up, or nothing.
+fn runner(runner_up: &Option<(Option<u16>, f64)>) -> String {
+    match runner_up {
+        Some((Some(id), share)) => format!(", then lamp {id} {:.0} %", 100.0 * share),
+        Some((None, share)) => format!(", then not a lamp {:.0} %", 100.0 * share),
+        None => String::new(),
     }
 }
 
@@ -634,7 +685,9 @@ impl LedClassifier for Trained {
         features_for(region, self.line_time_s, &self.model.tones, &mut features);
         match self.model.decide(&features) {
             Ok((id, share)) => Recognition::Lamp { id, confidence: share },
-            Err(reason) => Recognition::Unknown { reason },
+            Err(why) => Recognition::Unknown {
+                reason: why.to_string(),
+            },
         }
     }
 }
