@@ -7,6 +7,7 @@
 //! left to `vlp-ros`. Nothing here knows of a terminal or a middleware, so
 //! all of it is tested without either.
 
+pub mod calibration;
 pub mod locator_node;
 pub mod sequence;
 pub mod setup;

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
-use vlp_calib::{Centre, DispersionConfig, FrameLamps, JointConfig, LampPoint, Recording, RotationConfig, Station};
+use vlp_calib::{Centre, DispersionConfig, FrameLamps, JointConfig, Recording, RotationConfig, Station};
 use vlp_core::{CameraInfo, LampMap};
 use vlp_pipeline::{Locator, LocatorConfig};
 
@@ -127,7 +127,7 @@ fn observe(s: &Setup, paths: &[PathBuf]) -> Result<Vec<FrameLamps>> {
                     let image = path.to_string_lossy().into_owned();
                     let frame = vlp_io::read_frame(path).map_err(|e| format!("{image}: {e}"))?;
                     let seen = loc.observe(&frame).map_err(|e| format!("{image}: {e}"))?;
-                    Ok(frame_lamps(image, &seen))
+                    Ok(vlp_app::calibration::frame_lamps(image, &seen))
                 },
             )
             .collect()
@@ -140,25 +140,6 @@ fn observe(s: &Setup, paths: &[PathBuf]) -> Result<Vec<FrameLamps>> {
         }
     }
     Ok(frames)
-}
-
-/// A frame's whole recognised lamps as calibration points (a lamp cut by
-/// the frame's edge has a less certain centre, and calibration has frames
-/// to spare).
-pub fn frame_lamps(image: String, seen: &vlp_pipeline::Observed) -> FrameLamps {
-    FrameLamps {
-        image,
-        points: seen
-            .leds
-            .iter()
-            .filter(|l| !l.clipped)
-            .map(|l| LampPoint {
-                id: l.id,
-                centre_px: l.centre_px,
-                sigma_px: l.centre_sigma_px,
-            })
-            .collect(),
-    }
 }
 
 struct Setup {

@@ -25,8 +25,9 @@ use vlp_pipeline::{Locator, LocatorConfig};
 use vlp_sim::{Renderer, Scenario, ScenarioSpec, builtin};
 use vlp_vision::{DetectError, Detections};
 
-use crate::calibrate::frame_lamps;
-use crate::eval::{located_frame, write_report};
+use vlp_app::calibration::frame_lamps;
+use vlp_core::record::FrameRecord;
+use vlp_eval::write_report;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -228,11 +229,12 @@ pub fn run(args: &Args) -> Result<()> {
                                 Err(e) => Err(e.clone().into()),
                             };
                             let time = *detect_time + t1.elapsed();
-                            located_frame(
-                                image.clone(),
-                                &outcome.map_err(|e| e.to_string()),
-                                Some(time.as_secs_f64()),
-                            )
+                            let mut record = match outcome {
+                                Ok(l) => l.record(image.as_str()),
+                                Err(e) => FrameRecord::failed(image.as_str(), e.to_string()),
+                            };
+                            record.time_s = Some(time.as_secs_f64());
+                            LocatedFrame::from(record)
                         })
                         .collect();
                     b.inc(1);

@@ -7,9 +7,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
+use vlp_core::record::FrameRecord;
 use vlp_core::{CameraInfo, FrameTruth};
-use vlp_eval::{LedPoint, LocatedFrame, Score};
-use vlp_pipeline::{Located, LocatorConfig};
+use vlp_eval::{LocatedFrame, write_report};
+use vlp_pipeline::LocatorConfig;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -85,77 +86,6 @@ pub fn load_truth(path: &Path) -> Result<ScenarioFiles> {
     })
 }
 
-/// A located frame as `vlp eval` scores it.
-pub fn located_frame(image: String, outcome: &Result<Located, String>, time_s: Option<f64>) -> LocatedFrame {
-    match outcome {
-        Ok(loc) => LocatedFrame {
-            image,
-            pose: Some([loc.pose.position.x, loc.pose.position.y, loc.pose.yaw]),
-            z: loc.pose.z_estimated.then_some(loc.pose.position.z),
-            leds: loc
-                .leds
-                .iter()
-                .map(|l| LedPoint {
-                    id: l.id,
-                    u: l.centre_px.x,
-                    v: l.centre_px.y,
-                    tone: Some(vlp_eval::ToneReading {
-                        frequency_hz: l.tone.frequency_hz,
-                        frequency_sigma_hz: l.tone.frequency_sigma_hz,
-                        duty: l.tone.duty,
-                        duty_sigma: l.tone.duty_sigma,
-                    }),
-                })
-                .collect(),
-            unknown: loc.unknown.iter().map(|u| (u.centre_px.x, u.centre_px.y)).collect(),
-            error: None,
-            time_s,
-        },
-        Err(e) => LocatedFrame {
-            image,
-            pose: None,
-            z: None,
-            leds: Vec::new(),
-            unknown: Vec::new(),
-            error: Some(e.clone()),
-            time_s,
-        },
-    }
-}
-
-/// Writes report.md, report.json and the three plots; returns the Markdown.
-pub fn write_report(dir: &Path, title: &str, scores: &[Score]) -> Result<String> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let md = vlp_eval::markdown(title, scores);
-    std::fs::write(dir.join("report.md"), &md).with_context(|| format!("cannot write {}", dir.display()))?;
-    let json = serde_json::to_string_pretty(scores).context("cannot serialise the report")?;
-    std::fs::write(dir.join("report.json"), json + "\n").with_context(|| format!("cannot write {}", dir.display()))?;
-    vlp_eval::plot_cdf(&dir.join("error-cdf.png"), &format!("{title}: error CDF"), scores)?;
-    vlp_eval::plot_histogram(
-        &dir.join("error-histogram.png"),
-        &format!("{title}: error histogram"),
-        scores,
-    )?;
-    vlp_eval::plot_positions(
-        &dir.join("positions.png"),
-        &format!("{title}: true and located positions"),
-        scores,
-    )?;
-    for sc in scores {
-        let name: String = sc
-            .label
-            .chars()
-            .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' })
-            .collect();
-        vlp_eval::plot_confusion(
-            &dir.join(format!("confusion-{name}.png")),
-            &format!("{title}: LED-ID confusion, {}", sc.label),
-            sc,
-        )?;
-    }
-    Ok(md)
-}
-
 pub fn run(args: &Args) -> Result<()> {
     let sc = load_truth(&args.scenario)?;
     let mut scores = Vec::new();
@@ -216,7 +146,12 @@ pub fn run(args: &Args) -> Result<()> {
                             let outcome = vlp_io::read_frame(&path)
                                 .map_err(|e| e.to_string())
                                 .and_then(|f| loc.locate(&f).map_err(|e| e.to_string()));
-                            located_frame(t.image.clone(), &outcome, Some(t0.elapsed().as_secs_f64()))
+                            let mut record = match outcome {
+                                Ok(l) => l.record(t.image.as_str()),
+                                Err(e) => FrameRecord::failed(t.image.as_str(), e),
+                            };
+                            record.time_s = Some(t0.elapsed().as_secs_f64());
+                            LocatedFrame::from(record)
                         },
                     )
                     .collect()

@@ -116,19 +116,10 @@ pub struct LocatedFrame {
     pub time_s: Option<f64>,
 }
 
-/// Parses `vlp locate` output (JSON lines); errors name the line.
-pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalError> {
-    let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let err = |message: String| EvalError::Parse {
-            file: file.to_path_buf(),
-            line: i + 1,
-            message,
-        };
-        let r = vlp_core::record::FrameRecord::parse_line(line).map_err(|e| err(e.to_string()))?;
+impl From<vlp_core::record::FrameRecord> for LocatedFrame {
+    /// What scoring needs of a line: a lamp's tone where the line gives
+    /// all four of its numbers.
+    fn from(r: vlp_core::record::FrameRecord) -> Self {
         let pose = r.xy_yaw();
         let leds = r
             .leds
@@ -149,7 +140,7 @@ pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalE
                 },
             })
             .collect();
-        out.push(LocatedFrame {
+        LocatedFrame {
             pose,
             z: r.z,
             leds,
@@ -157,7 +148,79 @@ pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalE
             error: r.error,
             time_s: r.time_s,
             image: r.image,
-        });
+        }
+    }
+}
+
+/// Writes `report.md`, `report.json` and the plots (error CDF, histogram,
+/// positions, one confusion matrix per set of results) into `dir`;
+/// returns the Markdown.
+pub fn write_report(dir: &Path, title: &str, scores: &[Score]) -> Result<String, ReportError> {
+    let io = |file: PathBuf| move |source| ReportError::Io { file, source };
+    std::fs::create_dir_all(dir).map_err(io(dir.to_path_buf()))?;
+    let md = markdown(title, scores);
+    std::fs::write(dir.join("report.md"), &md).map_err(io(dir.join("report.md")))?;
+    let json = serde_json::to_string_pretty(scores).map_err(|e| ReportError::Serialise(e.to_string()))?;
+    std::fs::write(dir.join("report.json"), json + "\n").map_err(io(dir.join("report.json")))?;
+    plot_cdf(&dir.join("error-cdf.png"), &format!("{title}: error CDF"), scores)?;
+    plot_histogram(
+        &dir.join("error-histogram.png"),
+        &format!("{title}: error histogram"),
+        scores,
+    )?;
+    plot_positions(
+        &dir.join("positions.png"),
+        &format!("{title}: true and located positions"),
+        scores,
+    )?;
+    for sc in scores {
+        let name: String = sc
+            .label
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' })
+            .collect();
+        plot_confusion(
+            &dir.join(format!("confusion-{name}.png")),
+            &format!("{title}: LED-ID confusion, {}", sc.label),
+            sc,
+        )?;
+    }
+    Ok(md)
+}
+
+/// Why a report could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file or folder that cannot be written.
+    #[error("cannot write {}: {source}", file.display())]
+    Io {
+        /// The file or folder.
+        file: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The scores would not serialise (a bug).
+    #[error("cannot serialise the report: {0}")]
+    Serialise(String),
+    /// A plot that cannot be drawn or written.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+/// Parses `vlp locate` output (JSON lines); errors name the line.
+pub fn parse_results(text: &str, file: &Path) -> Result<Vec<LocatedFrame>, EvalError> {
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let err = |message: String| EvalError::Parse {
+            file: file.to_path_buf(),
+            line: i + 1,
+            message,
+        };
+        let r = vlp_core::record::FrameRecord::parse_line(line).map_err(|e| err(e.to_string()))?;
+        out.push(LocatedFrame::from(r));
     }
     Ok(out)
 }
