@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output, Range};
+use vlp_app::params::NodeParameters;
 use vlp_app::sequence::Sequence;
 use vlp_pipeline::{LocatorConfig, TrackingConfig};
 use vlp_ros::live::{
@@ -245,139 +246,15 @@ fn three(v: &[f64]) -> Option<[f64; 3]> {
     }
 }
 
-/// The `ros__parameters` of node `fqn` in a ROS 2 parameter file: those
-/// under `/**` (or `**`), then those under the node's name, which win;
-/// each with whether it came from the wildcard. Other nodes' entries are
-/// left alone (one file may serve many nodes).
-fn parameters_for(
-    text: &str,
-    file: &std::path::Path,
-    fqn: &str,
-) -> Result<std::collections::BTreeMap<String, (serde_json::Value, bool)>> {
-    let doc: std::collections::BTreeMap<String, serde_json::Value> =
-        serde_saphyr::from_str(text).with_context(|| format!("{}: not a ROS 2 parameter file", file.display()))?;
-    let base = fqn.rsplit('/').next().unwrap_or(fqn);
-    let mut out = std::collections::BTreeMap::new();
-    for pass in [true, false] {
-        for (node, entry) in &doc {
-            let wildcard = node == "/**" || node == "**";
-            let ours = node == base || node == fqn || node.trim_start_matches('/') == fqn.trim_start_matches('/');
-            if (pass && !wildcard) || (!pass && !ours) {
-                continue;
-            }
-            let params = entry
-                .get("ros__parameters")
-                .and_then(|p| p.as_object())
-                .with_context(|| format!("{}: `{node}` has no `ros__parameters:` mapping", file.display()))?;
-            for (k, v) in params {
-                out.insert(k.clone(), (v.clone(), pass));
-            }
-        }
-    }
-    Ok(out)
-}
-
-/// The parameters of node `node` (in `namespace`) from `--params-file`,
-/// with the folder its paths are relative to and its name for messages.
-/// A name the node does not know is an error in its own entry; in a `/**`
-/// entry it is left to vlp's other node if that one knows it (a launch
-/// file's one file for both), and an error if neither does.
-fn read_parameters(
-    file: Option<&std::path::Path>,
-    namespace: &str,
-    node: &str,
-    known: &[&str],
-) -> Result<(std::collections::BTreeMap<String, serde_json::Value>, PathBuf, String)> {
-    let Some(file) = file else {
-        return Ok(Default::default());
-    };
-    let fqn = format!("{}/{node}", namespace.trim_end_matches('/'));
-    let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
-    let mut params = std::collections::BTreeMap::new();
-    for (k, (v, wildcard)) in parameters_for(&text, file, &fqn)? {
-        if known.contains(&k.as_str()) {
-            params.insert(k, v);
-        } else if !(wildcard && (LOCATOR_PARAMETERS.contains(&k.as_str()) || CAMERA_PARAMETERS.contains(&k.as_str()))) {
-            bail!(
-                "{}: unknown parameter `{k}` for {fqn} (known: {})",
-                file.display(),
-                known.join(", ")
-            );
-        }
-    }
-    let dir = file.parent().map(std::path::Path::to_path_buf).unwrap_or_default();
-    Ok((params, dir, file.display().to_string()))
-}
-
-/// Typed reads of a node's parameters; errors name the file and the key.
-struct Params<'a> {
-    values: &'a std::collections::BTreeMap<String, serde_json::Value>,
-    dir: &'a std::path::Path,
-    file: &'a str,
-}
-
-impl Params<'_> {
-    fn text(&self, key: &str) -> Result<Option<String>> {
-        match self.values.get(key) {
-            None => Ok(None),
-            Some(serde_json::Value::String(v)) => Ok(Some(v.clone())),
-            Some(v) => bail!("{}: parameter `{key}` is {v}, not a string", self.file),
-        }
-    }
-
-    fn number(&self, key: &str) -> Result<Option<f64>> {
-        match self.values.get(key) {
-            None => Ok(None),
-            Some(v) => v
-                .as_f64()
-                .map(Some)
-                .with_context(|| format!("{}: parameter `{key}` is {v}, not a number", self.file)),
-        }
-    }
-
-    fn flag(&self, key: &str) -> Result<Option<bool>> {
-        match self.values.get(key) {
-            None => Ok(None),
-            Some(serde_json::Value::Bool(b)) => Ok(Some(*b)),
-            Some(v) => bail!("{}: parameter `{key}` is {v}, not true or false", self.file),
-        }
-    }
-
-    fn path(&self, key: &str) -> Result<Option<PathBuf>> {
-        Ok(self.text(key)?.map(|p| self.dir.join(p)))
-    }
-
-    /// A path or a list of paths.
-    fn paths(&self, key: &str) -> Result<Vec<PathBuf>> {
-        match self.values.get(key) {
-            None => Ok(Vec::new()),
-            Some(serde_json::Value::String(p)) => Ok(vec![self.dir.join(p)]),
-            Some(serde_json::Value::Array(a)) => a
-                .iter()
-                .map(|v| {
-                    v.as_str()
-                        .map(|p| self.dir.join(p))
-                        .with_context(|| format!("{}: parameter `{key}`: {v} is not a path", self.file))
-                })
-                .collect(),
-            Some(v) => bail!("{}: parameter `{key}` is {v}, not a path or a list of paths", self.file),
-        }
-    }
-}
-
 impl LocatorSettings {
     fn resolve(args: &LocatorArgs) -> Result<Self> {
-        let (params, dir, file) = read_parameters(
+        let p = NodeParameters::read(
             args.params_file.as_deref(),
             &args.net.namespace,
             LOCATOR_NODE,
             &LOCATOR_PARAMETERS,
+            &CAMERA_PARAMETERS,
         )?;
-        let p = Params {
-            values: &params,
-            dir: &dir,
-            file: &file,
-        };
         let text = |key: &str| p.text(key);
         let number = |key: &str| p.number(key);
         let path = |key: &str| p.path(key);
@@ -430,14 +307,7 @@ impl LocatorSettings {
             mount: CameraMount {
                 camera_in_base: match &args.camera_in_base {
                     Some(v) => three(v).context("--camera-in-base: three numbers, X,Y,Z")?,
-                    None => match params.get("camera_in_base") {
-                        None => [0.0; 3],
-                        Some(v) => v
-                            .as_array()
-                            .and_then(|a| a.iter().map(serde_json::Value::as_f64).collect::<Option<Vec<_>>>())
-                            .and_then(|a| three(&a))
-                            .with_context(|| format!("{file}: parameter `camera_in_base` is {v}, not [x, y, z]"))?,
-                    },
+                    None => p.three("camera_in_base")?.unwrap_or([0.0; 3]),
                 },
                 yaw_in_base: args.camera_yaw_in_base.or(number("camera_yaw_in_base")?).unwrap_or(0.0),
             },
@@ -580,12 +450,14 @@ impl CameraSettings {
         camera: Option<PathBuf>,
         image_topic: Option<String>,
     ) -> Result<Self> {
-        let (params, dir, file) = read_parameters(params_file, namespace, CAMERA_NODE, &CAMERA_PARAMETERS)?;
-        let p = Params {
-            values: &params,
-            dir: &dir,
-            file: &file,
-        };
+        let p = NodeParameters::read(
+            params_file,
+            namespace,
+            CAMERA_NODE,
+            &CAMERA_PARAMETERS,
+            &LOCATOR_PARAMETERS,
+        )?;
+        let dir = p.dir();
         // A built-in's name, or a scenario file relative to the parameter file.
         let from_file = p.text("scenario")?.map(|name| {
             if vlp_sim::builtin(&name).is_some() {
@@ -619,18 +491,7 @@ impl CameraSettings {
         let whole = |key: &str, flag: Option<u32>| -> Result<Option<u32>> {
             match flag {
                 Some(v) => Ok(Some(v)),
-                None => p
-                    .number(key)?
-                    .map(|v| {
-                        if v.fract() == 0.0 && v >= 1.0 && v <= f64::from(u32::MAX) {
-                            Ok(v as u32)
-                        } else {
-                            Err(anyhow::anyhow!(
-                                "{file}: parameter `{key}` is {v}, not a whole number of pixels"
-                            ))
-                        }
-                    })
-                    .transpose(),
+                None => Ok(p.count(key, "a whole number of pixels")?),
             }
         };
         // The flags win over the file; camera flags without any device
