@@ -199,21 +199,7 @@ mod tests {
 
     #[test]
     fn the_vector_paeth_predictor_is_the_scalar_one_for_all_inputs() {
-        let scalar = |a: u8, b: u8, c: u8| {
-            let p = i16::from(a) + i16::from(b) - i16::from(c);
-            let (pa, pb, pc) = (
-                (p - i16::from(a)).abs(),
-                (p - i16::from(b)).abs(),
-                (p - i16::from(c)).abs(),
-            );
-            if pa <= pb && pa <= pc {
-                a
-            } else if pb <= pc {
-                b
-            } else {
-                c
-            }
-        };
+        let scalar = crate::png_gray::paeth;
         for a in 0..=255u8 {
             for b in (0..=255u8).step_by(3) {
                 let cs: [u8; 16] = std::array::from_fn(|i| (i as u8).wrapping_mul(17).wrapping_add(b));
@@ -251,21 +237,7 @@ mod tests {
                     1 => a,
                     2 => b,
                     3 => ((u16::from(a) + u16::from(b)) / 2) as u8,
-                    _ => {
-                        let p = i16::from(a) + i16::from(b) - i16::from(c);
-                        let (pa, pb, pc) = (
-                            (p - i16::from(a)).abs(),
-                            (p - i16::from(b)).abs(),
-                            (p - i16::from(c)).abs(),
-                        );
-                        if pa <= pb && pa <= pc {
-                            a
-                        } else if pb <= pc {
-                            b
-                        } else {
-                            c
-                        }
-                    }
+                    _ => crate::png_gray::paeth(a, b, c),
                 };
                 out[y * stride + x] = raw.wrapping_add(pred);
             }
