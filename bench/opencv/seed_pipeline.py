@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The seed paper's VLP pipeline in OpenCV-Python, for a side-by-side
-throughput comparison with `vlp locate` (issue 6; see BENCHMARKS.md).
+throughput comparison with `vlp locate` (see BENCHMARKS.md).
 
 The same steps as the seed's §III-IV, written the way an OpenCV user would:
 PNG decoding (cv2.imread), Otsu threshold of the frame, a vertical closing
