@@ -114,10 +114,7 @@ fn parse_spot(s: &str) -> Result<([f64; 2], PathBuf), String> {
 /// them); an image that cannot be read or shows no lamp is left out, with
 /// its reason on stderr.
 fn observe(s: &Setup, paths: &[PathBuf]) -> Result<Vec<FrameLamps>> {
-    let mut images = Vec::new();
-    for p in paths {
-        images.extend(vlp_app::source::image_files(p)?);
-    }
+    let images = vlp_app::source::all_image_files(paths)?;
     let results: Vec<Result<FrameLamps, String>> = s.pool.install(|| {
         images
             .par_iter()

@@ -632,10 +632,7 @@ fn measure(args: &MeasureArgs) -> Result<()> {
     let mut locator =
         vlp_pipeline::Locator::new(map.clone(), &camera, vlp_pipeline::LocatorConfig::new(&camera, &map))?;
     let mut survey = ToneSurvey::new(cfg);
-    let mut files = Vec::new();
-    for r in &args.recordings {
-        files.extend(vlp_app::source::image_files(r)?);
-    }
+    let files = vlp_app::source::all_image_files(&args.recordings)?;
     let (mut read, mut skipped) = (0usize, 0usize);
     for f in &files {
         let frame = match vlp_io::read_frame(f) {

@@ -713,13 +713,7 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
             }
         }
         (None, Some(device)) => Frames::Live(crate::camera::open(device)?),
-        (None, None) => {
-            let mut files = Vec::new();
-            for p in &args.frames {
-                files.extend(vlp_app::source::image_files(p)?);
-            }
-            Frames::Files(files)
-        }
+        (None, None) => Frames::Files(vlp_app::source::all_image_files(&args.frames)?),
     };
     let node = ctx.node_with_parameters(&net.namespace, CAMERA_NODE, &args.parameters(), &[])?;
     let publisher = RosPublisher::<Image>::new(&node, image_topic)?;
