@@ -3,8 +3,10 @@
 //! warnings, diagnostics and the location service's answers out. The
 //! middleware (Zenoh or DDS) stays in `vlp-ros`; the node there feeds this
 //! and publishes what it gives back, so everything here is tested without
-//! one. Time is passed in (`now`), never read, so that a test can say what
-//! a second of silence does.
+//! one. The time that decides what is published and answered is passed in
+//! (`now`), never read, so that a test can say what a second of silence
+//! does; only the time spent on each image, for the diagnostics, is
+//! measured.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
@@ -131,12 +133,8 @@ pub struct LiveSettings {
 impl LiveSettings {
     /// The value of `p`.
     pub fn get(&self, p: LiveParameter) -> f64 {
-        match p {
-            LiveParameter::AccelSigma => self.accel_sigma_m_s2,
-            LiveParameter::MaxBridge => self.max_bridge_s,
-            LiveParameter::HazardRadius => self.hazard_radius_m,
-            LiveParameter::TransformTolerance => self.transform_tolerance_s,
-        }
+        let mut copy = *self;
+        *copy.slot(p)
     }
 
     fn slot(&mut self, p: LiveParameter) -> &mut f64 {
@@ -208,8 +206,6 @@ pub struct LocatorNode {
     last_path: Instant,
     last_lamps: Option<Instant>,
     warned: HashMap<u16, Instant>,
-    received: u64,
-    published: u64,
     log: Vec<LogLine>,
 }
 
@@ -266,8 +262,6 @@ impl LocatorNode {
             last_path: now,
             last_lamps: None,
             warned: HashMap::new(),
-            received: 0,
-            published: 0,
             log: Vec::new(),
         }
     }
@@ -285,7 +279,7 @@ impl LocatorNode {
 
     /// Images received and poses published so far.
     pub fn counts(&self) -> (u64, u64) {
-        (self.received, self.published)
+        (self.health.total_received, self.health.total_published)
     }
 
     /// Whether the node reads odometry (`/tf` in).
@@ -397,7 +391,6 @@ impl LocatorNode {
     /// sequence started over if time went back (a bag played again, a
     /// camera restarted). False if it could not be.
     fn arrived(&mut self, now: Instant, t_s: f64) -> bool {
-        self.received += 1;
         self.health.received += 1;
         self.health.total_received += 1;
         self.health.last_image = Some(now);
@@ -489,7 +482,6 @@ impl LocatorNode {
         }
         out.extend(self.hazards(now, [report.position[0], report.position[1]]));
         self.latest = Some((pose, now));
-        self.published += 1;
         out
     }
 
