@@ -194,10 +194,18 @@ impl NodeParameters {
             return Ok(None);
         };
         let numbers: Option<Vec<f64>> = v.as_array().and_then(|a| a.iter().map(Value::as_f64).collect());
-        match numbers.as_deref() {
-            Some(&[x, y, z]) if [x, y, z].iter().all(|c| c.is_finite()) => Ok(Some([x, y, z])),
-            _ => Err(self.wrong(key, v, "[x, y, z]")),
+        match numbers.as_deref().and_then(three_finite) {
+            Some(xyz) => Ok(Some(xyz)),
+            None => Err(self.wrong(key, v, "[x, y, z]")),
         }
+    }
+}
+
+/// Exactly three finite numbers, as `[x, y, z]` (from a file or a flag).
+pub fn three_finite(v: &[f64]) -> Option<[f64; 3]> {
+    match v {
+        &[x, y, z] if v.iter().all(|c| c.is_finite()) => Some([x, y, z]),
+        _ => None,
     }
 }
 

@@ -238,14 +238,6 @@ fn double(p: &Param) -> std::result::Result<f64, String> {
     }
 }
 
-/// Three finite numbers.
-fn three(v: &[f64]) -> Option<[f64; 3]> {
-    match v {
-        [x, y, z] if v.iter().all(|c| c.is_finite()) => Some([*x, *y, *z]),
-        _ => None,
-    }
-}
-
 impl LocatorSettings {
     fn resolve(args: &LocatorArgs) -> Result<Self> {
         let p = NodeParameters::read(
@@ -306,7 +298,7 @@ impl LocatorSettings {
             },
             mount: CameraMount {
                 camera_in_base: match &args.camera_in_base {
-                    Some(v) => three(v).context("--camera-in-base: three numbers, X,Y,Z")?,
+                    Some(v) => vlp_app::params::three_finite(v).context("--camera-in-base: three numbers, X,Y,Z")?,
                     None => p.three("camera_in_base")?.unwrap_or([0.0; 3]),
                 },
                 yaw_in_base: args.camera_yaw_in_base.or(number("camera_yaw_in_base")?).unwrap_or(0.0),
