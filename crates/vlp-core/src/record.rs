@@ -77,12 +77,12 @@ pub struct FrameRecord {
 }
 
 impl FrameRecord {
-    /// The line of a frame that has no pose.
-    pub fn failed(image: impl Into<String>, error: impl Into<String>) -> Self {
+    /// A line with only its image: every field empty.
+    fn bare(image: String, ok: bool) -> Self {
         Self {
-            image: image.into(),
-            ok: false,
-            error: Some(error.into()),
+            image,
+            ok,
+            error: None,
             x: None,
             y: None,
             z: None,
@@ -102,17 +102,23 @@ impl FrameRecord {
         }
     }
 
+    /// The line of a frame that has no pose.
+    pub fn failed(image: impl Into<String>, error: impl Into<String>) -> Self {
+        Self {
+            error: Some(error.into()),
+            ..Self::bare(image.into(), false)
+        }
+    }
+
     /// The line of a frame with a pose: x, y, yaw and the lamps that fixed
     /// it; the rest is left for the writer to fill.
     pub fn located(image: impl Into<String>, xy_yaw: [f64; 3], leds: Vec<LedRecord>) -> Self {
         Self {
-            ok: true,
-            error: None,
             x: Some(xy_yaw[0]),
             y: Some(xy_yaw[1]),
             yaw: Some(xy_yaw[2]),
             leds: Some(leds),
-            ..Self::failed(image, "")
+            ..Self::bare(image.into(), true)
         }
     }
 
