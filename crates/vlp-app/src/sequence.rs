@@ -60,8 +60,6 @@ pub struct Sequence {
     tracking: TrackingLocator,
     filter: PoseFilter,
     reporter: Reporter,
-    tracking_cfg: TrackingConfig,
-    filter_cfg: FilterConfig,
 }
 
 impl Sequence {
@@ -77,8 +75,6 @@ impl Sequence {
             tracking: TrackingLocator::new(locator, tracking_cfg).map_err(AppError::Tracking)?,
             filter: PoseFilter::new(filter_cfg).map_err(AppError::Filter)?,
             reporter: Reporter::new(locator_cfg),
-            tracking_cfg,
-            filter_cfg,
         })
     }
 
@@ -91,17 +87,14 @@ impl Sequence {
     /// restarted): no lamp tracked, no pose; the last height is kept until
     /// a frame is located.
     pub fn restart(&mut self) -> Result<(), AppError> {
-        let locator = self.tracking.locator().clone();
-        self.tracking = TrackingLocator::new(locator, self.tracking_cfg).map_err(AppError::Tracking)?;
-        self.filter = PoseFilter::new(self.filter_cfg).map_err(AppError::Filter)?;
+        self.tracking.reset();
+        self.filter = PoseFilter::new(*self.filter.config()).map_err(AppError::Filter)?;
         Ok(())
     }
 
     /// New filter settings, the track kept.
     pub fn reconfigure_filter(&mut self, cfg: FilterConfig) -> Result<(), AppError> {
-        self.filter.reconfigure(cfg).map_err(AppError::Filter)?;
-        self.filter_cfg = cfg;
-        Ok(())
+        self.filter.reconfigure(cfg).map_err(AppError::Filter)
     }
 
     /// The frame at `t_s`, in time order.

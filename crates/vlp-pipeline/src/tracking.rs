@@ -204,10 +204,14 @@ impl TrackingLocator {
         &mut self.locator
     }
 
-    /// Forgets every track: the next frame is a full detection.
+    /// Forgets every track and the last pose: the next frame is a full
+    /// detection, as after [`TrackingLocator::new`] (track numbers go on,
+    /// so that none is given twice).
     pub fn reset(&mut self) {
         self.tracks.clear();
+        self.since_detect = 0;
         self.force_detect = true;
+        self.last_pose = None;
     }
 
     /// Locates the next frame of the sequence, taken at `t_s` seconds.
