@@ -205,6 +205,31 @@ pub struct LampRegion {
     pub stripe_config: StripeConfig,
 }
 
+impl LampRegion {
+    /// Whether a point (distorted pixels) lies within the outline (taken
+    /// about the centre at the outline's own scale: exact for a lamp away
+    /// from the corners of a strongly distorted lens, and near enough there).
+    pub fn covers(&self, point_px: Vector2<f64>) -> bool {
+        let d = point_px - self.centre_px;
+        match self.outline {
+            Outline::Circle => d.norm() <= self.radius_px,
+            Outline::Rectangle { half_px, angle_rad } => {
+                let (s, c) = angle_rad.sin_cos();
+                (d.x * c + d.y * s).abs() <= half_px[0] && (-d.x * s + d.y * c).abs() <= half_px[1]
+            }
+        }
+    }
+
+    /// How far the outline reaches from the centre, undistorted pixels: the
+    /// radius of a circle, the half diagonal of a rectangle.
+    pub fn extent_px(&self) -> f64 {
+        match self.outline {
+            Outline::Circle => self.radius_px,
+            Outline::Rectangle { half_px, .. } => half_px[0].hypot(half_px[1]),
+        }
+    }
+}
+
 /// The shape of a region's outline, in the undistorted image.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outline {
@@ -276,6 +301,8 @@ pub enum RejectReason {
     NoOutline(String),
     /// No on-off stripe pattern.
     NoStripes(StripeError),
+    /// A rectangle cut by the frame's border: its centre is not seen.
+    CutByBorder,
 }
 
 impl std::fmt::Display for RejectReason {
@@ -285,6 +312,7 @@ impl std::fmt::Display for RejectReason {
             RejectReason::TooLarge => write!(f, "too large for a lamp"),
             RejectReason::NoOutline(s) => write!(f, "no lamp outline: {s}"),
             RejectReason::NoStripes(e) => write!(f, "{e}"),
+            RejectReason::CutByBorder => write!(f, "a rectangle cut by the frame's border"),
         }
     }
 }
@@ -878,10 +906,14 @@ impl Detector {
                         && region.outline_rms_px > 0.5 + 0.05 * region.radius_px
                         && let parts = self.split_analyze(&members, img)
                         && parts.len() == 2
-                        && parts.iter().all(|p| p.outline_rms_px < 0.5 * region.outline_rms_px) =>
+                        && parts.iter().all(|p| p.outline_rms_px < 0.5 * region.outline_rms_px)
+                        && (parts[0].centre_px - parts[1].centre_px).norm()
+                            >= 0.8 * (parts[0].radius_px + parts[1].radius_px) =>
                 {
                     // A poor circle over two stacked lamps: the parts fit
-                    // far better each on its own.
+                    // far better each on its own, and lie apart as two
+                    // lamps' images do (the halves of one LED array, whose
+                    // chips make a ragged outline, overlap).
                     out.regions.extend(parts);
                 }
                 Ok(region) => {
@@ -890,14 +922,21 @@ impl Detector {
                     // (at another height, or close by), whose stripes the
                     // merge could not tell from this one's.
                     let rest = self.members_off(&members, &region, img);
-                    let centre = region.centre_px;
-                    let radius = region.radius_px;
-                    out.regions.push(region);
-                    if let Some(rb) = rest
-                        && let Ok(second) = self.analyze(img, rb)
-                        && (second.centre_px - centre).norm() > radius + second.radius_px * 0.5
-                    {
-                        out.regions.push(second);
+                    let second = rest.and_then(|rb| self.analyze(img, rb).ok());
+                    match second {
+                        // What was found first is a piece of a larger lamp
+                        // (an LED array's first chips): the lamp is the rest.
+                        Some(second) if second.edge_points > region.edge_points && second.covers(region.centre_px) => {
+                            out.regions.push(second);
+                        }
+                        Some(second)
+                            if (second.centre_px - region.centre_px).norm()
+                                > region.extent_px() + second.radius_px * 0.5 =>
+                        {
+                            out.regions.push(region);
+                            out.regions.push(second);
+                        }
+                        _ => out.regions.push(region),
                     }
                 }
                 Err(RejectReason::TooSmall) => out.specks += 1,
@@ -913,6 +952,7 @@ impl Detector {
                 Err(reason) => out.rejected.push(Rejected { bbox, reason }),
             }
         }
+        drop_fragments(&mut out.regions);
         Ok(out)
     }
 
@@ -930,7 +970,7 @@ impl Detector {
     /// The pixel box of the members of a candidate that lie off `region`'s
     /// disk (their box centre beyond its radius plus two blocks).
     fn members_off<T: Sample>(&self, members: &[Component], region: &LampRegion, img: &Image<T>) -> Option<[u32; 4]> {
-        let reach = region.radius_px + 2.0 * f64::from(self.cfg.block_px);
+        let reach = region.extent_px() + 2.0 * f64::from(self.cfg.block_px);
         let mut rest: Option<Component> = None;
         for m in members {
             let pb = self.pixel_box(m, img);
@@ -1071,7 +1111,13 @@ impl Detector {
                 let (wa, wc) = (a.bx1 - a.bx0 + 1, c.bx1 - c.bx0 + 1);
                 let common = i64::from(a.bx1.min(c.bx1)) - i64::from(a.bx0.max(c.bx0)) + 1;
                 let substantial = common * 2 >= i64::from(wa.min(wc)) || wa.min(wc) <= 2;
-                if overlap && substantial && !(wa.min(wc) <= 1 && wa.max(wc) > 4) {
+                // An LED array's chips, side by side in one band of rows,
+                // with a block of dark cover between them: a gap no two
+                // lamps' images leave (they would touch).
+                let rows_shared = i64::from(a.by1.min(c.by1)) - i64::from(a.by0.max(c.by0)) + 1;
+                let (ha, hc) = (a.by1 - a.by0 + 1, c.by1 - c.by0 + 1);
+                let beside = rows_shared * 2 >= i64::from(ha.min(hc)) && c.bx0 <= a.bx1 + 2 && a.bx0 <= c.bx1 + 2;
+                if (overlap && substantial && !(wa.min(wc) <= 1 && wa.max(wc) > 4)) || beside {
                     union(&mut parent, i as u32, j as u32);
                 }
             }
@@ -1203,14 +1249,17 @@ impl Detector {
         let threshold = level(split.threshold_bin as f64 + 1.0) as f32;
         let bg = level(split.dark_mean);
 
-        // Lit rows: the longest run above the threshold (gaps of 2 bridged).
+        // Lit rows: the longest run above the threshold (gaps of 2 bridged;
+        // an LED array's gaps between chips too, below).
         struct Row {
             y: u32,
             a: u32,
             b: u32,
             level: f64,
         }
-        let mut rows = Vec::new();
+        // A lit run's first and last column.
+        type Span = (u32, u32);
+        let mut runs: Vec<(u32, u32, u32)> = Vec::new();
         let mut lit_pixels = 0usize;
         for (y, row) in (y0..=y1).zip(rows_of()) {
             // Dark rows (the off stripes, the rows around the lamp) are
@@ -1218,8 +1267,7 @@ impl Detector {
             if max_non_negative(row.iter().map(|v| v.value())) <= threshold {
                 continue;
             }
-            type Run = Option<(u32, u32)>;
-            let (mut best, mut cur): (Run, Run) = (None, None);
+            let mut cur: Option<Span> = None;
             let mut gap = 0;
             for (x, v) in (x0..=x1).zip(row) {
                 if v.value() > threshold {
@@ -1232,13 +1280,35 @@ impl Detector {
                 } else if let Some((a, b)) = cur {
                     gap += 1;
                     if gap > 2 {
-                        if best.is_none_or(|(p, q)| q - p < b - a) {
-                            best = Some((a, b));
-                        }
+                        runs.push((y, a, b));
                         cur = None;
                         gap = 0;
                     }
                 }
+            }
+            if let Some((a, b)) = cur {
+                runs.push((y, a, b));
+            }
+        }
+        let bridge = chip_gap(&runs);
+        let mut rows = Vec::new();
+        let mut k = 0;
+        while k < runs.len() {
+            let y = runs[k].0;
+            let (mut best, mut cur): (Option<Span>, Option<Span>) = (None, None);
+            while k < runs.len() && runs[k].0 == y {
+                let (_, a, b) = runs[k];
+                cur = match cur {
+                    Some((p, q)) if a - q - 1 <= bridge => Some((p, b)),
+                    Some(done) => {
+                        if best.is_none_or(|(p, q)| q - p < done.1 - done.0) {
+                            best = Some(done);
+                        }
+                        Some((a, b))
+                    }
+                    None => Some((a, b)),
+                };
+                k += 1;
             }
             if let Some((a, b)) = cur
                 && best.is_none_or(|(p, q)| q - p < b - a)
@@ -1268,6 +1338,10 @@ impl Detector {
 
         // Edge points by the area of each edge's profile.
         let mut clipped = x0 == 0 || y0 == 0 || x1 == w - 1 || y1 == h - 1;
+        // A lit row that runs into the border, or lit rows at its top or
+        // bottom: the lamp goes on past it (`clipped` also holds a lamp
+        // near the border, whose window reaches it).
+        let mut runs_out = rows.iter().any(|r| r.y == 0 || r.y == h - 1);
         let mut points: Vec<Vector2<f64>> = Vec::with_capacity(rows.len() * 2);
         for r in rows.iter().filter(|r| r.level >= min_level) {
             // Each edge against the level just outside it (background, halo,
@@ -1287,6 +1361,7 @@ impl Detector {
                 points.push(Vector2::new(f64::from(r.a + 2) + 0.5 - s, f64::from(r.y)));
             } else {
                 clipped = true;
+                runs_out = true;
             }
             if r.b + 3 < w {
                 let local = if r.b + 6 < w {
@@ -1298,6 +1373,7 @@ impl Detector {
                 points.push(Vector2::new(f64::from(r.b - 2) - 0.5 + s, f64::from(r.y)));
             } else {
                 clipped = true;
+                runs_out = true;
             }
         }
         // Into the undistorted image, where the outline is a circle.
@@ -1320,6 +1396,20 @@ impl Detector {
             }
             if diameter > self.cfg.max_diameter_px {
                 return Err(RejectReason::TooLarge);
+            }
+            // A rectangle cut by the frame's border shows nothing of where
+            // its cut sides are: the fit would put its centre in the middle
+            // of what is seen, confidently and wrongly. A lit row that runs
+            // out of the frame says so; the border may also fall in a dark
+            // stripe, where no lit row touches it: the corners tell.
+            if let Fitted::Rectangle(r) = &fit
+                && (runs_out
+                    || r.corners().iter().any(|&q| {
+                        let p = self.model.to_pixel(self.model.distort(self.model.from_pixel(q)));
+                        !(p.x >= 2.0 && p.y >= 2.0 && p.x <= f64::from(w) - 3.0 && p.y <= f64::from(h) - 3.0)
+                    }))
+            {
+                return Err(RejectReason::CutByBorder);
             }
             let ray = self.model.from_pixel(fit.centre());
             let centre_px = self.model.to_pixel(self.model.distort(ray));
@@ -1453,6 +1543,15 @@ impl Detector {
                     },
                 ),
             };
+            // An outline more than a pixel from its fit is ragged (an LED
+            // array's outer chips, a glow's uneven edge): its misfit runs
+            // along the outline, not as noise that averages out, and the
+            // centre is known no better than the misfit.
+            let centre_sigma_px = if rms > 1.0 {
+                centre_sigma_px.max(rms)
+            } else {
+                centre_sigma_px
+            };
             Ok(LampRegion {
                 centre_px,
                 ray,
@@ -1477,8 +1576,11 @@ impl Detector {
                 (lo.min(p.y), hi.max(p.y))
             });
             let mut pts = all.clone();
+            // A diffuser's soft edge, crossed obliquely by the rows, and an
+            // LED array's outer chips lie pixels from their rectangle: the
+            // misfit then widens the centre's uncertainty (below).
             let rect = fit_rectangle(&mut pts, lo, hi, self.cfg.max_dark_run_rows, 0.3)
-                .filter(|r| r.rms <= 0.5 + 0.05 * r.half[1] && r.inliers * 10 >= all.len() * 8);
+                .filter(|r| r.rms <= 0.5 + 0.15 * r.half[1] && r.inliers * 10 >= all.len() * 8);
             if let Some(r) = rect
                 && circle.as_ref().map_or(true, |(c, _)| r.rms < c.rms)
             {
@@ -1557,6 +1659,59 @@ impl Detector {
         }
         Ok((fit, hi - lo))
     }
+}
+
+/// Drops each region whose centre lies on a larger region's outline: a
+/// piece of one lamp (an LED array's chips that did not merge with the
+/// rest) that no other lamp's image can hold.
+fn drop_fragments(regions: &mut Vec<LampRegion>) {
+    if regions.len() < 2 {
+        return;
+    }
+    let inside: Vec<bool> = regions
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            regions
+                .iter()
+                .enumerate()
+                .any(|(j, big)| j != i && big.radius_px > r.radius_px && big.covers(r.centre_px))
+        })
+        .collect();
+    let mut k = 0;
+    regions.retain(|_| {
+        k += 1;
+        !inside[k - 1]
+    });
+}
+
+/// The gap to bridge between lit runs of one row: 2 pixels (noise), or an
+/// LED array's gap between chips where most lit rows are broken into
+/// three or more runs (a flat lamp, a diffuser or a panel shows one run a
+/// row, and keeps the 2). `runs` are `(row, first, last)`, in row order.
+fn chip_gap(runs: &[(u32, u32, u32)]) -> u32 {
+    let (mut lit, mut broken) = (0usize, 0usize);
+    let mut k = 0;
+    while k < runs.len() {
+        let y = runs[k].0;
+        let start = k;
+        while k < runs.len() && runs[k].0 == y {
+            k += 1;
+        }
+        lit += 1;
+        if k - start >= 3 {
+            broken += 1;
+        }
+    }
+    if lit == 0 || broken * 2 < lit {
+        return 2;
+    }
+    // The chips' envelope: every gap inside the window bridged but those
+    // wider than a third of it (no lamp of a window's own size has them).
+    let (lo, hi) = runs
+        .iter()
+        .fold((u32::MAX, 0), |(lo, hi), r| (lo.min(r.1), hi.max(r.2)));
+    ((hi - lo) / 3).max(2)
 }
 
 /// The mean of `samples` less their `cut` smallest and `cut` largest: the
@@ -1702,6 +1857,77 @@ mod tests {
             let got = trimmed_mean(&mut samples, cut);
             proptest::prop_assert_eq!(got.map(f64::to_bits), Some(want.to_bits()));
         }
+    }
+
+    #[test]
+    fn only_rows_broken_into_chips_bridge_wide_gaps() {
+        // A flat lamp: one run a row, gaps of noise only.
+        let flat: Vec<(u32, u32, u32)> = (0..10).map(|y| (y, 100, 160)).collect();
+        assert_eq!(chip_gap(&flat), 2);
+        // Two lamps side by side in one window: two runs a row.
+        let pair: Vec<(u32, u32, u32)> = (0..10).flat_map(|y| [(y, 100, 140), (y, 150, 190)]).collect();
+        assert_eq!(chip_gap(&pair), 2);
+        // An LED array: chips 4 px wide every 8 px across 60 px.
+        let chips: Vec<(u32, u32, u32)> = (0..10)
+            .flat_map(|y| (0..8).map(move |k| (y, 100 + 8 * k, 103 + 8 * k)))
+            .collect();
+        assert_eq!(chip_gap(&chips), (159 - 100) / 3);
+        // Nothing at all.
+        assert_eq!(chip_gap(&[]), 2);
+    }
+
+    fn region(centre: [f64; 2], radius_px: f64, outline: Outline) -> LampRegion {
+        LampRegion {
+            centre_px: Vector2::new(centre[0], centre[1]),
+            ray: Vector2::zeros(),
+            centre_sigma_px: 0.1,
+            radius_px,
+            outline,
+            outline_rms_px: 0.1,
+            edge_points: 40,
+            bbox: [0, 0, 1, 1],
+            clipped: false,
+            stripes: crate::stripes::unmeasured(&RowProfile {
+                rows: (0..8).map(f64::from).collect(),
+                values: (0..8).map(|k| f64::from(k % 2) * 100.0).collect(),
+            })
+            .unwrap(),
+            profile: RowProfile::default(),
+            stripe_config: StripeConfig {
+                exposure_rows: 1.0,
+                min_period_rows: 3.0,
+                max_period_rows: 40.0,
+                ceiling: f64::INFINITY,
+            },
+        }
+    }
+
+    #[test]
+    fn a_rectangle_covers_its_own_area_and_reaches_its_corners() {
+        let r = region(
+            [100.0, 100.0],
+            20.0,
+            Outline::Rectangle {
+                half_px: [40.0, 10.0],
+                angle_rad: std::f64::consts::FRAC_PI_2,
+            },
+        );
+        // Its length runs along +v.
+        assert!(r.covers(Vector2::new(100.0, 138.0)) && !r.covers(Vector2::new(100.0, 142.0)));
+        assert!(r.covers(Vector2::new(109.0, 100.0)) && !r.covers(Vector2::new(111.0, 100.0)));
+        assert!((r.extent_px() - 40f64.hypot(10.0)).abs() < 1e-12);
+        let disk = region([0.0, 0.0], 5.0, Outline::Circle);
+        assert!(disk.covers(Vector2::new(3.0, 4.0)) && !disk.covers(Vector2::new(3.0, 4.1)));
+    }
+
+    #[test]
+    fn a_piece_on_a_larger_lamp_is_dropped_and_neighbours_are_kept() {
+        let big = region([100.0, 100.0], 30.0, Outline::Circle);
+        let piece = region([110.0, 95.0], 8.0, Outline::Circle);
+        let beside = region([170.0, 100.0], 30.0, Outline::Circle);
+        let mut regions = vec![piece, big.clone(), beside.clone()];
+        drop_fragments(&mut regions);
+        assert_eq!(regions, vec![big, beside]);
     }
 
     #[test]

@@ -112,19 +112,49 @@ pub fn fit_rectangle(
     // stripe beyond them: uniform over that stripe, as a Gaussian of its
     // mean and deviation, weighed against edge points of `floor` noise.
     let stripe = dark_rows.max(1.0);
-    let weight = floor / (stripe / 12f64.sqrt());
-    let rows = (first_row - 0.5 - 0.5 * stripe, last_row + 0.5 + 0.5 * stripe, weight);
-    let mut fit = solve(points, rows, start)?;
+    let rows_sigma = stripe / 12f64.sqrt();
+    let (top, bottom) = (first_row - 0.5 - 0.5 * stripe, last_row + 0.5 + 0.5 * stripe);
+    let fit = solve(points, (top, bottom, floor / rows_sigma), start)?;
     let cut = 3.0 * fit.1.max(floor);
-    let before = points.len();
     points.retain(|p| signed_distance(*p, fit.0.as_slice()).abs() <= cut);
     if points.len() < 8 {
         return None;
     }
-    if points.len() < before {
-        fit = solve(points, rows, fit.0)?;
+    // Again, the bounds weighed against the edge points' own scatter: the
+    // covariance scales both by that scatter, so that the bounds keep
+    // their stripe's deviation however exact the edges are (a rectangle
+    // whose ends run along the rows is placed along its length by them
+    // alone).
+    let weight = fit.1.max(0.02) / rows_sigma;
+    let (params, rms, sigma) = solve(points, (top, bottom, weight), fit.0)?;
+    // A side that no row's end falls on (one along the rows, or one past
+    // the last lit row) is placed by the bounds alone, wherever the edge
+    // points let it snap: the first and last lit rows end short of a
+    // corner's softened light, and pull a free side to them. Its centre
+    // is then known no better than those bounds.
+    let mut on_side = [0usize; 4];
+    let (c, s) = (params[2].cos(), params[2].sin());
+    let (a_half, b_half) = (params[3].abs(), params[4].abs());
+    for p in points.iter() {
+        let d = p - Vector2::new(params[0], params[1]);
+        let (x, y) = (c * d.x + s * d.y, -s * d.x + c * d.y);
+        let side = if x.abs() - a_half > y.abs() - b_half {
+            usize::from(x > 0.0)
+        } else {
+            2 + usize::from(y > 0.0)
+        };
+        on_side[side] += 1;
     }
-    let (params, rms, sigma) = fit;
+    let bound = rows_sigma / 2f64.sqrt();
+    let sigma = sigma.map(|mut sd| {
+        // Sides 0 and 1 end the first axis, 2 and 3 the second.
+        for (sides, axis) in [([0, 1], Vector2::new(c, s)), ([2, 3], Vector2::new(-s, c))] {
+            if sides.iter().any(|&k| on_side[k] < 3) {
+                sd = sd.sup(&(axis.abs() * bound));
+            }
+        }
+        sd
+    });
     let (mut a, mut b, mut angle) = (params[3].abs(), params[4].abs(), params[2]);
     if b > a {
         std::mem::swap(&mut a, &mut b);

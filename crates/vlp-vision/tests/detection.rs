@@ -403,3 +403,63 @@ fn touching_lamps_side_by_side_are_both_found() {
         }
     }
 }
+
+/// A linear fixture cut by the frame's border shows nothing of its cut end:
+/// it is refused as cut, not placed at the middle of what is seen; the
+/// same fixture whole is found at its centre.
+#[test]
+fn a_rectangle_cut_by_the_border_is_refused_and_whole_it_is_found() {
+    let fixture = SimLamp {
+        shape: vlp_core::LampShape::Rectangle {
+            length: 0.6,
+            width: 0.15,
+            yaw: 0.2,
+        },
+        radius: (0.6f64 * 0.15 / std::f64::consts::PI).sqrt(),
+        ..SimLamp::disk(1, Vector3::new(0.0, 0.0, 2.85), 0.0)
+    };
+    let mut r = renderer(vec![fixture], SensorConfig::realistic(), 5);
+    let cfg = DetectorConfig {
+        rectangles: true,
+        ..detector_config()
+    };
+    let mut det = Detector::new(cfg, camera()).unwrap();
+    let (mut whole, mut cut) = (0, 0);
+    for (i, x) in [0.0, 0.3, 0.55, -0.55, 0.7, -0.7].into_iter().enumerate() {
+        let (img, truth) = r
+            .render(&frame(
+                i as u32,
+                Vector3::new(x, 0.02, 0.25),
+                vec![tone(2000.0, 0.5, 1e-4)],
+            ))
+            .unwrap();
+        let t = &truth[0];
+        let d = det.detect(&to8(&img)).unwrap();
+        let near: Vec<_> = d
+            .regions
+            .iter()
+            .filter(|g| (g.centre_px - nalgebra::Vector2::new(t.u, t.v)).norm() < 150.0)
+            .collect();
+        if t.complete {
+            whole += 1;
+            assert_eq!(near.len(), 1, "frame {i}: {:?}", d.rejected);
+            let off = (near[0].centre_px - nalgebra::Vector2::new(t.u, t.v)).norm();
+            assert!(off < 0.5, "frame {i}: {off:.2} px off");
+        } else {
+            cut += 1;
+            assert!(
+                near.is_empty(),
+                "frame {i}: a cut fixture placed at {:?}",
+                near[0].centre_px
+            );
+            assert!(
+                d.rejected
+                    .iter()
+                    .any(|j| j.reason == vlp_vision::RejectReason::CutByBorder),
+                "frame {i}: {:?}",
+                d.rejected
+            );
+        }
+    }
+    assert!(whole >= 1 && cut >= 2, "{whole} whole, {cut} cut");
+}
