@@ -485,15 +485,23 @@ impl Locator {
             });
             used_regions.push(region);
         }
-        let pose = match self.cfg.method {
-            Method::LeastSquares => LeastSquares { config: self.solver }.solve(&observations)?,
-            Method::Pair => DoubleLed {
-                config: self.solver,
-                pair: PairChoice::Widest,
+        let mut pose = self.solve(&observations)?;
+        if let Some((k, why)) = self.radius_outlier(&pose, &observations, &used_regions) {
+            // One lamp whose image size disagrees with its distance: a
+            // region misread (an LED array's ragged outline, a lamp merged
+            // with its neighbour) or a wrong ID. The others place the camera
+            // without it, and must then agree on their own sizes.
+            if observations.len() < 3 {
+                return Err(LocateError::Implausible(why));
             }
-            .solve(&observations)?,
-        };
-        self.check_radii(&pose, &observations, &used_regions)?;
+            let id = observations.remove(k).id;
+            used_regions.remove(k);
+            pose = self.solve(&observations)?;
+            if let Some((_, why)) = self.radius_outlier(&pose, &observations, &used_regions) {
+                return Err(LocateError::Implausible(why));
+            }
+            pose.lamps_rejected.push(id);
+        }
         let t3 = Instant::now();
         let (leds, rejected): (Vec<RecognisedLed>, Vec<RecognisedLed>) = leds
             .into_iter()
@@ -568,21 +576,35 @@ impl Locator {
         (leds, regs, unknown)
     }
 
-    /// Each used lamp's apparent radius against the radius its distance in
-    /// the solved pose predicts (`f * r / Zc`, exact for a disk parallel to
-    /// the image plane): catches wrong identities that no redundancy can.
-    fn check_radii(
+    /// The pose from the observations, by the configured method.
+    fn solve(&self, observations: &[LampObservation]) -> Result<PoseSolution, LocateError> {
+        Ok(match self.cfg.method {
+            Method::LeastSquares => LeastSquares { config: self.solver }.solve(observations)?,
+            Method::Pair => DoubleLed {
+                config: self.solver,
+                pair: PairChoice::Widest,
+            }
+            .solve(observations)?,
+        })
+    }
+
+    /// The used lamp whose apparent radius is furthest from the radius its
+    /// distance in the solved pose predicts (`f * r / Zc`, exact for a disk
+    /// parallel to the image plane), beyond the tolerance: its index and
+    /// why. Catches wrong identities that no redundancy can.
+    fn radius_outlier(
         &self,
         pose: &PoseSolution,
         observations: &[LampObservation],
         regions: &[&LampRegion],
-    ) -> Result<(), LocateError> {
+    ) -> Option<(usize, String)> {
         let cam = vlp_geom::CameraPose {
             position: pose.position,
             yaw: pose.yaw,
             mount: self.solver.mount,
         };
-        for (o, r) in observations.iter().zip(regions) {
+        let mut worst: Option<(usize, f64, String)> = None;
+        for (k, (o, r)) in observations.iter().zip(regions).enumerate() {
             if !pose.lamps_used.contains(&o.id) || r.clipped {
                 continue;
             }
@@ -590,13 +612,17 @@ impl Locator {
             let depth = cam.world_to_camera(&o.lamp_in_world).z;
             let expected = self.solver.focal_px * 0.5 * lamp.diameter / depth;
             let ratio = r.radius_px / expected;
-            if !(ratio < self.cfg.radius_tolerance && ratio > 1.0 / self.cfg.radius_tolerance) {
-                return Err(LocateError::Implausible(format!(
+            let off = ratio.ln().abs();
+            if !(ratio < self.cfg.radius_tolerance && ratio > 1.0 / self.cfg.radius_tolerance)
+                && worst.as_ref().is_none_or(|(_, o, _)| off > *o)
+            {
+                let why = format!(
                     "lamp {} looks {:.1} px in radius, its distance in the solved pose predicts {:.1} px",
                     o.id, r.radius_px, expected
-                )));
+                );
+                worst = Some((k, off, why));
             }
         }
-        Ok(())
+        worst.map(|(k, _, why)| (k, why))
     }
 }

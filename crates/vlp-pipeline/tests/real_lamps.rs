@@ -1,0 +1,109 @@
+//! Lamps as they are built, on the `real-lamps` ceiling: LED arrays (chips
+//! behind a clear cover, each chip its own light), linear fixtures and
+//! panels, diffusers, some lamps cut by the frame's border. Each array is
+//! found as one lamp and named; no lamp is placed pixels from its true
+//! image point with a confident centre (a rectangle cut by the border
+//! shows nothing of its centre); the frames are located, each pose within
+//! its own covariance.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::print_stdout)]
+
+use vlp_core::{Frame, nearest_led};
+use vlp_pipeline::{Locator, LocatorConfig};
+use vlp_sim::{RadianceProfile, Renderer, builtin};
+
+#[test]
+fn led_arrays_are_one_lamp_each_and_every_placed_lamp_is_where_it_says() {
+    let sc = builtin("real-lamps").unwrap().resolve().unwrap();
+    let map = sc.spec.map.clone();
+    let arrays: Vec<u16> = sc
+        .spec
+        .installation
+        .lamps
+        .iter()
+        .filter(|l| l.profile == Some(RadianceProfile::LedArray))
+        .map(|l| l.id)
+        .collect();
+    assert_eq!(arrays.len(), 3, "the scenario's LED arrays");
+    let mut loc = Locator::new(map.clone(), &sc.camera, LocatorConfig::new(&sc.camera, &map)).unwrap();
+    let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
+    let (mut frames, mut located) = (0, 0);
+    let (mut arrays_seen, mut arrays_named) = (0, 0);
+    let (mut placed, mut poses_within_3_sigma) = (0, 0);
+    for spec in sc.frames.iter().step_by(3) {
+        let (img, truth) = renderer.render(spec).unwrap();
+        frames += 1;
+        let Ok(found) = loc.locate(&Frame::Gray16(img)) else {
+            continue;
+        };
+        located += 1;
+        let (d, cov) = (found.pose.position - spec.position, found.pose.covariance_xy_yaw());
+        let m = nalgebra::Vector2::new(d.x, d.y);
+        let c = cov.fixed_view::<2, 2>(0, 0).into_owned();
+        let mahalanobis = c
+            .try_inverse()
+            .map_or(f64::INFINITY, |i| (m.transpose() * i * m)[0].sqrt());
+        // Two degrees of freedom: 3 sigma in one is 98.9 % in two.
+        poses_within_3_sigma += usize::from(mahalanobis <= 3.0);
+        for led in found.leds.iter().chain(&found.rejected) {
+            let Some((t, dist)) = nearest_led(&truth, led.centre_px.x, led.centre_px.y) else {
+                continue;
+            };
+            // Never a wrong name: a lamp on another lamp's image is that lamp.
+            assert!(
+                dist > t.radius_px || t.id == led.id,
+                "frame {}: lamp {} named {}",
+                spec.index,
+                t.id,
+                led.id
+            );
+            if t.id == led.id && led.used {
+                placed += 1;
+                // A confident centre pixels off pulls the pose (a cut
+                // rectangle's was 10 to 26 px off at 0.1 px): none is more
+                // than 5 sigma and 2 px from the truth. Below 2 px the
+                // solver's own floor (the map's survey, the calibration)
+                // holds it.
+                let sigma = led.centre_sigma_px;
+                assert!(
+                    dist <= (5.0 * sigma).max(2.0),
+                    "frame {}: lamp {} placed {dist:.2} px off, sigma {sigma:.3} px",
+                    spec.index,
+                    led.id
+                );
+            }
+        }
+        for t in truth.iter().filter(|t| t.complete && arrays.contains(&t.id)) {
+            arrays_seen += 1;
+            // Named once, within 3 px of its true image point.
+            let near: Vec<_> = found
+                .leds
+                .iter()
+                .filter(|l| (l.centre_px.x - t.u).hypot(l.centre_px.y - t.v) < t.radius_px)
+                .collect();
+            assert!(
+                near.len() <= 1,
+                "frame {}: lamp {} found {} times",
+                spec.index,
+                t.id,
+                near.len()
+            );
+            arrays_named += usize::from(
+                near.first()
+                    .is_some_and(|l| l.id == t.id && (l.centre_px.x - t.u).hypot(l.centre_px.y - t.v) < 3.0),
+            );
+        }
+    }
+    println!(
+        "{located} / {frames} frames located; LED arrays named {arrays_named} / {arrays_seen}; \
+         poses within 3 sigma {poses_within_3_sigma} / {located}; {placed} lamps placed"
+    );
+    assert!(located * 100 >= frames * 95, "{located} / {frames} located");
+    assert!(arrays_seen >= 30, "{arrays_seen} arrays in view");
+    // About two arrays in three are named today (none were before their
+    // chips were bridged); the rest are refused, never misnamed.
+    assert!(arrays_named * 100 >= arrays_seen * 60, "{arrays_named} / {arrays_seen}");
+    assert!(
+        poses_within_3_sigma * 100 >= located * 97,
+        "{poses_within_3_sigma} / {located}"
+    );
+}
