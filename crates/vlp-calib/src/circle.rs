@@ -27,17 +27,7 @@ impl Circle {
 
     /// The circle through three points; `None` when they are collinear.
     fn of_three(a: &Vector2<f64>, b: &Vector2<f64>, c: &Vector2<f64>) -> Option<Self> {
-        let (b, c) = (b - a, c - a);
-        let d = 2.0 * (b.x * c.y - b.y * c.x);
-        if d.abs() < 1e-300 {
-            return None;
-        }
-        let (bb, cc) = (b.norm_squared(), c.norm_squared());
-        let centre = Vector2::new((c.y * bb - b.y * cc) / d, (b.x * cc - c.x * bb) / d);
-        Some(Self {
-            centre: a + centre,
-            radius: centre.norm(),
-        })
+        vlp_geom::circle::through_three(*a, *b, *c).map(|(centre, radius)| Self { centre, radius })
     }
 }
 

@@ -13,6 +13,7 @@
 //!   are after plumb_bob distortion, before the intrinsic matrix.
 
 pub mod camera;
+pub mod circle;
 pub mod lm;
 pub mod pose;
 pub mod solve;

@@ -565,17 +565,6 @@ fn box_side(b: [u32; 4]) -> f64 {
 /// `None` unless both circles hold at least 12 points, fit them closely,
 /// have radii in `[r_min, r_max]` and are distinct lamps.
 fn two_circles(points: &[Vector2<f64>], r_min: f64, r_max: f64) -> Vec<(CircleFit, f64)> {
-    fn through(a: Vector2<f64>, b: Vector2<f64>, c: Vector2<f64>) -> Option<(Vector2<f64>, f64)> {
-        let d = 2.0 * (a.x * (b.y - c.y) + b.x * (c.y - a.y) + c.x * (a.y - b.y));
-        if d.abs() < 1e-9 {
-            return None;
-        }
-        let (a2, b2, c2) = (a.norm_squared(), b.norm_squared(), c.norm_squared());
-        let ux = (a2 * (b.y - c.y) + b2 * (c.y - a.y) + c2 * (a.y - b.y)) / d;
-        let uy = (a2 * (c.x - b.x) + b2 * (a.x - c.x) + c2 * (b.x - a.x)) / d;
-        let centre = Vector2::new(ux, uy);
-        Some((centre, (a - centre).norm()))
-    }
     let best_circle = |pts: &[Vector2<f64>]| -> Option<Vec<Vector2<f64>>> {
         let n = pts.len();
         if n < 12 {
@@ -594,7 +583,7 @@ fn two_circles(points: &[Vector2<f64>], r_min: f64, r_max: f64) -> Vec<(CircleFi
             if i == j || j == k || i == k {
                 continue;
             }
-            let Some((c, r)) = through(pts[i], pts[j], pts[k]) else {
+            let Some((c, r)) = vlp_geom::circle::through_three(pts[i], pts[j], pts[k]) else {
                 continue;
             };
             if !(r >= r_min && r <= r_max) {
