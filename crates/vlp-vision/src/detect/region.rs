@@ -1,0 +1,772 @@
+//! One candidate at full resolution: its threshold, lit rows, edge
+//! points, outline and row profile, and the lamp region they make.
+
+use nalgebra::Vector2;
+use vlp_core::Image;
+
+use super::coarse::max_non_negative;
+use super::pair::two_circles;
+use super::{Detector, Fitted, LampRegion, Outline, RejectReason, Sample};
+use crate::circle::{CircleFit, fit_robust};
+use crate::otsu::otsu;
+use crate::rectangle::fit_rectangle;
+use crate::stripes::{RowProfile, StripeConfig, StripeError, StripeHint, fit_stripes, fit_stripes_near};
+
+impl Detector {
+    /// Full-resolution analysis of one candidate.
+    pub(super) fn analyze<T: Sample>(&self, img: &Image<T>, bbox: [u32; 4]) -> Result<LampRegion, RejectReason> {
+        let mut found = self.analyze_all(img, bbox, None)?;
+        Ok(found.swap_remove(0))
+    }
+
+    /// Full-resolution analysis of one window of a frame (a tracked lamp's,
+    /// [`crate::track`]): the lamp in it, or the two lamps whose touching
+    /// images it holds (never empty when `Ok`). With a `hint` (the lamp's
+    /// waveform in the last frame) the stripe fit starts from it and falls
+    /// back to the free search when it fails. Only the window's pixels (and
+    /// a margin of a block and four pixels) are read. Errors are the
+    /// detector's reasons for a candidate; a window outside the frame, or of
+    /// another camera's frame, is [`RejectReason::NoOutline`].
+    pub fn analyze_window<T: Sample>(
+        &self,
+        img: &Image<T>,
+        bbox: [u32; 4],
+        hint: Option<StripeHint>,
+    ) -> Result<Vec<LampRegion>, RejectReason> {
+        if img.width() != self.model.width || img.height() != self.model.height {
+            return Err(RejectReason::NoOutline(format!(
+                "frame is {}x{}, the camera's is {}x{}",
+                img.width(),
+                img.height(),
+                self.model.width,
+                self.model.height
+            )));
+        }
+        if bbox[0] > bbox[2] || bbox[1] > bbox[3] || bbox[2] >= img.width() || bbox[3] >= img.height() {
+            return Err(RejectReason::NoOutline(format!(
+                "window {bbox:?} is not inside the frame"
+            )));
+        }
+        self.analyze_all(img, bbox, hint)
+    }
+
+    /// Full-resolution analysis of one candidate: its lamp, or the two
+    /// lamps whose touching images it holds (never empty when `Ok`). The
+    /// stages: the window's threshold ([`Window::levels`]), its lit rows
+    /// ([`Window::lit_rows`]) and their edges ([`Window::edges`]), the edges
+    /// undistorted, an outline fitted (a circle, a rectangle, or two
+    /// touching circles), and the region of each outline
+    /// ([`Detector::region`]).
+    pub(super) fn analyze_all<T: Sample>(
+        &self,
+        img: &Image<T>,
+        bbox: [u32; 4],
+        hint: Option<StripeHint>,
+    ) -> Result<Vec<LampRegion>, RejectReason> {
+        let win = Window::new(img, bbox, self.cfg.block_px + 4);
+        let levels = win.levels()?;
+        let (rows, lit_pixels) = win.lit_rows(levels.threshold);
+        let run_max = rows.iter().map(|r| r.b - r.a + 1).max().unwrap_or(0);
+        let size = f64::from(run_max).max(rows.len() as f64 * 0.5);
+        if size < self.cfg.min_diameter_px {
+            return Err(RejectReason::TooSmall);
+        }
+        let ref_level = rows.iter().map(|r| r.level).fold(f64::MIN, f64::max);
+        let min_level = levels.background + 0.4 * (ref_level - levels.background);
+        let edges = win.edges(&rows, min_level, levels.background);
+        let mut ideal = self.undistorted(&edges.points);
+        let found = Candidate {
+            win,
+            levels,
+            lit_pixels,
+            edges,
+            hint,
+        };
+        let all = ideal.clone();
+        let circle = self.fit_outline(&mut ideal);
+        if self.cfg.rectangles {
+            // A panel's or a linear fixture's outline: taken where it fits
+            // the edges better than any circle.
+            let (lo, hi) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p.y), hi.max(p.y))
+            });
+            let mut pts = all.clone();
+            // A diffuser's soft edge, crossed obliquely by the rows, and an
+            // LED array's outer chips lie pixels from their rectangle: the
+            // misfit then widens the centre's uncertainty (`region`).
+            let rect = fit_rectangle(&mut pts, lo, hi, self.cfg.max_dark_run_rows, 0.3)
+                .filter(|r| r.rms <= 0.5 + 0.15 * r.half[1] && r.inliers * 10 >= all.len() * 8);
+            if let Some(r) = rect
+                && circle.as_ref().map_or(true, |(c, _)| r.rms < c.rms)
+            {
+                return Ok(vec![self.region(&found, Fitted::Rectangle(r), hi - lo)?]);
+            }
+        }
+        match circle {
+            Ok((fit, span)) => Ok(vec![self.region(&found, Fitted::Circle(fit), span)?]),
+            Err(RejectReason::NoOutline(why)) => {
+                // Two lamps whose images touch side by side make one
+                // candidate whose edge points lie on two circles.
+                let pair = two_circles(&all, 0.5 * self.cfg.min_diameter_px, 0.5 * self.cfg.max_diameter_px);
+                let found: Vec<LampRegion> = pair
+                    .into_iter()
+                    .filter_map(|(fit, span)| self.region(&found, Fitted::Circle(fit), span).ok())
+                    .collect();
+                if found.len() == 2 {
+                    Ok(found)
+                } else {
+                    Err(RejectReason::NoOutline(why))
+                }
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// Edge points into the undistorted image, where the outline is a
+    /// circle (or a rectangle); those whose undistortion fails are dropped.
+    fn undistorted(&self, points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+        let mut ideal: Vec<Vector2<f64>> = Vec::with_capacity(points.len());
+        // Each point's Newton iteration starts from its neighbour's
+        // correction (the points run down the two sides of the outline).
+        let mut shift = [Vector2::zeros(); 2];
+        for (k, p) in points.iter().enumerate() {
+            let d = self.model.from_pixel(*p);
+            let s = &mut shift[k % 2];
+            if let Some(n) = self.model.undistort_normalized_from(d, d + *s) {
+                *s = n - d;
+                ideal.push(self.model.to_pixel(n));
+            }
+        }
+        ideal
+    }
+
+    /// The lamp region of an outline fitted to a candidate's edges (`span`:
+    /// the rows its edge points cover): its centre, the row profile inside
+    /// it and the waveform fitted to that (from the hint's, where given).
+    fn region<T: Sample>(&self, found: &Candidate<'_, T>, fit: Fitted, span: f64) -> Result<LampRegion, RejectReason> {
+        let Candidate {
+            win,
+            levels,
+            lit_pixels,
+            edges,
+            hint,
+        } = found;
+        let (lit_pixels, hint) = (*lit_pixels, *hint);
+        let diameter = 2.0 * fit.radius();
+        if diameter < self.cfg.min_diameter_px {
+            return Err(RejectReason::TooSmall);
+        }
+        if diameter > self.cfg.max_diameter_px {
+            return Err(RejectReason::TooLarge);
+        }
+        // A rectangle cut by the frame's border shows nothing of where
+        // its cut sides are: the fit would put its centre in the middle
+        // of what is seen, confidently and wrongly. A lit row that runs
+        // out of the frame says so; the border may also fall in a dark
+        // stripe, where no lit row touches it: the corners tell.
+        if let Fitted::Rectangle(r) = &fit
+            && (edges.runs_out
+                || r.corners().iter().any(|&q| {
+                    let p = self.model.to_pixel(self.model.distort(self.model.from_pixel(q)));
+                    !(p.x >= 2.0 && p.y >= 2.0 && p.x <= f64::from(win.w) - 3.0 && p.y <= f64::from(win.h) - 3.0)
+                }))
+        {
+            return Err(RejectReason::CutByBorder);
+        }
+        let ray = self.model.from_pixel(fit.centre());
+        let centre_px = self.model.to_pixel(self.model.distort(ray));
+
+        // The row profile inside the outline (in the distorted frame).
+        let outline: Vec<Vector2<f64>> = fit
+            .perimeter(24)
+            .into_iter()
+            .map(|p| self.model.to_pixel(self.model.distort(self.model.from_pixel(p))))
+            .collect();
+        let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for p in &outline {
+            umin = umin.min(p.x);
+            umax = umax.max(p.x);
+            vmin = vmin.min(p.y);
+            vmax = vmax.max(p.y);
+        }
+        let (uc, vc) = (0.5 * (umin + umax), 0.5 * (vmin + vmax));
+        let (au, av) = (0.5 * (umax - umin), 0.5 * (vmax - vmin));
+        // The middle of each row's chord: of the ellipse of the outline's
+        // extents for a circle, of the outline's polygon for a rectangle.
+        let chord = |y: f64| -> Option<(f64, f64)> {
+            match fit {
+                Fitted::Circle(_) => {
+                    let t = (y - vc) / av;
+                    Some((uc, 0.7 * au * (1.0 - t * t).max(0.0).sqrt()))
+                }
+                Fitted::Rectangle(_) => {
+                    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                    for (k, p) in outline.iter().enumerate() {
+                        let q = outline[(k + 1) % outline.len()];
+                        if (p.y - y) * (q.y - y) <= 0.0 && p.y != q.y {
+                            let x = p.x + (q.x - p.x) * (y - p.y) / (q.y - p.y);
+                            lo = lo.min(x);
+                            hi = hi.max(x);
+                        }
+                    }
+                    (hi > lo).then_some((0.5 * (lo + hi), 0.7 * 0.5 * (hi - lo)))
+                }
+            }
+        };
+        let mut profile = RowProfile::default();
+        // The samples as integers: they order as their values do, and an
+        // integer comparison is cheaper than `f32::total_cmp`.
+        let mut buf: Vec<u32> = Vec::with_capacity(2 * au as usize + 4);
+        let r_lo = (vc - 0.92 * av).ceil().max(0.0) as u32;
+        let r_hi = (vc + 0.92 * av).floor().min(f64::from(win.h - 1)).max(0.0) as u32;
+        for y in r_lo..=r_hi {
+            let Some((mid, half)) = chord(f64::from(y)) else {
+                continue;
+            };
+            let c0 = (mid - half).ceil().max(0.0) as u32;
+            let c1 = (mid + half).floor().min(f64::from(win.w - 1));
+            if c1 < f64::from(c0) {
+                continue;
+            }
+            buf.clear();
+            buf.extend((c0..=c1 as u32).map(|x| win.data[y as usize * win.w as usize + x as usize].raw()));
+            if buf.len() < 3 {
+                continue;
+            }
+            // The middle 60 %.
+            let cut = buf.len() / 5;
+            let Some(mean) = trimmed_mean(&mut buf, cut) else {
+                continue;
+            };
+            profile.rows.push(f64::from(y));
+            profile.values.push(mean);
+        }
+        // A saturated lamp shows many pixels at exactly the sensor's
+        // ceiling: the type's maximum, or a smaller sensor's (a 10, 12 or 14
+        // bit sensor in 16-bit samples, or shifted up into them). A flat
+        // plateau below that is a lamp that happens to be noise-free.
+        let ceiling = {
+            let top = f64::from(levels.top);
+            let code = top as u32;
+            let sensor_ceiling = top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&code);
+            if sensor_ceiling && levels.at_top * 50 >= lit_pixels.max(1) {
+                top
+            } else {
+                f64::INFINITY
+            }
+        };
+        let stripe_config = StripeConfig {
+            exposure_rows: self.cfg.exposure_rows,
+            min_period_rows: self.cfg.min_period_rows,
+            max_period_rows: self.cfg.max_period_rows,
+            ceiling,
+        };
+        let stripes = match hint {
+            Some(hint) => {
+                fit_stripes_near(&profile, &stripe_config, hint).or_else(|_| fit_stripes(&profile, &stripe_config))
+            }
+            None => fit_stripes(&profile, &stripe_config),
+        };
+        let stripes = match stripes {
+            Ok(s) => s,
+            Err(e) if self.cfg.keep_unstriped && !matches!(e, StripeError::TooFewRows(_)) => {
+                crate::stripes::unmeasured(&profile).ok_or(RejectReason::NoStripes(e))?
+            }
+            Err(e) => return Err(RejectReason::NoStripes(e)),
+        };
+        let (centre_sigma_px, rms, inliers, shape) = match fit {
+            // An outline seen over less than the disk's radius in rows (a
+            // lit stripe on the rim) fixes the centre less well than its
+            // fit's scatter says: the rows next to a tangent are the least
+            // exact, and there are few others. Its uncertainty is floored
+            // so that the solver leans on the lamps seen whole.
+            Fitted::Circle(c) => (
+                c.centre_sigma
+                    .x
+                    .max(c.centre_sigma.y)
+                    .max(0.02)
+                    .max(if span < c.radius {
+                        0.25 * c.radius / span.max(1.0)
+                    } else {
+                        0.0
+                    }),
+                c.rms,
+                c.inliers,
+                Outline::Circle,
+            ),
+            Fitted::Rectangle(r) => (
+                r.centre_sigma.x.max(r.centre_sigma.y).max(0.02),
+                r.rms,
+                r.inliers,
+                Outline::Rectangle {
+                    half_px: r.half,
+                    angle_rad: r.angle,
+                },
+            ),
+        };
+        // An outline more than a pixel from its fit is ragged (an LED
+        // array's outer chips, a glow's uneven edge): its misfit runs
+        // along the outline, not as noise that averages out, and the
+        // centre is known no better than the misfit.
+        let centre_sigma_px = if rms > 1.0 {
+            centre_sigma_px.max(rms)
+        } else {
+            centre_sigma_px
+        };
+        Ok(LampRegion {
+            centre_px,
+            ray,
+            centre_sigma_px,
+            radius_px: fit.radius(),
+            outline: shape,
+            outline_rms_px: rms,
+            edge_points: inliers,
+            bbox: [win.x0, win.y0, win.x1, win.y1],
+            clipped: edges.clipped,
+            stripes,
+            profile,
+            stripe_config,
+        })
+    }
+
+    /// The circle through the edge points, with the rows near the top and
+    /// bottom tangents (where a row's edge is ill-defined) left out.
+    fn fit_outline(&self, pts: &mut Vec<Vector2<f64>>) -> Result<(CircleFit, f64), RejectReason> {
+        if pts.len() < 6 {
+            return Err(if pts.len() < 4 {
+                RejectReason::TooSmall
+            } else {
+                RejectReason::NoOutline(format!("{} edge points", pts.len()))
+            });
+        }
+        let first = fit_robust(pts, 0.3).ok_or_else(|| RejectReason::NoOutline("edge points fit no circle".into()))?;
+        // Rows within a few pixels of the top and bottom tangents, where a
+        // row's chord is short and its ends ill-defined, are left out; the
+        // band kept is the disk less 1.5 px or 5 % of the radius at each
+        // end (a lamp whose lit stripes fall on its rim shows little else).
+        let band = (first.radius - (0.05 * first.radius).max(1.5)).max(0.5 * first.radius);
+        pts.retain(|p| (p.y - first.centre.y).abs() <= band);
+        let fit = fit_robust(pts, 0.3).ok_or_else(|| RejectReason::NoOutline("edge points fit no circle".into()))?;
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.y), hi.max(p.y)));
+        // Eight points (four rows) on the outline fix a circle, with the
+        // uncertainty the fit reports: a lamp of long period whose lit
+        // stripe falls on its rim shows no more.
+        if fit.inliers < 6 {
+            return Err(RejectReason::NoOutline(format!(
+                "{} edge points on the outline",
+                fit.inliers
+            )));
+        }
+        // A real lamp's edge is not a perfect circle (a diffuser's glow, a
+        // chip brighter than its surround, JPEG); such outlines pass with the
+        // larger centre uncertainty their misfit gives. Beyond a quarter of
+        // the radius it is not a disk at all.
+        if fit.rms > 0.5 + 0.25 * fit.radius {
+            return Err(RejectReason::NoOutline(format!(
+                "edges are {:.2} px from a circle of radius {:.1} px",
+                fit.rms, fit.radius
+            )));
+        }
+        // A lamp of long period may show a single short lit run; its
+        // outline still fixes the centre (with the uncertainty the fit
+        // reports), but a sliver is more likely a glint than a lamp.
+        if hi - lo < 0.12 * fit.radius {
+            return Err(RejectReason::NoOutline(format!(
+                "edge rows span {:.1} px of a {:.1} px radius",
+                hi - lo,
+                fit.radius
+            )));
+        }
+        Ok((fit, hi - lo))
+    }
+}
+
+/// A candidate's window of the frame: its box and a margin (of a block and
+/// four pixels), inside the frame.
+struct Window<'a, T> {
+    data: &'a [T],
+    w: u32,
+    h: u32,
+    x0: u32,
+    y0: u32,
+    x1: u32,
+    y1: u32,
+}
+
+/// The levels a window's histogram gives.
+struct Levels {
+    /// Samples above it are lit.
+    threshold: f32,
+    /// The dark class's mean.
+    background: f64,
+    /// The brightest sample, and how many are at it.
+    top: f32,
+    at_top: usize,
+}
+
+/// A lit row of a window: its run's ends and the run's mean level.
+struct LitRow {
+    y: u32,
+    a: u32,
+    b: u32,
+    level: f64,
+}
+
+/// The edge points of a window's lit rows.
+struct Edges {
+    points: Vec<Vector2<f64>>,
+    /// The window reaches the border, or a lit row runs into it.
+    clipped: bool,
+    /// A lit row runs into the border, or lies on its first or last row:
+    /// the lamp goes on past the frame.
+    runs_out: bool,
+}
+
+/// What one candidate's analysis has found before its outline is fitted.
+struct Candidate<'a, T> {
+    win: Window<'a, T>,
+    levels: Levels,
+    lit_pixels: usize,
+    edges: Edges,
+    hint: Option<StripeHint>,
+}
+
+impl<'a, T: Sample> Window<'a, T> {
+    fn new(img: &'a Image<T>, bbox: [u32; 4], margin: u32) -> Self {
+        let (w, h) = (img.width(), img.height());
+        Self {
+            data: img.as_slice(),
+            w,
+            h,
+            x0: bbox[0].saturating_sub(margin),
+            y0: bbox[1].saturating_sub(margin),
+            x1: (bbox[2] + margin).min(w - 1),
+            y1: (bbox[3] + margin).min(h - 1),
+        }
+    }
+
+    fn at(&self, x: u32, y: u32) -> f32 {
+        self.data[y as usize * self.w as usize + x as usize].value()
+    }
+
+    /// The window's rows, top to bottom.
+    fn rows(&self) -> impl Iterator<Item = &'a [T]> + use<'a, T> {
+        let (data, w, x0, x1) = (self.data, self.w as usize, self.x0 as usize, self.x1 as usize);
+        (self.y0..=self.y1).map(move |y| &data[y as usize * w..][x0..=x1])
+    }
+
+    /// Otsu over the window's own histogram: 256 bins over the window's
+    /// range. 8-bit windows take one pass (a histogram of the samples
+    /// themselves, re-binned), others two (range, then histogram).
+    fn levels(&self) -> Result<Levels, RejectReason> {
+        let bins = 256usize;
+        let mut hist = vec![0u32; bins];
+        let (lo, hi, scale, at_max) = if T::MAX <= 255.0 {
+            // Four partial counts, summed after: a lamp's window holds long
+            // runs of one level (its saturated disk, the dark ceiling), and
+            // increments of one counter would each wait on the last.
+            let mut parts = [[0u32; 256]; 4];
+            for row in self.rows() {
+                let mut quads = row.chunks_exact(4);
+                for q in &mut quads {
+                    for (part, v) in parts.iter_mut().zip(q) {
+                        part[(v.raw() as usize).min(255)] += 1;
+                    }
+                }
+                for v in quads.remainder() {
+                    parts[0][(v.raw() as usize).min(255)] += 1;
+                }
+            }
+            let mut raw = [0u32; 256];
+            for (k, c) in raw.iter_mut().enumerate() {
+                *c = parts.iter().map(|p| p[k]).sum();
+            }
+            let lo = raw.iter().position(|&c| c > 0).unwrap_or(0);
+            let hi = raw.iter().rposition(|&c| c > 0).unwrap_or(0);
+            if hi <= lo {
+                return Err(RejectReason::NoOutline("flat window".into()));
+            }
+            let (lo, hi) = (lo as f32, hi as f32);
+            let scale = (bins as f32 - 1.0) / (hi - lo);
+            for (v, &c) in raw.iter().enumerate().filter(|(_, c)| **c > 0) {
+                hist[((v as f32 - lo) * scale) as usize] += c;
+            }
+            (lo, hi, scale, raw[hi as usize] as usize)
+        } else {
+            let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+            for row in self.rows() {
+                for v in row {
+                    lo = lo.min(v.value());
+                    hi = hi.max(v.value());
+                }
+            }
+            if hi - lo <= 0.0 {
+                return Err(RejectReason::NoOutline("flat window".into()));
+            }
+            let scale = (bins as f32 - 1.0) / (hi - lo);
+            let mut at_max = 0usize;
+            for row in self.rows() {
+                for v in row {
+                    let v = v.value();
+                    hist[((v - lo) * scale) as usize] += 1;
+                    at_max += usize::from(v == hi);
+                }
+            }
+            (lo, hi, scale, at_max)
+        };
+        let split = otsu(&hist).ok_or_else(|| RejectReason::NoOutline("no bright class".into()))?;
+        let level = |bin: f64| f64::from(lo) + bin / f64::from(scale);
+        Ok(Levels {
+            threshold: level(split.threshold_bin as f64 + 1.0) as f32,
+            background: level(split.dark_mean),
+            top: hi,
+            at_top: at_max,
+        })
+    }
+
+    /// The lit rows: in each row the longest run above `threshold` (gaps
+    /// of 2 bridged; an LED array's gaps between chips too, [`chip_gap`]),
+    /// at least 6 pixels long; and how many pixels are above it.
+    fn lit_rows(&self, threshold: f32) -> (Vec<LitRow>, usize) {
+        // A lit run's first and last column.
+        type Span = (u32, u32);
+        let mut runs: Vec<(u32, u32, u32)> = Vec::new();
+        let mut lit_pixels = 0usize;
+        for (y, row) in (self.y0..=self.y1).zip(self.rows()) {
+            // Dark rows (the off stripes, the rows around the lamp) are
+            // passed over by one vectorisable scan.
+            if max_non_negative(row.iter().map(|v| v.value())) <= threshold {
+                continue;
+            }
+            let mut cur: Option<Span> = None;
+            let mut gap = 0;
+            for (x, v) in (self.x0..=self.x1).zip(row) {
+                if v.value() > threshold {
+                    lit_pixels += 1;
+                    cur = Some(match cur {
+                        Some((a, _)) => (a, x),
+                        None => (x, x),
+                    });
+                    gap = 0;
+                } else if let Some((a, b)) = cur {
+                    gap += 1;
+                    if gap > 2 {
+                        runs.push((y, a, b));
+                        cur = None;
+                        gap = 0;
+                    }
+                }
+            }
+            if let Some((a, b)) = cur {
+                runs.push((y, a, b));
+            }
+        }
+        let bridge = chip_gap(&runs);
+        let mut rows = Vec::new();
+        let mut k = 0;
+        while k < runs.len() {
+            let y = runs[k].0;
+            let (mut best, mut cur): (Option<Span>, Option<Span>) = (None, None);
+            while k < runs.len() && runs[k].0 == y {
+                let (_, a, b) = runs[k];
+                cur = match cur {
+                    Some((p, q)) if a - q - 1 <= bridge => Some((p, b)),
+                    Some(done) => {
+                        if best.is_none_or(|(p, q)| q - p < done.1 - done.0) {
+                            best = Some(done);
+                        }
+                        Some((a, b))
+                    }
+                    None => Some((a, b)),
+                };
+                k += 1;
+            }
+            if let Some((a, b)) = cur
+                && best.is_none_or(|(p, q)| q - p < b - a)
+            {
+                best = Some((a, b));
+            }
+            if let Some((a, b)) = best
+                && b - a + 1 >= 6
+            {
+                let inner = (a + 2..=b - 2).map(|x| f64::from(self.at(x, y)));
+                let n = f64::from(b - a - 3);
+                rows.push(LitRow {
+                    y,
+                    a,
+                    b,
+                    level: inner.sum::<f64>() / n,
+                });
+            }
+        }
+        (rows, lit_pixels)
+    }
+
+    /// The left and right edge of each lit row at `min_level` or above, by
+    /// the area of the edge's profile against the level just outside it.
+    fn edges(&self, rows: &[LitRow], min_level: f64, background: f64) -> Edges {
+        let (x0, y0, x1, y1, w, h) = (self.x0, self.y0, self.x1, self.y1, self.w, self.h);
+        let mut clipped = x0 == 0 || y0 == 0 || x1 == w - 1 || y1 == h - 1;
+        // A lit row that runs into the border, or lit rows at its top or
+        // bottom: the lamp goes on past it (`clipped` also holds a lamp
+        // near the border, whose window reaches it).
+        let mut runs_out = rows.iter().any(|r| r.y == 0 || r.y == h - 1);
+        let mut points: Vec<Vector2<f64>> = Vec::with_capacity(rows.len() * 2);
+        for r in rows.iter().filter(|r| r.level >= min_level) {
+            // Each edge against the level just outside it (background, halo,
+            // a neighbouring dark stripe's glow), where the row has room.
+            let outside = |from: u32, to: u32| (from..=to).map(|x| f64::from(self.at(x, r.y))).sum::<f64>() / 3.0;
+            let edge = |local: f64, range: std::ops::RangeInclusive<u32>| {
+                let span = r.level - local;
+                range.map(|x| (f64::from(self.at(x, r.y)) - local) / span).sum::<f64>()
+            };
+            if r.a >= 3 {
+                let local = if r.a >= 6 {
+                    outside(r.a - 6, r.a - 4).min(r.level - 1.0)
+                } else {
+                    background
+                };
+                let s = edge(local, r.a - 3..=r.a + 2);
+                points.push(Vector2::new(f64::from(r.a + 2) + 0.5 - s, f64::from(r.y)));
+            } else {
+                clipped = true;
+                runs_out = true;
+            }
+            if r.b + 3 < self.w {
+                let local = if r.b + 6 < self.w {
+                    outside(r.b + 4, r.b + 6).min(r.level - 1.0)
+                } else {
+                    background
+                };
+                let s = edge(local, r.b - 2..=r.b + 3);
+                points.push(Vector2::new(f64::from(r.b - 2) - 0.5 + s, f64::from(r.y)));
+            } else {
+                clipped = true;
+                runs_out = true;
+            }
+        }
+        Edges {
+            points,
+            clipped,
+            runs_out,
+        }
+    }
+}
+
+/// The gap to bridge between lit runs of one row: 2 pixels (noise), or an
+/// LED array's gap between chips where most lit rows are broken into
+/// three or more runs (a flat lamp, a diffuser or a panel shows one run a
+/// row, and keeps the 2). `runs` are `(row, first, last)`, in row order.
+fn chip_gap(runs: &[(u32, u32, u32)]) -> u32 {
+    let (mut lit, mut broken) = (0usize, 0usize);
+    let mut k = 0;
+    while k < runs.len() {
+        let y = runs[k].0;
+        let start = k;
+        while k < runs.len() && runs[k].0 == y {
+            k += 1;
+        }
+        lit += 1;
+        if k - start >= 3 {
+            broken += 1;
+        }
+    }
+    if lit == 0 || broken * 2 < lit {
+        return 2;
+    }
+    // The chips' envelope: every gap inside the window bridged but those
+    // wider than a third of it (no lamp of a window's own size has them).
+    let (lo, hi) = runs
+        .iter()
+        .fold((u32::MAX, 0), |(lo, hi), r| (lo.min(r.1), hi.max(r.2)));
+    ((hi - lo) / 3).max(2)
+}
+
+/// The mean of `samples` less their `cut` smallest and `cut` largest: the
+/// mean of `sorted[cut..len - cut]`, whatever their order (`None` when
+/// nothing is left). Samples within 256 levels of each other (a row across
+/// a lamp, whose pixels share one exposure) are counted, in one pass and a
+/// walk over their range; others take two selections.
+fn trimmed_mean(samples: &mut [u32], cut: usize) -> Option<f64> {
+    let len = samples.len();
+    let kept = len.checked_sub(2 * cut).filter(|&k| k > 0)?;
+    let (lo, hi) = samples
+        .iter()
+        .fold((u32::MAX, 0), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    if hi - lo < 256 {
+        let mut counts = [0u32; 256];
+        for &v in samples.iter() {
+            // `v - lo` is below 256: the mask only tells the compiler so.
+            counts[(v - lo) as usize & 255] += 1;
+        }
+        let (end, mut below, mut sum) = (cut + kept, 0usize, 0u64);
+        for (level, &n) in (lo..).zip(&counts[..=(hi - lo) as usize]) {
+            let take = (below + n as usize).min(end).saturating_sub(below.max(cut));
+            sum += take as u64 * u64::from(level);
+            below += n as usize;
+            if below >= end {
+                break;
+            }
+        }
+        // Exact: a sum of integers far below 2^53, as the selection's is.
+        return Some(sum as f64 / kept as f64);
+    }
+    if cut > 0 {
+        samples.select_nth_unstable(cut);
+        samples[cut..].select_nth_unstable(kept - 1);
+    }
+    let middle = samples.get(cut..cut + kept)?;
+    Some(middle.iter().map(|&v| f64::from(v)).sum::<f64>() / kept as f64)
+}
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+
+    proptest::proptest! {
+        /// The trimmed mean, counted or selected, is the mean of the
+        /// sorted samples less `cut` at each end: rows within 256 levels
+        /// (counted), wider ones (selected), with ties and any cut.
+        #[test]
+        fn the_trimmed_mean_is_that_of_the_sorted_middle(
+            base in 0u32..60_000,
+            spread in proptest::prop_oneof![1u32..4, 4u32..256, 256u32..5_000],
+            offsets in proptest::collection::vec(0u32..5_000, 1..90),
+            cut_share in 0.0f64..0.5,
+        ) {
+            let mut samples: Vec<u32> = offsets.iter().map(|o| base + o % spread).collect();
+            let cut = ((samples.len() as f64 * cut_share) as usize).min((samples.len() - 1) / 2);
+            let mut sorted = samples.clone();
+            sorted.sort_unstable();
+            let middle = &sorted[cut..sorted.len() - cut];
+            let want = middle.iter().map(|&v| f64::from(v)).sum::<f64>() / middle.len() as f64;
+            let got = trimmed_mean(&mut samples, cut);
+            proptest::prop_assert_eq!(got.map(f64::to_bits), Some(want.to_bits()));
+        }
+    }
+
+    #[test]
+    fn only_rows_broken_into_chips_bridge_wide_gaps() {
+        // A flat lamp: one run a row, gaps of noise only.
+        let flat: Vec<(u32, u32, u32)> = (0..10).map(|y| (y, 100, 160)).collect();
+        assert_eq!(chip_gap(&flat), 2);
+        // Two lamps side by side in one window: two runs a row.
+        let pair: Vec<(u32, u32, u32)> = (0..10).flat_map(|y| [(y, 100, 140), (y, 150, 190)]).collect();
+        assert_eq!(chip_gap(&pair), 2);
+        // An LED array: chips 4 px wide every 8 px across 60 px.
+        let chips: Vec<(u32, u32, u32)> = (0..10)
+            .flat_map(|y| (0..8).map(move |k| (y, 100 + 8 * k, 103 + 8 * k)))
+            .collect();
+        assert_eq!(chip_gap(&chips), (159 - 100) / 3);
+        // Nothing at all.
+        assert_eq!(chip_gap(&[]), 2);
+    }
+    #[test]
+    fn a_trimmed_mean_of_nothing_left_is_none() {
+        assert_eq!(trimmed_mean(&mut [], 0), None);
+        assert_eq!(trimmed_mean(&mut [3, 4], 1), None);
+        assert_eq!(trimmed_mean(&mut [3, 9, 4], 1), Some(4.0));
+    }
+}
