@@ -9,6 +9,7 @@
 
 pub mod calibration;
 pub mod locator_node;
+pub mod node_settings;
 pub mod params;
 pub mod sequence;
 pub mod setup;

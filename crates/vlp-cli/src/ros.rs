@@ -9,6 +9,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output, Range};
+use vlp_app::node_settings::{
+    CAMERA_NODE, CAMERA_PARAMETERS, CameraOptions, CameraSettings, LOCATOR_NODE, LOCATOR_PARAMETERS, LocatorOptions,
+    LocatorSettings,
+};
 use vlp_app::params::NodeParameters;
 use vlp_app::sequence::Sequence;
 use vlp_pipeline::{LocatorConfig, TrackingConfig};
@@ -20,7 +24,7 @@ use vlp_ros::msg::CameraInfo;
 use vlp_ros::msg::{
     DiagnosticArray, Header, Image, MarkerArray, Path, PoseWithCovarianceStamped, StringMsg, TfMessage, Time,
 };
-use vlp_ros::results::{CameraMount, RosFrames, camera_info_message, topics};
+use vlp_ros::results::{RosFrames, camera_info_message, topics};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -173,43 +177,6 @@ pub struct LocatorArgs {
     hazard_radius: Option<f64>,
 }
 
-/// The locator's settings: the command line over the parameter file over
-/// the defaults.
-#[derive(Debug, Clone, PartialEq)]
-struct LocatorSettings {
-    map: PathBuf,
-    camera: PathBuf,
-    image_topic: String,
-    height: Option<f64>,
-    model: Option<PathBuf>,
-    map_frame: String,
-    robot_frame: String,
-    odom_frame: Option<String>,
-    transform_tolerance: f64,
-    accel_sigma: f64,
-    max_bridge: f64,
-    hazard_radius: f64,
-    mount: CameraMount,
-}
-
-const LOCATOR_NODE: &str = "vlp_locator";
-const LOCATOR_PARAMETERS: [&str; 14] = [
-    "map",
-    "camera",
-    "image_topic",
-    "height",
-    "model",
-    "map_frame",
-    "robot_frame",
-    "odom_frame",
-    "transform_tolerance",
-    "accel_sigma",
-    "max_bridge",
-    "hazard_radius",
-    "camera_in_base",
-    "camera_yaw_in_base",
-];
-
 /// The locator's parameters that `ros2 param set` may change while it
 /// runs ([`LiveParameter`]; the others need a restart: they shape the
 /// nodes and the models), each with the middleware's check of its range.
@@ -238,124 +205,77 @@ fn double(p: &Param) -> std::result::Result<f64, String> {
     }
 }
 
-impl LocatorSettings {
-    fn resolve(args: &LocatorArgs) -> Result<Self> {
-        let p = NodeParameters::read(
-            args.params_file.as_deref(),
-            &args.net.namespace,
+impl LocatorArgs {
+    /// The command line's settings, as given.
+    fn options(&self) -> LocatorOptions {
+        LocatorOptions {
+            map: self.map.clone(),
+            camera: self.camera.clone(),
+            image_topic: self.image_topic.clone(),
+            height: self.height,
+            model: self.model.clone(),
+            map_frame: self.map_frame.clone(),
+            robot_frame: self.robot_frame.clone(),
+            odom_frame: self.odom_frame.clone(),
+            transform_tolerance: self.transform_tolerance,
+            accel_sigma: self.accel_sigma,
+            max_bridge: self.max_bridge,
+            camera_in_base: self.camera_in_base.clone(),
+            camera_yaw_in_base: self.camera_yaw_in_base,
+            hazard_radius: self.hazard_radius,
+        }
+    }
+
+    /// The locator's settings: these flags over the parameter file over
+    /// the defaults.
+    fn settings(&self) -> Result<LocatorSettings> {
+        let file = NodeParameters::read(
+            self.params_file.as_deref(),
+            &self.net.namespace,
             LOCATOR_NODE,
             &LOCATOR_PARAMETERS,
             &CAMERA_PARAMETERS,
         )?;
-        let text = |key: &str| p.text(key);
-        let number = |key: &str| p.number(key);
-        let path = |key: &str| p.path(key);
-        let map = args
-            .map
-            .clone()
-            .or(path("map")?)
-            .context("no map: give --map or `map` in --params-file")?;
-        let camera = args
-            .camera
-            .clone()
-            .or(path("camera")?)
-            .context("no camera file: give --camera or `camera` in --params-file")?;
-        let settings = Self {
-            map,
-            camera,
-            image_topic: args
-                .image_topic
-                .clone()
-                .or(text("image_topic")?)
-                .unwrap_or_else(|| "/camera/image_raw".into()),
-            height: args.height.or(number("height")?),
-            model: args.model.clone().or(path("model")?),
-            map_frame: args
-                .map_frame
-                .clone()
-                .or(text("map_frame")?)
-                .unwrap_or_else(|| "map".into()),
-            robot_frame: args
-                .robot_frame
-                .clone()
-                .or(text("robot_frame")?)
-                .unwrap_or_else(|| "base_link".into()),
-            odom_frame: match args.odom_frame.clone().or(text("odom_frame")?) {
-                Some(f) if f.is_empty() => None,
-                other => other,
-            },
-            transform_tolerance: match args.transform_tolerance.or(number("transform_tolerance")?) {
-                Some(v) if v.is_finite() && v >= 0.0 => v,
-                Some(v) => bail!("transform_tolerance {v}: must be a number of seconds, 0 or more"),
-                None => 0.1,
-            },
-            accel_sigma: args.accel_sigma.or(number("accel_sigma")?).unwrap_or(1.0),
-            max_bridge: args.max_bridge.or(number("max_bridge")?).unwrap_or(1.0),
-            hazard_radius: match args.hazard_radius.or(number("hazard_radius")?) {
-                Some(v) if v.is_finite() && v >= 0.0 => v,
-                Some(v) => bail!("hazard_radius {v}: must be a number of metres, 0 (no warnings) or more"),
-                None => 2.0,
-            },
-            mount: CameraMount {
-                camera_in_base: match &args.camera_in_base {
-                    Some(v) => vlp_app::params::three_finite(v).context("--camera-in-base: three numbers, X,Y,Z")?,
-                    None => p.three("camera_in_base")?.unwrap_or([0.0; 3]),
-                },
-                yaw_in_base: args.camera_yaw_in_base.or(number("camera_yaw_in_base")?).unwrap_or(0.0),
-            },
-        };
-        if let Some(odom) = &settings.odom_frame
-            && (*odom == settings.robot_frame || *odom == settings.map_frame)
-        {
-            bail!(
-                "odom_frame `{odom}` must differ from map_frame `{}` and robot_frame `{}`",
-                settings.map_frame,
-                settings.robot_frame
-            );
-        }
-        Ok(settings)
+        Ok(LocatorSettings::resolve(&self.options(), &file)?)
     }
+}
 
-    /// The settings as the node's ROS 2 parameters.
-    fn parameters(&self) -> Vec<(String, Param)> {
-        let path = |p: &PathBuf| {
-            Param::Text(
-                std::path::absolute(p)
-                    .unwrap_or_else(|_| p.clone())
-                    .display()
-                    .to_string(),
-            )
-        };
-        let mut out = vec![
-            ("map".to_owned(), path(&self.map)),
-            ("camera".to_owned(), path(&self.camera)),
-            ("image_topic".to_owned(), Param::Text(self.image_topic.clone())),
-            ("map_frame".to_owned(), Param::Text(self.map_frame.clone())),
-            ("robot_frame".to_owned(), Param::Text(self.robot_frame.clone())),
-            (
-                "transform_tolerance".to_owned(),
-                Param::Double(self.transform_tolerance),
-            ),
-            ("accel_sigma".to_owned(), Param::Double(self.accel_sigma)),
-            ("max_bridge".to_owned(), Param::Double(self.max_bridge)),
-            ("hazard_radius".to_owned(), Param::Double(self.hazard_radius)),
-            (
-                "camera_in_base".to_owned(),
-                Param::DoubleArray(self.mount.camera_in_base.to_vec()),
-            ),
-            ("camera_yaw_in_base".to_owned(), Param::Double(self.mount.yaw_in_base)),
-        ];
-        if let Some(h) = self.height {
-            out.push(("height".to_owned(), Param::Double(h)));
-        }
-        if let Some(m) = &self.model {
-            out.push(("model".to_owned(), path(m)));
-        }
-        if let Some(f) = &self.odom_frame {
-            out.push(("odom_frame".to_owned(), Param::Text(f.clone())));
-        }
-        out
+/// The locator's settings as the node's ROS 2 parameters.
+fn locator_parameters(s: &LocatorSettings) -> Vec<(String, Param)> {
+    let path = |p: &PathBuf| {
+        Param::Text(
+            std::path::absolute(p)
+                .unwrap_or_else(|_| p.clone())
+                .display()
+                .to_string(),
+        )
+    };
+    let mut out = vec![
+        ("map".to_owned(), path(&s.map)),
+        ("camera".to_owned(), path(&s.camera)),
+        ("image_topic".to_owned(), Param::Text(s.image_topic.clone())),
+        ("map_frame".to_owned(), Param::Text(s.map_frame.clone())),
+        ("robot_frame".to_owned(), Param::Text(s.robot_frame.clone())),
+        ("transform_tolerance".to_owned(), Param::Double(s.transform_tolerance)),
+        ("accel_sigma".to_owned(), Param::Double(s.accel_sigma)),
+        ("max_bridge".to_owned(), Param::Double(s.max_bridge)),
+        ("hazard_radius".to_owned(), Param::Double(s.hazard_radius)),
+        (
+            "camera_in_base".to_owned(),
+            Param::DoubleArray(s.mount.camera_in_base.to_vec()),
+        ),
+        ("camera_yaw_in_base".to_owned(), Param::Double(s.mount.yaw_in_base)),
+    ];
+    if let Some(h) = s.height {
+        out.push(("height".to_owned(), Param::Double(h)));
     }
+    if let Some(m) = &s.model {
+        out.push(("model".to_owned(), path(m)));
+    }
+    if let Some(f) = &s.odom_frame {
+        out.push(("odom_frame".to_owned(), Param::Text(f.clone())));
+    }
+    out
 }
 
 /// Where the camera node's frames come from, and how they are paced.
@@ -400,181 +320,95 @@ pub struct CameraArgs {
     image_topic: Option<String>,
 }
 
-const CAMERA_NODE: &str = "vlp_camera";
-const CAMERA_PARAMETERS: [&str; 13] = [
-    "frames",
-    "scenario",
-    "fps",
-    "frame_id",
-    "loop",
-    "wait",
-    "camera",
-    "image_topic",
-    "device",
-    "image_width",
-    "image_height",
-    "exposure_us",
-    "pixel_format",
-];
+impl CameraSource {
+    /// The command line's settings, as given.
+    fn options(&self) -> CameraOptions {
+        let c = &self.camera;
+        CameraOptions {
+            frames: self.frames.clone(),
+            scenario: self.scenario.clone(),
+            fps: self.fps,
+            frame_id: self.frame_id.clone(),
+            repeat: self.repeat,
+            wait: self.wait,
+            device: c.device.clone(),
+            image_width: c.image_width,
+            image_height: c.image_height,
+            exposure_us: c.exposure_us,
+            pixel_format: c.pixel_format.clone(),
+        }
+    }
 
-/// The camera node's settings: the command line over the parameter file
-/// over the defaults.
-#[derive(Debug, Clone, PartialEq)]
-struct CameraSettings {
-    frames: Vec<PathBuf>,
-    scenario: Option<String>,
-    device: Option<crate::camera::CameraConfig>,
-    fps: f64,
-    frame_id: String,
-    repeat: bool,
-    wait: f64,
-    camera: Option<PathBuf>,
-    image_topic: String,
-}
-
-impl CameraSettings {
-    /// `camera` and `image_topic` are the flags (or, in `vlp ros run`, the
-    /// locator's settings), which win over the file's.
-    fn resolve(
-        source: &CameraSource,
+    /// The camera node's settings: these flags over the parameter file over
+    /// the defaults; `camera` and `image_topic` are the flags (or, in `vlp
+    /// ros run`, the locator's settings), which win over the file's.
+    fn settings(
+        &self,
         params_file: Option<&std::path::Path>,
         namespace: &str,
         camera: Option<PathBuf>,
         image_topic: Option<String>,
-    ) -> Result<Self> {
-        let p = NodeParameters::read(
+    ) -> Result<CameraSettings> {
+        let file = NodeParameters::read(
             params_file,
             namespace,
             CAMERA_NODE,
             &CAMERA_PARAMETERS,
             &LOCATOR_PARAMETERS,
         )?;
-        let dir = p.dir();
-        // A built-in's name, or a scenario file relative to the parameter file.
-        let from_file = p.text("scenario")?.map(|name| {
-            if vlp_sim::builtin(&name).is_some() {
-                name
-            } else {
-                dir.join(&name).display().to_string()
-            }
-        });
-        let on_command_line = !source.frames.is_empty() || source.scenario.is_some() || source.camera.device.is_some();
-        let scenario = source.scenario.clone().or(from_file.filter(|_| !on_command_line));
-        let frames = if on_command_line {
-            source.frames.clone()
-        } else {
-            p.paths("frames")?
-        };
-        let device = match source.camera.device.clone() {
-            Some(d) => Some(d),
-            None if on_command_line => None,
-            // A device path is taken as it is (/dev/...), never relative to the file.
-            None => p.text("device")?.map(PathBuf::from),
-        };
-        let sources = usize::from(!frames.is_empty()) + usize::from(scenario.is_some()) + usize::from(device.is_some());
-        if sources == 0 {
-            bail!(
-                "no frames: give image files or folders, --scenario or --device, or `frames`, `scenario` or `device` in --params-file"
-            );
-        }
-        if sources > 1 {
-            bail!("give one of frames, a scenario and a device (the parameter file has one, the command line another)");
-        }
-        let whole = |key: &str, flag: Option<u32>| -> Result<Option<u32>> {
-            match flag {
-                Some(v) => Ok(Some(v)),
-                None => Ok(p.count(key, "a whole number of pixels")?),
-            }
-        };
-        // The flags win over the file; camera flags without any device
-        // (on the command line or in the file) are an error.
-        let c = &source.camera;
-        let device = match device {
-            Some(path) => {
-                let d = crate::camera::CameraConfig {
-                    width: whole("image_width", c.image_width)?,
-                    height: whole("image_height", c.image_height)?,
-                    // The camera's own rate unless one is asked for.
-                    fps: source.fps.or(p.number("fps")?),
-                    exposure_us: c.exposure_us.or(p.number("exposure_us")?),
-                    pixel_format: c.pixel_format.clone().or(p.text("pixel_format")?),
-                    ..crate::camera::CameraConfig::new(path)
-                };
-                d.check()?;
-                Some(d)
-            }
-            None => c.live(None)?,
-        };
-        let fps = source.fps.or(p.number("fps")?).unwrap_or(15.0);
-        if !(fps.is_finite() && fps > 0.0) {
-            bail!("fps {fps}: must be a positive number");
-        }
-        let wait = source.wait.or(p.number("wait")?).unwrap_or(10.0);
-        if !(wait.is_finite() && wait >= 0.0) {
-            bail!("wait {wait}: must be a number of seconds, 0 or more");
-        }
-        Ok(Self {
-            frames,
-            scenario,
-            device,
-            fps,
-            frame_id: source
-                .frame_id
-                .clone()
-                .or(p.text("frame_id")?)
-                .unwrap_or_else(|| "camera_optical".into()),
-            repeat: source.repeat || p.flag("loop")?.unwrap_or(false),
-            wait,
-            camera: camera.or(p.path("camera")?),
-            image_topic: image_topic
-                .or(p.text("image_topic")?)
-                .unwrap_or_else(|| "/camera/image_raw".into()),
-        })
+        let builtin = |name: &str| vlp_sim::builtin(name).is_some();
+        Ok(CameraSettings::resolve(
+            &self.options(),
+            &file,
+            camera,
+            image_topic,
+            &builtin,
+        )?)
     }
+}
 
-    /// The settings as the node's ROS 2 parameters.
-    fn parameters(&self) -> Vec<(String, Param)> {
-        let path = |p: &PathBuf| {
-            std::path::absolute(p)
-                .unwrap_or_else(|_| p.clone())
-                .display()
-                .to_string()
-        };
-        let mut out = vec![
-            ("fps".to_owned(), Param::Double(self.fps)),
-            ("frame_id".to_owned(), Param::Text(self.frame_id.clone())),
-            ("loop".to_owned(), Param::Bool(self.repeat)),
-            ("wait".to_owned(), Param::Double(self.wait)),
-            ("image_topic".to_owned(), Param::Text(self.image_topic.clone())),
-        ];
-        if let Some(s) = &self.scenario {
-            out.push(("scenario".to_owned(), Param::Text(s.clone())));
-        }
-        if !self.frames.is_empty() {
-            out.push((
-                "frames".to_owned(),
-                Param::TextArray(self.frames.iter().map(path).collect()),
-            ));
-        }
-        if let Some(c) = &self.camera {
-            out.push(("camera".to_owned(), Param::Text(path(c))));
-        }
-        if let Some(d) = &self.device {
-            out.push(("device".to_owned(), Param::Text(d.device.display().to_string())));
-            for (key, v) in [("image_width", d.width), ("image_height", d.height)] {
-                if let Some(v) = v {
-                    out.push((key.to_owned(), Param::Integer(i64::from(v))));
-                }
-            }
-            if let Some(us) = d.exposure_us {
-                out.push(("exposure_us".to_owned(), Param::Double(us)));
-            }
-            if let Some(f) = &d.pixel_format {
-                out.push(("pixel_format".to_owned(), Param::Text(f.clone())));
-            }
-        }
-        out
+/// The camera node's settings as its ROS 2 parameters.
+fn camera_parameters(s: &CameraSettings) -> Vec<(String, Param)> {
+    let path = |p: &PathBuf| {
+        std::path::absolute(p)
+            .unwrap_or_else(|_| p.clone())
+            .display()
+            .to_string()
+    };
+    let mut out = vec![
+        ("fps".to_owned(), Param::Double(s.fps)),
+        ("frame_id".to_owned(), Param::Text(s.frame_id.clone())),
+        ("loop".to_owned(), Param::Bool(s.repeat)),
+        ("wait".to_owned(), Param::Double(s.wait)),
+        ("image_topic".to_owned(), Param::Text(s.image_topic.clone())),
+    ];
+    if let Some(s) = &s.scenario {
+        out.push(("scenario".to_owned(), Param::Text(s.clone())));
     }
+    if !s.frames.is_empty() {
+        out.push((
+            "frames".to_owned(),
+            Param::TextArray(s.frames.iter().map(path).collect()),
+        ));
+    }
+    if let Some(c) = &s.camera {
+        out.push(("camera".to_owned(), Param::Text(path(c))));
+    }
+    if let Some(d) = &s.device {
+        out.push(("device".to_owned(), Param::Text(d.device.display().to_string())));
+        for (key, v) in [("image_width", d.width), ("image_height", d.height)] {
+            if let Some(v) = v {
+                out.push((key.to_owned(), Param::Integer(i64::from(v))));
+            }
+        }
+        if let Some(us) = d.exposure_us {
+            out.push(("exposure_us".to_owned(), Param::Double(us)));
+        }
+        if let Some(f) = &d.pixel_format {
+            out.push(("pixel_format".to_owned(), Param::Text(f.clone())));
+        }
+    }
+    out
 }
 
 #[derive(clap::Args)]
@@ -589,8 +423,7 @@ pub fn run(command: &Command) -> Result<()> {
     match command {
         Command::Locator(args) => locator(args),
         Command::Camera(args) => {
-            let settings = CameraSettings::resolve(
-                &args.source,
+            let settings = args.source.settings(
                 args.params_file.as_deref(),
                 &args.net.namespace,
                 args.camera.clone(),
@@ -707,7 +540,7 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
         (None, Some(device)) => Frames::Live(crate::camera::open(device)?),
         (None, None) => Frames::Files(vlp_app::source::all_image_files(&args.frames)?),
     };
-    let node = ctx.node_with_parameters(&net.namespace, CAMERA_NODE, &args.parameters(), &[])?;
+    let node = ctx.node_with_parameters(&net.namespace, CAMERA_NODE, &camera_parameters(args), &[])?;
     let publisher = RosPublisher::<Image>::new(&node, image_topic)?;
     let info_topic = vlp_ros::results::camera_info_topic(image_topic);
     let info_pub = match &camera_file {
@@ -794,7 +627,7 @@ fn warn(sent: Result<(), vlp_ros::live::LiveError>) {
 }
 
 fn locator(cli: &LocatorArgs) -> Result<()> {
-    let args = LocatorSettings::resolve(cli)?;
+    let args = cli.settings()?;
     let ctx = cli.net.connection()?.open()?;
     locator_on(&ctx, cli, &args, &|| false)
 }
@@ -803,11 +636,10 @@ fn locator(cli: &LocatorArgs) -> Result<()> {
 /// images go from one to the other inside the process. The locator stops
 /// 2 s after the camera's last frame (or at `--duration`).
 fn together(args: &RunArgs) -> Result<()> {
-    let settings = LocatorSettings::resolve(&args.locator)?;
+    let settings = args.locator.settings()?;
     // One parameter file for both nodes, as a launch file gives it; the
     // camera publishes where the locator listens, with its camera file.
-    let camera = CameraSettings::resolve(
-        &args.source,
+    let camera = args.source.settings(
         args.locator.params_file.as_deref(),
         &args.locator.net.namespace,
         Some(settings.camera.clone()),
@@ -858,7 +690,12 @@ fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop:
     };
     let mut logic = LocatorNode::new(sequence, map, config, live, Instant::now());
 
-    let node = ctx.node_with_parameters(&cli.net.namespace, LOCATOR_NODE, &args.parameters(), &LOCATOR_SETTABLE)?;
+    let node = ctx.node_with_parameters(
+        &cli.net.namespace,
+        LOCATOR_NODE,
+        &locator_parameters(args),
+        &LOCATOR_SETTABLE,
+    )?;
     let images = ImageSubscription::new(&node, &args.image_topic)?;
     let pose_pub = RosPublisher::<PoseWithCovarianceStamped>::new(&node, topics::POSE)?;
     let tf_pub = RosPublisher::<TfMessage>::new(&node, topics::TF)?;
@@ -1016,7 +853,7 @@ mod tests {
 
     fn settings(file: &str, flags: &[&str]) -> Result<LocatorSettings> {
         let (dir, cli) = with_file::<Cli>(file, flags);
-        LocatorSettings::resolve(&cli.locator).map(|mut s| {
+        cli.locator.settings().map(|mut s| {
             // Paths relative to the file's folder, shown from it.
             let inside = |p: PathBuf| {
                 p.strip_prefix(dir.path())
@@ -1077,12 +914,14 @@ mod tests {
 
     fn camera_settings(file: &str, flags: &[&str]) -> Result<CameraSettings> {
         let (dir, cli) = with_file::<CameraCli>(file, flags);
-        CameraSettings::resolve(&cli.source, cli.params_file.as_deref(), "/", None, None).map(|mut s| {
-            for f in &mut s.frames {
-                *f = f.strip_prefix(dir.path()).unwrap().to_path_buf();
-            }
-            s
-        })
+        cli.source
+            .settings(cli.params_file.as_deref(), "/", None, None)
+            .map(|mut s| {
+                for f in &mut s.frames {
+                    *f = f.strip_prefix(dir.path()).unwrap().to_path_buf();
+                }
+                s
+            })
     }
 
     #[test]
@@ -1105,7 +944,7 @@ mod tests {
             (s.fps, s.scenario.as_deref(), s.frames.len()),
             (30.0, Some("corridor"), 0)
         );
-        assert!(s.parameters().iter().any(|(k, _)| k == "scenario"));
+        assert!(camera_parameters(&s).iter().any(|(k, _)| k == "scenario"));
         // The locator's settings are not the camera's in its own entry, and
         // a name neither node knows is an error even under the wildcard.
         let own = "vlp_camera:\n  ros__parameters:\n    frames: a.png\n    max_bridge: 1\n";
@@ -1145,7 +984,7 @@ mod tests {
         );
         assert_eq!((d.width, d.height, d.fps), (Some(1280), Some(960), None));
         assert_eq!((d.exposure_us, d.pixel_format.as_deref()), (Some(100.0), Some("GREY")));
-        let p = s.parameters();
+        let p = camera_parameters(&s);
         assert!(p.contains(&("image_width".to_owned(), Param::Integer(1280))), "{p:?}");
         assert!(
             p.contains(&("device".to_owned(), Param::Text("/dev/video3".into()))),
@@ -1169,9 +1008,7 @@ mod tests {
         let err = camera_settings(dark, &[]).unwrap_err().to_string();
         assert!(err.contains("exposure_us -1"), "{err}");
         let cli = CameraCli::try_parse_from(["vlp", "a.png", "--image-width", "640"]).unwrap();
-        let err = CameraSettings::resolve(&cli.source, None, "/", None, None)
-            .unwrap_err()
-            .to_string();
+        let err = cli.source.settings(None, "/", None, None).unwrap_err().to_string();
         assert!(
             err.contains("--image-width is for a V4L2 camera: give --device too"),
             "{err}"
@@ -1193,7 +1030,7 @@ mod tests {
         let file = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    odom_frame: odom\n";
         let s = settings(file, &[]).unwrap();
         assert_eq!((s.odom_frame.as_deref(), s.transform_tolerance), (Some("odom"), 0.1));
-        assert!(s.parameters().iter().any(|(k, _)| k == "odom_frame"));
+        assert!(locator_parameters(&s).iter().any(|(k, _)| k == "odom_frame"));
         let s = settings(file, &["--transform-tolerance", "0.5"]).unwrap();
         assert_eq!(s.transform_tolerance, 0.5);
         // Not a frame the tree already has, and no time going back.

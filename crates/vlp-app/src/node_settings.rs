@@ -1,0 +1,525 @@
+//! The ROS nodes' settings, resolved once at start: the command line over
+//! the parameter file ([`NodeParameters`]) over the defaults, each value
+//! checked, the first bad one named.
+//!
+//! The command line comes in as plain options ([`LocatorOptions`],
+//! [`CameraOptions`]); how they are parsed, and how the resolved settings
+//! are published as ROS parameters, is the binary's and the middleware's.
+
+use std::path::PathBuf;
+
+use vlp_io::camera::{CameraConfig, CameraConfigError};
+use vlp_ros::results::CameraMount;
+
+use crate::params::{NodeParameters, ParamError, three_finite};
+
+/// The locator node's name, and its entry in a parameter file.
+pub const LOCATOR_NODE: &str = "vlp_locator";
+/// The keys of the locator's entry.
+pub const LOCATOR_PARAMETERS: [&str; 14] = [
+    "map",
+    "camera",
+    "image_topic",
+    "height",
+    "model",
+    "map_frame",
+    "robot_frame",
+    "odom_frame",
+    "transform_tolerance",
+    "accel_sigma",
+    "max_bridge",
+    "hazard_radius",
+    "camera_in_base",
+    "camera_yaw_in_base",
+];
+/// The camera node's name, and its entry in a parameter file.
+pub const CAMERA_NODE: &str = "vlp_camera";
+/// The keys of the camera node's entry.
+pub const CAMERA_PARAMETERS: [&str; 13] = [
+    "frames",
+    "scenario",
+    "fps",
+    "frame_id",
+    "loop",
+    "wait",
+    "camera",
+    "image_topic",
+    "device",
+    "image_width",
+    "image_height",
+    "exposure_us",
+    "pixel_format",
+];
+
+/// A setting that cannot be used; the message names it.
+#[derive(Debug, thiserror::Error)]
+pub enum SettingsError {
+    /// The parameter file, or one of its values.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// A required setting given nowhere.
+    #[error("no {what}: give {flag} or `{key}` in --params-file")]
+    Missing {
+        /// What it is.
+        what: &'static str,
+        /// Its flag.
+        flag: &'static str,
+        /// Its key in the file.
+        key: &'static str,
+    },
+    /// A number outside its range.
+    #[error("{key} {value}: must be {range}")]
+    OutOfRange {
+        /// The setting.
+        key: &'static str,
+        /// What was given.
+        value: f64,
+        /// What it must be.
+        range: &'static str,
+    },
+    /// `--camera-in-base` not three finite numbers.
+    #[error("--camera-in-base: three numbers, X,Y,Z")]
+    Mount,
+    /// The odometry's frame is the map's or the robot's.
+    #[error("odom_frame `{odom}` must differ from map_frame `{map}` and robot_frame `{robot}`")]
+    OdomFrame {
+        /// The odometry frame given.
+        odom: String,
+        /// The map's frame.
+        map: String,
+        /// The robot's frame.
+        robot: String,
+    },
+    /// The camera node has no frames to publish.
+    #[error(
+        "no frames: give image files or folders, --scenario or --device, or `frames`, `scenario` or `device` in --params-file"
+    )]
+    NoFrames,
+    /// More than one source of frames.
+    #[error("give one of frames, a scenario and a device (the parameter file has one, the command line another)")]
+    ManySources,
+    /// A camera flag without a camera.
+    #[error("{0} is for a V4L2 camera: give --device too")]
+    NoDevice(&'static str),
+    /// A V4L2 camera's settings.
+    #[error(transparent)]
+    Camera(#[from] CameraConfigError),
+}
+
+/// The locator's settings as given on the command line (`None`: not given).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LocatorOptions {
+    /// The lamp map.
+    pub map: Option<PathBuf>,
+    /// The camera file.
+    pub camera: Option<PathBuf>,
+    /// The image topic.
+    pub image_topic: Option<String>,
+    /// The optical centre's height, metres.
+    pub height: Option<f64>,
+    /// A trained LED-ID model.
+    pub model: Option<PathBuf>,
+    /// The map's frame.
+    pub map_frame: Option<String>,
+    /// The robot's base frame.
+    pub robot_frame: Option<String>,
+    /// The odometry's frame.
+    pub odom_frame: Option<String>,
+    /// How far ahead map -> odom is stamped, seconds.
+    pub transform_tolerance: Option<f64>,
+    /// The robot's acceleration sigma, m/s^2.
+    pub accel_sigma: Option<f64>,
+    /// Longest stretch bridged by prediction, seconds.
+    pub max_bridge: Option<f64>,
+    /// The optical centre in the base frame, metres (three numbers).
+    pub camera_in_base: Option<Vec<f64>>,
+    /// The mount's yaw relative to the base, radians.
+    pub camera_yaw_in_base: Option<f64>,
+    /// Hazard warnings within this many metres.
+    pub hazard_radius: Option<f64>,
+}
+
+/// The locator's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocatorSettings {
+    /// The lamp map.
+    pub map: PathBuf,
+    /// The camera file.
+    pub camera: PathBuf,
+    /// The image topic [`/camera/image_raw`].
+    pub image_topic: String,
+    /// The optical centre's height (estimated when `None`).
+    pub height: Option<f64>,
+    /// A trained LED-ID model.
+    pub model: Option<PathBuf>,
+    /// The map's frame [`map`].
+    pub map_frame: String,
+    /// The robot's base frame [`base_link`].
+    pub robot_frame: String,
+    /// The odometry's frame (`None`: /tf carries map -> robot frame).
+    pub odom_frame: Option<String>,
+    /// Seconds, 0 or more [0.1].
+    pub transform_tolerance: f64,
+    /// m/s^2 [1].
+    pub accel_sigma: f64,
+    /// Seconds [1].
+    pub max_bridge: f64,
+    /// Metres, 0 or more [2].
+    pub hazard_radius: f64,
+    /// Where the camera sits on the base [at its origin, aligned].
+    pub mount: CameraMount,
+}
+
+impl LocatorSettings {
+    /// `cli` over `file` over the defaults.
+    pub fn resolve(cli: &LocatorOptions, file: &NodeParameters) -> Result<Self, SettingsError> {
+        let p = file;
+        let text = |key: &str| p.text(key);
+        let number = |key: &str| p.number(key);
+        let path = |key: &str| p.path(key);
+        let map = cli.map.clone().or(path("map")?).ok_or(SettingsError::Missing {
+            what: "map",
+            flag: "--map",
+            key: "map",
+        })?;
+        let camera = cli.camera.clone().or(path("camera")?).ok_or(SettingsError::Missing {
+            what: "camera file",
+            flag: "--camera",
+            key: "camera",
+        })?;
+        let settings = Self {
+            map,
+            camera,
+            image_topic: cli
+                .image_topic
+                .clone()
+                .or(text("image_topic")?)
+                .unwrap_or_else(|| "/camera/image_raw".into()),
+            height: cli.height.or(number("height")?),
+            model: cli.model.clone().or(path("model")?),
+            map_frame: cli
+                .map_frame
+                .clone()
+                .or(text("map_frame")?)
+                .unwrap_or_else(|| "map".into()),
+            robot_frame: cli
+                .robot_frame
+                .clone()
+                .or(text("robot_frame")?)
+                .unwrap_or_else(|| "base_link".into()),
+            odom_frame: match cli.odom_frame.clone().or(text("odom_frame")?) {
+                Some(f) if f.is_empty() => None,
+                other => other,
+            },
+            transform_tolerance: match cli.transform_tolerance.or(number("transform_tolerance")?) {
+                Some(v) if v.is_finite() && v >= 0.0 => v,
+                Some(value) => {
+                    return Err(SettingsError::OutOfRange {
+                        key: "transform_tolerance",
+                        value,
+                        range: "a number of seconds, 0 or more",
+                    });
+                }
+                None => 0.1,
+            },
+            accel_sigma: cli.accel_sigma.or(number("accel_sigma")?).unwrap_or(1.0),
+            max_bridge: cli.max_bridge.or(number("max_bridge")?).unwrap_or(1.0),
+            hazard_radius: match cli.hazard_radius.or(number("hazard_radius")?) {
+                Some(v) if v.is_finite() && v >= 0.0 => v,
+                Some(value) => {
+                    return Err(SettingsError::OutOfRange {
+                        key: "hazard_radius",
+                        value,
+                        range: "a number of metres, 0 (no warnings) or more",
+                    });
+                }
+                None => 2.0,
+            },
+            mount: CameraMount {
+                camera_in_base: match &cli.camera_in_base {
+                    Some(v) => three_finite(v).ok_or(SettingsError::Mount)?,
+                    None => p.three("camera_in_base")?.unwrap_or([0.0; 3]),
+                },
+                yaw_in_base: cli.camera_yaw_in_base.or(number("camera_yaw_in_base")?).unwrap_or(0.0),
+            },
+        };
+        if let Some(odom) = &settings.odom_frame
+            && (*odom == settings.robot_frame || *odom == settings.map_frame)
+        {
+            return Err(SettingsError::OdomFrame {
+                odom: odom.clone(),
+                map: settings.map_frame.clone(),
+                robot: settings.robot_frame.clone(),
+            });
+        }
+        Ok(settings)
+    }
+}
+
+/// The camera node's settings as given on the command line.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CameraOptions {
+    /// Image files or folders.
+    pub frames: Vec<PathBuf>,
+    /// A scenario rendered live (a built-in's name or a file).
+    pub scenario: Option<String>,
+    /// Frames per second.
+    pub fps: Option<f64>,
+    /// The image's frame id.
+    pub frame_id: Option<String>,
+    /// Start again after the last frame.
+    pub repeat: bool,
+    /// Seconds to wait for a subscriber.
+    pub wait: Option<f64>,
+    /// A V4L2 camera's device.
+    pub device: Option<PathBuf>,
+    /// Its image width, pixels.
+    pub image_width: Option<u32>,
+    /// Its image height, pixels.
+    pub image_height: Option<u32>,
+    /// Its fixed exposure, microseconds.
+    pub exposure_us: Option<f64>,
+    /// Its pixel format's fourcc.
+    pub pixel_format: Option<String>,
+}
+
+impl CameraOptions {
+    /// The first camera flag given without a device.
+    fn stray_device_flag(&self) -> Option<&'static str> {
+        [
+            ("--image-width", self.image_width.is_some()),
+            ("--image-height", self.image_height.is_some()),
+            ("--exposure-us", self.exposure_us.is_some()),
+            ("--pixel-format", self.pixel_format.is_some()),
+        ]
+        .into_iter()
+        .find_map(|(flag, given)| given.then_some(flag))
+    }
+}
+
+/// The camera node's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraSettings {
+    /// Image files or folders (empty with a scenario or a device).
+    pub frames: Vec<PathBuf>,
+    /// A scenario rendered live.
+    pub scenario: Option<String>,
+    /// A V4L2 camera.
+    pub device: Option<CameraConfig>,
+    /// Frames per second, positive [15].
+    pub fps: f64,
+    /// The image's frame id [`camera_optical`].
+    pub frame_id: String,
+    /// Start again after the last frame.
+    pub repeat: bool,
+    /// Seconds to wait for a subscriber, 0 or more [10].
+    pub wait: f64,
+    /// The camera file published on camera_info.
+    pub camera: Option<PathBuf>,
+    /// The image topic [`/camera/image_raw`].
+    pub image_topic: String,
+}
+
+impl CameraSettings {
+    /// `cli` over `file` over the defaults. `camera` and `image_topic` are
+    /// the flags (or, in one process with the locator, the locator's
+    /// settings), which win over the file's; `is_builtin` tells a built-in
+    /// scenario's name from a file (taken relative to the parameter file).
+    pub fn resolve(
+        cli: &CameraOptions,
+        file: &NodeParameters,
+        camera: Option<PathBuf>,
+        image_topic: Option<String>,
+        is_builtin: &dyn Fn(&str) -> bool,
+    ) -> Result<Self, SettingsError> {
+        let p = file;
+        let dir = p.dir();
+        // A built-in's name, or a scenario file relative to the parameter file.
+        let from_file = p.text("scenario")?.map(|name| {
+            if is_builtin(&name) {
+                name
+            } else {
+                dir.join(&name).display().to_string()
+            }
+        });
+        let on_command_line = !cli.frames.is_empty() || cli.scenario.is_some() || cli.device.is_some();
+        let scenario = cli.scenario.clone().or(from_file.filter(|_| !on_command_line));
+        let frames = if on_command_line {
+            cli.frames.clone()
+        } else {
+            p.paths("frames")?
+        };
+        let device = match cli.device.clone() {
+            Some(d) => Some(d),
+            None if on_command_line => None,
+            // A device path is taken as it is (/dev/...), never relative to the file.
+            None => p.text("device")?.map(PathBuf::from),
+        };
+        let sources = usize::from(!frames.is_empty()) + usize::from(scenario.is_some()) + usize::from(device.is_some());
+        if sources == 0 {
+            return Err(SettingsError::NoFrames);
+        }
+        if sources > 1 {
+            return Err(SettingsError::ManySources);
+        }
+        let whole = |key: &str, flag: Option<u32>| -> Result<Option<u32>, SettingsError> {
+            match flag {
+                Some(v) => Ok(Some(v)),
+                None => Ok(p.count(key, "a whole number of pixels")?),
+            }
+        };
+        // The flags win over the file; camera flags without any device
+        // (on the command line or in the file) are an error.
+        let device = match device {
+            Some(path) => {
+                let d = CameraConfig {
+                    width: whole("image_width", cli.image_width)?,
+                    height: whole("image_height", cli.image_height)?,
+                    // The camera's own rate unless one is asked for.
+                    fps: cli.fps.or(p.number("fps")?),
+                    exposure_us: cli.exposure_us.or(p.number("exposure_us")?),
+                    pixel_format: cli.pixel_format.clone().or(p.text("pixel_format")?),
+                    ..CameraConfig::new(path)
+                };
+                d.check()?;
+                Some(d)
+            }
+            None => match cli.stray_device_flag() {
+                Some(flag) => return Err(SettingsError::NoDevice(flag)),
+                None => None,
+            },
+        };
+        let fps = cli.fps.or(p.number("fps")?).unwrap_or(15.0);
+        if !(fps.is_finite() && fps > 0.0) {
+            return Err(SettingsError::OutOfRange {
+                key: "fps",
+                value: fps,
+                range: "a positive number",
+            });
+        }
+        let wait = cli.wait.or(p.number("wait")?).unwrap_or(10.0);
+        if !(wait.is_finite() && wait >= 0.0) {
+            return Err(SettingsError::OutOfRange {
+                key: "wait",
+                value: wait,
+                range: "a number of seconds, 0 or more",
+            });
+        }
+        Ok(Self {
+            frames,
+            scenario,
+            device,
+            fps,
+            frame_id: cli
+                .frame_id
+                .clone()
+                .or(p.text("frame_id")?)
+                .unwrap_or_else(|| "camera_optical".into()),
+            repeat: cli.repeat || p.flag("loop")?.unwrap_or(false),
+            wait,
+            camera: camera.or(p.path("camera")?),
+            image_topic: image_topic
+                .or(p.text("image_topic")?)
+                .unwrap_or_else(|| "/camera/image_raw".into()),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn read(text: &str, camera: bool) -> (tempfile::TempDir, NodeParameters) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("params.yaml");
+        std::fs::write(&path, text).unwrap();
+        let p = if camera {
+            NodeParameters::read(Some(&path), "/", CAMERA_NODE, &CAMERA_PARAMETERS, &LOCATOR_PARAMETERS)
+        } else {
+            NodeParameters::read(Some(&path), "/", LOCATOR_NODE, &LOCATOR_PARAMETERS, &CAMERA_PARAMETERS)
+        };
+        (dir, p.unwrap())
+    }
+
+    fn file(text: &str) -> (tempfile::TempDir, NodeParameters) {
+        read(text, false)
+    }
+
+    #[test]
+    fn the_command_line_wins_and_defaults_fill_the_rest() {
+        let (dir, p) =
+            file("vlp_locator:\n  ros__parameters:\n    map: m.toml\n    camera: c.yaml\n    hazard_radius: 3.0\n");
+        let cli = LocatorOptions {
+            hazard_radius: Some(0.5),
+            ..LocatorOptions::default()
+        };
+        let s = LocatorSettings::resolve(&cli, &p).unwrap();
+        assert_eq!(s.map, dir.path().join("m.toml"));
+        assert_eq!((s.hazard_radius, s.transform_tolerance, s.max_bridge), (0.5, 0.1, 1.0));
+        assert_eq!((s.map_frame.as_str(), s.robot_frame.as_str()), ("map", "base_link"));
+    }
+
+    #[test]
+    fn each_bad_setting_is_named() {
+        let (_dir, p) = file("vlp_locator:\n  ros__parameters:\n    camera: c.yaml\n");
+        let err = LocatorSettings::resolve(&LocatorOptions::default(), &p).unwrap_err();
+        assert_eq!(err.to_string(), "no map: give --map or `map` in --params-file");
+        let cli = LocatorOptions {
+            map: Some("m".into()),
+            transform_tolerance: Some(-1.0),
+            ..LocatorOptions::default()
+        };
+        let err = LocatorSettings::resolve(&cli, &p).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "transform_tolerance -1: must be a number of seconds, 0 or more"
+        );
+        let cli = LocatorOptions {
+            map: Some("m".into()),
+            camera_in_base: Some(vec![0.0, f64::NAN, 1.0]),
+            ..LocatorOptions::default()
+        };
+        assert!(matches!(LocatorSettings::resolve(&cli, &p), Err(SettingsError::Mount)));
+        let cli = LocatorOptions {
+            map: Some("m".into()),
+            odom_frame: Some("map".into()),
+            ..LocatorOptions::default()
+        };
+        assert!(matches!(
+            LocatorSettings::resolve(&cli, &p),
+            Err(SettingsError::OdomFrame { .. })
+        ));
+    }
+
+    #[test]
+    fn the_camera_node_has_one_source_and_device_flags_need_a_device() {
+        let (_dir, p) = read("vlp_camera:\n  ros__parameters:\n    scenario: corridor\n", true);
+        let builtin = |name: &str| name == "corridor";
+        let s = CameraSettings::resolve(&CameraOptions::default(), &p, None, None, &builtin).unwrap();
+        assert_eq!((s.scenario.as_deref(), s.fps, s.wait), (Some("corridor"), 15.0, 10.0));
+        // Frames on the command line replace the file's scenario.
+        let cli = CameraOptions {
+            frames: vec!["a.png".into()],
+            ..CameraOptions::default()
+        };
+        let s = CameraSettings::resolve(&cli, &p, None, None, &builtin).unwrap();
+        assert_eq!((s.frames.len(), s.scenario), (1, None));
+        let cli = CameraOptions {
+            frames: vec!["a.png".into()],
+            image_width: Some(640),
+            ..CameraOptions::default()
+        };
+        let err = CameraSettings::resolve(&cli, &p, None, None, &builtin).unwrap_err();
+        assert_eq!(err.to_string(), "--image-width is for a V4L2 camera: give --device too");
+        let err = CameraSettings::resolve(
+            &CameraOptions::default(),
+            &NodeParameters::default(),
+            None,
+            None,
+            &builtin,
+        )
+        .unwrap_err();
+        assert!(matches!(err, SettingsError::NoFrames));
+    }
+}
