@@ -463,3 +463,44 @@ fn a_rectangle_cut_by_the_border_is_refused_and_whole_it_is_found() {
     }
     assert!(whole >= 1 && cut >= 2, "{whole} whole, {cut} cut");
 }
+
+/// A diffuser whose bright middle saturates while its rim does not: rows
+/// partly at the ceiling are read by their dimmer samples, so the stripes'
+/// edges stay put. Period and duty agree with the truth within their own
+/// uncertainty (a trimmed mean of such rows read the duty 0.001 to 0.003
+/// off at a 0.0003 sigma).
+#[test]
+fn a_partly_saturated_diffuser_reads_its_tone_within_its_sigma() {
+    let mut rng = Pcg64Mcg::seed_from_u64(20261220);
+    let diffuser = SimLamp {
+        profile: vlp_sim::RadianceProfile::Diffuse,
+        ..lamp(1, 0.0, 0.0)
+    };
+    let mut sensor = SensorConfig::realistic();
+    sensor.bit_depth = 16;
+    sensor.lamp_level = 1.1;
+    sensor.defocus_px = 1.2;
+    let mut r = renderer(vec![diffuser], sensor, 17);
+    let mut det = Detector::new(detector_config(), camera()).unwrap();
+    let (freq, duty) = (2000.0, 0.47);
+    let period = 1.0 / (freq * LINE_TIME);
+    let (mut n, mut within) = (0, 0);
+    for i in 0..40 {
+        let c = Vector3::new(rng.random_range(-0.2..0.2), rng.random_range(-0.15..0.15), 0.25);
+        let wave = tone(freq, duty, rng.random_range(0.0..1.0 / freq));
+        let (img, truth) = r.render(&frame(i, c, vec![wave])).unwrap();
+        if !truth.first().is_some_and(|t| t.complete) {
+            continue;
+        }
+        let d = det.detect(&img).unwrap();
+        assert_eq!(d.regions.len(), 1, "frame {i}: {:?}", d.rejected);
+        let s = &d.regions[0].stripes;
+        n += 1;
+        let zp = (s.period_rows - period) / s.period_sigma_rows;
+        let zd = (s.duty - duty) / s.duty_sigma;
+        within += usize::from(zp.abs() <= 3.0 && zd.abs() <= 3.0);
+        assert!(zp.abs() < 6.0 && zd.abs() < 6.0, "frame {i}: {s:?}");
+    }
+    println!("{within} / {n} within 3 sigma");
+    assert!(n >= 30 && within * 100 >= n * 90, "{within} / {n}");
+}

@@ -213,7 +213,14 @@ impl Detector {
                 }
             }
         };
+        // The sensor's ceiling where the brightest sample is at one: the
+        // type's maximum, or a smaller sensor's (a 10, 12 or 14 bit sensor
+        // in 16-bit samples, or shifted up into them).
+        let top = f64::from(levels.top);
+        let at_sensor_ceiling =
+            top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&(top as u32));
         let mut profile = RowProfile::default();
+        let (mut partly_clipped, mut low) = (false, Vec::new());
         // The samples as integers: they order as their values do, and an
         // integer comparison is cheaper than `f32::total_cmp`.
         let mut buf: Vec<u32> = Vec::with_capacity(2 * au as usize + 4);
@@ -235,21 +242,37 @@ impl Detector {
             }
             // The middle 60 %.
             let cut = buf.len() / 5;
+            if at_sensor_ceiling {
+                let clipped = buf.iter().filter(|&&v| f64::from(v) >= top).count();
+                partly_clipped |= clipped > cut && clipped < buf.len() - cut;
+                let n = buf.len();
+                low.push(sorted_mean(&mut buf, n / 10, 2 * n / 5).unwrap_or(f64::NAN));
+            }
             let Some(mean) = trimmed_mean(&mut buf, cut) else {
+                if at_sensor_ceiling {
+                    low.pop();
+                }
                 continue;
             };
             profile.rows.push(f64::from(y));
             profile.values.push(mean);
+        }
+        // A row partly at the ceiling (a diffuser's bright middle saturated,
+        // its rim not) has a trimmed mean that is neither its level nor the
+        // ceiling, and the stripes' edges the model reads from it move.
+        // Then every row is read by its dimmer samples (its tenth to its
+        // fortieth percentile), below the ceiling wherever the row is not
+        // all clipped, one statistic for all rows so that the envelope
+        // stays smooth.
+        if partly_clipped && low.iter().all(|v| v.is_finite()) {
+            profile.values = low;
         }
         // A saturated lamp shows many pixels at exactly the sensor's
         // ceiling: the type's maximum, or a smaller sensor's (a 10, 12 or 14
         // bit sensor in 16-bit samples, or shifted up into them). A flat
         // plateau below that is a lamp that happens to be noise-free.
         let ceiling = {
-            let top = f64::from(levels.top);
-            let code = top as u32;
-            let sensor_ceiling = top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&code);
-            if sensor_ceiling && levels.at_top * 50 >= lit_pixels.max(1) {
+            if at_sensor_ceiling && levels.at_top * 50 >= lit_pixels.max(1) {
                 top
             } else {
                 f64::INFINITY
@@ -682,6 +705,18 @@ fn chip_gap(runs: &[(u32, u32, u32)]) -> u32 {
         .iter()
         .fold((u32::MAX, 0), |(lo, hi), r| (lo.min(r.1), hi.max(r.2)));
     ((hi - lo) / 3).max(2)
+}
+
+/// The mean of `sorted[lo..hi]`, whatever the samples' order (`None` for
+/// an empty or impossible range).
+fn sorted_mean(samples: &mut [u32], lo: usize, hi: usize) -> Option<f64> {
+    if hi <= lo || hi > samples.len() {
+        return None;
+    }
+    samples.select_nth_unstable(lo);
+    let rest = &mut samples[lo..];
+    rest.select_nth_unstable(hi - lo - 1);
+    Some(rest[..hi - lo].iter().map(|&v| f64::from(v)).sum::<f64>() / (hi - lo) as f64)
 }
 
 /// The mean of `samples` less their `cut` smallest and `cut` largest: the
