@@ -73,5 +73,5 @@ pub enum AppError {
     Tracking(#[source] vlp_pipeline::LocateError),
     /// Settings the pose filter refuses.
     #[error("filter settings")]
-    Filter(#[source] vlp_track::ConfigError),
+    Filter(#[source] vlp_filter::ConfigError),
 }

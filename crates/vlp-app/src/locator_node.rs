@@ -12,13 +12,13 @@ use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use vlp_core::{Frame, LampMap};
+use vlp_filter::{FilterConfig, Source};
 use vlp_ros::msg::{
     DiagnosticArray, DiagnosticStatus, Header, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped, StringMsg,
     TfMessage, Time, TransformStamped,
 };
 use vlp_ros::results::{CameraMount, GetPoseResponse, PoseReport, RosFrames, lamp_markers, recognised_markers};
 use vlp_ros::tf::{OdomCorrection, Rigid};
-use vlp_track::{FilterConfig, Source};
 
 use crate::AppError;
 use crate::sequence::{Input, Sequence};

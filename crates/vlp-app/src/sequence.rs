@@ -11,10 +11,10 @@ use std::time::Duration;
 use nalgebra::Vector3;
 use vlp_core::record::{FrameRecord, PoseSource};
 use vlp_core::{Frame, LampMap};
+use vlp_filter::{FilterConfig, FilterError, Filtered, Measurement, PoseFilter, Source};
 use vlp_pipeline::{
     CameraMotion, FrameMode, LocateError, Located, Locator, LocatorConfig, TrackingConfig, TrackingLocator,
 };
-use vlp_track::{FilterConfig, Filtered, Measurement, PoseFilter, Source, TrackError};
 
 use crate::AppError;
 
@@ -47,7 +47,7 @@ pub struct Step {
     /// The frame located on its own, or why not.
     pub located: Result<Located, FrameFailure>,
     /// The filtered pose (measured or bridged), or why there is none.
-    pub filtered: Result<Filtered, TrackError>,
+    pub filtered: Result<Filtered, FilterError>,
     /// The ROS 2 report of the camera's pose (`None` until a frame has
     /// been located: no height yet, or when the filter gives no pose).
     pub report: Option<vlp_ros::PoseReport>,

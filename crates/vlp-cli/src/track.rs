@@ -18,8 +18,8 @@ use anyhow::{Context, Result, bail};
 use vlp_app::sequence::{Input, Sequence};
 use vlp_app::source::Load;
 use vlp_core::record::FrameRecord;
+use vlp_filter::{FilterConfig, Source};
 use vlp_pipeline::{LocatorConfig, TrackingConfig};
-use vlp_track::{FilterConfig, Source};
 
 #[derive(clap::Args)]
 pub struct Args {

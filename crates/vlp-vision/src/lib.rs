@@ -17,14 +17,14 @@ pub mod circle;
 pub mod detect;
 pub mod otsu;
 pub mod rectangle;
+pub mod roi;
 pub mod stripes;
-pub mod track;
 
 pub use detect::{
     DetectError, Detections, Detector, DetectorConfig, LampRegion, Outline, RejectReason, Rejected, Sample,
 };
+pub use roi::{CamShiftResult, RoiConfig, RoiError, RoiTrack};
 pub use stripes::{
     Envelope, RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, ToneTest, fit_stripes,
     fit_stripes_near, free_residuals, test_tone,
 };
-pub use track::{CamShiftResult, RoiConfig, RoiTrack, TrackError};

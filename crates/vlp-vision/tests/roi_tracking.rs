@@ -8,7 +8,7 @@
 use nalgebra::{Vector2, Vector3};
 use vlp_core::Gray8;
 use vlp_sim::{FrameSpec, Renderer, SensorConfig, SimLamp, Waveform};
-use vlp_vision::{Detector, RoiConfig, RoiTrack, StripeHint, TrackError};
+use vlp_vision::{Detector, RoiConfig, RoiError, RoiTrack, StripeHint};
 
 mod common;
 use common::{camera, detector_config, renderer};
@@ -118,7 +118,7 @@ fn the_window_is_lost_off_the_lamp_and_the_noise_follows_the_match() {
     bad.radius_px = f64::NAN;
     assert!(matches!(
         RoiTrack::new(cfg, &img, &bad, 0.0),
-        Err(TrackError::Start { .. })
+        Err(RoiError::Start { .. })
     ));
     assert!(matches!(
         RoiTrack::new(
@@ -130,7 +130,7 @@ fn the_window_is_lost_off_the_lamp_and_the_noise_follows_the_match() {
             &region,
             0.0
         ),
-        Err(TrackError::Config {
+        Err(RoiError::Config {
             field: "min_bhattacharyya",
             ..
         })

@@ -20,7 +20,7 @@ impl Detector {
     }
 
     /// Full-resolution analysis of one window of a frame (a tracked lamp's,
-    /// [`crate::track`]): the lamp in it, or the two lamps whose touching
+    /// [`crate::roi`]): the lamp in it, or the two lamps whose touching
     /// images it holds (never empty when `Ok`). With a `hint` (the lamp's
     /// waveform in the last frame) the stripe fit starts from it and falls
     /// back to the free search when it fails. Only the window's pixels (and

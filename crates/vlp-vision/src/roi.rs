@@ -62,8 +62,8 @@ impl Default for RoiConfig {
 
 impl RoiConfig {
     /// Checks the settings.
-    pub fn validate(&self) -> Result<(), TrackError> {
-        let bad = |field: &'static str, value: f64| Err(TrackError::Config { field, value });
+    pub fn validate(&self) -> Result<(), RoiError> {
+        let bad = |field: &'static str, value: f64| Err(RoiError::Config { field, value });
         if !(2..=256).contains(&self.bins) {
             return bad("bins", self.bins as f64);
         }
@@ -91,7 +91,7 @@ impl RoiConfig {
 
 /// A tracking error.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum TrackError {
+pub enum RoiError {
     /// A setting is out of range.
     #[error("ROI tracker setting `{field}` = {value} is out of range")]
     Config {
@@ -263,11 +263,11 @@ fn stride_for(r: f64) -> usize {
 
 impl RoiTrack {
     /// Starts a track on a detected lamp in `img` at time `t_s`.
-    pub fn new<T: Sample>(cfg: RoiConfig, img: &Image<T>, region: &LampRegion, t_s: f64) -> Result<Self, TrackError> {
+    pub fn new<T: Sample>(cfg: RoiConfig, img: &Image<T>, region: &LampRegion, t_s: f64) -> Result<Self, RoiError> {
         cfg.validate()?;
         let c = region.centre_px;
         let r = region.radius_px;
-        let start_err = |why| TrackError::Start { u: c.x, v: c.y, why };
+        let start_err = |why| RoiError::Start { u: c.x, v: c.y, why };
         if !(r.is_finite() && r >= 1.0 && c.x.is_finite() && c.y.is_finite()) {
             return Err(start_err("no finite centre and radius"));
         }

@@ -105,7 +105,7 @@ pub struct Filtered {
 
 /// Why the filter gives no pose for a frame.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum TrackError {
+pub enum FilterError {
     /// No measurement yet.
     #[error("no pose yet: the track starts at the first frame with a measurement")]
     NotStarted,
@@ -229,21 +229,21 @@ impl PoseFilter {
     }
 
     /// The pose at `t`, from this frame's measurement if it has one.
-    pub fn process(&mut self, t: f64, measurement: Option<&Measurement>) -> Result<Filtered, TrackError> {
+    pub fn process(&mut self, t: f64, measurement: Option<&Measurement>) -> Result<Filtered, FilterError> {
         let Some((t0, x0, p0)) = self.state else {
             return match measurement {
                 Some(m) => Ok(self.start(t, m)),
-                None => Err(TrackError::NotStarted),
+                None => Err(FilterError::NotStarted),
             };
         };
         if t < t0 {
-            return Err(TrackError::TimeReversed(t, t0));
+            return Err(FilterError::TimeReversed(t, t0));
         }
         let lost = t - self.last_measured_t > self.cfg.max_bridge_s;
         if lost {
             return match measurement {
                 Some(m) => Ok(self.start(t, m)),
-                None => Err(TrackError::Lost(t - self.last_measured_t, self.cfg.max_bridge_s)),
+                None => Err(FilterError::Lost(t - self.last_measured_t, self.cfg.max_bridge_s)),
             };
         }
         let (x, p) = self.predicted(x0, p0, t - t0);
@@ -333,7 +333,7 @@ mod tests {
             last = p.covariance[(0, 0)];
         }
         // Beyond the bridge the filter says it does not know.
-        assert!(matches!(f.process(3.2, None), Err(TrackError::Lost(..))));
+        assert!(matches!(f.process(3.2, None), Err(FilterError::Lost(..))));
         // A measurement restarts it.
         assert_eq!(
             f.process(3.3, Some(&m(1.65, 0.0, 0.1, 0.002))).unwrap().source,
@@ -360,9 +360,9 @@ mod tests {
     #[test]
     fn no_pose_before_the_first_measurement_and_time_only_forward() {
         let mut f = PoseFilter::new(FilterConfig::default()).unwrap();
-        assert_eq!(f.process(0.0, None), Err(TrackError::NotStarted));
+        assert_eq!(f.process(0.0, None), Err(FilterError::NotStarted));
         f.process(1.0, Some(&m(0.0, 0.0, 0.0, 0.01))).unwrap();
-        assert!(matches!(f.process(0.5, None), Err(TrackError::TimeReversed(..))));
+        assert!(matches!(f.process(0.5, None), Err(FilterError::TimeReversed(..))));
         assert!(
             PoseFilter::new(FilterConfig {
                 accel_sigma: -1.0,
@@ -386,7 +386,7 @@ mod tests {
         f.reconfigure(shorter).unwrap();
         assert_eq!(f.config(), &shorter);
         assert_eq!(f.process(1.1, None).unwrap().source, Source::Predicted);
-        assert!(matches!(f.process(1.4, None), Err(TrackError::Lost(..))));
+        assert!(matches!(f.process(1.4, None), Err(FilterError::Lost(..))));
         // A bad setting is refused and the old ones stay.
         let bad = FilterConfig {
             accel_sigma: 0.0,

@@ -5,9 +5,9 @@
 
 use nalgebra::Vector3;
 use vlp_core::Frame;
+use vlp_filter::{FilterConfig, FilterError, Measurement, PoseFilter, Source};
 use vlp_pipeline::{CameraMotion, Locator, LocatorConfig};
 use vlp_sim::{Renderer, builtin};
-use vlp_track::{FilterConfig, Measurement, PoseFilter, Source, TrackError};
 
 #[test]
 fn corridor_sequence_is_tracked_more_accurately_than_frame_by_frame() {
@@ -83,7 +83,7 @@ fn corridor_sequence_is_tracked_more_accurately_than_frame_by_frame() {
                         }
                     }
                 }
-                Err(TrackError::Lost(..)) => lost += 1,
+                Err(FilterError::Lost(..)) => lost += 1,
                 Err(e) => panic!("frame {}: {e}", f.index),
             }
         }
