@@ -4,13 +4,13 @@
 //! `vlp-lamp`'s; this reads the files and prints.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use serde_json::json;
 use vlp_core::{CameraInfo, LampMap, MacAddress};
 use vlp_lamp::Timer;
-use vlp_registry::{CheckConfig, Hazard, PlanConfig, Severity, Viewing};
+use vlp_registry::{CheckConfig, PlanConfig, Severity, Viewing};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -228,7 +228,7 @@ pub fn run(command: &Command) -> Result<()> {
 
 fn send(args: &SendArgs) -> Result<()> {
     use vlp_registry::send::{LampLink, SimulatedLamps, read_commands, send_all};
-    let key = read_key(&args.key)?;
+    let key = vlp_registry::files::read_key(&args.key)?;
     let mut commands = read_commands(&args.commands)?;
     if !args.only.is_empty() {
         let mut wanted = Vec::new();
@@ -348,7 +348,7 @@ fn capacity(args: &CapacityArgs) -> Result<()> {
 fn check(args: &CheckArgs) -> Result<()> {
     let map = LampMap::load(&args.map)?;
     let hazards = match &args.hazards {
-        Some(p) => load_hazards(p)?,
+        Some(p) => vlp_registry::files::read_hazards(p)?,
         None => Vec::new(),
     };
     let cfg = CheckConfig {
@@ -388,50 +388,9 @@ fn check(args: &CheckArgs) -> Result<()> {
 }
 
 /// Reads a hazards file, naming the file, the entry and the field.
-fn load_hazards(path: &Path) -> Result<Vec<Hazard>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let table: toml::Table = text.parse().with_context(|| format!("{}: not TOML", path.display()))?;
-    let Some(items) = table.get("hazard").and_then(|h| h.as_array()) else {
-        bail!("{}: no `[[hazard]]` entries", path.display());
-    };
-    // TOML writes whole metres as integers.
-    let number = |v: &toml::Value| v.as_float().or(v.as_integer().map(|i| i as f64));
-    items
-        .iter()
-        .enumerate()
-        .map(|(i, item)| {
-            let here = format!("{}: hazard #{i}", path.display());
-            let name = item
-                .get("name")
-                .and_then(|v| v.as_str())
-                .with_context(|| format!("{here}: `name` (text) is missing"))?;
-            let position: Vec<f64> = item
-                .get("position")
-                .and_then(|v| v.as_array())
-                .map(|a| a.iter().filter_map(number).collect())
-                .unwrap_or_default();
-            let [x, y] = position[..] else {
-                bail!("{here} (`{name}`): `position` must be [x, y] in metres");
-            };
-            let radius = item
-                .get("radius")
-                .and_then(number)
-                .with_context(|| format!("{here} (`{name}`): `radius` (metres) is missing"))?;
-            if !(radius.is_finite() && radius > 0.0 && x.is_finite() && y.is_finite()) {
-                bail!("{here} (`{name}`): `position` and a positive `radius` must be finite metres");
-            }
-            Ok(Hazard {
-                name: name.to_string(),
-                position: [x, y],
-                radius_m: radius,
-            })
-        })
-        .collect()
-}
-
 fn plan(args: &PlanArgs) -> Result<()> {
     let positions = match (&args.positions, &args.grid) {
-        (Some(p), _) => load_positions(p)?,
+        (Some(p), _) => vlp_registry::files::read_positions(p)?,
         (None, Some(g)) => {
             let (nx, ny) = g
                 .split_once(['x', 'X'])
@@ -486,34 +445,9 @@ fn plan(args: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
-fn load_positions(path: &Path) -> Result<Vec<[f64; 3]>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let v: Vec<f64> = line
-            .split([',', ' ', '\t'])
-            .filter(|p| !p.is_empty())
-            .map(str::parse::<f64>)
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("{}: line {}: not numbers: `{line}`", path.display(), i + 1))?;
-        match v[..] {
-            [x, y, z] if v.iter().all(|c| c.is_finite()) => out.push([x, y, z]),
-            _ => bail!("{}: line {}: give x, y, z in metres: `{line}`", path.display(), i + 1),
-        }
-    }
-    if out.is_empty() {
-        bail!("{}: no positions", path.display());
-    }
-    Ok(out)
-}
-
 fn config(args: &ConfigArgs) -> Result<()> {
     let map = LampMap::load(&args.map)?;
-    let key = read_key(&args.key)?;
+    let key = vlp_registry::files::read_key(&args.key)?;
     let counter = match args.counter {
         Some(c) => c,
         None => std::time::SystemTime::now()
@@ -550,18 +484,6 @@ fn config(args: &ConfigArgs) -> Result<()> {
         all.iter().map(|l| l.frames.len()).sum::<usize>()
     );
     Ok(())
-}
-
-fn read_key(path: &Path) -> Result<[u8; 32]> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the key file {}", path.display()))?;
-    vlp_registry::send::from_hex(text.trim())
-        .and_then(|bytes| <[u8; 32]>::try_from(bytes).ok())
-        .with_context(|| {
-            format!(
-                "{}: a key is 64 hex digits (32 bytes); make one with `vlp lamps key`",
-                path.display()
-            )
-        })
 }
 
 fn key(args: &KeyArgs) -> Result<()> {
@@ -698,23 +620,4 @@ fn measure(args: &MeasureArgs) -> Result<()> {
     measured.save(&args.output)?;
     eprintln!("vlp lamps measure: wrote {}", args.output.display());
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used)]
-    use super::*;
-
-    #[test]
-    fn a_key_file_is_64_hex_digits() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("site.key");
-        std::fs::write(&path, format!("{}\n", "ab".repeat(32))).unwrap();
-        assert_eq!(read_key(&path).unwrap(), [0xab; 32]);
-        for bad in ["ab".repeat(31), "ab".repeat(33), format!("{}zz", "ab".repeat(31))] {
-            std::fs::write(&path, bad).unwrap();
-            let err = format!("{:#}", read_key(&path).unwrap_err());
-            assert!(err.contains("64 hex digits"), "{err}");
-        }
-    }
 }

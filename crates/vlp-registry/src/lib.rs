@@ -9,6 +9,8 @@
 //!   be seen together are far apart in tone.
 //! - [`mod@commission`]: each lamp's signed configuration commands
 //!   (`vlp-lamp`'s protocol), to send with any BLE tool.
+//! - [`mod@files`]: the installer's other inputs (hazards, positions to
+//!   plan, the signing key), read with errors that name file and entry.
 //! - [`mod@send`]: those commands sent, each reply checked, over a
 //!   [`send::LampLink`]: lamps simulated by the firmware's logic, or
 //!   Bluetooth LE (`ble`, feature `ble`).
@@ -24,6 +26,7 @@
 pub mod ble;
 pub mod check;
 pub mod commission;
+pub mod files;
 pub mod plan;
 pub mod send;
 
