@@ -8,6 +8,7 @@
 //! all of it is tested without either.
 
 pub mod calibration;
+pub mod camera_node;
 pub mod locator_node;
 pub mod node_settings;
 pub mod params;

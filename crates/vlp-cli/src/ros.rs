@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use vlp_app::camera_node::Schedule;
 use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output, Range};
 use vlp_app::node_settings::{
     CAMERA_NODE, CAMERA_PARAMETERS, CameraOptions, CameraSettings, LOCATOR_NODE, LOCATOR_PARAMETERS, LocatorOptions,
@@ -459,54 +460,35 @@ enum Frames {
 }
 
 impl Frames {
-    fn len(&self) -> usize {
-        match self {
-            Self::Live(_) => 0,
-            Self::Files(f) => f.len(),
-            Self::Simulated { frames, .. } => frames.len(),
-        }
-    }
-
-    /// Frame `i` and its time from the first, seconds.
-    fn get(&mut self, i: usize, fps: f64) -> Result<(vlp_core::Frame, f64)> {
+    /// Frame `i` (its time is the schedule's).
+    fn get(&mut self, i: usize) -> Result<vlp_core::Frame> {
         match self {
             Self::Live(_) => bail!("a live camera's frames are read with `next`"),
-            Self::Files(files) => {
-                let path = files.get(i).context("no such frame")?;
-                Ok((vlp_io::read_frame(path)?, i as f64 / fps))
-            }
+            Self::Files(files) => Ok(vlp_io::read_frame(files.get(i).context("no such frame")?)?),
             Self::Simulated {
                 renderer,
                 frames,
                 eight_bit,
                 image,
             } => {
-                let spec = frames.get(i).context("no such frame")?;
-                let t0 = frames.first().map_or(0.0, |f| f.t);
-                renderer.render_into(spec, image)?;
-                let frame = if *eight_bit {
+                renderer.render_into(frames.get(i).context("no such frame")?, image)?;
+                Ok(if *eight_bit {
                     vlp_core::Frame::Gray8(image.to_gray8_saturating())
                 } else {
                     vlp_core::Frame::Gray16(image.clone())
-                };
-                Ok((frame, spec.t - t0))
+                })
             }
         }
     }
 
-    /// The time of one pass, seconds (the next pass's stamps start after it).
-    fn span_s(&self, fps: f64) -> f64 {
+    /// When each frame is due.
+    fn schedule(&self, fps: f64, repeat: bool) -> Schedule {
         match self {
-            Self::Live(_) => 0.0,
-            Self::Files(f) => f.len() as f64 / fps,
+            Self::Live(_) => Schedule::files(0, fps, repeat),
+            Self::Files(f) => Schedule::files(f.len(), fps, repeat),
             Self::Simulated { frames, .. } => {
-                let (first, last) = (frames.first().map_or(0.0, |f| f.t), frames.last().map_or(0.0, |f| f.t));
-                let step = if frames.len() > 1 {
-                    (last - first) / (frames.len() - 1) as f64
-                } else {
-                    1.0 / fps
-                };
-                last - first + step
+                let times: Vec<f64> = frames.iter().map(|f| f.t).collect();
+                Schedule::timed(&times, fps, repeat)
             }
         }
     }
@@ -580,36 +562,29 @@ fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
             }
         }
     } else {
+        let mut schedule = source.schedule(args.fps, args.repeat);
         eprintln!(
             "vlp ros camera: publishing {} frame(s) on {image_topic}, stamps from {t0:.6} s",
-            source.len(),
+            schedule.len(),
         );
-        let mut pass = 0.0;
-        'frames: loop {
-            for i in 0..source.len() {
-                if deadline.is_some_and(|d| Instant::now() >= d) {
-                    break 'frames;
-                }
-                let (frame, offset_s) = match source.get(i, args.fps) {
-                    Ok(f) => f,
-                    Err(e) => {
-                        // One unreadable frame is skipped, the stream goes on.
-                        eprintln!("vlp ros camera: frame {i}: {e:#}");
-                        continue;
-                    }
-                };
-                let t = pass + offset_s;
-                let due = start + Duration::from_secs_f64(t.max(0.0));
-                if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                    std::thread::sleep(wait);
-                }
-                publish(&frame, t0 + t)?;
-                sent += 1;
-            }
-            if !args.repeat {
+        while let Some(slot) = schedule.next_slot() {
+            if deadline.is_some_and(|d| Instant::now() >= d) {
                 break;
             }
-            pass += source.span_s(args.fps);
+            let frame = match source.get(slot.index) {
+                Ok(frame) => frame,
+                Err(e) => {
+                    // One unreadable frame is skipped, the stream goes on.
+                    eprintln!("vlp ros camera: frame {}: {e:#}", slot.index);
+                    continue;
+                }
+            };
+            let due = start + Duration::from_secs_f64(slot.at_s.max(0.0));
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            publish(&frame, t0 + slot.at_s)?;
+            sent += 1;
         }
     }
     eprintln!(
