@@ -146,27 +146,27 @@ pub struct LocatorSettings {
     pub map: PathBuf,
     /// The camera file.
     pub camera: PathBuf,
-    /// The image topic [`/camera/image_raw`].
+    /// The image topic (default `/camera/image_raw`).
     pub image_topic: String,
     /// The optical centre's height (estimated when `None`).
     pub height: Option<f64>,
     /// A trained LED-ID model.
     pub model: Option<PathBuf>,
-    /// The map's frame [`map`].
+    /// The map's frame (default `map`).
     pub map_frame: String,
-    /// The robot's base frame [`base_link`].
+    /// The robot's base frame (default `base_link`).
     pub robot_frame: String,
     /// The odometry's frame (`None`: /tf carries map -> robot frame).
     pub odom_frame: Option<String>,
-    /// Seconds, 0 or more [0.1].
+    /// Seconds, 0 or more (default 0.1).
     pub transform_tolerance: f64,
-    /// m/s^2 [1].
+    /// m/s^2 (default 1).
     pub accel_sigma: f64,
-    /// Seconds [1].
+    /// Seconds (default 1).
     pub max_bridge: f64,
-    /// Metres, 0 or more [2].
+    /// Metres, 0 or more (default 2).
     pub hazard_radius: f64,
-    /// Where the camera sits on the base [at its origin, aligned].
+    /// Where the camera sits on the base (default at its origin, aligned).
     pub mount: CameraMount,
 }
 
@@ -306,17 +306,17 @@ pub struct CameraSettings {
     pub scenario: Option<String>,
     /// A V4L2 camera.
     pub device: Option<CameraConfig>,
-    /// Frames per second, positive [15].
+    /// Frames per second, positive (default 15).
     pub fps: f64,
-    /// The image's frame id [`camera_optical`].
+    /// The image's frame id (default `camera_optical`).
     pub frame_id: String,
     /// Start again after the last frame.
     pub repeat: bool,
-    /// Seconds to wait for a subscriber, 0 or more [10].
+    /// Seconds to wait for a subscriber, 0 or more (default 10).
     pub wait: f64,
     /// The camera file published on camera_info.
     pub camera: Option<PathBuf>,
-    /// The image topic [`/camera/image_raw`].
+    /// The image topic (default `/camera/image_raw`).
     pub image_topic: String,
 }
 
