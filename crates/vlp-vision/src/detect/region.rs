@@ -244,9 +244,13 @@ impl Detector {
             let cut = buf.len() / 5;
             if at_sensor_ceiling {
                 let clipped = buf.iter().filter(|&&v| f64::from(v) >= top).count();
-                partly_clipped |= clipped > cut && clipped < buf.len() - cut;
                 let n = buf.len();
-                low.push(sorted_mean(&mut buf, n / 10, 2 * n / 5).unwrap_or(f64::NAN));
+                let dim = sorted_mean(&mut buf, n / 10, 2 * n / 5).unwrap_or(f64::NAN);
+                // Partly clipped with a dimmer part well below the ceiling
+                // (a flat lamp at the ceiling clips at random, by its noise,
+                // and its row is its ceiling).
+                partly_clipped |= clipped > cut && clipped < n - cut && dim < top - 0.03 * (top - levels.background);
+                low.push(dim);
             }
             let Some(mean) = trimmed_mean(&mut buf, cut) else {
                 if at_sensor_ceiling {
@@ -258,8 +262,9 @@ impl Detector {
             profile.values.push(mean);
         }
         // A row partly at the ceiling (a diffuser's bright middle saturated,
-        // its rim not) has a trimmed mean that is neither its level nor the
-        // ceiling, and the stripes' edges the model reads from it move.
+        // its rim well below) has a trimmed mean that is neither its level
+        // nor the ceiling, and the stripes' edges the model reads from it
+        // move.
         // Then every row is read by its dimmer samples (its tenth to its
         // fortieth percentile), below the ceiling wherever the row is not
         // all clipped, one statistic for all rows so that the envelope
