@@ -283,7 +283,7 @@ pub fn rotation(
         let covariance = covariance.unwrap_or_else(Matrix2::zeros);
         // The centre sees the turning axis: make it the pixel that the
         // camera's (tilted) vertical projects to.
-        let centre_distorted = model.to_pixel(model.distort(model.from_pixel(centre)));
+        let centre_distorted = model.distort_pixel(centre);
         let vertical_offset = model.to_pixel(model.distort(vertical_n)) - Vector2::new(model.cx, model.cy);
         let new_pp = centre_distorted - vertical_offset;
         let step = new_pp - Vector2::new(model.cx, model.cy);

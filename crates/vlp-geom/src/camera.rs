@@ -148,6 +148,12 @@ impl CameraModel {
         ))
     }
 
+    /// An ideal (distortion-free) pixel to the distorted pixel this camera
+    /// sees it at: the inverse of [`Self::undistort_pixel`].
+    pub fn distort_pixel(&self, ideal_px: Vector2<f64>) -> Vector2<f64> {
+        self.to_pixel(self.distort(self.from_pixel(ideal_px)))
+    }
+
     /// The largest squared normalized radius `(X/Z)^2 + (Y/Z)^2` up to which
     /// the radial distortion is monotonic (the lens model's valid field);
     /// beyond it the polynomial folds back and projections are meaningless.
