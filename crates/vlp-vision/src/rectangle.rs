@@ -48,15 +48,21 @@ impl RectangleFit {
     }
 }
 
-/// Signed distance of `p` to the rectangle `(cx, cy, angle, a, b)`.
-fn signed_distance(p: Vector2<f64>, params: &[f64]) -> f64 {
+/// `p` in the axes of the rectangle `(cx, cy, angle, a, b)`, less its half
+/// extents: per axis, how far `|p|` lies past that side (negative inside).
+fn past_sides(p: Vector2<f64>, params: &[f64]) -> Vector2<f64> {
     let (cx, cy, angle, a, b) = (params[0], params[1], params[2], params[3], params[4]);
     let (c, s) = (angle.cos(), angle.sin());
     let d = p - Vector2::new(cx, cy);
-    let q = Vector2::new(
+    Vector2::new(
         (c * d.x + s * d.y).abs() - a.abs(),
         (-s * d.x + c * d.y).abs() - b.abs(),
-    );
+    )
+}
+
+/// Signed distance of `p` to the rectangle `(cx, cy, angle, a, b)`.
+fn signed_distance(p: Vector2<f64>, params: &[f64]) -> f64 {
+    let q = past_sides(p, params);
     Vector2::new(q.x.max(0.0), q.y.max(0.0)).norm() + q.x.max(q.y).min(0.0)
 }
 
@@ -134,14 +140,15 @@ pub fn fit_rectangle(
     // is then known no better than those bounds.
     let mut on_side = [0usize; 4];
     let (c, s) = (params[2].cos(), params[2].sin());
-    let (a_half, b_half) = (params[3].abs(), params[4].abs());
     for p in points.iter() {
-        let d = p - Vector2::new(params[0], params[1]);
-        let (x, y) = (c * d.x + s * d.y, -s * d.x + c * d.y);
-        let side = if x.abs() - a_half > y.abs() - b_half {
-            usize::from(x > 0.0)
+        let (d, past) = (
+            p - Vector2::new(params[0], params[1]),
+            past_sides(*p, params.as_slice()),
+        );
+        let side = if past.x > past.y {
+            usize::from(c * d.x + s * d.y > 0.0)
         } else {
-            2 + usize::from(y > 0.0)
+            2 + usize::from(-s * d.x + c * d.y > 0.0)
         };
         on_side[side] += 1;
     }

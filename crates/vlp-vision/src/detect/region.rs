@@ -75,7 +75,7 @@ impl Detector {
         let min_level = levels.background + 0.4 * (ref_level - levels.background);
         let edges = win.edges(&rows, min_level, levels.background);
         let mut ideal = self.undistorted(&edges.points);
-        let found = Candidate {
+        let candidate = Candidate {
             win,
             levels,
             lit_pixels,
@@ -99,18 +99,18 @@ impl Detector {
             if let Some(r) = rect
                 && circle.as_ref().map_or(true, |(c, _)| r.rms < c.rms)
             {
-                return Ok(vec![self.region(&found, Fitted::Rectangle(r), hi - lo)?]);
+                return Ok(vec![self.region(&candidate, Fitted::Rectangle(r), hi - lo)?]);
             }
         }
         match circle {
-            Ok((fit, span)) => Ok(vec![self.region(&found, Fitted::Circle(fit), span)?]),
+            Ok((fit, span)) => Ok(vec![self.region(&candidate, Fitted::Circle(fit), span)?]),
             Err(RejectReason::NoOutline(why)) => {
                 // Two lamps whose images touch side by side make one
                 // candidate whose edge points lie on two circles.
                 let pair = two_circles(&all, 0.5 * self.cfg.min_diameter_px, 0.5 * self.cfg.max_diameter_px);
                 let found: Vec<LampRegion> = pair
                     .into_iter()
-                    .filter_map(|(fit, span)| self.region(&found, Fitted::Circle(fit), span).ok())
+                    .filter_map(|(fit, span)| self.region(&candidate, Fitted::Circle(fit), span).ok())
                     .collect();
                 if found.len() == 2 {
                     Ok(found)
@@ -143,14 +143,19 @@ impl Detector {
     /// The lamp region of an outline fitted to a candidate's edges (`span`:
     /// the rows its edge points cover): its centre, the row profile inside
     /// it and the waveform fitted to that (from the hint's, where given).
-    fn region<T: Sample>(&self, found: &Candidate<'_, T>, fit: Fitted, span: f64) -> Result<LampRegion, RejectReason> {
+    fn region<T: Sample>(
+        &self,
+        candidate: &Candidate<'_, T>,
+        fit: Fitted,
+        span: f64,
+    ) -> Result<LampRegion, RejectReason> {
         let Candidate {
             win,
             levels,
             lit_pixels,
             edges,
             hint,
-        } = found;
+        } = candidate;
         let (lit_pixels, hint) = (*lit_pixels, *hint);
         let diameter = 2.0 * fit.radius();
         if diameter < self.cfg.min_diameter_px {
@@ -167,7 +172,7 @@ impl Detector {
         if let Fitted::Rectangle(r) = &fit
             && (edges.runs_out
                 || r.corners().iter().any(|&q| {
-                    let p = self.model.to_pixel(self.model.distort(self.model.from_pixel(q)));
+                    let p = self.model.distort_pixel(q);
                     !(p.x >= 2.0 && p.y >= 2.0 && p.x <= f64::from(win.w) - 3.0 && p.y <= f64::from(win.h) - 3.0)
                 }))
         {
@@ -180,7 +185,7 @@ impl Detector {
         let outline: Vec<Vector2<f64>> = fit
             .perimeter(24)
             .into_iter()
-            .map(|p| self.model.to_pixel(self.model.distort(self.model.from_pixel(p))))
+            .map(|p| self.model.distort_pixel(p))
             .collect();
         let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for p in &outline {
@@ -220,9 +225,9 @@ impl Detector {
         let at_sensor_ceiling =
             top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&(top as u32));
         let mut profile = RowProfile::default();
-        let (mut partly_clipped, mut low) = (false, Vec::new());
-        // The samples as integers: they order as their values do, and an
-        // integer comparison is cheaper than `f32::total_cmp`.
+        // Each kept row's chord, where the lamp reaches the ceiling (to read
+        // the rows again by their dimmer samples, below).
+        let (mut partly_clipped, mut chords) = (false, Vec::new());
         let mut buf: Vec<u32> = Vec::with_capacity(2 * au as usize + 4);
         let r_lo = (vc - 0.92 * av).ceil().max(0.0) as u32;
         let r_hi = (vc + 0.92 * av).floor().min(f64::from(win.h - 1)).max(0.0) as u32;
@@ -235,53 +240,56 @@ impl Detector {
             if c1 < f64::from(c0) {
                 continue;
             }
-            buf.clear();
-            buf.extend((c0..=c1 as u32).map(|x| win.data[y as usize * win.w as usize + x as usize].raw()));
+            let c1 = c1 as u32;
+            win.samples(y, c0, c1, &mut buf);
             if buf.len() < 3 {
                 continue;
             }
             // The middle 60 %.
             let cut = buf.len() / 5;
-            if at_sensor_ceiling {
+            if at_sensor_ceiling && !partly_clipped {
+                // Clipped samples inside the trimmed middle, and a dimmer
+                // part well below the ceiling (a flat lamp at the ceiling
+                // clips at random, by its noise, and its row is its ceiling).
                 let clipped = buf.iter().filter(|&&v| f64::from(v) >= top).count();
                 let n = buf.len();
-                let dim = sorted_mean(&mut buf, n / 10, 2 * n / 5).unwrap_or(f64::NAN);
-                // Partly clipped with a dimmer part well below the ceiling
-                // (a flat lamp at the ceiling clips at random, by its noise,
-                // and its row is its ceiling).
-                partly_clipped |= clipped > cut && clipped < n - cut && dim < top - 0.03 * (top - levels.background);
-                low.push(dim);
+                partly_clipped = clipped > cut
+                    && clipped < n - cut
+                    && dimmer_mean(&mut buf).is_some_and(|dim| dim < top - 0.03 * (top - levels.background));
             }
             let Some(mean) = trimmed_mean(&mut buf, cut) else {
-                if at_sensor_ceiling {
-                    low.pop();
-                }
                 continue;
             };
+            if at_sensor_ceiling {
+                chords.push((y, c0, c1));
+            }
             profile.rows.push(f64::from(y));
             profile.values.push(mean);
         }
         // A row partly at the ceiling (a diffuser's bright middle saturated,
         // its rim well below) has a trimmed mean that is neither its level
         // nor the ceiling, and the stripes' edges the model reads from it
-        // move.
-        // Then every row is read by its dimmer samples (its tenth to its
-        // fortieth percentile), below the ceiling wherever the row is not
-        // all clipped, one statistic for all rows so that the envelope
-        // stays smooth.
-        if partly_clipped && low.iter().all(|v| v.is_finite()) {
-            profile.values = low;
+        // move. Then every row is read by its dimmer samples, one statistic
+        // for all rows so that the envelope stays smooth.
+        if partly_clipped {
+            let dimmer: Option<Vec<f64>> = chords
+                .iter()
+                .map(|&(y, c0, c1)| {
+                    win.samples(y, c0, c1, &mut buf);
+                    dimmer_mean(&mut buf)
+                })
+                .collect();
+            if let Some(values) = dimmer {
+                profile.values = values;
+            }
         }
         // A saturated lamp shows many pixels at exactly the sensor's
-        // ceiling: the type's maximum, or a smaller sensor's (a 10, 12 or 14
-        // bit sensor in 16-bit samples, or shifted up into them). A flat
-        // plateau below that is a lamp that happens to be noise-free.
-        let ceiling = {
-            if at_sensor_ceiling && levels.at_top * 50 >= lit_pixels.max(1) {
-                top
-            } else {
-                f64::INFINITY
-            }
+        // ceiling; a flat plateau below that is a lamp that happens to be
+        // noise-free.
+        let ceiling = if at_sensor_ceiling && levels.at_top * 50 >= lit_pixels.max(1) {
+            top
+        } else {
+            f64::INFINITY
         };
         let stripe_config = StripeConfig {
             exposure_rows: self.cfg.exposure_rows,
@@ -479,6 +487,14 @@ impl<'a, T: Sample> Window<'a, T> {
         self.data[y as usize * self.w as usize + x as usize].value()
     }
 
+    /// Row `y`'s samples from column `c0` to `c1`, as integers (they order
+    /// as their values do, and compare faster than `f32::total_cmp`).
+    fn samples(&self, y: u32, c0: u32, c1: u32, out: &mut Vec<u32>) {
+        let row = y as usize * self.w as usize;
+        out.clear();
+        out.extend(self.data[row + c0 as usize..=row + c1 as usize].iter().map(|v| v.raw()));
+    }
+
     /// The window's rows, top to bottom.
     fn rows(&self) -> impl Iterator<Item = &'a [T]> + use<'a, T> {
         let (data, w, x0, x1) = (self.data, self.w as usize, self.x0 as usize, self.x1 as usize);
@@ -593,12 +609,10 @@ impl<'a, T: Sample> Window<'a, T> {
         }
         let bridge = chip_gap(&runs);
         let mut rows = Vec::new();
-        let mut k = 0;
-        while k < runs.len() {
-            let y = runs[k].0;
+        for row_runs in runs.chunk_by(|p, q| p.0 == q.0) {
+            let y = row_runs[0].0;
             let (mut best, mut cur): (Option<Span>, Option<Span>) = (None, None);
-            while k < runs.len() && runs[k].0 == y {
-                let (_, a, b) = runs[k];
+            for &(_, a, b) in row_runs {
                 cur = match cur {
                     Some((p, q)) if a - q - 1 <= bridge => Some((p, b)),
                     Some(done) => {
@@ -609,7 +623,6 @@ impl<'a, T: Sample> Window<'a, T> {
                     }
                     None => Some((a, b)),
                 };
-                k += 1;
             }
             if let Some((a, b)) = cur
                 && best.is_none_or(|(p, q)| q - p < b - a)
@@ -689,17 +702,9 @@ impl<'a, T: Sample> Window<'a, T> {
 /// row, and keeps the 2). `runs` are `(row, first, last)`, in row order.
 fn chip_gap(runs: &[(u32, u32, u32)]) -> u32 {
     let (mut lit, mut broken) = (0usize, 0usize);
-    let mut k = 0;
-    while k < runs.len() {
-        let y = runs[k].0;
-        let start = k;
-        while k < runs.len() && runs[k].0 == y {
-            k += 1;
-        }
+    for row_runs in runs.chunk_by(|p, q| p.0 == q.0) {
         lit += 1;
-        if k - start >= 3 {
-            broken += 1;
-        }
+        broken += usize::from(row_runs.len() >= 3);
     }
     if lit == 0 || broken * 2 < lit {
         return 2;
@@ -710,6 +715,13 @@ fn chip_gap(runs: &[(u32, u32, u32)]) -> u32 {
         .iter()
         .fold((u32::MAX, 0), |(lo, hi), r| (lo.min(r.1), hi.max(r.2)));
     ((hi - lo) / 3).max(2)
+}
+
+/// The mean of a row's dimmer samples, its tenth to its fortieth
+/// percentile (`sorted[n / 10..2 n / 5]`), whatever their order.
+fn dimmer_mean(samples: &mut [u32]) -> Option<f64> {
+    let n = samples.len();
+    sorted_mean(samples, n / 10, 2 * n / 5)
 }
 
 /// The mean of `sorted[lo..hi]`, whatever the samples' order (`None` for
