@@ -256,6 +256,50 @@ impl LocatorSettings {
     }
 }
 
+/// A V4L2 camera as given on the command line (`None`: not given).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DeviceOptions {
+    /// The device.
+    pub device: Option<PathBuf>,
+    /// Its image width, pixels.
+    pub image_width: Option<u32>,
+    /// Its image height, pixels.
+    pub image_height: Option<u32>,
+    /// Its fixed exposure, microseconds.
+    pub exposure_us: Option<f64>,
+    /// Its pixel format's fourcc.
+    pub pixel_format: Option<String>,
+}
+
+impl DeviceOptions {
+    /// The camera asked for (`fps` the rate to ask of it), `None` without a
+    /// device; a camera's flags without one are an error.
+    pub fn live(&self, fps: Option<f64>) -> Result<Option<CameraConfig>, SettingsError> {
+        let Some(device) = self.device.clone() else {
+            let flags = [
+                ("--image-width", self.image_width.is_some()),
+                ("--image-height", self.image_height.is_some()),
+                ("--exposure-us", self.exposure_us.is_some()),
+                ("--pixel-format", self.pixel_format.is_some()),
+            ];
+            return match flags.into_iter().find_map(|(flag, given)| given.then_some(flag)) {
+                Some(flag) => Err(SettingsError::NoDevice(flag)),
+                None => Ok(None),
+            };
+        };
+        let camera = CameraConfig {
+            width: self.image_width,
+            height: self.image_height,
+            fps,
+            exposure_us: self.exposure_us,
+            pixel_format: self.pixel_format.clone(),
+            ..CameraConfig::new(device)
+        };
+        camera.check()?;
+        Ok(Some(camera))
+    }
+}
+
 /// The camera node's settings as given on the command line.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct CameraOptions {
@@ -271,30 +315,8 @@ pub struct CameraOptions {
     pub repeat: bool,
     /// Seconds to wait for a subscriber.
     pub wait: Option<f64>,
-    /// A V4L2 camera's device.
-    pub device: Option<PathBuf>,
-    /// Its image width, pixels.
-    pub image_width: Option<u32>,
-    /// Its image height, pixels.
-    pub image_height: Option<u32>,
-    /// Its fixed exposure, microseconds.
-    pub exposure_us: Option<f64>,
-    /// Its pixel format's fourcc.
-    pub pixel_format: Option<String>,
-}
-
-impl CameraOptions {
-    /// The first camera flag given without a device.
-    fn stray_device_flag(&self) -> Option<&'static str> {
-        [
-            ("--image-width", self.image_width.is_some()),
-            ("--image-height", self.image_height.is_some()),
-            ("--exposure-us", self.exposure_us.is_some()),
-            ("--pixel-format", self.pixel_format.is_some()),
-        ]
-        .into_iter()
-        .find_map(|(flag, given)| given.then_some(flag))
-    }
+    /// A V4L2 camera.
+    pub camera: DeviceOptions,
 }
 
 /// The camera node's settings.
@@ -342,14 +364,15 @@ impl CameraSettings {
                 dir.join(&name).display().to_string()
             }
         });
-        let on_command_line = !cli.frames.is_empty() || cli.scenario.is_some() || cli.device.is_some();
+        let on_command_line = !cli.frames.is_empty() || cli.scenario.is_some() || cli.camera.device.is_some();
         let scenario = cli.scenario.clone().or(from_file.filter(|_| !on_command_line));
         let frames = if on_command_line {
             cli.frames.clone()
         } else {
             p.paths("frames")?
         };
-        let device = match cli.device.clone() {
+        let c = &cli.camera;
+        let device = match c.device.clone() {
             Some(d) => Some(d),
             None if on_command_line => None,
             // A device path is taken as it is (/dev/...), never relative to the file.
@@ -373,21 +396,19 @@ impl CameraSettings {
         let device = match device {
             Some(path) => {
                 let d = CameraConfig {
-                    width: whole("image_width", cli.image_width)?,
-                    height: whole("image_height", cli.image_height)?,
+                    width: whole("image_width", c.image_width)?,
+                    height: whole("image_height", c.image_height)?,
                     // The camera's own rate unless one is asked for.
                     fps: cli.fps.or(p.number("fps")?),
-                    exposure_us: cli.exposure_us.or(p.number("exposure_us")?),
-                    pixel_format: cli.pixel_format.clone().or(p.text("pixel_format")?),
+                    exposure_us: c.exposure_us.or(p.number("exposure_us")?),
+                    pixel_format: c.pixel_format.clone().or(p.text("pixel_format")?),
                     ..CameraConfig::new(path)
                 };
                 d.check()?;
                 Some(d)
             }
-            None => match cli.stray_device_flag() {
-                Some(flag) => return Err(SettingsError::NoDevice(flag)),
-                None => None,
-            },
+            // No device anywhere: its flags are an error.
+            None => c.live(None)?,
         };
         let fps = cli.fps.or(p.number("fps")?).unwrap_or(15.0);
         if !(fps.is_finite() && fps > 0.0) {
@@ -507,7 +528,10 @@ mod tests {
         assert_eq!((s.frames.len(), s.scenario), (1, None));
         let cli = CameraOptions {
             frames: vec!["a.png".into()],
-            image_width: Some(640),
+            camera: DeviceOptions {
+                image_width: Some(640),
+                ..DeviceOptions::default()
+            },
             ..CameraOptions::default()
         };
         let err = CameraSettings::resolve(&cli, &p, None, None, &builtin).unwrap_err();

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use vlp_app::node_settings::DeviceOptions;
 pub use vlp_io::camera::CameraConfig;
 
 /// The flags of a V4L2 camera.
@@ -28,32 +29,22 @@ pub struct DeviceArgs {
 }
 
 impl DeviceArgs {
+    /// The flags as given.
+    pub fn options(&self) -> DeviceOptions {
+        DeviceOptions {
+            device: self.device.clone(),
+            image_width: self.image_width,
+            image_height: self.image_height,
+            exposure_us: self.exposure_us,
+            pixel_format: self.pixel_format.clone(),
+        }
+    }
+
     /// The camera asked for on the command line (`fps` the rate to ask
     /// of it), `None` without `--device`; the camera's flags without it
     /// are an error.
     pub fn live(&self, fps: Option<f64>) -> Result<Option<CameraConfig>> {
-        let Some(device) = self.device.clone() else {
-            let flags = [
-                ("--image-width", self.image_width.is_some()),
-                ("--image-height", self.image_height.is_some()),
-                ("--exposure-us", self.exposure_us.is_some()),
-                ("--pixel-format", self.pixel_format.is_some()),
-            ];
-            if let Some((flag, _)) = flags.iter().find(|(_, given)| *given) {
-                anyhow::bail!("{flag} is for a V4L2 camera: give --device too");
-            }
-            return Ok(None);
-        };
-        let camera = CameraConfig {
-            width: self.image_width,
-            height: self.image_height,
-            fps,
-            exposure_us: self.exposure_us,
-            pixel_format: self.pixel_format.clone(),
-            ..CameraConfig::new(device)
-        };
-        camera.check()?;
-        Ok(Some(camera))
+        Ok(self.options().live(fps)?)
     }
 }
 

@@ -324,7 +324,6 @@ pub struct CameraArgs {
 impl CameraSource {
     /// The command line's settings, as given.
     fn options(&self) -> CameraOptions {
-        let c = &self.camera;
         CameraOptions {
             frames: self.frames.clone(),
             scenario: self.scenario.clone(),
@@ -332,11 +331,7 @@ impl CameraSource {
             frame_id: self.frame_id.clone(),
             repeat: self.repeat,
             wait: self.wait,
-            device: c.device.clone(),
-            image_width: c.image_width,
-            image_height: c.image_height,
-            exposure_us: c.exposure_us,
-            pixel_format: c.pixel_format.clone(),
+            camera: self.camera.options(),
         }
     }
 
