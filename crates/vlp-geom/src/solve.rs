@@ -133,6 +133,54 @@ fn rot2(yaw: f64) -> nalgebra::Matrix2<f64> {
     nalgebra::Matrix2::new(c, -s, s, c)
 }
 
+/// The camera height that the known spacing of two lamps gives, from
+/// their level rays `ra`, `rb`.
+///
+/// `|(zb - c) rb - (za - c) ra| = |w|` is a quadratic in `c`. With lamps at
+/// one height, one root lies below them; with unequal heights both may, and
+/// then nothing in the pair says which is the camera's (two lamps seen
+/// nearly along one ray): that is refused, not guessed.
+fn pair_height(
+    a: &LampObservation,
+    b: &LampObservation,
+    ra: Vector2<f64>,
+    rb: Vector2<f64>,
+) -> Result<f64, SolveError> {
+    let (pa, pb) = (a.lamp_in_world, b.lamp_in_world);
+    let w = (pb - pa).xy();
+    // c^2 |h|^2 - 2 c g.h + |g|^2 - |w|^2 = 0 with g = zb rb - za ra, h = rb - ra.
+    let g = pb.z * rb - pa.z * ra;
+    let h = rb - ra;
+    let (qa, qb, qc) = (h.norm_squared(), -2.0 * g.dot(&h), g.norm_squared() - w.norm_squared());
+    if qa < 1e-18 {
+        return Err(SolveError::Degenerate(format!(
+            "lamps {} and {} are seen along the same ray",
+            a.id, b.id
+        )));
+    }
+    let disc = qb * qb - 4.0 * qa * qc;
+    if disc < 0.0 {
+        return Err(SolveError::Degenerate(format!(
+            "no camera height explains the spacing of lamps {} and {}",
+            a.id, b.id
+        )));
+    }
+    let lowest = pa.z.min(pb.z);
+    let roots = [(-qb - disc.sqrt()) / (2.0 * qa), (-qb + disc.sqrt()) / (2.0 * qa)];
+    match roots.map(|c| c < lowest) {
+        [true, true] => Err(SolveError::Degenerate(format!(
+            "two camera heights ({:.3} m and {:.3} m) explain the spacing of lamps {} and {} alike",
+            roots[0], roots[1], a.id, b.id
+        ))),
+        [true, false] => Ok(roots[0]),
+        [false, true] => Ok(roots[1]),
+        [false, false] => Err(SolveError::Degenerate(format!(
+            "lamps {} and {} would put the camera above the lamps",
+            a.id, b.id
+        ))),
+    }
+}
+
 /// Which pair the double-LED method uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PairChoice {
@@ -174,38 +222,7 @@ impl DoubleLed {
         }
         let (cz, z_estimated) = match self.config.height {
             Some(h) => (h, false),
-            None => {
-                // |(zb - c) rb - (za - c) ra| = |w|: c^2 |h|^2 - 2 c g.h + |g|^2 - |w|^2 = 0
-                // with g = zb rb - za ra, h = rb - ra.
-                let g = pb.z * rb - pa.z * ra;
-                let h = rb - ra;
-                let (qa, qb, qc) = (h.norm_squared(), -2.0 * g.dot(&h), g.norm_squared() - w.norm_squared());
-                if qa < 1e-18 {
-                    return Err(SolveError::Degenerate(format!(
-                        "lamps {} and {} are seen along the same ray",
-                        a.id, b.id
-                    )));
-                }
-                let disc = qb * qb - 4.0 * qa * qc;
-                if disc < 0.0 {
-                    return Err(SolveError::Degenerate(format!(
-                        "no camera height explains the spacing of lamps {} and {}",
-                        a.id, b.id
-                    )));
-                }
-                let lowest = pa.z.min(pb.z);
-                let roots = [(-qb - disc.sqrt()) / (2.0 * qa), (-qb + disc.sqrt()) / (2.0 * qa)];
-                // The camera is below both lamps; of two such roots, the one
-                // farther below (the other puts the camera near the ceiling
-                // only when the lamps' heights differ a lot).
-                let Some(c) = roots.into_iter().filter(|c| *c < lowest).reduce(f64::min) else {
-                    return Err(SolveError::Degenerate(format!(
-                        "lamps {} and {} would put the camera above the lamps",
-                        a.id, b.id
-                    )));
-                };
-                (c, true)
-            }
+            None => (pair_height(a, b, ra, rb)?, true),
         };
         let (ha, hb) = (pa.z - cz, pb.z - cz);
         if ha <= 0.0 || hb <= 0.0 {
@@ -415,7 +432,20 @@ impl LeastSquares {
     }
 
     fn solve_all(&self, obs: &[LampObservation]) -> Result<PoseSolution, SolveError> {
-        let (start_c, start_yaw) = self.linear_start(obs)?;
+        let (start_c, start_yaw) = match obs {
+            // Two lamps and no height: the pair's closed form is the exact
+            // solution, where the linear start (one height for both) can
+            // leave the refinement in a flat valley short of it.
+            [a, b] if self.config.height.is_none() => {
+                let pair = DoubleLed {
+                    config: self.config,
+                    pair: PairChoice::First,
+                }
+                .solve_pair(a, b)?;
+                (pair.position, pair.yaw)
+            }
+            _ => self.linear_start(obs)?,
+        };
         let problem = Reprojection::new(obs, &self.config, self.config.height)?;
         let start = problem.params_of(&start_c, start_yaw);
         let sol = lm::solve(&problem, start, lm::Options::default());
@@ -442,10 +472,10 @@ impl LeastSquares {
     /// solution (2n residuals, `dof` degrees of freedom) average at most
     /// `consistency_sigma^2` each.
     fn consistent(&self, sol: &PoseSolution, obs: &[LampObservation]) -> bool {
-        let dof = 2 * obs.len() - if self.config.height.is_some() { 3 } else { 4 };
-        if dof == 0 {
-            return true;
-        }
+        // Two lamps and no height leave no degree of freedom: an exact fit is
+        // expected, and a minimum that is not one (a local minimum, or noise
+        // no pose explains) is held to the bound of one.
+        let dof = (2 * obs.len() - if self.config.height.is_some() { 3 } else { 4 }).max(1);
         let sigma = obs.iter().map(|o| o.sigma_px).sum::<f64>() / obs.len() as f64;
         let chi2 = sol.reprojection_rms_px.powi(2) * obs.len() as f64 / sigma.max(1e-6).powi(2);
         chi2 <= self.config.consistency_sigma.powi(2) * dof as f64
@@ -676,5 +706,54 @@ mod tests {
         .solve(&[o])
         .unwrap_err();
         assert_eq!(e, SolveError::TooFewLamps { found: 1, needed: 2 });
+    }
+
+    #[test]
+    fn two_lamps_along_one_ray_fix_no_height() {
+        // Lamps 9 cm apart in height, seen 17 px apart: camera heights of 0
+        // and -2.95 m both explain their spacing exactly. The least-squares
+        // solver once returned a pose 9 m off with a 0.2 m sigma.
+        let pose = CameraPose::level(Vector3::zeros(), 0.0);
+        let obs = [
+            observe(&pose, 1, Vector3::new(-1.981569521024877, 0.7030403332705936, 2.0)),
+            observe(
+                &pose,
+                2,
+                Vector3::new(-2.0417906959427135, 0.7514507630221171, 2.087013805726628),
+            ),
+        ];
+        let mut config = SolverConfig::new(F);
+        let ls = LeastSquares { config }.solve(&obs).unwrap_err();
+        let pair = DoubleLed {
+            config,
+            pair: PairChoice::Widest,
+        }
+        .solve(&obs)
+        .unwrap_err();
+        for e in [ls, pair] {
+            assert!(
+                matches!(&e, SolveError::Degenerate(m) if m.contains("two camera heights")),
+                "{e}"
+            );
+        }
+        config.height = Some(0.0);
+        let ls = LeastSquares { config }.solve(&obs).unwrap();
+        assert!(ls.position.norm() < 1e-6, "{}", ls.position);
+    }
+
+    #[test]
+    fn an_exactly_determined_fit_that_misses_is_refused() {
+        // Two lamps and no height: no degree of freedom is left, so a
+        // solution that does not reproduce the rays is not one.
+        let config = SolverConfig::new(F);
+        let solver = LeastSquares { config };
+        let pose = CameraPose::level(Vector3::new(0.86, 0.86, 0.25), 0.0);
+        let lamps = paper_lamps();
+        let obs = [observe(&pose, 1, lamps[0]), observe(&pose, 2, lamps[1])];
+        let good = solver.solve_all(&obs).unwrap();
+        assert!(solver.consistent(&good, &obs));
+        let mut missed = good.clone();
+        missed.reprojection_rms_px = 1.4;
+        assert!(!solver.consistent(&missed, &obs));
     }
 }

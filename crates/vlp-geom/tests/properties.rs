@@ -104,25 +104,88 @@ fn separated(lamps: &[Vector3<f64>]) -> bool {
         .all(|(i, a)| lamps[i + 1..].iter().all(|b| (a - b).xy().norm() > 0.05))
 }
 
+/// Whether a second camera height, below both lamps, explains the spacing
+/// of lamps `a` and `b` as well as the true one: the other root of the
+/// pair's quadratic (roots sum to `2 g.h / |h|^2`), computed from the pose.
+fn ambiguous_pair(pose: &CameraPose, a: &vlp_geom::LampObservation, b: &vlp_geom::LampObservation) -> bool {
+    let level = |o: &vlp_geom::LampObservation| {
+        let d = pose.mount * Vector3::new(o.ray_in_camera.x, o.ray_in_camera.y, 1.0);
+        Vector2::new(d.x / d.z, d.y / d.z)
+    };
+    let (ra, rb) = (level(a), level(b));
+    let (pa, pb) = (a.lamp_in_world, b.lamp_in_world);
+    let (g, h) = (pb.z * rb - pa.z * ra, rb - ra);
+    let other = 2.0 * g.dot(&h) / h.norm_squared() - pose.position.z;
+    other < pa.z.min(pb.z)
+}
+
+/// The pair the double-LED method takes: farthest apart in the image.
+fn widest(obs: &[vlp_geom::LampObservation]) -> (usize, usize) {
+    let mut best = (0, 1, -1.0);
+    for i in 0..obs.len() {
+        for j in i + 1..obs.len() {
+            let d = (obs[i].ray_in_camera - obs[j].ray_in_camera).norm_squared();
+            if d > best.2 {
+                best = (i, j, d);
+            }
+        }
+    }
+    (best.0, best.1)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
+    /// Every solver recovers the pose, or, where a pair of lamps without a
+    /// known height admits a second camera height, refuses: never a wrong
+    /// pose.
     #[test]
     fn solvers_recover_the_pose_from_exact_projections((pose, lamps) in scene()) {
-        use vlp_geom::{DoubleLed, LeastSquares, PairChoice, PositionSolver, SolverConfig};
+        use vlp_geom::{DoubleLed, LeastSquares, PairChoice, PositionSolver, SolveError, SolverConfig};
         prop_assume!(separated(&lamps));
         let obs = observations(&pose, &lamps);
         let mut config = SolverConfig::new(1100.0);
         config.mount = pose.mount;
+        let (i, j) = widest(&obs);
         for height in [None, Some(pose.position.z)] {
             config.height = height;
-            let ls = LeastSquares { config }.solve(&obs).unwrap();
-            prop_assert!((ls.position - pose.position).norm() < 1e-6, "least squares {} vs {}", ls.position, pose.position);
-            prop_assert!(vlp_core::normalize_angle(ls.yaw - pose.yaw).abs() < 1e-8);
-            prop_assert!(ls.lamps_rejected.is_empty());
-            let pair = DoubleLed { config, pair: PairChoice::Widest }.solve(&obs).unwrap();
-            prop_assert!((pair.position - pose.position).norm() < 1e-6, "pair {} vs {}", pair.position, pose.position);
-            prop_assert!(vlp_core::normalize_angle(pair.yaw - pose.yaw).abs() < 1e-8);
+            let refusable = |a, b| height.is_none() && ambiguous_pair(&pose, &obs[a], &obs[b]);
+            match (LeastSquares { config }.solve(&obs)) {
+                Ok(ls) => {
+                    prop_assert!((ls.position - pose.position).norm() < 1e-6, "least squares {} vs {}", ls.position, pose.position);
+                    prop_assert!(vlp_core::normalize_angle(ls.yaw - pose.yaw).abs() < 1e-8);
+                    prop_assert!(ls.lamps_rejected.is_empty());
+                }
+                Err(e) => prop_assert!(obs.len() == 2 && refusable(0, 1) && matches!(e, SolveError::Degenerate(_)), "{e}"),
+            }
+            match (DoubleLed { config, pair: PairChoice::Widest }.solve(&obs)) {
+                Ok(pair) => {
+                    prop_assert!((pair.position - pose.position).norm() < 1e-6, "pair {} vs {}", pair.position, pose.position);
+                    prop_assert!(vlp_core::normalize_angle(pair.yaw - pose.yaw).abs() < 1e-8);
+                }
+                Err(e) => prop_assert!(refusable(i, j) && matches!(e, SolveError::Degenerate(_)), "{e}"),
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// The scene that once gave a confident pose 9 m off, nudged: two lamps
+    /// at unequal heights seen nearly along one ray, no known height.
+    #[test]
+    fn two_lamps_nearly_along_one_ray_never_mislead(dx in -0.02f64..0.02, dy in -0.02f64..0.02, dz in 0.03f64..0.15) {
+        use vlp_geom::{DoubleLed, LeastSquares, PairChoice, PositionSolver, SolverConfig};
+        let pose = CameraPose::level(Vector3::zeros(), 0.0);
+        let a = Vector3::new(-1.981569521024877, 0.7030403332705936, 2.0);
+        let b = Vector3::new(a.x * (1.0 + dz / 2.0) + dx, a.y * (1.0 + dz / 2.0) + dy, 2.0 + dz);
+        let obs = observations(&pose, &[a, b]);
+        let config = SolverConfig::new(1100.0);
+        let solved = [LeastSquares { config }.solve(&obs), DoubleLed { config, pair: PairChoice::Widest }.solve(&obs)];
+        for sol in solved.into_iter().flatten() {
+            prop_assert!(!ambiguous_pair(&pose, &obs[0], &obs[1]));
+            prop_assert!(sol.position.norm() < 1e-6, "{}", sol.position);
         }
     }
 }
