@@ -109,18 +109,34 @@ impl CameraModel {
             return Some(d);
         }
         let mut p = guess;
+        let (mut dp, mut j) = self.distort_with_jacobian(p);
         for _ in 0..50 {
-            let (dp, j) = self.distort_with_jacobian(p);
             let r = dp - d;
             if r.norm() < 1e-15 * (1.0 + d.norm()) {
                 return Some(p);
             }
             // The closed-form 2x2 inverse: this runs for every edge point.
-            let step = j.try_inverse()? * r;
-            p -= step;
-            if !p.x.is_finite() || !p.y.is_finite() {
-                return None;
+            let mut step = j.try_inverse()? * r;
+            // Newton's full step can overshoot where the lens compresses
+            // strongly (near the edge of its field, from a guess far inside):
+            // halve it until the residual falls. Near the answer the first
+            // try is taken, so the usual cost is one evaluation per step.
+            let mut next = None;
+            for _ in 0..40 {
+                let q = p - step;
+                if !q.x.is_finite() || !q.y.is_finite() {
+                    return None;
+                }
+                let (dq, jq) = self.distort_with_jacobian(q);
+                if (dq - d).norm() < r.norm() {
+                    next = Some((q, dq, jq));
+                    break;
+                }
+                step *= 0.5;
             }
+            // No step lowers the residual: it is as small as it will get.
+            let Some((q, dq, jq)) = next else { break };
+            (p, dp, j) = (q, dq, jq);
             // A step below double precision's resolution: the residual is
             // as small as it will get (it may stall just above the test).
             if step.norm() <= 1e-16 * (1.0 + p.norm()) {
@@ -194,6 +210,34 @@ mod tests {
             width: 2048,
             height: 1536,
         }
+    }
+
+    #[test]
+    fn undistort_near_the_edge_of_a_strong_lens_field() {
+        // A wide lens with strong barrel distortion: from the distorted
+        // point as its guess, Newton's full step once overshot and the
+        // inverse gave up well inside the lens's valid field.
+        let cam = CameraModel {
+            fx: 300.0,
+            fy: 300.0,
+            skew: 0.0,
+            cx: 1023.5,
+            cy: 767.5,
+            distortion: [
+                -0.2604477699393423,
+                0.0063590565545106155,
+                0.0008186111418017779,
+                -0.0008289765229612398,
+                0.007806807996978189,
+            ],
+            width: 2048,
+            height: 1536,
+        };
+        let a: f64 = 5.141713757090624;
+        let r = (cam.field_limit_r2().min(3.0) * 0.81).sqrt() * 0.9861626557659414;
+        let n = Vector2::new(a.cos(), a.sin()) * r;
+        let back = cam.undistort_normalized(cam.distort(n)).unwrap();
+        assert!((back - n).norm() * cam.fx < 1e-6, "{back} vs {n}");
     }
 
     #[test]
