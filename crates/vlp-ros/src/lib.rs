@@ -15,6 +15,7 @@ pub mod image;
 #[cfg(feature = "zenoh")]
 pub mod live;
 pub mod msg;
+pub mod param;
 pub mod results;
 pub mod tf;
 pub mod typehash;

@@ -24,6 +24,8 @@
 
 use ros2_client::NodeOptions;
 
+pub use crate::param::{Param, Settable};
+
 use crate::msg::{CompressedImage, Image, Message};
 use crate::typehash;
 
@@ -109,36 +111,9 @@ pub enum ServiceStyle {
     Cyclone,
 }
 
-/// A ROS 2 parameter's value.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Param {
-    /// `bool`.
-    Bool(bool),
-    /// `integer`.
-    Integer(i64),
-    /// `double`.
-    Double(f64),
-    /// `string`.
-    Text(String),
-    /// `double_array`.
-    DoubleArray(Vec<f64>),
-    /// `string_array`.
-    TextArray(Vec<String>),
-}
-
-/// A parameter that may be set while its node runs, with the check a new
-/// value must pass (its reason is the refusal's).
-#[derive(Debug, Clone, Copy)]
-pub struct Settable {
-    /// The parameter's name.
-    pub name: &'static str,
-    /// Whether a value is acceptable.
-    pub check: fn(&Param) -> Result<(), String>,
-}
-
 impl Param {
     /// The value as vlp's type, `None` for the types vlp does not use.
-    fn from_ros(value: &ros2_client::ParameterValue) -> Option<Self> {
+    pub(crate) fn from_ros(value: &ros2_client::ParameterValue) -> Option<Self> {
         use ros2_client::ParameterValue as V;
         Some(match value {
             V::Boolean(b) => Self::Bool(*b),
@@ -151,7 +126,7 @@ impl Param {
         })
     }
 
-    fn to_ros(&self) -> ros2_client::ParameterValue {
+    pub(crate) fn to_ros(&self) -> ros2_client::ParameterValue {
         use ros2_client::ParameterValue as V;
         match self {
             Self::Bool(b) => V::Boolean(*b),
