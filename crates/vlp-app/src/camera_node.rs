@@ -4,7 +4,12 @@
 //! node asks for the next slot, reads or renders that frame, waits until
 //! its time and publishes it stamped at the start plus that time; a frame
 //! that cannot be read is skipped and the schedule goes on. No clock is
-//! read here: times are seconds from the node's start.
+//! read here: times are seconds from the node's start. [`Frames`] are
+//! what it publishes: files, a scenario rendered live, or a V4L2 camera.
+
+use std::path::{Path, PathBuf};
+
+use crate::node_settings::CameraSettings;
 
 /// One frame to publish: its index among the frames, and its time from
 /// the node's start, seconds (later passes go on from the last).
@@ -90,6 +95,127 @@ impl Schedule {
     }
 }
 
+/// Why the camera node's frames cannot be had.
+#[derive(Debug, thiserror::Error)]
+pub enum FramesError {
+    /// A scenario that is neither built in nor a file.
+    #[error("scenario {name}: neither a built-in scenario (`vlp simulate --list`) nor a file")]
+    NoScenario {
+        /// The name given.
+        name: String,
+    },
+    /// A scenario or camera file that is not what its format says.
+    #[error(transparent)]
+    Format(#[from] vlp_core::FormatError),
+    /// The scenario's renderer refused a frame or its settings.
+    #[error(transparent)]
+    Render(#[from] vlp_sim::SimError),
+    /// An image file that cannot be read.
+    #[error(transparent)]
+    Image(#[from] vlp_io::ImageError),
+    /// The camera.
+    #[error(transparent)]
+    Device(#[from] crate::device::DeviceError),
+    /// The frames' files.
+    #[error(transparent)]
+    Files(#[from] crate::AppError),
+    /// A frame past the last (a schedule of other frames).
+    #[error("no frame {index}")]
+    NoSuchFrame {
+        /// The index asked for.
+        index: usize,
+    },
+    /// A live camera's frames come as it gives them, not by index.
+    #[error("a live camera's frames are read as they come, not by index")]
+    NotIndexed,
+}
+
+/// Where the camera node's frames come from.
+pub enum Frames {
+    /// Image files, in order.
+    Files(Vec<PathBuf>),
+    /// A V4L2 camera: endless, paced and stamped by the camera.
+    Live(crate::device::Camera),
+    /// A scenario rendered frame by frame.
+    Simulated {
+        /// The scenario's renderer (its buffers reused frame after frame).
+        renderer: Box<vlp_sim::Renderer>,
+        /// The frames to render.
+        frames: Vec<vlp_sim::FrameSpec>,
+        /// An 8-bit sensor: frames saturate to 8 bits.
+        eight_bit: bool,
+        /// Rendered into frame after frame.
+        image: vlp_core::Gray16,
+    },
+}
+
+impl Frames {
+    /// The frames of the node's settings, and the camera published on
+    /// camera_info: the settings' camera file, else a scenario's own camera.
+    pub fn open(settings: &CameraSettings) -> Result<(Self, Option<vlp_core::CameraInfo>), FramesError> {
+        let mut camera = match &settings.camera {
+            Some(path) => Some(vlp_core::CameraInfo::load(path)?),
+            None => None,
+        };
+        let frames = match (&settings.scenario, &settings.device) {
+            (Some(name), _) => {
+                let spec = match vlp_sim::builtin(name) {
+                    Some(spec) => spec,
+                    None if Path::new(name).exists() => vlp_sim::ScenarioSpec::load(name)?,
+                    None => return Err(FramesError::NoScenario { name: name.clone() }),
+                };
+                let scenario = spec.resolve()?;
+                if camera.is_none() {
+                    camera = Some(scenario.camera.clone());
+                }
+                Self::Simulated {
+                    renderer: Box::new(vlp_sim::Renderer::new(scenario.renderer.clone())?),
+                    eight_bit: scenario.spec.sensor.bit_depth == 8,
+                    frames: scenario.frames,
+                    image: vlp_core::Gray16::new(0, 0),
+                }
+            }
+            (None, Some(device)) => Self::Live(crate::device::Camera::open(device)?),
+            (None, None) => Self::Files(crate::source::all_image_files(&settings.frames)?),
+        };
+        Ok((frames, camera))
+    }
+
+    /// Frame `i` of files or a scenario (its time is the schedule's).
+    pub fn get(&mut self, i: usize) -> Result<vlp_core::Frame, FramesError> {
+        let missing = FramesError::NoSuchFrame { index: i };
+        match self {
+            Self::Live(_) => Err(FramesError::NotIndexed),
+            Self::Files(files) => Ok(vlp_io::read_frame(files.get(i).ok_or(missing)?)?),
+            Self::Simulated {
+                renderer,
+                frames,
+                eight_bit,
+                image,
+            } => {
+                renderer.render_into(frames.get(i).ok_or(missing)?, image)?;
+                Ok(if *eight_bit {
+                    vlp_core::Frame::Gray8(image.to_gray8_saturating())
+                } else {
+                    vlp_core::Frame::Gray16(image.clone())
+                })
+            }
+        }
+    }
+
+    /// When each frame is due.
+    pub fn schedule(&self, fps: f64, repeat: bool) -> Schedule {
+        match self {
+            Self::Live(_) => Schedule::files(0, fps, repeat),
+            Self::Files(f) => Schedule::files(f.len(), fps, repeat),
+            Self::Simulated { frames, .. } => {
+                let times: Vec<f64> = frames.iter().map(|f| f.t).collect();
+                Schedule::timed(&times, fps, repeat)
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,5 +259,39 @@ mod tests {
         assert_eq!(Schedule::files(0, 10.0, true).next_slot(), None);
         assert_eq!(Schedule::timed(&[], 10.0, true).next_slot(), None);
         assert!(Schedule::files(0, 10.0, false).is_empty());
+    }
+
+    #[test]
+    fn frames_of_a_scenario_by_its_own_times_and_their_errors() {
+        let settings = |scenario: Option<&str>, frames: Vec<PathBuf>| CameraSettings {
+            frames,
+            scenario: scenario.map(str::to_owned),
+            device: None,
+            fps: 15.0,
+            frame_id: "camera_optical".into(),
+            repeat: false,
+            wait: 0.0,
+            camera: None,
+            image_topic: "/camera/image_raw".into(),
+        };
+        let (mut frames, camera) = Frames::open(&settings(Some("paper-grid"), vec![])).unwrap();
+        assert!(camera.is_some(), "a scenario publishes its own camera");
+        let schedule = frames.schedule(15.0, false);
+        assert!(schedule.len() > 1);
+        let frame = frames.get(0).unwrap();
+        assert!(frame.width() > 0 && frame.height() > 0);
+        let past = frames.get(schedule.len()).unwrap_err().to_string();
+        assert_eq!(past, format!("no frame {}", schedule.len()));
+        let err = Frames::open(&settings(Some("no-such-scenario"), vec![]))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("scenario no-such-scenario: neither a built-in"), "{err}");
+        let dir = tempfile::tempdir().unwrap();
+        let err = Frames::open(&settings(None, vec![dir.path().to_path_buf()]))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("no image files"), "{err}");
     }
 }

@@ -4,11 +4,15 @@
 //! locator from its files ([`setup`]), a sequence located and filtered
 //! over time ([`sequence`]), and the ROS 2 locator node's logic as a state
 //! machine ([`locator_node`]): messages in, messages out, the middleware
-//! left to `vlp-ros`. Nothing here knows of a terminal or a middleware, so
-//! all of it is tested without either.
+//! left to `vlp-ros`. Nothing here knows of a terminal, and only `live`
+//! (feature `ros2`: the nodes run on a `vlp-ros` session) of a
+//! middleware, so the rest is tested without either.
 
 pub mod calibration;
 pub mod camera_node;
+pub mod device;
+#[cfg(feature = "ros2")]
+pub mod live;
 pub mod locator_node;
 pub mod node_settings;
 pub mod params;
@@ -75,4 +79,15 @@ pub enum AppError {
     /// Settings the pose filter refuses.
     #[error("filter settings")]
     Filter(#[source] vlp_filter::ConfigError),
+}
+
+/// An error with its causes, `a: b: c`.
+pub(crate) fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text = format!("{text}: {c}");
+        cause = c.source();
+    }
+    text
 }

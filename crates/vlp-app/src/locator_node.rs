@@ -209,17 +209,6 @@ pub struct LocatorNode {
     log: Vec<LogLine>,
 }
 
-/// An error with its causes, `a: b: c`.
-fn chain(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        text = format!("{text}: {c}");
-        cause = c.source();
-    }
-    text
-}
-
 /// How long a `map -> odom` correction waits for odometry of its time.
 const ODOMETRY_WAIT_S: f64 = 0.5;
 /// The path keeps a pose every this many seconds at most ...
@@ -397,7 +386,7 @@ impl LocatorNode {
         if self.last_t.is_some_and(|last| t_s < last) {
             if let Err(e) = self.sequence.restart() {
                 // The settings were accepted once: they cannot be refused now.
-                self.health.last = format!("cannot start over: {}", chain(&e));
+                self.health.last = format!("cannot start over: {}", crate::chain(&e));
                 self.log.push(self.health.last.clone());
                 return false;
             }

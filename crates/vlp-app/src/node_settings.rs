@@ -6,11 +6,13 @@
 //! [`CameraOptions`]); how they are parsed, and how the resolved settings
 //! are published as ROS parameters, is the binary's and the middleware's.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use vlp_io::camera::{CameraConfig, CameraConfigError};
+use vlp_ros::param::{Param, Settable};
 use vlp_ros::results::CameraMount;
 
+use crate::locator_node::{LiveParameter, Range};
 use crate::params::{NodeParameters, ParamError, three_finite};
 
 /// The locator node's name, and its entry in a parameter file.
@@ -443,6 +445,120 @@ impl CameraSettings {
                 .or(p.text("image_topic")?)
                 .unwrap_or_else(|| "/camera/image_raw".into()),
         })
+    }
+}
+
+/// A path as a parameter shows it: absolute, so that `ros2 param get`
+/// means the same file wherever it is asked from.
+fn absolute_text(p: &Path) -> String {
+    std::path::absolute(p)
+        .unwrap_or_else(|_| p.to_path_buf())
+        .display()
+        .to_string()
+}
+
+impl LocatorSettings {
+    /// The settings as the node's ROS 2 parameters.
+    pub fn ros_parameters(&self) -> Vec<(String, Param)> {
+        let path = |p: &PathBuf| Param::Text(absolute_text(p));
+        let mut out = vec![
+            ("map".to_owned(), path(&self.map)),
+            ("camera".to_owned(), path(&self.camera)),
+            ("image_topic".to_owned(), Param::Text(self.image_topic.clone())),
+            ("map_frame".to_owned(), Param::Text(self.map_frame.clone())),
+            ("robot_frame".to_owned(), Param::Text(self.robot_frame.clone())),
+            (
+                "transform_tolerance".to_owned(),
+                Param::Double(self.transform_tolerance),
+            ),
+            ("accel_sigma".to_owned(), Param::Double(self.accel_sigma)),
+            ("max_bridge".to_owned(), Param::Double(self.max_bridge)),
+            ("hazard_radius".to_owned(), Param::Double(self.hazard_radius)),
+            (
+                "camera_in_base".to_owned(),
+                Param::DoubleArray(self.mount.camera_in_base.to_vec()),
+            ),
+            ("camera_yaw_in_base".to_owned(), Param::Double(self.mount.yaw_in_base)),
+        ];
+        if let Some(h) = self.height {
+            out.push(("height".to_owned(), Param::Double(h)));
+        }
+        if let Some(m) = &self.model {
+            out.push(("model".to_owned(), path(m)));
+        }
+        if let Some(f) = &self.odom_frame {
+            out.push(("odom_frame".to_owned(), Param::Text(f.clone())));
+        }
+        out
+    }
+}
+
+/// The locator's parameters that `ros2 param set` may change while it
+/// runs ([`LiveParameter`]; the others need a restart: they shape the
+/// nodes and the models), each with the middleware's check of its range.
+pub const LOCATOR_SETTABLE: [Settable; 4] = [
+    settable(LiveParameter::AccelSigma),
+    settable(LiveParameter::MaxBridge),
+    settable(LiveParameter::HazardRadius),
+    settable(LiveParameter::TransformTolerance),
+];
+
+const fn settable(p: LiveParameter) -> Settable {
+    Settable {
+        name: p.name(),
+        check: match p.range() {
+            Range::Positive => |v| double(v).and_then(|v| Range::Positive.check(v).map_err(|e| e.to_string())),
+            Range::NotNegative => |v| double(v).and_then(|v| Range::NotNegative.check(v).map_err(|e| e.to_string())),
+        },
+    }
+}
+
+/// A double parameter's value (the middleware's validator takes a reason
+/// as text).
+fn double(p: &Param) -> Result<f64, String> {
+    match p {
+        Param::Double(v) => Ok(*v),
+        _ => Err("must be a double (write 2.0, not 2)".into()),
+    }
+}
+
+impl CameraSettings {
+    /// The settings as the camera node's ROS 2 parameters.
+    pub fn ros_parameters(&self) -> Vec<(String, Param)> {
+        let mut out = vec![
+            ("fps".to_owned(), Param::Double(self.fps)),
+            ("frame_id".to_owned(), Param::Text(self.frame_id.clone())),
+            ("loop".to_owned(), Param::Bool(self.repeat)),
+            ("wait".to_owned(), Param::Double(self.wait)),
+            ("image_topic".to_owned(), Param::Text(self.image_topic.clone())),
+        ];
+        if let Some(s) = &self.scenario {
+            out.push(("scenario".to_owned(), Param::Text(s.clone())));
+        }
+        if !self.frames.is_empty() {
+            out.push((
+                "frames".to_owned(),
+                Param::TextArray(self.frames.iter().map(|p| absolute_text(p)).collect()),
+            ));
+        }
+        if let Some(c) = &self.camera {
+            out.push(("camera".to_owned(), Param::Text(absolute_text(c))));
+        }
+        if let Some(d) = &self.device {
+            out.push(("device".to_owned(), Param::Text(d.device.display().to_string())));
+            for (key, v) in [("image_width", d.width), ("image_height", d.height)] {
+                if let Some(v) = v {
+                    out.push((key.to_owned(), Param::Integer(i64::from(v))));
+                }
+            }
+            if let Some(us) = d.exposure_us {
+                out.push(("exposure_us".to_owned(), Param::Double(us)));
+            }
+            if let Some(f) = &d.pixel_format {
+                out.push(("pixel_format".to_owned(), Param::Text(f.clone())));
+            }
+        }
+        out
     }
 }
 

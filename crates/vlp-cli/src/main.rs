@@ -4,8 +4,8 @@
 //! to stderr.
 
 mod calibrate;
-mod camera;
 mod demo;
+mod device;
 mod eval;
 mod inputs;
 mod lamps;

@@ -7,25 +7,14 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
-use vlp_app::camera_node::Schedule;
-use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output, Range};
+use anyhow::{Result, bail};
+use vlp_app::live;
 use vlp_app::node_settings::{
     CAMERA_NODE, CAMERA_PARAMETERS, CameraOptions, CameraSettings, LOCATOR_NODE, LOCATOR_PARAMETERS, LocatorOptions,
     LocatorSettings,
 };
 use vlp_app::params::NodeParameters;
-use vlp_app::sequence::Sequence;
-use vlp_pipeline::{LocatorConfig, TrackingConfig};
-use vlp_ros::live::{
-    Connection, DdsOptions, ImageSubscription, Middleware, Param, PoseServer, RosContext, RosPublisher,
-    RosSubscription, ServiceStyle, Settable,
-};
-use vlp_ros::msg::CameraInfo;
-use vlp_ros::msg::{
-    DiagnosticArray, Header, Image, MarkerArray, Path, PoseWithCovarianceStamped, StringMsg, TfMessage, Time,
-};
-use vlp_ros::results::{RosFrames, camera_info_message, topics};
+use vlp_ros::live::{Connection, DdsOptions, Middleware, ServiceStyle};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -118,12 +107,18 @@ impl Net {
         })
     }
 
-    fn deadline(&self) -> Result<Option<Instant>> {
-        match self.duration {
-            Some(s) if s.is_finite() && s > 0.0 => Ok(Some(Instant::now() + Duration::from_secs_f64(s))),
+    /// Where the nodes run, and until when.
+    fn run(&self) -> Result<live::Run<'_>> {
+        let deadline = match self.duration {
+            Some(s) if s.is_finite() && s > 0.0 => Some(Instant::now() + Duration::from_secs_f64(s)),
             Some(s) => bail!("--duration {s}: must be a positive number of seconds"),
-            None => Ok(None),
-        }
+            None => None,
+        };
+        Ok(live::Run {
+            namespace: &self.namespace,
+            deadline,
+            domain_id: self.domain_id,
+        })
     }
 }
 
@@ -178,34 +173,6 @@ pub struct LocatorArgs {
     hazard_radius: Option<f64>,
 }
 
-/// The locator's parameters that `ros2 param set` may change while it
-/// runs ([`LiveParameter`]; the others need a restart: they shape the
-/// nodes and the models), each with the middleware's check of its range.
-const LOCATOR_SETTABLE: [Settable; 4] = [
-    settable(LiveParameter::AccelSigma),
-    settable(LiveParameter::MaxBridge),
-    settable(LiveParameter::HazardRadius),
-    settable(LiveParameter::TransformTolerance),
-];
-
-const fn settable(p: LiveParameter) -> Settable {
-    Settable {
-        name: p.name(),
-        check: match p.range() {
-            Range::Positive => |v| double(v).and_then(|v| Range::Positive.check(v).map_err(|e| e.to_string())),
-            Range::NotNegative => |v| double(v).and_then(|v| Range::NotNegative.check(v).map_err(|e| e.to_string())),
-        },
-    }
-}
-
-/// A double parameter's value.
-fn double(p: &Param) -> std::result::Result<f64, String> {
-    match p {
-        Param::Double(v) => Ok(*v),
-        _ => Err("must be a double (write 2.0, not 2)".into()),
-    }
-}
-
 impl LocatorArgs {
     /// The command line's settings, as given.
     fn options(&self) -> LocatorOptions {
@@ -241,44 +208,6 @@ impl LocatorArgs {
     }
 }
 
-/// The locator's settings as the node's ROS 2 parameters.
-fn locator_parameters(s: &LocatorSettings) -> Vec<(String, Param)> {
-    let path = |p: &PathBuf| {
-        Param::Text(
-            std::path::absolute(p)
-                .unwrap_or_else(|_| p.clone())
-                .display()
-                .to_string(),
-        )
-    };
-    let mut out = vec![
-        ("map".to_owned(), path(&s.map)),
-        ("camera".to_owned(), path(&s.camera)),
-        ("image_topic".to_owned(), Param::Text(s.image_topic.clone())),
-        ("map_frame".to_owned(), Param::Text(s.map_frame.clone())),
-        ("robot_frame".to_owned(), Param::Text(s.robot_frame.clone())),
-        ("transform_tolerance".to_owned(), Param::Double(s.transform_tolerance)),
-        ("accel_sigma".to_owned(), Param::Double(s.accel_sigma)),
-        ("max_bridge".to_owned(), Param::Double(s.max_bridge)),
-        ("hazard_radius".to_owned(), Param::Double(s.hazard_radius)),
-        (
-            "camera_in_base".to_owned(),
-            Param::DoubleArray(s.mount.camera_in_base.to_vec()),
-        ),
-        ("camera_yaw_in_base".to_owned(), Param::Double(s.mount.yaw_in_base)),
-    ];
-    if let Some(h) = s.height {
-        out.push(("height".to_owned(), Param::Double(h)));
-    }
-    if let Some(m) = &s.model {
-        out.push(("model".to_owned(), path(m)));
-    }
-    if let Some(f) = &s.odom_frame {
-        out.push(("odom_frame".to_owned(), Param::Text(f.clone())));
-    }
-    out
-}
-
 /// Where the camera node's frames come from, and how they are paced.
 #[derive(clap::Args)]
 pub struct CameraSource {
@@ -301,7 +230,7 @@ pub struct CameraSource {
     #[arg(long, value_name = "S")]
     wait: Option<f64>,
     #[command(flatten)]
-    camera: crate::camera::DeviceArgs,
+    camera: crate::device::DeviceArgs,
 }
 
 #[derive(clap::Args)]
@@ -363,50 +292,6 @@ impl CameraSource {
     }
 }
 
-/// The camera node's settings as its ROS 2 parameters.
-fn camera_parameters(s: &CameraSettings) -> Vec<(String, Param)> {
-    let path = |p: &PathBuf| {
-        std::path::absolute(p)
-            .unwrap_or_else(|_| p.clone())
-            .display()
-            .to_string()
-    };
-    let mut out = vec![
-        ("fps".to_owned(), Param::Double(s.fps)),
-        ("frame_id".to_owned(), Param::Text(s.frame_id.clone())),
-        ("loop".to_owned(), Param::Bool(s.repeat)),
-        ("wait".to_owned(), Param::Double(s.wait)),
-        ("image_topic".to_owned(), Param::Text(s.image_topic.clone())),
-    ];
-    if let Some(s) = &s.scenario {
-        out.push(("scenario".to_owned(), Param::Text(s.clone())));
-    }
-    if !s.frames.is_empty() {
-        out.push((
-            "frames".to_owned(),
-            Param::TextArray(s.frames.iter().map(path).collect()),
-        ));
-    }
-    if let Some(c) = &s.camera {
-        out.push(("camera".to_owned(), Param::Text(path(c))));
-    }
-    if let Some(d) = &s.device {
-        out.push(("device".to_owned(), Param::Text(d.device.display().to_string())));
-        for (key, v) in [("image_width", d.width), ("image_height", d.height)] {
-            if let Some(v) = v {
-                out.push((key.to_owned(), Param::Integer(i64::from(v))));
-            }
-        }
-        if let Some(us) = d.exposure_us {
-            out.push(("exposure_us".to_owned(), Param::Double(us)));
-        }
-        if let Some(f) = &d.pixel_format {
-            out.push(("pixel_format".to_owned(), Param::Text(f.clone())));
-        }
-    }
-    out
-}
-
 #[derive(clap::Args)]
 pub struct RunArgs {
     #[command(flatten)]
@@ -417,7 +302,11 @@ pub struct RunArgs {
 
 pub fn run(command: &Command) -> Result<()> {
     match command {
-        Command::Locator(args) => locator(args),
+        Command::Locator(args) => {
+            let settings = args.settings()?;
+            let ctx = args.net.connection()?.open()?;
+            live::run_locator(&ctx, args.net.run()?, &settings, &|| false, &log_locator)?;
+        }
         Command::Camera(args) => {
             let settings = args.source.settings(
                 args.params_file.as_deref(),
@@ -426,334 +315,33 @@ pub fn run(command: &Command) -> Result<()> {
                 args.image_topic.clone(),
             )?;
             let ctx = args.net.connection()?.open()?;
-            camera_on(&ctx, &args.net, &settings)
+            live::run_camera(&ctx, args.net.run()?, &settings, &log_camera)?;
         }
-        Command::Run(args) => together(args),
-    }
-}
-
-fn wall_time() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs_f64())
-        .unwrap_or(0.0)
-}
-
-/// Where the camera node's frames come from.
-enum Frames {
-    Files(Vec<PathBuf>),
-    /// A V4L2 camera: endless, paced and stamped by the camera.
-    Live(crate::camera::Camera),
-    Simulated {
-        renderer: Box<vlp_sim::Renderer>,
-        frames: Vec<vlp_sim::FrameSpec>,
-        eight_bit: bool,
-        // Rendered into frame after frame (the renderer's own buffers are
-        // reused too).
-        image: vlp_core::Gray16,
-    },
-}
-
-impl Frames {
-    /// Frame `i` (its time is the schedule's).
-    fn get(&mut self, i: usize) -> Result<vlp_core::Frame> {
-        match self {
-            Self::Live(_) => bail!("a live camera's frames are read with `next`"),
-            Self::Files(files) => Ok(vlp_io::read_frame(files.get(i).context("no such frame")?)?),
-            Self::Simulated {
-                renderer,
-                frames,
-                eight_bit,
-                image,
-            } => {
-                renderer.render_into(frames.get(i).context("no such frame")?, image)?;
-                Ok(if *eight_bit {
-                    vlp_core::Frame::Gray8(image.to_gray8_saturating())
-                } else {
-                    vlp_core::Frame::Gray16(image.clone())
-                })
-            }
+        Command::Run(args) => {
+            let net = &args.locator.net;
+            let locator = args.locator.settings()?;
+            // One parameter file for both nodes, as a launch file gives it;
+            // the camera publishes where the locator listens, with its
+            // camera file.
+            let camera = args.source.settings(
+                args.locator.params_file.as_deref(),
+                &net.namespace,
+                Some(locator.camera.clone()),
+                Some(locator.image_topic.clone()),
+            )?;
+            let ctx = net.connection()?.open()?;
+            live::run_both(&ctx, net.run()?, &locator, &camera, &log_locator, &log_camera)?;
         }
     }
-
-    /// When each frame is due.
-    fn schedule(&self, fps: f64, repeat: bool) -> Schedule {
-        match self {
-            Self::Live(_) => Schedule::files(0, fps, repeat),
-            Self::Files(f) => Schedule::files(f.len(), fps, repeat),
-            Self::Simulated { frames, .. } => {
-                let times: Vec<f64> = frames.iter().map(|f| f.t).collect();
-                Schedule::timed(&times, fps, repeat)
-            }
-        }
-    }
-}
-
-/// The camera node on `ctx` until its frames are done (or `--duration`).
-fn camera_on(ctx: &RosContext, net: &Net, args: &CameraSettings) -> Result<()> {
-    let image_topic = args.image_topic.as_str();
-    let mut camera_file = match &args.camera {
-        Some(path) => Some(vlp_core::CameraInfo::load(path)?),
-        None => None,
-    };
-    let mut source = match (&args.scenario, &args.device) {
-        (Some(name), _) => {
-            let spec = match vlp_sim::builtin(name) {
-                Some(spec) => spec,
-                None if std::path::Path::new(name).exists() => vlp_sim::ScenarioSpec::load(name)?,
-                None => bail!("--scenario {name}: neither a built-in scenario (vlp simulate --list) nor a file"),
-            };
-            let scenario = spec.resolve()?;
-            if camera_file.is_none() {
-                camera_file = Some(scenario.camera.clone());
-            }
-            Frames::Simulated {
-                renderer: Box::new(vlp_sim::Renderer::new(scenario.renderer.clone())?),
-                eight_bit: scenario.spec.sensor.bit_depth == 8,
-                frames: scenario.frames,
-                image: vlp_core::Gray16::new(0, 0),
-            }
-        }
-        (None, Some(device)) => Frames::Live(crate::camera::open(device)?),
-        (None, None) => Frames::Files(vlp_app::source::all_image_files(&args.frames)?),
-    };
-    let node = ctx.node_with_parameters(&net.namespace, CAMERA_NODE, &camera_parameters(args), &[])?;
-    let publisher = RosPublisher::<Image>::new(&node, image_topic)?;
-    let info_topic = vlp_ros::results::camera_info_topic(image_topic);
-    let info_pub = match &camera_file {
-        Some(_) => Some(RosPublisher::<CameraInfo>::new(&node, &info_topic)?),
-        None => None,
-    };
-    let deadline = net.deadline()?;
-    let wait_until = Instant::now() + Duration::from_secs_f64(args.wait.max(0.0));
-    while node.subscribers(image_topic) == 0 && Instant::now() < wait_until {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let start = Instant::now();
-    let t0 = wall_time();
-    let publish = |frame: &vlp_core::Frame, stamp_s: f64| -> Result<()> {
-        let header = Header {
-            stamp: Time::from_secs(stamp_s),
-            frame_id: args.frame_id.clone(),
-        };
-        if let (Some(info_pub), Some(cam)) = (&info_pub, &camera_file) {
-            warn(info_pub.publish(&camera_info_message(cam, header.clone())));
-        }
-        publisher.publish(&vlp_ros::image_from_frame(frame, header))?;
-        node.spin_parameters();
-        Ok(())
-    };
-    let mut sent = 0u64;
-    if let Frames::Live(camera) = &mut source {
-        eprintln!("vlp ros camera: publishing {} on {image_topic}", camera.description());
-        while deadline.is_none_or(|d| Instant::now() < d) {
-            match camera.next()? {
-                Ok((frame, stamp_s)) => {
-                    publish(&frame, stamp_s)?;
-                    sent += 1;
-                }
-                // A damaged frame is skipped; the stream goes on.
-                Err(why) => eprintln!("vlp ros camera: {why}"),
-            }
-        }
-    } else {
-        let mut schedule = source.schedule(args.fps, args.repeat);
-        eprintln!(
-            "vlp ros camera: publishing {} frame(s) on {image_topic}, stamps from {t0:.6} s",
-            schedule.len(),
-        );
-        while let Some(slot) = schedule.next_slot() {
-            if deadline.is_some_and(|d| Instant::now() >= d) {
-                break;
-            }
-            let frame = match source.get(slot.index) {
-                Ok(frame) => frame,
-                Err(e) => {
-                    // One unreadable frame is skipped, the stream goes on.
-                    eprintln!("vlp ros camera: frame {}: {e:#}", slot.index);
-                    continue;
-                }
-            };
-            let due = start + Duration::from_secs_f64(slot.at_s.max(0.0));
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
-            }
-            publish(&frame, t0 + slot.at_s)?;
-            sent += 1;
-        }
-    }
-    eprintln!(
-        "vlp ros camera: {sent} frame(s) published on {image_topic} in {:.1} s",
-        start.elapsed().as_secs_f64()
-    );
     Ok(())
 }
 
-/// A message that could not be sent is reported; the node goes on.
-fn warn(sent: Result<(), vlp_ros::live::LiveError>) {
-    if let Err(e) = sent {
-        eprintln!("vlp ros locator: {e}");
-    }
+fn log_locator(message: &str) {
+    eprintln!("vlp ros locator: {message}");
 }
 
-fn locator(cli: &LocatorArgs) -> Result<()> {
-    let args = cli.settings()?;
-    let ctx = cli.net.connection()?.open()?;
-    locator_on(&ctx, cli, &args, &|| false)
-}
-
-/// The camera node and the locator in one process, on one session: the
-/// images go from one to the other inside the process. The locator stops
-/// 2 s after the camera's last frame (or at `--duration`).
-fn together(args: &RunArgs) -> Result<()> {
-    let settings = args.locator.settings()?;
-    // One parameter file for both nodes, as a launch file gives it; the
-    // camera publishes where the locator listens, with its camera file.
-    let camera = args.source.settings(
-        args.locator.params_file.as_deref(),
-        &args.locator.net.namespace,
-        Some(settings.camera.clone()),
-        Some(settings.image_topic.clone()),
-    )?;
-    let ctx = args.locator.net.connection()?.open()?;
-    let done: std::sync::Mutex<Option<Instant>> = std::sync::Mutex::new(None);
-    std::thread::scope(|s| {
-        let camera = s.spawn(|| {
-            let r = camera_on(&ctx, &args.locator.net, &camera);
-            if let Ok(mut d) = done.lock() {
-                *d = Some(Instant::now());
-            }
-            r
-        });
-        let stop = || {
-            done.lock()
-                .map(|d| d.is_some_and(|at| at.elapsed() >= Duration::from_secs(2)))
-                .unwrap_or(true)
-        };
-        let located = locator_on(&ctx, &args.locator, &settings, &stop);
-        let camera = camera.join().map_err(|_| anyhow::anyhow!("the camera node panicked"))?;
-        located.and(camera)
-    })
-}
-
-/// The locator on `ctx` until `--duration`, or until `stop()`.
-fn locator_on(ctx: &RosContext, cli: &LocatorArgs, args: &LocatorSettings, stop: &dyn Fn() -> bool) -> Result<()> {
-    let (map, camera) = vlp_app::setup::map_and_camera(&args.map, &args.camera)?;
-    let mut cfg = LocatorConfig::new(&camera, &map);
-    cfg.height = args.height;
-    let locator = crate::inputs::locator(map.clone(), &camera, cfg, args.model.as_deref())?;
-    let live = LiveSettings {
-        accel_sigma_m_s2: args.accel_sigma,
-        max_bridge_s: args.max_bridge,
-        hazard_radius_m: args.hazard_radius,
-        transform_tolerance_s: args.transform_tolerance,
-    };
-    let sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), live.filter())?;
-    let config = NodeConfig {
-        frames: RosFrames {
-            map: args.map_frame.clone(),
-            robot: args.robot_frame.clone(),
-        },
-        image_topic: args.image_topic.clone(),
-        odom_frame: args.odom_frame.clone(),
-        mount: args.mount,
-    };
-    let mut logic = LocatorNode::new(sequence, map, config, live, Instant::now());
-
-    let node = ctx.node_with_parameters(
-        &cli.net.namespace,
-        LOCATOR_NODE,
-        &locator_parameters(args),
-        &LOCATOR_SETTABLE,
-    )?;
-    let images = ImageSubscription::new(&node, &args.image_topic)?;
-    let pose_pub = RosPublisher::<PoseWithCovarianceStamped>::new(&node, topics::POSE)?;
-    let tf_pub = RosPublisher::<TfMessage>::new(&node, topics::TF)?;
-    let path_pub = RosPublisher::<Path>::new(&node, topics::PATH)?;
-    let marker_pub = RosPublisher::<MarkerArray>::new(&node, topics::MARKERS)?;
-    let diag_pub = RosPublisher::<DiagnosticArray>::new(&node, topics::DIAGNOSTICS)?;
-    let hazard_pub = RosPublisher::<StringMsg>::new(&node, topics::HAZARDS)?;
-    // REP 105 beside odometry: the odometry's odom -> base from /tf in,
-    // the correction map -> odom out (the base keeps its one parent).
-    let odometry = match logic.wants_odometry() {
-        true => Some(RosSubscription::<TfMessage>::new(&node, topics::TF, 1024)?),
-        false => None,
-    };
-    let server = PoseServer::new(&node, "/vlp/get_pose")?;
-    let deadline = cli.net.deadline()?;
-    let publish = |outputs: Vec<Output>| {
-        for o in outputs {
-            warn(match &o {
-                Output::Pose(m) => pose_pub.publish(m),
-                Output::Tf(m) => tf_pub.publish(m),
-                Output::Path(m) => path_pub.publish(m),
-                Output::Markers(m) => marker_pub.publish(m),
-                Output::Hazard(m) => hazard_pub.publish(m),
-                Output::Diagnostics(m) => diag_pub.publish(m),
-            });
-        }
-    };
-    eprintln!(
-        "vlp ros locator: listening on {} (domain {})",
-        args.image_topic, cli.net.domain_id
-    );
-    loop {
-        if deadline.is_some_and(|d| Instant::now() >= d) || stop() {
-            break;
-        }
-        publish(logic.tick(Instant::now(), wall_time()));
-        node.spin_parameters();
-        for p in LiveParameter::ALL {
-            if let Some(Param::Double(v)) = node.parameter(p.name()) {
-                match logic.set_parameter(p, v) {
-                    Ok(Some(note)) => eprintln!("vlp ros locator: {note}"),
-                    Ok(None) => {}
-                    // The middleware's check refuses what the node would.
-                    Err(e) => eprintln!("vlp ros locator: {}: {e}", p.name()),
-                }
-            }
-        }
-        let (_, errors) = server.serve(|| logic.get_pose(Instant::now()));
-        for e in errors {
-            eprintln!("vlp ros locator: {e}");
-        }
-        if let Some(sub) = &odometry {
-            loop {
-                match sub.try_take() {
-                    Ok(Some(tf)) => publish(logic.odometry(&tf)),
-                    Ok(None) => break,
-                    Err(e) => eprintln!("vlp ros locator: {e}"),
-                }
-            }
-        }
-        // The newest image waiting: a locator that fell behind drops the
-        // older ones rather than answering late.
-        let mut newest = None;
-        loop {
-            match images.try_take() {
-                Ok(Some(m)) => newest = Some(m),
-                Ok(None) => break,
-                Err(e) => {
-                    eprintln!("vlp ros locator: {e}");
-                    break;
-                }
-            }
-        }
-        let Some(msg) = newest else {
-            std::thread::sleep(Duration::from_millis(2));
-            continue;
-        };
-        match msg.to_frame() {
-            Ok(frame) => publish(logic.image(Instant::now(), msg.stamp_s(), frame, msg.frame_id())),
-            Err(e) => logic.unreadable_image(Instant::now(), msg.stamp_s(), &e.to_string()),
-        }
-        for note in logic.take_log() {
-            eprintln!("vlp ros locator: {note}");
-        }
-    }
-    let (received, published) = logic.counts();
-    eprintln!("vlp ros locator: {received} image(s) received, {published} pose(s) published");
-    Ok(())
+fn log_camera(message: &str) {
+    eprintln!("vlp ros camera: {message}");
 }
 
 #[cfg(test)]
@@ -761,6 +349,7 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
     use clap::Parser;
+    use vlp_ros::param::Param;
 
     #[derive(Parser)]
     struct Cli {
@@ -914,7 +503,7 @@ mod tests {
             (s.fps, s.scenario.as_deref(), s.frames.len()),
             (30.0, Some("corridor"), 0)
         );
-        assert!(camera_parameters(&s).iter().any(|(k, _)| k == "scenario"));
+        assert!(s.ros_parameters().iter().any(|(k, _)| k == "scenario"));
         // The locator's settings are not the camera's in its own entry, and
         // a name neither node knows is an error even under the wildcard.
         let own = "vlp_camera:\n  ros__parameters:\n    frames: a.png\n    max_bridge: 1\n";
@@ -954,7 +543,7 @@ mod tests {
         );
         assert_eq!((d.width, d.height, d.fps), (Some(1280), Some(960), None));
         assert_eq!((d.exposure_us, d.pixel_format.as_deref()), (Some(100.0), Some("GREY")));
-        let p = camera_parameters(&s);
+        let p = s.ros_parameters();
         assert!(p.contains(&("image_width".to_owned(), Param::Integer(1280))), "{p:?}");
         assert!(
             p.contains(&("device".to_owned(), Param::Text("/dev/video3".into()))),
@@ -1000,7 +589,7 @@ mod tests {
         let file = "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    odom_frame: odom\n";
         let s = settings(file, &[]).unwrap();
         assert_eq!((s.odom_frame.as_deref(), s.transform_tolerance), (Some("odom"), 0.1));
-        assert!(locator_parameters(&s).iter().any(|(k, _)| k == "odom_frame"));
+        assert!(s.ros_parameters().iter().any(|(k, _)| k == "odom_frame"));
         let s = settings(file, &["--transform-tolerance", "0.5"]).unwrap();
         assert_eq!(s.transform_tolerance, 0.5);
         // Not a frame the tree already has, and no time going back.

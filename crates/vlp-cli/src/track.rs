@@ -41,7 +41,7 @@ pub struct Args {
     #[arg(long, value_name = "NAME", requires = "bag")]
     topic: Option<String>,
     #[command(flatten)]
-    camera: crate::camera::DeviceArgs,
+    camera: crate::device::DeviceArgs,
     /// With --device: stop after this many frames (default: run until stopped).
     #[arg(long, value_name = "N")]
     max_frames: Option<u64>,
@@ -99,7 +99,7 @@ struct Job {
 /// (stamped by the host's clock; a camera that fails is put in `failed`).
 fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<dyn Iterator<Item = (Job, Load)>>> {
     if let Some(live) = args.camera.live(args.fps)? {
-        let mut camera: crate::camera::Camera = crate::camera::open(&live)?;
+        let mut camera = vlp_app::device::Camera::open(&live)?;
         eprintln!("vlp track: reading {}", camera.description());
         let (device, max, failed) = (live.device.display().to_string(), args.max_frames, failed.clone());
         let mut index = 0u64;
@@ -109,13 +109,13 @@ fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<
             }
             let name = format!("{device}#{index}");
             index += 1;
-            match camera.next() {
+            match camera.next_frame() {
                 Ok(Ok((frame, t))) => Some((Job { name, t: Some(t) }, Load::Frame(frame))),
                 // One lost frame: its line says why, the stream goes on.
-                Ok(Err(why)) => Some((Job { name, t: None }, Load::Bad(why))),
+                Ok(Err(why)) => Some((Job { name, t: None }, Load::Bad(why.to_string()))),
                 // The camera is gone: the stream ends, and the run fails.
                 Err(e) => {
-                    *failed.borrow_mut() = Some(e);
+                    *failed.borrow_mut() = Some(e.into());
                     None
                 }
             }

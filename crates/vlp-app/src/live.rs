@@ -1,0 +1,309 @@
+//! The two nodes on a live ROS 2 graph (feature `ros2`): the camera node
+//! publishing its [`Frames`], the locator node driving its
+//! [`LocatorNode`] state machine, and both in one process on one session.
+//! The middleware is `vlp-ros`'s; what to log goes to the caller's `log`,
+//! one message at a time, without the node's name.
+
+use std::time::{Duration, Instant};
+
+use vlp_pipeline::{LocatorConfig, TrackingConfig};
+use vlp_ros::live::{ImageSubscription, LiveError, Param, PoseServer, RosContext, RosPublisher, RosSubscription};
+use vlp_ros::msg::{
+    CameraInfo, DiagnosticArray, Header, Image, MarkerArray, Path, PoseWithCovarianceStamped, StringMsg, TfMessage,
+    Time,
+};
+use vlp_ros::results::{RosFrames, camera_info_message, camera_info_topic, topics};
+
+use crate::camera_node::{Frames, FramesError};
+use crate::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output};
+use crate::node_settings::{CAMERA_NODE, CameraSettings, LOCATOR_NODE, LOCATOR_SETTABLE, LocatorSettings};
+use crate::sequence::Sequence;
+
+/// Why a node could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// The middleware: a node, publisher or subscription not made, or a
+    /// message not sent.
+    #[error(transparent)]
+    Live(#[from] LiveError),
+    /// The camera node's frames or camera file.
+    #[error(transparent)]
+    Frames(#[from] FramesError),
+    /// The locator's map, camera or model.
+    #[error(transparent)]
+    Setup(#[from] crate::AppError),
+    /// The camera node's thread panicked (in one process with the locator).
+    #[error("the camera node panicked")]
+    Panicked,
+}
+
+/// Where and how long a node runs.
+#[derive(Clone, Copy)]
+pub struct Run<'a> {
+    /// The nodes' namespace.
+    pub namespace: &'a str,
+    /// Stop at this instant (`None`: when done, or never).
+    pub deadline: Option<Instant>,
+    /// The ROS domain id (for the log).
+    pub domain_id: u16,
+}
+
+impl Run<'_> {
+    fn over(&self) -> bool {
+        self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+}
+
+fn wall_time() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+/// The camera node on `ctx` until its frames are done (or the deadline):
+/// it waits up to `settings.wait` for a subscriber, then publishes each
+/// frame at its time, stamped from the wall clock at the start, with
+/// camera_info beside it. A frame that cannot be read is logged and
+/// skipped.
+pub fn run_camera(
+    ctx: &RosContext,
+    run: Run<'_>,
+    settings: &CameraSettings,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<(), NodeError> {
+    let image_topic = settings.image_topic.as_str();
+    let (mut source, camera_file) = Frames::open(settings)?;
+    let node = ctx.node_with_parameters(run.namespace, CAMERA_NODE, &settings.ros_parameters(), &[])?;
+    let publisher = RosPublisher::<Image>::new(&node, image_topic)?;
+    let info_pub = match &camera_file {
+        Some(_) => Some(RosPublisher::<CameraInfo>::new(&node, &camera_info_topic(image_topic))?),
+        None => None,
+    };
+    let wait_until = Instant::now() + Duration::from_secs_f64(settings.wait.max(0.0));
+    while node.subscribers(image_topic) == 0 && Instant::now() < wait_until {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let start = Instant::now();
+    let t0 = wall_time();
+    let publish = |frame: &vlp_core::Frame, stamp_s: f64| -> Result<(), NodeError> {
+        let header = Header {
+            stamp: Time::from_secs(stamp_s),
+            frame_id: settings.frame_id.clone(),
+        };
+        if let (Some(info_pub), Some(cam)) = (&info_pub, &camera_file)
+            && let Err(e) = info_pub.publish(&camera_info_message(cam, header.clone()))
+        {
+            log(&e.to_string());
+        }
+        publisher.publish(&vlp_ros::image_from_frame(frame, header))?;
+        node.spin_parameters();
+        Ok(())
+    };
+    let mut sent = 0u64;
+    if let Frames::Live(camera) = &mut source {
+        log(&format!("publishing {} on {image_topic}", camera.description()));
+        while !run.over() {
+            match camera.next_frame().map_err(FramesError::from)? {
+                Ok((frame, stamp_s)) => {
+                    publish(&frame, stamp_s)?;
+                    sent += 1;
+                }
+                // A damaged frame is skipped; the stream goes on.
+                Err(why) => log(&why.to_string()),
+            }
+        }
+    } else {
+        let mut schedule = source.schedule(settings.fps, settings.repeat);
+        log(&format!(
+            "publishing {} frame(s) on {image_topic}, stamps from {t0:.6} s",
+            schedule.len()
+        ));
+        while let Some(slot) = schedule.next_slot() {
+            if run.over() {
+                break;
+            }
+            let frame = match source.get(slot.index) {
+                Ok(frame) => frame,
+                Err(e) => {
+                    // One unreadable frame is skipped, the stream goes on.
+                    log(&format!("frame {}: {}", slot.index, crate::chain(&e)));
+                    continue;
+                }
+            };
+            let due = start + Duration::from_secs_f64(slot.at_s.max(0.0));
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            publish(&frame, t0 + slot.at_s)?;
+            sent += 1;
+        }
+    }
+    log(&format!(
+        "{sent} frame(s) published on {image_topic} in {:.1} s",
+        start.elapsed().as_secs_f64()
+    ));
+    Ok(())
+}
+
+/// The locator node on `ctx` until the deadline, or until `stop()`:
+/// images in, poses, /tf, the path, markers, hazards and diagnostics out,
+/// the location service answered, the settable parameters followed.
+pub fn run_locator(
+    ctx: &RosContext,
+    run: Run<'_>,
+    settings: &LocatorSettings,
+    stop: &dyn Fn() -> bool,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<(), NodeError> {
+    let (map, camera) = crate::setup::map_and_camera(&settings.map, &settings.camera)?;
+    let mut cfg = LocatorConfig::new(&camera, &map);
+    cfg.height = settings.height;
+    let locator = crate::setup::locator(map.clone(), &camera, cfg, settings.model.as_deref())?;
+    let live = LiveSettings {
+        accel_sigma_m_s2: settings.accel_sigma,
+        max_bridge_s: settings.max_bridge,
+        hazard_radius_m: settings.hazard_radius,
+        transform_tolerance_s: settings.transform_tolerance,
+    };
+    let sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), live.filter())?;
+    let config = NodeConfig {
+        frames: RosFrames {
+            map: settings.map_frame.clone(),
+            robot: settings.robot_frame.clone(),
+        },
+        image_topic: settings.image_topic.clone(),
+        odom_frame: settings.odom_frame.clone(),
+        mount: settings.mount,
+    };
+    let mut logic = LocatorNode::new(sequence, map, config, live, Instant::now());
+
+    let node = ctx.node_with_parameters(
+        run.namespace,
+        LOCATOR_NODE,
+        &settings.ros_parameters(),
+        &LOCATOR_SETTABLE,
+    )?;
+    let images = ImageSubscription::new(&node, &settings.image_topic)?;
+    let pose_pub = RosPublisher::<PoseWithCovarianceStamped>::new(&node, topics::POSE)?;
+    let tf_pub = RosPublisher::<TfMessage>::new(&node, topics::TF)?;
+    let path_pub = RosPublisher::<Path>::new(&node, topics::PATH)?;
+    let marker_pub = RosPublisher::<MarkerArray>::new(&node, topics::MARKERS)?;
+    let diag_pub = RosPublisher::<DiagnosticArray>::new(&node, topics::DIAGNOSTICS)?;
+    let hazard_pub = RosPublisher::<StringMsg>::new(&node, topics::HAZARDS)?;
+    // REP 105 beside odometry: the odometry's odom -> base from /tf in,
+    // the correction map -> odom out (the base keeps its one parent).
+    let odometry = match logic.wants_odometry() {
+        true => Some(RosSubscription::<TfMessage>::new(&node, topics::TF, 1024)?),
+        false => None,
+    };
+    let server = PoseServer::new(&node, "/vlp/get_pose")?;
+    // A message that could not be sent is reported; the node goes on.
+    let publish = |outputs: Vec<Output>| {
+        for o in outputs {
+            let sent = match &o {
+                Output::Pose(m) => pose_pub.publish(m),
+                Output::Tf(m) => tf_pub.publish(m),
+                Output::Path(m) => path_pub.publish(m),
+                Output::Markers(m) => marker_pub.publish(m),
+                Output::Hazard(m) => hazard_pub.publish(m),
+                Output::Diagnostics(m) => diag_pub.publish(m),
+            };
+            if let Err(e) = sent {
+                log(&e.to_string());
+            }
+        }
+    };
+    log(&format!(
+        "listening on {} (domain {})",
+        settings.image_topic, run.domain_id
+    ));
+    loop {
+        if run.over() || stop() {
+            break;
+        }
+        publish(logic.tick(Instant::now(), wall_time()));
+        node.spin_parameters();
+        for p in LiveParameter::ALL {
+            if let Some(Param::Double(v)) = node.parameter(p.name()) {
+                match logic.set_parameter(p, v) {
+                    Ok(Some(note)) => log(&note),
+                    Ok(None) => {}
+                    // The middleware's check refuses what the node would.
+                    Err(e) => log(&format!("{}: {e}", p.name())),
+                }
+            }
+        }
+        let (_, errors) = server.serve(|| logic.get_pose(Instant::now()));
+        for e in errors {
+            log(&e.to_string());
+        }
+        if let Some(sub) = &odometry {
+            loop {
+                match sub.try_take() {
+                    Ok(Some(tf)) => publish(logic.odometry(&tf)),
+                    Ok(None) => break,
+                    Err(e) => log(&e.to_string()),
+                }
+            }
+        }
+        // The newest image waiting: a locator that fell behind drops the
+        // older ones rather than answering late.
+        let mut newest = None;
+        loop {
+            match images.try_take() {
+                Ok(Some(m)) => newest = Some(m),
+                Ok(None) => break,
+                Err(e) => {
+                    log(&e.to_string());
+                    break;
+                }
+            }
+        }
+        let Some(msg) = newest else {
+            std::thread::sleep(Duration::from_millis(2));
+            continue;
+        };
+        match msg.to_frame() {
+            Ok(frame) => publish(logic.image(Instant::now(), msg.stamp_s(), frame, msg.frame_id())),
+            Err(e) => logic.unreadable_image(Instant::now(), msg.stamp_s(), &e.to_string()),
+        }
+        for note in logic.take_log() {
+            log(&note);
+        }
+    }
+    let (received, published) = logic.counts();
+    log(&format!("{received} image(s) received, {published} pose(s) published"));
+    Ok(())
+}
+
+/// The camera node and the locator in one process, on one session: the
+/// images go from one to the other inside the process. The locator stops
+/// 2 s after the camera's last frame (or at the deadline).
+pub fn run_both(
+    ctx: &RosContext,
+    run: Run<'_>,
+    locator: &LocatorSettings,
+    camera: &CameraSettings,
+    log_locator: &(dyn Fn(&str) + Sync),
+    log_camera: &(dyn Fn(&str) + Sync),
+) -> Result<(), NodeError> {
+    let done: std::sync::Mutex<Option<Instant>> = std::sync::Mutex::new(None);
+    std::thread::scope(|s| {
+        let camera = s.spawn(|| {
+            let r = run_camera(ctx, run, camera, log_camera);
+            if let Ok(mut d) = done.lock() {
+                *d = Some(Instant::now());
+            }
+            r
+        });
+        let stop = || {
+            done.lock()
+                .map(|d| d.is_some_and(|at| at.elapsed() >= Duration::from_secs(2)))
+                .unwrap_or(true)
+        };
+        let located = run_locator(ctx, run, locator, &stop, log_locator);
+        let camera = camera.join().map_err(|_| NodeError::Panicked)?;
+        located.and(camera)
+    })
+}
