@@ -7,9 +7,9 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use serde_json::json;
 use vlp_core::{CameraInfo, LampMap, MacAddress};
 use vlp_lamp::Timer;
+use vlp_registry::records::{CommandRecord, FindingRecord, SendRecord};
 use vlp_registry::{CheckConfig, PlanConfig, Severity, Viewing};
 
 #[derive(clap::Subcommand)]
@@ -260,15 +260,8 @@ fn send(args: &SendArgs) -> Result<()> {
     for e in outcomes.iter().filter_map(|o| o.disconnect_error.as_deref()) {
         eprintln!("vlp lamps send: {e}");
     }
-    let mut text = String::new();
-    for o in &outcomes {
-        let line = json!({
-            "id": o.id, "mac": MacAddress(o.mac).to_string(), "ok": o.error.is_none(),
-            "accepted": o.accepted.len(), "commands": o.commands, "error": o.error,
-        });
-        let _ = writeln!(text, "{line}");
-    }
-    crate::emit(&text)?;
+    let records: Vec<SendRecord> = outcomes.iter().map(SendRecord::from).collect();
+    crate::emit(&json_lines(&records)?)?;
     let failed: Vec<String> = outcomes
         .iter()
         .filter(|o| o.error.is_some())
@@ -358,19 +351,12 @@ fn check(args: &CheckArgs) -> Result<()> {
     };
     let findings = vlp_registry::check(&map, &cfg);
     let mut text = String::new();
-    for f in &findings {
-        let severity = match f.severity {
-            Severity::Error => "error",
-            Severity::Warning => "warning",
-        };
-        if args.json {
-            let _ = writeln!(
-                text,
-                "{}",
-                json!({"severity": severity, "kind": f.kind, "lamps": f.lamps, "message": f.message})
-            );
-        } else {
-            let _ = writeln!(text, "{severity} [{}]: {}", f.kind, f.message);
+    if args.json {
+        let records: Vec<FindingRecord> = findings.iter().map(FindingRecord::from).collect();
+        text = json_lines(&records)?;
+    } else {
+        for f in &findings {
+            let _ = writeln!(text, "{} [{}]: {}", f.severity.name(), f.kind, f.message);
         }
     }
     crate::emit(&text)?;
@@ -403,15 +389,7 @@ fn plan(args: &PlanArgs) -> Result<()> {
             if !(s.is_finite() && s > 0.0 && z.is_finite()) {
                 bail!("--spacing must be positive metres and --ceiling finite");
             }
-            (0..nx * ny)
-                .map(|k| {
-                    [
-                        args.origin[0] + (k % nx) as f64 * s,
-                        args.origin[1] + (k / nx) as f64 * s,
-                        z,
-                    ]
-                })
-                .collect()
+            vlp_registry::plan::grid_positions(nx, ny, s, z, args.origin)?
         }
         (None, None) => bail!("give --positions FILE or --grid NXxNY"),
     };
@@ -420,15 +398,7 @@ fn plan(args: &PlanArgs) -> Result<()> {
     cfg.first_id = args.first_id;
     let (map, report) = vlp_registry::plan(&positions, &cfg)?;
     let map = match args.first_mac {
-        Some(MacAddress(first)) => {
-            let base = first.iter().fold(0u64, |a, &b| (a << 8) | u64::from(b));
-            let mut lamps = map.lamps().to_vec();
-            for (i, l) in lamps.iter_mut().enumerate() {
-                let m = (base + i as u64).to_be_bytes();
-                l.mac = Some(MacAddress([m[2], m[3], m[4], m[5], m[6], m[7]]));
-            }
-            LampMap::new(lamps)?
-        }
+        Some(first) => vlp_registry::plan::with_consecutive_macs(&map, first)?,
         None => map,
     };
     map.save(&args.output)?;
@@ -457,26 +427,7 @@ fn config(args: &ConfigArgs) -> Result<()> {
     };
     let all = vlp_registry::commission(&map, &key, &args.timer, counter)
         .with_context(|| format!("{}: cannot commission", args.map.display()))?;
-    let mut text = String::new();
-    for lamp in &all {
-        let mac = MacAddress(lamp.mac).to_string();
-        for (c, what, frame) in &lamp.frames {
-            let mut line = json!({"id": lamp.id, "mac": mac, "counter": c, "command": what, "frame": vlp_registry::send::to_hex(frame)});
-            if let (true, Some(t)) = (*what == "set_tone", &lamp.timing) {
-                let r = t.registers();
-                line["timer"] = json!({
-                    "prescaler": r.prescaler, "top": r.top, "compare": r.compare,
-                    "frequency": t.frequency_hz(), "duty": t.duty(),
-                    "frequency_error": t.frequency_error_hz(), "duty_error": t.duty_error(),
-                });
-            }
-            if let (true, Some(rate)) = (*what == "set_code", lamp.chip_rate_hz) {
-                line["timer"] = json!({"chip_rate": rate});
-            }
-            let _ = writeln!(text, "{line}");
-        }
-    }
-    crate::emit(&text)?;
+    crate::emit(&json_lines(&CommandRecord::of_all(&all))?)?;
     let last = all.last().and_then(|l| l.frames.last()).map_or(counter, |f| f.0);
     eprintln!(
         "vlp lamps config: {} lamps, {} commands, counters {counter} to {last}: write each `frame` (hex) to the lamp's configuration characteristic, in order",
@@ -620,4 +571,14 @@ fn measure(args: &MeasureArgs) -> Result<()> {
     measured.save(&args.output)?;
     eprintln!("vlp lamps measure: wrote {}", args.output.display());
     Ok(())
+}
+
+/// Records as JSON lines.
+fn json_lines<T: serde::Serialize>(records: &[T]) -> Result<String> {
+    let mut text = String::new();
+    for r in records {
+        text.push_str(&serde_json::to_string(r)?);
+        text.push('\n');
+    }
+    Ok(text)
 }

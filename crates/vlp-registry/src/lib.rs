@@ -28,6 +28,7 @@ pub mod check;
 pub mod commission;
 pub mod files;
 pub mod plan;
+pub mod records;
 pub mod send;
 
 pub use check::{CheckConfig, Finding, Hazard, Severity, check};

@@ -83,6 +83,47 @@ pub enum PlanError {
     },
 }
 
+/// Lamp positions on a grid: `nx` by `ny` lamps `spacing_m` apart, from
+/// `origin` (x, y) at height `ceiling_m`, row by row along x.
+pub fn grid_positions(
+    nx: usize,
+    ny: usize,
+    spacing_m: f64,
+    ceiling_m: f64,
+    origin: [f64; 2],
+) -> Result<Vec<[f64; 3]>, PlanError> {
+    if nx == 0 || ny == 0 || nx.saturating_mul(ny) > 65_536 {
+        return Err(PlanError::Invalid(format!(
+            "a grid of {nx} x {ny} lamps: between 1 and 65536 lamps"
+        )));
+    }
+    if !(spacing_m.is_finite() && spacing_m > 0.0 && ceiling_m.is_finite()) {
+        return Err(PlanError::Invalid(
+            "the spacing must be positive metres and the ceiling finite".into(),
+        ));
+    }
+    Ok((0..nx * ny)
+        .map(|k| {
+            [
+                origin[0] + (k % nx) as f64 * spacing_m,
+                origin[1] + (k / nx) as f64 * spacing_m,
+                ceiling_m,
+            ]
+        })
+        .collect())
+}
+
+/// The map with consecutive MACs from `first`, in the order of its lamps.
+pub fn with_consecutive_macs(map: &LampMap, first: vlp_core::MacAddress) -> Result<LampMap, vlp_core::FormatError> {
+    let base = first.0.iter().fold(0u64, |a, &b| (a << 8) | u64::from(b));
+    let mut lamps = map.lamps().to_vec();
+    for (i, l) in lamps.iter_mut().enumerate() {
+        let m = (base + i as u64).to_be_bytes();
+        l.mac = Some(vlp_core::MacAddress([m[2], m[3], m[4], m[5], m[6], m[7]]));
+    }
+    LampMap::new(lamps)
+}
+
 /// What the plan achieved.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanReport {
@@ -247,4 +288,31 @@ fn candidates(v: &Viewing, rows: f64, cfg: &PlanConfig) -> Vec<(f64, f64)> {
         f += step;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn a_grid_row_by_row_and_macs_in_lamp_order() {
+        let p = grid_positions(3, 2, 1.5, 3.0, [1.0, -1.0]).unwrap();
+        assert_eq!(p.len(), 6);
+        assert_eq!(
+            (p[0], p[2], p[3]),
+            ([1.0, -1.0, 3.0], [4.0, -1.0, 3.0], [1.0, 0.5, 3.0])
+        );
+        assert!(grid_positions(0, 2, 1.5, 3.0, [0.0; 2]).is_err());
+        assert!(grid_positions(2, 2, -1.0, 3.0, [0.0; 2]).is_err());
+        let map = LampMap::new(vec![
+            Lamp::tone(1, [0.0, 0.0, 3.0], 0.1, 2000.0, 0.5),
+            Lamp::tone(2, [2.0, 0.0, 3.0], 0.1, 3000.0, 0.5),
+        ])
+        .unwrap();
+        let first = "C0:4A:00:00:00:FF".parse::<vlp_core::MacAddress>().unwrap();
+        let with = with_consecutive_macs(&map, first).unwrap();
+        let macs: Vec<String> = with.lamps().iter().map(|l| l.mac.unwrap().to_string()).collect();
+        assert_eq!(macs, ["C0:4A:00:00:00:FF", "C0:4A:00:00:01:00"]);
+    }
 }

@@ -76,12 +76,10 @@ pub fn read_commands(path: &Path) -> Result<Vec<CommandLine>, CommandsError> {
             line: i + 1,
             message,
         };
-        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| bad(format!("not JSON: {e}")))?;
-        let field = |k: &str| v.get(k).ok_or_else(|| bad(format!("no `{k}`")));
-        let text = |k: &str| field(k)?.as_str().ok_or_else(|| bad(format!("`{k}` is not a string")));
-        let number = |k: &str, what: &str| field(k)?.as_u64().ok_or_else(|| bad(format!("`{k}` is not {what}")));
-        let mac: MacAddress = text("mac")?.parse().map_err(|e: String| bad(format!("`mac`: {e}")))?;
-        let frame = from_hex(text("frame")?)
+        let r: crate::records::CommandRecord =
+            serde_json::from_str(line).map_err(|e| bad(format!("not a command: {e}")))?;
+        let mac: MacAddress = r.mac.parse().map_err(|e: String| bad(format!("`mac`: {e}")))?;
+        let frame = from_hex(&r.frame)
             .filter(|frame| frame.len() <= COMMAND_MAX)
             .ok_or_else(|| {
                 bad(format!(
@@ -90,10 +88,10 @@ pub fn read_commands(path: &Path) -> Result<Vec<CommandLine>, CommandsError> {
             })?;
         out.push(CommandLine {
             line: i + 1,
-            id: number("id", "an LED-ID")?,
+            id: r.id,
             mac: mac.0,
-            command: text("command")?.to_owned(),
-            counter: number("counter", "a number")?,
+            command: r.command,
+            counter: r.counter,
             frame,
         });
     }
@@ -411,6 +409,12 @@ mod tests {
         std::fs::write(&path, good.replace("00ff", "0g")).unwrap();
         let err = read_commands(&path).unwrap_err().to_string();
         assert!(err.contains("line 1") && err.contains("`frame`"), "{err}");
+        std::fs::write(&path, good.replace(r#""counter": 5, "#, "")).unwrap();
+        let err = read_commands(&path).unwrap_err().to_string();
+        assert!(err.contains("line 1") && err.contains("`counter`"), "{err}");
+        std::fs::write(&path, good.replace("5", "-5")).unwrap();
+        let err = read_commands(&path).unwrap_err().to_string();
+        assert!(err.contains("line 1") && err.contains("not a command"), "{err}");
         std::fs::write(&path, format!("{good}\n")).unwrap();
         assert_eq!(read_commands(&path).unwrap()[0].frame, vec![0, 255]);
     }
