@@ -10,6 +10,7 @@
 
 pub mod calibration;
 pub mod camera_node;
+pub mod demo;
 pub mod device;
 #[cfg(feature = "ros2")]
 pub mod live;
