@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use rayon::prelude::*;
+use vlp_app::calibration::{dispersion_report, joint_report, observe_files, rotation_report, rotation_sigma_px};
 use vlp_calib::{Centre, DispersionConfig, FrameLamps, JointConfig, Recording, RotationConfig, Station};
 use vlp_core::{CameraInfo, LampMap};
 use vlp_pipeline::{Locator, LocatorConfig};
@@ -114,27 +114,9 @@ fn parse_spot(s: &str) -> Result<([f64; 2], PathBuf), String> {
 /// them); an image that cannot be read or shows no lamp is left out, with
 /// its reason on stderr.
 fn observe(s: &Setup, paths: &[PathBuf]) -> Result<Vec<FrameLamps>> {
-    let images = vlp_app::source::all_image_files(paths)?;
-    let results: Vec<Result<FrameLamps, String>> = s.pool.install(|| {
-        images
-            .par_iter()
-            .map_init(
-                || s.locator.clone(),
-                |loc, path| {
-                    let image = path.to_string_lossy().into_owned();
-                    let frame = vlp_io::read_frame(path).map_err(|e| format!("{image}: {e}"))?;
-                    let seen = loc.observe(&frame).map_err(|e| format!("{image}: {e}"))?;
-                    Ok(vlp_app::calibration::frame_lamps(image, &seen))
-                },
-            )
-            .collect()
-    });
-    let mut frames = Vec::new();
-    for r in results {
-        match r {
-            Ok(f) => frames.push(f),
-            Err(e) => eprintln!("vlp calibrate: left out {e}"),
-        }
+    let (frames, left_out) = observe_files(&s.locator, paths, &s.pool)?;
+    for e in left_out {
+        eprintln!("vlp calibrate: left out {e}");
     }
     Ok(frames)
 }
@@ -197,36 +179,8 @@ fn run_rotation(a: &RotationArgs) -> Result<()> {
     let frames = observe(&s, &a.images)?;
     let cal = vlp_calib::rotation(&s.camera, &frames, RotationConfig::default())
         .with_context(|| format!("rotation calibration from {} frame(s)", frames.len()))?;
-    let sigma = cal.covariance_px2.symmetric_eigenvalues().max().max(0.0).sqrt();
-    let mut report = String::new();
-    let _ = writeln!(
-        report,
-        "vlp calibrate rotation: {} frame(s), {} lamp circle(s)",
-        frames.len(),
-        cal.circles.len()
-    );
-    for c in &cal.circles {
-        let _ = writeln!(
-            report,
-            "  lamp {}: {} points, radius {:.2} px, turned {:.0} deg, rms {:.3} px",
-            c.id, c.points, c.radius_px, c.turn_deg, c.rms_px
-        );
-    }
-    let _ = writeln!(
-        report,
-        "principal point: ({:.3}, {:.3}) px, moved by ({:+.3}, {:+.3}) px, +- {sigma:.3} px",
-        cal.camera.cx(),
-        cal.camera.cy(),
-        cal.shift_px.x,
-        cal.shift_px.y
-    );
-    let _ = writeln!(
-        report,
-        "it is the pixel that sees the turning axis (any mount tilt is folded into it; a camera off the axis moves it by f d / h)"
-    );
-    if !cal.outliers.is_empty() {
-        let _ = writeln!(report, "outliers left out: {:?}", cal.outliers);
-    }
+    let sigma = rotation_sigma_px(&cal);
+    let report = rotation_report(frames.len(), &cal);
     crate::emit(&report)?;
     write_camera(
         &a.common.output,
@@ -253,35 +207,7 @@ fn run_dispersion(a: &DispersionArgs) -> Result<()> {
     };
     let cal = vlp_calib::dispersion(&s.camera, &s.map, &frames, cfg)
         .with_context(|| format!("dispersion calibration from {} frame(s)", frames.len()))?;
-    let mut report = String::new();
-    let _ = writeln!(
-        report,
-        "vlp calibrate dispersion: {} frame(s) located at the known spot ({}, {})",
-        cal.frames_used, a.at[0], a.at[1]
-    );
-    for (image, why) in &cal.frames_refused {
-        let _ = writeln!(report, "  not located: {image}: {why}");
-    }
-    let _ = writeln!(
-        report,
-        "mean position error: {:.2} mm before, {:.2} mm after; dispersion circle radius after {:.2} mm",
-        cal.mean_error_before_m * 1e3,
-        cal.mean_error_after_m * 1e3,
-        cal.dispersion_radius_m * 1e3
-    );
-    let _ = writeln!(
-        report,
-        "principal point: ({:.3}, {:.3}) px, moved by ({:+.3}, {:+.3}) px, +- {:.3} px",
-        cal.camera.cx(),
-        cal.camera.cy(),
-        cal.shift_px.x,
-        cal.shift_px.y,
-        cal.sigma_px
-    );
-    let _ = writeln!(
-        report,
-        "it is the pixel that sees the vertical, with whatever else is wrong at this spot folded in"
-    );
+    let report = dispersion_report(&cal, a.at);
     crate::emit(&report)?;
     write_camera(
         &a.common.output,
@@ -341,49 +267,4 @@ fn run_joint(a: &JointArgs) -> Result<()> {
         eprintln!("vlp calibrate: wrote {}", path.display());
     }
     Ok(())
-}
-
-/// The joint method's estimates as a table.
-pub fn joint_report(cal: &vlp_calib::JointCalibration) -> String {
-    let mut r = String::new();
-    let _ = writeln!(
-        r,
-        "vlp calibrate joint: {} frame(s), {} lamp point(s), rms reprojection error {:.3} px",
-        cal.frames_used, cal.points_used, cal.rms_px
-    );
-    for (image, why) in &cal.frames_refused {
-        let _ = writeln!(r, "  not used: {image}: {why}");
-    }
-    for e in &cal.estimates {
-        if e.determined {
-            let _ = writeln!(r, "  {:<26} {:>14.6} +- {:.6} {}", e.name, e.value, e.sigma, e.unit);
-        } else {
-            let _ = writeln!(
-                r,
-                "  {:<26} {:>14.6} (not determined: kept) {}",
-                e.name, e.value, e.unit
-            );
-        }
-    }
-    for (id, d, sigma) in &cal.lamp_corrections {
-        let _ = writeln!(
-            r,
-            "  lamp {id} survey correction  ({:+.1}, {:+.1}) mm +- {:.1} mm",
-            d[0] * 1e3,
-            d[1] * 1e3,
-            sigma * 1e3
-        );
-    }
-    let _ = writeln!(
-        r,
-        "the pixel that sees the vertical moved by ({:+.3}, {:+.3}) px",
-        cal.vertical_shift_px.x, cal.vertical_shift_px.y
-    );
-    for n in &cal.notes {
-        let _ = writeln!(r, "note: {n}");
-    }
-    if !cal.outliers.is_empty() {
-        let _ = writeln!(r, "outliers left out: {:?}", cal.outliers);
-    }
-    r
 }
