@@ -25,6 +25,7 @@ use vlp_pipeline::{Locator, LocatorConfig};
 use vlp_sim::{Renderer, Scenario, ScenarioSpec, builtin};
 use vlp_vision::{DetectError, Detections};
 
+use crate::Progress;
 use crate::calibration::frame_lamps;
 
 /// The seed's figures (its §V-B, 432 measurements), centimetres: mean, p90, max.
@@ -73,26 +74,6 @@ pub enum DemoError {
         #[source]
         source: std::io::Error,
     },
-}
-
-/// Progress of the rendering and locating, frame by frame (a terminal's
-/// bar, or nothing).
-pub trait Progress: Sync {
-    /// A stage of `frames` frames begins.
-    fn begin(&self, what: &str, frames: usize);
-    /// One more frame of it is done (from any worker thread).
-    fn frame(&self);
-    /// The stage is over.
-    fn end(&self);
-}
-
-/// No progress shown.
-pub struct Quiet;
-
-impl Progress for Quiet {
-    fn begin(&self, _: &str, _: usize) {}
-    fn frame(&self) {}
-    fn end(&self) {}
 }
 
 /// The recordings and the grid to simulate.

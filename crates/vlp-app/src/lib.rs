@@ -19,10 +19,31 @@ pub mod node_settings;
 pub mod params;
 pub mod sequence;
 pub mod setup;
+pub mod simulate;
 pub mod source;
 pub mod stream;
 
 use std::path::PathBuf;
+
+/// Progress of a long stage, frame by frame (a terminal's bar, or
+/// nothing): rendering, locating.
+pub trait Progress: Sync {
+    /// A stage of `frames` frames begins.
+    fn begin(&self, what: &str, frames: usize);
+    /// One more frame of it is done (from any worker thread).
+    fn frame(&self);
+    /// The stage is over.
+    fn end(&self);
+}
+
+/// No progress shown.
+pub struct Quiet;
+
+impl Progress for Quiet {
+    fn begin(&self, _: &str, _: usize) {}
+    fn frame(&self) {}
+    fn end(&self) {}
+}
 
 /// Why an application step could not be made.
 #[derive(Debug, thiserror::Error)]

@@ -3,12 +3,10 @@
 //! corrected camera files are written to the output folder.
 
 use std::path::PathBuf;
-use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
-use vlp_app::demo::{Plan, Progress};
+use vlp_app::demo::Plan;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -28,39 +26,6 @@ pub struct Args {
     jobs: Option<usize>,
 }
 
-/// A terminal bar for each stage.
-struct Bar(Mutex<Option<ProgressBar>>);
-
-impl Progress for Bar {
-    fn begin(&self, what: &str, frames: usize) {
-        let b = ProgressBar::new(frames as u64).with_style(
-            ProgressStyle::with_template("{msg:28} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        b.set_message(what.to_owned());
-        if let Ok(mut bar) = self.0.lock() {
-            *bar = Some(b);
-        }
-    }
-
-    fn frame(&self) {
-        if let Ok(bar) = self.0.lock()
-            && let Some(b) = bar.as_ref()
-        {
-            b.inc(1);
-        }
-    }
-
-    fn end(&self) {
-        if let Ok(mut bar) = self.0.lock()
-            && let Some(b) = bar.take()
-        {
-            b.finish_and_clear();
-        }
-    }
-}
-
 pub fn run(args: &Args) -> Result<()> {
     let start = Instant::now();
     let pool = rayon::ThreadPoolBuilder::new()
@@ -69,7 +34,7 @@ pub fn run(args: &Args) -> Result<()> {
         .context("cannot start worker threads")?;
     let plan = Plan::new(args.seed, args.headings)?;
     eprintln!("vlp demo: {}", plan.summary(pool.current_num_threads()));
-    let outcome = plan.run(&pool, &Bar(Mutex::new(None)))?;
+    let outcome = plan.run(&pool, &crate::Bar::default())?;
     let out = &args.output;
     outcome.write(out)?;
     let mut t = outcome.table();

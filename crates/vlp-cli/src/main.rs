@@ -88,3 +88,38 @@ fn main() -> ExitCode {
         }
     }
 }
+
+/// A terminal bar for each long stage (`vlp demo`, `vlp simulate`).
+#[derive(Default)]
+struct Bar(std::sync::Mutex<Option<indicatif::ProgressBar>>);
+
+impl vlp_app::Progress for Bar {
+    fn begin(&self, what: &str, frames: usize) {
+        use indicatif::{ProgressBar, ProgressStyle};
+        let b = ProgressBar::new(frames as u64).with_style(
+            ProgressStyle::with_template("{msg:28} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        b.set_message(what.to_owned());
+        if let Ok(mut bar) = self.0.lock() {
+            *bar = Some(b);
+        }
+    }
+
+    fn frame(&self) {
+        if let Ok(bar) = self.0.lock()
+            && let Some(b) = bar.as_ref()
+        {
+            b.inc(1);
+        }
+    }
+
+    fn end(&self) {
+        if let Ok(mut bar) = self.0.lock()
+            && let Some(b) = bar.take()
+        {
+            b.finish_and_clear();
+        }
+    }
+}
