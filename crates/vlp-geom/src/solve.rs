@@ -278,8 +278,9 @@ impl PositionSolver for DoubleLed {
     }
 }
 
-/// The two observations farthest apart in the image.
-fn widest_pair(obs: &[LampObservation]) -> (usize, usize) {
+/// The two observations farthest apart in the image: the pair
+/// [`PairChoice::Widest`] takes.
+pub fn widest_pair(obs: &[LampObservation]) -> (usize, usize) {
     let mut best = (0, 1, -1.0);
     for i in 0..obs.len() {
         for j in i + 1..obs.len() {

@@ -119,20 +119,6 @@ fn ambiguous_pair(pose: &CameraPose, a: &vlp_geom::LampObservation, b: &vlp_geom
     other < pa.z.min(pb.z)
 }
 
-/// The pair the double-LED method takes: farthest apart in the image.
-fn widest(obs: &[vlp_geom::LampObservation]) -> (usize, usize) {
-    let mut best = (0, 1, -1.0);
-    for i in 0..obs.len() {
-        for j in i + 1..obs.len() {
-            let d = (obs[i].ray_in_camera - obs[j].ray_in_camera).norm_squared();
-            if d > best.2 {
-                best = (i, j, d);
-            }
-        }
-    }
-    (best.0, best.1)
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
@@ -146,7 +132,7 @@ proptest! {
         let obs = observations(&pose, &lamps);
         let mut config = SolverConfig::new(1100.0);
         config.mount = pose.mount;
-        let (i, j) = widest(&obs);
+        let (i, j) = vlp_geom::solve::widest_pair(&obs);
         for height in [None, Some(pose.position.z)] {
             config.height = height;
             let refusable = |a, b| height.is_none() && ambiguous_pair(&pose, &obs[a], &obs[b]);
