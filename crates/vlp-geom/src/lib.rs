@@ -14,6 +14,7 @@
 
 pub mod camera;
 pub mod circle;
+pub mod hull;
 pub mod lm;
 pub mod pose;
 pub mod solve;
