@@ -65,7 +65,11 @@ impl Detector {
     ) -> Result<Vec<LampRegion>, RejectReason> {
         let win = Window::new(img, bbox, self.cfg.block_px + 4);
         let levels = win.levels()?;
-        let (rows, lit_pixels) = win.lit_rows(levels.threshold);
+        let LitRows {
+            rows,
+            lit_pixels,
+            chips,
+        } = win.lit_rows(levels.threshold);
         let run_max = rows.iter().map(|r| r.b - r.a + 1).max().unwrap_or(0);
         let size = f64::from(run_max).max(rows.len() as f64 * 0.5);
         if size < self.cfg.min_diameter_px {
@@ -73,7 +77,10 @@ impl Detector {
         }
         let ref_level = rows.iter().map(|r| r.level).fold(f64::MIN, f64::max);
         let min_level = levels.background + 0.4 * (ref_level - levels.background);
-        let edges = win.edges(&rows, min_level, levels.background);
+        // An LED array's row ends are chips, whose peaks stand far above
+        // the row's mean: their edges are where they cross the threshold.
+        let crossing = chips.then_some(levels.threshold);
+        let edges = win.edges(&rows, min_level, levels.background, crossing);
         let mut ideal = self.undistorted(&edges.points);
         let candidate = Candidate {
             win,
@@ -83,6 +90,12 @@ impl Detector {
             hint,
         };
         let all = ideal.clone();
+        if chips {
+            // The outer chips bound an LED array; a row whose outer chips
+            // fall in a dark stripe ends inside them. The hull of the row
+            // ends keeps the bound.
+            ideal = vlp_geom::hull::convex_hull(&ideal);
+        }
         let circle = self.fit_outline(&mut ideal);
         if self.cfg.rectangles {
             // A panel's or a linear fixture's outline: taken where it fits
@@ -450,6 +463,16 @@ struct LitRow {
     level: f64,
 }
 
+/// A window's lit rows.
+struct LitRows {
+    rows: Vec<LitRow>,
+    /// Pixels above the threshold.
+    lit_pixels: usize,
+    /// Most lit rows are broken into separate chips (an LED array), the
+    /// gaps between them bridged.
+    chips: bool,
+}
+
 /// The edge points of a window's lit rows.
 struct Edges {
     points: Vec<Vector2<f64>>,
@@ -573,7 +596,7 @@ impl<'a, T: Sample> Window<'a, T> {
     /// The lit rows: in each row the longest run above `threshold` (gaps
     /// of 2 bridged; an LED array's gaps between chips too, [`chip_gap`]),
     /// at least 6 pixels long; and how many pixels are above it.
-    fn lit_rows(&self, threshold: f32) -> (Vec<LitRow>, usize) {
+    fn lit_rows(&self, threshold: f32) -> LitRows {
         // A lit run's first and last column.
         type Span = (u32, u32);
         let mut runs: Vec<(u32, u32, u32)> = Vec::new();
@@ -642,12 +665,16 @@ impl<'a, T: Sample> Window<'a, T> {
                 });
             }
         }
-        (rows, lit_pixels)
+        LitRows {
+            rows,
+            lit_pixels,
+            chips: bridge > 2,
+        }
     }
 
     /// The left and right edge of each lit row at `min_level` or above, by
     /// the area of the edge's profile against the level just outside it.
-    fn edges(&self, rows: &[LitRow], min_level: f64, background: f64) -> Edges {
+    fn edges(&self, rows: &[LitRow], min_level: f64, background: f64, crossing: Option<f32>) -> Edges {
         let (x0, y0, x1, y1, w, h) = (self.x0, self.y0, self.x1, self.y1, self.w, self.h);
         let mut clipped = x0 == 0 || y0 == 0 || x1 == w - 1 || y1 == h - 1;
         // A lit row that runs into the border, or lit rows at its top or
@@ -663,6 +690,31 @@ impl<'a, T: Sample> Window<'a, T> {
                 let span = r.level - local;
                 range.map(|x| (f64::from(self.at(x, r.y)) - local) / span).sum::<f64>()
             };
+            if let Some(t) = crossing {
+                // Where the outer chips cross the threshold, between the
+                // last pixel below it and the first above.
+                let (t, at) = (f64::from(t), |x: u32| f64::from(self.at(x, r.y)));
+                let frac = |below: f64, above: f64| ((t - below) / (above - below)).clamp(0.0, 1.0);
+                if r.a >= 1 {
+                    points.push(Vector2::new(
+                        f64::from(r.a - 1) + frac(at(r.a - 1), at(r.a)),
+                        f64::from(r.y),
+                    ));
+                } else {
+                    clipped = true;
+                    runs_out = true;
+                }
+                if r.b + 1 < self.w {
+                    points.push(Vector2::new(
+                        f64::from(r.b + 1) - frac(at(r.b + 1), at(r.b)),
+                        f64::from(r.y),
+                    ));
+                } else {
+                    clipped = true;
+                    runs_out = true;
+                }
+                continue;
+            }
             if r.a >= 3 {
                 let local = if r.a >= 6 {
                     outside(r.a - 6, r.a - 4).min(r.level - 1.0)
