@@ -99,10 +99,10 @@ fn led_arrays_are_one_lamp_each_and_every_placed_lamp_is_where_it_says() {
     );
     assert!(located * 100 >= frames * 95, "{located} / {frames} located");
     assert!(arrays_seen >= 30, "{arrays_seen} arrays in view");
-    // Five arrays in six are named today (two in three while the outline
+    // Nine arrays in ten are named today (two in three while the outline
     // came from each row's ends; none before the chips were bridged); the
     // rest are refused, never misnamed.
-    assert!(arrays_named * 100 >= arrays_seen * 78, "{arrays_named} / {arrays_seen}");
+    assert!(arrays_named * 100 >= arrays_seen * 85, "{arrays_named} / {arrays_seen}");
     assert!(
         poses_within_3_sigma * 100 >= located * 97,
         "{poses_within_3_sigma} / {located}"

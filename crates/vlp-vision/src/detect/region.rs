@@ -9,7 +9,7 @@ use super::pair::two_circles;
 use super::{Detector, Fitted, LampRegion, Outline, RejectReason, Sample};
 use crate::circle::{CircleFit, fit_robust};
 use crate::otsu::otsu;
-use crate::rectangle::fit_rectangle;
+use crate::rectangle::{RectangleFit, fit_rectangle};
 use crate::stripes::{RowProfile, StripeConfig, StripeError, StripeHint, fit_stripes, fit_stripes_near};
 
 impl Detector {
@@ -89,13 +89,20 @@ impl Detector {
             edges,
             hint,
         };
-        let all = ideal.clone();
+        // The outer chips bound an LED array; a row whose outer chips fall
+        // in a dark stripe ends inside them. The hull of the row ends keeps
+        // the bound: its corners for a circle (the chips' envelope of a
+        // disk is a polygon whose flat sides would pull a circle), the row
+        // ends along it for a rectangle.
+        let all = if chips {
+            on_hull(&ideal, CHIP_HULL_PX)
+        } else {
+            ideal.clone()
+        };
         if chips {
-            // The outer chips bound an LED array; a row whose outer chips
-            // fall in a dark stripe ends inside them. The hull of the row
-            // ends keeps the bound.
             ideal = vlp_geom::hull::convex_hull(&ideal);
         }
+        let corners = chips.then(|| ideal.clone());
         let circle = self.fit_outline(&mut ideal);
         if self.cfg.rectangles {
             // A panel's or a linear fixture's outline: taken where it fits
@@ -109,8 +116,17 @@ impl Detector {
             // misfit then widens the centre's uncertainty (`region`).
             let rect = fit_rectangle(&mut pts, lo, hi, self.cfg.max_dark_run_rows, 0.3)
                 .filter(|r| r.rms <= 0.5 + 0.15 * r.half[1] && r.inliers * 10 >= all.len() * 8);
+            // An LED array's hull corners decide between the two (a disk's
+            // chips make a polygon that a rectangle fits along its sides
+            // as well as a circle does; a rectangle's make its corners).
+            let better = |r: &RectangleFit, c: &CircleFit| match &corners {
+                Some(k) => {
+                    rms_of(k, |p| rectangle_distance(r, p)) < rms_of(k, |p| ((p - c.centre).norm() - c.radius).abs())
+                }
+                None => r.rms < c.rms,
+            };
             if let Some(r) = rect
-                && circle.as_ref().map_or(true, |(c, _)| r.rms < c.rms)
+                && circle.as_ref().map_or(true, |(c, _)| better(&r, c))
             {
                 return Ok(vec![self.region(&candidate, Fitted::Rectangle(r), hi - lo)?]);
             }
@@ -748,6 +764,51 @@ impl<'a, T: Sample> Window<'a, T> {
     }
 }
 
+/// How far inside the hull of an LED array's row ends a row end may lie
+/// and still be taken for the outline, pixels: the chips' corners along a
+/// side that the rows cross obliquely.
+const CHIP_HULL_PX: f64 = 1.5;
+
+/// The root mean square of `distance` over `points`.
+fn rms_of(points: &[Vector2<f64>], distance: impl Fn(&Vector2<f64>) -> f64) -> f64 {
+    let sum: f64 = points.iter().map(|p| distance(p).powi(2)).sum();
+    (sum / points.len().max(1) as f64).sqrt()
+}
+
+/// A point's distance from a rectangle's outline.
+fn rectangle_distance(r: &RectangleFit, p: &Vector2<f64>) -> f64 {
+    let (c, s) = (r.angle.cos(), r.angle.sin());
+    let d = p - r.centre;
+    let (x, y) = (
+        (c * d.x + s * d.y).abs() - r.half[0],
+        (-s * d.x + c * d.y).abs() - r.half[1],
+    );
+    if x <= 0.0 && y <= 0.0 {
+        -x.max(y)
+    } else {
+        x.max(0.0).hypot(y.max(0.0))
+    }
+}
+
+/// The points within `tol` of the boundary of their convex hull.
+fn on_hull(points: &[Vector2<f64>], tol: f64) -> Vec<Vector2<f64>> {
+    let hull = vlp_geom::hull::convex_hull(points);
+    if hull.len() < 3 {
+        return points.to_vec();
+    }
+    let to_edge = |p: &Vector2<f64>| {
+        (0..hull.len())
+            .map(|k| {
+                let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
+                let ab = b - a;
+                let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+                (p - (a + t * ab)).norm()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    points.iter().copied().filter(|p| to_edge(p) <= tol).collect()
+}
+
 /// The gap to bridge between lit runs of one row: 2 pixels (noise), or an
 /// LED array's gap between chips where most lit rows are broken into
 /// three or more runs (a flat lamp, a diffuser or a panel shows one run a
@@ -828,6 +889,41 @@ fn trimmed_mean(samples: &mut [u32], cut: usize) -> Option<f64> {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
+
+    #[test]
+    fn the_row_ends_along_the_hull_and_a_rectangle_s_distance() {
+        // A square's sides with points inside: only those on the sides stay.
+        let mut pts: Vec<Vector2<f64>> = (0..=10)
+            .flat_map(|i| {
+                let t = f64::from(i);
+                [
+                    Vector2::new(t, 0.0),
+                    Vector2::new(t, 10.0),
+                    Vector2::new(0.0, t),
+                    Vector2::new(10.0, t),
+                ]
+            })
+            .collect();
+        let sides = pts.len();
+        pts.extend([Vector2::new(5.0, 5.0), Vector2::new(2.0, 8.0), Vector2::new(9.0, 1.0)]);
+        let kept = on_hull(&pts, 0.5);
+        assert_eq!(kept.len(), sides);
+        assert!(!kept.contains(&Vector2::new(9.0, 1.0)));
+        let r = RectangleFit {
+            centre: Vector2::new(0.0, 0.0),
+            half: [4.0, 2.0],
+            angle: std::f64::consts::FRAC_PI_2,
+            centre_sigma: Vector2::zeros(),
+            rms: 0.0,
+            inliers: 0,
+        };
+        // Its length along v: (0, 4) on an end, (3, 0) 1 px out, (1, 0)
+        // 1 px in, (5, 7) past the corner (2, 4).
+        assert!(rectangle_distance(&r, &Vector2::new(0.0, 4.0)).abs() < 1e-12);
+        assert!((rectangle_distance(&r, &Vector2::new(3.0, 0.0)) - 1.0).abs() < 1e-12);
+        assert!((rectangle_distance(&r, &Vector2::new(1.0, 0.0)) - 1.0).abs() < 1e-12);
+        assert!((rectangle_distance(&r, &Vector2::new(5.0, 7.0)) - 18f64.sqrt()).abs() < 1e-12);
+    }
 
     proptest::proptest! {
         /// The trimmed mean, counted or selected, is the mean of the
