@@ -41,8 +41,14 @@ pub enum LoadError {
 impl Load {
     /// The frame, read and decoded, or why it could not be.
     pub fn frame(self) -> Result<Frame, LoadError> {
+        self.frame_with(&vlp_io::ReadLimits::default())
+    }
+
+    /// The frame of a file read within `limits` (the camera's size, a
+    /// file size cap), or why it could not be.
+    pub fn frame_with(self, limits: &vlp_io::ReadLimits) -> Result<Frame, LoadError> {
         match self {
-            Load::File(path) => Ok(vlp_io::read_frame(&path)?),
+            Load::File(path) => Ok(vlp_io::read_frame_with(&path, limits)?),
             Load::Message(m) => Ok(m.decode()?),
             Load::Frame(frame) => Ok(frame),
             Load::Bad(why) => Err(LoadError::Source(why)),

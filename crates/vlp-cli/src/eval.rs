@@ -112,6 +112,7 @@ pub fn run(args: &Args) -> Result<()> {
         let files = crate::inputs::MapCamera {
             map: map_path,
             camera: camera_path.clone(),
+            max_file_mib: 256,
         };
         let (map, camera) = files.load()?;
         let cfg = LocatorConfig::new(&camera, &map);

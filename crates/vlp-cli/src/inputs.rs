@@ -15,12 +15,26 @@ pub struct MapCamera {
     /// The camera (ROS camera_info YAML with line_time and exposure_time).
     #[arg(long)]
     pub camera: PathBuf,
+    /// The largest frame file read, MiB: a larger file (or a device, pipe or folder) is that frame's failure.
+    #[arg(long, value_name = "MIB", default_value_t = 256)]
+    pub max_file_mib: u64,
 }
 
 impl MapCamera {
     /// Reads both files and checks that the map's tones suit the camera.
     pub fn load(&self) -> Result<(LampMap, CameraInfo)> {
         Ok(vlp_app::setup::map_and_camera(&self.map, &self.camera)?)
+    }
+}
+
+impl MapCamera {
+    /// What a frame file may be: at most `--max-file-mib`, of the camera's
+    /// size (checked in its header, before its pixels are decoded).
+    pub fn read_limits(&self, camera: &CameraInfo) -> vlp_io::ReadLimits {
+        vlp_io::ReadLimits {
+            max_file_bytes: self.max_file_mib.saturating_mul(1 << 20),
+            ..vlp_io::ReadLimits::for_camera(camera.width, camera.height)
+        }
     }
 }
 

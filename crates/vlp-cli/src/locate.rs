@@ -79,6 +79,7 @@ pub fn run(args: &Args) -> Result<()> {
         MethodArg::LeastSquares => Method::LeastSquares,
         MethodArg::Pair => Method::Pair,
     };
+    let limits = args.files.read_limits(&camera);
     let locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
     let Format::Jsonl = args.format;
 
@@ -93,7 +94,7 @@ pub fn run(args: &Args) -> Result<()> {
         // worker never waits for the slowest frame in flight.
         4 * workers,
         || locator.clone(),
-        |locator, image: &String, src| locate_one(locator, image, src),
+        |locator, image: &String, src| locate_one(locator, image, src, &limits),
         |image, result| -> Result<()> {
             total += 1;
             let (line, error) = result.unwrap_or_else(|why| {
@@ -134,9 +135,9 @@ fn sources(args: &Args) -> Result<Box<dyn Iterator<Item = (String, Load)> + '_>>
 }
 
 /// The JSON line of one image, and its error (if any) for diagnostics.
-fn locate_one(locator: &mut Locator, image: &str, src: Load) -> (String, Option<String>) {
+fn locate_one(locator: &mut Locator, image: &str, src: Load, limits: &vlp_io::ReadLimits) -> (String, Option<String>) {
     let stamp = src.stamp_s();
-    let outcome = src.frame().map_err(|e| e.to_string()).and_then(|frame| {
+    let outcome = src.frame_with(limits).map_err(|e| e.to_string()).and_then(|frame| {
         let located = locator.locate(&frame).map_err(|e| e.to_string());
         // The next file this worker decodes fills this frame's buffer.
         vlp_io::recycle(frame);

@@ -147,6 +147,7 @@ pub fn run(args: &Args) -> Result<()> {
     let source = jobs(args, &failed)?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
+    let limits = args.files.read_limits(&camera);
     let mut results = match &args.mcap {
         Some(path) => Some(vlp_ros::ResultsBag::create(
             path,
@@ -190,7 +191,7 @@ pub fn run(args: &Args) -> Result<()> {
         // frames: independent, on the workers.
         |loc, _, load| -> Input {
             let t0 = Instant::now();
-            let frame = match load.frame() {
+            let frame = match load.frame_with(&limits) {
                 Ok(frame) => frame,
                 Err(why) => return Input::Unreadable(why.to_string()),
             };

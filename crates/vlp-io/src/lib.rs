@@ -35,6 +35,37 @@ pub enum ImageError {
         #[source]
         source: std::io::Error,
     },
+    /// Not a regular file (a folder, a device, a pipe): frames are files.
+    #[error("{file}: not a regular file but {kind}")]
+    NotAFile {
+        /// The path.
+        file: PathBuf,
+        /// What it is.
+        kind: &'static str,
+    },
+    /// A file larger than the limit (`ReadLimits::max_file_bytes`).
+    #[error("{file}: {size} bytes, more than the {limit} bytes a frame file may have")]
+    TooLarge {
+        /// The file.
+        file: PathBuf,
+        /// Its size, or at least the bytes read.
+        size: u64,
+        /// The limit.
+        limit: u64,
+    },
+    /// A header that claims another size than the camera's, or more pixels
+    /// than the limit: refused before any pixel is decoded.
+    #[error("{file}: the image is {width}x{height}, {why}")]
+    Size {
+        /// The file.
+        file: PathBuf,
+        /// The width its header claims.
+        width: u32,
+        /// The height its header claims.
+        height: u32,
+        /// What it should be.
+        why: String,
+    },
     /// The file is empty.
     #[error("{file}: the file is empty")]
     Empty {
@@ -59,21 +90,111 @@ pub enum ImageError {
     },
 }
 
+/// What a frame file may be and claim: files are read as what they say
+/// they are, within these bounds, before a pixel buffer is allocated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadLimits {
+    /// The largest file, bytes (default 256 MiB: a 16-bit, 64-megapixel
+    /// frame uncompressed, twice).
+    pub max_file_bytes: u64,
+    /// The frame's width and height when known (the camera's): a header
+    /// that claims another is refused.
+    pub expect_size: Option<(u32, u32)>,
+    /// The most pixels a header may claim (default 64 million).
+    pub max_pixels: u64,
+}
+
+impl Default for ReadLimits {
+    fn default() -> Self {
+        Self {
+            max_file_bytes: 256 << 20,
+            expect_size: None,
+            max_pixels: 64_000_000,
+        }
+    }
+}
+
+impl ReadLimits {
+    /// The default limits, and frames of the camera's `width` x `height`.
+    pub fn for_camera(width: u32, height: u32) -> Self {
+        Self {
+            expect_size: Some((width, height)),
+            ..Self::default()
+        }
+    }
+
+    fn check(&self, width: u32, height: u32, path: &Path) -> Result<(), ImageError> {
+        let refuse = |why: String| ImageError::Size {
+            file: path.into(),
+            width,
+            height,
+            why,
+        };
+        match self.expect_size {
+            Some((w, h)) if (w, h) != (width, height) => Err(refuse(format!("the camera's is {w}x{h}"))),
+            _ if u64::from(width) * u64::from(height) > self.max_pixels => Err(refuse(format!(
+                "more than the {} pixels a frame may have",
+                self.max_pixels
+            ))),
+            _ if width == 0 || height == 0 => Err(refuse("no pixels".into())),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Reads a frame file; 16-bit files stay 16-bit, colour becomes luminance.
+/// The default [`ReadLimits`].
 pub fn read_frame(path: &Path) -> Result<Frame, ImageError> {
+    read_frame_with(path, &ReadLimits::default())
+}
+
+/// Reads a frame file within `limits`: only a regular file, at most
+/// `max_file_bytes` of it, and a header that claims what the limits allow.
+pub fn read_frame_with(path: &Path, limits: &ReadLimits) -> Result<Frame, ImageError> {
+    let io_err = |e| ImageError::Io {
+        file: path.into(),
+        source: e,
+    };
+    // Looked at before it is opened: opening a pipe waits for a writer.
+    let meta = std::fs::metadata(path).map_err(io_err)?;
+    if !meta.is_file() {
+        let kind = if meta.is_dir() {
+            "a folder"
+        } else {
+            "a device, pipe or socket"
+        };
+        return Err(ImageError::NotAFile {
+            file: path.into(),
+            kind,
+        });
+    }
+    if meta.len() > limits.max_file_bytes {
+        return Err(ImageError::TooLarge {
+            file: path.into(),
+            size: meta.len(),
+            limit: limits.max_file_bytes,
+        });
+    }
     // The file's bytes in a buffer kept per thread: a sequence's files are
     // about the same size, so after the first they are read without an
     // allocation (and its page faults) each.
     FILE.with_borrow_mut(|bytes| {
-        let io_err = |e| ImageError::Io {
-            file: path.into(),
-            source: e,
-        };
-        let mut file = std::fs::File::open(path).map_err(io_err)?;
-        let size = file.metadata().map_or(0, |m| m.len());
-        let start = aligned_start(bytes, usize::try_from(size).unwrap_or(0));
-        file.read_to_end(bytes).map_err(io_err)?;
-        let frame = decode_frame(bytes.get(start..).unwrap_or_default(), path);
+        let file = std::fs::File::open(path).map_err(io_err)?;
+        let size = usize::try_from(meta.len()).unwrap_or(0);
+        let start = aligned_start(bytes, size);
+        // A file that grows while it is read stops at the limit too.
+        let read = file
+            .take(limits.max_file_bytes + 1)
+            .read_to_end(bytes)
+            .map_err(io_err)?;
+        if read as u64 > limits.max_file_bytes {
+            return Err(ImageError::TooLarge {
+                file: path.into(),
+                size: read as u64,
+                limit: limits.max_file_bytes,
+            });
+        }
+        let frame = decode_frame_with(bytes.get(start..).unwrap_or_default(), path, limits);
         // An unusually large file does not stay resident afterwards.
         if bytes.capacity() > KEPT_BUFFER_MAX {
             *bytes = Vec::new();
@@ -118,9 +239,34 @@ fn aligned_start(bytes: &mut Vec<u8>, size: usize) -> usize {
 }
 
 /// Decodes frame bytes; `path` names them in errors and hints the format.
+/// The default [`ReadLimits`].
 pub fn decode_frame(bytes: &[u8], path: &Path) -> Result<Frame, ImageError> {
+    decode_frame_with(bytes, path, &ReadLimits::default())
+}
+
+/// The width and height a PNG's header claims.
+fn png_size(bytes: &[u8]) -> Option<(u32, u32)> {
+    let be = |at: usize| Some(u32::from_be_bytes(bytes.get(at..at + 4)?.try_into().ok()?));
+    (bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.get(12..16) == Some(b"IHDR")).then_some(())?;
+    Some((be(16)?, be(20)?))
+}
+
+/// A JPEG ends with its end-of-image marker after its last scan; a file
+/// cut short does not, and decoders fill in the rest (the marker bytes
+/// cannot occur inside the scans' stuffed data).
+fn jpeg_is_whole(bytes: &[u8]) -> bool {
+    let last_scan = bytes.windows(2).rposition(|w| w == [0xFF, 0xDA]);
+    last_scan.is_some_and(|at| bytes[at..].windows(2).any(|w| w == [0xFF, 0xD9]))
+}
+
+/// Decodes frame bytes within `limits` (the size its header claims is
+/// checked before any pixel is decoded).
+pub fn decode_frame_with(bytes: &[u8], path: &Path, limits: &ReadLimits) -> Result<Frame, ImageError> {
     if bytes.is_empty() {
         return Err(ImageError::Empty { file: path.into() });
+    }
+    if let Some((w, h)) = png_size(bytes) {
+        limits.check(w, h, path)?;
     }
     // Grayscale PNG (cameras, the simulator): the fast path.
     if let Some(found) = png_gray::decode(bytes) {
@@ -133,12 +279,29 @@ pub fn decode_frame(bytes: &[u8], path: &Path) -> Result<Frame, ImageError> {
         file: path.into(),
         message: e.to_string(),
     };
-    let reader = ImageReader::new(Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| ImageError::Io {
+    let reader = || {
+        ImageReader::new(Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| ImageError::Io {
+                file: path.into(),
+                source: e,
+            })
+    };
+    let (w, h) = reader()?.into_dimensions().map_err(decode_err)?;
+    limits.check(w, h, path)?;
+    if reader()?.format() == Some(image::ImageFormat::Jpeg) && !jpeg_is_whole(bytes) {
+        return Err(ImageError::Decode {
             file: path.into(),
-            source: e,
-        })?;
+            message: "no end-of-image marker after the last scan (the file is truncated)".into(),
+        });
+    }
+    let mut reader = reader()?;
+    let mut bounds = image::Limits::default();
+    bounds.max_image_width = Some(w);
+    bounds.max_image_height = Some(h);
+    // The decoded image and a conversion of it, at 8 bytes a pixel at most.
+    bounds.max_alloc = Some(u64::from(w) * u64::from(h) * 16 + (16 << 20));
+    reader.limits(bounds);
     let img = reader.decode().map_err(decode_err)?;
     let (w, h) = (img.width(), img.height());
     let frame = match img {
@@ -195,6 +358,100 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ImageError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A PNG of the given header and a small zero image body.
+    fn png_claiming(width: u32, height: u32) -> Vec<u8> {
+        let chunk = |t: &[u8], d: &[u8]| {
+            let mut c = (d.len() as u32).to_be_bytes().to_vec();
+            c.extend_from_slice(t);
+            c.extend_from_slice(d);
+            c.extend_from_slice(&crc32fast::hash(&[t, d].concat()).to_be_bytes());
+            c
+        };
+        let mut ihdr = width.to_be_bytes().to_vec();
+        ihdr.extend_from_slice(&height.to_be_bytes());
+        ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
+        // The zlib stream of a few zero bytes (stored, uncompressed).
+        let idat = [
+            0x78, 0x01, 0x01, 0x04, 0x00, 0xfb, 0xff, 0, 0, 0, 0, 0x00, 0x00, 0x00, 0x01,
+        ];
+        [
+            b"\x89PNG\r\n\x1a\n".to_vec(),
+            chunk(b"IHDR", &ihdr),
+            chunk(b"IDAT", &idat),
+            chunk(b"IEND", &[]),
+        ]
+        .concat()
+    }
+
+    #[test]
+    fn only_regular_files_within_the_size_cap_are_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = read_frame(dir.path()).unwrap_err().to_string();
+        assert!(err.ends_with("not a regular file but a folder"), "{err}");
+        #[cfg(unix)]
+        for device in ["/dev/zero", "/dev/urandom"] {
+            // Refused at once: never read until memory runs out.
+            let err = read_frame(Path::new(device)).unwrap_err().to_string();
+            assert!(
+                err.ends_with("not a regular file but a device, pipe or socket"),
+                "{err}"
+            );
+        }
+        let p = dir.path().join("a.png");
+        let img = Gray8::from_vec(64, 48, vec![9; 64 * 48]).unwrap();
+        write_file(&p, &encode_png8(&img, &p).unwrap()).unwrap();
+        let tight = ReadLimits {
+            max_file_bytes: 10,
+            ..ReadLimits::default()
+        };
+        let err = read_frame_with(&p, &tight).unwrap_err().to_string();
+        assert!(err.contains("more than the 10 bytes a frame file may have"), "{err}");
+        assert!(read_frame_with(&p, &ReadLimits::for_camera(64, 48)).is_ok());
+    }
+
+    #[test]
+    fn a_header_is_held_to_the_camera_before_its_pixels_are_decoded() {
+        let p = Path::new("claims.png");
+        // Two billion pixels claimed in 80 bytes: refused by the header.
+        let huge = png_claiming(2_147_483_647, 1);
+        let err = decode_frame(&huge, p).unwrap_err().to_string();
+        assert!(err.contains("2147483647x1, more than the 64000000 pixels"), "{err}");
+        let square = png_claiming(30_000, 30_000);
+        let err = decode_frame_with(&square, p, &ReadLimits::for_camera(2048, 1536))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.ends_with("the image is 30000x30000, the camera's is 2048x1536"),
+            "{err}"
+        );
+        // The same check for the other decoders' formats (a JPEG here).
+        let img = image::GrayImage::from_pixel(64, 48, image::Luma([100]));
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)
+            .encode_image(&img)
+            .unwrap();
+        let err = decode_frame_with(&jpeg, Path::new("a.jpg"), &ReadLimits::for_camera(2048, 1536))
+            .unwrap_err()
+            .to_string();
+        assert!(err.ends_with("the image is 64x48, the camera's is 2048x1536"), "{err}");
+        assert!(decode_frame_with(&jpeg, Path::new("a.jpg"), &ReadLimits::for_camera(64, 48)).is_ok());
+    }
+
+    #[test]
+    fn a_jpeg_cut_short_is_refused() {
+        let img = image::GrayImage::from_fn(320, 240, |x, y| image::Luma([((x * 7 + y * 3) % 256) as u8]));
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95)
+            .encode_image(&img)
+            .unwrap();
+        assert!(decode_frame(&jpeg, Path::new("whole.jpg")).is_ok());
+        for keep in [0.22, 0.5, 0.9, 0.999] {
+            let cut = &jpeg[..(jpeg.len() as f64 * keep) as usize];
+            let err = decode_frame(cut, Path::new("cut.jpg")).unwrap_err().to_string();
+            assert!(err.contains("truncated"), "{keep}: {err}");
+        }
+    }
 
     #[test]
     fn png_round_trips_8_and_16_bit() {

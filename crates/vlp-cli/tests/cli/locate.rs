@@ -206,3 +206,107 @@ fn a_recognised_lamp_with_a_hazard_note_is_reported_with_its_distance() {
         assert!(lines(&plain).iter().all(|l| l.get("hazards").is_none()));
     }
 }
+
+/// A PNG whose header claims `width` x `height` pixels over a tiny body.
+fn png_claiming(width: u32, height: u32) -> Vec<u8> {
+    let chunk = |t: &[u8], d: &[u8]| {
+        let mut c = (d.len() as u32).to_be_bytes().to_vec();
+        c.extend_from_slice(t);
+        c.extend_from_slice(d);
+        c.extend_from_slice(&crc32fast::hash(&[t, d].concat()).to_be_bytes());
+        c
+    };
+    let mut ihdr = width.to_be_bytes().to_vec();
+    ihdr.extend_from_slice(&height.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
+    let idat = vec![
+        0x78, 0x01, 0x01, 0x04, 0x00, 0xfb, 0xff, 0, 0, 0, 0, 0x00, 0x00, 0x00, 0x01,
+    ];
+    [
+        b"\x89PNG\r\n\x1a\n".to_vec(),
+        chunk(b"IHDR", &ihdr),
+        chunk(b"IDAT", &idat),
+        chunk(b"IEND", &[]),
+    ]
+    .concat()
+}
+
+#[test]
+fn hostile_inputs_each_get_their_line_and_the_good_frames_are_located() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    simulate(dir);
+    let s = |p: &str| dir.join(p).to_str().unwrap().to_owned();
+    // Files that claim what they are not: a device that never ends, a pipe
+    // no one writes, a folder, headers of two billion and nine hundred
+    // million pixels, a JPEG cut to a fifth.
+    std::fs::write(dir.join("huge-header.png"), png_claiming(2_147_483_647, 1)).unwrap();
+    std::fs::write(dir.join("big-square.png"), png_claiming(30_000, 30_000)).unwrap();
+    let frame = vlp_io::read_frame(&dir.join("images/f0000.png")).unwrap();
+    let vlp_core::Frame::Gray8(gray) = frame else {
+        panic!("an 8-bit scenario")
+    };
+    let img = image::GrayImage::from_raw(gray.width(), gray.height(), gray.as_slice().to_vec()).unwrap();
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95)
+        .encode_image(&img)
+        .unwrap();
+    std::fs::write(dir.join("good.jpg"), &jpeg).unwrap();
+    std::fs::write(dir.join("cut.jpg"), &jpeg[..jpeg.len() / 5]).unwrap();
+    std::fs::create_dir(dir.join("folder.png")).unwrap();
+    let fifo = dir.join("pipe.png");
+    assert!(
+        std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let images = [
+        s("images/f0000.png"),
+        "/dev/zero".to_owned(),
+        s("pipe.png"),
+        s("folder.png"),
+        s("huge-header.png"),
+        s("big-square.png"),
+        s("cut.jpg"),
+        s("good.jpg"),
+        "/dev/urandom".to_owned(),
+        s("images/f0001.png"),
+    ];
+    let mut argv = vec!["locate", "--map", &*s("map.toml"), "--camera", &*s("camera.yaml")]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+    argv.extend(images.iter().cloned());
+    let argv: Vec<&str> = argv.iter().map(String::as_str).collect();
+    let out = vlp(&argv);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got = lines(&out);
+    assert_eq!(got.len(), images.len());
+    for (line, image) in got.iter().zip(&images) {
+        assert_eq!(line["image"].as_str().unwrap(), image, "input order");
+    }
+    for k in [0, 7, 9] {
+        assert_eq!(got[k]["ok"], true, "{}", got[k]);
+    }
+    for (k, needle) in [
+        (1, "not a regular file but a device"),
+        (2, "not a regular file but a device, pipe or socket"),
+        (3, "not a regular file but a folder"),
+        (4, "the image is 2147483647x1, the camera's is 2048x1536"),
+        (5, "the image is 30000x30000, the camera's is 2048x1536"),
+        (6, "the file is truncated"),
+        (8, "not a regular file"),
+    ] {
+        assert_eq!(got[k]["ok"], false, "{}", got[k]);
+        let err = got[k]["error"].as_str().unwrap();
+        assert!(err.contains(needle), "line {k}: {err}");
+    }
+    // The size cap is the user's to set.
+    let mut capped = argv[..5].to_vec();
+    capped.extend(["--max-file-mib", "0", images[0].as_str()]);
+    let line = &lines(&vlp(&capped))[0];
+    let err = line["error"].as_str().unwrap();
+    assert!(err.contains("bytes a frame file may have"), "{err}");
+}
