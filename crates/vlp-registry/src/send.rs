@@ -10,7 +10,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use vlp_core::MacAddress;
-use vlp_lamp::protocol::{COMMAND_MAX, Lamp, ProtocolError, REPLY_MAX, decode_reply, lamp_key};
+use vlp_lamp::protocol::{
+    COMMAND_MAX, Command, Lamp, ProtocolError, REPLY_MAX, decode_command, decode_reply, lamp_key,
+};
 use vlp_lamp::{Boot, Timer};
 
 /// One line of a commands file.
@@ -219,7 +221,8 @@ impl LampLink for SimulatedLamps {
 /// What sending did to one lamp.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LampOutcome {
-    /// The lamp's LED-ID.
+    /// The lamp's LED-ID as its signed commands set it (for a lamp whose
+    /// commands were refused before sending, the file's label).
     pub id: u64,
     /// Its MAC.
     pub mac: [u8; 6],
@@ -234,10 +237,79 @@ pub struct LampOutcome {
     pub disconnect_error: Option<String>,
 }
 
+/// The name `vlp lamps config` gives a command.
+fn command_name(c: &Command) -> &'static str {
+    match c {
+        Command::SetId(_) => "set_id",
+        Command::SetTone(_) => "set_tone",
+        Command::SetSteady => "set_steady",
+        Command::SetPosition(_) => "set_position",
+        Command::SetHazard(_) => "set_hazard",
+        Command::SetCode(_) => "set_code",
+        Command::ReadBack => "read_back",
+        Command::Commit => "commit",
+    }
+}
+
+/// Checks one lamp's commands as the lamp will, before any is sent: each
+/// frame opens with the lamp's key and names its MAC, says the counter and
+/// command its line says, the counters follow one another, and the
+/// sequence sets an LED-ID and ends in its one commit. Returns the LED-ID
+/// the signed frames set (the file's `id` is only a label).
+fn verify_sequence(key: &[u8; 32], mac: [u8; 6], mine: &[&CommandLine]) -> Result<u16, String> {
+    let mut id = None;
+    let mut last: Option<&CommandLine> = None;
+    for (k, c) in mine.iter().enumerate() {
+        let at = |why: String| format!("line {}, {}: {why}", c.line, c.command);
+        let (counter, cmd) = decode_command(key, mac, 0, &c.frame).map_err(|e| {
+            at(format!(
+                "the frame does not open with the installation's key for this lamp: {e}"
+            ))
+        })?;
+        if counter != c.counter || command_name(&cmd) != c.command {
+            return Err(at(format!(
+                "the signed frame is {} at counter {counter}, not what its line says",
+                command_name(&cmd)
+            )));
+        }
+        if let Some(p) = last
+            && counter != p.counter + 1
+        {
+            return Err(at(format!(
+                "counter {counter} does not follow {} of line {}: a command is missing",
+                p.counter, p.line
+            )));
+        }
+        match cmd {
+            Command::SetId(v) => id = Some(v),
+            Command::Commit if k + 1 < mine.len() => {
+                return Err(at("a commit before the lamp's last command".into()));
+            }
+            _ => {}
+        }
+        last = Some(c);
+    }
+    let last = last.ok_or("no commands")?;
+    if last.command != "commit" {
+        return Err(format!(
+            "line {}: the sequence ends in {}, not a commit: the lamp would not keep it",
+            last.line, last.command
+        ));
+    }
+    let id = id.ok_or_else(|| "no set_id: the commands do not say which lamp this is".to_owned())?;
+    if mine.iter().any(|c| c.id != u64::from(id)) {
+        return Err(format!("the file labels lamp {id} as lamp {}", mine[0].id));
+    }
+    Ok(id)
+}
+
 /// Sends each lamp its commands in file order (lamps in the order they
-/// first appear). A lamp's sequence stops at its first refused command or
-/// failed exchange, so nothing after it (above all, no commit) is sent;
-/// the other lamps go on.
+/// first appear), each lamp's sequence checked first ([`verify_sequence`]:
+/// a lamp whose sequence is incomplete or altered gets none). A lamp's
+/// sequence stops at its first refused command or failed exchange, so
+/// nothing after it (above all, no commit) is sent; the other lamps go on.
+/// A lamp is configured when its commit was acknowledged; its LED-ID is
+/// the one its signed commands set.
 pub fn send_all(commands: &[CommandLine], installation_key: &[u8; 32], link: &mut dyn LampLink) -> Vec<LampOutcome> {
     let mut order: Vec<[u8; 6]> = Vec::new();
     for c in commands {
@@ -249,19 +321,28 @@ pub fn send_all(commands: &[CommandLine], installation_key: &[u8; 32], link: &mu
         .into_iter()
         .map(|mac| {
             let mine: Vec<&CommandLine> = commands.iter().filter(|c| c.mac == mac).collect();
+            let key = lamp_key(installation_key, mac);
+            let verified = verify_sequence(&key, mac, &mine);
             let mut outcome = LampOutcome {
-                id: mine.first().map_or(0, |c| c.id),
+                // The signed LED-ID; for a lamp refused unsent, the
+                // file's label (the only name it has).
+                id: verified
+                    .as_ref()
+                    .map_or_else(|_| mine.first().map_or(0, |c| c.id), |&id| u64::from(id)),
                 mac,
                 accepted: Vec::new(),
                 commands: mine.len(),
                 error: None,
                 disconnect_error: None,
             };
+            if let Err(e) = verified {
+                outcome.error = Some(format!("not sent: {e}"));
+                return outcome;
+            }
             if let Err(e) = link.connect(mac) {
                 outcome.error = Some(format!("cannot connect: {e}"));
                 return outcome;
             }
-            let key = lamp_key(installation_key, mac);
             for c in mine {
                 let result = link.exchange(&c.frame).map_err(|e| e.to_string()).and_then(|reply| {
                     let r = decode_reply(&key, mac, &reply)
@@ -358,14 +439,64 @@ mod tests {
         let bad = &out[1];
         let err = bad.error.as_deref().unwrap();
         assert!(
-            err.contains(&format!("line {}", second + 1)) && err.contains("CRC"),
+            err.starts_with("not sent: ") && err.contains(&format!("line {}", second + 1)) && err.contains("CRC"),
             "{err}"
         );
-        assert_eq!(bad.accepted.len(), 1);
-        assert!(!bad.accepted.iter().any(|c| c == "commit"));
-        // It still runs as it came from the factory; the others are done.
-        assert_eq!(*link.lamp(bad.mac).unwrap().active(), LampConfig::UNCONFIGURED);
+        // Checked before anything went: none of its commands was sent.
+        assert!(bad.accepted.is_empty());
+        // It was not even connected to (it runs as it came from the
+        // factory); the others are done.
+        assert!(link.lamp(bad.mac).is_none());
         assert!(out[0].error.is_none() && out[2].error.is_none(), "{out:?}");
+    }
+
+    #[test]
+    fn a_lamp_is_configured_only_by_its_whole_signed_sequence() {
+        let (_, lines) = commands();
+        let configured = |lines: &[CommandLine]| {
+            let mut link = SimulatedLamps::new(KEY, Timer::BLE_SOC);
+            let out = send_all(lines, &KEY, &mut link);
+            let active: Vec<LampConfig> = out
+                .iter()
+                .map(|o| *link.lamp(o.mac).map_or(&LampConfig::UNCONFIGURED, |l| l.active()))
+                .collect();
+            (out, active)
+        };
+        let lamp2: Vec<usize> = (0..lines.len()).filter(|&k| lines[k].id == 2).collect();
+        // Its commit deleted: never reported configured, and it is not.
+        let mut no_commit = lines.clone();
+        no_commit.remove(*lamp2.last().unwrap());
+        let (out, active) = configured(&no_commit);
+        let err = out[1].error.as_deref().unwrap();
+        assert!(err.contains("not a commit"), "{err}");
+        assert_eq!(active[1], LampConfig::UNCONFIGURED);
+        assert!(out[0].error.is_none() && out[2].error.is_none());
+        // A line from its middle deleted: the counters have a gap.
+        let mut gap = lines.clone();
+        gap.remove(lamp2[2]);
+        let err = configured(&gap).0[1].error.clone().unwrap();
+        assert!(err.contains("a command is missing"), "{err}");
+        // The file's `id` edited: its signed frames say which lamp it is.
+        let mut relabelled = lines.clone();
+        for &k in &lamp2 {
+            relabelled[k].id = 99;
+        }
+        let (out, _) = configured(&relabelled);
+        // No lamp 99 is configured (the refused one keeps the label).
+        assert!(out.iter().all(|o| o.id != 99 || o.error.is_some()), "{out:?}");
+        let err = out[1].error.as_deref().unwrap();
+        assert!(err.contains("labels lamp 2 as lamp 99"), "{err}");
+        // A line's command name or counter edited: not what was signed.
+        let mut renamed = lines.clone();
+        renamed[lamp2[1]].command = "commit".into();
+        let err = configured(&renamed).0[1].error.clone().unwrap();
+        assert!(err.contains("not what its line says"), "{err}");
+        // The whole file: every lamp configured, with its signed LED-ID.
+        let (out, active) = configured(&lines);
+        for (o, a) in out.iter().zip(&active) {
+            assert!(o.error.is_none(), "{o:?}");
+            assert_eq!(o.id, u64::from(a.led_id));
+        }
     }
 
     #[test]

@@ -306,7 +306,8 @@ fn out_of(lines: &[serde_json::Value]) -> String {
 }
 
 /// `vlp lamps send`: a dry run against the firmware's logic takes every
-/// command of the planned plant; a damaged line stops its lamp alone; and
+/// command of the planned plant; a damaged line stops its lamp alone, and
+/// so does a deleted commit; and
 /// over Bluetooth, with no Bluetooth here, a clear error.
 fn send_the_commands(dir: &std::path::Path, key: &std::path::Path, commands: &str) {
     let file = dir.join("commands.jsonl");
@@ -334,11 +335,28 @@ fn send_the_commands(dir: &std::path::Path, key: &std::path::Path, commands: &st
     assert_eq!(bad.len(), 1, "{done:?}");
     assert_eq!(bad[0]["id"], 7);
     let err = bad[0]["error"].as_str().unwrap();
+    // Checked against its signature before anything is sent.
     assert!(
-        err.contains(&format!("line {}", at + 1)) && err.contains("refused"),
+        err.contains(&format!("line {}", at + 1)) && err.contains("not sent") && err.contains("does not open"),
         "{err}"
     );
     assert!(String::from_utf8_lossy(&out.stderr).contains("1 of 100 lamps not configured"));
+    // Lamp 9's commit deleted: lamp 9 alone is not configured.
+    let mut no_commit: Vec<String> = commands.lines().map(str::to_owned).collect();
+    let commit = no_commit
+        .iter()
+        .position(|l| l.contains("\"id\":9,") && l.contains("\"commit\""))
+        .unwrap();
+    no_commit.remove(commit);
+    std::fs::write(&file, no_commit.join("\n")).unwrap();
+    let out = vlp(&["lamps", "send", s(&file), "--key", s(key), "--dry-run"]);
+    assert!(!out.status.success());
+    let done = json_lines(&String::from_utf8_lossy(&out.stdout));
+    let bad: Vec<&serde_json::Value> = done.iter().filter(|l| l["ok"] == false).collect();
+    assert_eq!(bad.len(), 1, "{done:?}");
+    assert_eq!(bad[0]["id"], 9);
+    assert!(bad[0]["error"].as_str().unwrap().contains("not a commit"), "{}", bad[0]);
+    std::fs::write(&file, lines.join("\n")).unwrap();
     // --only takes one lamp, by ID or MAC.
     let mac = v["mac"].as_str().unwrap();
     let out = vlp(&["lamps", "send", s(&file), "--key", s(key), "--dry-run", "--only", "8"]);
