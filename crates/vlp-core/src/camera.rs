@@ -190,8 +190,11 @@ impl CameraInfo {
             );
         }
         let k = &self.camera_matrix;
-        if k.iter().any(|v| !v.is_finite()) {
-            return err("camera_matrix.data", "values must be finite".into());
+        if k.iter().any(|&v| !plain(v)) {
+            return err(
+                "camera_matrix.data",
+                "values must be finite numbers (and not subnormal)".into(),
+            );
         }
         if !(k[0] > 0.0 && k[4] > 0.0) {
             return err(
@@ -215,30 +218,42 @@ impl CameraInfo {
                 ),
             );
         }
-        if self.distortion.iter().any(|v| !v.is_finite()) {
-            return err("distortion_coefficients.data", "values must be finite".into());
+        if self.distortion.iter().any(|&v| !plain(v)) {
+            return err(
+                "distortion_coefficients.data",
+                "values must be finite numbers (and not subnormal)".into(),
+            );
         }
-        if self.rectification.iter().any(|v| !v.is_finite()) {
-            return err("rectification_matrix.data", "values must be finite".into());
+        if self.rectification.iter().any(|&v| !plain(v)) {
+            return err(
+                "rectification_matrix.data",
+                "values must be finite numbers (and not subnormal)".into(),
+            );
         }
-        if self.projection.iter().any(|v| !v.is_finite()) {
-            return err("projection_matrix.data", "values must be finite".into());
+        if self.projection.iter().any(|&v| !plain(v)) {
+            return err(
+                "projection_matrix.data",
+                "values must be finite numbers (and not subnormal)".into(),
+            );
         }
-        if !(self.line_time_s.is_finite() && self.line_time_s > 0.0 && self.line_time_s <= 1e-3) {
+        if !(plain(self.line_time_s) && self.line_time_s > 0.0 && self.line_time_s <= 1e-3) {
             return err(
                 "line_time",
                 format!("{} s is out of range (0, 1e-3] s", self.line_time_s),
             );
         }
-        if !(self.exposure_time_s.is_finite() && self.exposure_time_s > 0.0 && self.exposure_time_s <= 1.0) {
+        if !(plain(self.exposure_time_s) && self.exposure_time_s > 0.0 && self.exposure_time_s <= 1.0) {
             return err(
                 "exposure_time",
                 format!("{} s is out of range (0, 1] s", self.exposure_time_s),
             );
         }
         if let Some(m) = self.mount_rotation {
-            if m.iter().any(|v| !v.is_finite()) {
-                return err("mount_rotation", "values must be finite".into());
+            if m.iter().any(|&v| !plain(v)) {
+                return err(
+                    "mount_rotation",
+                    "values must be finite numbers (and not subnormal)".into(),
+                );
             }
             let angle = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
             if angle > MAX_MOUNT_ROTATION_RAD {
@@ -280,25 +295,86 @@ fn yaml_string(s: &str) -> String {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawMatrix {
-    rows: Option<i64>,
-    cols: Option<i64>,
-    data: Option<Vec<f64>>,
+    rows: Option<Int>,
+    cols: Option<Int>,
+    data: Option<Vec<Num>>,
+}
+
+/// A number a file may hold: finite, and not subnormal (a subnormal is a
+/// damaged or machine-made value, never a measurement).
+fn plain(v: f64) -> bool {
+    v.is_finite() && (v == 0.0 || v.is_normal())
+}
+
+/// A number as the file writes it: a quoted `"1100"` is text, not 1100.
+#[derive(Clone, Copy)]
+struct Num(f64);
+
+impl<'de> Deserialize<'de> for Num {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = Num;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number (not quoted)")
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<Num, E> {
+                Ok(Num(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<Num, E> {
+                Ok(Num(v as f64))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<Num, E> {
+                Ok(Num(v as f64))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// A whole number as the file writes it (not quoted).
+#[derive(Clone, Copy)]
+struct Int(i64);
+
+impl<'de> Deserialize<'de> for Int {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = Int;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a whole number (not quoted)")
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<Int, E> {
+                Ok(Int(v))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Int, E> {
+                i64::try_from(v)
+                    .map(Int)
+                    .map_err(|_| E::custom(format!("{v} is too large")))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+fn nums(v: Option<Vec<Num>>) -> Option<Vec<f64>> {
+    v.map(|v| v.into_iter().map(|n| n.0).collect())
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawCamera {
-    image_width: Option<i64>,
-    image_height: Option<i64>,
+    image_width: Option<Int>,
+    image_height: Option<Int>,
     camera_name: Option<String>,
     camera_matrix: Option<RawMatrix>,
     distortion_model: Option<String>,
     distortion_coefficients: Option<RawMatrix>,
     rectification_matrix: Option<RawMatrix>,
     projection_matrix: Option<RawMatrix>,
-    line_time: Option<f64>,
-    exposure_time: Option<f64>,
-    mount_rotation: Option<Vec<f64>>,
+    line_time: Option<Num>,
+    exposure_time: Option<Num>,
+    mount_rotation: Option<Vec<Num>>,
 }
 
 fn required<T>(v: Option<T>, origin: &Origin, field: &str) -> Result<T, FormatError> {
@@ -313,8 +389,8 @@ fn matrix<const N: usize>(
     cols: i64,
 ) -> Result<[f64; N], FormatError> {
     let m = required(m, origin, field)?;
-    let r = required(m.rows, origin, &format!("{field}.rows"))?;
-    let c = required(m.cols, origin, &format!("{field}.cols"))?;
+    let r = required(m.rows.map(|i| i.0), origin, &format!("{field}.rows"))?;
+    let c = required(m.cols.map(|i| i.0), origin, &format!("{field}.cols"))?;
     if r != rows || c != cols {
         return Err(FormatError::field(
             origin,
@@ -322,7 +398,7 @@ fn matrix<const N: usize>(
             format!("must be {rows} x {cols}, found {r} x {c}"),
         ));
     }
-    let data = required(m.data, origin, &format!("{field}.data"))?;
+    let data = required(nums(m.data), origin, &format!("{field}.data"))?;
     let n = data.len();
     data.try_into().map_err(|_| {
         FormatError::field(
@@ -343,8 +419,8 @@ fn dimension(v: Option<i64>, origin: &Origin, field: &str) -> Result<u32, Format
 
 impl RawCamera {
     fn into_camera(self, origin: &Origin) -> Result<CameraInfo, FormatError> {
-        let width = dimension(self.image_width, origin, "image_width")?;
-        let height = dimension(self.image_height, origin, "image_height")?;
+        let width = dimension(self.image_width.map(|i| i.0), origin, "image_width")?;
+        let height = dimension(self.image_height.map(|i| i.0), origin, "image_height")?;
         let model = required(self.distortion_model, origin, "distortion_model")?;
         if model != "plumb_bob" {
             return Err(FormatError::field(
@@ -353,7 +429,7 @@ impl RawCamera {
                 format!("`{model}` is not supported (the contract's model is \"plumb_bob\")"),
             ));
         }
-        let mount_rotation = match self.mount_rotation {
+        let mount_rotation = match nums(self.mount_rotation) {
             None => None,
             Some(v) => {
                 let n = v.len();
@@ -374,8 +450,8 @@ impl RawCamera {
             distortion: matrix(self.distortion_coefficients, origin, "distortion_coefficients", 1, 5)?,
             rectification: matrix(self.rectification_matrix, origin, "rectification_matrix", 3, 3)?,
             projection: matrix(self.projection_matrix, origin, "projection_matrix", 3, 4)?,
-            line_time_s: required(self.line_time, origin, "line_time")?,
-            exposure_time_s: required(self.exposure_time, origin, "exposure_time")?,
+            line_time_s: required(self.line_time.map(|n| n.0), origin, "line_time")?,
+            exposure_time_s: required(self.exposure_time.map(|n| n.0), origin, "exposure_time")?,
             mount_rotation,
         })
     }

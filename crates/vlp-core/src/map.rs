@@ -586,7 +586,7 @@ pub fn equal_area_diameter(size: [f64; 2]) -> f64 {
 }
 
 fn validate_tolerance(t: Tolerance, here: &Origin, f_field: &str, d_field: &str) -> Result<(), FormatError> {
-    if !(t.frequency.is_finite() && t.frequency > 0.0 && t.frequency <= Tolerance::MAX_FREQUENCY) {
+    if !(plain(t.frequency) && t.frequency > 0.0 && t.frequency <= Tolerance::MAX_FREQUENCY) {
         return Err(FormatError::field(
             here,
             f_field,
@@ -597,7 +597,7 @@ fn validate_tolerance(t: Tolerance, here: &Origin, f_field: &str, d_field: &str)
             ),
         ));
     }
-    if !(t.duty.is_finite() && t.duty > 0.0 && t.duty <= Tolerance::MAX_DUTY) {
+    if !(plain(t.duty) && t.duty > 0.0 && t.duty <= Tolerance::MAX_DUTY) {
         return Err(FormatError::field(
             here,
             d_field,
@@ -621,20 +621,37 @@ fn parse_tolerance_table(t: &toml::Table, origin: &Origin) -> Result<Tolerance, 
     })
 }
 
+/// The smallest lamp extent a map may give, metres: a single LED chip.
+pub const MIN_EXTENT_M: f64 = 1e-3;
+
+/// A number a file may hold: finite, and not subnormal (a subnormal is a
+/// damaged or machine-made value, never a measurement).
+fn plain(v: f64) -> bool {
+    v.is_finite() && (v == 0.0 || v.is_normal())
+}
+
 fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
-    if lamp.position.iter().any(|v| !v.is_finite()) {
-        return Err(FormatError::field(here, "position", "values must be finite"));
+    if !lamp.position.iter().all(|&v| plain(v)) {
+        return Err(FormatError::field(
+            here,
+            "position",
+            "values must be finite numbers (and not subnormal)",
+        ));
     }
     if let LampShape::Rectangle { length, width, yaw } = lamp.shape {
-        if !(length.is_finite() && width.is_finite() && width > 0.0 && width <= length && length <= 20.0) {
+        if !(length.is_finite() && width.is_finite() && width >= MIN_EXTENT_M && width <= length && length <= 20.0) {
             return Err(FormatError::field(
                 here,
                 "size",
-                format!("[{length}, {width}] m: need 0 < width <= length <= 20 m"),
+                format!("[{length}, {width}] m: need {MIN_EXTENT_M} <= width <= length <= 20 m"),
             ));
         }
-        if !yaw.is_finite() {
-            return Err(FormatError::field(here, "yaw", "must be finite"));
+        if !plain(yaw) {
+            return Err(FormatError::field(
+                here,
+                "yaw",
+                "must be a finite number (and not subnormal)",
+            ));
         }
     }
     if lamp.frequency_tolerance.is_some() || lamp.duty_tolerance.is_some() {
@@ -645,7 +662,7 @@ fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
         validate_tolerance(own, here, "frequency_tolerance", "duty_tolerance")?;
     }
     if let Some(sigma) = lamp.position_sigma
-        && !sigma.iter().all(|v| v.is_finite() && *v >= 0.0)
+        && !sigma.iter().all(|&v| plain(v) && v >= 0.0)
     {
         return Err(FormatError::field(
             here,
@@ -653,14 +670,14 @@ fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
             "values must be finite and >= 0 (metres)",
         ));
     }
-    if !(lamp.diameter.is_finite() && lamp.diameter > 0.0 && lamp.diameter <= 10.0) {
+    if !(lamp.diameter.is_finite() && lamp.diameter >= MIN_EXTENT_M && lamp.diameter <= 10.0) {
         return Err(FormatError::field(
             here,
             "diameter",
-            format!("{} m is out of range (0, 10] m", lamp.diameter),
+            format!("{} m is out of range [{MIN_EXTENT_M}, 10] m", lamp.diameter),
         ));
     }
-    if !(lamp.off_level.is_finite() && (0.0..1.0).contains(&lamp.off_level)) {
+    if !(plain(lamp.off_level) && (0.0..1.0).contains(&lamp.off_level)) {
         return Err(FormatError::field(
             here,
             "off_level",

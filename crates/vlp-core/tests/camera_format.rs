@@ -212,10 +212,34 @@ fn distortion() {
         "distortion_coefficients.data",
         &["found 4"],
     );
+    // Not a number: refused where it stands, on the first line.
+    for (bad, words) in [
+        (".nan", &["line 12", "non-finite"][..]),
+        ("\"1100\"", &["line 12", "a number (not quoted)"][..]),
+    ] {
+        let err = parse(&GOOD.replace(
+            "data: [-0.08, 0.012, 0, 0, 0]",
+            &format!("data: [-0.08, {bad}, 0, 0, 0]"),
+        ))
+        .expect_err("must be rejected")
+        .to_string();
+        let first = err.lines().next().unwrap();
+        assert!(first.starts_with("robot/camera.yaml"), "{err}");
+        for w in words {
+            assert!(first.contains(w), "`{w}` missing in the first line of: {err}");
+        }
+    }
     rejects(
-        &GOOD.replace("data: [-0.08, 0.012, 0, 0, 0]", "data: [-0.08, .nan, 0, 0, 0]"),
+        &GOOD.replace("data: [-0.08, 0.012, 0, 0, 0]", "data: [-0.08, 4e-320, 0, 0, 0]"),
         "distortion_coefficients.data",
-        &["finite"],
+        &["subnormal"],
+    );
+    let err = parse(&GOOD.replace("image_width: 2048", "image_width: \"2048\""))
+        .expect_err("must be rejected")
+        .to_string();
+    assert!(
+        err.lines().next().unwrap().contains("a whole number (not quoted)"),
+        "{err}"
     );
 }
 

@@ -154,6 +154,22 @@ fn value_ranges() {
         "diameter",
         &["number"],
     );
+    // A subnormal diameter, and one smaller than an LED chip.
+    rejects(
+        &second("diameter = 0.15", "diameter = 1e-320"),
+        "diameter",
+        &["out of range [0.001, 10] m"],
+    );
+    rejects(
+        &second("diameter = 0.15", "diameter = 0.0005"),
+        "diameter",
+        &["out of range"],
+    );
+    rejects(
+        &second("position = [1.59, 1.59, 2.85]", "position = [1.59, 1e-320, 2.85]"),
+        "position",
+        &["subnormal"],
+    );
     rejects(&second("frequency = 3000", "frequency = 400"), "frequency", &["500"]);
     rejects(&second("duty = 0.35", "duty = 0.1"), "duty", &["0.15", "0.85"]);
     rejects(&second("duty = 0.35", "duty = 0.9"), "duty", &["out of range"]);
