@@ -92,6 +92,17 @@ pub enum AppError {
     /// A trained model that cannot be used with the map and camera.
     #[error(transparent)]
     Model(#[from] vlp_recognize::ModelError),
+    /// Lamps that can share a frame with overlapping tolerance bands.
+    #[error(
+        "{count} pair(s) of lamps seen together have overlapping tolerance bands, a commissioning error \
+         (`vlp lamps check` lists them; --allow-overlapping-bands goes on with a warning): {first}"
+    )]
+    Bands {
+        /// Pairs found.
+        count: usize,
+        /// The first, as `vlp lamps check` says it.
+        first: String,
+    },
     /// Settings the locator refuses.
     #[error("cannot set up the locator")]
     Locator(#[source] vlp_pipeline::LocateError),

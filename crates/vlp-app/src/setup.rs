@@ -19,6 +19,37 @@ pub fn map_and_camera(map: &Path, camera: &Path) -> Result<(LampMap, CameraInfo)
     Ok((lamps, cam))
 }
 
+/// What `vlp lamps check` finds wrong in a map that the locator must not
+/// guess at: lamps that can share a frame while their tolerance bands
+/// overlap (a commissioning error: their real tones may be either's).
+/// Refused unless `allow`, when each is a warning returned; the camera at
+/// `height` (the floor when unknown, where the most lamps share a frame).
+pub fn check_bands(
+    map: &LampMap,
+    camera: &CameraInfo,
+    height: Option<f64>,
+    allow: bool,
+) -> Result<Vec<String>, AppError> {
+    let viewing = vlp_registry::Viewing::new(camera, height.unwrap_or(0.0));
+    let cfg = vlp_registry::CheckConfig {
+        viewing,
+        timer: vlp_lamp::Timer::BLE_SOC,
+        hazards: Vec::new(),
+    };
+    let overlaps: Vec<String> = vlp_registry::check(map, &cfg)
+        .into_iter()
+        .filter(|f| f.kind == "tolerance")
+        .map(|f| f.message)
+        .collect();
+    match overlaps.first() {
+        Some(first) if !allow => Err(AppError::Bands {
+            count: overlaps.len(),
+            first: first.clone(),
+        }),
+        _ => Ok(overlaps),
+    }
+}
+
 /// A trained LED-ID model (from `vlp train`), checked against the map and
 /// camera it is to be used with.
 pub fn load_model(path: &Path, map: &LampMap, camera: &CameraInfo) -> Result<Arc<dyn LedClassifier>, AppError> {

@@ -62,6 +62,9 @@ pub struct Args {
     /// Print each frame's outcome on stderr.
     #[arg(short, long)]
     verbose: bool,
+    /// Locate with a map whose lamps seen together have overlapping tolerance bands (a commissioning error, refused by default), with a warning for each pair.
+    #[arg(long)]
+    allow_overlapping_bands: bool,
 }
 
 pub fn run(args: &Args) -> Result<()> {
@@ -79,6 +82,9 @@ pub fn run(args: &Args) -> Result<()> {
         MethodArg::LeastSquares => Method::LeastSquares,
         MethodArg::Pair => Method::Pair,
     };
+    for warning in vlp_app::setup::check_bands(&map, &camera, args.height, args.allow_overlapping_bands)? {
+        eprintln!("vlp locate: warning: {warning}");
+    }
     let limits = args.files.read_limits(&camera);
     let locator = crate::inputs::locator(map, &camera, cfg, args.model.as_deref())?;
     let Format::Jsonl = args.format;

@@ -42,6 +42,9 @@ pub struct Args {
     topic: Option<String>,
     #[command(flatten)]
     camera: crate::device::DeviceArgs,
+    /// Track with a map whose lamps seen together have overlapping tolerance bands (a commissioning error, refused by default), with a warning for each pair.
+    #[arg(long)]
+    allow_overlapping_bands: bool,
     /// With --device: stop after this many frames (default: run until stopped).
     #[arg(long, value_name = "N")]
     max_frames: Option<u64>,
@@ -147,6 +150,9 @@ pub fn run(args: &Args) -> Result<()> {
     let source = jobs(args, &failed)?;
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
+    for warning in vlp_app::setup::check_bands(&map, &camera, args.height, args.allow_overlapping_bands)? {
+        eprintln!("vlp track: warning: {warning}");
+    }
     let limits = args.files.read_limits(&camera);
     let mut results = match &args.mcap {
         Some(path) => Some(vlp_ros::ResultsBag::create(

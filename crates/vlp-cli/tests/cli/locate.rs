@@ -310,3 +310,31 @@ fn hostile_inputs_each_get_their_line_and_the_good_frames_are_located() {
     let err = line["error"].as_str().unwrap();
     assert!(err.contains("bytes a frame file may have"), "{err}");
 }
+
+#[test]
+fn a_map_whose_bands_overlap_is_refused_unless_allowed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    simulate(dir);
+    // Tolerances so wide that the platform's lamps' bands overlap.
+    let mut map = std::fs::read_to_string(dir.join("map.toml")).unwrap();
+    map.push_str("\n[tolerance]\nfrequency = 0.2\nduty = 0.1\n");
+    std::fs::write(dir.join("wide.toml"), map).unwrap();
+    let s = |p: &str| dir.join(p).to_str().unwrap().to_owned();
+    let (wide, camera, image) = (s("wide.toml"), s("camera.yaml"), s("images/f0000.png"));
+    let base = ["locate", "--map", &wide, "--camera", &camera, &image];
+    let out = vlp(&base);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("overlapping tolerance bands") && err.contains("lamps 1 and 2"),
+        "{err}"
+    );
+    assert!(out.stdout.is_empty(), "nothing located with such a map");
+    let mut allowed = base.to_vec();
+    allowed.push("--allow-overlapping-bands");
+    let out = vlp(&allowed);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("warning: lamps 1 and 2"));
+    assert_eq!(lines(&out)[0]["ok"], true);
+}
