@@ -383,7 +383,7 @@ impl LampMap {
         let origin = Origin::file(file);
         let table: toml::Table = toml::from_str(text).map_err(|e| FormatError::Syntax {
             origin: origin.clone(),
-            message: e.to_string().trim_end().to_string(),
+            message: toml_message(text, &e),
         })?;
         for key in table.keys() {
             if key != "lamp" && key != "tolerance" {
@@ -619,6 +619,19 @@ fn parse_tolerance_table(t: &toml::Table, origin: &Origin) -> Result<Tolerance, 
         frequency: fields.opt_float("frequency")?.unwrap_or(Tolerance::DEFAULT.frequency),
         duty: fields.opt_float("duty")?.unwrap_or(Tolerance::DEFAULT.duty),
     })
+}
+
+/// A TOML error with the place and the reason on its first line (the
+/// parser's own text puts the reason after a snippet), the snippet after.
+fn toml_message(text: &str, e: &toml::de::Error) -> String {
+    let reason = e.message().trim_end();
+    let place = e.span().map(|span| {
+        let before = &text[..span.start.min(text.len())];
+        let line = before.matches('\n').count() + 1;
+        let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        format!("line {line}, column {column}: ")
+    });
+    format!("{}{reason}\n{}", place.unwrap_or_default(), e.to_string().trim_end())
 }
 
 /// The smallest lamp extent a map may give, metres: a single LED chip.

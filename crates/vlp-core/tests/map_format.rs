@@ -68,6 +68,15 @@ fn syntax_errors_name_the_file() {
     let err = parse("[[lamp]\nid = 1").unwrap_err();
     assert!(matches!(err, FormatError::Syntax { .. }));
     assert!(err.to_string().contains("plant/map.toml"));
+    // The file, the place and the reason on the first line, for a log.
+    let err = parse(&GOOD.replace("position = [0.13, 1.59, 2.85]", "position = [0.13, 1.59, 2.85"))
+        .unwrap_err()
+        .to_string();
+    let first = err.lines().next().unwrap();
+    assert!(
+        first.starts_with("plant/map.toml: line 5, column 1: ") && first.contains("comma"),
+        "{err}"
+    );
 }
 
 #[test]
