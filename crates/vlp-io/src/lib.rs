@@ -275,9 +275,19 @@ pub fn decode_frame_with(bytes: &[u8], path: &Path, limits: &ReadLimits) -> Resu
             message,
         });
     }
-    let decode_err = |e: image::ImageError| ImageError::Decode {
-        file: path.into(),
-        message: e.to_string(),
+    let decode_err = |e: image::ImageError| {
+        let mut message = e.to_string();
+        // The decoders' words for data that stops early.
+        if ["fill whole buffer", "unexpected end of file", "UnexpectedEof"]
+            .iter()
+            .any(|w| message.contains(w))
+        {
+            message.push_str(" (the file is truncated)");
+        }
+        ImageError::Decode {
+            file: path.into(),
+            message,
+        }
     };
     let reader = || {
         ImageReader::new(Cursor::new(bytes))
@@ -436,6 +446,46 @@ mod tests {
             .to_string();
         assert!(err.ends_with("the image is 64x48, the camera's is 2048x1536"), "{err}");
         assert!(decode_frame_with(&jpeg, Path::new("a.jpg"), &ReadLimits::for_camera(64, 48)).is_ok());
+    }
+
+    #[test]
+    fn every_format_cut_short_is_refused() {
+        let gray = image::GrayImage::from_fn(96, 64, |x, y| image::Luma([((x * 5 + y * 9) % 256) as u8]));
+        let rgb = DynamicImage::ImageLuma8(gray.clone()).to_rgb8();
+        let mut files: Vec<(&str, Vec<u8>)> = Vec::new();
+        for (name, format, img) in [
+            (
+                "a.tif",
+                image::ImageFormat::Tiff,
+                DynamicImage::ImageLuma8(gray.clone()),
+            ),
+            (
+                "a.pgm",
+                image::ImageFormat::Pnm,
+                DynamicImage::ImageLuma8(gray.clone()),
+            ),
+            (
+                "rgb.png",
+                image::ImageFormat::Png,
+                DynamicImage::ImageRgb8(rgb.clone()),
+            ),
+            (
+                "gray.png",
+                image::ImageFormat::Png,
+                DynamicImage::ImageLuma8(gray.clone()),
+            ),
+        ] {
+            let mut bytes = Vec::new();
+            img.write_to(&mut Cursor::new(&mut bytes), format).unwrap();
+            files.push((name, bytes));
+        }
+        for (name, bytes) in files {
+            assert!(decode_frame(&bytes, Path::new(name)).is_ok(), "{name}");
+            let err = decode_frame(&bytes[..bytes.len() / 2], Path::new(name))
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("truncated") || err.contains("cut short"), "{name}: {err}");
+        }
     }
 
     #[test]
