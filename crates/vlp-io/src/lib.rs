@@ -459,16 +459,8 @@ mod tests {
                 image::ImageFormat::Tiff,
                 DynamicImage::ImageLuma8(gray.clone()),
             ),
-            (
-                "a.pgm",
-                image::ImageFormat::Pnm,
-                DynamicImage::ImageLuma8(gray.clone()),
-            ),
-            (
-                "rgb.png",
-                image::ImageFormat::Png,
-                DynamicImage::ImageRgb8(rgb.clone()),
-            ),
+            ("a.pgm", image::ImageFormat::Pnm, DynamicImage::ImageLuma8(gray.clone())),
+            ("rgb.png", image::ImageFormat::Png, DynamicImage::ImageRgb8(rgb.clone())),
             (
                 "gray.png",
                 image::ImageFormat::Png,
