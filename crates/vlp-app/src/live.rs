@@ -157,6 +157,9 @@ pub fn run_locator(
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<(), NodeError> {
     let (map, camera) = crate::setup::map_and_camera(&settings.map, &settings.camera)?;
+    for warning in crate::setup::check_bands(&map, &camera, settings.height, settings.allow_overlapping_bands)? {
+        log(&format!("warning: {warning}"));
+    }
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = settings.height;
     let locator = crate::setup::locator(map.clone(), &camera, cfg, settings.model.as_deref())?;

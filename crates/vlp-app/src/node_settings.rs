@@ -18,7 +18,7 @@ use crate::params::{NodeParameters, ParamError, three_finite};
 /// The locator node's name, and its entry in a parameter file.
 pub const LOCATOR_NODE: &str = "vlp_locator";
 /// The keys of the locator's entry.
-pub const LOCATOR_PARAMETERS: [&str; 14] = [
+pub const LOCATOR_PARAMETERS: [&str; 15] = [
     "map",
     "camera",
     "image_topic",
@@ -33,6 +33,7 @@ pub const LOCATOR_PARAMETERS: [&str; 14] = [
     "hazard_radius",
     "camera_in_base",
     "camera_yaw_in_base",
+    "allow_overlapping_bands",
 ];
 /// The camera node's name, and its entry in a parameter file.
 pub const CAMERA_NODE: &str = "vlp_camera";
@@ -139,6 +140,9 @@ pub struct LocatorOptions {
     pub camera_yaw_in_base: Option<f64>,
     /// Hazard warnings within this many metres.
     pub hazard_radius: Option<f64>,
+    /// Run with a map whose lamps seen together have overlapping tolerance
+    /// bands (`true` when given).
+    pub allow_overlapping_bands: Option<bool>,
 }
 
 /// The locator's settings.
@@ -170,6 +174,9 @@ pub struct LocatorSettings {
     pub hazard_radius: f64,
     /// Where the camera sits on the base (default at its origin, aligned).
     pub mount: CameraMount,
+    /// Run with a map whose lamps seen together have overlapping tolerance
+    /// bands, a warning for each pair (default false: refused).
+    pub allow_overlapping_bands: bool,
 }
 
 impl LocatorSettings {
@@ -244,6 +251,10 @@ impl LocatorSettings {
                 },
                 yaw_in_base: cli.camera_yaw_in_base.or(number("camera_yaw_in_base")?).unwrap_or(0.0),
             },
+            allow_overlapping_bands: cli
+                .allow_overlapping_bands
+                .or(p.flag("allow_overlapping_bands")?)
+                .unwrap_or(false),
         };
         if let Some(odom) = &settings.odom_frame
             && (*odom == settings.robot_frame || *odom == settings.map_frame)
@@ -479,6 +490,10 @@ impl LocatorSettings {
                 Param::DoubleArray(self.mount.camera_in_base.to_vec()),
             ),
             ("camera_yaw_in_base".to_owned(), Param::Double(self.mount.yaw_in_base)),
+            (
+                "allow_overlapping_bands".to_owned(),
+                Param::Bool(self.allow_overlapping_bands),
+            ),
         ];
         if let Some(h) = self.height {
             out.push(("height".to_owned(), Param::Double(h)));
@@ -661,5 +676,36 @@ mod tests {
         )
         .unwrap_err();
         assert!(matches!(err, SettingsError::NoFrames));
+    }
+    #[test]
+    fn overlapping_bands_are_allowed_by_the_file_or_the_flag() {
+        let (_dir, p) = read(
+            "vlp_locator:\n  ros__parameters:\n    map: m.toml\n    camera: c.yaml\n",
+            false,
+        );
+        let s = LocatorSettings::resolve(&LocatorOptions::default(), &p).unwrap();
+        assert!(!s.allow_overlapping_bands);
+        assert!(
+            s.ros_parameters()
+                .contains(&("allow_overlapping_bands".to_owned(), Param::Bool(false)))
+        );
+        let (_dir, p) = read(
+            "vlp_locator:\n  ros__parameters:\n    map: m.toml\n    camera: c.yaml\n    allow_overlapping_bands: true\n",
+            false,
+        );
+        assert!(
+            LocatorSettings::resolve(&LocatorOptions::default(), &p)
+                .unwrap()
+                .allow_overlapping_bands
+        );
+        let (_dir, p) = read(
+            "vlp_locator:\n  ros__parameters:\n    map: m.toml\n    camera: c.yaml\n",
+            false,
+        );
+        let flag = LocatorOptions {
+            allow_overlapping_bands: Some(true),
+            ..LocatorOptions::default()
+        };
+        assert!(LocatorSettings::resolve(&flag, &p).unwrap().allow_overlapping_bands);
     }
 }

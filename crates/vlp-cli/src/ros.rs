@@ -132,7 +132,7 @@ pub struct LocatorArgs {
     camera: Option<PathBuf>,
     #[command(flatten)]
     net: Net,
-    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, odom_frame, transform_tolerance, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius; paths in it are relative to the file; flags on the command line win.
+    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, odom_frame, transform_tolerance, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius, allow_overlapping_bands; paths in it are relative to the file; flags on the command line win.
     #[arg(long, value_name = "FILE")]
     params_file: Option<PathBuf>,
     /// The camera's image topic (sensor_msgs/Image or CompressedImage) [default: /camera/image_raw].
@@ -171,6 +171,9 @@ pub struct LocatorArgs {
     /// Warn on /vlp/hazards of a lamp's hazard note while the robot is within this many metres of the point under it (0: none) [default: 2].
     #[arg(long, value_name = "M")]
     hazard_radius: Option<f64>,
+    /// Run with a map whose lamps seen together have overlapping tolerance bands (a commissioning error, refused by default), with a warning for each pair.
+    #[arg(long)]
+    allow_overlapping_bands: bool,
 }
 
 impl LocatorArgs {
@@ -191,6 +194,7 @@ impl LocatorArgs {
             camera_in_base: self.camera_in_base.clone(),
             camera_yaw_in_base: self.camera_yaw_in_base,
             hazard_radius: self.hazard_radius,
+            allow_overlapping_bands: self.allow_overlapping_bands.then_some(true),
         }
     }
 
