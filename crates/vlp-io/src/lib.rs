@@ -369,29 +369,12 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ImageError> {
 mod tests {
     use super::*;
 
-    /// A PNG of the given header and a small zero image body.
-    fn png_claiming(width: u32, height: u32) -> Vec<u8> {
-        let chunk = |t: &[u8], d: &[u8]| {
-            let mut c = (d.len() as u32).to_be_bytes().to_vec();
-            c.extend_from_slice(t);
-            c.extend_from_slice(d);
-            c.extend_from_slice(&crc32fast::hash(&[t, d].concat()).to_be_bytes());
-            c
-        };
-        let mut ihdr = width.to_be_bytes().to_vec();
-        ihdr.extend_from_slice(&height.to_be_bytes());
-        ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
-        // The zlib stream of a few zero bytes (stored, uncompressed).
-        let idat = [
-            0x78, 0x01, 0x01, 0x04, 0x00, 0xfb, 0xff, 0, 0, 0, 0, 0x00, 0x00, 0x00, 0x01,
-        ];
-        [
-            b"\x89PNG\r\n\x1a\n".to_vec(),
-            chunk(b"IHDR", &ihdr),
-            chunk(b"IDAT", &idat),
-            chunk(b"IEND", &[]),
-        ]
-        .concat()
+    /// A file of the fuzz corpus (`fuzz/corpus/image/`).
+    fn corpus(name: &str) -> Vec<u8> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fuzz/corpus/image")
+            .join(name);
+        std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
     }
 
     #[test]
@@ -424,10 +407,10 @@ mod tests {
     fn a_header_is_held_to_the_camera_before_its_pixels_are_decoded() {
         let p = Path::new("claims.png");
         // Two billion pixels claimed in 80 bytes: refused by the header.
-        let huge = png_claiming(2_147_483_647, 1);
+        let huge = corpus("claims-2147483647x1.png");
         let err = decode_frame(&huge, p).unwrap_err().to_string();
         assert!(err.contains("2147483647x1, more than the 64000000 pixels"), "{err}");
-        let square = png_claiming(30_000, 30_000);
+        let square = corpus("claims-30000x30000.png");
         let err = decode_frame_with(&square, p, &ReadLimits::for_camera(2048, 1536))
             .unwrap_err()
             .to_string();

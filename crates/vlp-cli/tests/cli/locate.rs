@@ -207,30 +207,6 @@ fn a_recognised_lamp_with_a_hazard_note_is_reported_with_its_distance() {
     }
 }
 
-/// A PNG whose header claims `width` x `height` pixels over a tiny body.
-fn png_claiming(width: u32, height: u32) -> Vec<u8> {
-    let chunk = |t: &[u8], d: &[u8]| {
-        let mut c = (d.len() as u32).to_be_bytes().to_vec();
-        c.extend_from_slice(t);
-        c.extend_from_slice(d);
-        c.extend_from_slice(&crc32fast::hash(&[t, d].concat()).to_be_bytes());
-        c
-    };
-    let mut ihdr = width.to_be_bytes().to_vec();
-    ihdr.extend_from_slice(&height.to_be_bytes());
-    ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
-    let idat = vec![
-        0x78, 0x01, 0x01, 0x04, 0x00, 0xfb, 0xff, 0, 0, 0, 0, 0x00, 0x00, 0x00, 0x01,
-    ];
-    [
-        b"\x89PNG\r\n\x1a\n".to_vec(),
-        chunk(b"IHDR", &ihdr),
-        chunk(b"IDAT", &idat),
-        chunk(b"IEND", &[]),
-    ]
-    .concat()
-}
-
 #[test]
 fn hostile_inputs_each_get_their_line_and_the_good_frames_are_located() {
     let tmp = tempfile::tempdir().unwrap();
@@ -240,8 +216,9 @@ fn hostile_inputs_each_get_their_line_and_the_good_frames_are_located() {
     // Files that claim what they are not: a device that never ends, a pipe
     // no one writes, a folder, headers of two billion and nine hundred
     // million pixels, a JPEG cut to a fifth.
-    std::fs::write(dir.join("huge-header.png"), png_claiming(2_147_483_647, 1)).unwrap();
-    std::fs::write(dir.join("big-square.png"), png_claiming(30_000, 30_000)).unwrap();
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus/image");
+    std::fs::copy(corpus.join("claims-2147483647x1.png"), dir.join("huge-header.png")).unwrap();
+    std::fs::copy(corpus.join("claims-30000x30000.png"), dir.join("big-square.png")).unwrap();
     let frame = vlp_io::read_frame(&dir.join("images/f0000.png")).unwrap();
     let vlp_core::Frame::Gray8(gray) = frame else {
         panic!("an 8-bit scenario")
