@@ -304,8 +304,10 @@ fn verify_sequence(key: &[u8; 32], mac: [u8; 6], mine: &[&CommandLine]) -> Resul
 }
 
 /// Sends each lamp its commands in file order (lamps in the order they
-/// first appear), each lamp's sequence checked first ([`verify_sequence`]:
-/// a lamp whose sequence is incomplete or altered gets none). A lamp's
+/// first appear), each lamp's sequence checked first as the lamp will
+/// check it (every frame opens with its key, counters without a gap, a
+/// `set_id`, one commit at the end): a lamp whose sequence is incomplete
+/// or altered gets none. A lamp's
 /// sequence stops at its first refused command or failed exchange, so
 /// nothing after it (above all, no commit) is sent; the other lamps go on.
 /// A lamp is configured when its commit was acknowledged; its LED-ID is
