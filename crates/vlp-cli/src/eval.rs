@@ -115,6 +115,7 @@ pub fn run(args: &Args) -> Result<()> {
             max_file_mib: 256,
         };
         let (map, camera) = files.load()?;
+        let limits = files.read_limits(&camera);
         let cfg = LocatorConfig::new(&camera, &map);
         let label = camera_path
             .file_stem()
@@ -144,7 +145,7 @@ pub fn run(args: &Args) -> Result<()> {
                         |loc, t| {
                             let path = sc.dir.join(&t.image);
                             let t0 = Instant::now();
-                            let outcome = vlp_io::read_frame(&path)
+                            let outcome = vlp_io::read_frame_with(&path, &limits)
                                 .map_err(|e| e.to_string())
                                 .and_then(|f| loc.locate(&f).map_err(|e| e.to_string()));
                             let mut record = match outcome {

@@ -488,6 +488,7 @@ fn parse_place(text: &str) -> Result<vlp_pipeline::measure::KnownPlace> {
 fn measure(args: &MeasureArgs) -> Result<()> {
     use vlp_pipeline::measure::{FrameOutcome, MeasureConfig, ToneSurvey};
     let (map, camera) = args.files.load()?;
+    let limits = args.files.read_limits(&camera);
     let place = args.at.as_deref().map(parse_place).transpose()?;
     for (flag, v) in [
         ("--frequency-drift", args.frequency_drift),
@@ -508,10 +509,10 @@ fn measure(args: &MeasureArgs) -> Result<()> {
     let files = vlp_app::source::all_image_files(&args.recordings)?;
     let (mut read, mut skipped) = (0usize, 0usize);
     for f in &files {
-        let frame = match vlp_io::read_frame(f) {
+        let frame = match vlp_io::read_frame_with(f, &limits) {
             Ok(frame) => frame,
             Err(e) => {
-                eprintln!("vlp lamps measure: {}: {e}", f.display());
+                eprintln!("vlp lamps measure: {e}");
                 skipped += 1;
                 continue;
             }

@@ -99,6 +99,7 @@ fn recording_samples(
     dir: &Path,
     map: &LampMap,
     camera: &CameraInfo,
+    limits: &vlp_io::ReadLimits,
     samples: &mut Vec<TrainingSample>,
     stats: &mut SampleStats,
 ) -> Result<usize> {
@@ -116,7 +117,7 @@ fn recording_samples(
     let mut used = 0;
     for frame in &truth {
         let path = base.join(&frame.image);
-        let det = match vlp_io::read_frame(&path)
+        let det = match vlp_io::read_frame_with(&path, limits)
             .map_err(|e| e.to_string())
             .and_then(|f| locator.detect(&f).map_err(|e| e.to_string()))
         {
@@ -184,7 +185,14 @@ pub fn run(args: &Args) -> Result<()> {
     }
     for dir in &args.recording {
         let before = samples.len();
-        let frames = recording_samples(dir, &map, &camera, &mut samples, &mut stats)?;
+        let frames = recording_samples(
+            dir,
+            &map,
+            &camera,
+            &args.files.read_limits(&camera),
+            &mut samples,
+            &mut stats,
+        )?;
         sources.push(format!(
             "recording {}: {frames} frames, {} regions",
             dir.display(),
