@@ -13,7 +13,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::error::{FormatError, Origin, read_text, write_text};
-use crate::num::{fmt_f64, fmt_list};
+use crate::num::{fmt_f64, fmt_list, plain};
 
 /// The largest mount rotation accepted, radians: a mount is "close to identity".
 pub const MAX_MOUNT_ROTATION_RAD: f64 = 0.35;
@@ -298,12 +298,6 @@ struct RawMatrix {
     rows: Option<Int>,
     cols: Option<Int>,
     data: Option<Vec<Num>>,
-}
-
-/// A number a file may hold: finite, and not subnormal (a subnormal is a
-/// damaged or machine-made value, never a measurement).
-fn plain(v: f64) -> bool {
-    v.is_finite() && (v == 0.0 || v.is_normal())
 }
 
 /// A number as the file writes it: a quoted `"1100"` is text, not 1100.

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use crate::camera::CameraInfo;
 use crate::error::{FormatError, Origin, read_text, write_text};
-use crate::num::{fmt_f64, fmt_list};
+use crate::num::{fmt_f64, fmt_list, plain};
 
 /// Lowest tone frequency of the contract, in hertz.
 pub const MIN_FREQUENCY_HZ: f64 = 500.0;
@@ -636,12 +636,6 @@ fn toml_message(text: &str, e: &toml::de::Error) -> String {
 
 /// The smallest lamp extent a map may give, metres: a single LED chip.
 pub const MIN_EXTENT_M: f64 = 1e-3;
-
-/// A number a file may hold: finite, and not subnormal (a subnormal is a
-/// damaged or machine-made value, never a measurement).
-fn plain(v: f64) -> bool {
-    v.is_finite() && (v == 0.0 || v.is_normal())
-}
 
 fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
     if !lamp.position.iter().all(|&v| plain(v)) {

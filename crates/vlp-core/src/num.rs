@@ -1,4 +1,11 @@
-//! Number formatting for the text formats we write.
+//! Number formatting for the text formats we write, and what a number
+//! read from them may be.
+
+/// A number a file may hold: finite, and not subnormal (a subnormal is a
+/// damaged or machine-made value, never a measurement).
+pub fn plain(v: f64) -> bool {
+    v.is_finite() && (v == 0.0 || v.is_normal())
+}
 
 /// Formats an `f64` so that it reads back bit-identically and is a float in
 /// TOML 1.0 and in both YAML 1.1 and 1.2 (a `.` in the mantissa, a sign on
