@@ -77,7 +77,7 @@ fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Re
         (Some((f, duty)), _) => {
             let tone = crate::firmware_tone(f, duty);
             let timing = ToneTiming::new(timer, tone).map_err(|e| cannot(&e))?;
-            (("set_tone", Command::SetTone(tone)), Some(timing), None)
+            (Command::SetTone(tone), Some(timing), None)
         }
         (None, Some((rate, bits))) => {
             let code = Code {
@@ -86,7 +86,7 @@ fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Re
             };
             let frame = vlp_lamp::code::CodeFrame::new(u32::from(l.id), bits).map_err(|e| cannot(&e))?;
             let (_, achieved) = frame.schedule(timer, code.chip_rate_hz).map_err(|e| cannot(&e))?;
-            (("set_code", Command::SetCode(code)), None, Some(achieved))
+            (Command::SetCode(code), None, Some(achieved))
         }
         (None, None) => return Err(CommissionError::Coded(l.id)),
     };
@@ -102,20 +102,20 @@ fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Re
     let position = [mm(l.position[0])?, mm(l.position[1])?, mm(l.position[2])?];
     let key = lamp_key(installation_key, mac);
     let commands = [
-        ("set_id", Command::SetId(l.id)),
+        Command::SetId(l.id),
         modulation,
-        ("set_position", Command::SetPosition(position)),
-        ("set_hazard", Command::SetHazard(hazard)),
-        ("commit", Command::Commit),
+        Command::SetPosition(position),
+        Command::SetHazard(hazard),
+        Command::Commit,
     ];
     let frames = commands
         .iter()
         .enumerate()
-        .map(|(i, (what, cmd))| {
+        .map(|(i, cmd)| {
             let mut buf = [0u8; COMMAND_MAX];
             let c = counter + i as u64;
             let n = encode_command(&key, mac, c, cmd, &mut buf);
-            (c, *what, buf[..n].to_vec())
+            (c, command_name(cmd), buf[..n].to_vec())
         })
         .collect();
     Ok(LampCommands {
@@ -125,4 +125,19 @@ fn one(l: &Lamp, installation_key: &[u8; 32], timer: &Timer, counter: u64) -> Re
         chip_rate_hz,
         frames,
     })
+}
+
+/// A command's name in the commands file (`set_id`, ..., `commit`): the
+/// name `vlp lamps config` writes and `vlp lamps send` checks.
+pub fn command_name(c: &Command) -> &'static str {
+    match c {
+        Command::SetId(_) => "set_id",
+        Command::SetTone(_) => "set_tone",
+        Command::SetSteady => "set_steady",
+        Command::SetPosition(_) => "set_position",
+        Command::SetHazard(_) => "set_hazard",
+        Command::SetCode(_) => "set_code",
+        Command::ReadBack => "read_back",
+        Command::Commit => "commit",
+    }
 }

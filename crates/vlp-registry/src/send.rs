@@ -15,6 +15,8 @@ use vlp_lamp::protocol::{
 };
 use vlp_lamp::{Boot, Timer};
 
+use crate::commission::command_name;
+
 /// One line of a commands file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CommandLine {
@@ -235,20 +237,6 @@ pub struct LampOutcome {
     /// Why it did not disconnect cleanly, if it did not (its commands
     /// stand).
     pub disconnect_error: Option<String>,
-}
-
-/// The name `vlp lamps config` gives a command.
-fn command_name(c: &Command) -> &'static str {
-    match c {
-        Command::SetId(_) => "set_id",
-        Command::SetTone(_) => "set_tone",
-        Command::SetSteady => "set_steady",
-        Command::SetPosition(_) => "set_position",
-        Command::SetHazard(_) => "set_hazard",
-        Command::SetCode(_) => "set_code",
-        Command::ReadBack => "read_back",
-        Command::Commit => "commit",
-    }
 }
 
 /// Checks one lamp's commands as the lamp will, before any is sent: each
