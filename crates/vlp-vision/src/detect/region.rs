@@ -81,7 +81,7 @@ impl Detector {
         // the row's mean: their edges are where they cross the threshold.
         let crossing = chips.then_some(levels.threshold);
         let edges = win.edges(&rows, min_level, levels.background, crossing);
-        let mut ideal = self.undistorted(&edges.points);
+        let ideal = self.undistorted(&edges.points);
         let candidate = Candidate {
             win,
             levels,
@@ -94,15 +94,12 @@ impl Detector {
         // the bound: its corners for a circle (the chips' envelope of a
         // disk is a polygon whose flat sides would pull a circle), the row
         // ends along it for a rectangle.
-        let all = if chips {
-            on_hull(&ideal, CHIP_HULL_PX)
-        } else {
-            ideal.clone()
+        let corners = chips.then(|| vlp_geom::hull::convex_hull(&ideal));
+        let all = match &corners {
+            Some(hull) => on_hull(&ideal, hull, CHIP_HULL_PX),
+            None => ideal.clone(),
         };
-        if chips {
-            ideal = vlp_geom::hull::convex_hull(&ideal);
-        }
-        let corners = chips.then(|| ideal.clone());
+        let mut ideal = corners.clone().unwrap_or(ideal);
         let circle = self.fit_outline(&mut ideal);
         if self.cfg.rectangles {
             // A panel's or a linear fixture's outline: taken where it fits
@@ -790,9 +787,8 @@ fn rectangle_distance(r: &RectangleFit, p: &Vector2<f64>) -> f64 {
     }
 }
 
-/// The points within `tol` of the boundary of their convex hull.
-fn on_hull(points: &[Vector2<f64>], tol: f64) -> Vec<Vector2<f64>> {
-    let hull = vlp_geom::hull::convex_hull(points);
+/// The points within `tol` of the boundary of `hull`, their convex hull.
+fn on_hull(points: &[Vector2<f64>], hull: &[Vector2<f64>], tol: f64) -> Vec<Vector2<f64>> {
     if hull.len() < 3 {
         return points.to_vec();
     }
@@ -906,7 +902,7 @@ mod tests {
             .collect();
         let sides = pts.len();
         pts.extend([Vector2::new(5.0, 5.0), Vector2::new(2.0, 8.0), Vector2::new(9.0, 1.0)]);
-        let kept = on_hull(&pts, 0.5);
+        let kept = on_hull(&pts, &vlp_geom::hull::convex_hull(&pts), 0.5);
         assert_eq!(kept.len(), sides);
         assert!(!kept.contains(&Vector2::new(9.0, 1.0)));
         let r = RectangleFit {
