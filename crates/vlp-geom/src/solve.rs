@@ -210,6 +210,28 @@ pub struct DoubleLed {
 impl DoubleLed {
     /// The pair algorithm on two observations.
     pub fn solve_pair(&self, a: &LampObservation, b: &LampObservation) -> Result<PoseSolution, SolveError> {
+        let (position, yaw, z_estimated) = self.pair_pose(a, b)?;
+        // The pair's quality is judged by the same reprojection model as the
+        // least-squares solver, at the pair's own solution.
+        let obs = [*a, *b];
+        let height = if z_estimated { None } else { Some(position.z) };
+        let problem = Reprojection::new(&obs, &self.config, height)?;
+        let p = problem.params_of(&position, yaw);
+        let (rms, covariance) = problem.quality(&p);
+        Ok(PoseSolution {
+            position,
+            z_estimated,
+            yaw,
+            covariance,
+            reprojection_rms_px: rms,
+            lamps_used: vec![a.id, b.id],
+            lamps_rejected: Vec::new(),
+        })
+    }
+
+    /// The pair's closed form: the optical centre, the heading, and
+    /// whether the height was estimated.
+    fn pair_pose(&self, a: &LampObservation, b: &LampObservation) -> Result<(Vector3<f64>, f64, bool), SolveError> {
         let ra = level_ray(&self.config.mount, a.ray_in_camera)?;
         let rb = level_ray(&self.config.mount, b.ray_in_camera)?;
         let (pa, pb) = (a.lamp_in_world, b.lamp_in_world);
@@ -242,23 +264,7 @@ impl DoubleLed {
         let yaw = vlp_core::normalize_angle(w.y.atan2(w.x) - img.y.atan2(img.x));
         let r = rot2(yaw);
         let c = 0.5 * ((pa.xy() - r * qa) + (pb.xy() - r * qb));
-        let position = Vector3::new(c.x, c.y, cz);
-        // The pair's quality is judged by the same reprojection model as the
-        // least-squares solver, at the pair's own solution.
-        let obs = [*a, *b];
-        let height = if z_estimated { None } else { Some(cz) };
-        let problem = Reprojection::new(&obs, &self.config, height)?;
-        let p = problem.params_of(&position, yaw);
-        let (rms, covariance) = problem.quality(&p);
-        Ok(PoseSolution {
-            position,
-            z_estimated,
-            yaw,
-            covariance,
-            reprojection_rms_px: rms,
-            lamps_used: vec![a.id, b.id],
-            lamps_rejected: Vec::new(),
-        })
+        Ok((Vector3::new(c.x, c.y, cz), yaw, z_estimated))
     }
 }
 
@@ -438,12 +444,12 @@ impl LeastSquares {
             // solution, where the linear start (one height for both) can
             // leave the refinement in a flat valley short of it.
             [a, b] if self.config.height.is_none() => {
-                let pair = DoubleLed {
+                let (position, yaw, _) = DoubleLed {
                     config: self.config,
                     pair: PairChoice::First,
                 }
-                .solve_pair(a, b)?;
-                (pair.position, pair.yaw)
+                .pair_pose(a, b)?;
+                (position, yaw)
             }
             _ => self.linear_start(obs)?,
         };
