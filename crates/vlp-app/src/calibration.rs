@@ -62,6 +62,18 @@ pub fn observe_files(
     Ok((frames, left_out))
 }
 
+/// A corrected camera's principal point, its shift and its sigma, pixels.
+fn principal_point(report: &mut String, camera: &vlp_core::CameraInfo, shift: nalgebra::Vector2<f64>, sigma: f64) {
+    let _ = writeln!(
+        report,
+        "principal point: ({:.3}, {:.3}) px, moved by ({:+.3}, {:+.3}) px, +- {sigma:.3} px",
+        camera.cx(),
+        camera.cy(),
+        shift.x,
+        shift.y
+    );
+}
+
 /// The principal point's standard deviation from the rotation method,
 /// pixels (the larger axis).
 pub fn rotation_sigma_px(cal: &RotationCalibration) -> f64 {
@@ -86,14 +98,7 @@ pub fn rotation_report(frames: usize, cal: &RotationCalibration) -> String {
             c.id, c.points, c.radius_px, c.turn_deg, c.rms_px
         );
     }
-    let _ = writeln!(
-        report,
-        "principal point: ({:.3}, {:.3}) px, moved by ({:+.3}, {:+.3}) px, +- {sigma:.3} px",
-        cal.camera.cx(),
-        cal.camera.cy(),
-        cal.shift_px.x,
-        cal.shift_px.y
-    );
+    principal_point(&mut report, &cal.camera, cal.shift_px, sigma);
     let _ = writeln!(
         report,
         "it is the pixel that sees the turning axis (any mount tilt is folded into it; a camera off the axis moves it by f d / h)"
@@ -122,15 +127,7 @@ pub fn dispersion_report(cal: &DispersionCalibration, at: [f64; 2]) -> String {
         cal.mean_error_after_m * 1e3,
         cal.dispersion_radius_m * 1e3
     );
-    let _ = writeln!(
-        report,
-        "principal point: ({:.3}, {:.3}) px, moved by ({:+.3}, {:+.3}) px, +- {:.3} px",
-        cal.camera.cx(),
-        cal.camera.cy(),
-        cal.shift_px.x,
-        cal.shift_px.y,
-        cal.sigma_px
-    );
+    principal_point(&mut report, &cal.camera, cal.shift_px, cal.sigma_px);
     let _ = writeln!(
         report,
         "it is the pixel that sees the vertical, with whatever else is wrong at this spot folded in"
