@@ -699,9 +699,17 @@ impl<'a, T: Sample> Window<'a, T> {
             // Each edge against the level just outside it (background, halo,
             // a neighbouring dark stripe's glow), where the row has room.
             let outside = |from: u32, to: u32| (from..=to).map(|x| f64::from(self.at(x, r.y))).sum::<f64>() / 3.0;
+            // The lit pixels' share of the six around the edge. Where the
+            // level just outside is not well below the row's (a neighbour's
+            // glow, a row brighter at its ends than in its middle) the area
+            // measures no edge, and a share outside the six pixels is none.
             let edge = |local: f64, range: std::ops::RangeInclusive<u32>| {
                 let span = r.level - local;
-                range.map(|x| (f64::from(self.at(x, r.y)) - local) / span).sum::<f64>()
+                if span < MIN_EDGE_CONTRAST * (r.level - background) {
+                    return None;
+                }
+                let s = range.map(|x| (f64::from(self.at(x, r.y)) - local) / span).sum::<f64>();
+                (0.0..=6.0).contains(&s).then_some(s)
             };
             if let Some(t) = crossing {
                 // Where the outer chips cross the threshold, between the
@@ -734,8 +742,9 @@ impl<'a, T: Sample> Window<'a, T> {
                 } else {
                     background
                 };
-                let s = edge(local, r.a - 3..=r.a + 2);
-                points.push(Vector2::new(f64::from(r.a + 2) + 0.5 - s, f64::from(r.y)));
+                if let Some(s) = edge(local, r.a - 3..=r.a + 2) {
+                    points.push(Vector2::new(f64::from(r.a + 2) + 0.5 - s, f64::from(r.y)));
+                }
             } else {
                 clipped = true;
                 runs_out = true;
@@ -746,8 +755,9 @@ impl<'a, T: Sample> Window<'a, T> {
                 } else {
                     background
                 };
-                let s = edge(local, r.b - 2..=r.b + 3);
-                points.push(Vector2::new(f64::from(r.b - 2) - 0.5 + s, f64::from(r.y)));
+                if let Some(s) = edge(local, r.b - 2..=r.b + 3) {
+                    points.push(Vector2::new(f64::from(r.b - 2) - 0.5 + s, f64::from(r.y)));
+                }
             } else {
                 clipped = true;
                 runs_out = true;
@@ -760,6 +770,10 @@ impl<'a, T: Sample> Window<'a, T> {
         }
     }
 }
+
+/// The least contrast of an edge against the level just outside it, as a
+/// share of the row's level above the window's background.
+const MIN_EDGE_CONTRAST: f64 = 0.25;
 
 /// How far inside the hull of an LED array's row ends a row end may lie
 /// and still be taken for the outline, pixels: the chips' corners along a
@@ -959,6 +973,44 @@ mod tests {
         // Nothing at all.
         assert_eq!(chip_gap(&[]), 2);
     }
+    /// A 64-pixel row of a 16-bit frame, background 1000, the rest as given.
+    fn one_row(lit: impl Fn(u32) -> u16) -> Image<u16> {
+        Image::from_vec(64, 1, (0..64).map(|x| lit(x).max(1000)).collect()).unwrap()
+    }
+
+    #[test]
+    fn an_edge_is_read_only_against_a_darker_outside() {
+        // A plain lit run, 20..=40 at 30000: its edges at 20 and 41.
+        let img = one_row(|x| if (20..=40).contains(&x) { 30_000 } else { 0 });
+        let win = Window::new(&img, [0, 0, 63, 0], 0);
+        let row = LitRow {
+            y: 0,
+            a: 20,
+            b: 40,
+            level: 30_000.0,
+        };
+        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None);
+        let xs: Vec<f64> = e.points.iter().map(|p| p.x).collect();
+        assert!(
+            xs.len() == 2 && (xs[0] - 19.5).abs() < 1e-9 && (xs[1] - 40.5).abs() < 1e-9,
+            "{xs:?}"
+        );
+        // A run dimmer in its middle than at its ends, beside a neighbour's
+        // glow brighter than its level (the rows of a diffuse fixture cut
+        // obliquely): the area measures no edge. Read against the glow it
+        // once put the right edge 61 000 px away.
+        let img = one_row(|x| match x {
+            20..=22 | 38..=40 => 60_000,
+            23..=37 => 20_000,
+            44..=50 | 10..=16 => 35_000,
+            _ => 0,
+        });
+        let win = Window::new(&img, [0, 0, 63, 0], 0);
+        let row = LitRow { level: 20_000.0, ..row };
+        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None);
+        assert!(e.points.is_empty(), "{:?}", e.points);
+    }
+
     #[test]
     fn a_trimmed_mean_of_nothing_left_is_none() {
         assert_eq!(trimmed_mean(&mut [], 0), None);
