@@ -266,6 +266,14 @@ impl std::fmt::Debug for Locator {
     }
 }
 
+/// Whether two regions lie closer than one lamp's image allows two images
+/// of one lamp to be (the gap between their outlines less than the larger
+/// radius): pieces of a single image, not the lamp and its reflection.
+fn pieces_of_one_image(a: &LampRegion, b: &LampRegion) -> bool {
+    let gap = (a.centre_px - b.centre_px).norm() - a.extent_px() - b.extent_px();
+    gap < a.radius_px.max(b.radius_px)
+}
+
 impl Locator {
     /// A locator with the proximity recogniser.
     pub fn new(map: LampMap, camera: &CameraInfo, cfg: LocatorConfig) -> Result<Self, LocateError> {
@@ -556,7 +564,19 @@ impl Locator {
                     continue;
                 }
                 let (pi, pj) = (power(found[i].1), power(found[j].1));
-                if pi >= 1.5 * pj {
+                if pieces_of_one_image(found[i].1, found[j].1) {
+                    // A lamp's image split in two (a dark band across a
+                    // dim, blurred lamp): each piece's centre is that of a
+                    // piece, not the lamp's, whichever is brighter.
+                    keep[i] = false;
+                    keep[j] = false;
+                    for k in [i, j] {
+                        unknown.push(unknown_region(
+                            found[k].1,
+                            format!("a piece of lamp {}'s image, split in two", found[k].0.id),
+                        ));
+                    }
+                } else if pi >= 1.5 * pj {
                     keep[j] = false;
                 } else if pj >= 1.5 * pi {
                     keep[i] = false;
@@ -624,5 +644,51 @@ impl Locator {
             }
         }
         worst.map(|(k, _, why)| (k, why))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use nalgebra::Vector2;
+    use vlp_vision::{Outline, RowProfile, StripeConfig};
+
+    fn disk(u: f64, v: f64, radius_px: f64) -> LampRegion {
+        let profile = RowProfile {
+            rows: (0..8).map(f64::from).collect(),
+            values: (0..8).map(|k| f64::from(k % 2) * 100.0).collect(),
+        };
+        LampRegion {
+            centre_px: Vector2::new(u, v),
+            ray: Vector2::zeros(),
+            centre_sigma_px: 0.1,
+            radius_px,
+            outline: Outline::Circle,
+            outline_rms_px: 0.1,
+            edge_points: 40,
+            bbox: [0, 0, 1, 1],
+            clipped: false,
+            stripes: vlp_vision::stripes::unmeasured(&profile).unwrap(),
+            profile,
+            stripe_config: StripeConfig {
+                exposure_rows: 1.0,
+                min_period_rows: 3.0,
+                max_period_rows: 40.0,
+                ceiling: f64::INFINITY,
+            },
+        }
+    }
+
+    #[test]
+    fn regions_a_radius_apart_are_pieces_of_one_image() {
+        // The halves of a real photo's dim lamp, 23 px apart at their rims.
+        let (top, bottom) = (disk(3650.8, 3523.5, 23.5), disk(3658.2, 3597.4, 27.4));
+        assert!(pieces_of_one_image(&top, &bottom) && pieces_of_one_image(&bottom, &top));
+        // Two lamps' images further apart than either's radius are not.
+        assert!(!pieces_of_one_image(
+            &disk(100.0, 100.0, 20.0),
+            &disk(100.0, 165.0, 20.0)
+        ));
     }
 }
