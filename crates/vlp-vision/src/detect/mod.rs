@@ -11,10 +11,12 @@
 //! 3. Per candidate, at full resolution: an Otsu threshold over the
 //!    candidate's own window separates the lamp from its halo and the
 //!    background; each lit row gives the lamp's left and right edges to a
-//!    fraction of a pixel by the area of the edge profile (exact for a
-//!    straight edge under box pixels, independent of where the edge falls
-//!    in the pixel); the edge points are undistorted and fitted with a
-//!    circle, whose centre is the image of the lamp's centre. Dark stripes
+//!    fraction of a pixel by the area of the edge profile between the
+//!    levels just outside and just inside it (exact for a straight edge
+//!    under box pixels, independent of where the edge falls in the pixel,
+//!    and of a diffuser's radiance falling towards its rim); the edge
+//!    points are undistorted and fitted with a circle, whose centre is
+//!    the image of the lamp's centre. Dark stripes
 //!    give no edges and so cannot pull the centre, unlike a centroid.
 //! 4. The rows inside the outline give a row profile; the fitted on-off
 //!    waveform gives period, duty and the rest ([`crate::stripes`]).

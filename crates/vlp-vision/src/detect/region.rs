@@ -696,16 +696,22 @@ impl<'a, T: Sample> Window<'a, T> {
         let mut runs_out = rows.iter().any(|r| r.y == 0 || r.y == h - 1);
         let mut points: Vec<Vector2<f64>> = Vec::with_capacity(rows.len() * 2);
         for r in rows.iter().filter(|r| r.level >= min_level) {
-            // Each edge against the level just outside it (background, halo,
-            // a neighbouring dark stripe's glow), where the row has room.
-            let outside = |from: u32, to: u32| (from..=to).map(|x| f64::from(self.at(x, r.y))).sum::<f64>() / 3.0;
+            // Each edge between the levels just outside it (background,
+            // halo, a neighbouring dark stripe's glow) and just inside it,
+            // where the row has room. A diffuser's radiance falls towards
+            // its rim: against the row's mean, the rows through its bright
+            // middle put their edges inside those of the rows near its top
+            // and bottom, and the circle through them moves with the
+            // stripes' phase (0.5 to 1 px).
+            let mean3 = |from: u32, to: u32| (from..=to).map(|x| f64::from(self.at(x, r.y))).sum::<f64>() / 3.0;
             // The lit pixels' share of the six around the edge. Where the
-            // level just outside is not well below the row's (a neighbour's
-            // glow, a row brighter at its ends than in its middle) the area
-            // measures no edge, and a share outside the six pixels is none.
-            let edge = |local: f64, range: std::ops::RangeInclusive<u32>| {
-                let span = r.level - local;
-                if span < MIN_EDGE_CONTRAST * (r.level - background) {
+            // level just outside is not well below the inside's (a
+            // neighbour's glow, a row brighter at its ends than in its
+            // middle) the area measures no edge, and a share outside the six
+            // pixels is none.
+            let edge = |local: f64, inner: f64, range: std::ops::RangeInclusive<u32>| {
+                let span = inner - local;
+                if span < MIN_EDGE_CONTRAST * (inner - background) {
                     return None;
                 }
                 let s = range.map(|x| (f64::from(self.at(x, r.y)) - local) / span).sum::<f64>();
@@ -738,11 +744,16 @@ impl<'a, T: Sample> Window<'a, T> {
             }
             if r.a >= 3 {
                 let local = if r.a >= 6 {
-                    outside(r.a - 6, r.a - 4).min(r.level - 1.0)
+                    mean3(r.a - 6, r.a - 4).min(r.level - 1.0)
                 } else {
                     background
                 };
-                if let Some(s) = edge(local, r.a - 3..=r.a + 2) {
+                let inner = if r.b >= r.a + INNER_RUN {
+                    mean3(r.a + 3, r.a + 5)
+                } else {
+                    r.level
+                };
+                if let Some(s) = edge(local, inner, r.a - 3..=r.a + 2) {
                     points.push(Vector2::new(f64::from(r.a + 2) + 0.5 - s, f64::from(r.y)));
                 }
             } else {
@@ -751,11 +762,16 @@ impl<'a, T: Sample> Window<'a, T> {
             }
             if r.b + 3 < self.w {
                 let local = if r.b + 6 < self.w {
-                    outside(r.b + 4, r.b + 6).min(r.level - 1.0)
+                    mean3(r.b + 4, r.b + 6).min(r.level - 1.0)
                 } else {
                     background
                 };
-                if let Some(s) = edge(local, r.b - 2..=r.b + 3) {
+                let inner = if r.b >= r.a + INNER_RUN {
+                    mean3(r.b - 5, r.b - 3)
+                } else {
+                    r.level
+                };
+                if let Some(s) = edge(local, inner, r.b - 2..=r.b + 3) {
                     points.push(Vector2::new(f64::from(r.b - 2) - 0.5 + s, f64::from(r.y)));
                 }
             } else {
@@ -771,9 +787,14 @@ impl<'a, T: Sample> Window<'a, T> {
     }
 }
 
-/// The least contrast of an edge against the level just outside it, as a
-/// share of the row's level above the window's background.
+/// The least contrast of an edge, inside against outside, as a share of
+/// the inside's level above the window's background.
 const MIN_EDGE_CONTRAST: f64 = 0.25;
+
+/// The shortest lit run whose edges are read against the level just inside
+/// them (three pixels past each edge's six, clear of the other edge's);
+/// a shorter run's against its mean.
+const INNER_RUN: u32 = 10;
 
 /// How far inside the hull of an LED array's row ends a row end may lie
 /// and still be taken for the outline, pixels: the chips' corners along a
@@ -990,6 +1011,22 @@ mod tests {
             level: 30_000.0,
         };
         let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None);
+        let xs: Vec<f64> = e.points.iter().map(|p| p.x).collect();
+        assert!(
+            xs.len() == 2 && (xs[0] - 19.5).abs() < 1e-9 && (xs[1] - 40.5).abs() < 1e-9,
+            "{xs:?}"
+        );
+        // A diffuser's row, twice as bright in its middle as at its rim:
+        // each edge is read against the level just inside it, not against
+        // the row's mean (which put them a pixel inside).
+        let img = one_row(|x| match x {
+            20..=25 | 35..=40 => 20_000,
+            26..=34 => 40_000,
+            _ => 0,
+        });
+        let win = Window::new(&img, [0, 0, 63, 0], 0);
+        let diffuse = LitRow { level: 29_000.0, ..row };
+        let e = win.edges(std::slice::from_ref(&diffuse), 0.0, 1000.0, None);
         let xs: Vec<f64> = e.points.iter().map(|p| p.x).collect();
         assert!(
             xs.len() == 2 && (xs[0] - 19.5).abs() < 1e-9 && (xs[1] - 40.5).abs() < 1e-9,
