@@ -255,8 +255,22 @@ impl Detector {
         // the rows again by their dimmer samples, below).
         let (mut partly_clipped, mut chords) = (false, Vec::new());
         let mut buf: Vec<u32> = Vec::with_capacity(2 * au as usize + 4);
-        let r_lo = (vc - 0.92 * av).ceil().max(0.0) as u32;
-        let r_hi = (vc + 0.92 * av).floor().min(f64::from(win.h - 1)).max(0.0) as u32;
+        let (mut r_lo, mut r_hi) = (vc - 0.92 * av, vc + 0.92 * av);
+        if let Fitted::Rectangle(_) = fit {
+            // A side that falls in a dark stripe is placed by the rows'
+            // bounds alone, a stripe's height either way: the rows beyond
+            // the first and last lit ones may be the lamp's or the
+            // ceiling's, and are left out of the profile.
+            let (lo, hi) = edges
+                .points
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p.y), hi.max(p.y))
+                });
+            (r_lo, r_hi) = (r_lo.max(lo), r_hi.min(hi));
+        }
+        let r_lo = r_lo.ceil().max(0.0) as u32;
+        let r_hi = r_hi.floor().min(f64::from(win.h - 1)).max(0.0) as u32;
         for y in r_lo..=r_hi {
             let Some((mid, half)) = chord(f64::from(y)) else {
                 continue;
