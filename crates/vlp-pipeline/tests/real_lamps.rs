@@ -108,3 +108,43 @@ fn led_arrays_are_one_lamp_each_and_every_placed_lamp_is_where_it_says() {
         "{poses_within_3_sigma} / {located}"
     );
 }
+
+/// Frames of the `real-lamps` ceiling that once gave a confident wrong
+/// point: a long diffuse fixture crossed obliquely (frame 2: a 4-row piece
+/// taken for the lamp, 200 px off), a panel whose sides fall in dark
+/// stripes (frame 36: its profile read past its lit rows, the stripes then
+/// refused and a piece placed 20 px off) and a fixture going out of the
+/// frame's top in a dark stripe (frame 53: 64 px off). Every lamp named
+/// is within three of its sigmas of the lamp there, and no rectangle is
+/// placed that the frame cuts.
+#[test]
+fn fixtures_and_panels_are_placed_where_they_say_or_not_at_all() {
+    let sc = builtin("real-lamps").unwrap().resolve().unwrap();
+    let map = sc.spec.map.clone();
+    let mut loc = Locator::new(map.clone(), &sc.camera, LocatorConfig::new(&sc.camera, &map)).unwrap();
+    let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
+    for index in [2, 36, 53] {
+        let spec = &sc.frames[index];
+        let (img, truth) = renderer.render(spec).unwrap();
+        let seen = loc.observe(&Frame::Gray16(img)).unwrap();
+        assert!(seen.leds.len() >= 4, "frame {index}: {:?}", seen.unknown);
+        for led in &seen.leds {
+            let t = truth.iter().find(|t| t.id == led.id).unwrap();
+            let off = (led.centre_px.x - t.u).hypot(led.centre_px.y - t.v);
+            // A disk cut by the border still shows its centre by its
+            // curvature; a rectangle's cut sides show nothing.
+            let rectangle = map.get(led.id).unwrap().shape != vlp_core::LampShape::Disk;
+            assert!(
+                t.complete || !rectangle,
+                "frame {index}: rectangle {} cut by the border, placed",
+                led.id
+            );
+            assert!(
+                off <= 3.0 * led.centre_sigma_px.max(0.1),
+                "frame {index}: lamp {} {off:.1} px off at sigma {:.2}",
+                led.id,
+                led.centre_sigma_px
+            );
+        }
+    }
+}

@@ -464,6 +464,75 @@ fn a_rectangle_cut_by_the_border_is_refused_and_whole_it_is_found() {
     assert!(whole >= 1 && cut >= 2, "{whole} whole, {cut} cut");
 }
 
+/// A diffuse fixture going out of the top or bottom of the frame, the
+/// border at every phase of its stripes: where the border falls in a dark
+/// stripe no lit row touches it, and a fit to the rows seen would take
+/// them for the whole lamp. A cut fixture is never placed; a whole one is
+/// placed right or, within one of its dark stripes of the border, refused.
+#[test]
+fn a_rectangle_going_out_in_a_dark_stripe_is_refused() {
+    let fixture = SimLamp {
+        shape: vlp_core::LampShape::Rectangle {
+            length: 0.9,
+            width: 0.15,
+            yaw: 0.3,
+        },
+        radius: (0.9f64 * 0.15 / std::f64::consts::PI).sqrt(),
+        profile: vlp_sim::RadianceProfile::Diffuse,
+        ..SimLamp::disk(1, Vector3::new(0.0, 0.0, 2.85), 0.0)
+    };
+    let sensor = SensorConfig {
+        defocus_px: 1.2,
+        bit_depth: 16,
+        ..SensorConfig::realistic()
+    };
+    let mut r = renderer(vec![fixture], sensor, 9);
+    let cfg = DetectorConfig {
+        rectangles: true,
+        max_diameter_px: 480.0,
+        ..detector_config()
+    };
+    let mut det = Detector::new(cfg, camera()).unwrap();
+    let (mut whole, mut cut, mut i) = (0, 0, 0);
+    for k in 0..9 {
+        for sign in [1.0, -1.0] {
+            for quarter in 0..4 {
+                let y = sign * (0.36 + 0.02 * f64::from(k));
+                let wave = tone(4200.0, 0.45, f64::from(quarter) * 0.6e-4);
+                let (img, truth) = r.render(&frame(i, Vector3::new(0.05, y, 0.25), vec![wave])).unwrap();
+                i += 1;
+                let t = &truth[0];
+                let d = det.detect(&img).unwrap();
+                let near: Vec<_> = d
+                    .regions
+                    .iter()
+                    .filter(|g| (g.centre_px - nalgebra::Vector2::new(t.u, t.v)).norm() < 200.0)
+                    .collect();
+                if t.complete {
+                    whole += 1;
+                    for g in near {
+                        let off = (g.centre_px - nalgebra::Vector2::new(t.u, t.v)).norm();
+                        assert!(
+                            off < 3.0 * g.centre_sigma_px.max(0.3),
+                            "frame {i}: a whole fixture {off:.2} px off"
+                        );
+                    }
+                } else {
+                    cut += 1;
+                    assert!(
+                        near.is_empty(),
+                        "frame {i}: a cut fixture (true centre ({:.1}, {:.1})) placed at {:?}",
+                        t.u,
+                        t.v,
+                        near[0].centre_px
+                    );
+                }
+            }
+        }
+    }
+    assert!(whole >= 4 && cut >= 8, "{whole} whole, {cut} cut");
+}
+
 /// A diffuser whose bright middle saturates while its rim does not: rows
 /// partly at the ceiling are read by their dimmer samples, so the stripes'
 /// edges stay put. Period and duty agree with the truth within their own

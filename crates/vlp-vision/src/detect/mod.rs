@@ -576,6 +576,7 @@ impl Detector {
             }
         }
         drop_fragments(&mut out.regions);
+        drop_pieces_of_cut(&mut out);
         Ok(out)
     }
 
@@ -667,6 +668,44 @@ fn drop_fragments(regions: &mut Vec<LampRegion>) {
         !inside[k - 1]
     });
 }
+/// Refuses each region whose centre lies in the box of a rectangle cut
+/// by the frame's border: a piece of that lamp (its far end, dimmer under
+/// a diffuser, not merged with the rest) whose outline is not the lamp's.
+fn drop_pieces_of_cut(found: &mut Detections) {
+    if found.rejected.is_empty() {
+        return;
+    }
+    let inside = |p: Vector2<f64>, b: &[u32; 4]| {
+        p.x >= f64::from(b[0]) && p.x <= f64::from(b[2]) && p.y >= f64::from(b[1]) && p.y <= f64::from(b[3])
+    };
+    // A part that is not a lamp, as wide as half the region, in its columns
+    // and less than its diameter above or below its outline: the rest of a
+    // lamp split by a dark band (a dim, blurred lamp), whose piece this is.
+    let beside = |r: &LampRegion, b: &[u32; 4]| {
+        let (w, e) = (f64::from(b[2] - b[0] + 1), r.extent_px());
+        let (top, bottom) = (r.centre_px.y - e, r.centre_px.y + e);
+        let gap = (f64::from(b[1]) - bottom).max(top - f64::from(b[3]));
+        w >= r.radius_px
+            && f64::from(b[0]) <= r.centre_px.x
+            && r.centre_px.x <= f64::from(b[2])
+            && gap < 2.0 * r.radius_px
+    };
+    let piece = |r: &LampRegion| {
+        found.rejected.iter().any(|j| match j.reason {
+            RejectReason::CutByBorder => inside(r.centre_px, &j.bbox),
+            RejectReason::NoOutline(_) | RejectReason::NoStripes(_) => beside(r, &j.bbox),
+            _ => false,
+        })
+    };
+    let (pieces, kept): (Vec<LampRegion>, Vec<LampRegion>) =
+        std::mem::take(&mut found.regions).into_iter().partition(|r| piece(r));
+    found.regions = kept;
+    found.rejected.extend(pieces.into_iter().map(|r| Rejected {
+        bbox: r.bbox,
+        reason: RejectReason::CutByBorder,
+    }));
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

@@ -195,12 +195,17 @@ impl Detector {
         // of what is seen, confidently and wrongly. A lit row that runs
         // out of the frame says so; the border may also fall in a dark
         // stripe, where no lit row touches it: the corners tell.
+        let outside_frame = |r: &RectangleFit, v_margin: f64| {
+            r.corners().iter().any(|&q| {
+                let p = self.model.distort_pixel(q);
+                !(p.x >= 2.0
+                    && p.y >= v_margin
+                    && p.x <= f64::from(win.w) - 3.0
+                    && p.y <= f64::from(win.h) - 1.0 - v_margin)
+            })
+        };
         if let Fitted::Rectangle(r) = &fit
-            && (edges.runs_out
-                || r.corners().iter().any(|&q| {
-                    let p = self.model.distort_pixel(q);
-                    !(p.x >= 2.0 && p.y >= 2.0 && p.x <= f64::from(win.w) - 3.0 && p.y <= f64::from(win.h) - 3.0)
-                }))
+            && (edges.runs_out || outside_frame(r, 2.0))
         {
             return Err(RejectReason::CutByBorder);
         }
@@ -350,6 +355,26 @@ impl Detector {
             }
             Err(e) => return Err(RejectReason::NoStripes(e)),
         };
+        // A side or a lit row within one of the lamp's dark stripes of the
+        // top or bottom border: the lamp may go on past the border, in the
+        // dark stripe beyond it, and the fit would take what is seen for
+        // the whole (a period not measured: the longest dark stripe).
+        if let Fitted::Rectangle(r) = &fit
+            && edges.clipped
+        {
+            let dark = if stripes.period_sigma_rows < 0.25 * stripes.period_rows {
+                (1.0 - stripes.duty) * stripes.period_rows + 2.0
+            } else {
+                self.cfg.max_dark_run_rows
+            };
+            let margin = 2.0 + dark;
+            let near_border = edges.lit_span.is_some_and(|(first, last)| {
+                f64::from(first) < margin || f64::from(last) > f64::from(win.h) - 1.0 - margin
+            });
+            if near_border || outside_frame(r, margin) {
+                return Err(RejectReason::CutByBorder);
+            }
+        }
         let (centre_sigma_px, rms, inliers, shape) = match fit {
             // An outline seen over less than the disk's radius in rows (a
             // lit stripe on the rim) fixes the centre less well than its
@@ -508,6 +533,8 @@ struct Edges {
     /// A lit row runs into the border, or lies on its first or last row:
     /// the lamp goes on past the frame.
     runs_out: bool,
+    /// The first and last lit rows (of any level).
+    lit_span: Option<(u32, u32)>,
 }
 
 /// What one candidate's analysis has found before its outline is fitted.
@@ -797,6 +824,7 @@ impl<'a, T: Sample> Window<'a, T> {
             points,
             clipped,
             runs_out,
+            lit_span: rows.first().zip(rows.last()).map(|(a, b)| (a.y, b.y)),
         }
     }
 }
