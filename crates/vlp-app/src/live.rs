@@ -157,6 +157,9 @@ pub fn run_locator(
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<(), NodeError> {
     let (map, camera) = crate::setup::map_and_camera(&settings.map, &settings.camera)?;
+    // An image claiming another size than the camera's is refused before
+    // its pixels are decoded.
+    let limits = vlp_io::ReadLimits::for_camera(camera.width, camera.height);
     for warning in crate::setup::check_bands(&map, &camera, settings.height, settings.allow_overlapping_bands)? {
         log(&format!("warning: {warning}"));
     }
@@ -267,7 +270,7 @@ pub fn run_locator(
             std::thread::sleep(Duration::from_millis(2));
             continue;
         };
-        match msg.to_frame() {
+        match msg.to_frame_with(&limits) {
             Ok(frame) => publish(logic.image(Instant::now(), msg.stamp_s(), frame, msg.frame_id())),
             Err(e) => logic.unreadable_image(Instant::now(), msg.stamp_s(), &e.to_string()),
         }

@@ -49,7 +49,7 @@ impl Load {
     pub fn frame_with(self, limits: &vlp_io::ReadLimits) -> Result<Frame, LoadError> {
         match self {
             Load::File(path) => Ok(vlp_io::read_frame_with(&path, limits)?),
-            Load::Message(m) => Ok(m.decode()?),
+            Load::Message(m) => Ok(m.decode_with(limits)?),
             Load::Frame(frame) => Ok(frame),
             Load::Bad(why) => Err(LoadError::Source(why)),
         }

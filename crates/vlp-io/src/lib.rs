@@ -123,7 +123,10 @@ impl ReadLimits {
         }
     }
 
-    fn check(&self, width: u32, height: u32, path: &Path) -> Result<(), ImageError> {
+    /// Whether a frame of `width` x `height` may be read from `path` (the
+    /// camera's size, the pixel cap): checked before any pixel buffer is
+    /// allocated.
+    pub fn check(&self, width: u32, height: u32, path: &Path) -> Result<(), ImageError> {
         let refuse = |why: String| ImageError::Size {
             file: path.into(),
             width,

@@ -18,7 +18,7 @@ use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
 use vlp_core::Frame;
 
 use crate::cdr::CdrError;
-use crate::image::{ImageMsgError, frame_from_compressed, frame_from_image};
+use crate::image::{ImageMsgError, frame_from_compressed_with, frame_from_image_with};
 use crate::msg::{CompressedImage, Image, Message};
 
 /// What went wrong with a bag.
@@ -102,9 +102,14 @@ pub struct BagImage {
 impl BagImage {
     /// The frame the message holds.
     pub fn decode(&self) -> Result<Frame, ImageMsgError> {
+        self.decode_with(&vlp_io::ReadLimits::default())
+    }
+
+    /// The frame the message holds, within `limits` (a camera's size).
+    pub fn decode_with(&self, limits: &vlp_io::ReadLimits) -> Result<Frame, ImageMsgError> {
         match &self.payload {
-            ImagePayload::Raw(m) => frame_from_image(m),
-            ImagePayload::Compressed(m) => frame_from_compressed(m),
+            ImagePayload::Raw(m) => frame_from_image_with(m, limits),
+            ImagePayload::Compressed(m) => frame_from_compressed_with(m, limits),
         }
     }
 }

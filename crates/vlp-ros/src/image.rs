@@ -30,6 +30,16 @@ pub enum ImageMsgError {
 /// luminance (Rec. 709 weights, as for colour image files), 4:2:2 YUV as
 /// its Y ([`vlp_io::raw`]).
 pub fn frame_from_image(msg: &Image) -> Result<Frame, ImageMsgError> {
+    frame_from_image_with(msg, &vlp_io::ReadLimits::default())
+}
+
+/// The frame an `Image` message holds, within `limits` (a camera's size:
+/// a message claiming another size is refused before its pixels are
+/// converted).
+pub fn frame_from_image_with(msg: &Image, limits: &vlp_io::ReadLimits) -> Result<Frame, ImageMsgError> {
+    limits
+        .check(msg.width, msg.height, std::path::Path::new("image message"))
+        .map_err(|e| ImageMsgError::Size(e.to_string()))?;
     let layout = match msg.encoding.as_str() {
         "mono8" | "8UC1" => PixelLayout::Gray8,
         "mono16" | "16UC1" => PixelLayout::Gray16 {
@@ -58,9 +68,17 @@ pub fn frame_from_image(msg: &Image) -> Result<Frame, ImageMsgError> {
 /// The frame a `CompressedImage` holds (PNG, JPEG, TIFF or PGM bytes;
 /// `format` is only reported, the bytes say what they are).
 pub fn frame_from_compressed(msg: &CompressedImage) -> Result<Frame, ImageMsgError> {
-    vlp_io::decode_frame(&msg.data, std::path::Path::new("compressed image")).map_err(|e| ImageMsgError::Compressed {
-        format: msg.format.clone(),
-        message: e.to_string(),
+    frame_from_compressed_with(msg, &vlp_io::ReadLimits::default())
+}
+
+/// The frame a `CompressedImage` holds, within `limits`: the header's
+/// size is checked against them before any pixel buffer is allocated.
+pub fn frame_from_compressed_with(msg: &CompressedImage, limits: &vlp_io::ReadLimits) -> Result<Frame, ImageMsgError> {
+    vlp_io::decode_frame_with(&msg.data, std::path::Path::new("compressed image"), limits).map_err(|e| {
+        ImageMsgError::Compressed {
+            format: msg.format.clone(),
+            message: e.to_string(),
+        }
     })
 }
 
@@ -145,6 +163,27 @@ mod tests {
         let frame = Frame::Gray16(g);
         let back = frame_from_image(&image_from_frame(&frame, Header::default())).unwrap();
         assert_eq!(back, frame);
+    }
+
+    #[test]
+    fn a_message_claiming_another_size_than_the_camera_s_is_refused_undecoded() {
+        let camera = vlp_io::ReadLimits::for_camera(2048, 1536);
+        // The fuzz corpus's PNG whose header claims 30000 x 30000 (875 KB
+        // of data that would take 890 MB decoded).
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus/image");
+        let png = std::fs::read(root.join("claims-30000x30000.png")).unwrap();
+        let big = CompressedImage {
+            header: Header::default(),
+            format: "png".into(),
+            data: png,
+        };
+        let e = frame_from_compressed_with(&big, &camera).unwrap_err();
+        assert!(e.to_string().contains("the camera's is 2048x1536"), "{e}");
+        // A raw image of another camera: refused by its fields alone.
+        let other = msg("mono8", 3, 2, 3, vec![0; 6]);
+        let e = frame_from_image_with(&other, &camera).unwrap_err();
+        assert!(e.to_string().contains("3x2, the camera's is 2048x1536"), "{e}");
+        assert!(frame_from_image(&other).is_ok());
     }
 
     #[test]

@@ -22,6 +22,9 @@ pub mod typehash;
 
 pub use bag::{BagError, BagImage, BagImages, BagWriter, ImagePayload};
 pub use cdr::{CdrError, CdrReader, CdrWriter};
-pub use image::{ImageMsgError, frame_from_compressed, frame_from_image, image_from_frame};
+pub use image::{
+    ImageMsgError, frame_from_compressed, frame_from_compressed_with, frame_from_image, frame_from_image_with,
+    image_from_frame,
+};
 pub use msg::Message;
 pub use results::{PoseReport, ResultsBag, RosFrames};

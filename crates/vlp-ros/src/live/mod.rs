@@ -179,9 +179,15 @@ impl LiveImage {
 
     /// The frame it carries.
     pub fn to_frame(&self) -> Result<vlp_core::Frame, crate::ImageMsgError> {
+        self.to_frame_with(&vlp_io::ReadLimits::default())
+    }
+
+    /// The frame it carries, within `limits` (the camera's size: a message
+    /// claiming another is refused before its pixels are decoded).
+    pub fn to_frame_with(&self, limits: &vlp_io::ReadLimits) -> Result<vlp_core::Frame, crate::ImageMsgError> {
         match self {
-            Self::Raw(m) => crate::frame_from_image(m),
-            Self::Compressed(m) => crate::frame_from_compressed(m),
+            Self::Raw(m) => crate::frame_from_image_with(m, limits),
+            Self::Compressed(m) => crate::frame_from_compressed_with(m, limits),
         }
     }
 }
