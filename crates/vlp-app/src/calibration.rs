@@ -30,11 +30,13 @@ pub fn frame_lamps(image: String, seen: &Observed) -> FrameLamps {
 }
 
 /// The recognised lamps of each image of `paths` (files, or folders of
-/// them), observed on `pool`'s threads, in name order; an image that
-/// cannot be read or located is left out, its reason in the second list.
+/// them) read within `limits` (the camera's size and stored rotation),
+/// observed on `pool`'s threads, in name order; an image that cannot be
+/// read or located is left out, its reason in the second list.
 pub fn observe_files(
     locator: &Locator,
     paths: &[PathBuf],
+    limits: &vlp_io::ReadLimits,
     pool: &rayon::ThreadPool,
 ) -> Result<(Vec<FrameLamps>, Vec<String>), AppError> {
     let images = crate::source::all_image_files(paths)?;
@@ -45,7 +47,7 @@ pub fn observe_files(
                 || locator.clone(),
                 |loc, path| {
                     let image = path.to_string_lossy().into_owned();
-                    let frame = vlp_io::read_frame(path).map_err(|e| format!("{image}: {e}"))?;
+                    let frame = vlp_io::read_frame_with(path, limits).map_err(|e| format!("{image}: {e}"))?;
                     let seen = loc.observe(&frame).map_err(|e| format!("{image}: {e}"))?;
                     Ok(frame_lamps(image, &seen))
                 },

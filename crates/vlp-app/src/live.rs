@@ -159,7 +159,7 @@ pub fn run_locator(
     let (map, camera) = crate::setup::map_and_camera(&settings.map, &settings.camera)?;
     // An image claiming another size than the camera's is refused before
     // its pixels are decoded.
-    let limits = vlp_io::ReadLimits::for_camera(camera.width, camera.height);
+    let limits = vlp_io::ReadLimits::for_camera_info(&camera);
     for warning in crate::setup::check_bands(&map, &camera, settings.height, settings.allow_overlapping_bands)? {
         log(&format!("warning: {warning}"));
     }

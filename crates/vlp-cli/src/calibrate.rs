@@ -114,7 +114,8 @@ fn parse_spot(s: &str) -> Result<([f64; 2], PathBuf), String> {
 /// them); an image that cannot be read or shows no lamp is left out, with
 /// its reason on stderr.
 fn observe(s: &Setup, paths: &[PathBuf]) -> Result<Vec<FrameLamps>> {
-    let (frames, left_out) = observe_files(&s.locator, paths, &s.pool)?;
+    let limits = vlp_io::ReadLimits::for_camera_info(&s.camera);
+    let (frames, left_out) = observe_files(&s.locator, paths, &limits, &s.pool)?;
     for e in left_out {
         eprintln!("vlp calibrate: left out {e}");
     }

@@ -33,7 +33,7 @@ impl MapCamera {
     pub fn read_limits(&self, camera: &CameraInfo) -> vlp_io::ReadLimits {
         vlp_io::ReadLimits {
             max_file_bytes: self.max_file_mib.saturating_mul(1 << 20),
-            ..vlp_io::ReadLimits::for_camera(camera.width, camera.height)
+            ..vlp_io::ReadLimits::for_camera_info(camera)
         }
     }
 }

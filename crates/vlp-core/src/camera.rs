@@ -1,5 +1,7 @@
 //! The camera file (contract §3): ROS `camera_info` YAML plus `line_time`
-//! and `exposure_time`, and optionally `mount_rotation`.
+//! and `exposure_time`, and optionally `mount_rotation` and
+//! `stored_rotation` (how the frame files are turned from the sensor's
+//! readout: a phone's portrait photo).
 //!
 //! Conventions: OpenCV pinhole model, pixel (u, v) = (column, row) with the
 //! centre of pixel (0, 0) at (0.0, 0.0); `camera_matrix` is authoritative and
@@ -41,6 +43,12 @@ pub struct CameraInfo {
     pub exposure_time_s: f64,
     /// Fixed camera-in-mount rotation (rotation vector, radians), if calibrated.
     pub mount_rotation: Option<[f64; 3]>,
+    /// How far the frame files are turned clockwise from the sensor's
+    /// readout, degrees (0, 90, 180 or 270: a phone's portrait photo is
+    /// stored turned a quarter). Width, height and intrinsics are the
+    /// sensor's; each frame is turned back as it is read, so that its rows
+    /// are the rolling shutter's.
+    pub stored_rotation_deg: u16,
 }
 
 impl CameraInfo {
@@ -70,10 +78,17 @@ impl CameraInfo {
             line_time_s,
             exposure_time_s,
             mount_rotation: None,
+            stored_rotation_deg: 0,
         };
         cam.sync_projection();
         cam.validate(&Origin::file("<camera>"))?;
         Ok(cam)
+    }
+
+    /// Quarter turns clockwise of the stored frames from the sensor's
+    /// readout (`stored_rotation` / 90).
+    pub fn stored_quarter_turns(&self) -> u8 {
+        (self.stored_rotation_deg / 90 % 4) as u8
     }
 
     /// Focal length along u, pixels.
@@ -172,6 +187,9 @@ impl CameraInfo {
         if let Some(m) = self.mount_rotation {
             let _ = writeln!(s, "mount_rotation: {}", fmt_list(&m));
         }
+        if self.stored_rotation_deg != 0 {
+            let _ = writeln!(s, "stored_rotation: {}", self.stored_rotation_deg);
+        }
         s
     }
 
@@ -246,6 +264,15 @@ impl CameraInfo {
             return err(
                 "exposure_time",
                 format!("{} s is out of range (0, 1] s", self.exposure_time_s),
+            );
+        }
+        if ![0, 90, 180, 270].contains(&self.stored_rotation_deg) {
+            return err(
+                "stored_rotation",
+                format!(
+                    "{} degrees: a frame is stored turned by 0, 90, 180 or 270",
+                    self.stored_rotation_deg
+                ),
             );
         }
         if let Some(m) = self.mount_rotation {
@@ -369,6 +396,7 @@ struct RawCamera {
     line_time: Option<Num>,
     exposure_time: Option<Num>,
     mount_rotation: Option<Vec<Num>>,
+    stored_rotation: Option<Int>,
 }
 
 fn required<T>(v: Option<T>, origin: &Origin, field: &str) -> Result<T, FormatError> {
@@ -447,6 +475,19 @@ impl RawCamera {
             line_time_s: required(self.line_time.map(|n| n.0), origin, "line_time")?,
             exposure_time_s: required(self.exposure_time.map(|n| n.0), origin, "exposure_time")?,
             mount_rotation,
+            stored_rotation_deg: match self.stored_rotation.map(|i| i.0) {
+                None => 0,
+                Some(d) => u16::try_from(d)
+                    .ok()
+                    .filter(|d| [0, 90, 180, 270].contains(d))
+                    .ok_or_else(|| {
+                        FormatError::field(
+                            origin,
+                            "stored_rotation",
+                            format!("{d} degrees: a frame is stored turned by 0, 90, 180 or 270"),
+                        )
+                    })?,
+            },
         })
     }
 }

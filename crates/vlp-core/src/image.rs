@@ -40,6 +40,32 @@ impl<T: Copy + Default> Image<T> {
         }
     }
 
+    /// The image turned counter-clockwise by `quarter_turns` quarter
+    /// turns (taken modulo 4): how a frame stored turned clockwise from the
+    /// sensor's readout is turned back, so that its rows are the sensor's.
+    pub fn turned_counter_clockwise(&self, quarter_turns: u8) -> Self {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let at = |x: usize, y: usize| self.data[y * w + x];
+        match quarter_turns % 4 {
+            0 => self.clone(),
+            2 => Self {
+                width: self.width,
+                height: self.height,
+                data: self.data.iter().rev().copied().collect(),
+            },
+            // Out (x, y) of an h-wide, w-tall image: in (w-1-y, x) for one
+            // turn, (y, h-1-x) for three.
+            q => Self {
+                width: self.height,
+                height: self.width,
+                data: (0..w)
+                    .flat_map(|y| (0..h).map(move |x| (x, y)))
+                    .map(|(x, y)| if q == 1 { at(w - 1 - y, x) } else { at(y, h - 1 - x) })
+                    .collect(),
+            },
+        }
+    }
+
     /// Wraps a row-major buffer.
     pub fn from_vec(width: u32, height: u32, data: Vec<T>) -> Result<Self, SizeError> {
         let needed = width as usize * height as usize;
@@ -120,6 +146,15 @@ impl Gray16 {
 }
 
 impl Frame {
+    /// The frame turned counter-clockwise by `quarter_turns` quarter turns
+    /// ([`Image::turned_counter_clockwise`]).
+    pub fn turned_counter_clockwise(&self, quarter_turns: u8) -> Self {
+        match self {
+            Frame::Gray8(i) => Frame::Gray8(i.turned_counter_clockwise(quarter_turns)),
+            Frame::Gray16(i) => Frame::Gray16(i.turned_counter_clockwise(quarter_turns)),
+        }
+    }
+
     /// Columns.
     pub fn width(&self) -> u32 {
         match self {
@@ -139,6 +174,22 @@ impl Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn quarter_turns_move_each_pixel_where_a_turn_takes_it() {
+        // 3 wide, 2 tall:  a b c / d e f.
+        let img = Image::from_vec(3, 2, vec![1u8, 2, 3, 4, 5, 6]).unwrap();
+        let one = img.turned_counter_clockwise(1);
+        assert_eq!((one.width(), one.height()), (2, 3));
+        // Counter-clockwise: the right column becomes the top row.
+        assert_eq!(one.as_slice(), &[3, 6, 2, 5, 1, 4]);
+        assert_eq!(img.turned_counter_clockwise(2).as_slice(), &[6, 5, 4, 3, 2, 1]);
+        let three = img.turned_counter_clockwise(3);
+        assert_eq!(three.as_slice(), &[4, 1, 5, 2, 6, 3]);
+        // Four turns, or one and three, are none.
+        assert_eq!(one.turned_counter_clockwise(3), img);
+        assert_eq!(img.turned_counter_clockwise(4), img);
+    }
 
     #[test]
     fn sixteen_bit_samples_narrow_saturating() {

@@ -308,3 +308,21 @@ proptest! {
         prop_assert_eq!(back.to_yaml_string(), text);
     }
 }
+
+#[test]
+fn frames_stored_turned_say_by_how_much() {
+    assert_eq!(parse(GOOD).unwrap().stored_rotation_deg, 0);
+    let portrait = parse(&format!("{GOOD}stored_rotation: 90\n")).unwrap();
+    assert_eq!((portrait.stored_rotation_deg, portrait.stored_quarter_turns()), (90, 1));
+    // Written back as read; a camera not turned writes no line.
+    let again = parse(&portrait.to_yaml_string()).unwrap();
+    assert_eq!(again, portrait);
+    assert!(!parse(GOOD).unwrap().to_yaml_string().contains("stored_rotation"));
+    for bad in ["45", "-90", "360"] {
+        rejects(
+            &format!("{GOOD}stored_rotation: {bad}\n"),
+            "stored_rotation",
+            &["0, 90, 180 or 270"],
+        );
+    }
+}

@@ -102,6 +102,10 @@ pub struct ReadLimits {
     pub expect_size: Option<(u32, u32)>,
     /// The most pixels a header may claim (default 64 million).
     pub max_pixels: u64,
+    /// Quarter turns clockwise of the stored frames from the sensor's
+    /// readout (a phone's portrait photo): `expect_size` is the sensor's,
+    /// and each frame is turned back after it is decoded.
+    pub stored_quarter_turns: u8,
 }
 
 impl Default for ReadLimits {
@@ -110,6 +114,7 @@ impl Default for ReadLimits {
             max_file_bytes: 256 << 20,
             expect_size: None,
             max_pixels: 64_000_000,
+            stored_quarter_turns: 0,
         }
     }
 }
@@ -123,6 +128,15 @@ impl ReadLimits {
         }
     }
 
+    /// The default limits, and frames of the camera's size, stored as its
+    /// file says (`stored_rotation`).
+    pub fn for_camera_info(camera: &vlp_core::CameraInfo) -> Self {
+        Self {
+            stored_quarter_turns: camera.stored_quarter_turns(),
+            ..Self::for_camera(camera.width, camera.height)
+        }
+    }
+
     /// Whether a frame of `width` x `height` may be read from `path` (the
     /// camera's size, the pixel cap): checked before any pixel buffer is
     /// allocated.
@@ -133,8 +147,12 @@ impl ReadLimits {
             height,
             why,
         };
+        let turned = self.stored_quarter_turns % 2 == 1;
         match self.expect_size {
-            Some((w, h)) if (w, h) != (width, height) => Err(refuse(format!("the camera's is {w}x{h}"))),
+            Some((w, h)) if turned && (h, w) != (width, height) => Err(refuse(format!(
+                "the camera's files are {h}x{w} (its {w}x{h} stored turned a quarter)"
+            ))),
+            Some((w, h)) if !turned && (w, h) != (width, height) => Err(refuse(format!("the camera's is {w}x{h}"))),
             _ if u64::from(width) * u64::from(height) > self.max_pixels => Err(refuse(format!(
                 "more than the {} pixels a frame may have",
                 self.max_pixels
@@ -265,6 +283,15 @@ fn jpeg_is_whole(bytes: &[u8]) -> bool {
 /// Decodes frame bytes within `limits` (the size its header claims is
 /// checked before any pixel is decoded).
 pub fn decode_frame_with(bytes: &[u8], path: &Path, limits: &ReadLimits) -> Result<Frame, ImageError> {
+    let frame = decode_stored(bytes, path, limits)?;
+    Ok(match limits.stored_quarter_turns % 4 {
+        0 => frame,
+        q => frame.turned_counter_clockwise(q),
+    })
+}
+
+/// The frame as its bytes store it.
+fn decode_stored(bytes: &[u8], path: &Path, limits: &ReadLimits) -> Result<Frame, ImageError> {
     if bytes.is_empty() {
         return Err(ImageError::Empty { file: path.into() });
     }
@@ -404,6 +431,38 @@ mod tests {
         let err = read_frame_with(&p, &tight).unwrap_err().to_string();
         assert!(err.contains("more than the 10 bytes a frame file may have"), "{err}");
         assert!(read_frame_with(&p, &ReadLimits::for_camera(64, 48)).is_ok());
+    }
+
+    #[test]
+    fn a_frame_stored_turned_is_turned_back_and_held_to_its_stored_size() {
+        // The sensor's 3 x 2 frame, stored turned a quarter clockwise.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("portrait.png");
+        let sensor = Gray8::from_vec(3, 2, vec![1, 2, 3, 4, 5, 6]).unwrap();
+        let stored = sensor.turned_counter_clockwise(3);
+        assert_eq!((stored.width(), stored.height()), (2, 3));
+        write_file(&p, &encode_png8(&stored, &p).unwrap()).unwrap();
+        let portrait = ReadLimits {
+            stored_quarter_turns: 1,
+            ..ReadLimits::for_camera(3, 2)
+        };
+        let Frame::Gray8(read) = read_frame_with(&p, &portrait).unwrap() else {
+            panic!("not 8-bit")
+        };
+        assert_eq!(read, sensor);
+        // Not turned, the stored file is another camera's.
+        let err = read_frame_with(&p, &ReadLimits::for_camera(3, 2))
+            .unwrap_err()
+            .to_string();
+        assert!(err.ends_with("the camera's is 3x2"), "{err}");
+        // Turned, a landscape file is refused by its stored size.
+        let q = dir.path().join("landscape.png");
+        write_file(&q, &encode_png8(&sensor, &q).unwrap()).unwrap();
+        let err = read_frame_with(&q, &portrait).unwrap_err().to_string();
+        assert!(
+            err.ends_with("the camera's files are 2x3 (its 3x2 stored turned a quarter)"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -20,7 +20,7 @@ fn main() {
     let mut loc = vlp_pipeline::Locator::new(map, &cam, cfg).unwrap();
     for path in &args[3..] {
         // A bad frame is reported and the next one read.
-        let det = match vlp_io::read_frame(std::path::Path::new(path))
+        let det = match vlp_io::read_frame_with(std::path::Path::new(path), &vlp_io::ReadLimits::for_camera_info(&cam))
             .map_err(|e| e.to_string())
             .and_then(|frame| loc.detect(&frame).map_err(|e| e.to_string()))
         {

@@ -40,6 +40,15 @@ pub fn frame_from_image_with(msg: &Image, limits: &vlp_io::ReadLimits) -> Result
     limits
         .check(msg.width, msg.height, std::path::Path::new("image message"))
         .map_err(|e| ImageMsgError::Size(e.to_string()))?;
+    let frame = stored_frame(msg)?;
+    Ok(match limits.stored_quarter_turns % 4 {
+        0 => frame,
+        q => frame.turned_counter_clockwise(q),
+    })
+}
+
+/// The frame as the message stores it.
+fn stored_frame(msg: &Image) -> Result<Frame, ImageMsgError> {
     let layout = match msg.encoding.as_str() {
         "mono8" | "8UC1" => PixelLayout::Gray8,
         "mono16" | "16UC1" => PixelLayout::Gray16 {
