@@ -77,16 +77,99 @@ fn the_rig_s_five_lamps_are_named_by_proximity_and_located() {
 #[test]
 fn the_rig_s_other_photo_names_no_lamp_wrong() {
     let Some(path) = photo("small_blob.jpg") else { return };
-    let mut loc = rig();
-    let frame = vlp_io::read_frame(&path).unwrap();
-    let obs = loc.observe(&frame).unwrap();
     let map = LampMap::load(root().join("examples/luxapose-test-rig/map.toml")).unwrap();
+    let camera = CameraInfo::load(root().join("examples/luxapose-test-rig/camera.yaml")).unwrap();
+    let named = names_no_lamp_wrong(&mut rig(), &map, &camera, &path, Layout::Checked);
+    println!("small_blob.jpg: named {named:?}");
+}
+
+/// The rig's two photos stored portrait (4352 x 7712, the stripes down the
+/// stored image): read as their camera file says they are stored, every
+/// lamp they show is named right or left unknown.
+#[test]
+fn the_rig_s_portrait_photos_name_no_lamp_wrong() {
+    let map = LampMap::load(root().join("examples/luxapose-test-rig/map.toml")).unwrap();
+    let camera = CameraInfo::load(root().join("examples/luxapose-test-rig/camera-portrait.yaml")).unwrap();
+    let mut loc = Locator::new(map.clone(), &camera, LocatorConfig::new(&camera, &map)).unwrap();
+    let mut named = 0;
+    for name in ["2014-02-27--18-15-03-62.jpg", "2014-02-27--18-16-34-97.jpg"] {
+        let Some(path) = photo(name) else { return };
+        let ids = names_no_lamp_wrong(&mut loc, &map, &camera, &path, Layout::Checked);
+        println!("{name}: named {ids:?}");
+        named += ids.len();
+    }
+    // Read as stored, their stripes run along the columns: nothing is named.
+    assert!(named >= 6, "{named} lamps named in the two photos");
+}
+
+/// The chandelier's five photos (an atrium, the lamps about 11 m up,
+/// stored portrait): every lamp named right or left unknown. Some are
+/// taken from the side (the source's notes: 11 m away, 2 m below), so the
+/// map's plan does not fit the image by a similarity; each name is checked
+/// against an independent count of its stripes alone.
+#[test]
+fn the_chandelier_s_photos_name_no_lamp_wrong() {
+    let map = LampMap::load(root().join("examples/luxapose-chandelier/map.toml")).unwrap();
+    let camera = CameraInfo::load(root().join("examples/luxapose-chandelier/camera.yaml")).unwrap();
+    let mut loc = Locator::new(map.clone(), &camera, LocatorConfig::new(&camera, &map)).unwrap();
+    let mut named = 0;
+    for name in [
+        "2013-05-11--01-25-07-75.jpg",
+        "2013-05-11--01-25-40-95.jpg",
+        "2013-05-11--02-08-21-25.jpg",
+        "2013-05-11--02-09-59-62.jpg",
+        "2013-05-11--02-23-04-38.jpg",
+    ] {
+        let Some(path) = photo(&format!("chandelier0/{name}")) else {
+            return;
+        };
+        let ids = names_no_lamp_wrong(&mut loc, &map, &camera, &path, Layout::Unknown);
+        println!("{name}: named {ids:?}");
+        named += ids.len();
+    }
+    assert!(named >= 15, "{named} lamps named in the five photos");
+}
+
+/// Whether a photo looks straight up at the lamps, so that the map's plan
+/// fits it by a similarity.
+#[derive(Clone, Copy, PartialEq)]
+enum Layout {
+    Checked,
+    Unknown,
+}
+
+/// The ids a photo's lamps are named (read as `camera` says they are
+/// stored), after checking that none is named twice, that each lamp's
+/// stripes counted on their own are nearest its named lamp's tone, and
+/// (`Layout::Checked`, three or more named) that each fits the map's plan
+/// with the others.
+fn names_no_lamp_wrong(loc: &mut Locator, map: &LampMap, camera: &CameraInfo, path: &Path, layout: Layout) -> Vec<u16> {
+    let frame = vlp_io::read_frame_with(path, &vlp_io::ReadLimits::for_camera_info(camera)).unwrap();
+    let obs = loc.observe(&frame).unwrap();
     let mut ids: Vec<u16> = obs.leds.iter().map(|l| l.id).collect();
     ids.sort_unstable();
     ids.dedup();
-    assert_eq!(ids.len(), obs.leds.len(), "{:?}", obs.leds);
-    println!("named {ids:?}, unknown {:?}", obs.unknown);
-    if obs.leds.len() >= 3 {
+    assert_eq!(ids.len(), obs.leds.len(), "{}: {:?}", path.display(), obs.leds);
+    for l in &obs.leds {
+        let Some(period) = stripe_period_by_edge_count(&frame, l.centre_px.x, l.centre_px.y, l.radius_px) else {
+            continue;
+        };
+        let hz = 1.0 / (period * camera.line_time_s);
+        let nearest = map
+            .lamps()
+            .iter()
+            .filter_map(|m| m.tone_params().map(|(f, _)| (m.id, (hz / f).ln().abs())))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(id, _)| id);
+        assert_eq!(
+            nearest,
+            Some(l.id),
+            "{}: lamp {} counts {hz:.0} Hz",
+            path.display(),
+            l.id
+        );
+    }
+    if layout == Layout::Checked && obs.leds.len() >= 3 {
         // Least squares of image = s R (map xy) + t, as complex numbers.
         let pairs: Vec<(Point, Point)> = obs
             .leds
@@ -114,10 +197,17 @@ fn the_rig_s_other_photo_names_no_lamp_wrong() {
             let a = (ax - ma.0, ay - ma.1);
             let pred = (mb.0 + k.0 * a.0 - k.1 * a.1, mb.1 + k.0 * a.1 + k.1 * a.0);
             let miss = (pred.0 - bx).hypot(pred.1 - by);
-            // Lamps 1690 px apart: a misnamed one misses by hundreds.
-            assert!(miss < 60.0, "a lamp {miss:.0} px off the rig's layout: {:?}", obs.leds);
+            // The lamps lie 250 to 1700 px apart: a misnamed one misses by
+            // hundreds.
+            assert!(
+                miss < 60.0,
+                "{}: a lamp {miss:.0} px off the map's layout: {:?}",
+                path.display(),
+                obs.leds
+            );
         }
     }
+    ids
 }
 
 /// A point of the map (x, y) or the image (u, v).
