@@ -10,7 +10,9 @@
 //! covariance. A measurement farther from the prediction than the gate
 //! (chi-square, 3 degrees of freedom) is an outlier and left out, unless
 //! several in a row agree with each other (the robot was moved, or the
-//! filter had drifted): then the filter restarts from them. A frame without
+//! filter had drifted): then the filter restarts from them. Until then a
+//! frame whose measurement was left out is predicted with a covariance
+//! that reaches the measurement: either may be wrong. A frame without
 //! a measurement is predicted, marked so, with the covariance growing as the
 //! motion model says; after `max_bridge_s` without a measurement the filter
 //! says it does not know.
@@ -279,9 +281,15 @@ impl PoseFilter {
                 return Ok(self.start(t, m));
             }
             self.state = Some((t, x, p));
+            // The frame's own solution says the robot is elsewhere: the
+            // prediction is reported with an uncertainty that reaches it
+            // (either may be the wrong one: a lifted, bumped or slipping
+            // robot, or a wrong fix), never as sure as the motion model
+            // alone would make it.
+            let spread = innovation * innovation.transpose();
             return Ok(Filtered {
                 state: x,
-                covariance: p.fixed_view::<3, 3>(0, 0).into_owned(),
+                covariance: p.fixed_view::<3, 3>(0, 0).into_owned() + spread,
                 source: Source::Predicted,
                 rejected_measurement: true,
             });
@@ -350,6 +358,10 @@ mod tests {
         let out = f.process(1.0, Some(&m(1.5, 1.0, 0.0, 0.002))).unwrap();
         assert!(out.rejected_measurement && out.source == Source::Predicted);
         assert!((out.state[0] - 1.0).abs() < 0.01);
+        // Reported no surer than the gap to the measurement left out: the
+        // robot may be where the frame says (lifted, bumped).
+        let sd_x = out.covariance[(0, 0)].sqrt();
+        assert!(sd_x >= 0.5 - 0.01, "sd {sd_x} for a 0.5 m disagreement");
         // The robot was really moved: three agreeing measurements restart.
         f.process(1.1, Some(&m(1.5, 1.0, 0.0, 0.002))).unwrap();
         let out = f.process(1.2, Some(&m(1.5, 1.0, 0.0, 0.002))).unwrap();
