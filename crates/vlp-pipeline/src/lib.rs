@@ -462,38 +462,19 @@ impl Locator {
                 details,
             });
         }
-        // Each recognised lamp with its observation (the map holds every
-        // recognised ID: `recognise` turned unknown IDs into unknowns).
-        let mut observations = Vec::with_capacity(leds.len());
-        let mut used_regions = Vec::with_capacity(leds.len());
-        for (led, &region) in leds.iter().zip(regions) {
-            let Some(lamp) = self.map.get(led.id) else { continue };
-            // The lamp's survey error seen from its distance, which the
-            // apparent radius gives before any pose is known.
-            let depth = self.solver.focal_px * 0.5 * lamp.diameter / region.radius_px.max(1.0);
-            let survey_px = self.solver.focal_px * self.cfg.lamp_position_sigma_m / depth;
-            let sigma_px =
-                (region.centre_sigma_px.powi(2) + survey_px.powi(2) + self.cfg.calibration_sigma_px.powi(2)).sqrt();
-            let (mut lamp_in_world, mut ray) = (Vector3::from(lamp.position), region.ray);
-            if let Some(m) = self.motion {
-                // The lamp's row was exposed `dt` from the frame's time:
-                // the camera had moved by v dt (as if the lamp had moved
-                // by -v dt) and turned by w dt about the vertical (its ray
-                // turned by w dt in a level camera's frame).
-                let dt = (region.centre_px.y - self.middle_row) * self.line_time_s;
-                lamp_in_world -= Vector3::new(m.velocity_m_s[0], m.velocity_m_s[1], 0.0) * dt;
-                let (sn, cs) = (m.yaw_rate_rad_s * dt).sin_cos();
-                ray = Vector2::new(cs * ray.x - sn * ray.y, sn * ray.x + cs * ray.y);
+        let (mut observations, mut used_regions) = self.observations(&leds, regions, self.motion);
+        let mut pose = match self.solve(&observations) {
+            // The rows' motion correction comes from the filter; after a
+            // jump (a robot lifted or bumped, frames of separate places)
+            // its velocity is wrong, and corrected with it lamps that agree
+            // disagree, so no frame is measured that could put it right.
+            // Such a frame is solved again as the camera standing still.
+            Err(LocateError::Solve(SolveError::Inconsistent { .. })) if self.motion.is_some() => {
+                (observations, used_regions) = self.observations(&leds, regions, None);
+                self.solve(&observations)?
             }
-            observations.push(LampObservation {
-                id: led.id,
-                lamp_in_world,
-                ray_in_camera: ray,
-                sigma_px,
-            });
-            used_regions.push(region);
-        }
-        let mut pose = self.solve(&observations)?;
+            other => other?,
+        };
         if let Some((k, why)) = self.radius_outlier(&pose, &observations, &used_regions) {
             // One lamp whose image size disagrees with its distance: a
             // region misread (an LED array's ragged outline, a lamp merged
@@ -529,6 +510,47 @@ impl Locator {
                 solve: t3 - t2,
             },
         })
+    }
+
+    /// Each recognised lamp with its observation (the map holds every
+    /// recognised ID: `recognise` turned unknown IDs into unknowns), each
+    /// ray corrected for the camera's `motion` while its row was exposed.
+    fn observations<'r>(
+        &self,
+        leds: &[RecognisedLed],
+        regions: &[&'r LampRegion],
+        motion: Option<CameraMotion>,
+    ) -> (Vec<LampObservation>, Vec<&'r LampRegion>) {
+        let mut observations = Vec::with_capacity(leds.len());
+        let mut used_regions = Vec::with_capacity(leds.len());
+        for (led, &region) in leds.iter().zip(regions) {
+            let Some(lamp) = self.map.get(led.id) else { continue };
+            // The lamp's survey error seen from its distance, which the
+            // apparent radius gives before any pose is known.
+            let depth = self.solver.focal_px * 0.5 * lamp.diameter / region.radius_px.max(1.0);
+            let survey_px = self.solver.focal_px * self.cfg.lamp_position_sigma_m / depth;
+            let sigma_px =
+                (region.centre_sigma_px.powi(2) + survey_px.powi(2) + self.cfg.calibration_sigma_px.powi(2)).sqrt();
+            let (mut lamp_in_world, mut ray) = (Vector3::from(lamp.position), region.ray);
+            if let Some(m) = motion {
+                // The lamp's row was exposed `dt` from the frame's time:
+                // the camera had moved by v dt (as if the lamp had moved
+                // by -v dt) and turned by w dt about the vertical (its ray
+                // turned by w dt in a level camera's frame).
+                let dt = (region.centre_px.y - self.middle_row) * self.line_time_s;
+                lamp_in_world -= Vector3::new(m.velocity_m_s[0], m.velocity_m_s[1], 0.0) * dt;
+                let (sn, cs) = (m.yaw_rate_rad_s * dt).sin_cos();
+                ray = Vector2::new(cs * ray.x - sn * ray.y, sn * ray.x + cs * ray.y);
+            }
+            observations.push(LampObservation {
+                id: led.id,
+                lamp_in_world,
+                ray_in_camera: ray,
+                sigma_px,
+            });
+            used_regions.push(region);
+        }
+        (observations, used_regions)
     }
 
     /// Recognises the regions; a lamp claimed by two regions keeps the

@@ -170,6 +170,27 @@ fn locating_is_deterministic() {
     assert_eq!(pa.leds, pb.leds);
 }
 
+/// A wrong motion (a filter's velocity after the robot was lifted, or
+/// frames of separate places in one sequence) corrects the rows' motion
+/// into lamps that disagree: the frame is solved again as the camera
+/// standing still, and located as if no motion had been given.
+#[test]
+fn a_wrong_motion_does_not_stop_a_frame_being_located() {
+    let s = scenario("paper-grid", true, true);
+    let mut r = Renderer::new(s.renderer.clone()).unwrap();
+    let (frame, truth) = render(&s, &mut r, 100);
+    let cfg = LocatorConfig::new(&s.camera, &s.spec.map);
+    let mut still = Locator::new(s.spec.map.clone(), &s.camera, cfg).unwrap();
+    let mut moving = still.clone();
+    moving.set_motion(Some(vlp_pipeline::CameraMotion {
+        velocity_m_s: [40.0, -30.0],
+        yaw_rate_rad_s: 25.0,
+    }));
+    let (a, b) = (still.locate(&frame).unwrap(), moving.locate(&frame).unwrap());
+    assert_eq!(a.pose, b.pose);
+    assert!((a.pose.position.x - truth.x).hypot(a.pose.position.y - truth.y) < 0.005);
+}
+
 /// A camera tilted in its mount: with the tilt in the camera file
 /// (`mount_rotation`, contract §5) the pose is as accurate as for a level
 /// camera; without it, the tilt shifts the position by about H * tilt.
