@@ -102,7 +102,7 @@ fn led_arrays_are_one_lamp_each_and_every_placed_lamp_is_where_it_says() {
     // Nine arrays in ten are named today (two in three while the outline
     // came from each row's ends; none before the chips were bridged); the
     // rest are refused, never misnamed.
-    assert!(arrays_named * 100 >= arrays_seen * 85, "{arrays_named} / {arrays_seen}");
+    assert!(arrays_named * 100 >= arrays_seen * 90, "{arrays_named} / {arrays_seen}");
     assert!(
         poses_within_3_sigma * 100 >= located * 97,
         "{poses_within_3_sigma} / {located}"

@@ -75,7 +75,17 @@ impl Detector {
         if size < self.cfg.min_diameter_px {
             return Err(RejectReason::TooSmall);
         }
-        let ref_level = rows.iter().map(|r| r.level).fold(f64::MIN, f64::max);
+        // An LED array's row through one chip alone (its top or bottom)
+        // has that chip's peak for its mean, far above the rows across the
+        // array (chips and the dark cover between them): their upper
+        // quartile is its level.
+        let ref_level = if chips {
+            let mut levels: Vec<f64> = rows.iter().map(|r| r.level).collect();
+            levels.sort_by(f64::total_cmp);
+            levels.get(levels.len() * 3 / 4).copied().unwrap_or(f64::MIN)
+        } else {
+            rows.iter().map(|r| r.level).fold(f64::MIN, f64::max)
+        };
         let min_level = levels.background + 0.4 * (ref_level - levels.background);
         // An LED array's row ends are chips, whose peaks stand far above
         // the row's mean: their edges are where they cross the threshold.
