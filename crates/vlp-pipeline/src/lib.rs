@@ -585,32 +585,25 @@ impl Locator {
                 if found[i].0.id != found[j].0.id {
                     continue;
                 }
-                let (pi, pj) = (power(found[i].1), power(found[j].1));
-                if pieces_of_one_image(found[i].1, found[j].1) {
+                let (id, pi, pj) = (found[i].0.id, power(found[i].1), power(found[j].1));
+                let neither = if pieces_of_one_image(found[i].1, found[j].1) {
                     // A lamp's image split in two (a dark band across a
                     // dim, blurred lamp): each piece's centre is that of a
                     // piece, not the lamp's, whichever is brighter.
-                    keep[i] = false;
-                    keep[j] = false;
-                    for k in [i, j] {
-                        unknown.push(unknown_region(
-                            found[k].1,
-                            format!("a piece of lamp {}'s image, split in two", found[k].0.id),
-                        ));
-                    }
+                    format!("a piece of lamp {id}'s image, split in two")
                 } else if pi >= 1.5 * pj {
                     keep[j] = false;
+                    continue;
                 } else if pj >= 1.5 * pi {
                     keep[i] = false;
+                    continue;
                 } else {
-                    keep[i] = false;
-                    keep[j] = false;
-                    for k in [i, j] {
-                        unknown.push(unknown_region(
-                            found[k].1,
-                            format!("two regions look like lamp {}", found[k].0.id),
-                        ));
-                    }
+                    format!("two regions look like lamp {id}")
+                };
+                keep[i] = false;
+                keep[j] = false;
+                for k in [i, j] {
+                    unknown.push(unknown_region(found[k].1, neither.clone()));
                 }
             }
         }
