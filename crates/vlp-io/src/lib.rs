@@ -137,6 +137,15 @@ impl ReadLimits {
         }
     }
 
+    /// A frame as stored turned back to the sensor's readout (as it is,
+    /// without a copy, where it is not turned).
+    pub fn to_sensor(&self, frame: Frame) -> Frame {
+        match self.stored_quarter_turns % 4 {
+            0 => frame,
+            q => frame.turned_counter_clockwise(q),
+        }
+    }
+
     /// Whether a frame of `width` x `height` may be read from `path` (the
     /// camera's size, the pixel cap): checked before any pixel buffer is
     /// allocated.
@@ -283,11 +292,7 @@ fn jpeg_is_whole(bytes: &[u8]) -> bool {
 /// Decodes frame bytes within `limits` (the size its header claims is
 /// checked before any pixel is decoded).
 pub fn decode_frame_with(bytes: &[u8], path: &Path, limits: &ReadLimits) -> Result<Frame, ImageError> {
-    let frame = decode_stored(bytes, path, limits)?;
-    Ok(match limits.stored_quarter_turns % 4 {
-        0 => frame,
-        q => frame.turned_counter_clockwise(q),
-    })
+    Ok(limits.to_sensor(decode_stored(bytes, path, limits)?))
 }
 
 /// The frame as its bytes store it.

@@ -40,11 +40,7 @@ pub fn frame_from_image_with(msg: &Image, limits: &vlp_io::ReadLimits) -> Result
     limits
         .check(msg.width, msg.height, std::path::Path::new("image message"))
         .map_err(|e| ImageMsgError::Size(e.to_string()))?;
-    let frame = stored_frame(msg)?;
-    Ok(match limits.stored_quarter_turns % 4 {
-        0 => frame,
-        q => frame.turned_counter_clockwise(q),
-    })
+    Ok(limits.to_sensor(stored_frame(msg)?))
 }
 
 /// The frame as the message stores it.
