@@ -11,7 +11,8 @@ use rand::{Rng, SeedableRng};
 #[path = "../../../fuzz/targets.rs"]
 mod targets;
 
-fn corpus(name: &str) -> Vec<Vec<u8>> {
+/// A target's corpus, each input with its file, in name order (never empty).
+fn corpus(name: &str) -> Vec<(std::path::PathBuf, Vec<u8>)> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../fuzz/corpus")
         .join(name);
@@ -20,7 +21,14 @@ fn corpus(name: &str) -> Vec<Vec<u8>> {
         .map(|e| e.unwrap().path())
         .collect();
     paths.sort();
-    paths.iter().map(|p| std::fs::read(p).unwrap()).collect()
+    assert!(!paths.is_empty(), "{name}: an empty corpus");
+    paths
+        .into_iter()
+        .map(|p| {
+            let data = std::fs::read(&p).unwrap();
+            (p, data)
+        })
+        .collect()
 }
 
 /// One of libFuzzer's simpler mutations of `data`: a flipped bit, a byte
@@ -70,10 +78,10 @@ fn a_short_mutation_run_from_the_corpus_panics_nowhere() {
     for (name, target) in targets::TARGETS {
         let inputs = corpus(name);
         for _ in 0..2000 {
-            let mut data = inputs[rng.random_range(0..inputs.len())].clone();
+            let mut data = inputs[rng.random_range(0..inputs.len())].1.clone();
             // A few mutations stacked, as a fuzzer's are.
             for _ in 0..rng.random_range(1..5) {
-                let other = &inputs[rng.random_range(0..inputs.len())];
+                let other = &inputs[rng.random_range(0..inputs.len())].1;
                 data = mutate(&data, other, &mut rng);
             }
             if std::panic::catch_unwind(|| target(&data)).is_err() {
@@ -85,17 +93,8 @@ fn a_short_mutation_run_from_the_corpus_panics_nowhere() {
 
 #[test]
 fn every_corpus_input_is_answered_without_a_panic() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus");
     for (name, target) in targets::TARGETS {
-        let dir = root.join(name);
-        let mut inputs: Vec<_> = std::fs::read_dir(&dir)
-            .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-            .map(|e| e.unwrap().path())
-            .collect();
-        inputs.sort();
-        assert!(!inputs.is_empty(), "{name}: an empty corpus");
-        for path in inputs {
-            let data = std::fs::read(&path).unwrap();
+        for (path, data) in corpus(name) {
             if std::panic::catch_unwind(|| target(&data)).is_err() {
                 panic!("{name}: {} panicked", path.display());
             }
