@@ -335,13 +335,40 @@ fn counter_at(frame: &[u8]) -> u64 {
 pub fn encode_command(key: &[u8; 32], mac: [u8; 6], counter: u64, cmd: &Command, out: &mut [u8; COMMAND_MAX]) -> usize {
     let mut payload = [0u8; PAYLOAD_MAX];
     let n = cmd.payload(&mut payload);
+    seal_command(key, mac, counter, cmd.opcode(), &payload[..n], out)
+}
+
+/// Seals a command frame of any opcode and payload, as a tool of another
+/// protocol revision (or a fuzzer reaching past the tag) may write one;
+/// returns its length, or `None` for a payload longer than
+/// [`PAYLOAD_MAX`]. A lamp must refuse what it cannot read, signed or not.
+pub fn encode_raw_command(
+    key: &[u8; 32],
+    mac: [u8; 6],
+    counter: u64,
+    opcode: u8,
+    payload: &[u8],
+    out: &mut [u8; COMMAND_MAX],
+) -> Option<usize> {
+    (payload.len() <= PAYLOAD_MAX).then(|| seal_command(key, mac, counter, opcode, payload, out))
+}
+
+fn seal_command(
+    key: &[u8; 32],
+    mac: [u8; 6],
+    counter: u64,
+    opcode: u8,
+    payload: &[u8],
+    out: &mut [u8; COMMAND_MAX],
+) -> usize {
+    let n = payload.len();
     out[0..2].copy_from_slice(&COMMAND_MAGIC);
     out[2] = PROTOCOL_VERSION;
-    out[3] = cmd.opcode();
+    out[3] = opcode;
     out[4..10].copy_from_slice(&mac);
     out[10..18].copy_from_slice(&counter.to_le_bytes());
     out[18] = n as u8;
-    out[COMMAND_HEADER..COMMAND_HEADER + n].copy_from_slice(&payload[..n]);
+    out[COMMAND_HEADER..COMMAND_HEADER + n].copy_from_slice(payload);
     seal(key, out, COMMAND_HEADER + n)
 }
 
@@ -390,7 +417,17 @@ pub struct ReadBack {
     pub staged: LampConfig,
 }
 
-fn encode_reply(key: &[u8; 32], mac: [u8; 6], head: (u8, u64, u8), payload: &[u8], out: &mut [u8; REPLY_MAX]) -> usize {
+/// Seals a reply: opcode, counter and status (`head`) and the first
+/// [`READBACK_LEN`] bytes of `payload`; returns its length. Public so that
+/// a tool can be tested against any reply, a fuzzer reaching past the tag
+/// included: the tool must refuse what it cannot read, signed or not.
+pub fn encode_reply(
+    key: &[u8; 32],
+    mac: [u8; 6],
+    head: (u8, u64, u8),
+    payload: &[u8],
+    out: &mut [u8; REPLY_MAX],
+) -> usize {
     let (opcode, counter, status) = head;
     let n = payload.len().min(READBACK_LEN);
     out[0..2].copy_from_slice(&REPLY_MAGIC);

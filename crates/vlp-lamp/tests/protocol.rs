@@ -219,6 +219,32 @@ proptest! {
 }
 
 #[test]
+fn signed_frames_it_cannot_read_are_refused_and_change_nothing() {
+    use vlp_lamp::protocol::{PAYLOAD_MAX, encode_raw_command};
+    let key = lamp_key(&INSTALLATION, MAC);
+    let mut lamp = new_lamp();
+    let mut out = [0u8; COMMAND_MAX];
+    assert!(encode_raw_command(&key, MAC, 1, 1, &[0; PAYLOAD_MAX + 1], &mut out).is_none());
+    // The tool's own command, byte for byte, through the raw path.
+    let n = encode_raw_command(&key, MAC, 1, 1, &1234u16.to_le_bytes(), &mut out).unwrap();
+    assert_eq!(out[..n], frame(&key, 1, Command::SetId(1234))[..]);
+    for (counter, opcode, payload, error) in [
+        (2, 99u8, &[][..], ProtocolError::UnknownCommand(99)),
+        (3, 1, &[1, 2, 3][..], ProtocolError::BadPayload),
+        (4, 7, &[0][..], ProtocolError::BadPayload),
+    ] {
+        let n = encode_raw_command(&key, MAC, counter, opcode, payload, &mut out).unwrap();
+        let (outcome, reply) = send(&mut lamp, &out[..n]);
+        assert_eq!(outcome.result, Err(error), "opcode {opcode}");
+        assert_eq!(
+            (reply.opcode, reply.counter, reply.status),
+            (opcode, counter, error.code())
+        );
+        assert_eq!(*lamp.staged(), LampConfig::UNCONFIGURED);
+    }
+}
+
+#[test]
 fn the_sizes_are_those_of_the_spec() {
     // docs/lamp-protocol.md gives these; a change here is a change there.
     assert_eq!(COMMAND_MAX, 103);
