@@ -265,10 +265,14 @@ fn on_fraction_gradient(r: f64, period: f64, duty: f64, phase: f64, exposure_row
 /// The waveform model of a profile; its parameters are
 /// (off, amplitude, period, duty, phase), then the envelope's (e1, ..)
 /// where `envelope.fitted` and the parameter vector has them.
+#[derive(Clone, Copy)]
 struct Waveform<'a> {
     profile: &'a RowProfile,
     cfg: &'a StripeConfig,
     envelope: Envelope,
+    /// Rows in `[lo, hi)` left out (residual and derivatives zero): the
+    /// jackknife's deleted period.
+    skip: Option<(f64, f64)>,
 }
 
 impl<'a> Waveform<'a> {
@@ -277,7 +281,12 @@ impl<'a> Waveform<'a> {
             profile,
             cfg,
             envelope: Envelope::of(profile, cfg),
+            skip: None,
         }
+    }
+
+    fn skipped(&self, r: f64) -> bool {
+        self.skip.is_some_and(|(lo, hi)| (lo..hi).contains(&r))
     }
 
     /// (off, amplitude, period, duty, phase) of a parameter vector.
@@ -300,7 +309,7 @@ impl<'a> Waveform<'a> {
             let (w, _) = self.envelope.at(r, e);
             let m = (off + amp * w * on_fraction(r, period.max(1.0), duty, phase, self.cfg.exposure_rows))
                 .min(self.cfg.ceiling);
-            *o = (m - v) * scale;
+            *o = if self.skipped(r) { 0.0 } else { (m - v) * scale };
         }
     }
 
@@ -318,7 +327,7 @@ impl<'a> Waveform<'a> {
         for (i, &r) in self.profile.rows.iter().enumerate() {
             let (g, [dp, dd, dphi]) = on_fraction_gradient(r, period, duty, phase, self.cfg.exposure_rows);
             let (w, x) = self.envelope.at(r, e);
-            let live = if off + amp * w * g < self.cfg.ceiling {
+            let live = if off + amp * w * g < self.cfg.ceiling && !self.skipped(r) {
                 scale
             } else {
                 0.0
@@ -942,6 +951,10 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
         let var = (cost / (n as f64 - sol.params.len() as f64).max(1.0)).max(1.0 / 12.0);
         let classical = (var * inv[(2, 2)], var * inv[(3, 3)]);
         let robust = robust_variances(&problem, &sol.params, &sol.residuals, inv, sol.params[2]);
+        let robust = match jackknife_variances(&problem, &sol.params, span) {
+            Some((p, d)) => (robust.0.max(p), robust.1.max(d)),
+            None => robust,
+        };
         // A singular fit (a saturated lamp's hidden level) can leave a
         // variance that is not positive: undetermined, not certain.
         let pick = |c: f64, r: f64, model: f64| if c > 0.0 { c.max(r) + model * model } else { f64::NAN };
@@ -997,6 +1010,51 @@ fn robust_variances(
     }
     let cov = inv * meat * inv;
     (cov[(2, 2)].max(0.0), cov[(3, 3)].max(0.0))
+}
+
+/// The period's and duty's variances by a delete-one-period jackknife:
+/// the waveform refitted with each whole period of rows left out in turn.
+/// A lamp whose light is not the smooth envelope the model allows (an LED
+/// array's rows of chips and gaps, beating with the stripes) pulls the
+/// period differently in each period of rows; the residuals' correlation
+/// over so few periods hides that from the sandwich estimate, the
+/// refits do not. `None` below three whole periods.
+fn jackknife_variances(problem: &Waveform<'_>, params: &DVector<f64>, span: f64) -> Option<(f64, f64)> {
+    let period = params[2];
+    let blocks = (span / period).floor();
+    if !(3.0..=64.0).contains(&blocks) {
+        return None;
+    }
+    let first = problem.profile.rows.first()?;
+    let k = blocks as usize;
+    let mut estimates = Vec::with_capacity(k);
+    for i in 0..k {
+        let lo = first + i as f64 * period;
+        let sub = Waveform {
+            skip: Some((lo, lo + period)),
+            ..*problem
+        };
+        let sol = lm::solve(
+            &sub,
+            params.clone(),
+            lm::Options {
+                max_iterations: 8,
+                relative_tolerance: 1e-10,
+            },
+        );
+        if !(sol.cost.is_finite() && sol.params.iter().all(|p| p.is_finite())) {
+            return None;
+        }
+        estimates.push((sol.params[2], sol.params[3]));
+    }
+    let n = blocks;
+    let (mp, md) = estimates
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(p, d)| (a + p / n, b + d / n));
+    let (vp, vd) = estimates.iter().fold((0.0, 0.0), |(a, b), &(p, d)| {
+        (a + (p - mp).powi(2), b + (d - md).powi(2))
+    });
+    Some(((n - 1.0) / n * vp, (n - 1.0) / n * vd))
 }
 
 /// Where a waveform's period and duty uncertainties come from.
@@ -1299,6 +1357,106 @@ mod tests {
             max_period_rows: 108.0,
             ceiling,
         }
+    }
+
+    /// The row profile of an LED array's disk of radius `radius` px: 7
+    /// chips across, each 45 % of the pitch, on a cover at 8 % (a
+    /// simulator's array), its grid turned by `yaw`; each row the mean
+    /// over its chord, 4 x 4 samples a pixel, then blurred along the
+    /// rows as a lens 1.2 px out of focus blurs it.
+    fn led_array_rows(radius: f64, yaw: f64) -> Vec<(f64, f64)> {
+        let pitch = 2.0 * radius / 7.0;
+        let half_chip = 0.5 * 0.45 * pitch;
+        let (s, c) = yaw.sin_cos();
+        let lit = |x: f64, y: f64| {
+            if x.hypot(y) > radius {
+                return None;
+            }
+            let (u, v) = (c * x + s * y, -s * x + c * y);
+            let (nu, nv) = ((u / pitch).round() * pitch, (v / pitch).round() * pitch);
+            let chip = (u - nu).abs() <= half_chip
+                && (v - nv).abs() <= half_chip
+                && nu.hypot(nv) <= radius - half_chip * std::f64::consts::SQRT_2;
+            Some(if chip { 1.0 } else { 0.08 })
+        };
+        let r = radius.ceil() as i32;
+        let rows: Vec<(f64, f64)> = (-r..=r)
+            .filter_map(|row| {
+                let (mut sum, mut n) = (0.0, 0u32);
+                for col in -r..=r {
+                    for k in 0..16 {
+                        let (x, y) = (
+                            f64::from(col) + (f64::from(k % 4) + 0.5) / 4.0 - 0.5,
+                            f64::from(row) + (f64::from(k / 4) + 0.5) / 4.0 - 0.5,
+                        );
+                        if let Some(v) = lit(x, y) {
+                            sum += v;
+                            n += 1;
+                        }
+                    }
+                }
+                (n >= 64).then(|| (f64::from(row), sum / f64::from(n)))
+            })
+            .collect();
+        // The lens's defocus, 1.2 px: along the rows, on the rows' means.
+        let kernel: Vec<f64> = (-4..=4)
+            .map(|d: i32| (-0.5 * (f64::from(d) / 1.2).powi(2)).exp())
+            .collect();
+        (0..rows.len())
+            .map(|i| {
+                let (mut sum, mut w) = (0.0, 0.0);
+                for (k, &kw) in kernel.iter().enumerate() {
+                    if let Some(&(_, g)) = (i + k).checked_sub(4).and_then(|j| rows.get(j)) {
+                        sum += kw * g;
+                        w += kw;
+                    }
+                }
+                (rows[i].0, sum / w)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_led_arrays_rows_of_chips_widen_the_sigmas_to_cover_the_tone() {
+        // An LED array's rows of chips and gaps multiply its light by a
+        // ripple the smooth envelope cannot follow; where it beats with
+        // the stripes, the period and duty move by more than the residuals
+        // alone suggest. Arrays 24 to 34 px in radius, 3 to 5 periods tall.
+        let (mut within, mut total) = (0, 0);
+        for (i, period) in [13.3, 14.7, 15.9, 17.2].into_iter().enumerate() {
+            for radius in [24.0, 29.0, 34.0] {
+                for k in 0..6 {
+                    let yaw = 0.29 * (k + 3 * i) as f64;
+                    let phase = 0.37 * k as f64 * period;
+                    let (rows, values): (Vec<f64>, Vec<f64>) = led_array_rows(radius, yaw)
+                        .into_iter()
+                        .map(|(r, g)| {
+                            (
+                                r + 500.0,
+                                10.0 + 3000.0 * g * on_fraction(r + 500.0, period, 0.55, phase, 1.08),
+                            )
+                        })
+                        .unzip();
+                    // A grid square to the rows may leave no waveform to
+                    // read: that lamp is unknown, not wrong.
+                    let Ok(f) = fit_stripes(&RowProfile { rows, values }, &cfg(65535.0)) else {
+                        continue;
+                    };
+                    total += 1;
+                    let z = ((f.period_rows - period) / f.period_sigma_rows)
+                        .abs()
+                        .max((f.duty - 0.55).abs() / f.duty_sigma);
+                    if z <= 3.0 {
+                        within += 1;
+                    }
+                }
+            }
+        }
+        // Without the jackknife, 62 of 66; with it, 64.
+        assert!(
+            total >= 60 && within * 100 >= total * 95,
+            "{within} of {total} within 3 sigma"
+        );
     }
 
     #[test]
