@@ -12,6 +12,7 @@ pub mod calibration;
 pub mod camera_node;
 pub mod demo;
 pub mod device;
+pub mod evaluation;
 #[cfg(feature = "ros2")]
 pub mod live;
 pub mod locator_node;
@@ -60,6 +61,12 @@ pub enum AppError {
         #[source]
         source: std::io::Error,
     },
+    /// A truth file without a frame.
+    #[error("{}: no frames", file.display())]
+    NoFrames {
+        /// The file.
+        file: PathBuf,
+    },
     /// A folder given as frames without an image file in it.
     #[error("{}: no image files (png, jpg, tiff, pgm) in it", dir.display())]
     NoImages {
@@ -86,6 +93,9 @@ pub enum AppError {
         /// Frames in the sequence.
         frames: usize,
     },
+    /// A camera that cannot be opened.
+    #[error(transparent)]
+    Device(#[from] device::DeviceError),
     /// A bag that cannot be read.
     #[error(transparent)]
     Bag(#[from] vlp_ros::BagError),

@@ -173,6 +173,126 @@ pub fn read_times(path: &Path, frames: usize) -> Result<Vec<f64>, AppError> {
     Ok(times)
 }
 
+/// One frame of a sequence as its output names it: its name, and its time
+/// in seconds (none for a camera frame that could not be read).
+pub struct SequenceFrame {
+    /// The file, `BAG:TOPIC#INDEX` or `DEVICE#INDEX`.
+    pub name: String,
+    /// The frame's time: the file's from the sequence's times, the bag
+    /// message's stamp, the camera driver's.
+    pub t_s: Option<f64>,
+}
+
+/// Where a sequence's frames come from.
+pub enum SequenceInput {
+    /// Image files, each with its time (seconds).
+    Files(Vec<(PathBuf, f64)>),
+    /// A bag's image topic, timed by the messages' header stamps.
+    Bag {
+        /// The bag (MCAP).
+        bag: PathBuf,
+        /// The image topic.
+        topic: String,
+    },
+    /// A camera's frames as they come, stamped by the host's clock.
+    Camera {
+        /// The camera asked for.
+        config: crate::device::CameraConfig,
+        /// Stop after this many frames (`None`: until it fails).
+        max_frames: Option<u64>,
+    },
+}
+
+/// A sequence's frames, streamed in order, whatever their source. A camera
+/// that fails ends the stream; [`SequenceSource::failure_handle`] then says why.
+pub struct SequenceSource {
+    frames: Box<dyn Iterator<Item = (SequenceFrame, Load)>>,
+    failed: std::rc::Rc<std::cell::RefCell<Option<crate::device::DeviceError>>>,
+    description: Option<String>,
+}
+
+impl SequenceSource {
+    /// Opens the source: a bag without the topic, or a camera that cannot
+    /// be opened, is an error before the first frame.
+    pub fn open(input: SequenceInput) -> Result<Self, AppError> {
+        let failed = std::rc::Rc::new(std::cell::RefCell::new(None));
+        let (frames, description): (Box<dyn Iterator<Item = (SequenceFrame, Load)>>, _) = match input {
+            SequenceInput::Files(files) => (
+                Box::new(files.into_iter().map(|(path, t)| {
+                    let name = path.to_string_lossy().into_owned();
+                    (SequenceFrame { name, t_s: Some(t) }, Load::File(path))
+                })),
+                None,
+            ),
+            SequenceInput::Bag { bag, topic } => (
+                Box::new(bag_frames(&bag, &topic)?.map(|(name, load)| {
+                    let t_s = load.stamp_s();
+                    (SequenceFrame { name, t_s }, load)
+                })),
+                None,
+            ),
+            SequenceInput::Camera { config, max_frames } => {
+                let mut camera = crate::device::Camera::open(&config)?;
+                let description = camera.description();
+                let (device, failed) = (config.device.display().to_string(), failed.clone());
+                let mut index = 0u64;
+                let frames = std::iter::from_fn(move || {
+                    if max_frames.is_some_and(|m| index >= m) {
+                        return None;
+                    }
+                    let name = format!("{device}#{index}");
+                    index += 1;
+                    match camera.next_frame() {
+                        Ok(Ok((frame, t))) => Some((SequenceFrame { name, t_s: Some(t) }, Load::Frame(frame))),
+                        // One lost frame: its line says why, the stream goes on.
+                        Ok(Err(why)) => Some((SequenceFrame { name, t_s: None }, Load::Bad(why.to_string()))),
+                        // The camera is gone: the stream ends, and the run fails.
+                        Err(e) => {
+                            *failed.borrow_mut() = Some(e);
+                            None
+                        }
+                    }
+                });
+                (Box::new(frames), Some(description))
+            }
+        };
+        Ok(Self {
+            frames,
+            failed,
+            description,
+        })
+    }
+
+    /// What a camera source reads, for logs (`None` for files and bags).
+    pub fn description(&self) -> Option<&str> {
+        self.description.as_deref()
+    }
+
+    /// A handle that says why the stream ended early (the camera failed),
+    /// read after the stream was consumed.
+    pub fn failure_handle(&self) -> SequenceFailure {
+        SequenceFailure(self.failed.clone())
+    }
+}
+
+/// Why a [`SequenceSource`] ended early, read after it was consumed.
+pub struct SequenceFailure(std::rc::Rc<std::cell::RefCell<Option<crate::device::DeviceError>>>);
+
+impl SequenceFailure {
+    /// The camera's failure, if the stream ended on one.
+    pub fn take(&self) -> Option<crate::device::DeviceError> {
+        self.0.borrow_mut().take()
+    }
+}
+
+impl Iterator for SequenceSource {
+    type Item = (SequenceFrame, Load);
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.frames.next()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -205,5 +325,37 @@ mod tests {
         assert_eq!(names, ["a.PGM", "b.png", "c.jpg"]);
         let empty = tempfile::tempdir().unwrap();
         assert!(matches!(image_files(empty.path()), Err(AppError::NoImages { .. })));
+    }
+
+    #[test]
+    fn a_sequence_of_files_names_and_times_each_and_a_bad_source_fails_first() {
+        let files = vec![(PathBuf::from("a.png"), 0.0), (PathBuf::from("b.png"), 0.1)];
+        let source = SequenceSource::open(SequenceInput::Files(files)).unwrap();
+        assert!(source.description().is_none());
+        let failed = source.failure_handle();
+        let got: Vec<(String, Option<f64>)> = source.map(|(f, _)| (f.name, f.t_s)).collect();
+        assert_eq!(got, [("a.png".to_owned(), Some(0.0)), ("b.png".to_owned(), Some(0.1))]);
+        assert!(failed.take().is_none());
+        let dir = tempfile::tempdir().unwrap();
+        let not_a_bag = dir.path().join("x.mcap");
+        std::fs::write(&not_a_bag, b"not a bag").unwrap();
+        let input = SequenceInput::Bag {
+            bag: not_a_bag,
+            topic: "/camera/image_raw".into(),
+        };
+        assert!(SequenceSource::open(input).is_err());
+        let camera = SequenceInput::Camera {
+            config: crate::device::CameraConfig {
+                device: PathBuf::from("/nonexistent/video9"),
+                width: None,
+                height: None,
+                fps: None,
+                exposure_us: None,
+                pixel_format: None,
+            },
+            max_frames: Some(1),
+        };
+        let e = SequenceSource::open(camera).err().unwrap().to_string();
+        assert!(e.contains("/nonexistent/video9"), "{e}");
     }
 }

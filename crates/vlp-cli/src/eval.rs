@@ -1,15 +1,12 @@
 //! `vlp eval`: scores positioning results against a scenario's truth, with
 //! a report and the seed's plots.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use rayon::prelude::*;
-use vlp_core::record::FrameRecord;
-use vlp_core::{CameraInfo, FrameTruth};
-use vlp_eval::{LocatedFrame, write_report};
+use vlp_app::evaluation::ScenarioFiles;
+use vlp_eval::write_report;
 use vlp_pipeline::LocatorConfig;
 
 #[derive(clap::Args)]
@@ -37,57 +34,8 @@ pub struct Args {
     jobs: Option<usize>,
 }
 
-/// Where a scenario's files are.
-pub struct ScenarioFiles {
-    pub dir: PathBuf,
-    pub truth: Vec<FrameTruth>,
-    pub frame_size: Option<(u32, u32)>,
-    /// Each lamp's true tone, from the folder's `scenario.toml` (empty
-    /// without one).
-    pub true_tones: HashMap<u16, (f64, f64)>,
-}
-
-pub fn load_truth(path: &Path) -> Result<ScenarioFiles> {
-    let (dir, truth_path) = if path.is_dir() {
-        (path.to_path_buf(), path.join("truth.jsonl"))
-    } else {
-        (
-            path.parent().unwrap_or(Path::new(".")).to_path_buf(),
-            path.to_path_buf(),
-        )
-    };
-    let text = std::fs::read_to_string(&truth_path).with_context(|| format!("cannot read {}", truth_path.display()))?;
-    let truth = FrameTruth::parse_jsonl(&text, &truth_path)?;
-    if truth.is_empty() {
-        bail!("{}: no frames", truth_path.display());
-    }
-    let frame_size = CameraInfo::load(dir.join("camera.yaml"))
-        .ok()
-        .map(|c| (c.width, c.height));
-    // The real tones are the simulator's to know: the scenario that made
-    // the folder regenerates them.
-    let true_tones = vlp_sim::ScenarioSpec::load(dir.join("scenario.toml"))
-        .and_then(|spec| spec.resolve())
-        .map(|s| {
-            s.spec
-                .map
-                .lamps()
-                .iter()
-                .zip(&s.true_tones)
-                .map(|(l, &t)| (l.id, t))
-                .collect()
-        })
-        .unwrap_or_default();
-    Ok(ScenarioFiles {
-        dir,
-        truth,
-        frame_size,
-        true_tones,
-    })
-}
-
 pub fn run(args: &Args) -> Result<()> {
-    let sc = load_truth(&args.scenario)?;
+    let sc = ScenarioFiles::load(&args.scenario)?;
     let mut scores = Vec::new();
     for spec in &args.located {
         let (label, file) = match spec.split_once('=') {
@@ -101,10 +49,7 @@ pub fn run(args: &Args) -> Result<()> {
         };
         let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
         let results = vlp_eval::parse_results(&text, &file)?;
-        let mut score =
-            vlp_eval::score(&label, &sc.truth, &results, sc.frame_size).with_context(|| file.display().to_string())?;
-        score.readings = vlp_eval::lamp_readings(&sc.truth, &results, &sc.true_tones);
-        scores.push(score);
+        scores.push(sc.score(&label, &results).with_context(|| file.display().to_string())?);
     }
     if args.located.is_empty() {
         let map_path = args.map.clone().unwrap_or_else(|| sc.dir.join("map.toml"));
@@ -137,36 +82,14 @@ pub fn run(args: &Args) -> Result<()> {
             .context("cannot start worker threads")?;
         for (label, locator) in &locators {
             let start = Instant::now();
-            let results: Vec<LocatedFrame> = pool.install(|| {
-                sc.truth
-                    .par_iter()
-                    .map_init(
-                        || locator.clone(),
-                        |loc, t| {
-                            let path = sc.dir.join(&t.image);
-                            let t0 = Instant::now();
-                            let outcome = vlp_io::read_frame_with(&path, &limits)
-                                .map_err(|e| e.to_string())
-                                .and_then(|f| loc.locate(&f).map_err(|e| e.to_string()));
-                            let mut record = match outcome {
-                                Ok(l) => l.record(t.image.as_str()),
-                                Err(e) => FrameRecord::failed(t.image.as_str(), e),
-                            };
-                            record.time_s = Some(t0.elapsed().as_secs_f64());
-                            LocatedFrame::from(record)
-                        },
-                    )
-                    .collect()
-            });
+            let results = sc.locate_all(locator, &limits, &pool);
             eprintln!(
                 "vlp eval: {label}: ran the pipeline on {} frame(s) in {:.1} s ({} thread(s)); times include reading the image",
                 results.len(),
                 start.elapsed().as_secs_f64(),
                 pool.current_num_threads()
             );
-            let mut score = vlp_eval::score(label, &sc.truth, &results, sc.frame_size)?;
-            score.readings = vlp_eval::lamp_readings(&sc.truth, &results, &sc.true_tones);
-            scores.push(score);
+            scores.push(sc.score(label, &results)?);
         }
     } else if args.model.is_some() {
         bail!("--model is for running the pipeline; with --located the results are scored as they are");

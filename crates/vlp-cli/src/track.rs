@@ -8,15 +8,13 @@
 //! files or from a ROS 2 bag's image topic (`--bag`, `--topic`); the
 //! results can also be written to an MCAP file (`--mcap`).
 
-use std::cell::RefCell;
 use std::io::Write as _;
 use std::path::PathBuf;
-use std::rc::Rc;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use vlp_app::sequence::{Input, Sequence};
-use vlp_app::source::Load;
+use vlp_app::source::{SequenceInput, SequenceSource};
 use vlp_core::record::FrameRecord;
 use vlp_filter::{FilterConfig, Source};
 use vlp_pipeline::{LocatorConfig, TrackingConfig};
@@ -90,64 +88,38 @@ fn timestamps(args: &Args, n: usize) -> Result<Vec<f64>> {
     }
 }
 
-/// One frame of the sequence as the output names it: its name, and its
-/// time (none for a message or camera frame that could not be read).
-struct Job {
-    name: String,
-    t: Option<f64>,
-}
-
-/// The sequence's frames, streamed: files with their timestamps, a bag's
-/// image messages with their stamps, or a camera's frames as they come
-/// (stamped by the host's clock; a camera that fails is put in `failed`).
-fn jobs(args: &Args, failed: &Rc<RefCell<Option<anyhow::Error>>>) -> Result<Box<dyn Iterator<Item = (Job, Load)>>> {
-    if let Some(live) = args.camera.live(args.fps)? {
-        let mut camera = vlp_app::device::Camera::open(&live)?;
-        eprintln!("vlp track: reading {}", camera.description());
-        let (device, max, failed) = (live.device.display().to_string(), args.max_frames, failed.clone());
-        let mut index = 0u64;
-        return Ok(Box::new(std::iter::from_fn(move || {
-            if max.is_some_and(|m| index >= m) {
-                return None;
-            }
-            let name = format!("{device}#{index}");
-            index += 1;
-            match camera.next_frame() {
-                Ok(Ok((frame, t))) => Some((Job { name, t: Some(t) }, Load::Frame(frame))),
-                // One lost frame: its line says why, the stream goes on.
-                Ok(Err(why)) => Some((Job { name, t: None }, Load::Bad(why.to_string()))),
-                // The camera is gone: the stream ends, and the run fails.
-                Err(e) => {
-                    *failed.borrow_mut() = Some(e.into());
-                    None
-                }
-            }
-        })));
-    }
-    if args.max_frames.is_some() {
+/// The sequence's frames: files with their timestamps, a bag's image
+/// messages with their stamps, or a camera's frames as they come.
+fn source(args: &Args) -> Result<SequenceSource> {
+    let input = if let Some(config) = args.camera.live(args.fps)? {
+        SequenceInput::Camera {
+            config,
+            max_frames: args.max_frames,
+        }
+    } else if args.max_frames.is_some() {
         bail!("--max-frames is for a camera (--device)");
+    } else if let (Some(bag), Some(topic)) = (&args.bag, &args.topic) {
+        SequenceInput::Bag {
+            bag: bag.clone(),
+            topic: topic.clone(),
+        }
+    } else {
+        let frames = vlp_app::source::all_image_files(&args.frames)?;
+        let times = timestamps(args, frames.len())?;
+        SequenceInput::Files(frames.into_iter().zip(times).collect())
+    };
+    let source = SequenceSource::open(input)?;
+    if let Some(camera) = source.description() {
+        eprintln!("vlp track: reading {camera}");
     }
-    if let (Some(bag), Some(topic)) = (&args.bag, &args.topic) {
-        return Ok(Box::new(vlp_app::source::bag_frames(bag, topic)?.map(
-            |(name, load)| {
-                let t = load.stamp_s();
-                (Job { name, t }, load)
-            },
-        )));
-    }
-    let frames = vlp_app::source::all_image_files(&args.frames)?;
-    let times = timestamps(args, frames.len())?;
-    Ok(Box::new(frames.into_iter().zip(times).map(|(path, t)| {
-        let name = path.to_string_lossy().into_owned();
-        (Job { name, t: Some(t) }, Load::File(path))
-    })))
+    Ok(source)
 }
 
 pub fn run(args: &Args) -> Result<()> {
     let (map, camera) = args.files.load()?;
+    let source = source(args)?;
     // A camera that fails ends the stream; its error is the run's.
-    let failed = Rc::new(RefCell::new(None));
-    let source = jobs(args, &failed)?;
+    let failed = source.failure_handle();
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
     for warning in vlp_app::setup::check_bands(&map, &camera, args.height, args.allow_overlapping_bands)? {
@@ -219,7 +191,7 @@ pub fn run(args: &Args) -> Result<()> {
             frames += 1;
             let input = input.unwrap_or_else(Input::Unreadable);
             let image = job.name.as_str();
-            let Some(t) = job.t else {
+            let Some(t) = job.t_s else {
                 // No time, no pixels: reported, and the filter left alone.
                 let e = match input {
                     Input::Unreadable(e) => e,
@@ -251,7 +223,7 @@ pub fn run(args: &Args) -> Result<()> {
         bag.finish()?;
     }
     if let Some(e) = failed.take() {
-        return Err(e.context(format!("after {frames} frame(s)")));
+        return Err(anyhow::Error::new(e).context(format!("after {frames} frame(s)")));
     }
     eprintln!(
         "vlp track: {frames} frame(s) in {:.2} s: {measured} measured, {predicted} predicted, {} without a pose; {tracked} from tracked windows",
