@@ -10,6 +10,7 @@
 
 pub mod calibration;
 pub mod camera_node;
+pub mod commissioning;
 pub mod demo;
 pub mod device;
 pub mod evaluation;
@@ -116,6 +117,15 @@ pub enum AppError {
     /// Settings the locator refuses.
     #[error("cannot set up the locator")]
     Locator(#[source] vlp_pipeline::LocateError),
+    /// A frame whose lamps could not be read.
+    #[error("{}: cannot read its lamps", file.display())]
+    Frame {
+        /// The frame's file.
+        file: PathBuf,
+        /// Why.
+        #[source]
+        source: vlp_pipeline::LocateError,
+    },
     /// Settings the lamp tracker refuses.
     #[error("tracking settings")]
     Tracking(#[source] vlp_pipeline::LocateError),

@@ -486,7 +486,6 @@ fn parse_place(text: &str) -> Result<vlp_pipeline::measure::KnownPlace> {
 }
 
 fn measure(args: &MeasureArgs) -> Result<()> {
-    use vlp_pipeline::measure::{FrameOutcome, MeasureConfig, ToneSurvey};
     let (map, camera) = args.files.load()?;
     let limits = args.files.read_limits(&camera);
     let place = args.at.as_deref().map(parse_place).transpose()?;
@@ -498,78 +497,30 @@ fn measure(args: &MeasureArgs) -> Result<()> {
             bail!("{flag} {v}: out of range [0, 0.2)");
         }
     }
-    let cfg = MeasureConfig {
+    let cfg = vlp_pipeline::measure::MeasureConfig {
         frequency_drift: args.frequency_drift,
         duty_drift: args.duty_drift,
-        ..MeasureConfig::default()
+        ..vlp_pipeline::measure::MeasureConfig::default()
     };
-    let mut locator =
-        vlp_pipeline::Locator::new(map.clone(), &camera, vlp_pipeline::LocatorConfig::new(&camera, &map))?;
-    let mut survey = ToneSurvey::new(cfg);
     let files = vlp_app::source::all_image_files(&args.recordings)?;
-    let (mut read, mut skipped) = (0usize, 0usize);
-    for f in &files {
-        let frame = match vlp_io::read_frame_with(f, &limits) {
-            Ok(frame) => frame,
-            Err(e) => {
-                eprintln!("vlp lamps measure: {e}");
-                skipped += 1;
-                continue;
-            }
-        };
-        match survey.add_frame(&mut locator, &frame, place)? {
-            FrameOutcome::Read(ids) => {
-                read += 1;
-                if ids.is_empty() {
-                    eprintln!("vlp lamps measure: {}: no lamp identified", f.display());
-                }
-            }
-            FrameOutcome::Skipped(why) => {
-                skipped += 1;
-                eprintln!("vlp lamps measure: {}: skipped: {why}", f.display());
-            }
-        }
-    }
-    let tones = survey.tones();
-    let measured = survey.measured_map(&map)?;
+    let log = |m: &str| eprintln!("vlp lamps measure: {m}");
+    let survey = vlp_app::commissioning::survey_files(&map, &camera, &limits, &files, place, cfg, &log)?;
     eprintln!(
-        "vlp lamps measure: {read} frame(s) read, {skipped} skipped; {} of {} lamp(s) measured",
-        tones.len(),
+        "vlp lamps measure: {} frame(s) read, {} skipped; {} of {} lamp(s) measured",
+        survey.frames_read,
+        survey.frames_skipped,
+        survey.tones.len(),
         map.lamps().len()
     );
-    for l in map.lamps() {
-        let Some((f0, d0)) = l.tone_params() else { continue };
-        match (tones.iter().find(|t| t.id == l.id), measured.get(l.id)) {
-            (Some(t), Some(m)) => {
-                let band = measured.tolerance_of(m);
-                eprintln!(
-                    "  lamp {}: {:.1} Hz +- {:.1} ({:+.2} % off {f0} Hz), duty {:.4} +- {:.4} ({:+.4} off {d0}), {} reading(s); band +-{:.2} %, +-{:.3}",
-                    l.id,
-                    t.frequency_hz,
-                    t.frequency_sigma_hz,
-                    100.0 * (t.frequency_hz / f0 - 1.0),
-                    t.duty,
-                    t.duty_sigma,
-                    t.duty - d0,
-                    t.readings,
-                    100.0 * band.frequency,
-                    band.duty
-                );
-            }
-            _ => eprintln!("  lamp {}: never identified: its tone is the map's", l.id),
-        }
+    for line in survey.lamp_lines(&map) {
+        eprintln!("  {line}");
     }
-    for (i, a) in measured.lamps().iter().enumerate() {
-        for b in &measured.lamps()[i + 1..] {
-            if measured.bands_overlap(a, b) {
-                eprintln!(
-                    "vlp lamps measure: warning: lamps {} and {} have overlapping bands: `vlp lamps check` says whether they are ever seen together",
-                    a.id, b.id
-                );
-            }
-        }
+    for (a, b) in survey.overlapping_bands() {
+        eprintln!(
+            "vlp lamps measure: warning: lamps {a} and {b} have overlapping bands: `vlp lamps check` says whether they are ever seen together"
+        );
     }
-    measured.save(&args.output)?;
+    survey.measured.save(&args.output)?;
     eprintln!("vlp lamps measure: wrote {}", args.output.display());
     Ok(())
 }
