@@ -162,9 +162,14 @@ impl CameraInfo {
                 message: "the file is empty".into(),
             });
         }
-        let raw: RawCamera = serde_saphyr::from_str(text).map_err(|e| FormatError::Syntax {
-            origin: origin.clone(),
-            message: e.to_string().trim_end().to_string(),
+        let raw: RawCamera = serde_saphyr::from_str(text).map_err(|e| {
+            let text = e.to_string();
+            // The parser's own "error: " would follow the file's name.
+            let message = text.strip_prefix("error: ").unwrap_or(&text).trim_end().to_string();
+            FormatError::Syntax {
+                origin: origin.clone(),
+                message,
+            }
         })?;
         let cam = raw.into_camera(&origin)?;
         cam.validate(&origin)?;

@@ -681,14 +681,14 @@ fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
         return Err(FormatError::field(
             here,
             "diameter",
-            format!("{} m is out of range [{MIN_EXTENT_M}, 10] m", lamp.diameter),
+            format!("{} m is out of range [{MIN_EXTENT_M}, 10] m", shown(lamp.diameter)),
         ));
     }
     if !(plain(lamp.off_level) && (0.0..1.0).contains(&lamp.off_level)) {
         return Err(FormatError::field(
             here,
             "off_level",
-            format!("{} is out of range [0, 1)", lamp.off_level),
+            format!("{} is out of range [0, 1)", shown(lamp.off_level)),
         ));
     }
     match lamp.modulation {
@@ -697,14 +697,21 @@ fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
                 return Err(FormatError::field(
                     here,
                     "frequency",
-                    format!("{frequency_hz} Hz is below the contract's {MIN_FREQUENCY_HZ} Hz"),
+                    if frequency_hz.is_finite() {
+                        format!(
+                            "{} Hz is below the contract's {MIN_FREQUENCY_HZ} Hz",
+                            shown(frequency_hz)
+                        )
+                    } else {
+                        format!("{frequency_hz} is not a number of hertz")
+                    },
                 ));
             }
             if !(duty.is_finite() && duty >= DUTY_RANGE.0 && duty <= DUTY_RANGE.1) {
                 return Err(FormatError::field(
                     here,
                     "duty",
-                    format!("{duty} is out of range [{}, {}]", DUTY_RANGE.0, DUTY_RANGE.1),
+                    format!("{} is out of range [{}, {}]", shown(duty), DUTY_RANGE.0, DUTY_RANGE.1),
                 ));
             }
         }
@@ -713,7 +720,10 @@ fn validate_lamp(lamp: &Lamp, here: &Origin) -> Result<(), FormatError> {
                 return Err(FormatError::field(
                     here,
                     "chip_rate",
-                    format!("{chip_rate_hz} chips/s is out of range [{MIN_CHIP_RATE_HZ}, 1e6]"),
+                    format!(
+                        "{} chips/s is out of range [{MIN_CHIP_RATE_HZ}, 1e6]",
+                        shown(chip_rate_hz)
+                    ),
                 ));
             }
             if !(1..=MAX_CODE_BITS).contains(&bits) {
@@ -951,6 +961,16 @@ impl Fields<'_> {
 }
 
 /// A TOML basic string with the escapes it needs.
+/// A value as an error message shows it: a few digits whatever its
+/// magnitude (a denormal spelt out is 330 of them).
+fn shown(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e9).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 fn toml_string(s: &str) -> String {
     toml::Value::String(s.to_string()).to_string()
 }

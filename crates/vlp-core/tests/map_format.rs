@@ -167,7 +167,7 @@ fn value_ranges() {
     rejects(
         &second("diameter = 0.15", "diameter = 1e-320"),
         "diameter",
-        &["out of range [0.001, 10] m"],
+        &["1e-320 m is out of range [0.001, 10] m"],
     );
     rejects(
         &second("diameter = 0.15", "diameter = 0.0005"),
@@ -180,6 +180,11 @@ fn value_ranges() {
         &["subnormal"],
     );
     rejects(&second("frequency = 3000", "frequency = 400"), "frequency", &["500"]);
+    rejects(
+        &second("frequency = 3000", "frequency = nan"),
+        "frequency",
+        &["NaN is not a number of hertz"],
+    );
     rejects(&second("duty = 0.35", "duty = 0.1"), "duty", &["0.15", "0.85"]);
     rejects(&second("duty = 0.35", "duty = 0.9"), "duty", &["out of range"]);
     rejects(
