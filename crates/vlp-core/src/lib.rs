@@ -16,6 +16,7 @@ pub mod image;
 pub mod map;
 pub mod num;
 pub mod record;
+pub mod sensors;
 pub mod truth;
 
 pub use camera::CameraInfo;
