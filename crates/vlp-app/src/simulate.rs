@@ -1,7 +1,8 @@
 //! A scenario written as a folder: `map.toml` and `camera.yaml` (the
 //! nominal files a user would have), `images/` (the frames, PNG),
-//! `truth.jsonl` (one line per frame) and `scenario.toml` (everything
-//! needed to write the folder again).
+//! `truth.jsonl` (one line per frame), `scenario.toml` (everything
+//! needed to write the folder again) and, for a robot with wheel odometry,
+//! `odometry.jsonl` (contract §7).
 
 use std::fs;
 use std::io::Write as _;
@@ -159,6 +160,12 @@ pub fn write(scenario: &Scenario, out: &Path, jobs: usize, progress: &dyn Progre
         writeln!(f, "{}", t.to_json_line()).map_err(io("write", &truth_path))?;
     }
     f.flush().map_err(io("write", &truth_path))?;
+    if !scenario.odometry.is_empty() {
+        use vlp_core::sensors::SensorRecord as _;
+        let path = out.join("odometry.jsonl");
+        let text: String = scenario.odometry.iter().map(|r| r.to_json_line() + "\n").collect();
+        fs::write(&path, text).map_err(io("write", &path))?;
+    }
     Ok(())
 }
 

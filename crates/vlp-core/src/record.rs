@@ -221,6 +221,11 @@ pub enum PoseSource {
     Measured,
     /// Bridged from earlier frames.
     Predicted,
+    /// Dead-reckoned with the wheel odometry from the last fix.
+    Odometry,
+    /// Fixed by a single lamp, with the heading the filter carries.
+    #[serde(rename = "one-lamp")]
+    OneLamp,
 }
 
 /// A 3 x 3 matrix whose entries may be `null` (not a number when written).

@@ -14,7 +14,7 @@ use std::f64::consts::PI;
 use vlp_core::{Lamp, LampMap};
 
 use crate::lamp::RadianceProfile;
-use crate::scenario::{CameraSpec, Heading, Installation, LampInstallation, ScenarioSpec, Trajectory};
+use crate::scenario::{CameraSpec, Heading, Installation, LampInstallation, OdometrySpec, ScenarioSpec, Trajectory};
 use crate::sensor::SensorConfig;
 
 /// The built-ins: name and one line about each.
@@ -46,6 +46,10 @@ pub const BUILTINS: &[(&str, &str)] = &[
     (
         "paper-grid-diffuse",
         "the seed's grid under diffuse lamps that glow past their rims, a lens 1.2 px out of focus, 16-bit frames, the focal length and distortion a little further off, the lamps' tones off by up to 90 % of the map's tolerance",
+    ),
+    (
+        "sparse-corridor",
+        "a 45 m corridor whose lamps are 4 m apart at 3 m, with an 8 m stretch where none is in view; the robot drives it at 0.8 m/s with its wheel odometry (1 % long, a turn-rate bias), the camera 0.15 m ahead of the wheels",
     ),
 ];
 
@@ -126,6 +130,7 @@ fn paper(name: &str, description: &str, seed: u64, trajectory: Trajectory) -> Sc
         installation: paper_installation(),
         sensor: SensorConfig::realistic(),
         trajectory,
+        odometry: None,
         map: paper_map(),
     }
 }
@@ -184,6 +189,44 @@ fn corridor() -> ScenarioSpec {
             yaw_offset: 0.0,
         },
     )
+}
+
+/// A corridor lit sparsely, driven by a robot with wheel odometry: lamps
+/// 4 m apart at 3 m (one in view most of the time, two at times), then a
+/// 13 m gap (about 8 m of travel with no lamp in view), then four more.
+fn sparse_corridor() -> ScenarioSpec {
+    let xs = [0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 33.0, 37.0, 41.0, 45.0];
+    let mut lamps = Vec::new();
+    for (k, &x) in xs.iter().enumerate() {
+        let id = 201 + k as u16;
+        let frequency = 1000.0 + 550.0 * k as f64;
+        let duty = [0.3, 0.5, 0.7][k % 3];
+        let mut lamp = Lamp::tone(id, [x, 1.2, 3.0], 0.2, frequency, duty);
+        lamp.name = Some(format!("sparse-{k:02}"));
+        lamps.push(lamp);
+    }
+    let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
+    let mut spec = other_plant(
+        "sparse-corridor",
+        BUILTINS[7].1,
+        8,
+        map,
+        Trajectory::Path {
+            waypoints: vec![[0.5, 1.2], [10.0, 0.9], [20.0, 1.5], [30.0, 1.1], [44.0, 1.2]],
+            z: PAPER_CAMERA_HEIGHT,
+            speed: 0.8,
+            yaw_offset: 0.0,
+        },
+    );
+    spec.odometry = Some(OdometrySpec {
+        rate: 50.0,
+        scale_error: 0.01,
+        yaw_rate_bias: 0.002,
+        distance_noise: 0.002,
+        yaw_noise: 0.002,
+        camera_offset: [0.15, 0.0],
+    });
+    spec
 }
 
 /// More lamps than tones: 220 lamps, each sending its ID in an OOK-1 frame
@@ -295,6 +338,7 @@ fn real_lamps() -> ScenarioSpec {
             z,
             yaw: Heading::Random("random".into()),
         },
+        odometry: None,
         map,
     }
 }
@@ -359,6 +403,7 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
         "coded-plant" => coded_plant(),
         "real-lamps" => real_lamps(),
         "paper-grid-diffuse" => paper_grid_diffuse(),
+        "sparse-corridor" => sparse_corridor(),
         _ => return None,
     })
 }

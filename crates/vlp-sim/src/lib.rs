@@ -34,6 +34,8 @@ pub mod waveform;
 pub use builtin::{BUILTINS, builtin};
 pub use lamp::{Emitter, RadianceProfile};
 pub use render::{FrameSpec, Renderer, RendererConfig, SimError, SimLamp};
-pub use scenario::{CameraSpec, Heading, Installation, LampInstallation, Scenario, ScenarioSpec, Trajectory};
+pub use scenario::{
+    CameraSpec, Heading, Installation, LampInstallation, OdometrySpec, Scenario, ScenarioSpec, Trajectory,
+};
 pub use sensor::SensorConfig;
 pub use waveform::Waveform;

@@ -18,6 +18,8 @@ pub enum Stream {
     Phases = 4,
     /// Per-frame noise and radiation.
     Noise = 5,
+    /// The wheel odometry's errors.
+    Odometry = 6,
 }
 
 fn splitmix(mut z: u64) -> u64 {

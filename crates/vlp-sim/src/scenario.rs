@@ -229,6 +229,44 @@ pub enum Trajectory {
     },
 }
 
+/// The wheel odometry the robot reports while it drives a `path`
+/// (contract §7): its pose in its own `odom` frame, which starts where the
+/// robot starts and drifts from the world as the errors add up. With it,
+/// the path's waypoints are the odometry's reference point (the midpoint
+/// of the wheels), and the camera rides `camera_offset` from it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometrySpec {
+    /// Samples per second.
+    #[serde(default = "default_odometry_rate")]
+    pub rate: f64,
+    /// Relative error of the distance: the wheels report `1 + scale_error`
+    /// times the distance driven (a tyre worn or inflated).
+    #[serde(default)]
+    pub scale_error: f64,
+    /// A constant error of the turn rate, rad/s (wheel slip, a wheel base
+    /// off its nominal).
+    #[serde(default)]
+    pub yaw_rate_bias: f64,
+    /// Random walk of the distance, metres per square root of a metre
+    /// driven.
+    #[serde(default)]
+    pub distance_noise: f64,
+    /// Random walk of the heading, radians per square root of a metre
+    /// driven.
+    #[serde(default)]
+    pub yaw_noise: f64,
+    /// The camera's optical centre from the odometry's reference point,
+    /// `[forward, left]` metres in the robot's frame (`vlp track
+    /// --camera-offset`).
+    #[serde(default)]
+    pub camera_offset: [f64; 2],
+}
+
+fn default_odometry_rate() -> f64 {
+    50.0
+}
+
 /// A scenario as written in `scenario.toml`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioSpec {
@@ -248,6 +286,8 @@ pub struct ScenarioSpec {
     pub sensor: SensorConfig,
     /// Where the camera goes.
     pub trajectory: Trajectory,
+    /// The wheel odometry the robot reports, if any (a `path` only).
+    pub odometry: Option<OdometrySpec>,
     /// The nominal lamp map.
     pub map: LampMap,
 }
@@ -273,6 +313,8 @@ struct SpecFile {
     #[serde(default)]
     sensor: SensorConfig,
     trajectory: Trajectory,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    odometry: Option<OdometrySpec>,
     /// The `[[lamp]]` tables, read by the map's own parser.
     #[serde(default, skip_serializing)]
     lamp: Option<toml::Value>,
@@ -300,6 +342,8 @@ pub struct Scenario {
     pub true_tones: Vec<(f64, f64)>,
     /// The frames.
     pub frames: Vec<FrameSpec>,
+    /// The wheel odometry's samples (empty without `[odometry]`).
+    pub odometry: Vec<vlp_core::sensors::OdometryRecord>,
 }
 
 fn field_err(origin: &Origin, field: &str, msg: impl Into<String>) -> FormatError {
@@ -400,6 +444,7 @@ impl ScenarioSpec {
             installation: spec.installation,
             sensor: spec.sensor,
             trajectory: spec.trajectory,
+            odometry: spec.odometry,
             map,
         };
         spec.validate(&origin)?;
@@ -419,6 +464,7 @@ impl ScenarioSpec {
             installation: self.installation.clone(),
             sensor: self.sensor.clone(),
             trajectory: self.trajectory.clone(),
+            odometry: self.odometry.clone(),
             lamp: None,
             tolerance: None,
         };
@@ -590,6 +636,35 @@ impl ScenarioSpec {
                 }
             }
         }
+        if let Some(o) = &self.odometry {
+            if !matches!(self.trajectory, Trajectory::Path { .. }) {
+                return Err(field_err(
+                    origin,
+                    "odometry",
+                    "wheel odometry is for a `path` trajectory (the others jump from point to point)",
+                ));
+            }
+            for (field, v, ok) in [
+                ("odometry.rate", o.rate, o.rate > 0.0 && o.rate <= 1000.0),
+                ("odometry.scale_error", o.scale_error, o.scale_error.abs() < 0.5),
+                ("odometry.yaw_rate_bias", o.yaw_rate_bias, o.yaw_rate_bias.abs() < 1.0),
+                (
+                    "odometry.distance_noise",
+                    o.distance_noise,
+                    (0.0..1.0).contains(&o.distance_noise),
+                ),
+                ("odometry.yaw_noise", o.yaw_noise, (0.0..1.0).contains(&o.yaw_noise)),
+                (
+                    "odometry.camera_offset",
+                    o.camera_offset[0],
+                    o.camera_offset.iter().all(|v| v.abs() < 10.0),
+                ),
+            ] {
+                if !(v.is_finite() && ok && o.camera_offset.iter().all(|c| c.is_finite())) {
+                    return Err(field_err(origin, field, format!("{v} is out of range")));
+                }
+            }
+        }
         Ok(())
     }
 
@@ -663,7 +738,7 @@ impl ScenarioSpec {
             seed: self.seed,
         };
         let poses = self.poses();
-        let frames = poses
+        let frames: Vec<FrameSpec> = poses
             .into_iter()
             .enumerate()
             .map(|(i, p)| {
@@ -694,13 +769,74 @@ impl ScenarioSpec {
                 }
             })
             .collect();
+        let odometry = match &self.odometry {
+            Some(o) => self.odometry_records(o, frames.last().map_or(0.0, |f: &FrameSpec| f.t)),
+            None => Vec::new(),
+        };
         Ok(Scenario {
             true_tones,
             spec: self.clone(),
             camera,
             renderer,
             frames,
+            odometry,
         })
+    }
+
+    /// The wheel odometry along the path up to `t_end` (one sample past
+    /// it): the path's true motion between samples, with the scale error,
+    /// the turn-rate bias and the random walks, integrated in the
+    /// odometry's own frame from zero.
+    fn odometry_records(&self, spec: &OdometrySpec, t_end: f64) -> Vec<vlp_core::sensors::OdometryRecord> {
+        let Trajectory::Path {
+            waypoints,
+            speed,
+            yaw_offset,
+            ..
+        } = &self.trajectory
+        else {
+            return Vec::new();
+        };
+        let curve = Curve::new(waypoints);
+        let dt = 1.0 / spec.rate;
+        let n = (t_end / dt).ceil() as usize + 2;
+        let mut rng = stream(self.seed, Stream::Odometry, 0);
+        let (mut prev, mut prev_yaw, ..) = path_pose(&curve, 0.0, *speed, *yaw_offset);
+        let (mut x, mut y, mut yaw) = (0.0f64, 0.0f64, 0.0f64);
+        let mut out = Vec::with_capacity(n);
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let (p, true_yaw, ..) = path_pose(&curve, t, *speed, *yaw_offset);
+            // The step in the robot's frame at its last heading.
+            let d = p - prev;
+            let (sn, cs) = prev_yaw.sin_cos();
+            let (fwd, left) = (cs * d.x + sn * d.y, -sn * d.x + cs * d.y);
+            let dist = fwd.hypot(left);
+            let dyaw = vlp_core::normalize_angle(true_yaw - prev_yaw);
+            let grow = 1.0 + spec.scale_error + gauss(&mut rng, spec.distance_noise) / dist.max(1e-9).sqrt();
+            let (fwd, left) = if dist > 0.0 {
+                (fwd * grow, left * grow)
+            } else {
+                (0.0, 0.0)
+            };
+            let dyaw = dyaw
+                + spec.yaw_rate_bias * if k == 0 { 0.0 } else { dt }
+                + gauss(&mut rng, spec.yaw_noise) * dist.sqrt();
+            let (sn, cs) = yaw.sin_cos();
+            x += cs * fwd - sn * left;
+            y += sn * fwd + cs * left;
+            yaw = vlp_core::normalize_angle(yaw + dyaw);
+            out.push(vlp_core::sensors::OdometryRecord {
+                t,
+                x,
+                y,
+                yaw,
+                vx: (k > 0).then(|| fwd / dt),
+                wz: (k > 0).then(|| dyaw / dt),
+            });
+            (prev, prev_yaw) = (p, true_yaw);
+        }
+        out
     }
 
     fn poses(&self) -> Vec<Sample> {
@@ -780,17 +916,22 @@ impl ScenarioSpec {
             } => {
                 let curve = Curve::new(waypoints);
                 let n = (curve.length() / speed / dt).floor() as usize + 1;
+                let offset = self.odometry.as_ref().map_or([0.0; 2], |o| o.camera_offset);
                 (0..n)
                     .map(|k| {
-                        let s = (k as f64 * dt * speed).min(curve.length());
-                        let (p, tangent, curvature) = curve.at(s);
-                        let heading = tangent.y.atan2(tangent.x);
+                        let t = k as f64 * dt;
+                        let (p, yaw, v, yaw_rate) = path_pose(&curve, t, *speed, *yaw_offset);
+                        // The camera rides the offset from the path's point:
+                        // it moves with it, and circles it as the robot turns.
+                        let (sn, cs) = yaw.sin_cos();
+                        let arm = Vector2::new(cs * offset[0] - sn * offset[1], sn * offset[0] + cs * offset[1]);
+                        let (p, v) = (p + arm, v + yaw_rate * Vector2::new(-arm.y, arm.x));
                         Sample {
-                            t: k as f64 * dt,
+                            t,
                             position: Vector3::new(p.x, p.y, *z),
-                            yaw: heading + yaw_offset,
-                            velocity: Vector3::new(tangent.x * speed, tangent.y * speed, 0.0),
-                            yaw_rate: curvature * speed,
+                            yaw,
+                            velocity: Vector3::new(v.x, v.y, 0.0),
+                            yaw_rate,
                         }
                     })
                     .collect()
@@ -813,6 +954,19 @@ struct Sample {
     yaw: f64,
     velocity: Vector3<f64>,
     yaw_rate: f64,
+}
+
+/// A path's point at `t` driven at `speed` from its start: position,
+/// heading (travel direction plus `yaw_offset`), velocity and turn rate.
+fn path_pose(curve: &Curve, t: f64, speed: f64, yaw_offset: f64) -> (Vector2<f64>, f64, Vector2<f64>, f64) {
+    let s = (t * speed).min(curve.length());
+    let (p, tangent, curvature) = curve.at(s);
+    (
+        p,
+        tangent.y.atan2(tangent.x) + yaw_offset,
+        tangent * speed,
+        curvature * speed,
+    )
 }
 
 /// A Catmull-Rom curve through waypoints, parametrised by arc length.
@@ -1045,5 +1199,49 @@ mod tests {
             let back = ScenarioSpec::from_toml_str(&text, Path::new("s.toml"), Path::new(".")).unwrap();
             assert_eq!(back, spec, "{name}");
         }
+    }
+
+    #[test]
+    fn the_wheel_odometry_drifts_as_its_errors_say_and_the_camera_rides_its_offset() {
+        let spec = builtin("sparse-corridor").unwrap();
+        let o = spec.odometry.clone().unwrap();
+        let s = spec.resolve().unwrap();
+        let odo = &s.odometry;
+        let last = s.frames.last().unwrap();
+        // Samples at the odometry's rate from 0 past the last frame, from
+        // the odometry's own origin.
+        assert_eq!((odo[0].t, odo[0].x, odo[0].y, odo[0].yaw), (0.0, 0.0, 0.0, 0.0));
+        assert!(odo.windows(2).all(|w| (w[1].t - w[0].t - 1.0 / o.rate).abs() < 1e-9));
+        assert!(odo.last().unwrap().t >= last.t);
+        // The distance the wheels report: the path's, 1 % long.
+        let reported: f64 = odo.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y)).sum();
+        let Trajectory::Path { speed, .. } = spec.trajectory else {
+            unreachable!()
+        };
+        let driven = speed * odo.last().unwrap().t;
+        assert!(
+            (reported / driven - 1.0 - o.scale_error).abs() < 0.003,
+            "{reported} m for {driven} m"
+        );
+        // The turn-rate bias turns the odometry's frame away from the
+        // world's: the heading's drift over the drive is about bias * time.
+        let start_yaw = s.frames[0].yaw;
+        let drift = vlp_core::normalize_angle(odo[odo.len() - 2].yaw - (last.yaw - start_yaw));
+        assert!((drift - o.yaw_rate_bias * last.t).abs() < 0.05, "{drift} rad");
+        // The camera rides 0.15 m ahead of the path's point.
+        let cam = s.frames[100].position;
+        let (sn, cs) = s.frames[100].yaw.sin_cos();
+        let wheels = nalgebra::Vector2::new(cam.x - cs * o.camera_offset[0], cam.y - sn * o.camera_offset[0]);
+        let Trajectory::Path { waypoints, .. } = &spec.trajectory else {
+            unreachable!()
+        };
+        let curve = Curve::new(waypoints);
+        let (p, ..) = path_pose(&curve, s.frames[100].t, speed, 0.0);
+        assert!((wheels - p).norm() < 1e-9);
+        // Odometry is for paths only.
+        let mut grid = builtin("paper-grid").unwrap();
+        grid.odometry = Some(o);
+        let e = grid.validate(&Origin::file("s.toml")).unwrap_err().to_string();
+        assert!(e.contains("odometry") && e.contains("path"), "{e}");
     }
 }
