@@ -81,6 +81,12 @@ fn corridor_sequence_is_tracked_more_accurately_than_frame_by_frame() {
                                 f.index
                             );
                         }
+                        Source::Odometry | Source::OneLamp => {
+                            panic!(
+                                "frame {}: {:?} from a filter given neither odometry nor lamps one by one",
+                                f.index, out.source
+                            )
+                        }
                     }
                 }
                 Err(FilterError::Lost(..)) => lost += 1,
