@@ -18,6 +18,7 @@ pub mod evaluation;
 pub mod live;
 pub mod locator_node;
 pub mod node_settings;
+pub mod odometry;
 pub mod params;
 pub mod sequence;
 pub mod setup;

@@ -433,6 +433,14 @@ impl LocatorNode {
                 self.health.predicted += 1;
                 self.health.last = "bridging by prediction: fewer than 2 lamps recognised".into();
             }
+            Source::OneLamp => {
+                self.health.measured += 1;
+                self.health.last = "located with one lamp and the heading carried".into();
+            }
+            Source::Odometry => {
+                self.health.predicted += 1;
+                self.health.last = "dead reckoning on the wheel odometry: fewer than 2 lamps recognised".into();
+            }
         }
         self.health.lamps = report.lamps.len();
         self.health.total_published += 1;

@@ -60,6 +60,8 @@ pub struct Sequence {
     tracking: TrackingLocator,
     filter: PoseFilter,
     reporter: Reporter,
+    /// The wheel odometry, and the last frame's time it was read at.
+    odometry: Option<(crate::odometry::OdometryTrack, Option<f64>)>,
 }
 
 impl Sequence {
@@ -75,7 +77,16 @@ impl Sequence {
             tracking: TrackingLocator::new(locator, tracking_cfg).map_err(AppError::Tracking)?,
             filter: PoseFilter::new(filter_cfg).map_err(AppError::Filter)?,
             reporter: Reporter::new(locator_cfg),
+            odometry: None,
         })
+    }
+
+    /// The robot's wheel odometry, on the frames' clock: each frame's pose
+    /// is moved from the last by the wheels' step between them (the filter
+    /// set up for odometry, `FilterConfig::odometry`).
+    pub fn with_odometry(mut self, track: crate::odometry::OdometryTrack) -> Self {
+        self.odometry = Some((track, None));
+        self
     }
 
     /// The locator (its map, its config).
@@ -89,6 +100,9 @@ impl Sequence {
     pub fn restart(&mut self) -> Result<(), AppError> {
         self.tracking.reset();
         self.filter = PoseFilter::new(*self.filter.config()).map_err(AppError::Filter)?;
+        if let Some((_, last)) = &mut self.odometry {
+            *last = None;
+        }
         Ok(())
     }
 
@@ -114,7 +128,18 @@ impl Sequence {
                 out.result.map_err(FrameFailure::from)
             }
         };
-        let filtered = self.filter.process(t_s, measurement(&located).as_ref());
+        let step = self.odometry.as_mut().and_then(|(track, last)| {
+            let step = last.and_then(|t0| track.step(t0, t_s));
+            *last = Some(t_s);
+            step
+        });
+        let fix = self.lamp_fix(&located);
+        let filtered = match &fix {
+            Some(fix) => self.filter.process_lamp(t_s, step.as_ref(), fix),
+            None => self
+                .filter
+                .process_with(t_s, step.as_ref(), measurement(&located).as_ref()),
+        };
         let report = filtered
             .as_ref()
             .ok()
@@ -126,6 +151,29 @@ impl Sequence {
             report,
             tracked,
         }
+    }
+}
+
+impl Sequence {
+    /// A frame with a single recognised lamp as a fix for the filter: the
+    /// lamp, its ray, and the camera's height (given, or the last located
+    /// frame's, with their uncertainties). Only with wheel odometry, whose
+    /// heading a lamp's fix needs (the constant-velocity model's drifts,
+    /// and without the robot's sensors a sequence is what it was without
+    /// them). `None` for any other frame, or before a height is known.
+    fn lamp_fix(&self, located: &Result<Located, FrameFailure>) -> Option<vlp_filter::LampFix> {
+        self.odometry.as_ref()?;
+        let Err(FrameFailure::Locate(LocateError::TooFewLamps { single: Some(s), .. })) = located else {
+            return None;
+        };
+        let (z, z_variance) = self.reporter.height?;
+        Some(vlp_filter::LampFix {
+            lamp_xy: nalgebra::Vector2::new(s.lamp_in_world.x, s.lamp_in_world.y),
+            height_m: s.lamp_in_world.z - z,
+            height_sigma_m: (z_variance + self.reporter.given_height_variance).sqrt(),
+            level_ray: s.level_ray,
+            ray_sigma: s.ray_sigma,
+        })
     }
 }
 
@@ -157,6 +205,8 @@ impl Step {
         line.source = Some(match f.source {
             Source::Measured => PoseSource::Measured,
             Source::Predicted => PoseSource::Predicted,
+            Source::Odometry => PoseSource::Odometry,
+            Source::OneLamp => PoseSource::OneLamp,
         });
         line.covariance = Some(std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])));
         line.velocity_m_s = Some([f.state[3], f.state[4]]);
@@ -168,7 +218,7 @@ impl Step {
         }
         if f.rejected_measurement {
             line.note = Some("this frame's pose jumped beyond what the robot can do: left out".into());
-        } else if let (Source::Predicted, Err(e)) = (f.source, &self.located) {
+        } else if let (Source::Predicted | Source::Odometry, Err(e)) = (f.source, &self.located) {
             line.note = Some(format!("not measured: {e}"));
         }
         line

@@ -16,7 +16,7 @@ use anyhow::{Context, Result, bail};
 use vlp_app::sequence::{Input, Sequence};
 use vlp_app::source::{SequenceInput, SequenceSource};
 use vlp_core::record::FrameRecord;
-use vlp_filter::{FilterConfig, Source};
+use vlp_filter::{FilterConfig, OdometryConfig, Source};
 use vlp_pipeline::{LocatorConfig, TrackingConfig};
 
 #[derive(clap::Args)]
@@ -67,6 +67,22 @@ pub struct Args {
     /// Longest stretch without a measured pose that is bridged by prediction, seconds.
     #[arg(long, value_name = "S", default_value_t = 1.0)]
     max_bridge: f64,
+    /// The robot's wheel odometry (JSON lines `{"t", "x", "y", "yaw"}` on the frames' clock, the base's pose in its own odom frame): the motion between frames, and dead reckoning where no lamp fixes the pose.
+    #[arg(long, value_name = "ODOM.jsonl")]
+    odometry: Option<PathBuf>,
+    /// The camera's optical centre from the odometry's reference point, metres in the robot's frame (forward, left).
+    #[arg(
+        long,
+        value_name = "FWD,LEFT",
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        num_args = 1,
+        requires = "odometry"
+    )]
+    camera_offset: Option<Vec<f64>>,
+    /// With --odometry: the position's standard deviation, metres, beyond which a dead-reckoned pose is not given (`ok: false`).
+    #[arg(long, value_name = "M", default_value_t = 0.10)]
+    max_sigma: f64,
     /// Search every frame whole instead of following the lamps' windows between full detections.
     #[arg(long)]
     no_roi_tracking: bool,
@@ -142,12 +158,34 @@ pub fn run(args: &Args) -> Result<()> {
         redetect_every: args.redetect_every,
         ..TrackingConfig::default()
     };
+    let odometry = match &args.odometry {
+        Some(path) => Some(vlp_app::odometry::OdometryTrack::new(
+            vlp_core::sensors::read_sensor_file(path)?,
+        )),
+        None => None,
+    };
+    let camera_offset_m = match args.camera_offset.as_deref() {
+        None => [0.0, 0.0],
+        Some(&[fwd, left]) if fwd.is_finite() && left.is_finite() => [fwd, left],
+        Some(v) => bail!("--camera-offset {v:?}: give FWD,LEFT in metres"),
+    };
+    if !(args.max_sigma.is_finite() && args.max_sigma > 0.0) {
+        bail!("--max-sigma {}: a positive number of metres", args.max_sigma);
+    }
     let filter = FilterConfig {
         accel_sigma: args.accel_sigma,
         max_bridge_s: args.max_bridge,
+        odometry: odometry.is_some().then_some(OdometryConfig {
+            camera_offset_m,
+            max_sigma_m: args.max_sigma,
+            ..OdometryConfig::default()
+        }),
         ..FilterConfig::default()
     };
     let mut sequence = Sequence::new(locator, &cfg, tracking, filter)?;
+    if let Some(track) = odometry {
+        sequence = sequence.with_odometry(track);
+    }
     let workers = vlp_app::stream::workers(args.jobs);
     let whole = args.no_roi_tracking;
     // A worker's own locator only where it searches frames; decoding alone
@@ -205,8 +243,8 @@ pub fn run(args: &Args) -> Result<()> {
             let step = sequence.step(t, input);
             tracked += usize::from(step.tracked);
             match step.filtered.as_ref().map(|f| f.source) {
-                Ok(Source::Measured) => measured += 1,
-                Ok(Source::Predicted) => predicted += 1,
+                Ok(Source::Measured | Source::OneLamp) => measured += 1,
+                Ok(Source::Predicted | Source::Odometry) => predicted += 1,
                 Err(_) => {}
             }
             if let (Some(bag), Some(report)) = (results.as_mut(), &step.report) {

@@ -211,6 +211,9 @@ pub enum LocateError {
         regions: usize,
         /// What the other regions were.
         details: String,
+        /// The one lamp recognised, as a sighting a filter that carries the
+        /// heading can fix the position from.
+        single: Option<Box<LampSighting>>,
     },
     /// The solver refused.
     #[error(transparent)]
@@ -221,6 +224,24 @@ pub enum LocateError {
     /// A setting is out of range.
     #[error("{0}")]
     Config(String),
+}
+
+/// One recognised lamp seen from the camera: where it is and the level
+/// ray to it. With the camera's heading and height, it fixes the
+/// position: `lamp_xy = camera_xy + h * Rz(yaw) * level_ray`, `h` the
+/// lamp's height above the camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LampSighting {
+    /// LED-ID.
+    pub id: u16,
+    /// The lamp's position (the map's), metres, corrected for the
+    /// camera's motion while its row was exposed.
+    pub lamp_in_world: Vector3<f64>,
+    /// The ray in the level mount's frame, scaled to unit height.
+    pub level_ray: Vector2<f64>,
+    /// Standard deviation of each of the ray's components (its centre's,
+    /// the lamp's survey and the calibration's, over the focal length).
+    pub ray_sigma: f64,
 }
 
 /// What detection found besides the lamps recognised (for the refusal's
@@ -456,10 +477,28 @@ impl Locator {
             if found.rejected > 0 {
                 details.push_str(&format!("; {} bright region(s) that are not lamps", found.rejected));
             }
+            let single = match leds.as_slice() {
+                [_] => {
+                    let (obs, _) = self.observations(&leds, regions, self.motion);
+                    obs.first().and_then(|o| {
+                        let d = self.solver.mount * Vector3::new(o.ray_in_camera.x, o.ray_in_camera.y, 1.0);
+                        (d.z > 1e-9).then(|| {
+                            Box::new(LampSighting {
+                                id: o.id,
+                                lamp_in_world: o.lamp_in_world,
+                                level_ray: Vector2::new(d.x / d.z, d.y / d.z),
+                                ray_sigma: o.sigma_px / self.solver.focal_px,
+                            })
+                        })
+                    })
+                }
+                _ => None,
+            };
             return Err(LocateError::TooFewLamps {
                 recognised: leds.len(),
                 regions: found.regions,
                 details,
+                single,
             });
         }
         let (mut observations, mut used_regions) = self.observations(&leds, regions, self.motion);

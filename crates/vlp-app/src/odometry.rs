@@ -1,0 +1,97 @@
+//! Wheel odometry on the frames' clock: the samples of an odometry file
+//! (contract §7) interpolated at the frames' times, and the robot's step
+//! between two frames as the pose filter takes it.
+
+use vlp_core::normalize_angle;
+use vlp_core::sensors::OdometryRecord;
+use vlp_filter::OdometryStep;
+
+/// An odometry file's samples, time-ordered (as the reader checks).
+#[derive(Debug, Clone)]
+pub struct OdometryTrack {
+    records: Vec<OdometryRecord>,
+}
+
+impl OdometryTrack {
+    /// The samples, in time order.
+    pub fn new(records: Vec<OdometryRecord>) -> Self {
+        Self { records }
+    }
+
+    /// The odometry's pose `[x, y, yaw]` at `t`, interpolated between the
+    /// samples around it; `None` outside them (never extrapolated).
+    pub fn pose_at(&self, t: f64) -> Option<[f64; 3]> {
+        let i = self.records.partition_point(|r| r.t < t);
+        let b = self.records.get(i)?;
+        if b.t == t {
+            return Some([b.x, b.y, b.yaw]);
+        }
+        let a = self.records.get(i.checked_sub(1)?)?;
+        let f = (t - a.t) / (b.t - a.t);
+        Some([
+            a.x + f * (b.x - a.x),
+            a.y + f * (b.y - a.y),
+            normalize_angle(a.yaw + f * normalize_angle(b.yaw - a.yaw)),
+        ])
+    }
+
+    /// The robot's step from `t0` to `t1`: the displacement in its frame at
+    /// `t0` and its turn. `None` where the samples do not cover both.
+    pub fn step(&self, t0: f64, t1: f64) -> Option<OdometryStep> {
+        let (a, b) = (self.pose_at(t0)?, self.pose_at(t1)?);
+        let (s, c) = a[2].sin_cos();
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        // Each sample's turn is small; between frames, the turns add up
+        // (a sum of wrapped differences, not one wrapped difference).
+        let i0 = self.records.partition_point(|r| r.t <= t0);
+        let i1 = self.records.partition_point(|r| r.t < t1);
+        let mut turn = 0.0;
+        let mut last = a[2];
+        for r in &self.records[i0..i1.max(i0)] {
+            turn += normalize_angle(r.yaw - last);
+            last = r.yaw;
+        }
+        turn += normalize_angle(b[2] - last);
+        Some(OdometryStep {
+            forward_m: c * dx + s * dy,
+            left_m: -s * dx + c * dy,
+            turn_rad: turn,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn record(t: f64, x: f64, y: f64, yaw: f64) -> OdometryRecord {
+        OdometryRecord {
+            t,
+            x,
+            y,
+            yaw,
+            vx: None,
+            wz: None,
+        }
+    }
+
+    #[test]
+    fn steps_are_in_the_robot_s_frame_and_turns_add_up_across_the_wrap() {
+        let track = OdometryTrack::new(vec![
+            record(0.0, 0.0, 0.0, 3.0),
+            record(1.0, -1.0, 0.0, 3.1),
+            record(2.0, -2.0, 0.0, -3.1),
+            record(3.0, -3.0, 0.0, -3.0),
+        ]);
+        assert!(track.pose_at(-0.1).is_none() && track.pose_at(3.1).is_none());
+        let p = track.pose_at(1.5).unwrap();
+        assert!((p[0] + 1.5).abs() < 1e-12);
+        // Through pi: 3.05 -> -3.05 is a turn of 0.18, not of -6.1.
+        let s = track.step(0.5, 2.5).unwrap();
+        assert!((s.turn_rad - (2.0 * std::f64::consts::PI - 6.1)).abs() < 1e-9, "{s:?}");
+        // Driving towards -x while facing about pi: forward.
+        assert!(s.forward_m > 1.9 && s.left_m.abs() < 0.2, "{s:?}");
+        assert!(track.step(2.5, 3.5).is_none());
+    }
+}
