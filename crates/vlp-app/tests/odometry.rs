@@ -1,0 +1,100 @@
+//! A sparsely lit corridor driven with wheel odometry, simulated to pose:
+//! one lamp in view most of the time, then none for about 8 m. With the
+//! odometry each frame with a lamp is located (one-lamp fixes with the
+//! heading the wheels carry), the dark stretch is dead-reckoned until its
+//! uncertainty passes the limit, and no pose is confidently wrong.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use vlp_app::odometry::OdometryTrack;
+use vlp_app::sequence::{Input, Sequence};
+use vlp_core::Frame;
+use vlp_filter::{FilterConfig, OdometryConfig};
+use vlp_pipeline::{Locator, LocatorConfig, TrackingConfig};
+use vlp_sim::{Renderer, builtin};
+
+/// Each frame's (whole lamps in view, pose error in metres, Mahalanobis
+/// distance squared over x, y, yaw) or `None` where no pose was given.
+type Outcome = (usize, Option<(f64, f64)>);
+
+/// The first `frames` frames driven twice, with the odometry and without
+/// it (each frame rendered once for both).
+fn drive(frames: usize) -> [Vec<Outcome>; 2] {
+    let mut spec = builtin("sparse-corridor").unwrap();
+    // The corridor as built: the map is the truth.
+    spec.installation = Default::default();
+    let sc = spec.resolve().unwrap();
+    let offset = spec.odometry.as_ref().unwrap().camera_offset;
+    let map = sc.spec.map.clone();
+    let cfg = LocatorConfig::new(&sc.camera, &map);
+    let sequence = |with_odometry: bool| {
+        let locator = Locator::new(map.clone(), &sc.camera, cfg).unwrap();
+        let filter = FilterConfig {
+            odometry: with_odometry.then_some(OdometryConfig {
+                camera_offset_m: offset,
+                ..OdometryConfig::default()
+            }),
+            ..FilterConfig::default()
+        };
+        let s = Sequence::new(locator, &cfg, TrackingConfig::default(), filter).unwrap();
+        if with_odometry {
+            s.with_odometry(OdometryTrack::new(sc.odometry.clone()))
+        } else {
+            s
+        }
+    };
+    let mut sequences = [sequence(true), sequence(false)];
+    let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
+    let mut out = [Vec::new(), Vec::new()];
+    for f in sc.frames.iter().take(frames) {
+        let (img, truth) = renderer.render(f).unwrap();
+        let frame = Frame::Gray8(img.to_gray8_saturating());
+        let lamps = truth.iter().filter(|l| l.complete).count();
+        for (sequence, out) in sequences.iter_mut().zip(&mut out) {
+            let step = sequence.step(f.t, Input::Frame(frame.clone()));
+            let pose = step.filtered.ok().map(|p| {
+                let e = nalgebra::Vector3::new(
+                    p.state[0] - f.position.x,
+                    p.state[1] - f.position.y,
+                    vlp_core::normalize_angle(p.state[2] - f.yaw),
+                );
+                let d2 = (e.transpose() * p.covariance.try_inverse().unwrap() * e)[(0, 0)];
+                (e.xy().norm(), d2)
+            });
+            out.push((lamps, pose));
+        }
+    }
+    out
+}
+
+#[test]
+fn a_sparse_corridor_is_located_wherever_a_lamp_is_seen_and_never_confidently_wrong() {
+    // The first 420 frames: one- and two-lamp stretches, then the dark
+    // stretch and the first lamp after it.
+    let frames = 420;
+    let [with, without] = drive(frames);
+    let seen: Vec<&Outcome> = with.iter().filter(|o| o.0 >= 1).collect();
+    let located = seen.iter().filter(|o| o.1.is_some()).count();
+    assert!(
+        located * 100 >= seen.len() * 95,
+        "{located} of {} frames with a lamp located",
+        seen.len()
+    );
+    for (k, (lamps, pose)) in with.iter().enumerate() {
+        if let Some((e, d2)) = pose {
+            // 3 sigma in 3 degrees of freedom (99.7 %).
+            assert!(*d2 <= 14.2, "frame {k}: {e:.3} m off, {d2:.1} sigma^2");
+            if *lamps >= 1 {
+                assert!(*e <= 0.02, "frame {k} with {lamps} lamp(s): {e:.3} m off");
+            }
+        }
+    }
+    // In the dark stretch, dead reckoning gives up before it is wrong.
+    let dark_refused = with.iter().filter(|o| o.0 == 0 && o.1.is_none()).count();
+    assert!(dark_refused > 0, "the dark stretch never passed the limit");
+    // Without the wheels, the one-lamp stretches are lost.
+    let located_without = without.iter().filter(|o| o.0 >= 1 && o.1.is_some()).count();
+    assert!(
+        located_without * 10 < located * 7,
+        "{located_without} against {located}"
+    );
+}
