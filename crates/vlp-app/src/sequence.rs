@@ -240,6 +240,8 @@ fn measurement<E>(located: &Result<Located, E>) -> Option<Measurement> {
     located.as_ref().ok().map(|l| Measurement {
         pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
         covariance: l.pose.covariance_xy_yaw(),
+        // The solver refuses an over-determined pose its lamps disagree on.
+        redundant: l.pose.lamps_used.len() >= 3,
     })
 }
 

@@ -129,7 +129,7 @@ impl Default for FilterConfig {
             gate_chi2: 16.27, // 99.9 % for 3 degrees of freedom
             restart_after: 3,
             initial_speed_sigma: 2.0,
-            initial_yaw_rate_sigma: 2.0,
+            initial_yaw_rate_sigma: 0.5,
             odometry: None,
         }
     }
@@ -152,6 +152,10 @@ pub struct Measurement {
     pub pose: Vector3<f64>,
     /// Covariance of `[x, y, yaw]`.
     pub covariance: Matrix3<f64>,
+    /// Over-determined and consistent (three lamps or more agreeing): a
+    /// jump such a pose shows is the robot's (lifted, bumped, kidnapped),
+    /// not a misread, and the filter re-locks on it at once.
+    pub redundant: bool,
 }
 
 /// Where a filtered pose comes from.
@@ -430,6 +434,26 @@ impl PoseFilter {
         (mean + half).max(0.0).sqrt()
     }
 
+    /// Starts again from `m` (the robot was moved), keeping what was
+    /// learnt of the wheels' errors: a move the wheels did not see does not
+    /// change them.
+    fn relock(&mut self, t: f64, m: &Measurement) -> Filtered {
+        let kept = self.cfg.odometry.and(self.state).map(|(_, x, p)| {
+            (
+                x.fixed_rows::<3>(3).into_owned(),
+                p.fixed_view::<3, 3>(3, 3).into_owned(),
+            )
+        });
+        let velocity = self.odometry_velocity;
+        let out = self.start(t, m);
+        if let (Some((wheels, wheels_cov)), Some((_, x, p))) = (kept, self.state.as_mut()) {
+            x.fixed_rows_mut::<3>(3).copy_from(&wheels);
+            p.fixed_view_mut::<3, 3>(3, 3).copy_from(&wheels_cov);
+            self.odometry_velocity = velocity;
+        }
+        out
+    }
+
     fn start(&mut self, t: f64, m: &Measurement) -> Filtered {
         let mut x = Vector6::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(&m.pose);
@@ -531,6 +555,11 @@ impl PoseFilter {
         };
         let chi2 = (innovation.transpose() * s_inv * innovation)[(0, 0)];
         if !(chi2 <= self.cfg.gate_chi2) {
+            if m.redundant {
+                // Strong on its own: the robot was moved, the filter
+                // follows.
+                return Ok(self.relock(t, m));
+            }
             // An outlier, unless the last few rejected ones agree with it:
             // then it is the filter that is wrong.
             self.rejected.push((t, *m));
@@ -676,6 +705,7 @@ mod tests {
         Measurement {
             pose: Vector3::new(x, y, yaw),
             covariance: Matrix3::from_diagonal(&Vector3::new(sigma * sigma, sigma * sigma, 1e-6)),
+            redundant: false,
         }
     }
 
@@ -806,6 +836,7 @@ mod tests {
             let m = (k < 20).then(|| Measurement {
                 pose: Vector3::new(cam.x, cam.y, yaw),
                 covariance: Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1e-6)),
+                redundant: false,
             });
             let odo = (k > 0).then(|| step(t - dt, t));
             match f.process_with(t, odo.as_ref(), m.as_ref()) {
@@ -876,5 +907,42 @@ mod tests {
             fresh.process_lamp(0.0, None, &fix(Vector2::new(1.6, 2.3))),
             Err(FilterError::NotStarted)
         );
+    }
+
+    #[test]
+    fn a_jump_three_lamps_agree_on_is_followed_at_once_and_the_wheels_errors_kept() {
+        let cfg = FilterConfig {
+            odometry: Some(OdometryConfig::default()),
+            ..FilterConfig::default()
+        };
+        let mut f = PoseFilter::new(cfg).unwrap();
+        let still = OdometryStep {
+            forward_m: 0.0,
+            left_m: 0.0,
+            turn_rad: 0.0,
+        };
+        for k in 0..10 {
+            f.process_with(f64::from(k) * 0.1, Some(&still), Some(&m(1.0, 1.0, 0.0, 0.002)))
+                .unwrap();
+        }
+        let wheels_sd = f.state.unwrap().2[(3, 3)].sqrt();
+        // Lifted and put down 2 m away, turned: the wheels saw nothing.
+        let jump = Measurement {
+            redundant: true,
+            ..m(3.0, 1.0, 1.2, 0.002)
+        };
+        let out = f.process_with(1.0, Some(&still), Some(&jump)).unwrap();
+        assert_eq!(out.source, Source::Measured);
+        assert!((out.state[0] - 3.0).abs() < 1e-9 && (out.state[2] - 1.2).abs() < 1e-9);
+        assert!(out.covariance[(0, 0)].sqrt() < 0.01);
+        assert_eq!(
+            f.state.unwrap().2[(3, 3)].sqrt(),
+            wheels_sd,
+            "what the wheels showed is kept"
+        );
+        // Two lamps alone do not move it: an outlier until three agree.
+        let two = m(5.0, 1.0, 1.2, 0.002);
+        let out = f.process_with(1.1, Some(&still), Some(&two)).unwrap();
+        assert!(out.rejected_measurement && (out.state[0] - 3.0).abs() < 0.01);
     }
 }

@@ -53,6 +53,7 @@ fn corridor_sequence_is_tracked_more_accurately_than_frame_by_frame() {
             let m = tracked.locate(&frame).ok().map(|l| Measurement {
                 pose: Vector3::new(l.pose.position.x, l.pose.position.y, l.pose.yaw),
                 covariance: l.pose.covariance_xy_yaw(),
+                redundant: l.pose.lamps_used.len() >= 3,
             });
             if whole >= 2 {
                 assert!(

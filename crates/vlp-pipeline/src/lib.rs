@@ -226,6 +226,15 @@ pub enum LocateError {
     Config(String),
 }
 
+/// A frame of three lamps or more whose pose, solved with the filter's
+/// motion correction, misfits its lamps by more than this (pixels, RMS) is
+/// solved again standing still, and the still pose kept where its
+/// reprojection error is below `STILL_FITS_BETTER` of the corrected one's.
+/// Both margins keep a moving robot's correction against the noise of a
+/// good fit (a few tenths of a pixel).
+const CORRECTION_MISFIT_PX: f64 = 1.0;
+const STILL_FITS_BETTER: f64 = 0.5;
+
 /// One recognised lamp seen from the camera: where it is and the level
 /// ray to it. With the camera's heading and height, it fixes the
 /// position: `lamp_xy = camera_xy + h * Rz(yaw) * level_ray`, `h` the
@@ -511,6 +520,23 @@ impl Locator {
             Err(LocateError::Solve(SolveError::Inconsistent { .. })) if self.motion.is_some() => {
                 (observations, used_regions) = self.observations(&leds, regions, None);
                 self.solve(&observations)?
+            }
+            // Three lamps or more can say which fits them: the correction,
+            // or none (a velocity learnt from a jump fits worse than the
+            // camera standing still, and would bias the pose it corrects).
+            Ok(moving) if self.motion.is_some() && moving.lamps_used.len() >= 3 => {
+                let (still_obs, still_regions) = self.observations(&leds, regions, None);
+                match self.solve(&still_obs) {
+                    Ok(still)
+                        if still.lamps_used.len() >= moving.lamps_used.len()
+                            && moving.reprojection_rms_px > CORRECTION_MISFIT_PX
+                            && still.reprojection_rms_px < STILL_FITS_BETTER * moving.reprojection_rms_px =>
+                    {
+                        (observations, used_regions) = (still_obs, still_regions);
+                        still
+                    }
+                    _ => moving,
+                }
             }
             other => other?,
         };
