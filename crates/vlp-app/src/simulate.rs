@@ -2,7 +2,7 @@
 //! nominal files a user would have), `images/` (the frames, PNG),
 //! `truth.jsonl` (one line per frame), `scenario.toml` (everything
 //! needed to write the folder again) and, for a robot with wheel odometry,
-//! `odometry.jsonl` (contract §7).
+//! `odometry.jsonl`, and with an IMU `imu.jsonl` (contract §7).
 
 use std::fs;
 use std::io::Write as _;
@@ -164,6 +164,12 @@ pub fn write(scenario: &Scenario, out: &Path, jobs: usize, progress: &dyn Progre
         use vlp_core::sensors::SensorRecord as _;
         let path = out.join("odometry.jsonl");
         let text: String = scenario.odometry.iter().map(|r| r.to_json_line() + "\n").collect();
+        fs::write(&path, text).map_err(io("write", &path))?;
+    }
+    if !scenario.imu.is_empty() {
+        use vlp_core::sensors::SensorRecord as _;
+        let path = out.join("imu.jsonl");
+        let text: String = scenario.imu.iter().map(|r| r.to_json_line() + "\n").collect();
         fs::write(&path, text).map_err(io("write", &path))?;
     }
     Ok(())

@@ -22,6 +22,10 @@ pub struct LedTruth {
     pub complete: bool,
 }
 
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 /// The truth of one frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameTruth {
@@ -39,6 +43,13 @@ pub struct FrameTruth {
     pub z: f64,
     /// Heading, radians, (-pi, pi].
     pub yaw: f64,
+    /// The robot's roll, radians (0 on a level floor, and then not
+    /// written).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub roll: f64,
+    /// Its pitch, radians (`world_from_base = Rz(yaw) Ry(pitch) Rx(roll)`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub pitch: f64,
     /// Lamps whose centre projects inside the frame.
     pub leds: Vec<LedTruth>,
 }
@@ -103,6 +114,8 @@ mod tests {
             y: 1.25,
             z: 0.25,
             yaw: -1.0,
+            roll: 0.0,
+            pitch: 0.0,
             leds: vec![LedTruth {
                 id: 1,
                 u: 812.4,

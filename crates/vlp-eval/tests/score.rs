@@ -16,6 +16,8 @@ fn truth() -> Vec<FrameTruth> {
             y: 2.0,
             z: 0.25,
             yaw: 3.1,
+            roll: 0.0,
+            pitch: 0.0,
             leds: vec![
                 LedTruth {
                     id: 1,

@@ -14,7 +14,9 @@ use std::f64::consts::PI;
 use vlp_core::{Lamp, LampMap};
 
 use crate::lamp::RadianceProfile;
-use crate::scenario::{CameraSpec, Heading, Installation, LampInstallation, OdometrySpec, ScenarioSpec, Trajectory};
+use crate::scenario::{
+    CameraSpec, FloorSpec, Heading, ImuSpec, Installation, LampInstallation, OdometrySpec, ScenarioSpec, Trajectory,
+};
 use crate::sensor::SensorConfig;
 
 /// The built-ins: name and one line about each.
@@ -50,6 +52,10 @@ pub const BUILTINS: &[(&str, &str)] = &[
     (
         "sparse-corridor",
         "a 45 m corridor whose lamps are 4 m apart at 3 m, with an 8 m stretch where none is in view; the robot drives it at 0.8 m/s with its wheel odometry (1 % long, a turn-rate bias), the camera 0.15 m ahead of the wheels",
+    ),
+    (
+        "ramps",
+        "a 30 m plant passage over ramps of +3 and -2 degrees and a floor that rolls the robot by up to 1 degree; lamps 2.4 m apart at 3.2 m, driven at 0.75 m/s with wheel odometry and an IMU (roll and pitch to 0.05 degrees, its yaw 30 degrees off and drifting)",
     ),
 ];
 
@@ -131,6 +137,8 @@ fn paper(name: &str, description: &str, seed: u64, trajectory: Trajectory) -> Sc
         sensor: SensorConfig::realistic(),
         trajectory,
         odometry: None,
+        floor: None,
+        imu: None,
         map: paper_map(),
     }
 }
@@ -225,6 +233,56 @@ fn sparse_corridor() -> ScenarioSpec {
         distance_noise: 0.002,
         yaw_noise: 0.002,
         camera_offset: [0.15, 0.0],
+    });
+    spec
+}
+
+/// A passage over ramps, the robot with wheels and an IMU: lamps 2.4 m
+/// apart at 3.2 m (two in view), a 6 m ramp up at 3 degrees, level, a 6 m
+/// ramp down at 2 degrees, and a floor that rolls the robot by a degree
+/// every 4 m. A 3 degree tilt under lamps 2.6 m above the camera moves
+/// their images as a 14 cm move would.
+fn ramps() -> ScenarioSpec {
+    let mut lamps = Vec::new();
+    for k in 0..14 {
+        let id = 301 + k as u16;
+        let frequency = 1000.0 + 450.0 * k as f64;
+        let duty = [0.3, 0.5, 0.7][k % 3];
+        let mut lamp = Lamp::tone(id, [2.4 * k as f64, 1.0, 3.2], 0.2, frequency, duty);
+        lamp.name = Some(format!("ramps-{k:02}"));
+        lamps.push(lamp);
+    }
+    let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
+    let mut spec = other_plant(
+        "ramps",
+        BUILTINS[8].1,
+        9,
+        map,
+        Trajectory::Path {
+            waypoints: vec![[0.5, 1.0], [10.0, 1.3], [20.0, 0.7], [30.5, 1.0]],
+            z: PAPER_CAMERA_HEIGHT,
+            speed: 0.75,
+            yaw_offset: 0.0,
+        },
+    );
+    spec.odometry = Some(OdometrySpec {
+        rate: 50.0,
+        scale_error: 0.01,
+        yaw_rate_bias: 0.002,
+        distance_noise: 0.002,
+        yaw_noise: 0.002,
+        camera_offset: [0.15, 0.0],
+    });
+    spec.floor = Some(FloorSpec {
+        ramps: vec![[6.0, 6.0, 3.0], [18.0, 6.0, -2.0]],
+        roll_deg: 1.0,
+        roll_wavelength_m: 4.0,
+    });
+    spec.imu = Some(ImuSpec {
+        rate: 100.0,
+        tilt_noise_deg: 0.05,
+        yaw_offset_deg: 30.0,
+        yaw_drift_deg_s: 0.01,
     });
     spec
 }
@@ -339,6 +397,8 @@ fn real_lamps() -> ScenarioSpec {
             yaw: Heading::Random("random".into()),
         },
         odometry: None,
+        floor: None,
+        imu: None,
         map,
     }
 }
@@ -404,6 +464,7 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
         "real-lamps" => real_lamps(),
         "paper-grid-diffuse" => paper_grid_diffuse(),
         "sparse-corridor" => sparse_corridor(),
+        "ramps" => ramps(),
         _ => return None,
     })
 }

@@ -95,6 +95,10 @@ pub struct FrameSpec {
     pub velocity: Vector3<f64>,
     /// Turn rate about world +z, rad/s.
     pub yaw_rate: f64,
+    /// The robot's roll and pitch, radians (`world_from_base = Rz(yaw)
+    /// Ry(pitch) Rx(roll)`, the camera's mount on top): zero on a level
+    /// floor.
+    pub roll_pitch: [f64; 2],
     /// Each lamp's waveform in this frame (same order as the lamps).
     pub waveforms: Vec<Waveform>,
 }
@@ -110,6 +114,8 @@ impl FrameSpec {
             y: self.position.y,
             z: self.position.z,
             yaw: self.yaw,
+            roll: self.roll_pitch[0],
+            pitch: self.roll_pitch[1],
             leds,
         }
     }
@@ -320,7 +326,7 @@ impl Renderer {
         CameraPose {
             position: frame.position + frame.velocity * dt,
             yaw: frame.yaw + frame.yaw_rate * dt,
-            mount: self.cfg.mount,
+            mount: Rotation3::from_euler_angles(frame.roll_pitch[0], frame.roll_pitch[1], 0.0) * self.cfg.mount,
         }
     }
 

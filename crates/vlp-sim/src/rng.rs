@@ -20,6 +20,8 @@ pub enum Stream {
     Noise = 5,
     /// The wheel odometry's errors.
     Odometry = 6,
+    /// The IMU's noise.
+    Imu = 7,
 }
 
 fn splitmix(mut z: u64) -> u64 {

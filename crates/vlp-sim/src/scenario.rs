@@ -267,6 +267,70 @@ fn default_odometry_rate() -> f64 {
     50.0
 }
 
+/// The floor a `path` runs over: ramps, and an unevenness that rolls the
+/// robot (contract §7: `world_from_base = Rz(yaw) Ry(pitch) Rx(roll)`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FloorSpec {
+    /// Ramps `[start, length, slope]`: where each begins along the path
+    /// and how long it is, metres of path, and its slope, degrees (positive
+    /// uphill, nose up).
+    #[serde(default)]
+    pub ramps: Vec<[f64; 3]>,
+    /// Amplitude of the robot's roll, degrees: a sine along the path.
+    #[serde(default)]
+    pub roll_deg: f64,
+    /// Its wavelength, metres of path.
+    #[serde(default = "default_roll_wavelength")]
+    pub roll_wavelength_m: f64,
+}
+
+fn default_roll_wavelength() -> f64 {
+    4.0
+}
+
+impl FloorSpec {
+    /// At `s` metres along the path: the floor's height, metres, the
+    /// slope's angle and the robot's roll, radians.
+    fn at(&self, s: f64) -> (f64, f64, f64) {
+        let mut height = 0.0;
+        let mut slope = 0.0;
+        for &[start, length, deg] in &self.ramps {
+            let a = deg.to_radians();
+            height += a.tan() * (s - start).clamp(0.0, length);
+            if (start..start + length).contains(&s) {
+                slope = a;
+            }
+        }
+        let roll = self.roll_deg.to_radians() * (TAU * s / self.roll_wavelength_m).sin();
+        (height, slope, roll)
+    }
+}
+
+/// The IMU the robot carries on a `path` (contract §7): its orientation
+/// is `world_from_base` with noisy roll and pitch, and a yaw off the
+/// world's by an offset that drifts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuSpec {
+    /// Samples per second.
+    #[serde(default = "default_imu_rate")]
+    pub rate: f64,
+    /// Standard deviation of each roll and pitch reading, degrees.
+    #[serde(default)]
+    pub tilt_noise_deg: f64,
+    /// The orientation's yaw offset from the world's at the start, degrees.
+    #[serde(default)]
+    pub yaw_offset_deg: f64,
+    /// The offset's drift, degrees per second.
+    #[serde(default)]
+    pub yaw_drift_deg_s: f64,
+}
+
+fn default_imu_rate() -> f64 {
+    100.0
+}
+
 /// A scenario as written in `scenario.toml`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioSpec {
@@ -288,6 +352,10 @@ pub struct ScenarioSpec {
     pub trajectory: Trajectory,
     /// The wheel odometry the robot reports, if any (a `path` only).
     pub odometry: Option<OdometrySpec>,
+    /// The floor under the path, if not level.
+    pub floor: Option<FloorSpec>,
+    /// The IMU the robot carries, if any (a `path` only).
+    pub imu: Option<ImuSpec>,
     /// The nominal lamp map.
     pub map: LampMap,
 }
@@ -315,6 +383,10 @@ struct SpecFile {
     trajectory: Trajectory,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     odometry: Option<OdometrySpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    floor: Option<FloorSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    imu: Option<ImuSpec>,
     /// The `[[lamp]]` tables, read by the map's own parser.
     #[serde(default, skip_serializing)]
     lamp: Option<toml::Value>,
@@ -344,6 +416,8 @@ pub struct Scenario {
     pub frames: Vec<FrameSpec>,
     /// The wheel odometry's samples (empty without `[odometry]`).
     pub odometry: Vec<vlp_core::sensors::OdometryRecord>,
+    /// The IMU's samples (empty without `[imu]`).
+    pub imu: Vec<vlp_core::sensors::ImuRecord>,
 }
 
 fn field_err(origin: &Origin, field: &str, msg: impl Into<String>) -> FormatError {
@@ -445,6 +519,8 @@ impl ScenarioSpec {
             sensor: spec.sensor,
             trajectory: spec.trajectory,
             odometry: spec.odometry,
+            floor: spec.floor,
+            imu: spec.imu,
             map,
         };
         spec.validate(&origin)?;
@@ -465,6 +541,8 @@ impl ScenarioSpec {
             sensor: self.sensor.clone(),
             trajectory: self.trajectory.clone(),
             odometry: self.odometry.clone(),
+            floor: self.floor.clone(),
+            imu: self.imu.clone(),
             lamp: None,
             tolerance: None,
         };
@@ -636,6 +714,61 @@ impl ScenarioSpec {
                 }
             }
         }
+        let is_path = matches!(self.trajectory, Trajectory::Path { .. });
+        if let Some(f) = &self.floor {
+            if !is_path {
+                return Err(field_err(
+                    origin,
+                    "floor",
+                    "a floor's ramps are for a `path` trajectory",
+                ));
+            }
+            let ramps_ok = f
+                .ramps
+                .iter()
+                .all(|r| r.iter().all(|v| v.is_finite()) && r[1] > 0.0 && r[2].abs() <= 15.0);
+            if !ramps_ok {
+                return Err(field_err(
+                    origin,
+                    "floor.ramps",
+                    "each [start, length > 0, slope within 15 degrees], finite",
+                ));
+            }
+            if !(f.roll_deg.is_finite()
+                && f.roll_deg.abs() <= 10.0
+                && f.roll_wavelength_m.is_finite()
+                && f.roll_wavelength_m > 0.0)
+            {
+                return Err(field_err(
+                    origin,
+                    "floor.roll_deg",
+                    "a roll within 10 degrees and a positive wavelength",
+                ));
+            }
+        }
+        if let Some(i) = &self.imu {
+            if !is_path {
+                return Err(field_err(origin, "imu", "an IMU is for a `path` trajectory"));
+            }
+            for (field, v, ok) in [
+                ("imu.rate", i.rate, i.rate > 0.0 && i.rate <= 2000.0),
+                (
+                    "imu.tilt_noise_deg",
+                    i.tilt_noise_deg,
+                    (0.0..10.0).contains(&i.tilt_noise_deg),
+                ),
+                ("imu.yaw_offset_deg", i.yaw_offset_deg, i.yaw_offset_deg.abs() <= 360.0),
+                (
+                    "imu.yaw_drift_deg_s",
+                    i.yaw_drift_deg_s,
+                    i.yaw_drift_deg_s.abs() <= 10.0,
+                ),
+            ] {
+                if !(v.is_finite() && ok) {
+                    return Err(field_err(origin, field, format!("{v} is out of range")));
+                }
+            }
+        }
         if let Some(o) = &self.odometry {
             if !matches!(self.trajectory, Trajectory::Path { .. }) {
                 return Err(field_err(
@@ -765,12 +898,17 @@ impl ScenarioSpec {
                     yaw: vlp_core::normalize_angle(p.yaw),
                     velocity: p.velocity,
                     yaw_rate: p.yaw_rate,
+                    roll_pitch: p.roll_pitch,
                     waveforms,
                 }
             })
             .collect();
         let odometry = match &self.odometry {
             Some(o) => self.odometry_records(o, frames.last().map_or(0.0, |f: &FrameSpec| f.t)),
+            None => Vec::new(),
+        };
+        let imu = match &self.imu {
+            Some(i) => self.imu_records(i, frames.last().map_or(0.0, |f: &FrameSpec| f.t)),
             None => Vec::new(),
         };
         Ok(Scenario {
@@ -780,6 +918,7 @@ impl ScenarioSpec {
             renderer,
             frames,
             odometry,
+            imu,
         })
     }
 
@@ -811,6 +950,10 @@ impl ScenarioSpec {
             let d = p - prev;
             let (sn, cs) = prev_yaw.sin_cos();
             let (fwd, left) = (cs * d.x + sn * d.y, -sn * d.x + cs * d.y);
+            // The wheels roll along the floor: on a ramp, farther than the
+            // floor plan's step.
+            let (_, slope, _) = self.floor.as_ref().map_or((0.0, 0.0, 0.0), |f| f.at(t * speed));
+            let (fwd, left) = (fwd / slope.cos(), left / slope.cos());
             let dist = fwd.hypot(left);
             let dyaw = vlp_core::normalize_angle(true_yaw - prev_yaw);
             let grow = 1.0 + spec.scale_error + gauss(&mut rng, spec.distance_noise) / dist.max(1e-9).sqrt();
@@ -839,6 +982,45 @@ impl ScenarioSpec {
         out
     }
 
+    /// The IMU's samples along the path up to `t_end` (one past it): the
+    /// true roll and pitch with their noise, the heading off by the
+    /// drifting offset, the turn rate.
+    fn imu_records(&self, spec: &ImuSpec, t_end: f64) -> Vec<vlp_core::sensors::ImuRecord> {
+        let Trajectory::Path {
+            waypoints,
+            speed,
+            yaw_offset,
+            ..
+        } = &self.trajectory
+        else {
+            return Vec::new();
+        };
+        let curve = Curve::new(waypoints);
+        let dt = 1.0 / spec.rate;
+        let n = (t_end / dt).ceil() as usize + 2;
+        let mut rng = stream(self.seed, Stream::Imu, 0);
+        let noise = spec.tilt_noise_deg.to_radians();
+        (0..n)
+            .map(|k| {
+                let t = k as f64 * dt;
+                let (_, yaw, _, yaw_rate) = path_pose(&curve, t, *speed, *yaw_offset);
+                let s = (t * speed).min(curve.length());
+                let (_, slope, roll) = self.floor.as_ref().map_or((0.0, 0.0, 0.0), |f| f.at(s));
+                let offset = (spec.yaw_offset_deg + spec.yaw_drift_deg_s * t).to_radians();
+                let q = nalgebra::UnitQuaternion::from_euler_angles(
+                    roll + gauss(&mut rng, noise),
+                    -slope + gauss(&mut rng, noise),
+                    yaw + offset,
+                );
+                vlp_core::sensors::ImuRecord {
+                    t,
+                    orientation: [q.i, q.j, q.k, q.w],
+                    angular_velocity: [0.0, 0.0, yaw_rate],
+                }
+            })
+            .collect()
+    }
+
     fn poses(&self) -> Vec<Sample> {
         let dt = 1.0 / self.frame_rate;
         let random_yaw = |i: usize| {
@@ -851,6 +1033,7 @@ impl ScenarioSpec {
             yaw,
             velocity: Vector3::zeros(),
             yaw_rate: 0.0,
+            roll_pitch: [0.0; 2],
         };
         match &self.trajectory {
             Trajectory::Grid {
@@ -926,12 +1109,17 @@ impl ScenarioSpec {
                         let (sn, cs) = yaw.sin_cos();
                         let arm = Vector2::new(cs * offset[0] - sn * offset[1], sn * offset[0] + cs * offset[1]);
                         let (p, v) = (p + arm, v + yaw_rate * Vector2::new(-arm.y, arm.x));
+                        // The floor lifts and tilts the robot: its camera
+                        // rises with the floor under the path's point.
+                        let s = (t * speed).min(curve.length());
+                        let (height, slope, roll) = self.floor.as_ref().map_or((0.0, 0.0, 0.0), |f| f.at(s));
                         Sample {
                             t,
-                            position: Vector3::new(p.x, p.y, *z),
+                            position: Vector3::new(p.x, p.y, z + height),
                             yaw,
-                            velocity: Vector3::new(v.x, v.y, 0.0),
+                            velocity: Vector3::new(v.x, v.y, speed * slope.tan()),
                             yaw_rate,
+                            roll_pitch: [roll, -slope],
                         }
                     })
                     .collect()
@@ -954,6 +1142,7 @@ struct Sample {
     yaw: f64,
     velocity: Vector3<f64>,
     yaw_rate: f64,
+    roll_pitch: [f64; 2],
 }
 
 /// A path's point at `t` driven at `speed` from its start: position,
@@ -1231,7 +1420,7 @@ mod tests {
         // The camera rides 0.15 m ahead of the path's point.
         let cam = s.frames[100].position;
         let (sn, cs) = s.frames[100].yaw.sin_cos();
-        let wheels = nalgebra::Vector2::new(cam.x - cs * o.camera_offset[0], cam.y - sn * o.camera_offset[0]);
+        let wheels = Vector2::new(cam.x - cs * o.camera_offset[0], cam.y - sn * o.camera_offset[0]);
         let Trajectory::Path { waypoints, .. } = &spec.trajectory else {
             unreachable!()
         };

@@ -47,6 +47,7 @@ fn render(lamp: &SimLamp, pose: &CameraPose, defocus_px: f64) -> Gray16 {
         yaw: pose.yaw,
         velocity: Vector3::zeros(),
         yaw_rate: 0.0,
+        roll_pitch: [0.0; 2],
         waveforms: vec![Waveform::Steady],
     };
     r.render(&frame).unwrap().0

@@ -382,6 +382,7 @@ fn one_window(
         yaw,
         velocity: Vector3::zeros(),
         yaw_rate: 0.0,
+        roll_pitch: [0.0; 2],
         waveforms,
     };
     let mut img = Gray16::new(0, 0);

@@ -32,6 +32,7 @@ fn frame(r: &mut Renderer, index: u32, x: f64, t: f64) -> Gray8 {
         yaw: 0.0,
         velocity: Vector3::zeros(),
         yaw_rate: 0.0,
+        roll_pitch: [0.0; 2],
         waveforms: vec![Waveform::Tone {
             frequency_hz: 2000.0,
             duty: 0.5,
