@@ -1,6 +1,7 @@
-//! Wheel odometry on the frames' clock: the samples of an odometry file
-//! (contract §7) interpolated at the frames' times, and the robot's step
-//! between two frames as the pose filter takes it.
+//! The robot's own sensors on the frames' clock: wheel odometry (contract
+//! §7) interpolated at the frames' times, and the robot's step between two
+//! frames as the pose filter takes it; an IMU's roll and pitch at a
+//! frame's time.
 
 use vlp_core::normalize_angle;
 use vlp_core::sensors::OdometryRecord;
@@ -60,6 +61,43 @@ impl OdometryTrack {
     }
 }
 
+/// An IMU file's samples as roll and pitch, time-ordered.
+#[derive(Debug, Clone)]
+pub struct ImuTrack {
+    /// `(t, roll, pitch)`, radians.
+    tilts: Vec<(f64, f64, f64)>,
+}
+
+impl ImuTrack {
+    /// The samples, in time order: the roll and pitch of each orientation
+    /// (its yaw, off the world's by an unknown drift, is not used).
+    pub fn new(records: &[vlp_core::sensors::ImuRecord]) -> Self {
+        let tilts = records
+            .iter()
+            .map(|r| {
+                let [x, y, z, w] = r.orientation;
+                let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+                let (roll, pitch, _) = q.euler_angles();
+                (r.t, roll, pitch)
+            })
+            .collect();
+        Self { tilts }
+    }
+
+    /// Roll and pitch at `t`, radians, interpolated; `None` outside the
+    /// samples.
+    pub fn tilt_at(&self, t: f64) -> Option<[f64; 2]> {
+        let i = self.tilts.partition_point(|s| s.0 < t);
+        let b = self.tilts.get(i)?;
+        if b.0 == t {
+            return Some([b.1, b.2]);
+        }
+        let a = self.tilts.get(i.checked_sub(1)?)?;
+        let f = (t - a.0) / (b.0 - a.0);
+        Some([a.1 + f * (b.1 - a.1), a.2 + f * (b.2 - a.2)])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -93,5 +131,24 @@ mod tests {
         // Driving towards -x while facing about pi: forward.
         assert!(s.forward_m > 1.9 && s.left_m.abs() < 0.2, "{s:?}");
         assert!(track.step(2.5, 3.5).is_none());
+    }
+
+    #[test]
+    fn an_imu_gives_roll_and_pitch_whatever_its_yaw() {
+        let imu = |t: f64, roll: f64, pitch: f64, yaw: f64| {
+            let q = nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+            vlp_core::sensors::ImuRecord {
+                t,
+                orientation: [q.i, q.j, q.k, q.w],
+                angular_velocity: [0.0; 3],
+            }
+        };
+        let track = ImuTrack::new(&[imu(0.0, 0.01, -0.05, 2.0), imu(0.1, 0.03, -0.03, -2.5)]);
+        let [roll, pitch] = track.tilt_at(0.05).unwrap();
+        assert!(
+            (roll - 0.02).abs() < 1e-9 && (pitch + 0.04).abs() < 1e-9,
+            "{roll} {pitch}"
+        );
+        assert!(track.tilt_at(0.2).is_none());
     }
 }

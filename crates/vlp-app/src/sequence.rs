@@ -18,6 +18,10 @@ use vlp_pipeline::{
 
 use crate::AppError;
 
+/// The tilt of a frame the IMU does not cover: level, give or take a
+/// ramp's 5 degrees.
+const UNKNOWN_TILT_SIGMA_RAD: f64 = 0.087;
+
 /// One frame of a sequence, as a worker delivers it.
 pub enum Input {
     /// Decoded, for the lamp tracker.
@@ -53,6 +57,8 @@ pub struct Step {
     pub report: Option<vlp_ros::PoseReport>,
     /// The lamps were found in tracked windows, not by a full search.
     pub tracked: bool,
+    /// The roll and pitch the frame was solved with (from the IMU).
+    pub tilt: Option<[f64; 2]>,
 }
 
 /// A sequence's locator, tracker, filter and reporter, built once.
@@ -62,6 +68,8 @@ pub struct Sequence {
     reporter: Reporter,
     /// The wheel odometry, and the last frame's time it was read at.
     odometry: Option<(crate::odometry::OdometryTrack, Option<f64>)>,
+    /// The IMU's roll and pitch, and their standard deviation (radians).
+    imu: Option<(crate::odometry::ImuTrack, f64)>,
 }
 
 impl Sequence {
@@ -78,7 +86,17 @@ impl Sequence {
             filter: PoseFilter::new(filter_cfg).map_err(AppError::Filter)?,
             reporter: Reporter::new(locator_cfg),
             odometry: None,
+            imu: None,
         })
+    }
+
+    /// The robot's IMU, on the frames' clock, its roll and pitch each
+    /// good to `tilt_sigma_rad`: each frame is solved with its roll and
+    /// pitch (a frame outside the IMU's samples as level, and unknown by
+    /// as much as a ramp could tilt it).
+    pub fn with_imu(mut self, track: crate::odometry::ImuTrack, tilt_sigma_rad: f64) -> Self {
+        self.imu = Some((track, tilt_sigma_rad));
+        self
     }
 
     /// The robot's wheel odometry, on the frames' clock: each frame's pose
@@ -114,6 +132,14 @@ impl Sequence {
     /// The frame at `t_s`, in time order.
     pub fn step(&mut self, t_s: f64, input: Input) -> Step {
         self.tracking.locator_mut().set_motion(motion_at(&self.filter, t_s));
+        let tilt = self.imu.as_ref().and_then(|(imu, _)| imu.tilt_at(t_s));
+        if let Some((_, sigma)) = self.imu {
+            let ([roll, pitch], sigma) = match tilt {
+                Some(t) => (t, sigma),
+                None => ([0.0; 2], UNKNOWN_TILT_SIGMA_RAD),
+            };
+            self.tracking.locator_mut().set_tilt(roll, pitch, sigma);
+        }
         let mut tracked = false;
         let located = match input {
             Input::Unreadable(why) => Err(FrameFailure::Unreadable(why)),
@@ -150,6 +176,7 @@ impl Sequence {
             filtered,
             report,
             tracked,
+            tilt,
         }
     }
 }
@@ -211,6 +238,7 @@ impl Step {
         line.covariance = Some(std::array::from_fn(|i| std::array::from_fn(|j| f.covariance[(i, j)])));
         line.velocity_m_s = Some([f.state[3], f.state[4]]);
         line.yaw_rate_rad_s = Some(f.state[5]);
+        [line.roll, line.pitch] = self.tilt.map_or([None; 2], |t| t.map(Some));
         if let Ok(l) = &self.located
             && !f.rejected_measurement
         {

@@ -1,11 +1,13 @@
-//! A sparsely lit corridor driven with wheel odometry, simulated to pose:
-//! one lamp in view most of the time, then none for about 8 m. With the
-//! odometry each frame with a lamp is located (one-lamp fixes with the
-//! heading the wheels carry), the dark stretch is dead-reckoned until its
-//! uncertainty passes the limit, and no pose is confidently wrong.
+//! The robot's own sensors, simulated to pose. A sparsely lit corridor
+//! driven with wheel odometry: one lamp in view most of the time, then none
+//! for about 8 m; with the odometry each frame with a lamp is located
+//! (one-lamp fixes with the heading the wheels carry), the dark stretch is
+//! dead-reckoned until its uncertainty passes the limit. A passage over
+//! ramps with an IMU: each frame solved with the robot's roll and pitch.
+//! No pose is confidently wrong.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use vlp_app::odometry::OdometryTrack;
+use vlp_app::odometry::{ImuTrack, OdometryTrack};
 use vlp_app::sequence::{Input, Sequence};
 use vlp_core::Frame;
 use vlp_filter::{FilterConfig, OdometryConfig};
@@ -96,5 +98,73 @@ fn a_sparse_corridor_is_located_wherever_a_lamp_is_seen_and_never_confidently_wr
     assert!(
         located_without * 10 < located * 7,
         "{located_without} against {located}"
+    );
+}
+
+#[test]
+fn over_ramps_the_imu_s_roll_and_pitch_keep_the_pose_within_millimetres() {
+    let mut spec = builtin("ramps").unwrap();
+    spec.installation = Default::default();
+    let sc = spec.resolve().unwrap();
+    let map = sc.spec.map.clone();
+    let cfg = LocatorConfig::new(&sc.camera, &map);
+    let sequence = |with_imu: bool| {
+        let locator = Locator::new(map.clone(), &sc.camera, cfg).unwrap();
+        let s = Sequence::new(locator, &cfg, TrackingConfig::default(), FilterConfig::default()).unwrap();
+        if with_imu {
+            s.with_imu(ImuTrack::new(&sc.imu), 0.1f64.to_radians())
+        } else {
+            s
+        }
+    };
+    let mut sequences = [sequence(true), sequence(false)];
+    let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
+    // Both ramps (up 3 degrees, down 2), the roll all the way.
+    let (mut errors, mut worst_d2) = ([Vec::new(), Vec::new()], 0.0f64);
+    for f in &sc.frames[60..330] {
+        let (img, _) = renderer.render(f).unwrap();
+        let frame = Frame::Gray8(img.to_gray8_saturating());
+        for (k, sequence) in sequences.iter_mut().enumerate() {
+            let step = sequence.step(f.t, Input::Frame(frame.clone()));
+            let p = match step.filtered {
+                Ok(p) => p,
+                // Level, a tilted frame's lamps may disagree: no pose.
+                Err(_) if k == 1 => {
+                    errors[k].push(f64::NAN);
+                    continue;
+                }
+                Err(e) => panic!("frame {}: {e}", f.index),
+            };
+            let e = nalgebra::Vector3::new(
+                p.state[0] - f.position.x,
+                p.state[1] - f.position.y,
+                vlp_core::normalize_angle(p.state[2] - f.yaw),
+            );
+            errors[k].push(e.xy().norm());
+            if k == 0 {
+                worst_d2 = worst_d2.max((e.transpose() * p.covariance.try_inverse().unwrap() * e)[(0, 0)]);
+                let [roll, pitch] = step.tilt.unwrap();
+                assert!((roll - f.roll_pitch[0]).abs() < 0.005 && (pitch - f.roll_pitch[1]).abs() < 0.005);
+            }
+        }
+    }
+    let mean = |v: &[f64]| {
+        let given: Vec<f64> = v.iter().copied().filter(|e| e.is_finite()).collect();
+        given.iter().sum::<f64>() / given.len() as f64
+    };
+    let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    let (with, without) = (&errors[0], &errors[1]);
+    assert!(
+        mean(with) <= 0.005 && max(with) <= 0.015,
+        "mean {} max {}",
+        mean(with),
+        max(with)
+    );
+    assert!(worst_d2 <= 14.2, "a pose {worst_d2:.1} sigma^2 off");
+    // Level, the tilt would have moved the poses by centimetres.
+    assert!(
+        mean(without) > 5.0 * mean(with),
+        "without the IMU: mean {}",
+        mean(without)
     );
 }

@@ -70,6 +70,12 @@ pub struct Args {
     /// The robot's wheel odometry (JSON lines `{"t", "x", "y", "yaw"}` on the frames' clock, the base's pose in its own odom frame): the motion between frames, and dead reckoning where no lamp fixes the pose.
     #[arg(long, value_name = "ODOM.jsonl")]
     odometry: Option<PathBuf>,
+    /// The robot's IMU (JSON lines `{"t", "orientation": [qx, qy, qz, qw], "angular_velocity"}` on the frames' clock): each frame is solved with its roll and pitch, and its line gives them.
+    #[arg(long, value_name = "IMU.jsonl")]
+    imu: Option<PathBuf>,
+    /// With --imu: the standard deviation of its roll and pitch, degrees (a MEMS attitude filter's, at rest and on the move).
+    #[arg(long, value_name = "DEG", default_value_t = 0.1, requires = "imu")]
+    imu_tilt_sigma: f64,
     /// The camera's optical centre from the odometry's reference point, metres in the robot's frame (forward, left).
     #[arg(
         long,
@@ -185,6 +191,14 @@ pub fn run(args: &Args) -> Result<()> {
     let mut sequence = Sequence::new(locator, &cfg, tracking, filter)?;
     if let Some(track) = odometry {
         sequence = sequence.with_odometry(track);
+    }
+    if let Some(path) = &args.imu {
+        let records: Vec<vlp_core::sensors::ImuRecord> = vlp_core::sensors::read_sensor_file(path)?;
+        if !(args.imu_tilt_sigma.is_finite() && args.imu_tilt_sigma >= 0.0 && args.imu_tilt_sigma < 10.0) {
+            bail!("--imu-tilt-sigma {}: degrees in [0, 10)", args.imu_tilt_sigma);
+        }
+        let track = vlp_app::odometry::ImuTrack::new(&records);
+        sequence = sequence.with_imu(track, args.imu_tilt_sigma.to_radians());
     }
     let workers = vlp_app::stream::workers(args.jobs);
     let whole = args.no_roi_tracking;

@@ -68,6 +68,12 @@ pub struct FrameRecord {
     /// A tracked frame's turn rate, rad/s.
     #[serde(default, rename = "yaw_rate", skip_serializing_if = "Option::is_none")]
     pub yaw_rate_rad_s: Option<f64>,
+    /// The robot's roll the pose accounts for, radians (from an IMU).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub roll: Option<f64>,
+    /// Its pitch, radians (`world_from_base = Rz(yaw) Ry(pitch) Rx(roll)`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch: Option<f64>,
     /// Why a tracked frame's pose is not its own measurement.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
@@ -97,6 +103,8 @@ impl FrameRecord {
             source: None,
             velocity_m_s: None,
             yaw_rate_rad_s: None,
+            roll: None,
+            pitch: None,
             note: None,
             time_s: None,
         }

@@ -282,6 +282,11 @@ pub struct Locator {
     classifier: Arc<dyn LedClassifier>,
     map: LampMap,
     solver: SolverConfig,
+    /// The camera's fixed mount (the solver's is this under the robot's
+    /// tilt).
+    mount: nalgebra::Rotation3<f64>,
+    /// Standard deviation of the tilt given (roll and pitch each), radians.
+    tilt_sigma_rad: f64,
     line_time_s: f64,
     middle_row: f64,
     motion: Option<CameraMotion>,
@@ -350,6 +355,8 @@ impl Locator {
             detector,
             classifier,
             map,
+            mount: solver.mount,
+            tilt_sigma_rad: 0.0,
             solver,
             line_time_s: camera.line_time_s,
             middle_row: (f64::from(camera.height) - 1.0) / 2.0,
@@ -363,6 +370,18 @@ impl Locator {
     /// frame's time (the exposure midpoint of the middle row).
     pub fn set_motion(&mut self, motion: Option<CameraMotion>) {
         self.motion = motion;
+    }
+
+    /// The robot's roll and pitch for the next frames, radians (an IMU's;
+    /// zero on a level floor), each known to `sigma_rad`: the camera is
+    /// seen as `world_from_camera = Rz(yaw) Ry(pitch) Rx(roll) mount`, so
+    /// each lamp's ray is levelled by the tilt before the pose is solved.
+    /// A tilt error moves every lamp's ray alike, so the pose by the
+    /// lamps' height above the camera times it: that enters the pose's
+    /// covariance whole (averaging over lamps would not shrink it).
+    pub fn set_tilt(&mut self, roll_rad: f64, pitch_rad: f64, sigma_rad: f64) {
+        self.solver.mount = nalgebra::Rotation3::from_euler_angles(roll_rad, pitch_rad, 0.0) * self.mount;
+        self.tilt_sigma_rad = sigma_rad.max(0.0);
     }
 
     /// The settings.
@@ -496,7 +515,7 @@ impl Locator {
                                 id: o.id,
                                 lamp_in_world: o.lamp_in_world,
                                 level_ray: Vector2::new(d.x / d.z, d.y / d.z),
-                                ray_sigma: o.sigma_px / self.solver.focal_px,
+                                ray_sigma: (o.sigma_px / self.solver.focal_px).hypot(self.tilt_sigma_rad),
                             })
                         })
                     })
@@ -555,6 +574,13 @@ impl Locator {
                 return Err(LocateError::Implausible(why));
             }
             pose.lamps_rejected.push(id);
+        }
+        if self.tilt_sigma_rad > 0.0 && !observations.is_empty() {
+            let above = observations.iter().map(|o| o.lamp_in_world.z).sum::<f64>() / observations.len() as f64
+                - pose.position.z;
+            let v = (above * self.tilt_sigma_rad).powi(2);
+            pose.covariance[(0, 0)] += v;
+            pose.covariance[(1, 1)] += v;
         }
         let t3 = Instant::now();
         let (leds, rejected): (Vec<RecognisedLed>, Vec<RecognisedLed>) = leds
