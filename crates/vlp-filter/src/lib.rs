@@ -426,6 +426,24 @@ impl PoseFilter {
         (out, f * p * f.transpose() + q, velocity)
     }
 
+    /// The state `last` moved to `t`: by the wheels' step when the filter
+    /// has odometry and the step is given, by constant velocity otherwise;
+    /// `None` when that is too long without a measurement to bridge.
+    fn prior(
+        &mut self,
+        t: f64,
+        last: (f64, Vector6<f64>, Matrix6<f64>),
+        odometry: Option<&OdometryStep>,
+    ) -> Option<(Vector6<f64>, Matrix6<f64>)> {
+        let (t0, x0, p0) = last;
+        if let Some((o, step)) = self.cfg.odometry.as_ref().zip(odometry) {
+            let (x, p, v) = Self::odometry_predicted(o, x0, p0, step, t - t0);
+            self.odometry_velocity = v;
+            return Some((x, p));
+        }
+        (t - self.last_measured_t <= self.cfg.max_bridge_s).then(|| self.predicted(x0, p0, t - t0))
+    }
+
     /// The larger standard deviation of the position, metres.
     fn position_sigma(p: &Matrix6<f64>) -> f64 {
         let (a, b, c) = (p[(0, 0)], p[(1, 1)], p[(0, 1)]);
@@ -507,23 +525,12 @@ impl PoseFilter {
         if t < t0 {
             return Err(FilterError::TimeReversed(t, t0));
         }
-        let wheels = self.cfg.odometry.as_ref().zip(odometry);
-        let (x, p) = match wheels {
-            Some((o, step)) => {
-                let (x, p, v) = Self::odometry_predicted(o, x0, p0, step, t - t0);
-                self.odometry_velocity = v;
-                (x, p)
-            }
-            None => {
-                let lost = t - self.last_measured_t > self.cfg.max_bridge_s;
-                if lost {
-                    return match measurement {
-                        Some(m) => Ok(self.start(t, m)),
-                        None => Err(FilterError::Lost(t - self.last_measured_t, self.cfg.max_bridge_s)),
-                    };
-                }
-                self.predicted(x0, p0, t - t0)
-            }
+        let wheels = self.cfg.odometry.zip(odometry.copied());
+        let Some((x, p)) = self.prior(t, (t0, x0, p0), odometry) else {
+            return match measurement {
+                Some(m) => Ok(self.start(t, m)),
+                None => Err(FilterError::Lost(t - self.last_measured_t, self.cfg.max_bridge_s)),
+            };
         };
         let Some(m) = measurement else {
             self.state = Some((t, x, p));
@@ -622,19 +629,9 @@ impl PoseFilter {
         if t < t0 {
             return Err(FilterError::TimeReversed(t, t0));
         }
-        let wheels = self.cfg.odometry.as_ref().zip(odometry);
-        let (x, p) = match wheels {
-            Some((o, step)) => {
-                let (x, p, v) = Self::odometry_predicted(o, x0, p0, step, t - t0);
-                self.odometry_velocity = v;
-                (x, p)
-            }
-            None => {
-                if t - self.last_measured_t > self.cfg.max_bridge_s {
-                    return Err(FilterError::Lost(t - self.last_measured_t, self.cfg.max_bridge_s));
-                }
-                self.predicted(x0, p0, t - t0)
-            }
+        let wheels = self.cfg.odometry.zip(odometry.copied());
+        let Some((x, p)) = self.prior(t, (t0, x0, p0), odometry) else {
+            return Err(FilterError::Lost(t - self.last_measured_t, self.cfg.max_bridge_s));
         };
         let (s, c) = x[2].sin_cos();
         let r = Matrix2::new(c, -s, s, c);

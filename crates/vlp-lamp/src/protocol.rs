@@ -335,7 +335,8 @@ fn counter_at(frame: &[u8]) -> u64 {
 pub fn encode_command(key: &[u8; 32], mac: [u8; 6], counter: u64, cmd: &Command, out: &mut [u8; COMMAND_MAX]) -> usize {
     let mut payload = [0u8; PAYLOAD_MAX];
     let n = cmd.payload(&mut payload);
-    seal_command(key, mac, counter, cmd.opcode(), &payload[..n], out)
+    // A command's payload always fits its buffer.
+    encode_raw_command(key, mac, counter, cmd.opcode(), &payload[..n], out).unwrap_or(0)
 }
 
 /// Seals a command frame of any opcode and payload, as a tool of another
@@ -350,18 +351,10 @@ pub fn encode_raw_command(
     payload: &[u8],
     out: &mut [u8; COMMAND_MAX],
 ) -> Option<usize> {
-    (payload.len() <= PAYLOAD_MAX).then(|| seal_command(key, mac, counter, opcode, payload, out))
-}
-
-fn seal_command(
-    key: &[u8; 32],
-    mac: [u8; 6],
-    counter: u64,
-    opcode: u8,
-    payload: &[u8],
-    out: &mut [u8; COMMAND_MAX],
-) -> usize {
     let n = payload.len();
+    if n > PAYLOAD_MAX {
+        return None;
+    }
     out[0..2].copy_from_slice(&COMMAND_MAGIC);
     out[2] = PROTOCOL_VERSION;
     out[3] = opcode;
@@ -369,7 +362,7 @@ fn seal_command(
     out[10..18].copy_from_slice(&counter.to_le_bytes());
     out[18] = n as u8;
     out[COMMAND_HEADER..COMMAND_HEADER + n].copy_from_slice(payload);
-    seal(key, out, COMMAND_HEADER + n)
+    Some(seal(key, out, COMMAND_HEADER + n))
 }
 
 /// Opens a command frame as a lamp with `key` and `mac` whose last

@@ -199,21 +199,42 @@ fn corridor() -> ScenarioSpec {
     )
 }
 
+/// Lamps 0.2 m across along a corridor at `x` (each of `xs`), `[y, z]`,
+/// ids from `first_id`, tones from 1 kHz up by `step_hz`, duty cycles 0.3,
+/// 0.5 and 0.7 in turn, named `name-NN`.
+fn lamps_in_a_row(first_id: u16, xs: &[f64], [y, z]: [f64; 2], step_hz: f64, name: &str) -> LampMap {
+    let lamps = xs
+        .iter()
+        .enumerate()
+        .map(|(k, &x)| {
+            let frequency = 1000.0 + step_hz * k as f64;
+            let mut lamp = Lamp::tone(first_id + k as u16, [x, y, z], 0.2, frequency, [0.3, 0.5, 0.7][k % 3]);
+            lamp.name = Some(format!("{name}-{k:02}"));
+            lamp
+        })
+        .collect();
+    LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"))
+}
+
+/// The wheels of the built-in robots with odometry: 1 % long, a turn-rate
+/// bias of 2 mrad/s, small random walks, the camera 0.15 m ahead.
+fn robot_wheels() -> OdometrySpec {
+    OdometrySpec {
+        rate: 50.0,
+        scale_error: 0.01,
+        yaw_rate_bias: 0.002,
+        distance_noise: 0.002,
+        yaw_noise: 0.002,
+        camera_offset: [0.15, 0.0],
+    }
+}
+
 /// A corridor lit sparsely, driven by a robot with wheel odometry: lamps
 /// 4 m apart at 3 m (one in view most of the time, two at times), then a
 /// 13 m gap (about 8 m of travel with no lamp in view), then four more.
 fn sparse_corridor() -> ScenarioSpec {
     let xs = [0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 33.0, 37.0, 41.0, 45.0];
-    let mut lamps = Vec::new();
-    for (k, &x) in xs.iter().enumerate() {
-        let id = 201 + k as u16;
-        let frequency = 1000.0 + 550.0 * k as f64;
-        let duty = [0.3, 0.5, 0.7][k % 3];
-        let mut lamp = Lamp::tone(id, [x, 1.2, 3.0], 0.2, frequency, duty);
-        lamp.name = Some(format!("sparse-{k:02}"));
-        lamps.push(lamp);
-    }
-    let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
+    let map = lamps_in_a_row(201, &xs, [1.2, 3.0], 550.0, "sparse");
     let mut spec = other_plant(
         "sparse-corridor",
         BUILTINS[7].1,
@@ -226,14 +247,7 @@ fn sparse_corridor() -> ScenarioSpec {
             yaw_offset: 0.0,
         },
     );
-    spec.odometry = Some(OdometrySpec {
-        rate: 50.0,
-        scale_error: 0.01,
-        yaw_rate_bias: 0.002,
-        distance_noise: 0.002,
-        yaw_noise: 0.002,
-        camera_offset: [0.15, 0.0],
-    });
+    spec.odometry = Some(robot_wheels());
     spec
 }
 
@@ -243,16 +257,8 @@ fn sparse_corridor() -> ScenarioSpec {
 /// every 4 m. A 3 degree tilt under lamps 2.6 m above the camera moves
 /// their images as a 14 cm move would.
 fn ramps() -> ScenarioSpec {
-    let mut lamps = Vec::new();
-    for k in 0..14 {
-        let id = 301 + k as u16;
-        let frequency = 1000.0 + 450.0 * k as f64;
-        let duty = [0.3, 0.5, 0.7][k % 3];
-        let mut lamp = Lamp::tone(id, [2.4 * k as f64, 1.0, 3.2], 0.2, frequency, duty);
-        lamp.name = Some(format!("ramps-{k:02}"));
-        lamps.push(lamp);
-    }
-    let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));
+    let xs: Vec<f64> = (0..14).map(|k| 2.4 * f64::from(k)).collect();
+    let map = lamps_in_a_row(301, &xs, [1.0, 3.2], 450.0, "ramps");
     let mut spec = other_plant(
         "ramps",
         BUILTINS[8].1,
@@ -265,14 +271,7 @@ fn ramps() -> ScenarioSpec {
             yaw_offset: 0.0,
         },
     );
-    spec.odometry = Some(OdometrySpec {
-        rate: 50.0,
-        scale_error: 0.01,
-        yaw_rate_bias: 0.002,
-        distance_noise: 0.002,
-        yaw_noise: 0.002,
-        camera_offset: [0.15, 0.0],
-    });
+    spec.odometry = Some(robot_wheels());
     spec.floor = Some(FloorSpec {
         ramps: vec![[6.0, 6.0, 3.0], [18.0, 6.0, -2.0]],
         roll_deg: 1.0,

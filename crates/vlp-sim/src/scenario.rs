@@ -922,11 +922,10 @@ impl ScenarioSpec {
         })
     }
 
-    /// The wheel odometry along the path up to `t_end` (one sample past
-    /// it): the path's true motion between samples, with the scale error,
-    /// the turn-rate bias and the random walks, integrated in the
-    /// odometry's own frame from zero.
-    fn odometry_records(&self, spec: &OdometrySpec, t_end: f64) -> Vec<vlp_core::sensors::OdometryRecord> {
+    /// The path a sensor samples at `rate` up to `t_end` (one sample past
+    /// it): the curve, speed and heading offset, the sample interval and
+    /// the number of samples; `None` for any other trajectory.
+    fn sampled_path(&self, rate: f64, t_end: f64) -> Option<(Curve, f64, f64, f64, usize)> {
         let Trajectory::Path {
             waypoints,
             speed,
@@ -934,18 +933,33 @@ impl ScenarioSpec {
             ..
         } = &self.trajectory
         else {
+            return None;
+        };
+        let dt = 1.0 / rate;
+        Some((
+            Curve::new(waypoints),
+            *speed,
+            *yaw_offset,
+            dt,
+            (t_end / dt).ceil() as usize + 2,
+        ))
+    }
+
+    /// The wheel odometry along the path up to `t_end` (one sample past
+    /// it): the path's true motion between samples, with the scale error,
+    /// the turn-rate bias and the random walks, integrated in the
+    /// odometry's own frame from zero.
+    fn odometry_records(&self, spec: &OdometrySpec, t_end: f64) -> Vec<vlp_core::sensors::OdometryRecord> {
+        let Some((curve, speed, yaw_offset, dt, n)) = self.sampled_path(spec.rate, t_end) else {
             return Vec::new();
         };
-        let curve = Curve::new(waypoints);
-        let dt = 1.0 / spec.rate;
-        let n = (t_end / dt).ceil() as usize + 2;
         let mut rng = stream(self.seed, Stream::Odometry, 0);
-        let (mut prev, mut prev_yaw, ..) = path_pose(&curve, 0.0, *speed, *yaw_offset);
+        let (mut prev, mut prev_yaw, ..) = path_pose(&curve, 0.0, speed, yaw_offset);
         let (mut x, mut y, mut yaw) = (0.0f64, 0.0f64, 0.0f64);
         let mut out = Vec::with_capacity(n);
         for k in 0..n {
             let t = k as f64 * dt;
-            let (p, true_yaw, ..) = path_pose(&curve, t, *speed, *yaw_offset);
+            let (p, true_yaw, ..) = path_pose(&curve, t, speed, yaw_offset);
             // The step in the robot's frame at its last heading.
             let d = p - prev;
             let (sn, cs) = prev_yaw.sin_cos();
@@ -986,24 +1000,15 @@ impl ScenarioSpec {
     /// true roll and pitch with their noise, the heading off by the
     /// drifting offset, the turn rate.
     fn imu_records(&self, spec: &ImuSpec, t_end: f64) -> Vec<vlp_core::sensors::ImuRecord> {
-        let Trajectory::Path {
-            waypoints,
-            speed,
-            yaw_offset,
-            ..
-        } = &self.trajectory
-        else {
+        let Some((curve, speed, yaw_offset, dt, n)) = self.sampled_path(spec.rate, t_end) else {
             return Vec::new();
         };
-        let curve = Curve::new(waypoints);
-        let dt = 1.0 / spec.rate;
-        let n = (t_end / dt).ceil() as usize + 2;
         let mut rng = stream(self.seed, Stream::Imu, 0);
         let noise = spec.tilt_noise_deg.to_radians();
         (0..n)
             .map(|k| {
                 let t = k as f64 * dt;
-                let (_, yaw, _, yaw_rate) = path_pose(&curve, t, *speed, *yaw_offset);
+                let (_, yaw, _, yaw_rate) = path_pose(&curve, t, speed, yaw_offset);
                 let s = (t * speed).min(curve.length());
                 let (_, slope, roll) = self.floor.as_ref().map_or((0.0, 0.0, 0.0), |f| f.at(s));
                 let offset = (spec.yaw_offset_deg + spec.yaw_drift_deg_s * t).to_radians();
