@@ -285,6 +285,9 @@ pub struct FloorSpec {
     pub roll_wavelength_m: f64,
 }
 
+/// Over how much path a ramp's slope comes and goes, metres.
+const RAMP_EASING_M: f64 = 0.3;
+
 fn default_roll_wavelength() -> f64 {
     4.0
 }
@@ -296,10 +299,28 @@ impl FloorSpec {
         let mut height = 0.0;
         let mut slope = 0.0;
         for &[start, length, deg] in &self.ramps {
-            let a = deg.to_radians();
-            height += a.tan() * (s - start).clamp(0.0, length);
-            if (start..start + length).contains(&s) {
-                slope = a;
+            // A robot's wheels take a ramp's kinks over their wheelbase:
+            // the slope grows over its first RAMP_EASING_M and shrinks over
+            // its last (at most a third of it each), so that the floor's
+            // height and the robot's pitch stay continuous.
+            let ease = RAMP_EASING_M.min(length / 3.0);
+            let x = s - start;
+            let (w, area) = if x <= 0.0 {
+                (0.0, 0.0)
+            } else if x >= length {
+                (0.0, length - ease)
+            } else if x < ease {
+                (x / ease, x * x / (2.0 * ease))
+            } else if x > length - ease {
+                let y = length - x;
+                (y / ease, length - ease - y * y / (2.0 * ease))
+            } else {
+                (1.0, x - ease / 2.0)
+            };
+            let grade = deg.to_radians().tan();
+            height += grade * area;
+            if w > 0.0 {
+                slope = (w * grade).atan();
             }
         }
         let roll = self.roll_deg.to_radians() * (TAU * s / self.roll_wavelength_m).sin();

@@ -10,4 +10,5 @@ mod lamps;
 mod locate;
 mod ros;
 mod simulate;
+mod track;
 mod train;
