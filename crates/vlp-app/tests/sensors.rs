@@ -168,3 +168,96 @@ fn over_ramps_the_imu_s_roll_and_pitch_keep_the_pose_within_millimetres() {
         mean(without)
     );
 }
+
+#[test]
+fn a_robot_lifted_and_put_down_elsewhere_is_re_locked_within_three_frames() {
+    // The ramps passage with wheels and IMU; after frame 149 the robot is
+    // carried 7.5 m on (to frame 250's place) in one frame time: the
+    // wheels turn no further, and go on from where they stopped.
+    let mut spec = builtin("ramps").unwrap();
+    spec.installation = Default::default();
+    let sc = spec.resolve().unwrap();
+    let (lift, down) = (150usize, 250usize);
+    let shift = sc.frames[down].t - sc.frames[lift].t;
+    let (t_lift, t_down) = (sc.frames[lift].t, sc.frames[down].t);
+    let at = |t: f64| {
+        sc.odometry
+            .iter()
+            .min_by(|a, b| (a.t - t).abs().total_cmp(&(b.t - t).abs()))
+            .copied()
+            .unwrap()
+    };
+    let (o_lift, o_down) = (at(t_lift), at(t_down));
+    let turn = o_lift.yaw - o_down.yaw;
+    let (sn, cs) = turn.sin_cos();
+    let odometry: Vec<_> = sc
+        .odometry
+        .iter()
+        .filter(|r| r.t < t_lift - 1e-9 || r.t >= t_down - 1e-9)
+        .map(|r| {
+            if r.t < t_lift {
+                return *r;
+            }
+            let (dx, dy) = (r.x - o_down.x, r.y - o_down.y);
+            vlp_core::sensors::OdometryRecord {
+                t: r.t - shift,
+                x: o_lift.x + cs * dx - sn * dy,
+                y: o_lift.y + sn * dx + cs * dy,
+                yaw: vlp_core::normalize_angle(r.yaw + turn),
+                ..*r
+            }
+        })
+        .collect();
+    let imu: Vec<_> = sc
+        .imu
+        .iter()
+        .filter(|r| r.t < t_lift - 1e-9 || r.t >= t_down - 1e-9)
+        .map(|r| vlp_core::sensors::ImuRecord {
+            t: if r.t < t_lift { r.t } else { r.t - shift },
+            ..*r
+        })
+        .collect();
+    let map = sc.spec.map.clone();
+    let cfg = LocatorConfig::new(&sc.camera, &map);
+    let locator = Locator::new(map.clone(), &sc.camera, cfg).unwrap();
+    let filter = FilterConfig {
+        odometry: Some(OdometryConfig {
+            camera_offset_m: spec.odometry.as_ref().unwrap().camera_offset,
+            ..OdometryConfig::default()
+        }),
+        ..FilterConfig::default()
+    };
+    let mut sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), filter)
+        .unwrap()
+        .with_odometry(OdometryTrack::new(odometry))
+        .with_imu(ImuTrack::new(&imu), 0.1f64.to_radians());
+    let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
+    let mut relocked = None;
+    for (k, f) in sc.frames[110..lift]
+        .iter()
+        .chain(&sc.frames[down..down + 30])
+        .enumerate()
+    {
+        let t = if f.index as usize >= down { f.t - shift } else { f.t };
+        let (img, _) = renderer.render(f).unwrap();
+        let step = sequence.step(t, Input::Frame(Frame::Gray8(img.to_gray8_saturating())));
+        let p = step.filtered.unwrap();
+        let e = nalgebra::Vector3::new(
+            p.state[0] - f.position.x,
+            p.state[1] - f.position.y,
+            vlp_core::normalize_angle(p.state[2] - f.yaw),
+        );
+        let d2 = (e.transpose() * p.covariance.try_inverse().unwrap() * e)[(0, 0)];
+        assert!(
+            d2 <= 14.2,
+            "frame {} ({k} of the run): {:.3} m off, {d2:.1} sigma^2",
+            f.index,
+            e.xy().norm()
+        );
+        if f.index as usize >= down && relocked.is_none() && e.xy().norm() < 0.02 {
+            relocked = Some(f.index as usize - down);
+        }
+    }
+    let relocked = relocked.expect("never re-locked");
+    assert!(relocked <= 2, "re-locked {relocked} frames after the put-down");
+}
