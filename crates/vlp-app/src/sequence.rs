@@ -244,7 +244,14 @@ impl Step {
         {
             line.hazards = l.hazards(map, [f.state[0], f.state[1]]);
         }
-        if f.rejected_measurement {
+        if let (Source::OneLamp, Err(FrameFailure::Locate(LocateError::TooFewLamps { single: Some(s), .. }))) =
+            (f.source, &self.located)
+        {
+            line.note = Some(format!(
+                "fixed by lamp {} alone, with the heading the filter and the odometry carry",
+                s.id
+            ));
+        } else if f.rejected_measurement {
             line.note = Some("this frame's pose jumped beyond what the robot can do: left out".into());
         } else if let (Source::Predicted | Source::Odometry, Err(e)) = (f.source, &self.located) {
             line.note = Some(format!("not measured: {e}"));
