@@ -271,13 +271,10 @@ impl CameraInfo {
                 format!("{} s is out of range (0, 1] s", self.exposure_time_s),
             );
         }
-        if ![0, 90, 180, 270].contains(&self.stored_rotation_deg) {
+        if !STORED_ROTATIONS_DEG.contains(&self.stored_rotation_deg) {
             return err(
                 "stored_rotation",
-                format!(
-                    "{} degrees: a frame is stored turned by 0, 90, 180 or 270",
-                    self.stored_rotation_deg
-                ),
+                not_a_stored_rotation(self.stored_rotation_deg.into()),
             );
         }
         if let Some(m) = self.mount_rotation {
@@ -330,6 +327,13 @@ struct RawMatrix {
     rows: Option<Int>,
     cols: Option<Int>,
     data: Option<Vec<Num>>,
+}
+
+/// The turns a frame may be stored with, degrees counter-clockwise.
+const STORED_ROTATIONS_DEG: [u16; 4] = [0, 90, 180, 270];
+
+fn not_a_stored_rotation(deg: i64) -> String {
+    format!("{deg} degrees: a frame is stored turned by 0, 90, 180 or 270")
 }
 
 /// A number as the file writes it: a quoted `"1100"` is text, not 1100.
@@ -484,14 +488,8 @@ impl RawCamera {
                 None => 0,
                 Some(d) => u16::try_from(d)
                     .ok()
-                    .filter(|d| [0, 90, 180, 270].contains(d))
-                    .ok_or_else(|| {
-                        FormatError::field(
-                            origin,
-                            "stored_rotation",
-                            format!("{d} degrees: a frame is stored turned by 0, 90, 180 or 270"),
-                        )
-                    })?,
+                    .filter(|d| STORED_ROTATIONS_DEG.contains(d))
+                    .ok_or_else(|| FormatError::field(origin, "stored_rotation", not_a_stored_rotation(d)))?,
             },
         })
     }
