@@ -119,8 +119,9 @@ pub trait PositionSolver {
 }
 
 /// The ray in the frame of the level mount, scaled to unit height:
-/// `(d_x / d_z, d_y / d_z)` with `d = mount * (x, y, 1)`.
-fn level_ray(mount: &Rotation3<f64>, ray: Vector2<f64>) -> Result<Vector2<f64>, SolveError> {
+/// `(d_x / d_z, d_y / d_z)` with `d = mount * (x, y, 1)`; an error for a
+/// ray that does not point upward.
+pub fn level_ray(mount: &Rotation3<f64>, ray: Vector2<f64>) -> Result<Vector2<f64>, SolveError> {
     let d = mount * Vector3::new(ray.x, ray.y, 1.0);
     if d.z <= 1e-9 {
         return Err(SolveError::Degenerate("a lamp ray does not point upward".into()));

@@ -509,15 +509,13 @@ impl Locator {
                 [_] => {
                     let (obs, _) = self.observations(&leds, regions, self.motion);
                     obs.first().and_then(|o| {
-                        let d = self.solver.mount * Vector3::new(o.ray_in_camera.x, o.ray_in_camera.y, 1.0);
-                        (d.z > 1e-9).then(|| {
-                            Box::new(LampSighting {
-                                id: o.id,
-                                lamp_in_world: o.lamp_in_world,
-                                level_ray: Vector2::new(d.x / d.z, d.y / d.z),
-                                ray_sigma: (o.sigma_px / self.solver.focal_px).hypot(self.tilt_sigma_rad),
-                            })
-                        })
+                        let level_ray = vlp_geom::solve::level_ray(&self.solver.mount, o.ray_in_camera).ok()?;
+                        Some(Box::new(LampSighting {
+                            id: o.id,
+                            lamp_in_world: o.lamp_in_world,
+                            level_ray,
+                            ray_sigma: (o.sigma_px / self.solver.focal_px).hypot(self.tilt_sigma_rad),
+                        }))
                     })
                 }
                 _ => None,
