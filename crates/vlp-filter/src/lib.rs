@@ -226,6 +226,12 @@ pub struct PoseFilter {
     odometry_velocity: Vector3<f64>,
 }
 
+/// The rotation by `a` in the plane, and its derivative by `a`.
+fn rot2(a: f64) -> (Matrix2<f64>, Matrix2<f64>) {
+    let (s, c) = a.sin_cos();
+    (Matrix2::new(c, -s, s, c), Matrix2::new(-s, -c, c, -s))
+}
+
 fn wrap_state(x: &mut Vector6<f64>) {
     x[2] = normalize_angle(x[2]);
 }
@@ -297,13 +303,10 @@ impl PoseFilter {
     /// when the track is lost.
     pub fn predict_at(&self, t: f64) -> Option<Vector6<f64>> {
         let (t0, x, p) = self.state.as_ref()?;
-        if self.cfg.odometry.is_some() {
+        if let Some(o) = self.cfg.odometry {
             // The last step's velocity carried on: the next step is not
             // known until the frame is processed.
-            let sigma_ok = self
-                .cfg
-                .odometry
-                .is_some_and(|o| Self::position_sigma(p) <= o.max_sigma_m);
+            let sigma_ok = Self::position_sigma(p) <= o.max_sigma_m;
             let mut out = self.reported(x);
             for i in 0..3 {
                 out[i] += out[i + 3] * (t - t0);
@@ -373,22 +376,15 @@ impl PoseFilter {
         step: &OdometryStep,
         dt: f64,
     ) -> (Vector6<f64>, Matrix6<f64>, Vector3<f64>) {
-        let rot = |a: f64| {
-            let (s, c) = a.sin_cos();
-            Matrix2::new(c, -s, s, c)
-        };
-        let turn_d = |a: f64| {
-            let (s, c) = a.sin_cos();
-            Matrix2::new(-s, -c, c, -s)
-        };
         let (yaw, k, b) = (x[2], x[3], x[4]);
         let turn = step.turn_rad - b * dt;
         let yaw1 = yaw + turn;
+        let ((r0, dr0), (r1, dr1)) = (rot2(yaw), rot2(yaw1));
         let off = Vector2::from(o.camera_offset_m);
         let reported = Vector2::new(step.forward_m, step.left_m);
         let d = reported * (1.0 + k);
         let c0 = Vector2::new(x[0], x[1]);
-        let c1 = c0 + rot(yaw) * (d - off) + rot(yaw1) * off;
+        let c1 = c0 + r0 * (d - off) + r1 * off;
         let mut out = x;
         out[0] = c1.x;
         out[1] = c1.y;
@@ -396,9 +392,9 @@ impl PoseFilter {
         let dt_v = dt.max(1e-6);
         let velocity = Vector3::new((c1.x - c0.x) / dt_v, (c1.y - c0.y) / dt_v, turn / dt_v);
         let mut f = Matrix6::identity();
-        let dc_dyaw = turn_d(yaw) * (d - off) + turn_d(yaw1) * off;
-        let dc_dk = rot(yaw) * reported;
-        let dc_dturn = turn_d(yaw1) * off;
+        let dc_dyaw = dr0 * (d - off) + dr1 * off;
+        let dc_dk = r0 * reported;
+        let dc_dturn = dr1 * off;
         for i in 0..2 {
             f[(i, 2)] = dc_dyaw[i];
             f[(i, 3)] = dc_dk[i];
@@ -410,10 +406,9 @@ impl PoseFilter {
         let s_d = o.distance_sigma * dist;
         let s_turn = (o.turn_sigma_per_sqrt_m * dist.sqrt()).hypot(o.turn_rate_sigma * dt);
         let mut g = Matrix3::zeros();
-        let r = rot(yaw);
         for i in 0..2 {
-            g[(i, 0)] = r[(i, 0)];
-            g[(i, 1)] = r[(i, 1)];
+            g[(i, 0)] = r0[(i, 0)];
+            g[(i, 1)] = r0[(i, 1)];
             g[(i, 2)] = dc_dturn[i];
         }
         g[(2, 2)] = 1.0;
@@ -427,21 +422,25 @@ impl PoseFilter {
     }
 
     /// The state `last` moved to `t`: by the wheels' step when the filter
-    /// has odometry and the step is given, by constant velocity otherwise;
-    /// `None` when that is too long without a measurement to bridge.
+    /// has odometry and the step is given (the odometry's settings are
+    /// returned then), by constant velocity otherwise; `None` when that is
+    /// too long without a measurement to bridge.
     fn prior(
         &mut self,
         t: f64,
         last: (f64, Vector6<f64>, Matrix6<f64>),
         odometry: Option<&OdometryStep>,
-    ) -> Option<(Vector6<f64>, Matrix6<f64>)> {
+    ) -> Option<(Vector6<f64>, Matrix6<f64>, Option<OdometryConfig>)> {
         let (t0, x0, p0) = last;
-        if let Some((o, step)) = self.cfg.odometry.as_ref().zip(odometry) {
-            let (x, p, v) = Self::odometry_predicted(o, x0, p0, step, t - t0);
+        if let Some((o, step)) = self.cfg.odometry.zip(odometry) {
+            let (x, p, v) = Self::odometry_predicted(&o, x0, p0, step, t - t0);
             self.odometry_velocity = v;
-            return Some((x, p));
+            return Some((x, p, Some(o)));
         }
-        (t - self.last_measured_t <= self.cfg.max_bridge_s).then(|| self.predicted(x0, p0, t - t0))
+        (t - self.last_measured_t <= self.cfg.max_bridge_s).then(|| {
+            let (x, p) = self.predicted(x0, p0, t - t0);
+            (x, p, None)
+        })
     }
 
     /// The larger standard deviation of the position, metres.
@@ -525,8 +524,7 @@ impl PoseFilter {
         if t < t0 {
             return Err(FilterError::TimeReversed(t, t0));
         }
-        let wheels = self.cfg.odometry.zip(odometry.copied());
-        let Some((x, p)) = self.prior(t, (t0, x0, p0), odometry) else {
+        let Some((x, p, wheels)) = self.prior(t, (t0, x0, p0), odometry) else {
             return match measurement {
                 Some(m) => Ok(self.start(t, m)),
                 None => Err(FilterError::Lost(t - self.last_measured_t, self.cfg.max_bridge_s)),
@@ -534,7 +532,7 @@ impl PoseFilter {
         };
         let Some(m) = measurement else {
             self.state = Some((t, x, p));
-            if let Some((o, _)) = wheels {
+            if let Some(o) = wheels {
                 // Dead reckoning goes on (a lamp ahead is checked against
                 // it), but a pose this uncertain is not given.
                 let sigma = Self::position_sigma(&p);
@@ -629,13 +627,10 @@ impl PoseFilter {
         if t < t0 {
             return Err(FilterError::TimeReversed(t, t0));
         }
-        let wheels = self.cfg.odometry.zip(odometry.copied());
-        let Some((x, p)) = self.prior(t, (t0, x0, p0), odometry) else {
+        let Some((x, p, wheels)) = self.prior(t, (t0, x0, p0), odometry) else {
             return Err(FilterError::Lost(t - self.last_measured_t, self.cfg.max_bridge_s));
         };
-        let (s, c) = x[2].sin_cos();
-        let r = Matrix2::new(c, -s, s, c);
-        let dr = Matrix2::new(-s, -c, c, -s);
+        let (r, dr) = rot2(x[2]);
         let along = r * fix.level_ray;
         let predicted = Vector2::new(x[0], x[1]) + fix.height_m * along;
         let innovation = fix.lamp_xy - predicted;
