@@ -7,6 +7,20 @@ use vlp_core::normalize_angle;
 use vlp_core::sensors::OdometryRecord;
 use vlp_filter::OdometryStep;
 
+/// The samples around `t` in time-ordered `samples` and the fraction of
+/// the way from the first to the second (a sample exactly at `t` is both,
+/// at 0); `None` outside them: a sensor is interpolated, never
+/// extrapolated.
+fn bracket<S>(samples: &[S], t: f64, time: impl Fn(&S) -> f64) -> Option<(&S, &S, f64)> {
+    let i = samples.partition_point(|s| time(s) < t);
+    let b = samples.get(i)?;
+    if time(b) == t {
+        return Some((b, b, 0.0));
+    }
+    let a = samples.get(i.checked_sub(1)?)?;
+    Some((a, b, (t - time(a)) / (time(b) - time(a))))
+}
+
 /// An odometry file's samples, time-ordered (as the reader checks).
 #[derive(Debug, Clone)]
 pub struct OdometryTrack {
@@ -22,13 +36,7 @@ impl OdometryTrack {
     /// The odometry's pose `[x, y, yaw]` at `t`, interpolated between the
     /// samples around it; `None` outside them (never extrapolated).
     pub fn pose_at(&self, t: f64) -> Option<[f64; 3]> {
-        let i = self.records.partition_point(|r| r.t < t);
-        let b = self.records.get(i)?;
-        if b.t == t {
-            return Some([b.x, b.y, b.yaw]);
-        }
-        let a = self.records.get(i.checked_sub(1)?)?;
-        let f = (t - a.t) / (b.t - a.t);
+        let (a, b, f) = bracket(&self.records, t, |r| r.t)?;
         Some([
             a.x + f * (b.x - a.x),
             a.y + f * (b.y - a.y),
@@ -87,13 +95,7 @@ impl ImuTrack {
     /// Roll and pitch at `t`, radians, interpolated; `None` outside the
     /// samples.
     pub fn tilt_at(&self, t: f64) -> Option<[f64; 2]> {
-        let i = self.tilts.partition_point(|s| s.0 < t);
-        let b = self.tilts.get(i)?;
-        if b.0 == t {
-            return Some([b.1, b.2]);
-        }
-        let a = self.tilts.get(i.checked_sub(1)?)?;
-        let f = (t - a.0) / (b.0 - a.0);
+        let (a, b, f) = bracket(&self.tilts, t, |s| s.0)?;
         Some([a.1 + f * (b.1 - a.1), a.2 + f * (b.2 - a.2)])
     }
 }

@@ -13,7 +13,8 @@ use vlp_core::record::{FrameRecord, PoseSource};
 use vlp_core::{Frame, LampMap};
 use vlp_filter::{FilterConfig, FilterError, Filtered, Measurement, PoseFilter, Source};
 use vlp_pipeline::{
-    CameraMotion, FrameMode, LocateError, Located, Locator, LocatorConfig, TrackingConfig, TrackingLocator,
+    CameraMotion, FrameMode, LampSighting, LocateError, Located, Locator, LocatorConfig, TrackingConfig,
+    TrackingLocator,
 };
 
 use crate::AppError;
@@ -129,6 +130,25 @@ impl Sequence {
         self.filter.reconfigure(cfg).map_err(AppError::Filter)
     }
 
+    /// A frame with a single recognised lamp as a fix for the filter: the
+    /// lamp, its ray, and the camera's height (given, or the last located
+    /// frame's, with their uncertainties). Only with wheel odometry, whose
+    /// heading a lamp's fix needs (the constant-velocity model's drifts,
+    /// and without the robot's sensors a sequence is what it was without
+    /// them). `None` for any other frame, or before a height is known.
+    fn lamp_fix(&self, located: &Result<Located, FrameFailure>) -> Option<vlp_filter::LampFix> {
+        self.odometry.as_ref()?;
+        let s = single_lamp(located)?;
+        let (z, z_variance) = self.reporter.height?;
+        Some(vlp_filter::LampFix {
+            lamp_xy: nalgebra::Vector2::new(s.lamp_in_world.x, s.lamp_in_world.y),
+            height_m: s.lamp_in_world.z - z,
+            height_sigma_m: (z_variance + self.reporter.given_height_variance).sqrt(),
+            level_ray: s.level_ray,
+            ray_sigma: s.ray_sigma,
+        })
+    }
+
     /// The frame at `t_s`, in time order.
     pub fn step(&mut self, t_s: f64, input: Input) -> Step {
         self.tracking.locator_mut().set_motion(motion_at(&self.filter, t_s));
@@ -181,29 +201,6 @@ impl Sequence {
     }
 }
 
-impl Sequence {
-    /// A frame with a single recognised lamp as a fix for the filter: the
-    /// lamp, its ray, and the camera's height (given, or the last located
-    /// frame's, with their uncertainties). Only with wheel odometry, whose
-    /// heading a lamp's fix needs (the constant-velocity model's drifts,
-    /// and without the robot's sensors a sequence is what it was without
-    /// them). `None` for any other frame, or before a height is known.
-    fn lamp_fix(&self, located: &Result<Located, FrameFailure>) -> Option<vlp_filter::LampFix> {
-        self.odometry.as_ref()?;
-        let Err(FrameFailure::Locate(LocateError::TooFewLamps { single: Some(s), .. })) = located else {
-            return None;
-        };
-        let (z, z_variance) = self.reporter.height?;
-        Some(vlp_filter::LampFix {
-            lamp_xy: nalgebra::Vector2::new(s.lamp_in_world.x, s.lamp_in_world.y),
-            height_m: s.lamp_in_world.z - z,
-            height_sigma_m: (z_variance + self.reporter.given_height_variance).sqrt(),
-            level_ray: s.level_ray,
-            ray_sigma: s.ray_sigma,
-        })
-    }
-}
-
 impl Step {
     /// The frame's line (`vlp track`): the filtered pose with its
     /// covariance, velocity and turn rate, the frame's own lamps, the
@@ -244,9 +241,7 @@ impl Step {
         {
             line.hazards = l.hazards(map, [f.state[0], f.state[1]]);
         }
-        if let (Source::OneLamp, Err(FrameFailure::Locate(LocateError::TooFewLamps { single: Some(s), .. }))) =
-            (f.source, &self.located)
-        {
+        if let (Source::OneLamp, Some(s)) = (f.source, single_lamp(&self.located)) {
             line.note = Some(format!(
                 "fixed by lamp {} alone, with the heading the filter and the odometry carry",
                 s.id
@@ -268,6 +263,15 @@ fn motion_at(filter: &PoseFilter, t: f64) -> Option<CameraMotion> {
         velocity_m_s: [x[3], x[4]],
         yaw_rate_rad_s: x[5],
     })
+}
+
+/// The one lamp of a frame refused for having only it, as the locator
+/// saw it.
+fn single_lamp(located: &Result<Located, FrameFailure>) -> Option<&LampSighting> {
+    match located {
+        Err(FrameFailure::Locate(LocateError::TooFewLamps { single: Some(s), .. })) => Some(s),
+        _ => None,
+    }
 }
 
 /// A located frame as the filter's measurement.

@@ -160,19 +160,18 @@ pub fn write(scenario: &Scenario, out: &Path, jobs: usize, progress: &dyn Progre
         writeln!(f, "{}", t.to_json_line()).map_err(io("write", &truth_path))?;
     }
     f.flush().map_err(io("write", &truth_path))?;
-    if !scenario.odometry.is_empty() {
-        use vlp_core::sensors::SensorRecord as _;
-        let path = out.join("odometry.jsonl");
-        let text: String = scenario.odometry.iter().map(|r| r.to_json_line() + "\n").collect();
-        fs::write(&path, text).map_err(io("write", &path))?;
-    }
-    if !scenario.imu.is_empty() {
-        use vlp_core::sensors::SensorRecord as _;
-        let path = out.join("imu.jsonl");
-        let text: String = scenario.imu.iter().map(|r| r.to_json_line() + "\n").collect();
-        fs::write(&path, text).map_err(io("write", &path))?;
-    }
+    write_sensor_file(&out.join("odometry.jsonl"), &scenario.odometry)?;
+    write_sensor_file(&out.join("imu.jsonl"), &scenario.imu)?;
     Ok(())
+}
+
+/// A sensor's samples as a JSON-lines file; none, no file.
+fn write_sensor_file<R: vlp_core::sensors::SensorRecord>(path: &Path, records: &[R]) -> Result<(), FolderError> {
+    if records.is_empty() {
+        return Ok(());
+    }
+    let text: String = records.iter().map(|r| r.to_json_line() + "\n").collect();
+    fs::write(path, text).map_err(io("write", path))
 }
 
 #[cfg(test)]
