@@ -26,6 +26,11 @@ pub struct RectangleFit {
     pub rms: f64,
     /// Points kept.
     pub inliers: usize,
+    /// Rows spanned by the points kept on each side (0 for fewer than 3
+    /// points): the ends of the length axis (towards `-length`,
+    /// `+length`), then the long sides (towards `-width`, `+width`), the
+    /// length axis pointing along `angle`.
+    pub side_rows: [f64; 4],
 }
 
 impl RectangleFit {
@@ -40,6 +45,22 @@ impl RectangleFit {
             self.centre + u + w,
             self.centre - u + w,
         ]
+    }
+
+    /// Whether the corner farthest along `+y` (`down`) or `-y` is placed by
+    /// edge points on both its sides, each side's points spanning 4 rows
+    /// or more: a corner the sides' lines meet at (at right angles, so well
+    /// placed), whatever lies past it, and not one bounded only by the last
+    /// lit row (whose ends, near a side cut by the frame, lie in 1 or 2
+    /// rows).
+    pub fn corner_from_edges(&self, down: bool) -> bool {
+        let sign = if down { 1.0 } else { -1.0 };
+        let (c, s) = (self.angle.cos(), self.angle.sin());
+        // The corner's signs along the length and width axes: those that
+        // take it farthest along `sign * y`.
+        let along = usize::from(sign * s >= 0.0);
+        let across = usize::from(sign * c >= 0.0);
+        self.side_rows[along] >= 4.0 && self.side_rows[2 + across] >= 4.0
     }
 
     /// The radius of the disk of the same area.
@@ -138,25 +159,18 @@ pub fn fit_rectangle(
     // points let it snap: the first and last lit rows end short of a
     // corner's softened light, and pull a free side to them. Its centre
     // is then known no better than those bounds.
-    let mut on_side = [0usize; 4];
     let (c, s) = (params[2].cos(), params[2].sin());
-    for p in points.iter() {
-        let (d, past) = (
-            p - Vector2::new(params[0], params[1]),
-            past_sides(*p, params.as_slice()),
-        );
-        let side = if past.x > past.y {
-            usize::from(c * d.x + s * d.y > 0.0)
-        } else {
-            2 + usize::from(-s * d.x + c * d.y > 0.0)
-        };
-        on_side[side] += 1;
-    }
+    let (on_side, _) = sides(
+        points,
+        Vector2::new(params[0], params[1]),
+        params[2],
+        [params[3].abs(), params[4].abs()],
+    );
     let bound = rows_sigma / 2f64.sqrt();
     let sigma = sigma.map(|mut sd| {
         // Sides 0 and 1 end the first axis, 2 and 3 the second.
-        for (sides, axis) in [([0, 1], Vector2::new(c, s)), ([2, 3], Vector2::new(-s, c))] {
-            if sides.iter().any(|&k| on_side[k] < 3) {
+        for (pair, axis) in [([0, 1], Vector2::new(c, s)), ([2, 3], Vector2::new(-s, c))] {
+            if pair.iter().any(|&k| on_side[k] < 3) {
                 sd = sd.sup(&(axis.abs() * bound));
             }
         }
@@ -172,14 +186,39 @@ pub fn fit_rectangle(
     if !(a.is_finite() && b > 0.5 && angle.is_finite()) {
         return None;
     }
+    let centre = Vector2::new(params[0], params[1]);
     Some(RectangleFit {
-        centre: Vector2::new(params[0], params[1]),
+        centre,
         half: [a, b],
         angle,
         centre_sigma: sigma.unwrap_or(Vector2::repeat(f64::INFINITY)),
         rms,
         inliers: points.len(),
+        side_rows: sides(points, centre, angle, [a, b]).1,
     })
+}
+
+/// Points on each side of the rectangle `(centre, angle, half)`, in
+/// [`RectangleFit::side_rows`]'s order, each counted for the side it lies
+/// nearest to; and the rows each side's points span (0 for fewer than 3).
+fn sides(points: &[Vector2<f64>], centre: Vector2<f64>, angle: f64, half: [f64; 2]) -> ([usize; 4], [f64; 4]) {
+    let params = [centre.x, centre.y, angle, half[0], half[1]];
+    let (c, s) = (angle.cos(), angle.sin());
+    let mut on_side = [0usize; 4];
+    let mut span = [(f64::INFINITY, f64::NEG_INFINITY); 4];
+    for p in points {
+        let d = p - centre;
+        let past = past_sides(*p, &params);
+        let side = if past.x > past.y {
+            usize::from(c * d.x + s * d.y > 0.0)
+        } else {
+            2 + usize::from(-s * d.x + c * d.y > 0.0)
+        };
+        on_side[side] += 1;
+        span[side] = (span[side].0.min(p.y), span[side].1.max(p.y));
+    }
+    let rows = std::array::from_fn(|k| if on_side[k] >= 3 { span[k].1 - span[k].0 } else { 0.0 });
+    (on_side, rows)
 }
 
 /// Parameters, RMS edge distance and the centre's standard deviations
@@ -270,6 +309,7 @@ mod tests {
             centre_sigma: Vector2::zeros(),
             rms: 0.0,
             inliers: 0,
+            side_rows: [0.0; 4],
         };
         // Lit stripes: 10 rows on, 8 off.
         let rows = (0..800).map(f64::from).filter(|y| (y.rem_euclid(18.0)) < 10.0);
@@ -286,6 +326,36 @@ mod tests {
         );
         assert!((fit.angle - 0.4).abs() < 1e-3, "{}", fit.angle);
         assert!(fit.rms < 0.02, "{fit:?}");
+        // Both corners at the ends of its rows lie where steep sides meet.
+        assert!(fit.corner_from_edges(true) && fit.corner_from_edges(false), "{fit:?}");
+    }
+
+    #[test]
+    fn a_corner_cut_off_by_the_last_lit_row_is_not_placed_by_edges() {
+        // A rectangle at 45 degrees whose rows stop 22 rows short of its
+        // lowest corner (the frame's border there): that corner's sides
+        // have edge points, yet a rectangle level with the rows would not.
+        let diamond = RectangleFit {
+            centre: Vector2::new(300.0, 200.0),
+            half: [80.0, 50.0],
+            angle: std::f64::consts::FRAC_PI_4,
+            centre_sigma: Vector2::zeros(),
+            rms: 0.0,
+            inliers: 0,
+            side_rows: [0.0; 4],
+        };
+        let mut pts = row_ends(&diamond, (109..=270).map(f64::from));
+        let fit = fit_rectangle(&mut pts, 109.0, 270.0, 8.0, 0.3).unwrap();
+        assert!(fit.corner_from_edges(true), "{fit:?}");
+        assert!((fit.centre - diamond.centre).norm() < 0.05, "{fit:?}");
+        let level = RectangleFit {
+            angle: 0.0,
+            half: [80.0, 40.0],
+            ..diamond
+        };
+        let mut pts = row_ends(&level, (170..=230).map(f64::from));
+        let fit = fit_rectangle(&mut pts, 170.0, 230.0, 8.0, 0.3).unwrap();
+        assert!(!fit.corner_from_edges(true) && !fit.corner_from_edges(false), "{fit:?}");
     }
 
     #[test]
@@ -297,6 +367,7 @@ mod tests {
             centre_sigma: Vector2::zeros(),
             rms: 0.0,
             inliers: 0,
+            side_rows: [0.0; 4],
         };
         let rows = (121..=179).map(f64::from);
         let mut pts = row_ends(&truth, rows);
@@ -305,5 +376,6 @@ mod tests {
         assert!((fit.centre.y - 150.0).abs() < 1.0, "{fit:?}");
         // Left and right edges fix x well; y rests on the soft bounds.
         assert!(fit.centre_sigma.y > 5.0 * fit.centre_sigma.x, "{:?}", fit.centre_sigma);
+        assert!(!fit.corner_from_edges(true), "{fit:?}");
     }
 }

@@ -205,17 +205,14 @@ impl Detector {
         // of what is seen, confidently and wrongly. A lit row that runs
         // out of the frame says so; the border may also fall in a dark
         // stripe, where no lit row touches it: the corners tell.
-        let outside_frame = |r: &RectangleFit, v_margin: f64| {
+        let outside_frame = |r: &RectangleFit, [top, bottom]: [f64; 2]| {
             r.corners().iter().any(|&q| {
                 let p = self.model.distort_pixel(q);
-                !(p.x >= 2.0
-                    && p.y >= v_margin
-                    && p.x <= f64::from(win.w) - 3.0
-                    && p.y <= f64::from(win.h) - 1.0 - v_margin)
+                !(p.x >= 2.0 && p.y >= top && p.x <= f64::from(win.w) - 3.0 && p.y <= f64::from(win.h) - 1.0 - bottom)
             })
         };
         if let Fitted::Rectangle(r) = &fit
-            && (edges.runs_out || outside_frame(r, 2.0))
+            && (edges.runs_out || outside_frame(r, [2.0; 2]))
         {
             return Err(RejectReason::CutByBorder);
         }
@@ -377,11 +374,16 @@ impl Detector {
             } else {
                 self.cfg.max_dark_run_rows
             };
-            let margin = 2.0 + dark;
+            // Not where the corner towards that border is where two steep
+            // sides meet: their edge points place it, and it lies inside
+            // the frame (checked above), whatever the dark stripe hides.
+            let margin = |down: bool| if r.corner_from_edges(down) { 2.0 } else { 2.0 + dark };
+            let (top, bottom) = (margin(false), margin(true));
             let near_border = edges.lit_span.is_some_and(|(first, last)| {
-                f64::from(first) < margin || f64::from(last) > f64::from(win.h) - 1.0 - margin
+                (f64::from(first) < top && top > 2.0)
+                    || (f64::from(last) > f64::from(win.h) - 1.0 - bottom && bottom > 2.0)
             });
-            if near_border || outside_frame(r, margin) {
+            if near_border || outside_frame(r, [top, bottom]) {
                 return Err(RejectReason::CutByBorder);
             }
         }
@@ -999,6 +1001,7 @@ mod tests {
             centre_sigma: Vector2::zeros(),
             rms: 0.0,
             inliers: 0,
+            side_rows: [0.0; 4],
         };
         // Its length along v: (0, 4) on an end, (3, 0) 1 px out, (1, 0)
         // 1 px in, (5, 7) past the corner (2, 4).
