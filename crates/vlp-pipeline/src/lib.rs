@@ -762,6 +762,7 @@ mod tests {
         let profile = RowProfile {
             rows: (0..8).map(f64::from).collect(),
             values: (0..8).map(|k| f64::from(k % 2) * 100.0).collect(),
+            chips: false,
         };
         LampRegion {
             centre_px: Vector2::new(u, v),

@@ -80,7 +80,8 @@ pub fn crossings(region: &LampRegion) -> Crossings {
     let ceiling = region.stripe_config.ceiling;
     let envelope = vlp_vision::Envelope::of(p, &region.stripe_config);
     let half_level = |r: f64| {
-        let on = (s.off_level + (s.on_level - s.off_level) * envelope.level(r, s.envelope)).min(ceiling);
+        let on =
+            (s.off_level + (s.on_level - s.off_level) * envelope.level(r, s.envelope) * s.comb.factor(r)).min(ceiling);
         s.off_level + 0.5 * (on - s.off_level)
     };
     let mut out = Crossings::default();
@@ -264,8 +265,13 @@ mod tests {
                 rms: 1.0,
                 quality: 0.99,
                 envelope: [0.0; vlp_vision::stripes::ENVELOPE_TERMS],
+                comb: vlp_vision::Comb::NONE,
             },
-            profile: RowProfile { rows, values },
+            profile: RowProfile {
+                rows,
+                values,
+                chips: false,
+            },
             stripe_config: StripeConfig {
                 exposure_rows: 1.0,
                 min_period_rows: 4.0,

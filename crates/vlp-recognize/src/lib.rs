@@ -409,8 +409,13 @@ mod tests {
                 rms: 0.3,
                 quality: 0.99,
                 envelope: [0.0; vlp_vision::stripes::ENVELOPE_TERMS],
+                comb: vlp_vision::Comb::NONE,
             },
-            profile: vlp_vision::RowProfile { rows, values },
+            profile: vlp_vision::RowProfile {
+                rows,
+                values,
+                chips: false,
+            },
             stripe_config,
         }
     }

@@ -25,6 +25,6 @@ pub use detect::{
 };
 pub use roi::{CamShiftResult, RoiConfig, RoiError, RoiTrack};
 pub use stripes::{
-    Envelope, RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, ToneTest, fit_stripes,
+    Comb, Envelope, RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, ToneTest, fit_stripes,
     fit_stripes_near, free_residuals, test_tone,
 };

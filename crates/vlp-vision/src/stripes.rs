@@ -31,6 +31,9 @@ pub struct RowProfile {
     pub rows: Vec<f64>,
     /// Mean level of each row (sample units).
     pub values: Vec<f64>,
+    /// The lamp's light comes from chips (an LED array): rows of chips and
+    /// of the gaps between them may beat with the stripes ([`Comb`]).
+    pub chips: bool,
 }
 
 /// The fitted waveform of one lamp region.
@@ -63,6 +66,52 @@ pub struct StripeFeatures {
     /// The amplitude's envelope over the rows, `[e1, ..]` ([`Envelope`]);
     /// zero where not fitted (a clipped or short profile).
     pub envelope: [f64; ENVELOPE_TERMS],
+    /// The rows of an LED array's chips, a periodic factor on the
+    /// envelope ([`Comb::NONE`] where not fitted).
+    pub comb: Comb,
+}
+
+/// Terms of a [`Comb`]: its first two harmonics' cosines and sines.
+pub const COMB_TERMS: usize = 4;
+
+/// An LED array whose rows of chips run along the image rows: its rows
+/// alternate between chips and the dimmer gaps between them, a factor
+/// `1 + a1 cos t + b1 sin t + a2 cos 2t + b2 sin 2t`, `t = 2 pi r / pitch`,
+/// on the lamp's smooth envelope. The chips' grid turned away from the
+/// rows spreads its chips over every row, and leaves no comb.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Comb {
+    /// The chip rows' pitch in image rows (0: no comb).
+    pub pitch_rows: f64,
+    /// `[a1, b1, a2, b2]`.
+    pub terms: [f64; COMB_TERMS],
+}
+
+impl Comb {
+    /// No comb: a factor of one.
+    pub const NONE: Self = Self {
+        pitch_rows: 0.0,
+        terms: [0.0; COMB_TERMS],
+    };
+
+    /// The factor at row `r`.
+    pub fn factor(&self, r: f64) -> f64 {
+        if self.pitch_rows > 0.0 {
+            1.0 + comb_basis(self.pitch_rows, r)
+                .iter()
+                .zip(&self.terms)
+                .map(|(b, t)| b * t)
+                .sum::<f64>()
+        } else {
+            1.0
+        }
+    }
+}
+
+/// `[cos t, sin t, cos 2t, sin 2t]` at row `r`, `t = 2 pi r / pitch`.
+fn comb_basis(pitch: f64, r: f64) -> [f64; COMB_TERMS] {
+    let (s1, c1) = (std::f64::consts::TAU * r / pitch).sin_cos();
+    [c1, s1, c1 * c1 - s1 * s1, 2.0 * s1 * c1]
 }
 
 /// Where a profile's rows sit in its envelope: row `r` at
@@ -174,6 +223,7 @@ pub fn unmeasured(profile: &RowProfile) -> Option<StripeFeatures> {
         rms: 0.0,
         quality: 0.0,
         envelope: [0.0; ENVELOPE_TERMS],
+        comb: Comb::NONE,
     })
 }
 
@@ -273,6 +323,9 @@ struct Waveform<'a> {
     /// Rows in `[lo, hi)` left out (residual and derivatives zero): the
     /// jackknife's deleted period.
     skip: Option<(f64, f64)>,
+    /// The pitch of an LED array's chip rows, whose [`Comb`] terms close
+    /// the parameter vector (0: none).
+    comb_pitch: f64,
 }
 
 impl<'a> Waveform<'a> {
@@ -282,6 +335,7 @@ impl<'a> Waveform<'a> {
             cfg,
             envelope: Envelope::of(profile, cfg),
             skip: None,
+            comb_pitch: 0.0,
         }
     }
 
@@ -294,19 +348,43 @@ impl<'a> Waveform<'a> {
         (p[0], p[1], p[2], p[3], p[4])
     }
 
+    /// The comb's terms at the end of a parameter vector.
+    fn comb_len(&self) -> usize {
+        if self.comb_pitch > 0.0 { COMB_TERMS } else { 0 }
+    }
+
+    /// The envelope's powers in a parameter vector.
+    fn poly_len(&self, p: &DVector<f64>) -> usize {
+        p.len().saturating_sub(5 + self.comb_len()).min(ENVELOPE_TERMS)
+    }
+
     /// The envelope's parameters (zero for a flat model's vector).
-    fn shape(p: &DVector<f64>) -> [f64; ENVELOPE_TERMS] {
-        std::array::from_fn(|k| p.get(5 + k).copied().unwrap_or(0.0))
+    fn shape(&self, p: &DVector<f64>) -> [f64; ENVELOPE_TERMS] {
+        let terms = self.poly_len(p);
+        std::array::from_fn(|k| if k < terms { p[5 + k] } else { 0.0 })
+    }
+
+    /// The comb of a parameter vector.
+    fn comb(&self, p: &DVector<f64>) -> Comb {
+        if self.comb_pitch > 0.0 && p.len() >= 5 + COMB_TERMS {
+            let at = p.len() - COMB_TERMS;
+            Comb {
+                pitch_rows: self.comb_pitch,
+                terms: std::array::from_fn(|k| p[at + k]),
+            }
+        } else {
+            Comb::NONE
+        }
     }
 
     /// Each row's residual times `scale`, into `out[..rows]`.
     fn scaled_residuals(&self, p: &DVector<f64>, scale: f64, out: &mut [f64]) {
         let (off, amp, period, duty, phase) = Self::unpack(p);
         let duty = duty.clamp(0.0, 1.0);
-        let e = Self::shape(p);
+        let (e, comb) = (self.shape(p), self.comb(p));
         let rows = self.profile.rows.iter().zip(&self.profile.values);
         for (o, (&r, &v)) in out.iter_mut().zip(rows) {
-            let (w, _) = self.envelope.at(r, e);
+            let w = self.envelope.at(r, e).0 * comb.factor(r);
             let m = (off + amp * w * on_fraction(r, period.max(1.0), duty, phase, self.cfg.exposure_rows))
                 .min(self.cfg.ceiling);
             *o = if self.skipped(r) { 0.0 } else { (m - v) * scale };
@@ -322,11 +400,14 @@ impl<'a> Waveform<'a> {
         let (period, period_on) = if period >= 1.0 { (period, 1.0) } else { (1.0, 0.0) };
         let duty_on = if (0.0..=1.0).contains(&duty) { 1.0 } else { 0.0 };
         let duty = duty.clamp(0.0, 1.0);
-        let e = Self::shape(p);
-        let terms = p.len().saturating_sub(5).min(ENVELOPE_TERMS);
+        let (e, comb) = (self.shape(p), self.comb(p));
+        let terms = self.poly_len(p);
+        let comb_at = p.len() - self.comb_len();
         for (i, &r) in self.profile.rows.iter().enumerate() {
             let (g, [dp, dd, dphi]) = on_fraction_gradient(r, period, duty, phase, self.cfg.exposure_rows);
-            let (w, x) = self.envelope.at(r, e);
+            let (smooth, x) = self.envelope.at(r, e);
+            let c = comb.factor(r);
+            let w = smooth * c;
             let live = if off + amp * w * g < self.cfg.ceiling && !self.skipped(r) {
                 scale
             } else {
@@ -340,7 +421,12 @@ impl<'a> Waveform<'a> {
             let mut xp = 1.0;
             for k in 0..terms {
                 xp *= x;
-                out[(i, 5 + k)] = live * amp * g * xp;
+                out[(i, 5 + k)] = live * amp * g * xp * c;
+            }
+            if self.comb_pitch > 0.0 {
+                for (k, b) in comb_basis(self.comb_pitch, r).iter().enumerate() {
+                    out[(i, comb_at + k)] = live * amp * g * smooth * b;
+                }
             }
         }
     }
@@ -786,7 +872,7 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
         });
     }
     // The model, with the profile's envelope frame, built once.
-    let problem = Waveform::new(profile, cfg);
+    let mut problem = Waveform::new(profile, cfg);
     let mut starts: Vec<(f64, f64, f64, f64, f64, f64)> = Vec::with_capacity(3);
     if let Some(hint) = hint {
         let period = hint.period_rows;
@@ -885,6 +971,7 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
     // coarser or finer envelope reads another period or duty, that
     // difference is the model's own uncertainty, added to the fit's.
     let mut envelope = [0.0; ENVELOPE_TERMS];
+    let mut comb = Comb::NONE;
     let mut model_spread = (0.0f64, 0.0f64);
     if problem.envelope.fitted {
         let bic = |cost: f64, params: usize| {
@@ -908,7 +995,7 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
                     relative_tolerance: 1e-10,
                 },
             );
-            let e = Waveform::shape(&shaped.params);
+            let e = problem.shape(&shaped.params);
             start = shaped.params.clone();
             if (-10..=10).all(|k| envelope_at(f64::from(k) / 10.0, e) > 0.05) && shaped.cost.is_finite() {
                 tried.push((bic(shaped.cost, 5 + terms), shaped));
@@ -924,10 +1011,59 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
                 model_spread.1 = model_spread.1.max((a[3] - b[3]).abs());
             }
         }
-        let (_, chosen) = tried.swap_remove(best);
-        envelope = Waveform::shape(&chosen.params);
+        let (score, chosen) = tried.swap_remove(best);
+        envelope = problem.shape(&chosen.params);
         cost = chosen.cost;
         sol = chosen;
+        // An LED array's chip rows, where they run along the image rows,
+        // beat with the stripes: taken where they pay for their terms. The
+        // rows of gaps in a lit stripe look dark, so the flat model may
+        // have read a shorter duty; the comb is sought from every duty of
+        // each start's period too.
+        if profile.chips {
+            let mut bases = vec![sol.params.clone()];
+            if hint.is_none() {
+                let (period, duty) = (sol.params[2], sol.params[3]);
+                bases.extend(
+                    duty_starts(&problem, period)
+                        .into_iter()
+                        .filter(|p| (p[3] - duty).abs() > 0.05),
+                );
+            }
+            let table = CombTable::new(profile, span);
+            // (score, period, duty) of every model tried.
+            let mut scores = vec![(score, sol.params[2], sol.params[3])];
+            let mut best: Option<(f64, f64, lm::Solution)> = None;
+            for base in &bases {
+                if let Some((pitch, combed)) = fit_comb(&problem, &table, base, hint.is_some()) {
+                    let score = bic(combed.cost, combed.params.len() + 1);
+                    scores.push((score, combed.params[2], combed.params[3]));
+                    if best.as_ref().is_none_or(|b| score < b.0) {
+                        best = Some((score, pitch, combed));
+                    }
+                }
+            }
+            if let Some((combed_score, pitch, combed)) = best
+                && combed_score < score
+            {
+                problem.comb_pitch = pitch;
+                comb = problem.comb(&combed.params);
+                envelope = problem.shape(&combed.params);
+                cost = combed.cost;
+                sol = combed;
+            }
+            // A comb's gaps and the stripes' dark rows can trade: a model
+            // of another duty or period that the rows do not strongly
+            // reject (within 10 of the best's criterion) is a reading the
+            // chosen one's uncertainty must cover.
+            let least = scores.iter().map(|s| s.0).fold(f64::INFINITY, f64::min);
+            for &(other, p, d) in &scores {
+                if other < least + 10.0 {
+                    model_spread.0 = model_spread.0.max((p - sol.params[2]).abs());
+                    model_spread.1 = model_spread.1.max((d - sol.params[3]).abs());
+                }
+            }
+        }
     }
     let params = [
         sol.params[0],
@@ -965,7 +1101,144 @@ fn fit_with(profile: &RowProfile, cfg: &StripeConfig, hint: Option<StripeHint>) 
     }));
     let mut features = finish(profile, cfg, span, sst, cost, params, spread)?;
     features.envelope = envelope;
+    features.comb = comb;
     Ok(features)
+}
+
+/// Flat waveforms of period `period` refitted from each duty, 0.15 to
+/// 0.85, at its best phase on the grid: starts for a comb.
+fn duty_starts(problem: &Waveform<'_>, period: f64) -> Vec<DVector<f64>> {
+    let (profile, cfg) = (problem.profile, problem.cfg);
+    let mut grid = PhaseGrid::new(profile, cfg, period);
+    let phases = grid.phases;
+    let mut out = Vec::new();
+    for di in 0..8 {
+        let duty = 0.15 + 0.1 * f64::from(di);
+        grid.set_duty(period, duty, cfg.exposure_rows);
+        let mut start: Option<(f64, f64, f64, f64)> = None;
+        for pi in 0..phases {
+            let (off, amp, cost) = grid.levels(pi, profile, cfg);
+            if amp > 0.0 && start.is_none_or(|s| cost < s.0) {
+                start = Some((cost, off, amp, period * f64::from(pi) / f64::from(phases)));
+            }
+        }
+        if let Some((_, off, amp, phase)) = start {
+            let sol = lm::solve(
+                problem,
+                DVector::from_vec(vec![off, amp, period, duty, phase]),
+                lm::Options {
+                    max_iterations: 40,
+                    relative_tolerance: 1e-10,
+                },
+            );
+            if sol.params.iter().all(|v| v.is_finite()) {
+                out.push(sol.params);
+            }
+        }
+    }
+    out
+}
+
+/// Comb pitches a scan tries, 3 rows to a third of a profile's rows, 1 %
+/// apart, with each pitch's basis at each row: built once for a profile,
+/// for every waveform a comb is sought with.
+struct CombTable {
+    pitches: Vec<f64>,
+    /// `basis[k * rows + i]`: pitch `k`'s basis at row `i`.
+    basis: Vec<[f64; COMB_TERMS]>,
+}
+
+impl CombTable {
+    fn new(profile: &RowProfile, span: f64) -> Self {
+        let mut pitches = Vec::new();
+        let mut pitch = 3.0;
+        while pitch <= span / 3.0 {
+            pitches.push(pitch);
+            pitch *= 1.01;
+        }
+        let basis = pitches
+            .iter()
+            .flat_map(|&q| profile.rows.iter().map(move |&r| comb_basis(q, r)))
+            .collect();
+        Self { pitches, basis }
+    }
+}
+
+/// The cost a comb's best terms remove from `residuals`, and those terms,
+/// its basis at each row `basis` times the waveform it multiplies
+/// `carrier`.
+fn comb_gain(
+    basis: impl Iterator<Item = [f64; COMB_TERMS]>,
+    carrier: &[f64],
+    residuals: &[f64],
+) -> Option<(f64, [f64; COMB_TERMS])> {
+    let mut normal = nalgebra::Matrix4::<f64>::zeros();
+    let mut rhs = nalgebra::Vector4::<f64>::zeros();
+    for ((b, c), r) in basis.zip(carrier).zip(residuals) {
+        let b = nalgebra::Vector4::from(b) * *c;
+        normal += b * b.transpose();
+        rhs -= b * *r;
+    }
+    let terms = normal.cholesky()?.solve(&rhs);
+    Some((terms.dot(&rhs), [terms[0], terms[1], terms[2], terms[3]]))
+}
+
+/// The comb of chip rows that best explains what a fitted waveform
+/// `params` leaves of a profile, and the waveform refitted with it: its
+/// pitch from a scan (each pitch's terms are linear, given the waveform),
+/// then 0.125 % steps around the best. A pitch near a stripe harmonic
+/// trades with the waveform's shape: the refit's covariance says so.
+/// `None` where the refit fails or its comb is not a lamp's light.
+fn fit_comb(
+    problem: &Waveform<'_>,
+    table: &CombTable,
+    params: &DVector<f64>,
+    tracked: bool,
+) -> Option<(f64, lm::Solution)> {
+    let (profile, n) = (problem.profile, problem.profile.rows.len());
+    let mut residuals = vec![0.0; n];
+    problem.scaled_residuals(params, 1.0, &mut residuals);
+    // What the comb multiplies: the waveform with its smooth envelope.
+    let mut jac = DMatrix::zeros(n, params.len());
+    problem.scaled_jacobian(params, 1.0, &mut jac);
+    let carrier: Vec<f64> = (0..n).map(|i| jac[(i, 1)] * params[1]).collect();
+    let mut best: Option<(f64, f64, [f64; COMB_TERMS])> = None;
+    for (k, &pitch) in table.pitches.iter().enumerate() {
+        let basis = table.basis[k * n..(k + 1) * n].iter().copied();
+        if let Some((gain, terms)) = comb_gain(basis, &carrier, &residuals)
+            && best.is_none_or(|b| gain > b.0)
+        {
+            best = Some((gain, pitch, terms));
+        }
+    }
+    let (mut gain, mut pitch, mut terms) = best?;
+    let coarse = pitch;
+    for k in -4..=4 {
+        let q = coarse * (1.0 + 0.00125 * f64::from(k));
+        let basis = profile.rows.iter().map(|&r| comb_basis(q, r));
+        if let Some((g, t)) = comb_gain(basis, &carrier, &residuals)
+            && g > gain
+        {
+            (gain, pitch, terms) = (g, q, t);
+        }
+    }
+    let combed = Waveform {
+        comb_pitch: pitch,
+        ..*problem
+    };
+    let start = DVector::from_iterator(params.len() + COMB_TERMS, params.iter().copied().chain(terms));
+    let refit = lm::solve(
+        &combed,
+        start,
+        lm::Options {
+            max_iterations: if tracked { 8 } else { 40 },
+            relative_tolerance: 1e-10,
+        },
+    );
+    // A factor below zero is no lamp's light.
+    let factor = combed.comb(&refit.params);
+    let positive = profile.rows.iter().all(|&r| factor.factor(r) > 0.0);
+    (refit.cost.is_finite() && refit.params.iter().all(|v| v.is_finite()) && positive).then_some((pitch, refit))
 }
 
 /// The period's and duty's variances by the sandwich `H^-1 S H^-1`, `H`
@@ -1176,6 +1449,7 @@ fn finish(
         rms,
         quality,
         envelope: [0.0; ENVELOPE_TERMS],
+        comb: Comb::NONE,
     })
 }
 
@@ -1281,7 +1555,10 @@ pub fn test_tone(
         })
         .collect();
     starts.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let wave = Waveform::new(profile, cfg);
+    let wave = Waveform {
+        comb_pitch: free.comb.pitch_rows,
+        ..Waveform::new(profile, cfg)
+    };
     let shaped = wave.envelope.fitted;
     let h = Hypothesis {
         wave,
@@ -1297,6 +1574,9 @@ pub fn test_tone(
         let mut start = vec![off, amp, period_rows, duty, phase];
         if shaped {
             start.extend(free.envelope);
+            if wave.comb_pitch > 0.0 {
+                start.extend(free.comb.terms);
+            }
         }
         let s = lm::solve(
             &h,
@@ -1331,7 +1611,7 @@ pub fn free_residuals(profile: &RowProfile, cfg: &StripeConfig, free: &StripeFea
         .zip(&profile.values)
         .map(|(&r, &v)| {
             let g = on_fraction(r, free.period_rows, free.duty, free.phase_rows, cfg.exposure_rows);
-            let (w, _) = envelope.at(r, free.envelope);
+            let w = envelope.at(r, free.envelope).0 * free.comb.factor(r);
             (free.off_level + (free.on_level - free.off_level) * w * g).min(cfg.ceiling) - v
         })
         .collect()
@@ -1347,7 +1627,11 @@ mod tests {
             .iter()
             .map(|&r| (10.0 + amp * on_fraction(r, period, duty, phase, e)).min(ceiling))
             .collect();
-        RowProfile { rows: rows_v, values }
+        RowProfile {
+            rows: rows_v,
+            values,
+            chips: false,
+        }
     }
 
     fn cfg(ceiling: f64) -> StripeConfig {
@@ -1439,7 +1723,14 @@ mod tests {
                         .unzip();
                     // A grid square to the rows may leave no waveform to
                     // read: that lamp is unknown, not wrong.
-                    let Ok(f) = fit_stripes(&RowProfile { rows, values }, &cfg(65535.0)) else {
+                    let Ok(f) = fit_stripes(
+                        &RowProfile {
+                            rows,
+                            values,
+                            chips: true,
+                        },
+                        &cfg(65535.0),
+                    ) else {
                         continue;
                     };
                     total += 1;
@@ -1452,10 +1743,73 @@ mod tests {
                 }
             }
         }
+        eprintln!("{within} of {total}");
         // Without the jackknife, 62 of 66; with it, 64.
         assert!(
             total >= 60 && within * 100 >= total * 95,
             "{within} of {total} within 3 sigma"
+        );
+    }
+
+    #[test]
+    fn an_led_array_square_to_the_rows_is_read_through_its_comb() {
+        // A grid within a few degrees of the rows: its rows of chips and
+        // gaps run along the image rows, a comb on the lamp's light that
+        // the smooth envelope cannot follow.
+        let (mut read, mut within, mut total) = ([0; 2], [0; 2], 0);
+        for period in [13.3, 14.7, 15.9, 17.2] {
+            for radius in [24.0, 29.0, 34.0] {
+                for k in 0..5 {
+                    let yaw =
+                        (-2.0 + f64::from(k)).to_radians() + if k % 2 == 0 { 0.0 } else { std::f64::consts::FRAC_PI_2 };
+                    let phase = 0.37 * f64::from(k) * period;
+                    let (rows, values): (Vec<f64>, Vec<f64>) = led_array_rows(radius, yaw)
+                        .into_iter()
+                        .map(|(r, g)| {
+                            (
+                                r + 500.0,
+                                10.0 + 3000.0 * g * on_fraction(r + 500.0, period, 0.55, phase, 1.08),
+                            )
+                        })
+                        .unzip();
+                    total += 1;
+                    for (i, chips) in [false, true].into_iter().enumerate() {
+                        let profile = RowProfile {
+                            rows: rows.clone(),
+                            values: values.clone(),
+                            chips,
+                        };
+                        let Ok(f) = fit_stripes(&profile, &cfg(65535.0)) else {
+                            continue;
+                        };
+                        read[i] += 1;
+                        let z = ((f.period_rows - period) / f.period_sigma_rows)
+                            .abs()
+                            .max((f.duty - 0.55).abs() / f.duty_sigma);
+                        if chips {
+                            eprintln!(
+                                "P {period} r {radius} k {k}: zp {:.1} ({:.3} +- {:.3}) zd {:.1} ({:.4} +- {:.4}) comb {:.2} {:?}",
+                                (f.period_rows - period) / f.period_sigma_rows,
+                                f.period_rows - period,
+                                f.period_sigma_rows,
+                                (f.duty - 0.55) / f.duty_sigma,
+                                f.duty - 0.55,
+                                f.duty_sigma,
+                                f.comb.pitch_rows,
+                                f.comb.terms.map(|t| (t * 100.0).round() / 100.0)
+                            );
+                        }
+                        if z <= 3.0 {
+                            within[i] += 1;
+                        }
+                    }
+                }
+            }
+        }
+        eprintln!("of {total}: read {read:?}, within 3 sigma {within:?}");
+        assert!(
+            read[1] > read[0] && within[1] * 100 >= read[1] * 95,
+            "of {total}: read {read:?}, within 3 sigma {within:?}"
         );
     }
 
@@ -1615,6 +1969,7 @@ mod tests {
         let p = RowProfile {
             rows: (0..60).map(f64::from).collect(),
             values,
+            chips: false,
         };
         assert!(matches!(
             fit_stripes(&p, &cfg(255.0)),

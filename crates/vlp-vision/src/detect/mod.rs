@@ -725,6 +725,7 @@ mod tests {
             stripes: crate::stripes::unmeasured(&RowProfile {
                 rows: (0..8).map(f64::from).collect(),
                 values: (0..8).map(|k| f64::from(k % 2) * 100.0).collect(),
+                chips: false,
             })
             .unwrap(),
             profile: RowProfile::default(),

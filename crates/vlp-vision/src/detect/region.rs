@@ -98,6 +98,7 @@ impl Detector {
             lit_pixels,
             edges,
             hint,
+            chips,
         };
         // The outer chips bound an LED array; a row whose outer chips fall
         // in a dark stripe ends inside them. The hull of the row ends keeps
@@ -191,6 +192,7 @@ impl Detector {
             lit_pixels,
             edges,
             hint,
+            chips,
         } = candidate;
         let (lit_pixels, hint) = (*lit_pixels, *hint);
         let diameter = 2.0 * fit.radius();
@@ -262,7 +264,10 @@ impl Detector {
         let top = f64::from(levels.top);
         let at_sensor_ceiling =
             top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&(top as u32));
-        let mut profile = RowProfile::default();
+        let mut profile = RowProfile {
+            chips: *chips,
+            ..RowProfile::default()
+        };
         // Each kept row's chord, where the lamp reaches the ceiling (to read
         // the rows again by their dimmer samples, below).
         let (mut partly_clipped, mut chords) = (false, Vec::new());
@@ -556,6 +561,8 @@ struct Candidate<'a, T> {
     lit_pixels: usize,
     edges: Edges,
     hint: Option<StripeHint>,
+    /// Most lit rows are broken into chips (an LED array).
+    chips: bool,
 }
 
 impl<'a, T: Sample> Window<'a, T> {
