@@ -19,6 +19,8 @@ pub struct Survey {
     pub tones: Vec<LampTone>,
     /// The map with the measured tones and the tolerances they justify.
     pub measured: LampMap,
+    /// Readings a lamp needed for its tone to be written.
+    pub min_readings: usize,
 }
 
 /// Reads each frame file within `limits` and surveys its lamps, identified
@@ -71,6 +73,7 @@ pub fn survey_files(
         frames_skipped: skipped,
         tones: survey.tones(),
         measured: survey.measured_map(map)?,
+        min_readings: survey.config().min_readings.max(1),
     })
 }
 
@@ -84,8 +87,18 @@ impl Survey {
             lines.push(match (self.tones.iter().find(|t| t.id == l.id), self.measured.get(l.id)) {
                 (Some(t), Some(m)) => {
                     let band = self.measured.tolerance_of(m);
+                    let set_aside = if t.rejected > 0 {
+                        format!(" ({} set aside, off the others)", t.rejected)
+                    } else {
+                        String::new()
+                    };
+                    let outcome = if t.readings >= self.min_readings {
+                        format!("band +-{:.2} %, +-{:.3}", 100.0 * band.frequency, band.duty)
+                    } else {
+                        format!("fewer than {}: its tone is the map's", self.min_readings)
+                    };
                     format!(
-                        "lamp {}: {:.1} Hz +- {:.1} ({:+.2} % off {f0} Hz), duty {:.4} +- {:.4} ({:+.4} off {d0}), {} reading(s); band +-{:.2} %, +-{:.3}",
+                        "lamp {}: {:.1} Hz +- {:.1} ({:+.2} % off {f0} Hz), duty {:.4} +- {:.4} ({:+.4} off {d0}), {} reading(s){set_aside}; {outcome}",
                         l.id,
                         t.frequency_hz,
                         t.frequency_sigma_hz,
@@ -94,8 +107,6 @@ impl Survey {
                         t.duty_sigma,
                         t.duty - d0,
                         t.readings,
-                        100.0 * band.frequency,
-                        band.duty
                     )
                 }
                 _ => format!("lamp {}: never identified: its tone is the map's", l.id),

@@ -70,6 +70,9 @@ pub struct MeasureArgs {
     /// Duty drift to allow for beyond the measurement.
     #[arg(long, value_name = "DUTY", default_value_t = 0.01)]
     duty_drift: f64,
+    /// Readings a lamp needs for its measured tone to be written (with fewer it keeps the map's): 1 for a single photo.
+    #[arg(long, value_name = "N", default_value_t = 3, value_parser = clap::value_parser!(u16).range(1..))]
+    min_readings: u16,
     /// The measured map to write (TOML).
     #[arg(short, long)]
     output: PathBuf,
@@ -500,6 +503,7 @@ fn measure(args: &MeasureArgs) -> Result<()> {
     let cfg = vlp_pipeline::measure::MeasureConfig {
         frequency_drift: args.frequency_drift,
         duty_drift: args.duty_drift,
+        min_readings: usize::from(args.min_readings),
         ..vlp_pipeline::measure::MeasureConfig::default()
     };
     let files = vlp_app::source::all_image_files(&args.recordings)?;
@@ -509,7 +513,11 @@ fn measure(args: &MeasureArgs) -> Result<()> {
         "vlp lamps measure: {} frame(s) read, {} skipped; {} of {} lamp(s) measured",
         survey.frames_read,
         survey.frames_skipped,
-        survey.tones.len(),
+        survey
+            .tones
+            .iter()
+            .filter(|t| t.readings >= survey.min_readings)
+            .count(),
         map.lamps().len()
     );
     for line in survey.lamp_lines(&map) {

@@ -41,8 +41,11 @@ pub enum FrameOutcome {
 pub struct LampTone {
     /// LED-ID.
     pub id: u16,
-    /// Frames it was read in.
+    /// Frames it was read in (readings kept).
     pub readings: usize,
+    /// Readings set aside: too far from the others' median for their own
+    /// uncertainty (an LED array's row comb misread, a neighbour's light).
+    pub rejected: usize,
     /// Hertz: the readings' weighted mean.
     pub frequency_hz: f64,
     /// Standard deviation of that mean, hertz (the larger of what the
@@ -72,6 +75,9 @@ pub struct MeasureConfig {
     /// (a lamp showing one run: its period bounded, not measured) are not
     /// taken.
     pub max_relative_sigma: f64,
+    /// Readings a lamp needs for its measured tone to replace the map's:
+    /// with fewer, one misread is the measurement.
+    pub min_readings: usize,
 }
 
 impl Default for MeasureConfig {
@@ -81,6 +87,7 @@ impl Default for MeasureConfig {
             duty_drift: 0.01,
             sigmas: 4.0,
             max_relative_sigma: 0.02,
+            min_readings: 3,
         }
     }
 }
@@ -148,16 +155,27 @@ impl ToneSurvey {
         Ok(FrameOutcome::Read(read))
     }
 
-    /// Each lamp read at least once, by id.
+    /// The settings this survey was made with.
+    pub fn config(&self) -> &MeasureConfig {
+        &self.cfg
+    }
+
+    /// Each lamp read at least once, by id. Of three or more readings,
+    /// those farther from the median (frequency or duty) than 4 times
+    /// their own sigma combined with the readings' robust spread are set
+    /// aside.
     pub fn tones(&self) -> Vec<LampTone> {
         self.readings
             .iter()
-            .map(|(&id, r)| {
+            .map(|(&id, all)| {
+                let kept = consistent(all);
+                let r: Vec<&MeasuredTone> = all.iter().zip(&kept).filter(|(_, k)| **k).map(|(t, _)| t).collect();
                 let (f, fs, fsc) = weighted(r.iter().map(|t| (t.frequency_hz, t.frequency_sigma_hz)));
                 let (d, ds, dsc) = weighted(r.iter().map(|t| (t.duty, t.duty_sigma)));
                 LampTone {
                     id,
                     readings: r.len(),
+                    rejected: all.len() - r.len(),
                     frequency_hz: f,
                     frequency_sigma_hz: fs,
                     frequency_scatter_hz: fsc,
@@ -171,14 +189,18 @@ impl ToneSurvey {
 
     /// The map with each measured lamp's tone replaced by its measurement
     /// and its own tolerance set to what the measurement justifies: the
-    /// mean's uncertainty times `sigmas`, plus the drift allowed for.
+    /// mean's uncertainty times `sigmas`, plus the drift allowed for. A
+    /// lamp read fewer than `min_readings` times keeps the map's tone.
     pub fn measured_map(&self, map: &LampMap) -> Result<LampMap, vlp_core::FormatError> {
         let tones = self.tones();
         let lamps: Vec<Lamp> = map
             .lamps()
             .iter()
             .map(|l| {
-                let Some(t) = tones.iter().find(|t| t.id == l.id) else {
+                let Some(t) = tones
+                    .iter()
+                    .find(|t| t.id == l.id && t.readings >= self.cfg.min_readings.max(1))
+                else {
                     return l.clone();
                 };
                 if l.tone_params().is_none() {
@@ -206,6 +228,39 @@ impl ToneSurvey {
 
 fn round_to(v: f64, step: f64) -> f64 {
     (v / step).round() * step
+}
+
+/// Which readings agree with the others: of three or more, a reading
+/// whose frequency or duty lies farther from the readings' median than 4
+/// times its own sigma combined with their robust spread (1.4826 times
+/// the median absolute deviation) is not kept.
+fn consistent(readings: &[MeasuredTone]) -> Vec<bool> {
+    if readings.len() < 3 {
+        return vec![true; readings.len()];
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    };
+    let centre_and_spread = |values: Vec<f64>| {
+        let m = median(values.clone());
+        let mad = median(values.iter().map(|v| (v - m).abs()).collect());
+        (m, 1.4826 * mad)
+    };
+    let (fm, fs) = centre_and_spread(readings.iter().map(|t| t.frequency_hz).collect());
+    let (dm, ds) = centre_and_spread(readings.iter().map(|t| t.duty).collect());
+    readings
+        .iter()
+        .map(|t| {
+            (t.frequency_hz - fm).abs() <= 4.0 * t.frequency_sigma_hz.hypot(fs)
+                && (t.duty - dm).abs() <= 4.0 * t.duty_sigma.hypot(ds)
+        })
+        .collect()
 }
 
 /// Weighted mean, the standard deviation of the mean (the larger of the
@@ -358,4 +413,59 @@ fn register<'a, 'r>(
     best.map_or_else(Vec::new, |(_, _, _, pairs)| {
         pairs.into_iter().map(|(l, r)| (lamps[l].0, &regions[r])).collect()
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn tone(frequency_hz: f64, frequency_sigma_hz: f64, duty: f64) -> MeasuredTone {
+        MeasuredTone {
+            frequency_hz,
+            frequency_sigma_hz,
+            duty,
+            duty_sigma: 0.002,
+        }
+    }
+
+    fn map() -> LampMap {
+        LampMap::new(vec![
+            Lamp::tone(1, [0.0, 0.0, 3.0], 0.15, 3400.0, 0.6),
+            Lamp::tone(2, [2.0, 0.0, 3.0], 0.15, 2000.0, 0.5),
+        ])
+        .unwrap()
+    }
+
+    #[test]
+    fn a_misread_among_readings_is_set_aside() {
+        // Four readings of 3390 Hz, and one 1.5 % off that claims 0.25 %.
+        let mut survey = ToneSurvey::new(MeasureConfig::default());
+        let mut readings: Vec<MeasuredTone> = [3389.0, 3391.5, 3390.2, 3388.8]
+            .into_iter()
+            .map(|f| tone(f, 2.0, 0.59))
+            .collect();
+        readings.push(tone(3441.0, 8.5, 0.59));
+        survey.readings.insert(1, readings);
+        let t = survey.tones()[0];
+        assert_eq!((t.readings, t.rejected), (4, 1));
+        assert!((t.frequency_hz - 3389.9).abs() < 1.0, "{t:?}");
+    }
+
+    #[test]
+    fn a_lamp_read_too_few_times_keeps_the_map_s_tone() {
+        let mut survey = ToneSurvey::new(MeasureConfig::default());
+        survey.readings.insert(1, vec![tone(3424.0, 8.5, 0.59)]);
+        survey
+            .readings
+            .insert(2, (0..3).map(|_| tone(2010.0, 1.0, 0.5)).collect());
+        let measured = survey.measured_map(&map()).unwrap();
+        assert_eq!(measured.get(1).unwrap().tone_params(), Some((3400.0, 0.6)));
+        assert_eq!(measured.get(2).unwrap().tone_params(), Some((2010.0, 0.5)));
+        // A single photo's survey takes its one reading.
+        survey.cfg.min_readings = 1;
+        let measured = survey.measured_map(&map()).unwrap();
+        let (f, d) = measured.get(1).unwrap().tone_params().unwrap();
+        assert!((f - 3424.0).abs() < 1e-9 && (d - 0.59).abs() < 1e-9, "{f} {d}");
+    }
 }

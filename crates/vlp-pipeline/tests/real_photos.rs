@@ -226,7 +226,11 @@ fn the_rig_s_real_tones_are_measured_at_a_known_place() {
     let frame = vlp_io::read_frame(&path).unwrap();
     let mut plain = Locator::new(nominal.clone(), &camera, LocatorConfig::new(&camera, &nominal)).unwrap();
     assert!(plain.observe(&frame).unwrap().leds.len() < 2);
-    let mut survey = vlp_pipeline::measure::ToneSurvey::new(Default::default());
+    // One photo: one reading a lamp.
+    let mut survey = vlp_pipeline::measure::ToneSurvey::new(vlp_pipeline::measure::MeasureConfig {
+        min_readings: 1,
+        ..Default::default()
+    });
     let place = vlp_pipeline::measure::KnownPlace {
         xy: [0.0, 0.0],
         yaw: None,
