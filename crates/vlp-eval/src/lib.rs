@@ -74,6 +74,10 @@ pub struct LampReadings {
     /// Mean of (measured - true) image point, pixels `[du, dv]`: the
     /// centre's bias.
     pub centre_bias_px: [f64; 2],
+    /// Standard error of that mean, pixels `[u, v]`: the readings'
+    /// deviation over the root of their number (a bias smaller than about
+    /// twice this is not resolved by these readings).
+    pub centre_bias_se_px: [f64; 2],
     /// RMS distance of the measured point from the true one, pixels.
     pub centre_rms_px: f64,
     /// Lamps whose tone was compared with its true one.
@@ -542,12 +546,21 @@ pub fn lamp_readings(
         let n = readings.len() as f64;
         let tones: Vec<(f64, f64, bool, bool)> = readings.iter().filter_map(|r| r.3).collect();
         let m = tones.len().max(1) as f64;
+        let bias = [
+            readings.iter().map(|r| r.0).sum::<f64>() / n,
+            readings.iter().map(|r| r.1).sum::<f64>() / n,
+        ];
+        let se = |k: usize, mean: f64| {
+            let sum: f64 = readings
+                .iter()
+                .map(|r| (if k == 0 { r.0 } else { r.1 } - mean).powi(2))
+                .sum();
+            (sum / (n - 1.0).max(1.0)).sqrt() / n.sqrt()
+        };
         LampReadings {
             lamps: readings.len(),
-            centre_bias_px: [
-                readings.iter().map(|r| r.0).sum::<f64>() / n,
-                readings.iter().map(|r| r.1).sum::<f64>() / n,
-            ],
+            centre_bias_px: bias,
+            centre_bias_se_px: [se(0, bias[0]), se(1, bias[1])],
             centre_rms_px: (readings.iter().map(|r| r.2 * r.2).sum::<f64>() / n).sqrt(),
             toned: tones.len(),
             frequency_bias: tones.iter().map(|t| t.0).sum::<f64>() / m,
@@ -656,17 +669,19 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
     if scores.iter().any(|sc| sc.readings.is_some()) {
         let _ = writeln!(
             s,
-            "\n| readings | lamps | centre bias (u, v) | centre RMS | lamps with true tones | frequency bias | frequency RMS | duty bias | duty RMS | true tone within 3 sigma (frequency, duty) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+            "\n| readings | lamps | centre bias (u, v), +- its standard error | centre RMS | lamps with true tones | frequency bias | frequency RMS | duty bias | duty RMS | true tone within 3 sigma (frequency, duty) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
         );
         for sc in scores {
             let Some(r) = &sc.readings else { continue };
             let _ = writeln!(
                 s,
-                "| {} | {} | ({:+.3}, {:+.3}) px | {:.3} px | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
+                "| {} | {} | ({:+.3} +-{:.3}, {:+.3} +-{:.3}) px | {:.3} px | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
                 sc.label,
                 r.lamps,
                 r.centre_bias_px[0],
+                r.centre_bias_se_px[0],
                 r.centre_bias_px[1],
+                r.centre_bias_se_px[1],
                 r.centre_rms_px,
                 r.toned,
                 100.0 * r.frequency_bias,
@@ -680,10 +695,12 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
             for (id, l) in &r.per_lamp {
                 let _ = writeln!(
                     s,
-                    "| lamp {id} | {} | ({:+.3}, {:+.3}) px | {:.3} px | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
+                    "| lamp {id} | {} | ({:+.3} +-{:.3}, {:+.3} +-{:.3}) px | {:.3} px | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
                     l.lamps,
                     l.centre_bias_px[0],
+                    l.centre_bias_se_px[0],
                     l.centre_bias_px[1],
+                    l.centre_bias_se_px[1],
                     l.centre_rms_px,
                     l.toned,
                     100.0 * l.frequency_bias,
