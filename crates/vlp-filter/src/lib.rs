@@ -50,9 +50,11 @@ pub struct OdometryConfig {
     /// The camera's optical centre from the odometry's reference point,
     /// `[forward, left]` metres in the robot's frame.
     pub camera_offset_m: [f64; 2],
-    /// Standard deviation of a step's length, relative to it (wheel wear,
-    /// slip).
-    pub distance_sigma: f64,
+    /// The random walk of the distance driven, metres per square root of
+    /// a metre (slip, an uneven floor; the wheels' steady scale error is
+    /// estimated, not assumed): independent of how often the odometry is
+    /// sampled.
+    pub distance_sigma_per_sqrt_m: f64,
     /// Standard deviation of the turn, radians per square root of a metre
     /// driven (slip on turns, an uneven floor).
     pub turn_sigma_per_sqrt_m: f64,
@@ -68,7 +70,7 @@ impl Default for OdometryConfig {
     fn default() -> Self {
         Self {
             camera_offset_m: [0.0, 0.0],
-            distance_sigma: 0.02,
+            distance_sigma_per_sqrt_m: 0.005,
             turn_sigma_per_sqrt_m: 0.01,
             turn_rate_sigma: 0.005,
             max_sigma_m: 0.10,
@@ -280,7 +282,7 @@ impl PoseFilter {
             for (field, v) in [
                 ("odometry.camera_offset_m", o.camera_offset_m[0]),
                 ("odometry.camera_offset_m", o.camera_offset_m[1]),
-                ("odometry.distance_sigma", o.distance_sigma),
+                ("odometry.distance_sigma_per_sqrt_m", o.distance_sigma_per_sqrt_m),
                 ("odometry.turn_sigma_per_sqrt_m", o.turn_sigma_per_sqrt_m),
                 ("odometry.turn_rate_sigma", o.turn_rate_sigma),
             ] {
@@ -403,7 +405,7 @@ impl PoseFilter {
         f[(2, 4)] = -dt;
         // What stays random of the step, mapped to the pose.
         let dist = d.norm();
-        let s_d = o.distance_sigma * dist;
+        let s_d = o.distance_sigma_per_sqrt_m * dist.sqrt();
         let s_turn = (o.turn_sigma_per_sqrt_m * dist.sqrt()).hypot(o.turn_rate_sigma * dt);
         let mut g = Matrix3::zeros();
         for i in 0..2 {
