@@ -1,4 +1,5 @@
-//! The flags several commands share: the map and camera files.
+//! The flags several commands share: the map and camera files, and how
+//! well they are known.
 
 use std::path::{Path, PathBuf};
 
@@ -35,6 +36,35 @@ impl MapCamera {
             max_file_bytes: self.max_file_mib.saturating_mul(1 << 20),
             ..vlp_io::ReadLimits::for_camera_info(camera)
         }
+    }
+}
+
+/// `--lamp-sigma` and `--calibration-sigma`: the uncertainty the map and
+/// the camera file leave, which every pose's covariance carries.
+#[derive(clap::Args)]
+pub struct Uncertainty {
+    /// Standard deviation of the map's lamp positions (survey error), metres.
+    #[arg(long, value_name = "METRES", default_value_t = 0.003)]
+    pub lamp_sigma: f64,
+    /// Standard deviation the camera calibration leaves in each image point, pixels.
+    #[arg(long, value_name = "PX", default_value_t = 0.5)]
+    pub calibration_sigma: f64,
+}
+
+impl Uncertainty {
+    /// Into a locator's settings; a negative or non-finite one is refused.
+    pub fn apply(&self, cfg: &mut LocatorConfig) -> Result<()> {
+        for (flag, v) in [
+            ("--lamp-sigma", self.lamp_sigma),
+            ("--calibration-sigma", self.calibration_sigma),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                anyhow::bail!("{flag} {v}: not a standard deviation (a number, 0 or more)");
+            }
+        }
+        cfg.lamp_position_sigma_m = self.lamp_sigma;
+        cfg.calibration_sigma_px = self.calibration_sigma;
+        Ok(())
     }
 }
 

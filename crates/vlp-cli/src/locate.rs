@@ -47,12 +47,8 @@ pub struct Args {
     /// Positioning method.
     #[arg(long, value_enum, default_value = "least-squares")]
     method: MethodArg,
-    /// Standard deviation of the map's lamp positions (survey error), metres.
-    #[arg(long, value_name = "METRES", default_value_t = 0.003)]
-    lamp_sigma: f64,
-    /// Standard deviation the camera calibration leaves in each image point, pixels.
-    #[arg(long, value_name = "PX", default_value_t = 0.5)]
-    calibration_sigma: f64,
+    #[command(flatten)]
+    uncertainty: crate::inputs::Uncertainty,
     /// A trained LED-ID model (from `vlp train`) instead of the proximity recogniser.
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
@@ -76,8 +72,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
-    cfg.lamp_position_sigma_m = args.lamp_sigma;
-    cfg.calibration_sigma_px = args.calibration_sigma;
+    args.uncertainty.apply(&mut cfg)?;
     cfg.method = match args.method {
         MethodArg::LeastSquares => Method::LeastSquares,
         MethodArg::Pair => Method::Pair,

@@ -58,6 +58,8 @@ pub struct Args {
     /// Height of the camera's optical centre above the floor, metres (estimated from the lamps when not given).
     #[arg(long, value_name = "Z")]
     height: Option<f64>,
+    #[command(flatten)]
+    uncertainty: crate::inputs::Uncertainty,
     /// A trained LED-ID model (from `vlp train`) instead of the proximity recogniser.
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
@@ -86,6 +88,16 @@ pub struct Args {
         requires = "odometry"
     )]
     camera_offset: Option<Vec<f64>>,
+    /// With --odometry: its random errors, DIST,TURN,RATE: the distance's random walk (m per square root of a metre driven), the heading's (rad per square root of a metre) and the turn rate's noise (rad/s). Its steady scale error and turn-rate bias are estimated from the lamps.
+    #[arg(
+        long,
+        value_name = "DIST,TURN,RATE",
+        value_delimiter = ',',
+        num_args = 1,
+        default_value = "0.005,0.01,0.005",
+        requires = "odometry"
+    )]
+    odometry_sigma: Vec<f64>,
     /// With --odometry: the position's standard deviation, metres, beyond which a dead-reckoned pose is not given (`ok: false`).
     #[arg(long, value_name = "M", default_value_t = 0.10)]
     max_sigma: f64,
@@ -144,6 +156,7 @@ pub fn run(args: &Args) -> Result<()> {
     let failed = source.failure_handle();
     let mut cfg = LocatorConfig::new(&camera, &map);
     cfg.height = args.height;
+    args.uncertainty.apply(&mut cfg)?;
     for warning in vlp_app::setup::check_bands(&map, &camera, args.height, args.allow_overlapping_bands)? {
         eprintln!("vlp track: warning: {warning}");
     }
@@ -178,13 +191,21 @@ pub fn run(args: &Args) -> Result<()> {
     if !(args.max_sigma.is_finite() && args.max_sigma > 0.0) {
         bail!("--max-sigma {}: a positive number of metres", args.max_sigma);
     }
+    let [distance, turn, rate] = args.odometry_sigma[..] else {
+        bail!("--odometry-sigma: give DIST,TURN,RATE (three numbers)");
+    };
+    if ![distance, turn, rate].iter().all(|v| v.is_finite() && *v >= 0.0) {
+        bail!("--odometry-sigma {distance},{turn},{rate}: standard deviations are numbers, 0 or more");
+    }
     let filter = FilterConfig {
         accel_sigma: args.accel_sigma,
         max_bridge_s: args.max_bridge,
         odometry: odometry.is_some().then_some(OdometryConfig {
             camera_offset_m,
             max_sigma_m: args.max_sigma,
-            ..OdometryConfig::default()
+            distance_sigma_per_sqrt_m: distance,
+            turn_sigma_per_sqrt_m: turn,
+            turn_rate_sigma: rate,
         }),
         ..FilterConfig::default()
     };
