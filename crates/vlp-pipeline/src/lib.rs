@@ -231,8 +231,10 @@ pub enum LocateError {
 /// solved again standing still, and the still pose kept where its
 /// reprojection error is below `STILL_FITS_BETTER` of the corrected one's.
 /// Both margins keep a moving robot's correction against the noise of a
-/// good fit (a few tenths of a pixel).
-const CORRECTION_MISFIT_PX: f64 = 1.0;
+/// good fit (hundredths to tenths of a pixel); a correction from a turn
+/// rate learnt of a jump misfits by more (0.87 px on the seed's grid,
+/// where standing still fits to 0.005 px).
+const CORRECTION_MISFIT_PX: f64 = 0.3;
 const STILL_FITS_BETTER: f64 = 0.5;
 
 /// One recognised lamp seen from the camera: where it is and the level
