@@ -233,7 +233,11 @@ impl TrackingLocator {
         let track_time = t0.elapsed();
         // Lamps cut by the border fix the pose less well than the frame's
         // full search would: without two whole lamps the frame is searched.
-        if regions.iter().filter(|r| !r.clipped).count() < 2 {
+        // So it is where a lamp was lost and fewer than three are left: two
+        // lamps fit any motion correction exactly, and a wrong one (after a
+        // jump, the robot turned on the spot) would pass unseen.
+        let whole = regions.iter().filter(|r| !r.clipped).count();
+        if whole < 2 || (!ended.is_empty() && regions.len() < 3) {
             return self.detect_frame(frame, img, t_s, ended);
         }
         let refs: Vec<&LampRegion> = regions.iter().collect();
