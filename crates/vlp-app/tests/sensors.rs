@@ -261,3 +261,51 @@ fn a_robot_lifted_and_put_down_elsewhere_is_re_locked_within_three_frames() {
     let relocked = relocked.expect("never re-locked");
     assert!(relocked <= 2, "re-locked {relocked} frames after the put-down");
 }
+
+/// The seed's grid as one sequence: the robot stands at each point for
+/// three headings, so between frames it turns on the spot by up to a
+/// half-turn, and the filter learns turn rates of jumps. Frames once
+/// located with such a rate's motion correction, a tenth of a pixel off
+/// with three lamps or exactly with two (the tracked windows having lost
+/// the third), were up to a degree off in heading at a tenth of a degree
+/// of sigma. Every frame around those turns is measured and within 3
+/// sigma of the truth.
+#[test]
+fn a_robot_turning_on_the_spot_between_frames_is_never_confidently_wrong() {
+    let mut spec = builtin("paper-grid").unwrap();
+    spec.installation = vlp_sim::Installation::default();
+    let sc = spec.resolve().unwrap();
+    let map = sc.spec.map.clone();
+    let cfg = LocatorConfig::new(&sc.camera, &map);
+    let locator = Locator::new(map.clone(), &sc.camera, cfg).unwrap();
+    let mut sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), FilterConfig::default()).unwrap();
+    let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
+    let (mut frames, mut measured) = (0, 0);
+    for run in [288..306, 352..366] {
+        sequence.restart().unwrap();
+        for f in &sc.frames[run] {
+            let (img, _) = renderer.render(f).unwrap();
+            let step = sequence.step(
+                f64::from(f.index) / 10.0,
+                Input::Frame(Frame::Gray8(img.to_gray8_saturating())),
+            );
+            let p = step.filtered.unwrap();
+            let e = nalgebra::Vector3::new(
+                p.state[0] - f.position.x,
+                p.state[1] - f.position.y,
+                vlp_core::normalize_angle(p.state[2] - f.yaw),
+            );
+            let d2 = (e.transpose() * p.covariance.try_inverse().unwrap() * e)[(0, 0)];
+            assert!(
+                d2 <= 14.2,
+                "frame {}: {:.2} mm, {:.3} deg off, {d2:.1} sigma^2",
+                f.index,
+                1000.0 * e.xy().norm(),
+                e.z.to_degrees()
+            );
+            frames += 1;
+            measured += usize::from(p.source == vlp_filter::Source::Measured);
+        }
+    }
+    assert!(measured * 10 >= frames * 9, "{measured} of {frames} measured");
+}
