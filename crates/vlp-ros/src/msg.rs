@@ -463,6 +463,131 @@ impl Message for TfMessage {
     }
 }
 
+/// `nav_msgs/Odometry`: the base's pose in the odometry's own frame
+/// (`header.frame_id`, usually `odom`) and its twist in the base's frame
+/// (`child_frame_id`), each with its covariance.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Odometry {
+    /// Time and the odometry's frame.
+    pub header: Header,
+    /// The base frame the twist is in.
+    pub child_frame_id: String,
+    /// The base's pose.
+    pub pose: Pose,
+    /// Row-major 6 x 6 covariance of the pose.
+    pub pose_covariance: Vec<f64>,
+    /// Linear (m/s) and angular (rad/s) velocity, base frame.
+    pub twist: [[f64; 3]; 2],
+    /// Row-major 6 x 6 covariance of the twist.
+    pub twist_covariance: Vec<f64>,
+}
+
+impl Message for Odometry {
+    const TYPE: &'static str = "nav_msgs/msg/Odometry";
+    const DEFINITION: &'static str = concat!(
+        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
+        header_def!(),
+        sep!("geometry_msgs/PoseWithCovariance"),
+        "Pose pose\nfloat64[36] covariance\n",
+        pose_def!(),
+        sep!("geometry_msgs/TwistWithCovariance"),
+        "Twist twist\nfloat64[36] covariance\n",
+        sep!("geometry_msgs/Twist"),
+        "Vector3 linear\nVector3 angular\n",
+        vector3_def!()
+    );
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.header.write(w);
+        w.string(&self.child_frame_id);
+        self.pose.write(w);
+        for k in 0..36 {
+            w.f64(self.pose_covariance.get(k).copied().unwrap_or(0.0));
+        }
+        for v in self.twist.iter().flatten() {
+            w.f64(*v);
+        }
+        for k in 0..36 {
+            w.f64(self.twist_covariance.get(k).copied().unwrap_or(0.0));
+        }
+    }
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        let header = Header::read(r)?;
+        let child_frame_id = r.string("child_frame_id")?;
+        let pose = Pose::read(r)?;
+        let pose_covariance = r.f64s::<36>("pose.covariance")?.to_vec();
+        let linear = r.f64s("twist.twist.linear")?;
+        let angular = r.f64s("twist.twist.angular")?;
+        Ok(Self {
+            header,
+            child_frame_id,
+            pose,
+            pose_covariance,
+            twist: [linear, angular],
+            twist_covariance: r.f64s::<36>("twist.covariance")?.to_vec(),
+        })
+    }
+}
+
+/// `sensor_msgs/Imu`: orientation (`world_from_base` up to a drifting yaw),
+/// angular velocity and linear acceleration, each with a 3 x 3 covariance
+/// (its first element -1 where the quantity is not given).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Imu {
+    /// Time and the IMU's frame.
+    pub header: Header,
+    /// Unit quaternion (x, y, z, w).
+    pub orientation: [f64; 4],
+    /// Row-major 3 x 3.
+    pub orientation_covariance: [f64; 9],
+    /// rad/s.
+    pub angular_velocity: [f64; 3],
+    /// Row-major 3 x 3.
+    pub angular_velocity_covariance: [f64; 9],
+    /// m/s^2.
+    pub linear_acceleration: [f64; 3],
+    /// Row-major 3 x 3.
+    pub linear_acceleration_covariance: [f64; 9],
+}
+
+impl Message for Imu {
+    const TYPE: &'static str = "sensor_msgs/msg/Imu";
+    const DEFINITION: &'static str = concat!(
+        "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\nfloat64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\nfloat64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\nfloat64[9] linear_acceleration_covariance\n",
+        header_def!(),
+        quaternion_def!(),
+        vector3_def!()
+    );
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.header.write(w);
+        for v in self
+            .orientation
+            .iter()
+            .chain(&self.orientation_covariance)
+            .chain(&self.angular_velocity)
+            .chain(&self.angular_velocity_covariance)
+            .chain(&self.linear_acceleration)
+            .chain(&self.linear_acceleration_covariance)
+        {
+            w.f64(*v);
+        }
+    }
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self {
+            header: Header::read(r)?,
+            orientation: r.f64s("orientation")?,
+            orientation_covariance: r.f64s("orientation_covariance")?,
+            angular_velocity: r.f64s("angular_velocity")?,
+            angular_velocity_covariance: r.f64s("angular_velocity_covariance")?,
+            linear_acceleration: r.f64s("linear_acceleration")?,
+            linear_acceleration_covariance: r.f64s("linear_acceleration_covariance")?,
+        })
+    }
+}
+
 /// `visualization_msgs/Marker` (the fields vlp sets; the rest are written
 /// empty).
 #[derive(Debug, Clone, PartialEq)]

@@ -441,6 +441,17 @@ mod tests {
                 msg::MarkerArray::DEFINITION,
                 "RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf",
             ),
+            (
+                msg::Odometry::TYPE,
+                msg::Odometry::DEFINITION,
+                "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
+            ),
+            // As rosbags 0.11.9's `hash_rihs01` computes it for Jazzy.
+            (
+                msg::Imu::TYPE,
+                msg::Imu::DEFINITION,
+                "RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b",
+            ),
         ];
         for (ty, def, want) in cases {
             assert_eq!(message_hash(ty, def).unwrap(), want, "{ty}");
