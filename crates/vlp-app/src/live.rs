@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 use vlp_pipeline::{LocatorConfig, TrackingConfig};
 use vlp_ros::live::{ImageSubscription, LiveError, Param, PoseServer, RosContext, RosPublisher, RosSubscription};
 use vlp_ros::msg::{
-    CameraInfo, DiagnosticArray, Header, Image, MarkerArray, Path, PoseWithCovarianceStamped, StringMsg, TfMessage,
-    Time,
+    CameraInfo, DiagnosticArray, Header, Image, Imu, MarkerArray, Odometry, Path, PoseWithCovarianceStamped, StringMsg,
+    TfMessage, Time,
 };
 use vlp_ros::results::{RosFrames, camera_info_message, camera_info_topic, topics};
 
@@ -172,7 +172,29 @@ pub fn run_locator(
         hazard_radius_m: settings.hazard_radius,
         transform_tolerance_s: settings.transform_tolerance,
     };
-    let sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), live.filter())?;
+    let sensors = &settings.sensors;
+    let mut filter = live.filter();
+    if sensors.odom_topic.is_some() {
+        // The camera's offset from the odometry's reference point, in the
+        // frame whose heading the filter carries: the camera's.
+        let [x, y, _] = settings.mount.camera_in_base;
+        let (s, c) = settings.mount.yaw_in_base.sin_cos();
+        let [distance, turn, rate] = sensors.odometry_sigma;
+        filter.odometry = Some(vlp_filter::OdometryConfig {
+            camera_offset_m: [c * x + s * y, -s * x + c * y],
+            distance_sigma_per_sqrt_m: distance,
+            turn_sigma_per_sqrt_m: turn,
+            turn_rate_sigma: rate,
+            max_sigma_m: sensors.max_sigma_m,
+        });
+    }
+    let mut sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), filter)?;
+    if sensors.odom_topic.is_some() {
+        sequence = sequence.with_odometry(crate::odometry::OdometryTrack::new(Vec::new()));
+    }
+    if sensors.imu_topic.is_some() {
+        sequence = sequence.with_imu(crate::odometry::ImuTrack::new(&[]), sensors.imu_tilt_sigma_rad);
+    }
     let config = NodeConfig {
         frames: RosFrames {
             map: settings.map_frame.clone(),
@@ -180,6 +202,8 @@ pub fn run_locator(
         },
         image_topic: settings.image_topic.clone(),
         odom_frame: settings.odom_frame.clone(),
+        tf: settings.tf,
+        odometry_topic: sensors.odom_topic.is_some(),
         mount: settings.mount,
     };
     let mut logic = LocatorNode::new(sequence, map, config, live, Instant::now());
@@ -202,6 +226,15 @@ pub fn run_locator(
     let odometry = match logic.wants_odometry() {
         true => Some(RosSubscription::<TfMessage>::new(&node, topics::TF, 1024)?),
         false => None,
+    };
+    // The robot's own sensors, buffered: a second of 100 Hz messages.
+    let odom_sub = match &sensors.odom_topic {
+        Some(topic) => Some(RosSubscription::<Odometry>::new(&node, topic, 1024)?),
+        None => None,
+    };
+    let imu_sub = match &sensors.imu_topic {
+        Some(topic) => Some(RosSubscription::<Imu>::new(&node, topic, 1024)?),
+        None => None,
     };
     let server = PoseServer::new(&node, "/vlp/get_pose")?;
     // A message that could not be sent is reported; the node goes on.
@@ -248,6 +281,24 @@ pub fn run_locator(
             loop {
                 match sub.try_take() {
                     Ok(Some(tf)) => publish(logic.odometry(&tf)),
+                    Ok(None) => break,
+                    Err(e) => log(&e.to_string()),
+                }
+            }
+        }
+        if let Some(sub) = &imu_sub {
+            loop {
+                match sub.try_take() {
+                    Ok(Some(m)) => logic.imu_message(&m),
+                    Ok(None) => break,
+                    Err(e) => log(&e.to_string()),
+                }
+            }
+        }
+        if let Some(sub) = &odom_sub {
+            loop {
+                match sub.try_take() {
+                    Ok(Some(m)) => publish(logic.odometry_message(Instant::now(), &m)),
                     Ok(None) => break,
                     Err(e) => log(&e.to_string()),
                 }

@@ -14,13 +14,14 @@ use std::time::{Duration, Instant};
 use vlp_core::{Frame, LampMap};
 use vlp_filter::{FilterConfig, Source};
 use vlp_ros::msg::{
-    DiagnosticArray, DiagnosticStatus, Header, MarkerArray, Path, PoseStamped, PoseWithCovarianceStamped, StringMsg,
-    TfMessage, Time, TransformStamped,
+    DiagnosticArray, DiagnosticStatus, Header, Imu, MarkerArray, Odometry, Path, PoseStamped,
+    PoseWithCovarianceStamped, StringMsg, TfMessage, Time, TransformStamped,
 };
 use vlp_ros::results::{CameraMount, GetPoseResponse, PoseReport, RosFrames, lamp_markers, recognised_markers};
 use vlp_ros::tf::{OdomCorrection, Rigid};
 
 use crate::AppError;
+use crate::node_settings::TfMode;
 use crate::sequence::{Input, Sequence};
 
 /// The locator's parameters that may change while it runs (`ros2 param
@@ -163,9 +164,13 @@ pub struct NodeConfig {
     pub frames: RosFrames,
     /// The image topic, for the diagnostics' messages.
     pub image_topic: String,
-    /// The odometry's frame: publish `map -> odom` corrections instead of
-    /// `map -> base`.
+    /// The odometry's frame, for `map -> odom`.
     pub odom_frame: Option<String>,
+    /// What goes on `/tf` (`map -> odom` needs `odom_frame`).
+    pub tf: TfMode,
+    /// The wheel odometry comes as `nav_msgs/Odometry` (the sequence built
+    /// with odometry): an image waits for the odometry of its time.
+    pub odometry_topic: bool,
     /// The camera in the base frame: the poses are the base's.
     pub mount: CameraMount,
 }
@@ -207,6 +212,16 @@ pub struct LocatorNode {
     last_lamps: Option<Instant>,
     warned: HashMap<u16, Instant>,
     log: Vec<LogLine>,
+    /// An image waiting for the odometry of its time, and when it came.
+    pending: Option<Pending>,
+}
+
+/// An image received before the odometry of its stamp.
+struct Pending {
+    received: Instant,
+    t_s: f64,
+    frame: Frame,
+    frame_id: String,
 }
 
 /// How long a `map -> odom` correction waits for odometry of its time.
@@ -221,10 +236,10 @@ const PATH_TRIM: usize = 600;
 impl LocatorNode {
     /// A node over `sequence` (whose locator has `map`), started at `now`.
     pub fn new(sequence: Sequence, map: LampMap, config: NodeConfig, live: LiveSettings, now: Instant) -> Self {
-        let odometry = config
-            .odom_frame
-            .as_ref()
-            .map(|odom| OdomCorrection::new(odom, &config.frames.robot, ODOMETRY_WAIT_S));
+        let odometry = match (config.tf, &config.odom_frame) {
+            (TfMode::MapOdom, Some(odom)) => Some(OdomCorrection::new(odom, &config.frames.robot, ODOMETRY_WAIT_S)),
+            _ => None,
+        };
         let health = Health {
             odometry: odometry.as_ref().map(|_| None),
             ..Health::default()
@@ -252,6 +267,7 @@ impl LocatorNode {
             last_lamps: None,
             warned: HashMap::new(),
             log: Vec::new(),
+            pending: None,
         }
     }
 
@@ -271,9 +287,10 @@ impl LocatorNode {
         (self.health.total_received, self.health.total_published)
     }
 
-    /// Whether the node reads odometry (`/tf` in).
+    /// Whether the node reads the odometry's `odom -> base` from `/tf`
+    /// (for `map -> odom`, without an odometry topic).
     pub fn wants_odometry(&self) -> bool {
-        self.odometry.is_some()
+        self.odometry.is_some() && !self.config.odometry_topic
     }
 
     /// A live parameter's new value (already checked against its range by
@@ -299,6 +316,14 @@ impl LocatorNode {
     /// seconds (for viewers that join late).
     pub fn tick(&mut self, now: Instant, wall_s: f64) -> Vec<Output> {
         let mut out = Vec::new();
+        // An image waits for its odometry no longer than a correction does.
+        if self
+            .pending
+            .as_ref()
+            .is_some_and(|p| now.saturating_duration_since(p.received).as_secs_f64() >= ODOMETRY_WAIT_S)
+        {
+            out.extend(self.process_pending(now));
+        }
         let period = now.saturating_duration_since(self.last_diagnostics).as_secs_f64();
         if period >= 1.0 {
             let status = self
@@ -355,6 +380,62 @@ impl LocatorNode {
         }
     }
 
+    /// A wheel odometry message heard (`nav_msgs/Odometry`: the base's
+    /// pose in the odometry's frame at its stamp): into the sequence, by
+    /// its stamp; with `map -> odom`, its pose is the odometry's `odom ->
+    /// base`. What it lets out: an image that waited for it, corrections.
+    pub fn odometry_message(&mut self, now: Instant, m: &Odometry) -> Vec<Output> {
+        let t = m.header.stamp.as_secs();
+        let [x, y, _] = m.pose.position;
+        let [qx, qy, qz, qw] = m.pose.orientation;
+        // The base's heading; the filter carries the camera's, turned by
+        // the mount's yaw (the odometry's steps then come in its frame).
+        let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
+        if ![t, x, y, yaw].iter().all(|v| v.is_finite()) {
+            self.health.last = format!("odometry at {t} s: a pose that is not numbers, left out");
+            self.log.push(self.health.last.clone());
+            return Vec::new();
+        }
+        self.sequence.odometry_sample(vlp_core::sensors::OdometryRecord {
+            t,
+            x,
+            y,
+            yaw: vlp_core::normalize_angle(yaw + self.config.mount.yaw_in_base),
+            vx: Some(m.twist[0][0]).filter(|v| v.is_finite()),
+            wz: Some(m.twist[1][2]).filter(|v| v.is_finite()),
+        });
+        let mut out = Vec::new();
+        if self.pending.as_ref().is_some_and(|p| p.t_s <= t) {
+            out.extend(self.process_pending(now));
+        }
+        if let Some(correction) = &mut self.odometry {
+            correction.odometry(&TfMessage {
+                transforms: vec![TransformStamped {
+                    header: m.header.clone(),
+                    child_frame_id: m.child_frame_id.clone(),
+                    transform: m.pose,
+                }],
+            });
+            self.health.odometry = Some(correction.buffer().newest());
+            out.extend(self.corrections(self.last_t));
+        }
+        out
+    }
+
+    /// An IMU message heard (`sensor_msgs/Imu`): its roll and pitch into
+    /// the sequence, by its stamp.
+    pub fn imu_message(&mut self, m: &Imu) {
+        let t = m.header.stamp.as_secs();
+        if !(t.is_finite() && m.orientation.iter().all(|v| v.is_finite())) {
+            return;
+        }
+        self.sequence.imu_sample(&vlp_core::sensors::ImuRecord {
+            t,
+            orientation: m.orientation,
+            angular_velocity: m.angular_velocity,
+        });
+    }
+
     /// A `/tf` message heard (the odometry's `odom -> base`, among
     /// others); the corrections it lets out.
     pub fn odometry(&mut self, tf: &TfMessage) -> Vec<Output> {
@@ -399,11 +480,36 @@ impl LocatorNode {
     /// An image, stamped `t_s`, from the camera `frame_id`, received at
     /// `now`: what to publish.
     pub fn image(&mut self, now: Instant, t_s: f64, frame: Frame, frame_id: &str) -> Vec<Output> {
-        let begun = Instant::now();
-        let mut out = Vec::new();
+        // One image waits at a time: a newer one lets the older go.
+        let mut out = self.process_pending(now);
         if !self.arrived(now, t_s) {
             return out;
         }
+        if self.config.odometry_topic && self.sequence.odometry_newest().is_none_or(|newest| newest < t_s) {
+            self.pending = Some(Pending {
+                received: now,
+                t_s,
+                frame,
+                frame_id: frame_id.to_owned(),
+            });
+            return out;
+        }
+        out.extend(self.process(now, t_s, frame, frame_id));
+        out
+    }
+
+    /// The image that waited for its odometry, whether or not it came.
+    fn process_pending(&mut self, now: Instant) -> Vec<Output> {
+        match self.pending.take() {
+            Some(p) => self.process(now, p.t_s, p.frame, &p.frame_id),
+            None => Vec::new(),
+        }
+    }
+
+    /// An image located and filtered: what to publish.
+    fn process(&mut self, now: Instant, t_s: f64, frame: Frame, frame_id: &str) -> Vec<Output> {
+        let begun = Instant::now();
+        let mut out = Vec::new();
         self.hardware = frame_id.to_owned();
         let step = self.sequence.step(t_s, Input::Frame(frame));
         let busy = begun.elapsed().as_secs_f64();
@@ -446,12 +552,13 @@ impl LocatorNode {
         self.health.total_published += 1;
         let pose = report.pose_message(&self.config.frames);
         out.push(Output::Pose(Box::new(pose.clone())));
-        match &mut self.odometry {
-            Some(correction) => {
+        match (&mut self.odometry, self.config.tf) {
+            (Some(correction), _) => {
                 correction.pose(t_s, Rigid::from_position_yaw(report.position, report.yaw));
                 out.extend(self.corrections(Some(t_s)));
             }
-            None => out.push(Output::Tf(report.tf_message(&self.config.frames))),
+            (None, TfMode::None) => {}
+            (None, _) => out.push(Output::Tf(report.tf_message(&self.config.frames))),
         }
         out.push(Output::Markers(recognised_markers(
             &self.map,

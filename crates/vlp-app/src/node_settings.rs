@@ -18,7 +18,7 @@ use crate::params::{NodeParameters, ParamError, three_finite};
 /// The locator node's name, and its entry in a parameter file.
 pub const LOCATOR_NODE: &str = "vlp_locator";
 /// The keys of the locator's entry.
-pub const LOCATOR_PARAMETERS: [&str; 15] = [
+pub const LOCATOR_PARAMETERS: [&str; 21] = [
     "map",
     "camera",
     "image_topic",
@@ -34,7 +34,38 @@ pub const LOCATOR_PARAMETERS: [&str; 15] = [
     "camera_in_base",
     "camera_yaw_in_base",
     "allow_overlapping_bands",
+    "tf",
+    "odom_topic",
+    "imu_topic",
+    "odometry_sigma",
+    "imu_tilt_sigma",
+    "max_sigma",
 ];
+
+/// What the locator puts on `/tf`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TfMode {
+    /// `map -> base`: the robot's pose, for a robot with no odometry on
+    /// `/tf` (the default without `odom_frame`).
+    MapBase,
+    /// `map -> odom`: the correction of the odometry's drift, the base
+    /// keeping its one parent (REP 105; the default with `odom_frame`).
+    MapOdom,
+    /// Nothing: another node owns `map -> odom` (a robot_localization
+    /// map-frame filter fusing `/vlp/pose`).
+    None,
+}
+
+impl TfMode {
+    /// Its name as a flag or parameter gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::MapBase => "map-base",
+            Self::MapOdom => "map-odom",
+            Self::None => "none",
+        }
+    }
+}
 /// The camera node's name, and its entry in a parameter file.
 pub const CAMERA_NODE: &str = "vlp_camera";
 /// The keys of the camera node's entry.
@@ -70,6 +101,14 @@ pub enum SettingsError {
         /// Its key in the file.
         key: &'static str,
     },
+    /// `tf` not one of its modes, or one the frames given do not allow.
+    #[error("tf `{given}`: {why}")]
+    Tf {
+        /// What was given.
+        given: String,
+        /// Why it cannot be.
+        why: &'static str,
+    },
     /// A number outside its range.
     #[error("{key} {value}: must be {range}")]
     OutOfRange {
@@ -83,6 +122,9 @@ pub enum SettingsError {
     /// `--camera-in-base` not three finite numbers.
     #[error("--camera-in-base: three numbers, X,Y,Z")]
     Mount,
+    /// `odometry_sigma` not three numbers of 0 or more.
+    #[error("odometry_sigma: three standard deviations, DIST,TURN,RATE, each 0 or more")]
+    OdometrySigma,
     /// The odometry's frame is the map's or the robot's.
     #[error("odom_frame `{odom}` must differ from map_frame `{map}` and robot_frame `{robot}`")]
     OdomFrame {
@@ -143,6 +185,36 @@ pub struct LocatorOptions {
     /// Run with a map whose lamps seen together have overlapping tolerance
     /// bands (`true` when given).
     pub allow_overlapping_bands: Option<bool>,
+    /// What goes on `/tf`: `map-base`, `map-odom` or `none`.
+    pub tf: Option<String>,
+    /// The wheel odometry's topic (`nav_msgs/Odometry`).
+    pub odom_topic: Option<String>,
+    /// The IMU's topic (`sensor_msgs/Imu`).
+    pub imu_topic: Option<String>,
+    /// The odometry's random errors (three numbers, as `vlp track
+    /// --odometry-sigma`).
+    pub odometry_sigma: Option<Vec<f64>>,
+    /// The IMU's roll and pitch sigma, degrees.
+    pub imu_tilt_sigma: Option<f64>,
+    /// The dead-reckoned position's largest sigma, metres.
+    pub max_sigma: Option<f64>,
+}
+
+/// The robot's own sensors as the locator takes them (`vlp track`'s
+/// `--odometry`, `--imu` and their settings, from topics).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorSettings {
+    /// The wheel odometry's topic.
+    pub odom_topic: Option<String>,
+    /// The IMU's topic.
+    pub imu_topic: Option<String>,
+    /// The odometry's random walks of distance (m per root metre) and
+    /// heading (rad per root metre), and its turn rate's noise (rad/s).
+    pub odometry_sigma: [f64; 3],
+    /// The IMU's roll and pitch sigma, radians.
+    pub imu_tilt_sigma_rad: f64,
+    /// The dead-reckoned position's largest sigma, metres.
+    pub max_sigma_m: f64,
 }
 
 /// The locator's settings.
@@ -177,6 +249,10 @@ pub struct LocatorSettings {
     /// Run with a map whose lamps seen together have overlapping tolerance
     /// bands, a warning for each pair (default false: refused).
     pub allow_overlapping_bands: bool,
+    /// What goes on `/tf`.
+    pub tf: TfMode,
+    /// The robot's own sensors.
+    pub sensors: SensorSettings,
 }
 
 impl LocatorSettings {
@@ -196,7 +272,7 @@ impl LocatorSettings {
             flag: "--camera",
             key: "camera",
         })?;
-        let settings = Self {
+        let mut settings = Self {
             map,
             camera,
             image_topic: cli
@@ -255,6 +331,77 @@ impl LocatorSettings {
                 .allow_overlapping_bands
                 .or(p.flag("allow_overlapping_bands")?)
                 .unwrap_or(false),
+            tf: TfMode::MapBase,
+            sensors: SensorSettings {
+                odom_topic: non_empty(cli.odom_topic.clone().or(text("odom_topic")?)),
+                imu_topic: non_empty(cli.imu_topic.clone().or(text("imu_topic")?)),
+                odometry_sigma: match &cli.odometry_sigma {
+                    Some(v) => three_finite(v)
+                        .filter(|v| v.iter().all(|x| *x >= 0.0))
+                        .ok_or(SettingsError::OdometrySigma)?,
+                    None => match p.three("odometry_sigma")? {
+                        Some(v) if v.iter().all(|x| *x >= 0.0) => v,
+                        Some(_) => return Err(SettingsError::OdometrySigma),
+                        None => [0.005, 0.01, 0.005],
+                    },
+                },
+                imu_tilt_sigma_rad: match cli.imu_tilt_sigma.or(number("imu_tilt_sigma")?) {
+                    Some(v) if v.is_finite() && (0.0..10.0).contains(&v) => v.to_radians(),
+                    Some(value) => {
+                        return Err(SettingsError::OutOfRange {
+                            key: "imu_tilt_sigma",
+                            value,
+                            range: "a number of degrees in [0, 10)",
+                        });
+                    }
+                    None => 0.1f64.to_radians(),
+                },
+                max_sigma_m: match cli.max_sigma.or(number("max_sigma")?) {
+                    Some(v) if v.is_finite() && v > 0.0 => v,
+                    Some(value) => {
+                        return Err(SettingsError::OutOfRange {
+                            key: "max_sigma",
+                            value,
+                            range: "a positive number of metres",
+                        });
+                    }
+                    None => 0.10,
+                },
+            },
+        };
+        settings.tf = match cli.tf.clone().or(text("tf")?) {
+            None => match settings.odom_frame {
+                Some(_) => TfMode::MapOdom,
+                None => TfMode::MapBase,
+            },
+            Some(given) => {
+                let mode = match given.as_str() {
+                    "map-base" => TfMode::MapBase,
+                    "map-odom" => TfMode::MapOdom,
+                    "none" => TfMode::None,
+                    _ => {
+                        return Err(SettingsError::Tf {
+                            given,
+                            why: "give map-base, map-odom or none",
+                        });
+                    }
+                };
+                match (mode, &settings.odom_frame) {
+                    (TfMode::MapOdom, None) => {
+                        return Err(SettingsError::Tf {
+                            given,
+                            why: "map -> odom needs the odometry's frame (--odom-frame)",
+                        });
+                    }
+                    (TfMode::MapBase, Some(_)) => {
+                        return Err(SettingsError::Tf {
+                            given,
+                            why: "--odom-frame is for map -> odom: give --tf map-odom, or no --odom-frame",
+                        });
+                    }
+                    _ => mode,
+                }
+            }
         };
         if let Some(odom) = &settings.odom_frame
             && (*odom == settings.robot_frame || *odom == settings.map_frame)
@@ -504,8 +651,29 @@ impl LocatorSettings {
         if let Some(f) = &self.odom_frame {
             out.push(("odom_frame".to_owned(), Param::Text(f.clone())));
         }
+        out.push(("tf".to_owned(), Param::Text(self.tf.name().to_owned())));
+        let s = &self.sensors;
+        for (key, topic) in [("odom_topic", &s.odom_topic), ("imu_topic", &s.imu_topic)] {
+            if let Some(t) = topic {
+                out.push((key.to_owned(), Param::Text(t.clone())));
+            }
+        }
+        out.push((
+            "odometry_sigma".to_owned(),
+            Param::DoubleArray(s.odometry_sigma.to_vec()),
+        ));
+        out.push((
+            "imu_tilt_sigma".to_owned(),
+            Param::Double(s.imu_tilt_sigma_rad.to_degrees()),
+        ));
+        out.push(("max_sigma".to_owned(), Param::Double(s.max_sigma_m)));
         out
     }
+}
+
+/// `None` for an empty name (a parameter file's way of saying none).
+fn non_empty(s: Option<String>) -> Option<String> {
+    s.filter(|s| !s.is_empty())
 }
 
 /// The locator's parameters that `ros2 param set` may change while it
@@ -610,6 +778,49 @@ mod tests {
         assert_eq!(s.map, dir.path().join("m.toml"));
         assert_eq!((s.hazard_radius, s.transform_tolerance, s.max_bridge), (0.5, 0.1, 1.0));
         assert_eq!((s.map_frame.as_str(), s.robot_frame.as_str()), ("map", "base_link"));
+    }
+
+    #[test]
+    fn tf_follows_the_odometry_s_frame_unless_told_and_sensors_come_from_the_file() {
+        let (_dir, p) = file(
+            "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    odom_topic: /odom\n    imu_topic: /imu\n    odometry_sigma: [0.002, 0.002, 0.0005]\n",
+        );
+        let plain = LocatorSettings::resolve(&LocatorOptions::default(), &p).unwrap();
+        assert_eq!(plain.tf, TfMode::MapBase);
+        assert_eq!(plain.sensors.odom_topic.as_deref(), Some("/odom"));
+        assert_eq!(plain.sensors.odometry_sigma, [0.002, 0.002, 0.0005]);
+        assert!((plain.sensors.imu_tilt_sigma_rad - 0.1f64.to_radians()).abs() < 1e-15);
+        let with = |odom: Option<&str>, tf: Option<&str>| {
+            LocatorSettings::resolve(
+                &LocatorOptions {
+                    odom_frame: odom.map(str::to_owned),
+                    tf: tf.map(str::to_owned),
+                    ..LocatorOptions::default()
+                },
+                &p,
+            )
+        };
+        assert_eq!(with(Some("odom"), None).unwrap().tf, TfMode::MapOdom);
+        assert_eq!(with(None, Some("none")).unwrap().tf, TfMode::None);
+        assert_eq!(with(Some("odom"), Some("none")).unwrap().tf, TfMode::None);
+        assert_eq!(
+            with(None, Some("map-odom")).unwrap_err().to_string(),
+            "tf `map-odom`: map -> odom needs the odometry's frame (--odom-frame)"
+        );
+        assert!(with(Some("odom"), Some("map-base")).is_err());
+        assert!(
+            with(None, Some("odom"))
+                .unwrap_err()
+                .to_string()
+                .contains("map-base, map-odom or none")
+        );
+        let published = with(None, Some("none")).unwrap().ros_parameters();
+        assert!(
+            published
+                .iter()
+                .any(|(k, v)| k == "tf" && *v == Param::Text("none".into()))
+        );
+        assert!(published.iter().any(|(k, _)| k == "odom_topic"));
     }
 
     #[test]

@@ -33,6 +33,29 @@ impl OdometryTrack {
         Self { records }
     }
 
+    /// A sample heard live, put in its place by time (a sample of a time
+    /// already held replaces it): samples are matched to frames by their
+    /// stamps, never by the order they arrive in.
+    pub fn insert(&mut self, record: OdometryRecord) {
+        let i = self.records.partition_point(|r| r.t < record.t);
+        match self.records.get_mut(i) {
+            Some(r) if r.t == record.t => *r = record,
+            _ => self.records.insert(i, record),
+        }
+    }
+
+    /// Forgets the samples no frame at `t` or later needs: those before the
+    /// last one at or before `t`.
+    pub fn forget_before(&mut self, t: f64) {
+        let keep = self.records.partition_point(|r| r.t <= t).saturating_sub(1);
+        self.records.drain(..keep);
+    }
+
+    /// The newest sample's time.
+    pub fn newest(&self) -> Option<f64> {
+        self.records.last().map(|r| r.t)
+    }
+
     /// The odometry's pose `[x, y, yaw]` at `t`, interpolated between the
     /// samples around it; `None` outside them (never extrapolated).
     pub fn pose_at(&self, t: f64) -> Option<[f64; 3]> {
@@ -92,6 +115,25 @@ impl ImuTrack {
         Self { tilts }
     }
 
+    /// A sample heard live, put in its place by time (as
+    /// [`OdometryTrack::insert`]).
+    pub fn insert(&mut self, record: &vlp_core::sensors::ImuRecord) {
+        let Some(&tilt) = Self::new(std::slice::from_ref(record)).tilts.first() else {
+            return;
+        };
+        let i = self.tilts.partition_point(|s| s.0 < tilt.0);
+        match self.tilts.get_mut(i) {
+            Some(s) if s.0 == tilt.0 => *s = tilt,
+            _ => self.tilts.insert(i, tilt),
+        }
+    }
+
+    /// Forgets the samples no frame at `t` or later needs.
+    pub fn forget_before(&mut self, t: f64) {
+        let keep = self.tilts.partition_point(|s| s.0 <= t).saturating_sub(1);
+        self.tilts.drain(..keep);
+    }
+
     /// Roll and pitch at `t`, radians, interpolated; `None` outside the
     /// samples.
     pub fn tilt_at(&self, t: f64) -> Option<[f64; 2]> {
@@ -133,6 +175,25 @@ mod tests {
         // Driving towards -x while facing about pi: forward.
         assert!(s.forward_m > 1.9 && s.left_m.abs() < 0.2, "{s:?}");
         assert!(track.step(2.5, 3.5).is_none());
+    }
+
+    #[test]
+    fn samples_heard_out_of_order_are_matched_by_their_stamps() {
+        let mut live = OdometryTrack::new(Vec::new());
+        for r in [
+            record(0.2, 0.2, 0.0, 0.0),
+            record(0.0, 0.0, 0.0, 0.0),
+            record(0.1, 0.1, 0.0, 0.0),
+            record(0.1, 0.1, 0.0, 0.0),
+        ] {
+            live.insert(r);
+        }
+        assert_eq!(live.records.iter().map(|r| r.t).collect::<Vec<_>>(), [0.0, 0.1, 0.2]);
+        assert!((live.step(0.05, 0.15).unwrap().forward_m - 0.1).abs() < 1e-12);
+        // What a frame at 0.15 or later needs stays.
+        live.forget_before(0.15);
+        assert_eq!(live.records.len(), 2);
+        assert!(live.pose_at(0.15).is_some() && live.newest() == Some(0.2));
     }
 
     #[test]

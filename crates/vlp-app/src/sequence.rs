@@ -71,6 +71,9 @@ pub struct Sequence {
     odometry: Option<(crate::odometry::OdometryTrack, Option<f64>)>,
     /// The IMU's roll and pitch, and their standard deviation (radians).
     imu: Option<(crate::odometry::ImuTrack, f64)>,
+    /// The last frame's time: live samples older than what it needs are
+    /// forgotten.
+    last_frame_t: Option<f64>,
 }
 
 impl Sequence {
@@ -88,6 +91,7 @@ impl Sequence {
             reporter: Reporter::new(locator_cfg),
             odometry: None,
             imu: None,
+            last_frame_t: None,
         })
     }
 
@@ -108,6 +112,34 @@ impl Sequence {
         self
     }
 
+    /// A wheel odometry sample heard live (a sequence built
+    /// [`Sequence::with_odometry`]; otherwise ignored): put in its place
+    /// by its stamp, and the samples no later frame needs forgotten.
+    pub fn odometry_sample(&mut self, record: vlp_core::sensors::OdometryRecord) {
+        if let Some((track, _)) = &mut self.odometry {
+            track.insert(record);
+            if let Some(t) = self.last_frame_t {
+                track.forget_before(t);
+            }
+        }
+    }
+
+    /// The newest odometry sample's time.
+    pub fn odometry_newest(&self) -> Option<f64> {
+        self.odometry.as_ref().and_then(|(track, _)| track.newest())
+    }
+
+    /// An IMU sample heard live (a sequence built [`Sequence::with_imu`];
+    /// otherwise ignored), as [`Sequence::odometry_sample`].
+    pub fn imu_sample(&mut self, record: &vlp_core::sensors::ImuRecord) {
+        if let Some((track, _)) = &mut self.imu {
+            track.insert(record);
+            if let Some(t) = self.last_frame_t {
+                track.forget_before(t);
+            }
+        }
+    }
+
     /// The locator (its map, its config).
     pub fn locator(&self) -> &Locator {
         self.tracking.locator()
@@ -122,6 +154,7 @@ impl Sequence {
         if let Some((_, last)) = &mut self.odometry {
             *last = None;
         }
+        self.last_frame_t = None;
         Ok(())
     }
 
@@ -151,6 +184,7 @@ impl Sequence {
 
     /// The frame at `t_s`, in time order.
     pub fn step(&mut self, t_s: f64, input: Input) -> Step {
+        self.last_frame_t = Some(t_s);
         self.tracking.locator_mut().set_motion(motion_at(&self.filter, t_s));
         let tilt = self.imu.as_ref().and_then(|(imu, _)| imu.tilt_at(t_s));
         if let Some((_, sigma)) = self.imu {

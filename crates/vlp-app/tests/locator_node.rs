@@ -1,11 +1,12 @@
 //! The ROS 2 locator node's logic, driven as the middleware would drive it
 //! but without one: the corridor's simulated frames in, the messages it
 //! would publish out, the clock passed in so that silence can be staged.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::print_stdout)]
 
 use std::time::{Duration, Instant};
 
 use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output};
+use vlp_app::node_settings::TfMode;
 use vlp_app::sequence::Sequence;
 use vlp_core::Frame;
 use vlp_pipeline::{Locator, LocatorConfig, TrackingConfig};
@@ -26,18 +27,49 @@ struct Corridor {
     frames: Vec<(f64, [f64; 2], Frame)>,
     start: Instant,
     t_first: f64,
+    /// The scenario's wheel odometry and IMU, on the frames' clock.
+    odometry: Vec<vlp_core::sensors::OdometryRecord>,
+    imu: Vec<vlp_core::sensors::ImuRecord>,
 }
 
 fn corridor(range: std::ops::Range<usize>, odom_frame: Option<&str>) -> Corridor {
+    let tf = match odom_frame {
+        Some(_) => TfMode::MapOdom,
+        None => TfMode::MapBase,
+    };
+    node_over("corridor", range, odom_frame, tf, false)
+}
+
+/// A node over the scenario's frames `range`; with `odometry_topic`, its
+/// sequence takes the wheel odometry as messages.
+fn node_over(
+    scenario: &str,
+    range: std::ops::Range<usize>,
+    odom_frame: Option<&str>,
+    tf: TfMode,
+    odometry_topic: bool,
+) -> Corridor {
     // The plant as built: no installation errors, so that the truth is
     // what the map says.
-    let mut spec = builtin("corridor").unwrap();
+    let mut spec = builtin(scenario).unwrap();
     spec.installation = Default::default();
     let sc = spec.resolve().unwrap();
     let map = sc.spec.map.clone();
     let cfg = LocatorConfig::new(&sc.camera, &map);
     let locator = Locator::new(map.clone(), &sc.camera, cfg).unwrap();
-    let sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), LIVE.filter()).unwrap();
+    let mut filter = LIVE.filter();
+    if odometry_topic {
+        filter.odometry = Some(vlp_filter::OdometryConfig {
+            camera_offset_m: sc.spec.odometry.as_ref().map_or([0.0; 2], |o| o.camera_offset),
+            ..Default::default()
+        });
+    }
+    let mut sequence = Sequence::new(locator, &cfg, TrackingConfig::default(), filter).unwrap();
+    if odometry_topic {
+        sequence = sequence
+            .with_odometry(vlp_app::odometry::OdometryTrack::new(Vec::new()))
+            .with_imu(vlp_app::odometry::ImuTrack::new(&[]), 0.1f64.to_radians());
+    }
     let config = NodeConfig {
         frames: RosFrames {
             map: "map".into(),
@@ -45,6 +77,8 @@ fn corridor(range: std::ops::Range<usize>, odom_frame: Option<&str>) -> Corridor
         },
         image_topic: "/camera/image_raw".into(),
         odom_frame: odom_frame.map(str::to_owned),
+        tf,
+        odometry_topic,
         mount: CameraMount::default(),
     };
     let start = Instant::now();
@@ -67,6 +101,8 @@ fn corridor(range: std::ops::Range<usize>, odom_frame: Option<&str>) -> Corridor
         frames,
         start,
         t_first,
+        odometry: sc.odometry.clone(),
+        imu: sc.imu.clone(),
     }
 }
 
@@ -311,5 +347,89 @@ fn with_odometry_the_node_publishes_map_to_odom_once_the_odometry_answers() {
         d.values.iter().any(|(k, v)| k == "map -> odom published" && v != "0"),
         "{:?}",
         d.values
+    );
+}
+
+#[test]
+fn with_tf_none_the_poses_are_published_and_nothing_goes_on_tf() {
+    let mut c = node_over("corridor", 0..6, None, TfMode::None, false);
+    let frames = std::mem::take(&mut c.frames);
+    let mut published = 0;
+    for (t, _, frame) in frames {
+        let out = c.node.image(c.at(t), t, frame, "camera");
+        published += poses(&out).len();
+        assert!(tf_children(&out).is_empty(), "t {t}: {:?}", tf_children(&out));
+    }
+    assert!(published >= 4, "{published} of 6 published");
+}
+
+/// An `Odometry` message of a record (the base's pose in `odom`).
+fn odometry_message(r: &vlp_core::sensors::OdometryRecord) -> vlp_ros::msg::Odometry {
+    vlp_ros::msg::Odometry {
+        header: Header {
+            stamp: Time::from_secs(r.t),
+            frame_id: "odom".into(),
+        },
+        child_frame_id: "base_link".into(),
+        pose: Pose::from_position_yaw([r.x, r.y, 0.0], r.yaw),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn images_wait_for_the_odometry_of_their_stamps_and_one_lamp_fixes_the_pose() {
+    // The sparse corridor: one lamp in view most of the time. Its odometry
+    // is heard in bursts that lag the images, out of order within each.
+    let mut c = node_over("sparse-corridor", 0..40, Some("odom"), TfMode::None, true);
+    let frames = std::mem::take(&mut c.frames);
+    let (odometry, imu) = (std::mem::take(&mut c.odometry), std::mem::take(&mut c.imu));
+    let (mut heard, mut imu_heard) = (0, 0);
+    let (mut published, mut one_lamp_or_better) = (0, 0);
+    for (t, truth, frame) in frames {
+        let now = c.at(t);
+        let out = c.node.image(now, t, frame, "camera");
+        // Before its odometry, an image waits: nothing is published of it.
+        assert!(
+            poses(&out).iter().all(|_| heard > 0),
+            "t {t}: published before any odometry"
+        );
+        let mut burst: Vec<_> = odometry[heard..].iter().take_while(|r| r.t <= t + 0.05).collect();
+        burst.reverse();
+        heard += burst.len();
+        for r in burst {
+            let out = c.node.odometry_message(now, &odometry_message(r));
+            for p in poses(&out) {
+                published += 1;
+                let off = (p.position[0] - truth[0]).hypot(p.position[1] - truth[1]);
+                // A pose published late is of the image that waited, a
+                // frame before this one at most.
+                assert!(off < 0.15, "t {t}: {off:.3} m off");
+                one_lamp_or_better += usize::from(off < 0.02);
+            }
+            assert!(tf_children(&out).is_empty(), "tf none");
+        }
+        for m in imu[imu_heard..].iter().take_while(|m| m.t <= t + 0.05) {
+            c.node.imu_message(&vlp_ros::msg::Imu {
+                header: Header {
+                    stamp: Time::from_secs(m.t),
+                    frame_id: "imu_link".into(),
+                },
+                orientation: m.orientation,
+                angular_velocity: m.angular_velocity,
+                ..Default::default()
+            });
+            imu_heard += 1;
+        }
+    }
+    println!(
+        "{published} of 40 published ({one_lamp_or_better} within 2 cm), {heard} odometry and {imu_heard} IMU messages"
+    );
+    assert!(
+        heard > 0 && published >= 30,
+        "{published} of 40 published, {heard} odometry messages"
+    );
+    assert!(
+        one_lamp_or_better * 10 >= published * 9,
+        "{one_lamp_or_better} of {published} within 2 cm"
     );
 }

@@ -132,7 +132,7 @@ pub struct LocatorArgs {
     camera: Option<PathBuf>,
     #[command(flatten)]
     net: Net,
-    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, odom_frame, transform_tolerance, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius, allow_overlapping_bands; paths in it are relative to the file; flags on the command line win.
+    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, odom_frame, tf, odom_topic, imu_topic, odometry_sigma, imu_tilt_sigma, max_sigma, transform_tolerance, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius, allow_overlapping_bands; paths in it are relative to the file; flags on the command line win.
     #[arg(long, value_name = "FILE")]
     params_file: Option<PathBuf>,
     /// The camera's image topic (sensor_msgs/Image or CompressedImage) [default: /camera/image_raw].
@@ -153,6 +153,24 @@ pub struct LocatorArgs {
     /// The odometry's frame (REP 105's odom): read the odometry's FRAME -> robot frame from /tf and publish the correction map -> FRAME on /tf instead of map -> robot frame, which would give the base a second parent. A pose waits for odometry of its time (interpolated, never extrapolated).
     #[arg(long, value_name = "FRAME")]
     odom_frame: Option<String>,
+    /// What goes on /tf: map-base (the robot's pose; the default without --odom-frame), map-odom (the odometry's drift corrected; the default with it) or none (another node, such as a robot_localization map-frame filter fusing /vlp/pose, owns map -> odom).
+    #[arg(long, value_name = "MODE")]
+    tf: Option<String>,
+    /// The wheel odometry's topic (nav_msgs/Odometry): its steps are the filter's motion model, one lamp fixes the pose with the heading it carries, and a stretch without lamps is dead-reckoned up to --max-sigma; each image waits for the odometry of its stamp (up to 0.5 s). With map-odom, its pose is the odometry's odom -> base.
+    #[arg(long, value_name = "TOPIC")]
+    odom_topic: Option<String>,
+    /// The IMU's topic (sensor_msgs/Imu): each image is solved with the robot's roll and pitch at its stamp.
+    #[arg(long, value_name = "TOPIC")]
+    imu_topic: Option<String>,
+    /// The odometry's random errors, DIST,TURN,RATE (as `vlp track --odometry-sigma`) [default: 0.005,0.01,0.005].
+    #[arg(long, value_name = "DIST,TURN,RATE", value_delimiter = ',')]
+    odometry_sigma: Option<Vec<f64>>,
+    /// The standard deviation of the IMU's roll and pitch, degrees [default: 0.1].
+    #[arg(long, value_name = "DEG")]
+    imu_tilt_sigma: Option<f64>,
+    /// With an odometry topic: the position's standard deviation, metres, beyond which a dead-reckoned pose is not published [default: 0.1].
+    #[arg(long, value_name = "M")]
+    max_sigma: Option<f64>,
     /// How far ahead of the image's time map -> odom is stamped, seconds, so that tf lookups at the current time find it (as AMCL and slam_toolbox do) [default: 0.1].
     #[arg(long, value_name = "S")]
     transform_tolerance: Option<f64>,
@@ -195,6 +213,12 @@ impl LocatorArgs {
             camera_yaw_in_base: self.camera_yaw_in_base,
             hazard_radius: self.hazard_radius,
             allow_overlapping_bands: self.allow_overlapping_bands.then_some(true),
+            tf: self.tf.clone(),
+            odom_topic: self.odom_topic.clone(),
+            imu_topic: self.imu_topic.clone(),
+            odometry_sigma: self.odometry_sigma.clone(),
+            imu_tilt_sigma: self.imu_tilt_sigma,
+            max_sigma: self.max_sigma,
         }
     }
 
