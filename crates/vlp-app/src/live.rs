@@ -253,9 +253,14 @@ pub fn run_locator(
             }
         }
     };
+    let mut heard = vec![settings.image_topic.clone()];
+    heard.extend(sensors.odom_topic.iter().map(|t| format!("{t} (odometry)")));
+    heard.extend(sensors.imu_topic.iter().map(|t| format!("{t} (IMU)")));
     log(&format!(
-        "listening on {} (domain {})",
-        settings.image_topic, run.domain_id
+        "listening on {} (domain {}); /tf: {}",
+        heard.join(", "),
+        run.domain_id,
+        settings.tf.name()
     ));
     loop {
         if run.over() || stop() {
@@ -330,7 +335,13 @@ pub fn run_locator(
         }
     }
     let (received, published) = logic.counts();
-    log(&format!("{received} image(s) received, {published} pose(s) published"));
+    let sensors_heard = match (logic.sensor_counts(), &sensors.odom_topic, &sensors.imu_topic) {
+        (_, None, None) => String::new(),
+        ((odometry, imu), _, _) => format!("; {odometry} odometry and {imu} IMU message(s)"),
+    };
+    log(&format!(
+        "{received} image(s) received, {published} pose(s) published{sensors_heard}"
+    ));
     Ok(())
 }
 

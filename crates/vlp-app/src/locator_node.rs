@@ -214,6 +214,8 @@ pub struct LocatorNode {
     log: Vec<LogLine>,
     /// An image waiting for the odometry of its time, and when it came.
     pending: Option<Pending>,
+    /// Odometry and IMU messages taken.
+    sensor_messages: (u64, u64),
 }
 
 /// An image received before the odometry of its stamp.
@@ -268,6 +270,7 @@ impl LocatorNode {
             warned: HashMap::new(),
             log: Vec::new(),
             pending: None,
+            sensor_messages: (0, 0),
         }
     }
 
@@ -285,6 +288,11 @@ impl LocatorNode {
     /// Images received and poses published so far.
     pub fn counts(&self) -> (u64, u64) {
         (self.health.total_received, self.health.total_published)
+    }
+
+    /// Odometry and IMU messages taken so far.
+    pub fn sensor_counts(&self) -> (u64, u64) {
+        self.sensor_messages
     }
 
     /// Whether the node reads the odometry's `odom -> base` from `/tf`
@@ -396,6 +404,10 @@ impl LocatorNode {
             self.log.push(self.health.last.clone());
             return Vec::new();
         }
+        self.sensor_messages.0 += 1;
+        if self.sensor_messages.0 == 1 {
+            self.log.push(format!("first odometry message, stamped {t:.3} s"));
+        }
         self.sequence.odometry_sample(vlp_core::sensors::OdometryRecord {
             t,
             x,
@@ -428,6 +440,10 @@ impl LocatorNode {
         let t = m.header.stamp.as_secs();
         if !(t.is_finite() && m.orientation.iter().all(|v| v.is_finite())) {
             return;
+        }
+        self.sensor_messages.1 += 1;
+        if self.sensor_messages.1 == 1 {
+            self.log.push(format!("first IMU message, stamped {t:.3} s"));
         }
         self.sequence.imu_sample(&vlp_core::sensors::ImuRecord {
             t,

@@ -553,6 +553,59 @@ fn map_to_odom_corrects_a_peer_s_drifting_odometry() {
     );
 }
 
+/// The robot's own sensors from a third-party peer: it publishes the
+/// drive's frames, its wheel odometry as `nav_msgs/Odometry` on /odom
+/// (drifting off the map by a fixed transform) and a level IMU as
+/// `sensor_msgs/Imu` on /imu, keyed as rmw_zenoh keys them. `vlp ros
+/// locator --odom-topic /odom --imu-topic /imu --tf none` must locate the
+/// frames as without them (within 2 cm of the truth) and put nothing on
+/// /tf: a robot_localization filter owns `map -> odom` then.
+#[test]
+fn odometry_and_imu_topics_from_a_peer_and_nothing_on_tf_with_tf_none() {
+    let Some(py) = python_peer("eclipse-zenoh and rosbags") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, truth, frames) = ideal_drive(tmp.path(), 7);
+    let (lines, full, log) = locator_with_peer(
+        tmp.path(),
+        &py,
+        &format!(
+            "ros locator --map {} --camera {} --odom-topic /odom --imu-topic /imu --tf none --duration 60",
+            q(s(&dir.join("map.toml"))),
+            q(s(&dir.join("camera.yaml"))),
+        ),
+        &format!("--topics --odom 0.7,-0.3,0.4 {}", q(s(&dir.join("truth.jsonl")))),
+        17454,
+        &frames,
+        80,
+    );
+    let (poses, worst) = full_round(&lines, full, &truth, &log);
+    let tfs: Vec<&Value> = lines.iter().filter_map(|l| l.get("tf")).collect();
+    assert!(
+        tfs.is_empty(),
+        "vlp put {} transforms on /tf: {:?}",
+        tfs.len(),
+        tfs.first()
+    );
+    assert!(!log.contains("error"), "locator: {log}");
+    assert!(
+        log.contains("/odom (odometry), /imu (IMU)") && log.contains("/tf: none"),
+        "locator: {log}"
+    );
+    // Both sensors heard.
+    assert!(
+        log.contains("first odometry message") && log.contains("first IMU message"),
+        "locator: {log}"
+    );
+    eprintln!(
+        "odometry and IMU topics: {} poses for {} frames, at most {:.2} mm off, nothing on /tf",
+        poses.len(),
+        truth.len(),
+        worst * 1e3
+    );
+}
+
 /// `vlp ros locator --middleware dds` against Eclipse Cyclone DDS (the DDS
 /// of `rmw_cyclonedds_cpp`, from its Python binding): the peer publishes a
 /// drive's frames as `sensor_msgs/Image`, decodes the `/vlp/pose` messages

@@ -13,13 +13,16 @@ hash of each type, computed by rosbags from ROS 2 Jazzy's definitions, and
 listens only on those exact keys. At the end it prints the ROS graph's
 liveliness tokens and how many messages each topic brought.
 
-    zenoh_peer.py [--odom DX,DY,DYAW TRUTH.jsonl] PORT START FPS FRAME.png...
+    zenoh_peer.py [--topics] [--odom DX,DY,DYAW TRUTH.jsonl] PORT START FPS FRAME.png...
     zenoh_peer.py --listen-only SECONDS PORT
 
 With --odom it is also the robot's wheel odometry: before each frame it
 publishes odom -> base_link on /tf, the truth moved by a fixed drift
 (odom_from_map = DX, DY, DYAW), stamped halfway to the next frame (so the
-locator interpolates), and it prints each map -> odom it receives.
+locator interpolates), and it prints each transform it receives on /tf.
+With --topics too, it publishes that odometry as nav_msgs/msg/Odometry on
+/odom instead, and a level IMU (sensor_msgs/msg/Imu, the odometry's
+heading) on /imu, as a robot's drivers do.
 
 With --listen-only it publishes nothing: it prints the poses and counts
 what /camera/camera_info and vlp's topics bring for SECONDS.
@@ -91,6 +94,9 @@ def service_hash(store, base, request, response):
 def main():
     listen_only = None
     odom = None
+    topics = sys.argv[1] == "--topics"
+    if topics:
+        del sys.argv[1]
     if sys.argv[1] == "--odom":
         dx, dy, dyaw = (float(v) for v in sys.argv[2].split(","))
         with open(sys.argv[3]) as f:
@@ -189,6 +195,8 @@ def main():
     if os.environ.get("VLP_PEER_READY"):
         open(os.environ["VLP_PEER_READY"], "w").close()
     tf_pub = session.declare_publisher(key("/tf", TOPICS["/tf"], store.hash_rihs01(TOPICS["/tf"])))
+    odom_pub = session.declare_publisher(key("/odom", "nav_msgs/msg/Odometry", store.hash_rihs01("nav_msgs/msg/Odometry")))
+    imu_pub = session.declare_publisher(key("/imu", "sensor_msgs/msg/Imu", store.hash_rihs01("sensor_msgs/msg/Imu")))
     T = store.types
 
     def stamp(t):
@@ -205,11 +213,34 @@ def main():
         yaw = a["yaw"] + s * (b["yaw"] - a["yaw"])
         c, n = math.cos(dyaw), math.sin(dyaw)
         ox, oy, oyaw = dx + c * x - n * y, dy + n * x + c * y, yaw + dyaw
+        header = Header(stamp=stamp(start + (i + s) / fps), frame_id="odom")
+        rotation = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(oyaw / 2), w=math.cos(oyaw / 2))
+        if topics:
+            zeros = np.zeros(36)
+            msg = T["nav_msgs/msg/Odometry"](
+                header=header, child_frame_id="base_link",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=ox, y=oy, z=0.0), orientation=rotation),
+                    covariance=zeros),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](
+                        linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                        angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)),
+                    covariance=zeros))
+            odom_pub.put(bytes(store.serialize_cdr(msg, "nav_msgs/msg/Odometry")))
+            v = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+            imu = T["sensor_msgs/msg/Imu"](
+                header=Header(stamp=header.stamp, frame_id="imu_link"), orientation=rotation,
+                orientation_covariance=np.zeros(9), angular_velocity=v, angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=9.81),
+                linear_acceleration_covariance=np.zeros(9))
+            imu_pub.put(bytes(store.serialize_cdr(imu, "sensor_msgs/msg/Imu")))
+            return
         tf = T["geometry_msgs/msg/TransformStamped"](
-            header=Header(stamp=stamp(start + (i + s) / fps), frame_id="odom"), child_frame_id="base_link",
+            header=header, child_frame_id="base_link",
             transform=T["geometry_msgs/msg/Transform"](
-                translation=T["geometry_msgs/msg/Vector3"](x=ox, y=oy, z=a["z"]),
-                rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(oyaw / 2), w=math.cos(oyaw / 2))))
+                translation=T["geometry_msgs/msg/Vector3"](x=ox, y=oy, z=a["z"]), rotation=rotation))
         tf_pub.put(bytes(store.serialize_cdr(T["tf2_msgs/msg/TFMessage"](transforms=[tf]), "tf2_msgs/msg/TFMessage")))
 
     def send_all():
