@@ -276,6 +276,8 @@ impl Step {
             line.hazards = l.hazards(map, [f.state[0], f.state[1]]);
         }
         if let (Source::OneLamp, Some(s)) = (f.source, single_lamp(&self.located)) {
+            // The lamp that fixed the pose is one of the frame's lamps.
+            line.leds = Some(vec![s.led.record()]);
             line.note = Some(format!(
                 "fixed by lamp {} alone, with the heading the filter and the odometry carry",
                 s.id

@@ -253,6 +253,8 @@ pub struct LampSighting {
     /// Standard deviation of each of the ray's components (its centre's,
     /// the lamp's survey and the calibration's, over the focal length).
     pub ray_sigma: f64,
+    /// The lamp as recognised: its image point and tone.
+    pub led: RecognisedLed,
 }
 
 /// What detection found besides the lamps recognised (for the refusal's
@@ -510,13 +512,14 @@ impl Locator {
             let single = match leds.as_slice() {
                 [_] => {
                     let (obs, _) = self.observations(&leds, regions, self.motion);
-                    obs.first().and_then(|o| {
+                    obs.first().zip(leds.first()).and_then(|(o, led)| {
                         let level_ray = vlp_geom::solve::level_ray(&self.solver.mount, o.ray_in_camera).ok()?;
                         Some(Box::new(LampSighting {
                             id: o.id,
                             lamp_in_world: o.lamp_in_world,
                             level_ray,
                             ray_sigma: (o.sigma_px / self.solver.focal_px).hypot(self.tilt_sigma_rad),
+                            led: led.clone(),
                         }))
                     })
                 }
