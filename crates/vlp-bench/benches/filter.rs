@@ -1,6 +1,6 @@
 //! The pose filter's cost per frame, with and without the wheel odometry,
 //! and of a one-lamp fix; the odometry's interpolation per frame and an
-//! IMU sample's tilt.
+//! IMU sample's tilt; a live odometry message's cost.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -77,6 +77,21 @@ fn filter(c: &mut Criterion) {
             k = (k + 1) % 500;
             let t = k as f64 * 0.1;
             track.step(t, t + 0.1).unwrap()
+        })
+    });
+    // A live node's odometry: each message put in place by its stamp,
+    // the samples the last frame no longer needs forgotten (about ten held).
+    let mut live = OdometryTrack::new(Vec::new());
+    let mut i = 0usize;
+    group.bench_function("a live odometry message (insert and forget)", |b| {
+        b.iter(|| {
+            i = (i + 1) % corridor.odometry.len();
+            if i == 0 {
+                live = OdometryTrack::new(Vec::new());
+            }
+            let r = corridor.odometry[i];
+            live.insert(r);
+            live.forget_before(r.t - 0.2);
         })
     });
     let ramps = builtin("ramps").unwrap().resolve().unwrap();
