@@ -527,6 +527,16 @@ impl LocatorNode {
         let begun = Instant::now();
         let mut out = Vec::new();
         self.hardware = frame_id.to_owned();
+        if self.config.odometry_topic {
+            // An image the odometry does not reach is moved by constant
+            // velocity: counted, with how far behind the odometry is (a
+            // robot's drivers on another clock show as seconds).
+            let newest = self.sequence.odometry_newest();
+            if newest.is_none_or(|n| n < t_s) {
+                self.health.without_odometry += 1;
+                self.health.odometry_behind_s = newest.map(|n| t_s - n);
+            }
+        }
         let step = self.sequence.step(t_s, Input::Frame(frame));
         let busy = begun.elapsed().as_secs_f64();
         self.health.busy_s += busy;
@@ -682,6 +692,10 @@ struct Health {
     corrections: u64,
     uncorrected: u64,
     odometry: Option<Option<f64>>,
+    /// With an odometry topic: images its samples did not reach (in the
+    /// period), and by how much the last of them was ahead of it.
+    without_odometry: u64,
+    odometry_behind_s: Option<f64>,
 }
 
 impl Health {
@@ -696,6 +710,16 @@ impl Health {
             Some(_) if self.image_errors > 0 && self.received == self.image_errors => (
                 DiagnosticStatus::ERROR,
                 format!("no image could be read: {}", self.last),
+            ),
+            Some(_) if self.without_odometry > 0 => (
+                DiagnosticStatus::WARN,
+                match self.odometry_behind_s {
+                    Some(behind) => format!(
+                        "{} image(s) without odometry of their time: its newest {behind:.3} s before the image (another clock?)",
+                        self.without_odometry
+                    ),
+                    None => format!("{} image(s) and no odometry yet", self.without_odometry),
+                },
             ),
             Some(_) if self.unlocated > 0 || self.predicted > 0 || self.image_errors > 0 => {
                 (DiagnosticStatus::WARN, self.last.clone())
@@ -728,6 +752,9 @@ impl Health {
         ]
         .map(|(k, v)| (k.to_owned(), v));
         let mut values = values.to_vec();
+        if self.without_odometry > 0 {
+            values.push(("images without odometry".into(), self.without_odometry.to_string()));
+        }
         if let Some(newest) = self.odometry {
             values.push(("map -> odom published".into(), self.corrections.to_string()));
             values.push(("poses without odometry".into(), self.uncorrected.to_string()));

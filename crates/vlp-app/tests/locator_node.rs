@@ -433,3 +433,44 @@ fn images_wait_for_the_odometry_of_their_stamps_and_one_lamp_fixes_the_pose() {
         "{one_lamp_or_better} of {published} within 2 cm"
     );
 }
+
+#[test]
+fn odometry_on_another_clock_is_reported_not_waited_for_forever() {
+    // The wheels' driver stamps 5 s behind the camera's: no image is ever
+    // reached by the odometry. Each is located all the same (the next
+    // image lets the one waiting go), and the diagnostics say why the
+    // odometry is not used.
+    let mut c = node_over("sparse-corridor", 0..12, None, TfMode::None, true);
+    let frames = std::mem::take(&mut c.frames);
+    let odometry = std::mem::take(&mut c.odometry);
+    let (mut now, mut heard) = (c.start, 0);
+    let mut published = 0;
+    for (t, _, frame) in frames {
+        now = c.at(t);
+        published += poses(&c.node.image(now, t, frame, "camera")).len();
+        // The samples of the wheels' last 0.1 s, as they come, stamped on
+        // the driver's clock.
+        for r in odometry[heard..].iter().take_while(|r| r.t <= t) {
+            let mut m = odometry_message(r);
+            m.header.stamp = Time::from_secs(r.t - 5.0);
+            published += poses(&c.node.odometry_message(now, &m)).len();
+            heard += 1;
+        }
+    }
+    let out = c.node.tick(now + Duration::from_secs(1), 2.0);
+    published += poses(&out).len();
+    let d = diagnostics(&out).unwrap().clone();
+    // As many as a node that has no odometry at all publishes.
+    let mut plain = node_over("sparse-corridor", 0..12, None, TfMode::None, false);
+    let mut alone = 0;
+    for (t, _, frame) in std::mem::take(&mut plain.frames) {
+        alone += poses(&plain.node.image(plain.at(t), t, frame, "camera")).len();
+    }
+    println!("odometry 5 s behind: {published} of 12 published, {alone} without odometry");
+    assert!(
+        published >= alone && published > 0,
+        "{published} of 12 published, {alone} without odometry"
+    );
+    assert_eq!(d.level, DiagnosticStatus::WARN, "{d:?}");
+    assert!(d.message.contains("another clock?"), "{}", d.message);
+}
