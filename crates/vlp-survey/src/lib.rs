@@ -14,9 +14,10 @@
 //! - the nominal map as a prior on each free lamp (`lamp_sigma_m`), which
 //!   fixes the frame where there are no control lamps.
 //!
-//! The odometry's scale is an unknown too (its wheels read a few percent
-//! long or short, and lamps placed from its steps would be off by as much
-//! of their spacing).
+//! The odometry's scale and turn-rate bias are unknowns too (its wheels
+//! read a few percent long or short, and lamps placed from its steps
+//! would be off by as much of their spacing; a bias of a few mrad/s turns
+//! a long drive, and lamps in a line with it).
 //!
 //! Rays and priors pass through a Huber loss: a sighting of the wrong lamp
 //! or a lamp entered 0.3 m off weighs by its distance, not by its square,
@@ -69,6 +70,9 @@ pub struct OdometryLink {
     pub step: [f64; 3],
     /// Their standard deviations.
     pub sigma: [f64; 3],
+    /// The time between the two frames, seconds (what a turn-rate bias
+    /// turns the step by).
+    pub dt_s: f64,
 }
 
 /// How a survey is solved.
@@ -90,6 +94,10 @@ pub struct SurveyConfig {
     /// percent of it would otherwise place every lamp a few percent of its
     /// spacing off.
     pub odometry_scale: bool,
+    /// Estimate the odometry's turn-rate bias (a wheel base off its
+    /// nominal, a gyro's bias): over a long drive it turns the whole
+    /// trajectory, and with it lamps in a line across their line.
+    pub turn_rate_bias: bool,
 }
 
 impl Default for SurveyConfig {
@@ -101,6 +109,7 @@ impl Default for SurveyConfig {
             huber: 3.0,
             max_iterations: 50,
             odometry_scale: true,
+            turn_rate_bias: true,
         }
     }
 }
@@ -141,6 +150,9 @@ pub struct Survey {
     /// The odometry's scale at the solution (1 where not estimated), and its
     /// standard deviation.
     pub odometry_scale: [f64; 2],
+    /// The odometry's turn-rate bias, rad/s (0 where not estimated), and
+    /// its standard deviation.
+    pub turn_rate_bias: [f64; 2],
 }
 
 /// Why a survey could not be solved.
@@ -165,6 +177,8 @@ struct Layout {
     free: HashMap<u16, usize>,
     /// The odometry's scale, where estimated.
     scale: Option<usize>,
+    /// Its turn-rate bias, where estimated.
+    bias: Option<usize>,
     unknowns: usize,
 }
 
@@ -213,6 +227,16 @@ fn add_block(
     }
 }
 
+/// An odometry link's residual (in sigmas) and its Jacobians by the two
+/// poses, the odometry's scale and its turn-rate bias.
+type LinkTerms = (
+    Vector3<f64>,
+    nalgebra::Matrix3<f64>,
+    nalgebra::Matrix3<f64>,
+    Vector3<f64>,
+    Vector3<f64>,
+);
+
 struct Problem<'a> {
     map: &'a LampMap,
     frames: &'a [SurveyFrame],
@@ -254,16 +278,7 @@ impl Problem<'_> {
 
     /// An odometry link's residual (in sigmas) and its Jacobians by the two
     /// poses.
-    fn link(
-        &self,
-        x: &[f64],
-        l: &OdometryLink,
-    ) -> (
-        Vector3<f64>,
-        nalgebra::Matrix3<f64>,
-        nalgebra::Matrix3<f64>,
-        Vector3<f64>,
-    ) {
+    fn link(&self, x: &[f64], l: &OdometryLink) -> LinkTerms {
         let (a, b) = (l.from, l.to);
         let (ca, cb) = (
             Vector2::new(x[3 * a], x[3 * a + 1]),
@@ -275,12 +290,15 @@ impl Problem<'_> {
         let turn = wrap(x[3 * b + 2] - x[3 * a + 2]);
         let inv = Vector3::new(1.0 / l.sigma[0], 1.0 / l.sigma[1], 1.0 / l.sigma[2]);
         let scale = self.layout.scale.map_or(1.0, |k| x[k]);
+        let bias = self.layout.bias.map_or(0.0, |k| x[k]);
+        // The wheels' turn less what their bias added.
         let res = Vector3::new(
             (s.x - scale * l.step[0]) * inv.x,
             (s.y - scale * l.step[1]) * inv.y,
-            wrap(turn - l.step[2]) * inv.z,
+            wrap(turn - l.step[2] + bias * l.dt_s) * inv.z,
         );
         let d_scale = Vector3::new(-l.step[0] * inv.x, -l.step[1] * inv.y, 0.0);
+        let d_bias = Vector3::new(0.0, 0.0, l.dt_s * inv.z);
         let dyaw = dr * d;
         let ja = nalgebra::Matrix3::new(
             -r[(0, 0)],
@@ -295,7 +313,7 @@ impl Problem<'_> {
         );
         let jb = nalgebra::Matrix3::new(r[(0, 0)], r[(0, 1)], 0.0, r[(1, 0)], r[(1, 1)], 0.0, 0.0, 0.0, 1.0);
         let weigh = nalgebra::Matrix3::from_diagonal(&inv);
-        (res, weigh * ja, weigh * jb, d_scale)
+        (res, weigh * ja, weigh * jb, d_scale, d_bias)
     }
 
     /// The gradient and normal matrix (Huber-weighted) at `x`.
@@ -335,25 +353,17 @@ impl Problem<'_> {
             }
         }
         for l in self.links {
-            let (res, ja, jb, js) = self.link(x, l);
+            let (res, ja, jb, js, jt) = self.link(x, l);
             let ja: Vec<f64> = ja.transpose().iter().copied().collect();
             let jb: Vec<f64> = jb.transpose().iter().copied().collect();
-            match self.layout.scale {
-                Some(k) => push(
-                    &mut t,
-                    &mut g,
-                    &[(3 * l.from, &ja), (3 * l.to, &jb), (k, js.as_slice())],
-                    res.as_slice(),
-                    1.0,
-                ),
-                None => push(
-                    &mut t,
-                    &mut g,
-                    &[(3 * l.from, &ja), (3 * l.to, &jb)],
-                    res.as_slice(),
-                    1.0,
-                ),
+            let mut blocks: Vec<(usize, &[f64])> = vec![(3 * l.from, &ja), (3 * l.to, &jb)];
+            if let Some(k) = self.layout.scale {
+                blocks.push((k, js.as_slice()));
             }
+            if let Some(k) = self.layout.bias {
+                blocks.push((k, jt.as_slice()));
+            }
+            push(&mut t, &mut g, &blocks, res.as_slice(), 1.0);
         }
         for (&id, &kl) in &self.layout.free {
             let Some(nominal) = self.map.get(id) else { continue };
@@ -465,7 +475,7 @@ pub fn survey(
                 frames.len()
             )));
         }
-        if !(l.step.iter().all(|v| v.is_finite()) && l.sigma.iter().all(|v| *v > 0.0)) {
+        if !(l.step.iter().all(|v| v.is_finite()) && l.sigma.iter().all(|v| *v > 0.0) && l.dt_s.is_finite()) {
             return Err(SurveyError::Input(format!(
                 "odometry link {} -> {}: a step that is not numbers, or a sigma not positive",
                 l.from, l.to
@@ -488,6 +498,7 @@ pub fn survey(
         }
     }
     let scale = (cfg.odometry_scale && !links.is_empty()).then_some(next);
+    let bias = (cfg.turn_rate_bias && !links.is_empty()).then_some(next + usize::from(scale.is_some()));
     let problem = Problem {
         map,
         frames,
@@ -497,7 +508,8 @@ pub fn survey(
             frames: frames.len(),
             free,
             scale,
-            unknowns: next + usize::from(scale.is_some()),
+            bias,
+            unknowns: next + usize::from(scale.is_some()) + usize::from(bias.is_some()),
         },
     };
     let n = problem.layout.unknowns;
@@ -598,6 +610,13 @@ pub fn survey(
         }
         None => [1.0, 0.0],
     };
+    let turn_rate_bias = match bias {
+        Some(k) => {
+            let e = faer::Mat::<f64>::from_fn(n, 1, |i, _| if i == k { 1.0 } else { 0.0 });
+            [x[k], llt.solve(&e)[(k, 0)].max(0.0).sqrt()]
+        }
+        None => [0.0, 0.0],
+    };
     let poses = (0..problem.layout.frames)
         .map(|i| [x[3 * i], x[3 * i + 1], x[3 * i + 2]])
         .collect();
@@ -608,5 +627,6 @@ pub fn survey(
         iterations,
         cost: [start_cost, cost],
         odometry_scale,
+        turn_rate_bias,
     })
 }

@@ -43,6 +43,7 @@ fn drive(truth: &LampMap, path: &[[f64; 3]], reach: f64, seed: u64) -> (Vec<Surv
                 to: i,
                 step: [fwd, left, turn],
                 sigma: [walk, walk, walk],
+                dt_s: 0.1,
             });
             let (s0, c0) = start[2].sin_cos();
             start = [
