@@ -219,7 +219,9 @@ pub enum Trajectory {
         z: f64,
         /// Metres per second.
         speed: f64,
-        /// Heading relative to the direction of travel, radians.
+        /// Heading relative to the direction of travel, radians (0: the
+        /// camera faces forward).
+        #[serde(default)]
         yaw_offset: f64,
     },
     /// Explicit poses `[x, y, z, yaw]`, static.
