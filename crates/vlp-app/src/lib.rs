@@ -25,6 +25,7 @@ pub mod setup;
 pub mod simulate;
 pub mod source;
 pub mod stream;
+pub mod survey;
 
 use std::path::PathBuf;
 
@@ -133,6 +134,12 @@ pub enum AppError {
     /// Settings the pose filter refuses.
     #[error("filter settings")]
     Filter(#[source] vlp_filter::ConfigError),
+    /// A survey that cannot be solved.
+    #[error(transparent)]
+    Survey(#[from] vlp_survey::SurveyError),
+    /// A drive that gives a survey nothing to work on.
+    #[error("{0}")]
+    Drive(String),
 }
 
 /// An error with its causes, `a: b: c`.

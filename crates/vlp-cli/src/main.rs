@@ -13,6 +13,7 @@ mod locate;
 #[cfg(feature = "ros2")]
 mod ros;
 mod simulate;
+mod survey;
 mod track;
 mod train;
 
@@ -48,6 +49,8 @@ enum Command {
     Train(train::Args),
     /// Locate a frame sequence and filter it over time: one JSON line per frame with t, source and covariance
     Track(Box<track::Args>),
+    /// The lamp map from a drive: every seen lamp's position estimated with the drive's poses (bundle adjustment), written with its sigmas
+    Survey(Box<survey::Args>),
     /// The lamp registry and commissioning: check a map for a camera, plan tones, make signed lamp configuration commands
     #[command(subcommand)]
     Lamps(lamps::Command),
@@ -76,6 +79,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Track(args) => track::run(&args),
+        Command::Survey(args) => survey::run(&args),
         Command::Lamps(command) => lamps::run(&command),
         #[cfg(feature = "ros2")]
         Command::Ros(command) => ros::run(&command),

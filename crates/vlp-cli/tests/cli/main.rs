@@ -10,5 +10,6 @@ mod lamps;
 mod locate;
 mod ros;
 mod simulate;
+mod survey;
 mod track;
 mod train;
