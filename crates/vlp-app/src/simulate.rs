@@ -104,6 +104,7 @@ pub fn write(scenario: &Scenario, out: &Path, jobs: usize, progress: &dyn Progre
     let images = out.join("images");
     fs::create_dir_all(&images).map_err(io("create", &images))?;
     scenario.spec.map.save(out.join("map.toml"))?;
+    scenario.true_map()?.save(out.join("map-true.toml"))?;
     scenario.camera.save(out.join("camera.yaml"))?;
     let scenario_file = out.join("scenario.toml");
     fs::write(&scenario_file, scenario.spec.to_toml_string()).map_err(io("write", &scenario_file))?;

@@ -57,6 +57,14 @@ pub const BUILTINS: &[(&str, &str)] = &[
         "ramps",
         "a 30 m plant passage over ramps of +3 and -2 degrees and a floor that rolls the robot by up to 1 degree; lamps 2.4 m apart at 3.2 m, driven at 0.75 m/s with wheel odometry and an IMU (roll and pitch to 0.05 degrees, its yaw 30 degrees off and drifting)",
     ),
+    (
+        "paper-survey",
+        "a survey drive under the seed's platform: a lawnmower of 4 lanes 0.4 m apart at 0.2 m/s with wheel odometry (1 % long, a turn-rate bias), the same installation as paper-grid",
+    ),
+    (
+        "corridor-survey",
+        "a survey drive along the corridor: out and back on two lanes 0.6 m apart at 1 m/s with wheel odometry and an IMU (its yaw drifting), the same installation as corridor",
+    ),
 ];
 
 /// Height of the camera's optical centre in the paper scenarios, metres.
@@ -282,6 +290,7 @@ fn ramps() -> ScenarioSpec {
         tilt_noise_deg: 0.05,
         yaw_offset_deg: 30.0,
         yaw_drift_deg_s: 0.01,
+        yaw_walk_deg_per_sqrt_s: 0.0,
     });
     spec
 }
@@ -417,6 +426,73 @@ fn paper_grid_diffuse() -> ScenarioSpec {
     spec
 }
 
+/// A survey drive under the seed's platform: a lawnmower over the grid's
+/// square, its lanes along x, at a TurtleBot's 0.2 m/s, with the wheels'
+/// odometry (the camera on the platform's lever arm). It shares the
+/// installation of the grid (its seed), so a map surveyed from it can be
+/// scored on `paper-grid`.
+fn paper_survey() -> ScenarioSpec {
+    let lanes = [0.25, 0.65, 1.05, 1.45];
+    let mut waypoints = Vec::new();
+    for (k, y) in lanes.iter().enumerate() {
+        let (a, b) = if k % 2 == 0 { (0.25, 1.45) } else { (1.45, 0.25) };
+        waypoints.push([a, *y]);
+        waypoints.push([b, *y]);
+    }
+    let mut spec = paper(
+        "paper-survey",
+        BUILTINS[9].1,
+        10,
+        Trajectory::Path {
+            waypoints,
+            z: PAPER_CAMERA_HEIGHT,
+            speed: 0.2,
+            yaw_offset: 0.0,
+        },
+    );
+    spec.odometry = Some(OdometrySpec {
+        camera_offset: PAPER_LEVER_ARM,
+        ..robot_wheels()
+    });
+    spec
+}
+
+/// A survey drive along the corridor: out on one lane, a U-turn at the far
+/// end, back on another, with the wheels' odometry; the corridor's lamps
+/// and installation (its seed), so that a surveyed map can be scored on
+/// `corridor`.
+fn corridor_survey() -> ScenarioSpec {
+    let mut spec = corridor();
+    spec.name = "corridor-survey".into();
+    spec.description = BUILTINS[10].1.into();
+    spec.installation.seed = Some(spec.seed);
+    spec.seed = 11;
+    spec.trajectory = Trajectory::Path {
+        waypoints: vec![
+            [0.5, 0.9],
+            [18.0, 0.9],
+            [35.5, 0.9],
+            [36.3, 1.2],
+            [35.5, 1.5],
+            [18.0, 1.5],
+            [0.5, 1.5],
+        ],
+        z: PAPER_CAMERA_HEIGHT,
+        speed: 1.0,
+        yaw_offset: 0.0,
+    };
+    spec.odometry = Some(robot_wheels());
+    spec.imu = Some(ImuSpec {
+        rate: 100.0,
+        tilt_noise_deg: 0.05,
+        yaw_offset_deg: 30.0,
+        yaw_drift_deg_s: 0.01,
+        // A MEMS gyro's angle random walk, 0.3 degrees per root hour.
+        yaw_walk_deg_per_sqrt_s: 0.005,
+    });
+    spec
+}
+
 /// A built-in scenario by name.
 pub fn builtin(name: &str) -> Option<ScenarioSpec> {
     let half = 1.46 / 12.0;
@@ -464,6 +540,8 @@ pub fn builtin(name: &str) -> Option<ScenarioSpec> {
         "paper-grid-diffuse" => paper_grid_diffuse(),
         "sparse-corridor" => sparse_corridor(),
         "ramps" => ramps(),
+        "paper-survey" => paper_survey(),
+        "corridor-survey" => corridor_survey(),
         _ => return None,
     })
 }

@@ -348,6 +348,14 @@ pub struct ImuSpec {
     /// The offset's drift, degrees per second.
     #[serde(default)]
     pub yaw_drift_deg_s: f64,
+    /// The yaw's random walk (a gyro's angle random walk), degrees per
+    /// root second.
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub yaw_walk_deg_per_sqrt_s: f64,
+}
+
+fn is_zero_f64(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn default_imu_rate() -> f64 {
@@ -448,6 +456,26 @@ fn field_err(origin: &Origin, field: &str, msg: impl Into<String>) -> FormatErro
 }
 
 impl Scenario {
+    /// The map as the lamps are really installed: each lamp at its true
+    /// position (its other fields, tones included, the map's). What a
+    /// surveyed map is scored against.
+    pub fn true_map(&self) -> Result<LampMap, FormatError> {
+        let lamps = self
+            .spec
+            .map
+            .lamps()
+            .iter()
+            .map(|lamp| {
+                let mut lamp = lamp.clone();
+                if let Some(real) = self.renderer.lamps.iter().find(|r| r.id == lamp.id) {
+                    lamp.position = real.position.into();
+                }
+                lamp
+            })
+            .collect();
+        LampMap::with_tolerance(lamps, self.spec.map.tolerance())
+    }
+
     /// Where the true camera sees the world vertical, minus the nominal
     /// principal point, pixels: the correction a calibration that folds
     /// the mount tilt into the principal point should find. `None` for a
@@ -786,6 +814,11 @@ impl ScenarioSpec {
                     i.yaw_drift_deg_s,
                     i.yaw_drift_deg_s.abs() <= 10.0,
                 ),
+                (
+                    "imu.yaw_walk_deg_per_sqrt_s",
+                    i.yaw_walk_deg_per_sqrt_s,
+                    (0.0..1.0).contains(&i.yaw_walk_deg_per_sqrt_s),
+                ),
             ] {
                 if !(v.is_finite() && ok) {
                     return Err(field_err(origin, field, format!("{v} is out of range")));
@@ -1028,13 +1061,21 @@ impl ScenarioSpec {
         };
         let mut rng = stream(self.seed, Stream::Imu, 0);
         let noise = spec.tilt_noise_deg.to_radians();
+        // The walk on its own stream: a scenario without it draws the same
+        // tilt noise as before.
+        let mut walk_rng = stream(self.seed, Stream::Imu, 1);
+        let step = spec.yaw_walk_deg_per_sqrt_s.to_radians() * dt.sqrt();
+        let mut walk = 0.0;
         (0..n)
             .map(|k| {
                 let t = k as f64 * dt;
+                if step > 0.0 && k > 0 {
+                    walk += gauss(&mut walk_rng, step);
+                }
                 let (_, yaw, _, yaw_rate) = path_pose(&curve, t, speed, yaw_offset);
                 let s = (t * speed).min(curve.length());
                 let (_, slope, roll) = self.floor.as_ref().map_or((0.0, 0.0, 0.0), |f| f.at(s));
-                let offset = (spec.yaw_offset_deg + spec.yaw_drift_deg_s * t).to_radians();
+                let offset = (spec.yaw_offset_deg + spec.yaw_drift_deg_s * t).to_radians() + walk;
                 let q = nalgebra::UnitQuaternion::from_euler_angles(
                     roll + gauss(&mut rng, noise),
                     -slope + gauss(&mut rng, noise),
