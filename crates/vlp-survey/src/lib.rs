@@ -75,6 +75,23 @@ pub struct OdometryLink {
     pub dt_s: f64,
 }
 
+/// The IMU's turn between two frames (its yaw's change: its yaw itself is
+/// off the world's by an offset that drifts).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadingLink {
+    /// The first frame's index.
+    pub from: usize,
+    /// The second frame's.
+    pub to: usize,
+    /// The turn, radians.
+    pub turn_rad: f64,
+    /// Its standard deviation, radians.
+    pub sigma_rad: f64,
+    /// The time between the two frames, seconds (what the gyro's drift
+    /// turns it by).
+    pub dt_s: f64,
+}
+
 /// How a survey is solved.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SurveyConfig {
@@ -98,6 +115,10 @@ pub struct SurveyConfig {
     /// nominal, a gyro's bias): over a long drive it turns the whole
     /// trajectory, and with it lamps in a line across their line.
     pub turn_rate_bias: bool,
+    /// Estimate the camera's height (from `camera_height_m`): the control
+    /// lamps, or the nominal heights, determine it, and a height a
+    /// centimetre off moves every lamp a centimetre up or down.
+    pub camera_height: bool,
 }
 
 impl Default for SurveyConfig {
@@ -110,6 +131,7 @@ impl Default for SurveyConfig {
             max_iterations: 50,
             odometry_scale: true,
             turn_rate_bias: true,
+            camera_height: true,
         }
     }
 }
@@ -153,6 +175,12 @@ pub struct Survey {
     /// The odometry's turn-rate bias, rad/s (0 where not estimated), and
     /// its standard deviation.
     pub turn_rate_bias: [f64; 2],
+    /// The camera's height, metres (the given one where not estimated),
+    /// and its standard deviation.
+    pub camera_height_m: [f64; 2],
+    /// The IMU's yaw drift, rad/s (0 without heading links), and its
+    /// standard deviation.
+    pub imu_drift: [f64; 2],
 }
 
 /// Why a survey could not be solved.
@@ -179,6 +207,10 @@ struct Layout {
     scale: Option<usize>,
     /// Its turn-rate bias, where estimated.
     bias: Option<usize>,
+    /// The IMU's yaw drift, where there are heading links.
+    drift: Option<usize>,
+    /// The camera's height, where estimated.
+    height: Option<usize>,
     unknowns: usize,
 }
 
@@ -227,6 +259,10 @@ fn add_block(
     }
 }
 
+/// A sighting's residual (in sigmas) and its Jacobians by the pose, the
+/// lamp's position and the camera's height.
+type RayTerms = (Vector2<f64>, Matrix2x3<f64>, Matrix2x3<f64>, Vector2<f64>);
+
 /// An odometry link's residual (in sigmas) and its Jacobians by the two
 /// poses, the odometry's scale and its turn-rate bias.
 type LinkTerms = (
@@ -241,6 +277,7 @@ struct Problem<'a> {
     map: &'a LampMap,
     frames: &'a [SurveyFrame],
     links: &'a [OdometryLink],
+    headings: &'a [HeadingLink],
     cfg: &'a SurveyConfig,
     layout: Layout,
 }
@@ -253,12 +290,12 @@ impl Problem<'_> {
         }
     }
 
-    /// A sighting's residual (in sigmas) and its Jacobians by the pose and
-    /// by the lamp's position.
-    fn ray(&self, x: &[f64], i: usize, s: &Sighting) -> Option<(Vector2<f64>, Matrix2x3<f64>, Matrix2x3<f64>)> {
+    /// A sighting's residual (in sigmas) and its Jacobians by the pose, by
+    /// the lamp's position and by the camera's height.
+    fn ray(&self, x: &[f64], i: usize, s: &Sighting) -> Option<RayTerms> {
         let lamp = self.lamp_at(x, s.lamp)?;
         let (c, yaw) = (Vector2::new(x[3 * i], x[3 * i + 1]), x[3 * i + 2]);
-        let h = lamp.z - self.cfg.camera_height_m;
+        let h = lamp.z - self.layout.height.map_or(self.cfg.camera_height_m, |k| x[k]);
         if !(h > 0.05) {
             return None;
         }
@@ -273,7 +310,7 @@ impl Problem<'_> {
         let dl = r / h;
         let dz = -p / h;
         let j_lamp = Matrix2x3::new(dl[(0, 0)], dl[(0, 1)], dz.x, dl[(1, 0)], dl[(1, 1)], dz.y) * inv;
-        Some((res, j_pose, j_lamp))
+        Some((res, j_pose, j_lamp, p / h * inv))
     }
 
     /// An odometry link's residual (in sigmas) and its Jacobians by the two
@@ -316,6 +353,14 @@ impl Problem<'_> {
         (res, weigh * ja, weigh * jb, d_scale, d_bias)
     }
 
+    /// A heading link's residual (in sigmas): the IMU's turn, less its
+    /// drift, against the two poses' (by the first pose's yaw, the
+    /// second's and the drift the Jacobian is -1, +1 and `dt`, over sigma).
+    fn heading(&self, x: &[f64], l: &HeadingLink) -> f64 {
+        let drift = self.layout.drift.map_or(0.0, |k| x[k]);
+        wrap(x[3 * l.to + 2] - x[3 * l.from + 2] - l.turn_rad + drift * l.dt_s) / l.sigma_rad
+    }
+
     /// The gradient and normal matrix (Huber-weighted) at `x`.
     fn normal(&self, x: &[f64]) -> Normal {
         let n = self.layout.unknowns;
@@ -340,16 +385,20 @@ impl Problem<'_> {
         };
         for (i, f) in self.frames.iter().enumerate() {
             for s in &f.sightings {
-                let Some((res, jp, jl)) = self.ray(x, i, s) else {
+                let Some((res, jp, jl, jh)) = self.ray(x, i, s) else {
                     continue;
                 };
                 let (w, _) = huber(res.norm(), k);
                 let jp: Vec<f64> = jp.transpose().iter().copied().collect();
                 let jl: Vec<f64> = jl.transpose().iter().copied().collect();
-                match self.layout.free.get(&s.lamp) {
-                    Some(&kl) => push(&mut t, &mut g, &[(3 * i, &jp), (kl, &jl)], res.as_slice(), w),
-                    None => push(&mut t, &mut g, &[(3 * i, &jp)], res.as_slice(), w),
+                let mut blocks: Vec<(usize, &[f64])> = vec![(3 * i, &jp)];
+                if let Some(&kl) = self.layout.free.get(&s.lamp) {
+                    blocks.push((kl, &jl));
                 }
+                if let Some(kh) = self.layout.height {
+                    blocks.push((kh, jh.as_slice()));
+                }
+                push(&mut t, &mut g, &blocks, res.as_slice(), w);
             }
         }
         for l in self.links {
@@ -364,6 +413,16 @@ impl Problem<'_> {
                 blocks.push((k, jt.as_slice()));
             }
             push(&mut t, &mut g, &blocks, res.as_slice(), 1.0);
+        }
+        for l in self.headings {
+            let res = [self.heading(x, l)];
+            let inv = 1.0 / l.sigma_rad;
+            let (ja, jb, jd) = ([0.0, 0.0, -inv], [0.0, 0.0, inv], [l.dt_s * inv]);
+            let mut blocks: Vec<(usize, &[f64])> = vec![(3 * l.from, &ja), (3 * l.to, &jb)];
+            if let Some(k) = self.layout.drift {
+                blocks.push((k, &jd));
+            }
+            push(&mut t, &mut g, &blocks, &res, 1.0);
         }
         for (&id, &kl) in &self.layout.free {
             let Some(nominal) = self.map.get(id) else { continue };
@@ -384,13 +443,16 @@ impl Problem<'_> {
         let mut cost = 0.0;
         for (i, f) in self.frames.iter().enumerate() {
             for s in &f.sightings {
-                if let Some((res, _, _)) = self.ray(x, i, s) {
+                if let Some((res, ..)) = self.ray(x, i, s) {
                     cost += huber(res.norm(), k).1;
                 }
             }
         }
         for l in self.links {
             cost += 0.5 * self.link(x, l).0.norm_squared();
+        }
+        for l in self.headings {
+            cost += 0.5 * self.heading(x, l).powi(2);
         }
         for (&id, &kl) in &self.layout.free {
             if let Some(nominal) = self.map.get(id) {
@@ -425,12 +487,13 @@ fn assemble(
     SparseColMat::try_new_from_triplets(n, n, &lower).map_err(|e| SurveyError::Singular(format!("{e:?}")))
 }
 
-/// Surveys the lamps of `map` from `frames` and the odometry `links`
-/// between them.
+/// Surveys the lamps of `map` from `frames`, the odometry `links` between
+/// them and the IMU's `headings` (none without an IMU).
 pub fn survey(
     map: &LampMap,
     frames: &[SurveyFrame],
     links: &[OdometryLink],
+    headings: &[HeadingLink],
     cfg: &SurveyConfig,
 ) -> Result<Survey, SurveyError> {
     if !(cfg.camera_height_m.is_finite() && cfg.lamp_sigma_m.is_finite() && cfg.lamp_sigma_m > 0.0) {
@@ -482,6 +545,22 @@ pub fn survey(
             )));
         }
     }
+    for l in headings {
+        if l.from >= frames.len() || l.to >= frames.len() || l.from == l.to {
+            return Err(SurveyError::Input(format!(
+                "heading link {} -> {}: not two of the {} frames",
+                l.from,
+                l.to,
+                frames.len()
+            )));
+        }
+        if !(l.turn_rad.is_finite() && l.sigma_rad > 0.0 && l.dt_s.is_finite()) {
+            return Err(SurveyError::Input(format!(
+                "heading link {} -> {}: a turn that is not a number, or a sigma not positive",
+                l.from, l.to
+            )));
+        }
+    }
     // The lamps seen, in map order; those not controls are unknowns.
     let mut seen: HashMap<u16, usize> = HashMap::new();
     for f in frames {
@@ -497,19 +576,29 @@ pub fn survey(
             next += 3;
         }
     }
-    let scale = (cfg.odometry_scale && !links.is_empty()).then_some(next);
-    let bias = (cfg.turn_rate_bias && !links.is_empty()).then_some(next + usize::from(scale.is_some()));
+    let mut extra = |wanted: bool| {
+        let k = wanted.then_some(next);
+        next += usize::from(wanted);
+        k
+    };
+    let scale = extra(cfg.odometry_scale && !links.is_empty());
+    let bias = extra(cfg.turn_rate_bias && !links.is_empty());
+    let height = extra(cfg.camera_height);
+    let drift = extra(!headings.is_empty());
     let problem = Problem {
         map,
         frames,
         links,
+        headings,
         cfg,
         layout: Layout {
             frames: frames.len(),
             free,
             scale,
             bias,
-            unknowns: next + usize::from(scale.is_some()) + usize::from(bias.is_some()),
+            drift,
+            height,
+            unknowns: next,
         },
     };
     let n = problem.layout.unknowns;
@@ -524,6 +613,9 @@ pub fn survey(
     }
     if let Some(k) = scale {
         x[k] = 1.0;
+    }
+    if let Some(k) = height {
+        x[k] = cfg.camera_height_m;
     }
     let start_cost = problem.cost(&x);
     let mut cost = start_cost;
@@ -579,7 +671,7 @@ pub fn survey(
             .enumerate()
             .flat_map(|(i, f)| f.sightings.iter().map(move |s| (i, s)))
             .filter(|(_, s)| s.lamp == l.id)
-            .filter(|(i, s)| problem.ray(&x, *i, s).is_some_and(|(r, _, _)| r.norm() > 3.0 * k))
+            .filter(|(i, s)| problem.ray(&x, *i, s).is_some_and(|(r, ..)| r.norm() > 3.0 * k))
             .count();
         let (position, sigma) = match problem.layout.free.get(&l.id) {
             Some(&kl) => {
@@ -603,20 +695,17 @@ pub fn survey(
             control: cfg.control.contains(&l.id),
         });
     }
-    let odometry_scale = match scale {
+    let estimate = |k: Option<usize>, otherwise: f64| match k {
         Some(k) => {
             let e = faer::Mat::<f64>::from_fn(n, 1, |i, _| if i == k { 1.0 } else { 0.0 });
             [x[k], llt.solve(&e)[(k, 0)].max(0.0).sqrt()]
         }
-        None => [1.0, 0.0],
+        None => [otherwise, 0.0],
     };
-    let turn_rate_bias = match bias {
-        Some(k) => {
-            let e = faer::Mat::<f64>::from_fn(n, 1, |i, _| if i == k { 1.0 } else { 0.0 });
-            [x[k], llt.solve(&e)[(k, 0)].max(0.0).sqrt()]
-        }
-        None => [0.0, 0.0],
-    };
+    let odometry_scale = estimate(scale, 1.0);
+    let turn_rate_bias = estimate(bias, 0.0);
+    let camera_height_m = estimate(height, cfg.camera_height_m);
+    let imu_drift = estimate(drift, 0.0);
     let poses = (0..problem.layout.frames)
         .map(|i| [x[3 * i], x[3 * i + 1], x[3 * i + 2]])
         .collect();
@@ -628,5 +717,7 @@ pub fn survey(
         cost: [start_cost, cost],
         odometry_scale,
         turn_rate_bias,
+        camera_height_m,
+        imu_drift,
     })
 }

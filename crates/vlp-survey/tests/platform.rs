@@ -119,7 +119,7 @@ fn the_platform_s_misplaced_lamp_is_found_within_a_millimetre() {
         control: vec![1, 3],
         ..SurveyConfig::default()
     };
-    let s = survey(&nominal, &frames, &links, &cfg).unwrap();
+    let s = survey(&nominal, &frames, &links, &[], &cfg).unwrap();
     let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();
     let err = Vector3::from(l2.position) - Vector3::from(truth.get(2).unwrap().position);
     println!(
@@ -188,7 +188,7 @@ fn a_corridor_lamp_entered_0_3_m_off_is_found_and_each_lamp_within_its_sigmas() 
         control: vec![100, 115],
         ..SurveyConfig::default()
     };
-    let s = survey(&nominal, &frames, &links, &cfg).unwrap();
+    let s = survey(&nominal, &frames, &links, &[], &cfg).unwrap();
     // Along the corridor and in height every lamp is placed to a
     // millimetre; across it (y), lamps in one line are placed only as well
     // as the odometry's heading carries the drive from one end to the
