@@ -95,21 +95,22 @@ impl OdometryTrack {
 /// An IMU file's samples as roll and pitch, time-ordered.
 #[derive(Debug, Clone)]
 pub struct ImuTrack {
-    /// `(t, roll, pitch)`, radians.
-    tilts: Vec<(f64, f64, f64)>,
+    /// `(t, roll, pitch, yaw)`, radians.
+    tilts: Vec<(f64, f64, f64, f64)>,
 }
 
 impl ImuTrack {
-    /// The samples, in time order: the roll and pitch of each orientation
-    /// (its yaw, off the world's by an unknown drift, is not used).
+    /// The samples, in time order: the roll, pitch and yaw of each
+    /// orientation (its yaw is off the world's by an unknown offset that
+    /// drifts: only its changes are used, by [`ImuTrack::turn`]).
     pub fn new(records: &[vlp_core::sensors::ImuRecord]) -> Self {
         let tilts = records
             .iter()
             .map(|r| {
                 let [x, y, z, w] = r.orientation;
                 let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
-                let (roll, pitch, _) = q.euler_angles();
-                (r.t, roll, pitch)
+                let (roll, pitch, yaw) = q.euler_angles();
+                (r.t, roll, pitch, yaw)
             })
             .collect();
         Self { tilts }
@@ -139,6 +140,26 @@ impl ImuTrack {
     pub fn tilt_at(&self, t: f64) -> Option<[f64; 2]> {
         let (a, b, f) = bracket(&self.tilts, t, |s| s.0)?;
         Some([a.1 + f * (b.1 - a.1), a.2 + f * (b.2 - a.2)])
+    }
+
+    /// The IMU's turn from `t0` to `t1`, radians (its yaw's wrapped changes
+    /// summed, so that a full turn is one); `None` where the samples do
+    /// not cover both.
+    pub fn turn(&self, t0: f64, t1: f64) -> Option<f64> {
+        let yaw_at = |t: f64| {
+            let (a, b, f) = bracket(&self.tilts, t, |s| s.0)?;
+            Some(normalize_angle(a.3 + f * normalize_angle(b.3 - a.3)))
+        };
+        let (y0, y1) = (yaw_at(t0)?, yaw_at(t1)?);
+        let i0 = self.tilts.partition_point(|s| s.0 <= t0);
+        let i1 = self.tilts.partition_point(|s| s.0 < t1);
+        let mut turn = 0.0;
+        let mut last = y0;
+        for s in &self.tilts[i0..i1.max(i0)] {
+            turn += normalize_angle(s.3 - last);
+            last = s.3;
+        }
+        Some(turn + normalize_angle(y1 - last))
     }
 }
 

@@ -1,17 +1,19 @@
-//! A drive surveyed (`vlp survey`, contract section 8): its frames located
-//! with the nominal map, each recognised lamp's level ray, the wheel
+//! A drive surveyed (`vlp survey`, contract section 8): its frames' lamps
+//! recognised with the nominal map, each sighting's level ray, the wheel
 //! odometry's steps between frames, and the lamp map `vlp_survey` makes
-//! of them.
+//! of them, with its report.
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use nalgebra::Vector2;
-use vlp_core::{CameraInfo, LampMap};
-use vlp_pipeline::{LocateError, Locator, LocatorConfig};
-use vlp_survey::{OdometryLink, Sighting, Survey, SurveyConfig, SurveyFrame};
+use vlp_core::{CameraInfo, Frame, LampMap};
+use vlp_geom::CameraModel;
+use vlp_pipeline::{CameraMotion, LocateError, Locator, LocatorConfig, RecognisedLed};
+use vlp_survey::{HeadingLink, OdometryLink, Sighting, Survey, SurveyConfig, SurveyFrame};
 
 use crate::AppError;
-use crate::odometry::OdometryTrack;
+use crate::odometry::{ImuTrack, OdometryTrack};
 
 /// How a drive's frames and odometry become a survey.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,10 +24,24 @@ pub struct DriveSettings {
     /// The odometry's random walks of distance (m per root metre) and
     /// heading (rad per root metre), and its turn rate's noise (rad/s).
     pub odometry_sigma: [f64; 3],
-    /// The camera's height, metres (`None`: the located frames' median).
+    /// The random walk of the IMU's yaw, radians per root second (its
+    /// drift is estimated).
+    pub imu_sigma_rad_per_sqrt_s: f64,
+    /// The camera's height, metres, when known (held fixed); `None`: it is
+    /// estimated, from the located frames' median.
     pub height_m: Option<f64>,
-    /// The survey's settings (its `camera_height_m` is set from the above).
+    /// The survey's settings (its `camera_height_m` and `camera_height`
+    /// are set from `height_m`).
     pub survey: SurveyConfig,
+}
+
+/// The robot's own sensors over the drive, on the frames' clock.
+#[derive(Debug, Clone, Copy)]
+pub struct DriveSensors<'a> {
+    /// Its wheel odometry.
+    pub odometry: &'a OdometryTrack,
+    /// Its IMU, where it has one.
+    pub imu: Option<&'a ImuTrack>,
 }
 
 /// What a drive's survey found.
@@ -36,8 +52,249 @@ pub struct SurveyedDrive {
     pub map: LampMap,
     /// Frames read, and of them with a lamp recognised.
     pub frames: [usize; 2],
-    /// The camera height used, metres.
-    pub height_m: f64,
+}
+
+/// One frame as observed: its time, its own pose where the nominal map
+/// locates it, and its lamps' rays.
+struct Observation {
+    t: f64,
+    pose: Option<[f64; 3]>,
+    sightings: Vec<Sighting>,
+}
+
+/// Takes a drive's frames one by one, in time order, and surveys them
+/// with the drive's odometry ([`DriveObserver::finish`]).
+pub struct DriveObserver<'a> {
+    map: &'a LampMap,
+    odometry: &'a OdometryTrack,
+    imu: Option<&'a ImuTrack>,
+    settings: DriveSettings,
+    locator: Locator,
+    model: CameraModel,
+    mount: nalgebra::Rotation3<f64>,
+    middle_row: f64,
+    observed: Vec<Observation>,
+    heights: Vec<f64>,
+    /// The last located frame's time and yaw, for the next one's heading.
+    heading: Option<(f64, f64)>,
+}
+
+impl<'a> DriveObserver<'a> {
+    /// An observer for a drive under `map`'s lamps seen by `camera`, with
+    /// the robot's odometry and, where it has one, its IMU.
+    pub fn new(
+        map: &'a LampMap,
+        camera: &CameraInfo,
+        sensors: DriveSensors<'a>,
+        settings: &DriveSettings,
+    ) -> Result<Self, AppError> {
+        let mut cfg = LocatorConfig::new(camera, map);
+        cfg.height = settings.height_m;
+        // The nominal map is off by up to its sigma: a frame whose lamps
+        // disagree by that much is the survey's input, not an outlier.
+        cfg.lamp_position_sigma_m = cfg.lamp_position_sigma_m.max(settings.survey.lamp_sigma_m);
+        let locator = Locator::new(map.clone(), camera, cfg).map_err(AppError::Locator)?;
+        Ok(Self {
+            map,
+            odometry: sensors.odometry,
+            imu: sensors.imu,
+            settings: settings.clone(),
+            model: *locator.detector().model(),
+            mount: locator.mount(),
+            middle_row: (f64::from(camera.height) - 1.0) / 2.0,
+            locator,
+            observed: Vec::new(),
+            heights: Vec::new(),
+            heading: None,
+        })
+    }
+
+    /// A lamp's ray in the level camera's frame, scaled to unit height, as
+    /// if its row had been read at the frame's time: the rolling shutter
+    /// reads a 2048 x 1536 frame over about 28 ms, in which a robot at
+    /// walking speed moves some 14 mm (3 px at 2.4 m).
+    fn level_ray(&self, led: &RecognisedLed, motion: Option<([f64; 2], f64)>, camera_z: f64) -> Option<Vector2<f64>> {
+        let ray = self.model.undistort_normalized(self.model.from_pixel(led.centre_px))?;
+        let level = vlp_geom::solve::level_ray(&self.mount, ray).ok()?;
+        let Some((v, w)) = motion else { return Some(level) };
+        let dt = (led.centre_px.y - self.middle_row) * self.locator.line_time_s();
+        let rise = self.map.get(led.id)?.position[2] - camera_z;
+        if rise <= 0.0 {
+            return None;
+        }
+        let (sn, cs) = (w * dt).sin_cos();
+        Some(Vector2::new(
+            cs * level.x - sn * level.y + v[0] * dt / rise,
+            sn * level.x + cs * level.y + v[1] * dt / rise,
+        ))
+    }
+
+    /// Observes the frame taken at `t` (seconds, the odometry's clock).
+    /// Returns the lamps recognised in it; a frame without any is kept
+    /// for the odometry, and its reason returned.
+    pub fn observe(&mut self, frame: &Frame, t: f64) -> Result<usize, LocateError> {
+        let offset = Vector2::from(self.settings.camera_offset_m);
+        let motion = camera_motion(self.odometry, t, offset);
+        // The locator wants the motion in the world: the heading is the
+        // last located frame's, turned by the odometry since.
+        let yaw = self
+            .heading
+            .and_then(|(t0, yaw)| Some(yaw + self.odometry.step(t0, t)?.turn_rad));
+        self.locator.set_motion(motion.zip(yaw).map(|((v, w), yaw)| {
+            let (sn, cs) = yaw.sin_cos();
+            CameraMotion {
+                velocity_m_s: [cs * v[0] - sn * v[1], sn * v[0] + cs * v[1]],
+                yaw_rate_rad_s: w,
+            }
+        }));
+        let camera_z = self.settings.height_m.or_else(|| median(&self.heights)).unwrap_or(0.0);
+        let sight = |this: &Self, led: &RecognisedLed, sigma: f64, z: f64| {
+            this.level_ray(led, motion, z).map(|level| Sighting {
+                lamp: led.id,
+                level_ray: [level.x, level.y],
+                ray_sigma: sigma,
+            })
+        };
+        let sigma_of = |led: &RecognisedLed| led.centre_sigma_px.hypot(0.1) / self.model.fx;
+        let (pose, sightings, outcome) = match self.locator.locate(frame) {
+            Ok(located) => {
+                let z = located.pose.position.z;
+                self.heights.push(z);
+                let z = self.settings.height_m.unwrap_or(z);
+                let sightings: Vec<Sighting> = located
+                    .leds
+                    .iter()
+                    .filter(|l| l.used)
+                    .filter_map(|l| sight(self, l, sigma_of(l), z))
+                    .collect();
+                let p = located.pose;
+                self.heading = Some((t, p.yaw));
+                let n = sightings.len();
+                (Some([p.position.x, p.position.y, p.yaw]), sightings, Ok(n))
+            }
+            Err(LocateError::TooFewLamps { single: Some(s), .. }) => {
+                let sightings: Vec<Sighting> = sight(self, &s.led, s.ray_sigma, camera_z).into_iter().collect();
+                let n = sightings.len();
+                (None, sightings, Ok(n))
+            }
+            // Lamps the nominal map cannot fit together (it is off where the
+            // survey is needed most) are recognised still: their rays are
+            // sightings, the frame's start the odometry's.
+            Err(e @ LocateError::Solve(_)) => match self.locator.observe(frame) {
+                Ok(seen) if !seen.leds.is_empty() => {
+                    let sightings: Vec<Sighting> = seen
+                        .leds
+                        .iter()
+                        .filter_map(|l| sight(self, l, sigma_of(l), camera_z))
+                        .collect();
+                    let n = sightings.len();
+                    (None, sightings, Ok(n))
+                }
+                _ => (None, Vec::new(), Err(e)),
+            },
+            Err(e) => (None, Vec::new(), Err(e)),
+        };
+        self.observed.push(Observation { t, pose, sightings });
+        outcome
+    }
+
+    /// Surveys what was observed.
+    pub fn finish(self) -> Result<SurveyedDrive, AppError> {
+        let frames_read = self.observed.len();
+        let height_m = match self.settings.height_m {
+            Some(h) => h,
+            None => median(&self.heights)
+                .ok_or_else(|| AppError::Drive("no frame of the drive was located: nothing to start from".into()))?,
+        };
+        // The drive from its first located frame; each frame's start is its
+        // own pose where located, the odometry's dead reckoning otherwise.
+        let first = self
+            .observed
+            .iter()
+            .position(|r| r.pose.is_some())
+            .ok_or_else(|| AppError::Drive("no frame of the drive was located: nothing to start from".into()))?;
+        let offset = Vector2::from(self.settings.camera_offset_m);
+        let [distance_sigma, turn_sigma, rate_sigma] = self.settings.odometry_sigma;
+        let mut survey_frames: Vec<SurveyFrame> = Vec::new();
+        let mut links = Vec::new();
+        let mut headings = Vec::new();
+        let mut last: Option<(f64, [f64; 3])> = None;
+        for o in self.observed.into_iter().skip(first) {
+            let t = o.t;
+            let step = last.and_then(|(t0, _)| self.odometry.step(t0, t));
+            let start = match (o.pose, last, step) {
+                (Some(p), _, _) => p,
+                (None, Some((_, prev)), Some(s)) => {
+                    let c = camera_step(&s, offset);
+                    let (sn, cs) = prev[2].sin_cos();
+                    [
+                        prev[0] + cs * c[0] - sn * c[1],
+                        prev[1] + sn * c[0] + cs * c[1],
+                        prev[2] + c[2],
+                    ]
+                }
+                // Neither located nor reached by the odometry: left out.
+                _ => continue,
+            };
+            if let (Some((t0, _)), Some(s)) = (last, step) {
+                let c = camera_step(&s, offset);
+                let dist = c[0].hypot(c[1]);
+                let walk = distance_sigma * dist.sqrt() + 1e-4;
+                links.push(OdometryLink {
+                    from: survey_frames.len() - 1,
+                    to: survey_frames.len(),
+                    step: c,
+                    sigma: [walk, walk, turn_sigma * dist.sqrt() + rate_sigma * (t - t0) + 1e-5],
+                    dt_s: t - t0,
+                });
+            }
+            if let (Some((t0, _)), Some(turn)) = (last, last.zip(self.imu).and_then(|((t0, _), imu)| imu.turn(t0, t))) {
+                headings.push(HeadingLink {
+                    from: survey_frames.len() - 1,
+                    to: survey_frames.len(),
+                    turn_rad: turn,
+                    sigma_rad: self.settings.imu_sigma_rad_per_sqrt_s * (t - t0).sqrt() + 1e-6,
+                    dt_s: t - t0,
+                });
+            }
+            survey_frames.push(SurveyFrame {
+                start,
+                sightings: o.sightings,
+            });
+            last = Some((t, start));
+        }
+        let with_lamps = survey_frames.iter().filter(|f| !f.sightings.is_empty()).count();
+        let survey = vlp_survey::survey(
+            self.map,
+            &survey_frames,
+            &links,
+            &headings,
+            &SurveyConfig {
+                camera_height_m: height_m,
+                camera_height: self.settings.height_m.is_none(),
+                ..self.settings.survey.clone()
+            },
+        )?;
+        let lamps = self
+            .map
+            .lamps()
+            .iter()
+            .map(|l| {
+                let mut l = l.clone();
+                if let Some(s) = survey.lamps.iter().find(|s| s.id == l.id && !s.control) {
+                    l.position = s.position;
+                    l.position_sigma = Some(s.sigma);
+                }
+                l
+            })
+            .collect();
+        let surveyed = LampMap::with_tolerance(lamps, self.map.tolerance())?;
+        Ok(SurveyedDrive {
+            survey,
+            map: surveyed,
+            frames: [frames_read, with_lamps],
+        })
+    }
 }
 
 /// Surveys the lamps of `map` from the drive's `frames` (files with their
@@ -48,179 +305,135 @@ pub fn survey_drive(
     camera: &CameraInfo,
     limits: &vlp_io::ReadLimits,
     frames: &[(PathBuf, f64)],
-    odometry: &OdometryTrack,
+    sensors: DriveSensors<'_>,
     settings: &DriveSettings,
     log: &dyn Fn(&str),
 ) -> Result<SurveyedDrive, AppError> {
-    let mut cfg = LocatorConfig::new(camera, map);
-    cfg.height = settings.height_m;
-    let mut locator = Locator::new(map.clone(), camera, cfg).map_err(AppError::Locator)?;
-    let model = *locator.detector().model();
-    let mount = locator.mount();
-    let line_time_s = locator.line_time_s();
-    let middle_row = (f64::from(camera.height) - 1.0) / 2.0;
-    let [o_fwd, o_left] = settings.camera_offset_m;
-    let offset = Vector2::new(o_fwd, o_left);
-    let height_guess = settings.height_m;
-    // A lamp's ray as if its row had been read at the frame's time: the
-    // rolling shutter reads a 2048 x 1536 frame over about 28 ms, in which
-    // a robot at walking speed moves some 14 mm (3 px at 2.4 m).
-    let level_ray = |led: &vlp_pipeline::RecognisedLed, motion: Option<([f64; 2], f64)>, camera_z: f64| {
-        let ray = model.undistort_normalized(model.from_pixel(led.centre_px))?;
-        let level = vlp_geom::solve::level_ray(&mount, ray).ok()?;
-        let Some((v, w)) = motion else { return Some(level) };
-        let dt = (led.centre_px.y - middle_row) * line_time_s;
-        let lamp_z = map.get(led.id)?.position[2];
-        let rise = lamp_z - camera_z;
-        if rise <= 0.0 {
-            return None;
-        }
-        let (sn, cs) = (w * dt).sin_cos();
-        Some(Vector2::new(
-            cs * level.x - sn * level.y + v[0] * dt / rise,
-            sn * level.x + cs * level.y + v[1] * dt / rise,
-        ))
-    };
-    // (time, start pose or none, sightings) of each frame read.
-    let mut read: Vec<(f64, Option<[f64; 3]>, Vec<Sighting>)> = Vec::new();
-    let mut heights = Vec::new();
-    // The last located frame's time and yaw, for the next frame's heading.
-    let mut heading: Option<(f64, f64)> = None;
+    let mut observer = DriveObserver::new(map, camera, sensors, settings)?;
     for (path, t) in frames {
-        let frame = match vlp_io::read_frame_with(path, limits) {
-            Ok(f) => f,
-            Err(e) => {
-                log(&e.to_string());
-                continue;
+        match vlp_io::read_frame_with(path, limits) {
+            Ok(frame) => {
+                if let Err(e) = observer.observe(&frame, *t) {
+                    log(&format!("{}: {e}", path.display()));
+                }
             }
-        };
-        let motion = camera_motion(odometry, *t, offset);
-        // The locator wants the motion in the world: the heading is the
-        // last located frame's, turned by the odometry since.
-        let yaw = heading.and_then(|(t0, yaw)| Some(yaw + odometry.step(t0, *t)?.turn_rad));
-        locator.set_motion(motion.zip(yaw).map(|((v, w), yaw)| {
-            let (sn, cs) = yaw.sin_cos();
-            vlp_pipeline::CameraMotion {
-                velocity_m_s: [cs * v[0] - sn * v[1], sn * v[0] + cs * v[1]],
-                yaw_rate_rad_s: w,
-            }
-        }));
-        let (pose, sightings) = match locator.locate(&frame) {
-            Ok(located) => {
-                let z = located.pose.position.z;
-                heights.push(z);
-                let camera_z = height_guess.unwrap_or(z);
-                let sightings = located
-                    .leds
-                    .iter()
-                    .filter(|l| l.used)
-                    .filter_map(|l| {
-                        let level = level_ray(l, motion, camera_z)?;
-                        Some(Sighting {
-                            lamp: l.id,
-                            level_ray: [level.x, level.y],
-                            ray_sigma: l.centre_sigma_px.hypot(0.1) / model.fx,
-                        })
-                    })
-                    .collect();
-                let p = located.pose;
-                heading = Some((*t, p.yaw));
-                (Some([p.position.x, p.position.y, p.yaw]), sightings)
-            }
-            Err(LocateError::TooFewLamps { single: Some(s), .. }) => {
-                let camera_z = height_guess.or_else(|| median(&heights)).unwrap_or(0.0);
-                let sightings = level_ray(&s.led, motion, camera_z)
-                    .map(|level| Sighting {
-                        lamp: s.id,
-                        level_ray: [level.x, level.y],
-                        ray_sigma: s.ray_sigma,
-                    })
-                    .into_iter()
-                    .collect();
-                (None, sightings)
-            }
-            Err(e) => {
-                log(&format!("{}: {e}", path.display()));
-                (None, Vec::new())
-            }
-        };
-        read.push((*t, pose, sightings));
-    }
-    let frames_read = read.len();
-    // The drive from its first located frame; each frame's start is its
-    // own pose where located, the odometry's dead reckoning otherwise.
-    let first = read
-        .iter()
-        .position(|r| r.1.is_some())
-        .ok_or_else(|| AppError::Drive("no frame of the drive was located: nothing to start from".into()))?;
-    let height_m = match settings.height_m {
-        Some(h) => h,
-        None => median(&heights).ok_or_else(|| AppError::Drive("no frame of the drive was located".into()))?,
-    };
-    let [distance_sigma, turn_sigma, rate_sigma] = settings.odometry_sigma;
-    let mut survey_frames: Vec<SurveyFrame> = Vec::new();
-    let mut links = Vec::new();
-    let mut last: Option<(f64, [f64; 3])> = None;
-    for (t, pose, sightings) in read.into_iter().skip(first) {
-        let step = last.and_then(|(t0, _)| odometry.step(t0, t));
-        let start = match (pose, last, step) {
-            (Some(p), _, _) => p,
-            (None, Some((_, prev)), Some(s)) => {
-                let c = camera_step(&s, offset);
-                let (sn, cs) = prev[2].sin_cos();
-                [
-                    prev[0] + cs * c[0] - sn * c[1],
-                    prev[1] + sn * c[0] + cs * c[1],
-                    prev[2] + c[2],
-                ]
-            }
-            // Neither located nor reached by the odometry: left out.
-            _ => continue,
-        };
-        if let (Some((t0, _)), Some(s)) = (last, step) {
-            let c = camera_step(&s, offset);
-            let dist = c[0].hypot(c[1]);
-            let walk = distance_sigma * dist.sqrt() + 1e-4;
-            links.push(OdometryLink {
-                from: survey_frames.len() - 1,
-                to: survey_frames.len(),
-                step: c,
-                sigma: [walk, walk, turn_sigma * dist.sqrt() + rate_sigma * (t - t0) + 1e-5],
-                dt_s: t - t0,
-            });
+            Err(e) => log(&e.to_string()),
         }
-        survey_frames.push(SurveyFrame { start, sightings });
-        last = Some((t, start));
     }
-    let with_lamps = survey_frames.iter().filter(|f| !f.sightings.is_empty()).count();
-    let survey = vlp_survey::survey(
-        map,
-        &survey_frames,
-        &links,
-        &SurveyConfig {
-            camera_height_m: height_m,
-            ..settings.survey.clone()
-        },
-    )?;
-    let lamps = map
-        .lamps()
-        .iter()
-        .map(|l| {
-            let mut l = l.clone();
-            if let Some(s) = survey.lamps.iter().find(|s| s.id == l.id && !s.control) {
-                l.position = s.position;
-                l.position_sigma = Some(s.sigma);
+    observer.finish()
+}
+
+impl SurveyedDrive {
+    /// The report (for stderr): the solution's figures, how the map's frame
+    /// is fixed, each lamp's move, sigma and sightings, the lamps never
+    /// seen, those the drive does not determine, and those whose map entry
+    /// was wrong. `nominal` is the map surveyed, `cfg` its settings.
+    pub fn report(&self, nominal: &LampMap, cfg: &SurveyConfig) -> String {
+        let s = &self.survey;
+        let mut out = String::new();
+        let height = if s.camera_height_m[1] > 0.0 {
+            format!("{:.4} +- {:.4} m", s.camera_height_m[0], s.camera_height_m[1])
+        } else {
+            format!("{:.4} m (given)", s.camera_height_m[0])
+        };
+        let imu = if s.imu_drift[1] > 0.0 {
+            format!(
+                ", IMU yaw drift {:.3} +- {:.3} mrad/s",
+                1e3 * s.imu_drift[0],
+                1e3 * s.imu_drift[1]
+            )
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            out,
+            "{} frame(s) read, {} with lamps; camera at {height}; odometry scale {:.4} +- {:.4}, turn-rate bias {:.2} +- {:.2} mrad/s{imu}; {} iteration(s)",
+            self.frames[0],
+            self.frames[1],
+            s.odometry_scale[0],
+            s.odometry_scale[1],
+            1e3 * s.turn_rate_bias[0],
+            1e3 * s.turn_rate_bias[1],
+            s.iterations
+        );
+        let free: Vec<_> = s.lamps.iter().filter(|l| !l.control).collect();
+        if cfg.control.is_empty() {
+            // The nominal positions as a rigid body's priors: its position
+            // to sigma / sqrt(n), its heading to that over the lamps' spread.
+            let n = free.len().max(1) as f64;
+            let mean: Vector2<f64> = free
+                .iter()
+                .map(|l| Vector2::new(l.position[0], l.position[1]))
+                .sum::<Vector2<f64>>()
+                / n;
+            let spread = (free
+                .iter()
+                .map(|l| (Vector2::new(l.position[0], l.position[1]) - mean).norm_squared())
+                .sum::<f64>()
+                / n)
+                .sqrt();
+            let _ = writeln!(
+                out,
+                "no control lamps: the map's frame is fixed by the nominal positions of {} lamp(s), to about {:.1} mm in position and {:.2} mrad in heading",
+                free.len(),
+                1e3 * cfg.lamp_sigma_m / n.sqrt(),
+                1e3 * cfg.lamp_sigma_m / n.sqrt() / spread.max(1e-3)
+            );
+        } else {
+            let _ = writeln!(
+                out,
+                "the map's frame is fixed by control lamps {}",
+                cfg.control.iter().map(u16::to_string).collect::<Vec<_>>().join(", ")
+            );
+        }
+        for l in &s.lamps {
+            let at = nominal.get(l.id).map_or([0.0; 3], |m| m.position);
+            let d: Vec<String> = (0..3)
+                .map(|k| format!("{:+.1}", 1e3 * (l.position[k] - at[k])))
+                .collect();
+            let sigma: Vec<String> = l.sigma.iter().map(|v| format!("{:.1}", 1e3 * v)).collect();
+            let mut note = String::new();
+            if l.control {
+                note.push_str(" (control)");
             }
-            l
-        })
-        .collect();
-    let surveyed = LampMap::with_tolerance(lamps, map.tolerance())?;
-    Ok(SurveyedDrive {
-        survey,
-        map: surveyed,
-        frames: [frames_read, with_lamps],
-        height_m,
-    })
+            if l.outliers > 0 {
+                let _ = write!(note, ", {} sighting(s) rejected as outliers", l.outliers);
+            }
+            let _ = writeln!(
+                out,
+                "  lamp {}: moved {:.1} mm ({}) mm, sigma ({}) mm, {} sighting(s){note}",
+                l.id,
+                1e3 * l.moved_m,
+                d.join(", "),
+                sigma.join(", "),
+                l.sightings
+            );
+        }
+        for id in &s.unseen {
+            let _ = writeln!(out, "lamp {id}: never seen: its position is the map's");
+        }
+        for l in &free {
+            let worst = l.sigma.iter().copied().fold(0.0, f64::max);
+            if worst > 0.5 * cfg.lamp_sigma_m {
+                let _ = writeln!(
+                    out,
+                    "lamp {}: not determined by the drive (seen from too few places): it stays near its map position, sigma up to {:.1} mm",
+                    l.id,
+                    1e3 * worst
+                );
+            }
+        }
+        for l in &free {
+            if l.moved_m > 3.0 * cfg.lamp_sigma_m {
+                let _ = writeln!(
+                    out,
+                    "lamp {} moved {:.3} m, more than 3 sigmas of the map's ({} m): its entry in the map was wrong",
+                    l.id, l.moved_m, cfg.lamp_sigma_m
+                );
+            }
+        }
+        out
+    }
 }
 
 /// The median of `values`, `None` for none.

@@ -20,6 +20,12 @@ pub struct Args {
     /// The robot's wheel odometry (JSON lines `{"t", "x", "y", "yaw"}` on the frames' clock).
     #[arg(long, value_name = "ODOM.jsonl")]
     odometry: PathBuf,
+    /// The robot's IMU (JSON lines `{"t", "orientation", "angular_velocity"}` on the frames' clock): its turns join the odometry's, its yaw's drift estimated.
+    #[arg(long, value_name = "IMU.jsonl")]
+    imu: Option<PathBuf>,
+    /// The random walk of the IMU's yaw, radians per root second.
+    #[arg(long, value_name = "RAD", default_value_t = 5e-4)]
+    imu_sigma: f64,
     /// Lamps whose map positions are exact (LED-IDs): they fix the map's frame; without them the nominal positions do.
     #[arg(long, value_name = "ID,ID,...", value_delimiter = ',')]
     control: Vec<u16>,
@@ -35,7 +41,7 @@ pub struct Args {
         num_args = 1
     )]
     camera_offset: Option<Vec<f64>>,
-    /// The camera's optical centre above the floor, metres (default: the located frames' median).
+    /// The camera's optical centre above the floor, metres, held fixed (default: estimated with the rest).
     #[arg(long, value_name = "Z")]
     height: Option<f64>,
     /// The odometry's random errors, DIST,TURN,RATE (as `vlp track --odometry-sigma`); its scale is estimated.
@@ -81,9 +87,23 @@ pub fn run(args: &Args) -> Result<()> {
     {
         bail!("--height {h}: not a number");
     }
+    if !(args.imu_sigma.is_finite() && args.imu_sigma > 0.0) {
+        bail!(
+            "--imu-sigma {}: a positive number of radians per root second",
+            args.imu_sigma
+        );
+    }
+    let imu = match &args.imu {
+        Some(path) => {
+            let records: Vec<vlp_core::sensors::ImuRecord> = vlp_core::sensors::read_sensor_file(path)?;
+            Some(vlp_app::odometry::ImuTrack::new(&records))
+        }
+        None => None,
+    };
     let settings = vlp_app::survey::DriveSettings {
         camera_offset_m,
         odometry_sigma: [distance, turn, rate],
+        imu_sigma_rad_per_sqrt_s: args.imu_sigma,
         height_m: args.height,
         survey: vlp_survey::SurveyConfig {
             lamp_sigma_m: args.lamp_sigma,
@@ -95,65 +115,13 @@ pub fn run(args: &Args) -> Result<()> {
     let log = |m: &str| eprintln!("vlp survey: {m}");
     let limits = args.files.read_limits(&camera);
     let odometry = vlp_app::odometry::OdometryTrack::new(records);
-    let drive = vlp_app::survey::survey_drive(&map, &camera, &limits, &frames, &odometry, &settings, &log)?;
-    let s = &drive.survey;
-    eprintln!(
-        "vlp survey: {} frame(s) read, {} with lamps; camera at {:.3} m; odometry scale {:.4} +- {:.4}, turn-rate bias {:.2} +- {:.2} mrad/s; {} iteration(s)",
-        drive.frames[0],
-        drive.frames[1],
-        drive.height_m,
-        s.odometry_scale[0],
-        s.odometry_scale[1],
-        1e3 * s.turn_rate_bias[0],
-        1e3 * s.turn_rate_bias[1],
-        s.iterations
-    );
-    match args.control.as_slice() {
-        [] => eprintln!(
-            "vlp survey: no control lamps: the map's frame is fixed by the nominal positions (+-{} m each)",
-            args.lamp_sigma
-        ),
-        c => eprintln!(
-            "vlp survey: the map's frame is fixed by control lamps {}",
-            c.iter().map(u16::to_string).collect::<Vec<_>>().join(", ")
-        ),
-    }
-    for l in &s.lamps {
-        let nominal = map.get(l.id).map_or([0.0; 3], |m| m.position);
-        let d: Vec<String> = (0..3)
-            .map(|k| format!("{:+.1}", 1e3 * (l.position[k] - nominal[k])))
-            .collect();
-        let sigma: Vec<String> = l.sigma.iter().map(|v| format!("{:.1}", 1e3 * v)).collect();
-        let note = if l.control {
-            " (control)".to_owned()
-        } else if l.outliers > 0 {
-            format!(", {} sighting(s) rejected as outliers", l.outliers)
-        } else {
-            String::new()
-        };
-        eprintln!(
-            "  lamp {}: moved {:.1} mm ({}) mm, sigma ({}) mm, {} sighting(s){note}",
-            l.id,
-            1e3 * l.moved_m,
-            d.join(", "),
-            sigma.join(", "),
-            l.sightings
-        );
-    }
-    for id in &s.unseen {
-        eprintln!("  lamp {id}: never seen: its position is the map's");
-    }
-    if let Some(l) = s
-        .lamps
-        .iter()
-        .filter(|l| !l.control)
-        .max_by(|a, b| a.moved_m.total_cmp(&b.moved_m))
-        && l.moved_m > 3.0 * args.lamp_sigma
-    {
-        eprintln!(
-            "vlp survey: lamp {} moved {:.3} m, more than 3 sigmas of the map's: its entry in the map was wrong",
-            l.id, l.moved_m
-        );
+    let sensors = vlp_app::survey::DriveSensors {
+        odometry: &odometry,
+        imu: imu.as_ref(),
+    };
+    let drive = vlp_app::survey::survey_drive(&map, &camera, &limits, &frames, sensors, &settings, &log)?;
+    for line in drive.report(&map, &settings.survey).lines() {
+        eprintln!("vlp survey: {line}");
     }
     drive.map.save(&args.output)?;
     eprintln!("vlp survey: wrote {}", args.output.display());
