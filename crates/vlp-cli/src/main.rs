@@ -87,7 +87,16 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("vlp: error: {e:#}");
+            // The error and its causes, each once: many of the libraries'
+            // errors say their cause in their own message already.
+            let mut message = e.to_string();
+            for cause in e.chain().skip(1) {
+                let cause = cause.to_string();
+                if !message.contains(&cause) {
+                    message = format!("{message}: {cause}");
+                }
+            }
+            eprintln!("vlp: error: {message}");
             ExitCode::FAILURE
         }
     }
