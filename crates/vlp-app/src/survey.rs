@@ -464,3 +464,80 @@ fn camera_step(s: &vlp_filter::OdometryStep, offset: Vector2<f64>) -> [f64; 3] {
     let d = Vector2::new(s.forward_m, s.left_m) + turned - offset;
     [d.x, d.y, s.turn_rad]
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use vlp_core::Lamp;
+    use vlp_survey::SurveyedLamp;
+
+    fn lamp(id: u16, position: [f64; 3], sigma: f64, moved_m: f64, control: bool) -> SurveyedLamp {
+        SurveyedLamp {
+            id,
+            position,
+            sigma: [sigma; 3],
+            moved_m,
+            sightings: 40,
+            outliers: usize::from(id == 2),
+            control,
+        }
+    }
+
+    #[test]
+    fn the_report_names_unseen_undetermined_and_wrong_lamps() {
+        let nominal = LampMap::new(
+            (1..=5)
+                .map(|id| Lamp::tone(id, [f64::from(id), 0.0, 3.0], 0.2, 1000.0 + 500.0 * f64::from(id), 0.5))
+                .collect(),
+        )
+        .unwrap();
+        let survey = Survey {
+            lamps: vec![
+                lamp(1, [1.0, 0.0, 3.0], 0.0, 0.0, true),
+                lamp(2, [2.001, 0.0, 3.0], 0.0004, 0.001, false),
+                lamp(3, [3.0, 0.0, 3.0], 0.008, 0.0, false),
+                lamp(4, [4.3, 0.0, 3.0], 0.001, 0.3, false),
+            ],
+            unseen: vec![5],
+            poses: vec![],
+            iterations: 7,
+            cost: [10.0, 1.0],
+            odometry_scale: [0.99, 0.001],
+            turn_rate_bias: [0.002, 0.0005],
+            camera_height_m: [0.25, 0.0004],
+            imu_drift: [0.0, 0.0],
+        };
+        let drive = SurveyedDrive {
+            survey,
+            map: nominal.clone(),
+            frames: [100, 90],
+        };
+        let cfg = SurveyConfig {
+            lamp_sigma_m: 0.01,
+            control: vec![1],
+            ..SurveyConfig::default()
+        };
+        let report = drive.report(&nominal, &cfg);
+        for needle in [
+            "100 frame(s) read, 90 with lamps; camera at 0.2500 +- 0.0004 m",
+            "fixed by control lamps 1",
+            "lamp 2: moved 1.0 mm (+1.0, +0.0, +0.0) mm, sigma (0.4, 0.4, 0.4) mm, 40 sighting(s), 1 sighting(s) rejected as outliers",
+            "lamp 5: never seen",
+            "lamp 3: not determined by the drive",
+            "lamp 4 moved 0.300 m, more than 3 sigmas",
+        ] {
+            assert!(report.contains(needle), "{needle:?} not in\n{report}");
+        }
+        assert!(!report.contains("lamp 2: not determined"), "{report}");
+        // Without controls, how well the priors fix the frame.
+        let free = SurveyConfig { control: vec![], ..cfg };
+        let report = drive.report(&nominal, &free);
+        assert!(
+            report.contains(
+                "no control lamps: the map's frame is fixed by the nominal positions of 3 lamp(s), to about 5.8 mm"
+            ),
+            "{report}"
+        );
+    }
+}

@@ -236,3 +236,46 @@ fn a_corridor_lamp_entered_0_3_m_off_is_found_and_each_lamp_within_its_sigmas() 
     assert_eq!(most.id, 109);
     assert!((l9.moved_m - 0.3).abs() < 0.1, "{}", l9.moved_m);
 }
+
+/// A lamp the drive sees from one place only: one ray fixes two of its
+/// three coordinates, and along the ray only its prior holds it. It keeps
+/// its prior there, with a sigma near the prior's, where a lamp seen from
+/// many places has one of a fraction of a millimetre.
+#[test]
+fn a_lamp_seen_from_one_place_keeps_its_prior_and_says_so() {
+    let truth = LampMap::new(vec![
+        Lamp::tone(1, [0.13, 1.59, 2.85], 0.15, 2000.0, 0.5),
+        Lamp::tone(2, [1.59, 1.59, 2.85], 0.15, 3000.0, 0.35),
+        Lamp::tone(3, [1.59, 0.13, 2.85], 0.15, 4500.0, 0.65),
+        Lamp::tone(4, [0.8, 3.6, 2.85], 0.15, 1500.0, 0.5),
+    ])
+    .unwrap();
+    let nominal = moved(&truth, 4, [0.004, -0.003, 0.005]);
+    // Along y under the platform; only the last frame sees lamp 4.
+    let path: Vec<[f64; 3]> = (0..30).map(|k| [0.8, 0.1 + 0.05 * f64::from(k), 0.0]).collect();
+    let (mut frames, links) = drive(&truth, &path, 2.5, 3);
+    let last = frames.len() - 1;
+    for f in &mut frames[..last] {
+        f.sightings.retain(|s| s.lamp != 4);
+    }
+    assert!(frames[last].sightings.iter().any(|s| s.lamp == 4));
+    let cfg = SurveyConfig {
+        camera_height_m: CAMERA_HEIGHT,
+        lamp_sigma_m: 0.01,
+        control: vec![1, 3],
+        ..SurveyConfig::default()
+    };
+    let s = survey(&nominal, &frames, &links, &[], &cfg).unwrap();
+    let l4 = s.lamps.iter().find(|l| l.id == 4).unwrap();
+    let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();
+    println!(
+        "lamp 4: sigma {:?} m, sightings {}; lamp 2: sigma {:?} m",
+        l4.sigma, l4.sightings, l2.sigma
+    );
+    assert_eq!(l4.sightings, 1);
+    let worst = l4.sigma.iter().copied().fold(0.0, f64::max);
+    assert!(worst > 0.005 && worst < 0.012, "{:?}", l4.sigma);
+    assert!(l2.sigma.iter().all(|s| *s < 0.001), "{:?}", l2.sigma);
+    // Not pulled away from its prior by more than it is off.
+    assert!(l4.moved_m < 0.01, "{}", l4.moved_m);
+}
