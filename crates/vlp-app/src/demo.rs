@@ -59,6 +59,9 @@ pub enum DemoError {
     /// The joint method's lamp survey.
     #[error("the joint method's lamp survey")]
     Survey(#[source] vlp_core::FormatError),
+    /// The survey drive.
+    #[error("the survey drive")]
+    Drive(#[source] Box<crate::AppError>),
     /// Scoring against the truth.
     #[error(transparent)]
     Score(#[from] vlp_eval::EvalError),
@@ -76,10 +79,11 @@ pub enum DemoError {
     },
 }
 
-/// The recordings and the grid to simulate.
+/// The recordings, the survey drive and the grid to simulate.
 pub struct Plan {
     rotation: Scenario,
     dispersion: Scenario,
+    drive: Scenario,
     grid: Scenario,
     headings: u32,
 }
@@ -151,6 +155,7 @@ impl Plan {
         Ok(Self {
             rotation: scenario("paper-rotation", seed, headings)?,
             dispersion: scenario("paper-dispersion", seed, headings)?,
+            drive: scenario("paper-survey", seed, headings)?,
             grid: scenario("paper-grid", seed, headings)?,
             headings,
         })
@@ -209,18 +214,31 @@ impl Plan {
         let joint =
             vlp_calib::joint(&nominal, &map, &recordings, JointConfig::default()).map_err(calibration("joint"))?;
         let surveyed = joint.corrected_map(&map).map_err(DemoError::Survey)?;
+
+        // 3. The survey drive, with the joint camera, refining the map the
+        // joint fit corrected (its frame: no lamp is a control).
+        // The joint fit measured the camera's height: it fixes the drive's
+        // scale, which nothing else would but the nominal heights.
+        let height = joint
+            .estimates
+            .iter()
+            .find(|e| e.name == "camera height" && e.determined)
+            .map(|e| e.value);
+        let drive = survey_drive(&self.drive, &surveyed, &joint.camera, height, pool, progress)?;
         let cameras = vec![
             ("uncalibrated", nominal.clone(), map.clone()),
             ("rotation", rotation.camera.clone(), map.clone()),
             ("dispersion", dispersion.camera.clone(), map.clone()),
             ("joint", joint.camera.clone(), map.clone()),
             ("joint + survey", joint.camera.clone(), surveyed.clone()),
+            ("+ survey drive", joint.camera.clone(), drive.map.clone()),
         ];
         let scores = locate_grid(&self.grid, &cameras, pool, progress)?;
         Ok(Outcome {
             plan: self,
             map,
             surveyed,
+            drive,
             cameras,
             rotation,
             dispersion,
@@ -228,6 +246,58 @@ impl Plan {
             scores,
         })
     }
+}
+
+/// The survey drive rendered (a few frames at a time, in parallel) and
+/// surveyed (in order) with `camera`; no control lamps: the nominal
+/// positions fix the map's frame.
+fn survey_drive(
+    sc: &Scenario,
+    map: &LampMap,
+    camera: &CameraInfo,
+    height_m: Option<f64>,
+    pool: &rayon::ThreadPool,
+    progress: &dyn Progress,
+) -> Result<crate::survey::SurveyedDrive, DemoError> {
+    let odometry = crate::odometry::OdometryTrack::new(sc.odometry.clone());
+    let camera_offset_m = sc.spec.odometry.as_ref().map_or([0.0; 2], |o| o.camera_offset);
+    let settings = crate::survey::DriveSettings {
+        camera_offset_m,
+        odometry_sigma: [0.005, 0.01, 0.005],
+        imu_sigma_rad_per_sqrt_s: 5e-4,
+        height_m,
+        survey: vlp_survey::SurveyConfig::default(),
+    };
+    let sensors = crate::survey::DriveSensors {
+        odometry: &odometry,
+        imu: None,
+    };
+    let mut observer = crate::survey::DriveObserver::new(map, camera, sensors, &settings)
+        .map_err(|e| DemoError::Drive(Box::new(e)))?;
+    let renderer = Renderer::new(sc.renderer.clone())?;
+    let eight_bit = sc.spec.sensor.bit_depth == 8;
+    progress.begin(&format!("survey drive {}", sc.spec.name), sc.frames.len());
+    for chunk in sc.frames.chunks(2 * pool.current_num_threads().max(1)) {
+        let frames: Result<Vec<Frame>, DemoError> = pool.install(|| {
+            chunk
+                .par_iter()
+                .map_init(
+                    || (renderer.clone_for_worker(), Gray16::new(0, 0)),
+                    |(r, img), f| {
+                        r.render_into(f, img)?;
+                        Ok(deliver(img, eight_bit))
+                    },
+                )
+                .collect()
+        });
+        for (frame, spec) in frames?.iter().zip(chunk) {
+            // A frame without lamps is the odometry's: nothing to report.
+            let _ = observer.observe(frame, spec.t);
+            progress.frame();
+        }
+    }
+    progress.end();
+    observer.finish().map_err(|e| DemoError::Drive(Box::new(e)))
 }
 
 /// The grid located with each camera, scored.
@@ -320,12 +390,13 @@ pub struct Outcome {
     plan: Plan,
     map: LampMap,
     surveyed: LampMap,
+    drive: crate::survey::SurveyedDrive,
     cameras: Vec<(&'static str, CameraInfo, LampMap)>,
     rotation: RotationCalibration,
     dispersion: DispersionCalibration,
     joint: JointCalibration,
     /// Each set-up's score, in the order uncalibrated, rotation,
-    /// dispersion, joint, joint + survey.
+    /// dispersion, joint, joint + survey, survey drive.
     pub scores: Vec<Score>,
 }
 
@@ -348,6 +419,7 @@ impl Outcome {
             cam.save(out.join(format!("{name}.yaml")))?;
         }
         self.surveyed.save(out.join("map-surveyed.toml"))?;
+        self.drive.map.save(out.join("map-drive.toml"))?;
         vlp_eval::write_report(out, "vlp demo: the seed's platform", &self.scores)?;
         let calibrated: Vec<Score> = self.scores[1..].to_vec();
         vlp_eval::write_report(&out.join("calibrated"), "vlp demo, calibrated cameras", &calibrated)?;
@@ -373,7 +445,7 @@ impl Outcome {
             t,
             "| -------------- | --------------------------- | -------------------------- | --------- | ---------------- |"
         );
-        let seed_figures = [None, Some(SEED_ROTATION_CM), Some(SEED_DISPERSION_CM), None, None];
+        let seed_figures = [None, Some(SEED_ROTATION_CM), Some(SEED_DISPERSION_CM), None, None, None];
         for (sc, seed) in self.scores.iter().zip(seed_figures) {
             let ours = cm(sc);
             let seed = seed.map_or("-".to_string(), |s| format!("{:.2} / {:.3} / {:.2}", s[0], s[1], s[2]));
@@ -438,6 +510,31 @@ impl Outcome {
             t,
             "- joint + survey: the joint camera with the map's lamps moved where the recordings put them: {}",
             corrections.join(", ")
+        );
+        let truth = self.plan.grid.true_map().ok();
+        let moved: Vec<String> = self
+            .drive
+            .survey
+            .lamps
+            .iter()
+            .map(|l| {
+                let off = truth.as_ref().and_then(|m| m.get(l.id)).map(|m| {
+                    (0..3)
+                        .map(|k| (l.position[k] - m.position[k]) * 1e3)
+                        .collect::<Vec<_>>()
+                });
+                match off {
+                    Some(d) => format!("lamp {} off by ({:+.1}, {:+.1}, {:+.1}) mm", l.id, d[0], d[1], d[2]),
+                    None => format!("lamp {}", l.id),
+                }
+            })
+            .collect();
+        let _ = writeln!(
+            t,
+            "- + survey drive: the joint camera with the map `vlp survey` makes of {} frames of {} from the joint + survey map (no control lamps): {}",
+            self.drive.frames[0],
+            self.plan.drive.spec.name,
+            moved.join(", ")
         );
         t
     }

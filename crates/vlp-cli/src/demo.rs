@@ -40,7 +40,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut t = outcome.table();
     t.push_str(&format!(
         "\nWrote {}: report.md, report.json, error-cdf.png, error-histogram.png, positions.png (every set-up), \
-         calibrated/ (the calibrated ones), map.toml, map-surveyed.toml and the camera files camera.yaml, \
+         calibrated/ (the calibrated ones), map.toml, map-surveyed.toml, map-drive.toml and the camera files camera.yaml, \
          rotation.yaml, dispersion.yaml, joint.yaml. {:.1} s in all.\n",
         out.display(),
         start.elapsed().as_secs_f64()

@@ -210,6 +210,8 @@ fn demo_runs_the_seeds_experiment_and_keeps_its_order() {
     );
     assert!(u > r && r > d && d > j, "the seed's order: {table}");
     assert!(j < 0.4, "{table}");
+    // The survey drive keeps what the joint fit's lamp corrections gave.
+    assert!(mean("+ survey drive") < 0.5 * j, "{table}");
     assert!(
         table.contains("1.54 / 2.140 / 2.64") && table.contains("0.82 / 1.417 / 1.93"),
         "{table}"
@@ -226,6 +228,7 @@ fn demo_runs_the_seeds_experiment_and_keeps_its_order() {
         "joint.yaml",
         "map.toml",
         "map-surveyed.toml",
+        "map-drive.toml",
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
