@@ -8,6 +8,26 @@ use std::path::Path;
 
 use crate::common::{s, vlp};
 
+/// Saves `truth` with the lamps of `offsets` moved by theirs (metres) as
+/// `path`: the map as entered by hand.
+fn save_moved(truth: &vlp_core::LampMap, offsets: &[(u16, [f64; 3])], path: &Path) {
+    let lamps: Vec<vlp_core::Lamp> = truth
+        .lamps()
+        .iter()
+        .map(|l| {
+            let mut l = l.clone();
+            if let Some((_, d)) = offsets.iter().find(|(id, _)| *id == l.id) {
+                l.position = [l.position[0] + d[0], l.position[1] + d[1], l.position[2] + d[2]];
+            }
+            l
+        })
+        .collect();
+    vlp_core::LampMap::with_tolerance(lamps, truth.tolerance())
+        .unwrap()
+        .save(path)
+        .unwrap();
+}
+
 #[test]
 fn a_drive_under_the_platform_finds_its_misplaced_lamp() {
     let tmp = tempfile::tempdir().unwrap();
@@ -30,22 +50,8 @@ fn a_drive_under_the_platform_finds_its_misplaced_lamp() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     // The map as surveyed by hand: lamp 2 off.
     let truth = vlp_core::LampMap::load(dir.join("map.toml")).unwrap();
-    let lamps: Vec<vlp_core::Lamp> = truth
-        .lamps()
-        .iter()
-        .map(|l| {
-            let mut l = l.clone();
-            if l.id == 2 {
-                l.position = [l.position[0] - 0.004, l.position[1] + 0.003, l.position[2] - 0.006];
-            }
-            l
-        })
-        .collect();
     let nominal = dir.join("nominal.toml");
-    vlp_core::LampMap::with_tolerance(lamps, truth.tolerance())
-        .unwrap()
-        .save(&nominal)
-        .unwrap();
+    save_moved(&truth, &[(2, [-0.004, 0.003, -0.006])], &nominal);
     let surveyed = tmp.path().join("surveyed.toml");
     let out = vlp(&[
         "survey",
@@ -114,22 +120,8 @@ fn a_corridor_drive_corrects_a_map_off_by_centimetres() {
         (114, [0.0032, 0.0076, 0.0097]),
         (115, [-0.0164, 0.0039, -0.0134]),
     ];
-    let lamps: Vec<vlp_core::Lamp> = truth
-        .lamps()
-        .iter()
-        .map(|l| {
-            let mut l = l.clone();
-            if let Some((_, d)) = offsets.iter().find(|(id, _)| *id == l.id) {
-                l.position = [l.position[0] + d[0], l.position[1] + d[1], l.position[2] + d[2]];
-            }
-            l
-        })
-        .collect();
     let nominal = tmp.path().join("nominal.toml");
-    vlp_core::LampMap::with_tolerance(lamps, truth.tolerance())
-        .unwrap()
-        .save(&nominal)
-        .unwrap();
+    save_moved(&truth, &offsets, &nominal);
     let surveyed = tmp.path().join("surveyed.toml");
     let out = vlp(&[
         "survey",
