@@ -68,7 +68,7 @@ fn same_seed_same_bytes_and_scenario_toml_regenerates_the_folder() {
     ok(&["simulate", "paper-rotation", "-o", a.to_str().unwrap(), "--jobs", "2"]);
     ok(&["simulate", "paper-rotation", "-o", b.to_str().unwrap(), "--jobs", "1"]);
     let (fa, fb) = (files(&a), files(&b));
-    assert_eq!(fa.len(), 12 + 4);
+    assert_eq!(fa.len(), 12 + 5);
     assert!(fa == fb, "two runs with the same seed differ");
     // The written scenario file regenerates every frame bit for bit.
     ok(&[
