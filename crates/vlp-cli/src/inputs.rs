@@ -68,6 +68,37 @@ impl Uncertainty {
     }
 }
 
+/// One timestamp for each of `n` frames: from `--times` (a file) or
+/// `--fps` (`i / fps` from 0).
+pub fn timestamps(times: Option<&Path>, fps: Option<f64>, n: usize) -> Result<Vec<f64>> {
+    match (times, fps) {
+        (Some(path), _) => Ok(vlp_app::source::read_times(path, n)?),
+        (None, Some(fps)) if fps.is_finite() && fps > 0.0 => Ok((0..n).map(|i| i as f64 / fps).collect()),
+        (None, Some(fps)) => anyhow::bail!("--fps {fps}: must be a positive number"),
+        (None, None) => anyhow::bail!("give the frames' times: --times TIMES.txt or --fps N"),
+    }
+}
+
+/// `--camera-offset FWD,LEFT`, metres (0, 0 when absent).
+pub fn camera_offset(flag: Option<&[f64]>) -> Result<[f64; 2]> {
+    match flag {
+        None => Ok([0.0, 0.0]),
+        Some(&[fwd, left]) if fwd.is_finite() && left.is_finite() => Ok([fwd, left]),
+        Some(v) => anyhow::bail!("--camera-offset {v:?}: give FWD,LEFT in metres"),
+    }
+}
+
+/// `--odometry-sigma DIST,TURN,RATE`: three standard deviations.
+pub fn odometry_sigma(flag: &[f64]) -> Result<[f64; 3]> {
+    let &[distance, turn, rate] = flag else {
+        anyhow::bail!("--odometry-sigma: give DIST,TURN,RATE (three numbers)");
+    };
+    if ![distance, turn, rate].iter().all(|v| v.is_finite() && *v >= 0.0) {
+        anyhow::bail!("--odometry-sigma {distance},{turn},{rate}: standard deviations are numbers, 0 or more");
+    }
+    Ok([distance, turn, rate])
+}
+
 /// A locator with the proximity recogniser, or with the trained model of
 /// `model` (checked against the map and camera).
 pub fn locator(map: LampMap, camera: &CameraInfo, cfg: LocatorConfig, model: Option<&Path>) -> Result<Locator> {

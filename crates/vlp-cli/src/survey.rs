@@ -61,24 +61,10 @@ pub struct Args {
 pub fn run(args: &Args) -> Result<()> {
     let (map, camera) = args.files.load()?;
     let files = vlp_app::source::all_image_files(&args.frames)?;
-    let times = match (&args.times, args.fps) {
-        (Some(path), _) => vlp_app::source::read_times(path, files.len())?,
-        (None, Some(fps)) if fps.is_finite() && fps > 0.0 => (0..files.len()).map(|i| i as f64 / fps).collect(),
-        (None, Some(fps)) => bail!("--fps {fps}: must be a positive number"),
-        (None, None) => bail!("give the frames' times: --times TIMES.txt or --fps N"),
-    };
+    let times = crate::inputs::timestamps(args.times.as_deref(), args.fps, files.len())?;
     let records: Vec<vlp_core::sensors::OdometryRecord> = vlp_core::sensors::read_sensor_file(&args.odometry)?;
-    let camera_offset_m = match args.camera_offset.as_deref() {
-        None => [0.0; 2],
-        Some([f, l]) if f.is_finite() && l.is_finite() => [*f, *l],
-        Some(_) => bail!("--camera-offset: give FWD,LEFT (two numbers, metres)"),
-    };
-    let [distance, turn, rate] = args.odometry_sigma[..] else {
-        bail!("--odometry-sigma: give DIST,TURN,RATE (three numbers)");
-    };
-    if ![distance, turn, rate].iter().all(|v| v.is_finite() && *v >= 0.0) {
-        bail!("--odometry-sigma {distance},{turn},{rate}: standard deviations are numbers, 0 or more");
-    }
+    let camera_offset_m = crate::inputs::camera_offset(args.camera_offset.as_deref())?;
+    let odometry_sigma = crate::inputs::odometry_sigma(&args.odometry_sigma)?;
     if !(args.lamp_sigma.is_finite() && args.lamp_sigma > 0.0) {
         bail!("--lamp-sigma {}: a positive number of metres", args.lamp_sigma);
     }
@@ -102,7 +88,7 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let settings = vlp_app::survey::DriveSettings {
         camera_offset_m,
-        odometry_sigma: [distance, turn, rate],
+        odometry_sigma,
         imu_sigma_rad_per_sqrt_s: args.imu_sigma,
         height_m: args.height,
         survey: vlp_survey::SurveyConfig {

@@ -112,16 +112,6 @@ pub struct Args {
     jobs: Option<usize>,
 }
 
-/// One timestamp per frame, from `--times` or `--fps`.
-fn timestamps(args: &Args, n: usize) -> Result<Vec<f64>> {
-    match (&args.times, args.fps) {
-        (Some(path), _) => Ok(vlp_app::source::read_times(path, n)?),
-        (None, Some(fps)) if fps.is_finite() && fps > 0.0 => Ok((0..n).map(|i| i as f64 / fps).collect()),
-        (None, Some(fps)) => bail!("--fps {fps}: must be a positive number"),
-        (None, None) => bail!("give the frames' times: --times TIMES.txt or --fps N"),
-    }
-}
-
 /// The sequence's frames: files with their timestamps, a bag's image
 /// messages with their stamps, or a camera's frames as they come.
 fn source(args: &Args) -> Result<SequenceSource> {
@@ -139,7 +129,7 @@ fn source(args: &Args) -> Result<SequenceSource> {
         }
     } else {
         let frames = vlp_app::source::all_image_files(&args.frames)?;
-        let times = timestamps(args, frames.len())?;
+        let times = crate::inputs::timestamps(args.times.as_deref(), args.fps, frames.len())?;
         SequenceInput::Files(frames.into_iter().zip(times).collect())
     };
     let source = SequenceSource::open(input)?;
@@ -183,20 +173,11 @@ pub fn run(args: &Args) -> Result<()> {
         )),
         None => None,
     };
-    let camera_offset_m = match args.camera_offset.as_deref() {
-        None => [0.0, 0.0],
-        Some(&[fwd, left]) if fwd.is_finite() && left.is_finite() => [fwd, left],
-        Some(v) => bail!("--camera-offset {v:?}: give FWD,LEFT in metres"),
-    };
+    let camera_offset_m = crate::inputs::camera_offset(args.camera_offset.as_deref())?;
     if !(args.max_sigma.is_finite() && args.max_sigma > 0.0) {
         bail!("--max-sigma {}: a positive number of metres", args.max_sigma);
     }
-    let [distance, turn, rate] = args.odometry_sigma[..] else {
-        bail!("--odometry-sigma: give DIST,TURN,RATE (three numbers)");
-    };
-    if ![distance, turn, rate].iter().all(|v| v.is_finite() && *v >= 0.0) {
-        bail!("--odometry-sigma {distance},{turn},{rate}: standard deviations are numbers, 0 or more");
-    }
+    let [distance, turn, rate] = crate::inputs::odometry_sigma(&args.odometry_sigma)?;
     let filter = FilterConfig {
         accel_sigma: args.accel_sigma,
         max_bridge_s: args.max_bridge,
