@@ -21,6 +21,33 @@ fn bracket<S>(samples: &[S], t: f64, time: impl Fn(&S) -> f64) -> Option<(&S, &S
     Some((a, b, (t - time(a)) / (time(b) - time(a))))
 }
 
+/// The angle the fraction `f` of the way from `a` to `b` the short way.
+fn between_angles(a: f64, b: f64, f: f64) -> f64 {
+    normalize_angle(a + f * normalize_angle(b - a))
+}
+
+/// The turn from `y0` at `t0` to `y1` at `t1` through the time-ordered
+/// `samples` between (their yaws `yaw(s)`): each sample's turn is small,
+/// and between frames the turns add up (a sum of wrapped differences, not
+/// one wrapped difference: a full turn is one, not none).
+fn summed_turn<S>(
+    samples: &[S],
+    [t0, t1]: [f64; 2],
+    [y0, y1]: [f64; 2],
+    time: impl Fn(&S) -> f64,
+    yaw: impl Fn(&S) -> f64,
+) -> f64 {
+    let i0 = samples.partition_point(|s| time(s) <= t0);
+    let i1 = samples.partition_point(|s| time(s) < t1);
+    let mut turn = 0.0;
+    let mut last = y0;
+    for s in &samples[i0..i1.max(i0)] {
+        turn += normalize_angle(yaw(s) - last);
+        last = yaw(s);
+    }
+    turn + normalize_angle(y1 - last)
+}
+
 /// An odometry file's samples, time-ordered (as the reader checks).
 #[derive(Debug, Clone)]
 pub struct OdometryTrack {
@@ -63,7 +90,7 @@ impl OdometryTrack {
         Some([
             a.x + f * (b.x - a.x),
             a.y + f * (b.y - a.y),
-            normalize_angle(a.yaw + f * normalize_angle(b.yaw - a.yaw)),
+            between_angles(a.yaw, b.yaw, f),
         ])
     }
 
@@ -73,17 +100,7 @@ impl OdometryTrack {
         let (a, b) = (self.pose_at(t0)?, self.pose_at(t1)?);
         let (s, c) = a[2].sin_cos();
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        // Each sample's turn is small; between frames, the turns add up
-        // (a sum of wrapped differences, not one wrapped difference).
-        let i0 = self.records.partition_point(|r| r.t <= t0);
-        let i1 = self.records.partition_point(|r| r.t < t1);
-        let mut turn = 0.0;
-        let mut last = a[2];
-        for r in &self.records[i0..i1.max(i0)] {
-            turn += normalize_angle(r.yaw - last);
-            last = r.yaw;
-        }
-        turn += normalize_angle(b[2] - last);
+        let turn = summed_turn(&self.records, [t0, t1], [a[2], b[2]], |r| r.t, |r| r.yaw);
         Some(OdometryStep {
             forward_m: c * dx + s * dy,
             left_m: -s * dx + c * dy,
@@ -148,18 +165,10 @@ impl ImuTrack {
     pub fn turn(&self, t0: f64, t1: f64) -> Option<f64> {
         let yaw_at = |t: f64| {
             let (a, b, f) = bracket(&self.tilts, t, |s| s.0)?;
-            Some(normalize_angle(a.3 + f * normalize_angle(b.3 - a.3)))
+            Some(between_angles(a.3, b.3, f))
         };
-        let (y0, y1) = (yaw_at(t0)?, yaw_at(t1)?);
-        let i0 = self.tilts.partition_point(|s| s.0 <= t0);
-        let i1 = self.tilts.partition_point(|s| s.0 < t1);
-        let mut turn = 0.0;
-        let mut last = y0;
-        for s in &self.tilts[i0..i1.max(i0)] {
-            turn += normalize_angle(s.3 - last);
-            last = s.3;
-        }
-        Some(turn + normalize_angle(y1 - last))
+        let ends = [yaw_at(t0)?, yaw_at(t1)?];
+        Some(summed_turn(&self.tilts, [t0, t1], ends, |s| s.0, |s| s.3))
     }
 }
 
