@@ -263,7 +263,11 @@ fn survey_drive(
     let camera_offset_m = sc.spec.odometry.as_ref().map_or([0.0; 2], |o| o.camera_offset);
     let settings = crate::survey::DriveSettings {
         camera_offset_m,
-        odometry_sigma: [0.005, 0.01, 0.005],
+        // The wheels' noise as `vlp track` and `vlp survey` assume it.
+        odometry_sigma: {
+            let o = vlp_filter::OdometryConfig::default();
+            [o.distance_sigma_per_sqrt_m, o.turn_sigma_per_sqrt_m, o.turn_rate_sigma]
+        },
         imu_sigma_rad_per_sqrt_s: 5e-4,
         height_m,
         survey: vlp_survey::SurveyConfig::default(),

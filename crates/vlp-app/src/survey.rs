@@ -147,7 +147,9 @@ impl<'a> DriveObserver<'a> {
                 yaw_rate_rad_s: w,
             }
         }));
-        let camera_z = self.settings.height_m.or_else(|| median(&self.heights)).unwrap_or(0.0);
+        // For frames that are not located: the height so far (sorting the
+        // located heights, so only where it is needed).
+        let camera_z = |this: &Self| this.settings.height_m.or_else(|| median(&this.heights)).unwrap_or(0.0);
         let sight = |this: &Self, led: &RecognisedLed, sigma: f64, z: f64| {
             this.level_ray(led, motion, z).map(|level| Sighting {
                 lamp: led.id,
@@ -173,7 +175,7 @@ impl<'a> DriveObserver<'a> {
                 (Some([p.position.x, p.position.y, p.yaw]), sightings, Ok(n))
             }
             Err(LocateError::TooFewLamps { single: Some(s), .. }) => {
-                let sightings: Vec<Sighting> = sight(self, &s.led, s.ray_sigma, camera_z).into_iter().collect();
+                let sightings: Vec<Sighting> = sight(self, &s.led, s.ray_sigma, camera_z(self)).into_iter().collect();
                 let n = sightings.len();
                 (None, sightings, Ok(n))
             }
@@ -182,10 +184,11 @@ impl<'a> DriveObserver<'a> {
             // sightings, the frame's start the odometry's.
             Err(e @ LocateError::Solve(_)) => match self.locator.observe(frame) {
                 Ok(seen) if !seen.leds.is_empty() => {
+                    let z = camera_z(self);
                     let sightings: Vec<Sighting> = seen
                         .leds
                         .iter()
-                        .filter_map(|l| sight(self, l, sigma_of(l), camera_z))
+                        .filter_map(|l| sight(self, l, sigma_of(l), z))
                         .collect();
                     let n = sightings.len();
                     (None, sightings, Ok(n))
@@ -201,18 +204,18 @@ impl<'a> DriveObserver<'a> {
     /// Surveys what was observed.
     pub fn finish(self) -> Result<SurveyedDrive, AppError> {
         let frames_read = self.observed.len();
-        let height_m = match self.settings.height_m {
-            Some(h) => h,
-            None => median(&self.heights)
-                .ok_or_else(|| AppError::Drive("no frame of the drive was located: nothing to start from".into()))?,
-        };
         // The drive from its first located frame; each frame's start is its
         // own pose where located, the odometry's dead reckoning otherwise.
+        let unlocated = || AppError::Drive("no frame of the drive was located: nothing to start from".into());
         let first = self
             .observed
             .iter()
             .position(|r| r.pose.is_some())
-            .ok_or_else(|| AppError::Drive("no frame of the drive was located: nothing to start from".into()))?;
+            .ok_or_else(unlocated)?;
+        let height_m = match self.settings.height_m {
+            Some(h) => h,
+            None => median(&self.heights).ok_or_else(unlocated)?,
+        };
         let offset = Vector2::from(self.settings.camera_offset_m);
         let [distance_sigma, turn_sigma, rate_sigma] = self.settings.odometry_sigma;
         let mut survey_frames: Vec<SurveyFrame> = Vec::new();
@@ -221,11 +224,12 @@ impl<'a> DriveObserver<'a> {
         let mut last: Option<(f64, [f64; 3])> = None;
         for o in self.observed.into_iter().skip(first) {
             let t = o.t;
-            let step = last.and_then(|(t0, _)| self.odometry.step(t0, t));
+            let step = last
+                .and_then(|(t0, _)| self.odometry.step(t0, t))
+                .map(|s| camera_step(&s, offset));
             let start = match (o.pose, last, step) {
                 (Some(p), _, _) => p,
-                (None, Some((_, prev)), Some(s)) => {
-                    let c = camera_step(&s, offset);
+                (None, Some((_, prev)), Some(c)) => {
                     let (sn, cs) = prev[2].sin_cos();
                     [
                         prev[0] + cs * c[0] - sn * c[1],
@@ -236,26 +240,28 @@ impl<'a> DriveObserver<'a> {
                 // Neither located nor reached by the odometry: left out.
                 _ => continue,
             };
-            if let (Some((t0, _)), Some(s)) = (last, step) {
-                let c = camera_step(&s, offset);
-                let dist = c[0].hypot(c[1]);
-                let walk = distance_sigma * dist.sqrt() + 1e-4;
-                links.push(OdometryLink {
-                    from: survey_frames.len() - 1,
-                    to: survey_frames.len(),
-                    step: c,
-                    sigma: [walk, walk, turn_sigma * dist.sqrt() + rate_sigma * (t - t0) + 1e-5],
-                    dt_s: t - t0,
-                });
-            }
-            if let (Some((t0, _)), Some(turn)) = (last, last.zip(self.imu).and_then(|((t0, _), imu)| imu.turn(t0, t))) {
-                headings.push(HeadingLink {
-                    from: survey_frames.len() - 1,
-                    to: survey_frames.len(),
-                    turn_rad: turn,
-                    sigma_rad: self.settings.imu_sigma_rad_per_sqrt_s * (t - t0).sqrt() + 1e-6,
-                    dt_s: t - t0,
-                });
+            if let Some((t0, _)) = last {
+                let (from, to, dt_s) = (survey_frames.len() - 1, survey_frames.len(), t - t0);
+                if let Some(c) = step {
+                    let dist = c[0].hypot(c[1]);
+                    let walk = distance_sigma * dist.sqrt() + 1e-4;
+                    links.push(OdometryLink {
+                        from,
+                        to,
+                        step: c,
+                        sigma: [walk, walk, turn_sigma * dist.sqrt() + rate_sigma * dt_s + 1e-5],
+                        dt_s,
+                    });
+                }
+                if let Some(turn) = self.imu.and_then(|imu| imu.turn(t0, t)) {
+                    headings.push(HeadingLink {
+                        from,
+                        to,
+                        turn_rad: turn,
+                        sigma_rad: self.settings.imu_sigma_rad_per_sqrt_s * dt_s.sqrt() + 1e-6,
+                        dt_s,
+                    });
+                }
             }
             survey_frames.push(SurveyFrame {
                 start,
