@@ -529,15 +529,17 @@ pub fn survey(
             }
         }
     }
-    for l in links {
-        if l.from >= frames.len() || l.to >= frames.len() || l.from == l.to {
+    let two_frames = |kind: &str, from: usize, to: usize| {
+        if from >= frames.len() || to >= frames.len() || from == to {
             return Err(SurveyError::Input(format!(
-                "odometry link {} -> {}: not two of the {} frames",
-                l.from,
-                l.to,
+                "{kind} link {from} -> {to}: not two of the {} frames",
                 frames.len()
             )));
         }
+        Ok(())
+    };
+    for l in links {
+        two_frames("odometry", l.from, l.to)?;
         if !(l.step.iter().all(|v| v.is_finite()) && l.sigma.iter().all(|v| *v > 0.0) && l.dt_s.is_finite()) {
             return Err(SurveyError::Input(format!(
                 "odometry link {} -> {}: a step that is not numbers, or a sigma not positive",
@@ -546,14 +548,7 @@ pub fn survey(
         }
     }
     for l in headings {
-        if l.from >= frames.len() || l.to >= frames.len() || l.from == l.to {
-            return Err(SurveyError::Input(format!(
-                "heading link {} -> {}: not two of the {} frames",
-                l.from,
-                l.to,
-                frames.len()
-            )));
-        }
+        two_frames("heading", l.from, l.to)?;
         if !(l.turn_rad.is_finite() && l.sigma_rad > 0.0 && l.dt_s.is_finite()) {
             return Err(SurveyError::Input(format!(
                 "heading link {} -> {}: a turn that is not a number, or a sigma not positive",
@@ -658,6 +653,11 @@ pub fn survey(
     let sym = SymbolicLlt::try_new(h.symbolic(), Side::Lower).map_err(|e| SurveyError::Singular(format!("{e:?}")))?;
     let llt = Llt::try_new_with_symbolic(sym, h.as_ref(), Side::Lower)
         .map_err(|e| SurveyError::Singular(format!("{e:?}")))?;
+    // The standard deviation of unknown `k`: the diagonal of the inverse.
+    let sigma_of = |k: usize| {
+        let e = faer::Mat::<f64>::from_fn(n, 1, |i, _| if i == k { 1.0 } else { 0.0 });
+        llt.solve(&e)[(k, 0)].max(0.0).sqrt()
+    };
     let k = cfg.huber;
     let mut lamps = Vec::new();
     let mut unseen = Vec::new();
@@ -674,14 +674,7 @@ pub fn survey(
             .filter(|(i, s)| problem.ray(&x, *i, s).is_some_and(|(r, ..)| r.norm() > 3.0 * k))
             .count();
         let (position, sigma) = match problem.layout.free.get(&l.id) {
-            Some(&kl) => {
-                let mut sigma = [0.0; 3];
-                for (a, s) in sigma.iter_mut().enumerate() {
-                    let e = faer::Mat::<f64>::from_fn(n, 1, |i, _| if i == kl + a { 1.0 } else { 0.0 });
-                    *s = llt.solve(&e)[(kl + a, 0)].max(0.0).sqrt();
-                }
-                ([x[kl], x[kl + 1], x[kl + 2]], sigma)
-            }
+            Some(&kl) => ([x[kl], x[kl + 1], x[kl + 2]], [0, 1, 2].map(|a| sigma_of(kl + a))),
             None => (l.position, [0.0; 3]),
         };
         let moved_m = (Vector3::from(position) - Vector3::from(l.position)).norm();
@@ -695,13 +688,7 @@ pub fn survey(
             control: cfg.control.contains(&l.id),
         });
     }
-    let estimate = |k: Option<usize>, otherwise: f64| match k {
-        Some(k) => {
-            let e = faer::Mat::<f64>::from_fn(n, 1, |i, _| if i == k { 1.0 } else { 0.0 });
-            [x[k], llt.solve(&e)[(k, 0)].max(0.0).sqrt()]
-        }
-        None => [otherwise, 0.0],
-    };
+    let estimate = |k: Option<usize>, otherwise: f64| k.map_or([otherwise, 0.0], |k| [x[k], sigma_of(k)]);
     let odometry_scale = estimate(scale, 1.0);
     let turn_rate_bias = estimate(bias, 0.0);
     let camera_height_m = estimate(height, cfg.camera_height_m);
