@@ -332,7 +332,7 @@ mod tests {
 
     #[test]
     fn a_corner_cut_off_by_the_last_lit_row_is_not_placed_by_edges() {
-        // A rectangle at 45 degrees whose rows stop 22 rows short of its
+        // A rectangle at 45 degrees whose rows end 22 rows short of its
         // lowest corner (the frame's border there): that corner's sides
         // have edge points, yet a rectangle level with the rows would not.
         let diamond = RectangleFit {
