@@ -19,6 +19,7 @@ pub mod otsu;
 pub mod rectangle;
 pub mod roi;
 pub mod stripes;
+pub mod symmetry;
 
 pub use detect::{
     DetectError, Detections, Detector, DetectorConfig, LampRegion, Outline, RejectReason, Rejected, Sample,

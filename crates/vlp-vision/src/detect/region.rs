@@ -10,7 +10,10 @@ use super::{Detector, Fitted, LampRegion, Outline, RejectReason, Sample};
 use crate::circle::{CircleFit, fit_robust};
 use crate::otsu::otsu;
 use crate::rectangle::{RectangleFit, fit_rectangle};
-use crate::stripes::{RowProfile, StripeConfig, StripeError, StripeHint, fit_stripes, fit_stripes_near};
+use crate::stripes::{
+    RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, fit_stripes, fit_stripes_near,
+};
+use crate::symmetry::{Extent, SymmetricCentre, SymmetryBuffers, SymmetryProblem, symmetric_centre};
 
 impl Detector {
     /// Full-resolution analysis of one candidate.
@@ -218,9 +221,6 @@ impl Detector {
         {
             return Err(RejectReason::CutByBorder);
         }
-        let ray = self.model.from_pixel(fit.centre());
-        let centre_px = self.model.to_pixel(self.model.distort(ray));
-
         // The row profile inside the outline (in the distorted frame).
         let outline: Vec<Vector2<f64>> = fit
             .perimeter(24)
@@ -431,6 +431,17 @@ impl Detector {
         } else {
             centre_sigma_px
         };
+        // An LED array's chips place its centre far better than its ragged
+        // outline, where enough of them lie in lit rows on both sides.
+        let symmetric = (*chips && centre_sigma_px <= MAX_OUTLINE_SIGMA_FOR_SYMMETRY_PX)
+            .then(|| self.symmetric_centre(win, levels.background, &fit, &stripes))
+            .flatten();
+        let (centre, centre_sigma_px) = match symmetric {
+            Some(s) => (s.centre, s.sigma_px.max(0.02)),
+            _ => (fit.centre(), centre_sigma_px),
+        };
+        let ray = self.model.from_pixel(centre);
+        let centre_px = self.model.to_pixel(self.model.distort(ray));
         Ok(LampRegion {
             centre_px,
             ray,
@@ -445,6 +456,58 @@ impl Detector {
             profile,
             stripe_config,
         })
+    }
+
+    /// The centre of symmetry of an LED array's chips ([`crate::symmetry`])
+    /// over the outline `fit`, from the rows its measured stripes lit
+    /// throughout their exposure; `None` without a measured tone, or where
+    /// too few pairs of rows are lit.
+    fn symmetric_centre<T: Sample>(
+        &self,
+        win: &Window<'_, T>,
+        background: f64,
+        fit: &Fitted,
+        stripes: &StripeFeatures,
+    ) -> Option<SymmetricCentre> {
+        let (period, duty, phase) = (stripes.period_rows, stripes.duty, stripes.phase_rows);
+        if !(period.is_finite()
+            && period > 0.0
+            && stripes.period_sigma_rows < 0.05 * period
+            && stripes.duty_sigma < 0.05)
+        {
+            return None;
+        }
+        let exposure = self.cfg.exposure_rows.max(0.0);
+        // A margin for the tone's own uncertainty.
+        let on_rows = duty * period - exposure - PHASE_MARGIN_ROWS;
+        let lit_row = |r: i64| {
+            let t = (r as f64 - phase).rem_euclid(period);
+            t >= PHASE_MARGIN_ROWS && t <= on_rows
+        };
+        let level = |x: i64, y: i64| {
+            ((i64::from(win.x0)..=i64::from(win.x1)).contains(&x)
+                && (i64::from(win.y0)..=i64::from(win.y1)).contains(&y))
+            .then(|| f64::from(win.at(x as u32, y as u32)))
+        };
+        // The outline grown by the lens's blur and a pixel.
+        const GROW_PX: f64 = 2.5;
+        let extent = match fit {
+            Fitted::Circle(c) => Extent::Disk {
+                radius_px: c.radius + GROW_PX,
+            },
+            Fitted::Rectangle(r) => Extent::Rectangle {
+                half_px: [r.half[0] + GROW_PX, r.half[1] + GROW_PX],
+                angle_rad: r.angle,
+            },
+        };
+        let problem = SymmetryProblem {
+            level,
+            distort: |p| self.model.distort_pixel(p),
+            lit_row,
+            extent,
+            background,
+        };
+        symmetric_centre(&problem, fit.centre(), &mut SymmetryBuffers::default())
     }
 
     /// The circle through the edge points, with the rows near the top and
@@ -856,6 +919,14 @@ const MIN_EDGE_CONTRAST: f64 = 0.25;
 /// them (three pixels past each edge's six, clear of the other edge's);
 /// a shorter run's against its mean.
 const INNER_RUN: u32 = 10;
+
+/// Rows at either end of a lit stripe not compared: the stripes' phase is
+/// known to a fraction of a row.
+const PHASE_MARGIN_ROWS: f64 = 1.0;
+
+/// An LED array's outline that places its centre no better than this
+/// (pixels) cannot tell its chips' centre from a point between them.
+const MAX_OUTLINE_SIGMA_FOR_SYMMETRY_PX: f64 = 2.5;
 
 /// How far inside the hull of an LED array's row ends a row end may lie
 /// and still be taken for the outline, pixels: the chips' corners along a
