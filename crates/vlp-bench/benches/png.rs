@@ -3,7 +3,7 @@
 //! vlp-io's general path), on every row filter a writer may choose.
 //!
 //! The frame is the seed platform's first grid frame, rendered here. It is
-//! written as `vlp simulate` writes it (Sub rows, fast deflate) and by the
+//! written as `vlp simulate` writes it (Sub rows, libdeflate level 3) and by the
 //! `png` crate with each filter forced (None, Sub, Up, Average, Paeth) and
 //! adaptively (a mix per row, as libpng's default and older OpenCV
 //! versions write), at its balanced compression. Files written elsewhere
@@ -53,7 +53,7 @@ fn deflate_stream(png: &[u8]) -> Vec<u8> {
 fn decoders(c: &mut Criterion) {
     let img = frame();
     let mut files: Vec<(String, Vec<u8>)> = vec![(
-        "vlp simulate (Sub, fast deflate)".into(),
+        "vlp simulate (Sub, libdeflate level 3)".into(),
         vlp_io::encode_png8(&img, Path::new("f.png")).unwrap(),
     )];
     for (name, f) in [

@@ -6,11 +6,10 @@
 //! Conventions: a decoded frame keeps its bit depth ([`Frame`]); errors name
 //! the file.
 
-use std::io::{BufWriter, Cursor, Read};
+use std::io::{Cursor, Read};
 use std::path::{Path, PathBuf};
 
-use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-use image::{DynamicImage, ExtendedColorType, ImageEncoder, ImageReader};
+use image::{DynamicImage, ImageReader};
 use vlp_core::{Gray8, Gray16};
 
 pub use vlp_core::Frame;
@@ -369,26 +368,67 @@ fn to_gray<T: Copy + Default>(w: u32, h: u32, data: Vec<T>, path: &Path) -> Resu
 
 /// Encodes an 8-bit frame as PNG bytes (deterministic for equal input).
 pub fn encode_png8(img: &Gray8, path: &Path) -> Result<Vec<u8>, ImageError> {
-    encode_png(img.as_slice(), img.width(), img.height(), ExtendedColorType::L8, path)
+    encode_png(img.as_slice(), img.width(), img.height(), 8, path)
 }
 
 /// Encodes a 16-bit frame as PNG bytes.
 pub fn encode_png16(img: &Gray16, path: &Path) -> Result<Vec<u8>, ImageError> {
-    // The encoder takes native-endian samples and writes PNG's big-endian.
-    let bytes: Vec<u8> = img.as_slice().iter().flat_map(|v| v.to_ne_bytes()).collect();
-    encode_png(&bytes, img.width(), img.height(), ExtendedColorType::L16, path)
+    // PNG's samples are big-endian.
+    let bytes: Vec<u8> = img.as_slice().iter().flat_map(|v| v.to_be_bytes()).collect();
+    encode_png(&bytes, img.width(), img.height(), 16, path)
 }
 
-fn encode_png(bytes: &[u8], w: u32, h: u32, color: ExtendedColorType, path: &Path) -> Result<Vec<u8>, ImageError> {
-    let mut out = Vec::new();
-    // Fast compression: simulated frames are mostly dark and compress well
-    // anyway; encoding time dominates a simulation run otherwise.
-    PngEncoder::new_with_quality(BufWriter::new(&mut out), CompressionType::Fast, FilterType::Sub)
-        .write_image(bytes, w, h, color)
-        .map_err(|e| ImageError::Encode {
-            file: path.into(),
-            message: e.to_string(),
-        })?;
+/// libdeflate's level for the image data: its level 3 inflates as fast
+/// as zlib's default (fewer, longer matches than a fast level's) and
+/// compresses a frame in tens of milliseconds (BENCHMARKS.md).
+const DEFLATE_LEVEL: i32 = 3;
+
+/// A grayscale PNG of `bytes` (rows of `w` samples of `depth` bits, big-
+/// endian): Sub-filtered rows (simulated frames are mostly dark, and their
+/// steps small), deflated by libdeflate into one IDAT chunk.
+fn encode_png(bytes: &[u8], w: u32, h: u32, depth: u8, path: &Path) -> Result<Vec<u8>, ImageError> {
+    let fail = |message: String| ImageError::Encode {
+        file: path.into(),
+        message,
+    };
+    let bpp = usize::from(depth / 8);
+    let stride = w as usize * bpp;
+    if stride == 0 || h == 0 || bytes.len() != stride * h as usize {
+        return Err(fail(format!(
+            "{w} x {h} samples of {depth} bits, but {} bytes",
+            bytes.len()
+        )));
+    }
+    let mut filtered = Vec::with_capacity((stride + 1) * h as usize);
+    for row in bytes.chunks_exact(stride) {
+        filtered.push(1); // Sub
+        filtered.extend_from_slice(&row[..bpp]);
+        filtered.extend(row[bpp..].iter().zip(row).map(|(v, left)| v.wrapping_sub(*left)));
+    }
+    let level = libdeflater::CompressionLvl::new(DEFLATE_LEVEL).map_err(|e| fail(format!("{e:?}")))?;
+    let mut compressor = libdeflater::Compressor::new(level);
+    let mut data = vec![0; compressor.zlib_compress_bound(filtered.len())];
+    let n = compressor
+        .zlib_compress(&filtered, &mut data)
+        .map_err(|e| fail(e.to_string()))?;
+    data.truncate(n);
+    let mut out = Vec::with_capacity(n + 64);
+    out.extend_from_slice(&[0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n']);
+    let mut header = Vec::with_capacity(13);
+    header.extend_from_slice(&w.to_be_bytes());
+    header.extend_from_slice(&h.to_be_bytes());
+    // Grayscale, deflate, adaptive filtering, not interlaced.
+    header.extend_from_slice(&[depth, 0, 0, 0, 0]);
+    for (kind, body) in [(b"IHDR", &header[..]), (b"IDAT", &data[..]), (b"IEND", &[][..])] {
+        let len = u32::try_from(body.len()).map_err(|_| fail("image data over 4 GB".into()))?;
+        out.extend_from_slice(&len.to_be_bytes());
+        out.extend_from_slice(kind);
+        out.extend_from_slice(body);
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(kind);
+        crc.update(body);
+        out.extend_from_slice(&crc.finalize().to_be_bytes());
+    }
     Ok(out)
 }
 
@@ -558,6 +598,19 @@ mod tests {
         let img16 = Gray16::from_vec(64, 48, data16).unwrap();
         write_file(&p, &encode_png16(&img16, &p).unwrap()).unwrap();
         assert!(read_frame(&p).unwrap() == Frame::Gray16(img16));
+    }
+
+    #[test]
+    fn the_png_written_is_read_alike_by_the_image_crate() {
+        let data8: Vec<u8> = (0..37u32 * 5).map(|i| (i * 13 % 256) as u8).collect();
+        let bytes = encode_png8(&Gray8::from_vec(37, 5, data8.clone()).unwrap(), Path::new("a.png")).unwrap();
+        let theirs = image::load_from_memory(&bytes).unwrap();
+        assert_eq!(theirs.as_luma8().unwrap().as_raw(), &data8);
+
+        let data16: Vec<u16> = (0..37u32 * 5).map(|i| (i * 977 % 65536) as u16).collect();
+        let bytes = encode_png16(&Gray16::from_vec(37, 5, data16.clone()).unwrap(), Path::new("b.png")).unwrap();
+        let theirs = image::load_from_memory(&bytes).unwrap();
+        assert_eq!(theirs.as_luma16().unwrap().as_raw(), &data16);
     }
 
     #[test]
