@@ -351,9 +351,19 @@ impl SurveyedDrive {
         } else {
             String::new()
         };
+        let vertical = if cfg.vertical {
+            let v = s.vertical_rad.map(|a| 1e3 * a);
+            let e = s.vertical_sigma_rad.map(|a| 1e3 * a);
+            format!(
+                "; principal point off by ({:+.2}, {:+.2}) +- ({:.2}, {:.2}) mrad, mount tilted ({:+.2}, {:+.2}) +- ({:.2}, {:.2}) mrad",
+                v[0], v[1], e[0], e[1], v[2], v[3], e[2], e[3]
+            )
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             out,
-            "{} frame(s) read, {} with lamps; camera at {height}; odometry scale {:.4} +- {:.4}, turn-rate bias {:.2} +- {:.2} mrad/s{imu}; {} iteration(s)",
+            "{} frame(s) read, {} with lamps; camera at {height}; odometry scale {:.4} +- {:.4}, turn-rate bias {:.2} +- {:.2} mrad/s{imu}{vertical}; {} iteration(s)",
             self.frames[0],
             self.frames[1],
             s.odometry_scale[0],
@@ -513,6 +523,8 @@ mod tests {
             turn_rate_bias: [0.002, 0.0005],
             camera_height_m: [0.25, 0.0004],
             imu_drift: [0.0, 0.0],
+            vertical_rad: [0.0; 4],
+            vertical_sigma_rad: [0.0; 4],
         };
         let drive = SurveyedDrive {
             survey,

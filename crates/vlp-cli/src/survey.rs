@@ -53,6 +53,9 @@ pub struct Args {
         default_value = "0.005,0.01,0.005"
     )]
     odometry_sigma: Vec<f64>,
+    /// Estimate where the camera sees the vertical (its principal point's offset and its mount's tilt, as one) with the rest: for a camera not calibrated on the robot; the drive must turn.
+    #[arg(long)]
+    vertical: bool,
     /// The surveyed map to write (TOML).
     #[arg(short, long)]
     output: PathBuf,
@@ -94,6 +97,7 @@ pub fn run(args: &Args) -> Result<()> {
         survey: vlp_survey::SurveyConfig {
             lamp_sigma_m: args.lamp_sigma,
             control: args.control.clone(),
+            vertical: args.vertical,
             ..vlp_survey::SurveyConfig::default()
         },
     };

@@ -18,6 +18,11 @@
 //! read a few percent long or short, and lamps placed from its steps
 //! would be off by as much of their spacing; a bias of a few mrad/s turns
 //! a long drive, and lamps in a line with it).
+//! Optionally, where the camera sees the vertical (its principal point's
+//! offset and its mount's tilt, one offset of every ray in the camera's
+//! frame) is an unknown as well: an uncalibrated camera's would shift
+//! every lamp by the camera's height times it, in a direction that turns
+//! with the robot.
 //!
 //! Rays and priors pass through a Huber loss: a sighting of the wrong lamp
 //! or a lamp entered 0.3 m off weighs by its distance, not by its square,
@@ -119,7 +124,29 @@ pub struct SurveyConfig {
     /// lamps, or the nominal heights, determine it, and a height a
     /// centimetre off moves every lamp a centimetre up or down.
     pub camera_height: bool,
+    /// Estimate where the camera sees the vertical: its principal point's
+    /// offset and its mount's tilt, which a camera looking up cannot tell
+    /// apart, as one offset of every level ray in the camera's frame
+    /// (radians). A drive that turns (a lawnmower's lanes, out and back)
+    /// determines it: the offset turns with the robot, lamps do not.
+    pub vertical: bool,
 }
+
+/// A level ray `p` as an uncalibrated camera sees it: turned by its
+/// mount's tilt (`v[2]`, `v[3]`: about the camera's x and y axes, radians)
+/// and shifted by its principal point's offset (`v[0]`, `v[1]`, as rays).
+/// The two move a ray alike near the axis and differ away from it, where
+/// a turn moves a ray by more.
+fn seen_ray(p: Vector2<f64>, v: [f64; 4]) -> Vector2<f64> {
+    let r = nalgebra::Rotation3::new(Vector3::new(v[2], v[3], 0.0));
+    let q = r * Vector3::new(p.x, p.y, 1.0);
+    Vector2::new(q.x / q.z + v[0], q.y / q.z + v[1])
+}
+
+/// Standard deviation of the prior on the vertical's offset, radians
+/// (about 55 px at the seed's focal length): it only keeps a drive that
+/// never turns from leaving the offset free.
+const VERTICAL_PRIOR_RAD: f64 = 0.05;
 
 impl Default for SurveyConfig {
     fn default() -> Self {
@@ -132,6 +159,7 @@ impl Default for SurveyConfig {
             odometry_scale: true,
             turn_rate_bias: true,
             camera_height: true,
+            vertical: false,
         }
     }
 }
@@ -181,6 +209,12 @@ pub struct Survey {
     /// The IMU's yaw drift, rad/s (0 without heading links), and its
     /// standard deviation.
     pub imu_drift: [f64; 2],
+    /// The camera's principal point's offset as a ray's (x, y), and its
+    /// mount's tilt about its x and y axes, radians (zeros where not
+    /// estimated).
+    pub vertical_rad: [f64; 4],
+    /// Their standard deviations (zeros where not estimated).
+    pub vertical_sigma_rad: [f64; 4],
 }
 
 /// Why a survey could not be solved.
@@ -211,6 +245,8 @@ struct Layout {
     drift: Option<usize>,
     /// The camera's height, where estimated.
     height: Option<usize>,
+    /// The vertical's offset (two unknowns), where estimated.
+    vertical: Option<usize>,
     unknowns: usize,
 }
 
@@ -303,7 +339,11 @@ impl Problem<'_> {
         let d = lamp.xy() - c;
         let p = r * d / h;
         let inv = 1.0 / s.ray_sigma;
-        let res = (p - Vector2::from(s.level_ray)) * inv;
+        let seen = self
+            .layout
+            .vertical
+            .map_or(p, |k| seen_ray(p, [x[k], x[k + 1], x[k + 2], x[k + 3]]));
+        let res = (seen - Vector2::from(s.level_ray)) * inv;
         let dc = -r / h;
         let dyaw = dr * d / h;
         let j_pose = Matrix2x3::new(dc[(0, 0)], dc[(0, 1)], dyaw.x, dc[(1, 0)], dc[(1, 1)], dyaw.y) * inv;
@@ -311,6 +351,27 @@ impl Problem<'_> {
         let dz = -p / h;
         let j_lamp = Matrix2x3::new(dl[(0, 0)], dl[(0, 1)], dz.x, dl[(1, 0)], dl[(1, 1)], dz.y) * inv;
         Some((res, j_pose, j_lamp, p / h * inv))
+    }
+
+    /// A sighting's Jacobian by the vertical's four unknowns (row-major
+    /// 2 x 4, in sigmas), by central differences.
+    fn vertical_jacobian(&self, x: &[f64], i: usize, s: &Sighting, kv: usize) -> Vec<f64> {
+        let mut j = vec![0.0; 8];
+        let mut y = x.to_vec();
+        for a in 0..4 {
+            let h = 1e-6;
+            y[kv + a] = x[kv + a] + h;
+            let up = self.ray(&y, i, s).map(|r| r.0);
+            y[kv + a] = x[kv + a] - h;
+            let down = self.ray(&y, i, s).map(|r| r.0);
+            y[kv + a] = x[kv + a];
+            if let (Some(u), Some(d)) = (up, down) {
+                let dr = (u - d) / (2.0 * h);
+                j[a] = dr.x;
+                j[4 + a] = dr.y;
+            }
+        }
+        j
     }
 
     /// An odometry link's residual (in sigmas) and its Jacobians by the two
@@ -398,6 +459,13 @@ impl Problem<'_> {
                 if let Some(kh) = self.layout.height {
                     blocks.push((kh, jh.as_slice()));
                 }
+                let jv: Vec<f64> = match self.layout.vertical {
+                    Some(kv) => self.vertical_jacobian(x, i, s, kv),
+                    None => Vec::new(),
+                };
+                if let Some(kv) = self.layout.vertical {
+                    blocks.push((kv, &jv));
+                }
                 push(&mut t, &mut g, &blocks, res.as_slice(), w);
             }
         }
@@ -432,6 +500,15 @@ impl Problem<'_> {
             let j = [inv, 0.0, 0.0, 0.0, inv, 0.0, 0.0, 0.0, inv];
             push(&mut t, &mut g, &[(kl, &j)], res.as_slice(), w);
         }
+        if let Some(kv) = self.layout.vertical {
+            let inv = 1.0 / VERTICAL_PRIOR_RAD;
+            let mut j = [0.0; 16];
+            for a in 0..4 {
+                j[a * 4 + a] = inv;
+            }
+            let res: Vec<f64> = (0..4).map(|a| x[kv + a] * inv).collect();
+            push(&mut t, &mut g, &[(kv, &j)], &res, 1.0);
+        }
         Normal {
             triplets: t,
             gradient: g,
@@ -460,6 +537,9 @@ impl Problem<'_> {
                     / self.cfg.lamp_sigma_m;
                 cost += huber(res.norm(), k).1;
             }
+        }
+        if let Some(kv) = self.layout.vertical {
+            cost += 0.5 * (0..4).map(|a| x[kv + a].powi(2)).sum::<f64>() / VERTICAL_PRIOR_RAD.powi(2);
         }
         cost
     }
@@ -580,6 +660,11 @@ pub fn survey(
     let bias = extra(cfg.turn_rate_bias && !links.is_empty());
     let height = extra(cfg.camera_height);
     let drift = extra(!headings.is_empty());
+    let vertical = cfg.vertical.then(|| {
+        let k = next;
+        next += 4;
+        k
+    });
     let problem = Problem {
         map,
         frames,
@@ -593,6 +678,7 @@ pub fn survey(
             bias,
             drift,
             height,
+            vertical,
             unknowns: next,
         },
     };
@@ -693,6 +779,13 @@ pub fn survey(
     let turn_rate_bias = estimate(bias, 0.0);
     let camera_height_m = estimate(height, cfg.camera_height_m);
     let imu_drift = estimate(drift, 0.0);
+    let (vertical_rad, vertical_sigma_rad) = match vertical {
+        Some(k) => (
+            [x[k], x[k + 1], x[k + 2], x[k + 3]],
+            [sigma_of(k), sigma_of(k + 1), sigma_of(k + 2), sigma_of(k + 3)],
+        ),
+        None => ([0.0; 4], [0.0; 4]),
+    };
     let poses = (0..problem.layout.frames)
         .map(|i| [x[3 * i], x[3 * i + 1], x[3 * i + 2]])
         .collect();
@@ -706,5 +799,7 @@ pub fn survey(
         turn_rate_bias,
         camera_height_m,
         imu_drift,
+        vertical_rad,
+        vertical_sigma_rad,
     })
 }

@@ -20,6 +20,18 @@ const CAMERA_HEIGHT: f64 = 0.25;
 /// within `reach` metres horizontally; the odometry links between
 /// consecutive frames; the starts dead-reckoned from the first pose.
 fn drive(truth: &LampMap, path: &[[f64; 3]], reach: f64, seed: u64) -> (Vec<SurveyFrame>, Vec<OdometryLink>) {
+    drive_seen_by(truth, path, reach, seed, |ray| ray)
+}
+
+/// [`drive`], each exact level ray seen through `camera` (an uncalibrated
+/// one's tilt and principal point) before the noise.
+fn drive_seen_by(
+    truth: &LampMap,
+    path: &[[f64; 3]],
+    reach: f64,
+    seed: u64,
+    camera: impl Fn(Vector2<f64>) -> Vector2<f64>,
+) -> (Vec<SurveyFrame>, Vec<OdometryLink>) {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let ray_noise = Normal::new(0.0, 0.1 / 1100.0).unwrap();
     let step_noise = Normal::new(0.0, 1.0).unwrap();
@@ -60,7 +72,7 @@ fn drive(truth: &LampMap, path: &[[f64; 3]], reach: f64, seed: u64) -> (Vec<Surv
             .map(|l| {
                 let d = Vector2::new(l.position[0] - p[0], l.position[1] - p[1]);
                 let h = l.position[2] - CAMERA_HEIGHT;
-                let ray = Vector2::new(c * d.x + s * d.y, -s * d.x + c * d.y) / h;
+                let ray = camera(Vector2::new(c * d.x + s * d.y, -s * d.x + c * d.y) / h);
                 Sighting {
                     lamp: l.id,
                     level_ray: [ray.x + ray_noise.sample(&mut rng), ray.y + ray_noise.sample(&mut rng)],
@@ -88,17 +100,18 @@ fn moved(map: &LampMap, id: u16, by: [f64; 3]) -> LampMap {
     LampMap::new(lamps).unwrap()
 }
 
-#[test]
-fn the_platform_s_misplaced_lamp_is_found_within_a_millimetre() {
-    let truth = LampMap::new(vec![
+/// The seed's platform's three lamps.
+fn platform() -> LampMap {
+    LampMap::new(vec![
         Lamp::tone(1, [0.13, 1.59, 2.85], 0.15, 2000.0, 0.5),
         Lamp::tone(2, [1.59, 1.59, 2.85], 0.15, 3000.0, 0.35),
         Lamp::tone(3, [1.59, 0.13, 2.85], 0.15, 4500.0, 0.65),
     ])
-    .unwrap();
-    // The map says lamp 2 is 4, -3 and 6 mm from where it is.
-    let nominal = moved(&truth, 2, [-0.004, 0.003, -0.006]);
-    // A lawnmower over the platform: 7 lanes 0.25 m apart, 0.05 m steps.
+    .unwrap()
+}
+
+/// A lawnmower over the platform: 7 lanes 0.25 m apart, 0.05 m steps.
+fn lawnmower() -> Vec<[f64; 3]> {
     let mut path = Vec::new();
     for lane in 0..7 {
         let y = 0.1 + 0.25 * f64::from(lane);
@@ -112,6 +125,15 @@ fn the_platform_s_misplaced_lamp_is_found_within_a_millimetre() {
         };
         path.extend(xs.into_iter().map(|x| [x, y, yaw]));
     }
+    path
+}
+
+#[test]
+fn the_platform_s_misplaced_lamp_is_found_within_a_millimetre() {
+    let truth = platform();
+    // The map says lamp 2 is 4, -3 and 6 mm from where it is.
+    let nominal = moved(&truth, 2, [-0.004, 0.003, -0.006]);
+    let path = lawnmower();
     let (frames, links) = drive(&truth, &path, 10.0, 7);
     let cfg = SurveyConfig {
         camera_height_m: CAMERA_HEIGHT,
@@ -139,6 +161,54 @@ fn the_platform_s_misplaced_lamp_is_found_within_a_millimetre() {
         l2.sigma
     );
     assert!(s.lamps.iter().filter(|l| l.control).all(|l| l.moved_m == 0.0));
+}
+
+#[test]
+fn an_uncalibrated_camera_s_tilt_and_principal_point_are_surveyed_with_the_lamps() {
+    let truth = platform();
+    let nominal = moved(&truth, 2, [-0.004, 0.003, -0.006]);
+    // A camera tilted by 4 and -3 mrad about its axes, its principal point
+    // 13 and -9 px off at 1100 px.
+    let tilt = nalgebra::Rotation3::new(Vector3::new(0.004, -0.003, 0.0));
+    let camera = |ray: Vector2<f64>| {
+        let q = tilt * Vector3::new(ray.x, ray.y, 1.0);
+        Vector2::new(q.x / q.z + 13.0 / 1100.0, q.y / q.z - 9.0 / 1100.0)
+    };
+    let (frames, links) = drive_seen_by(&truth, &lawnmower(), 10.0, 11, camera);
+    let cfg = SurveyConfig {
+        camera_height_m: CAMERA_HEIGHT,
+        lamp_sigma_m: 0.01,
+        control: vec![1, 3],
+        ..SurveyConfig::default()
+    };
+    let error = |s: &vlp_survey::Survey| {
+        let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();
+        Vector3::from(l2.position) - Vector3::from(truth.get(2).unwrap().position)
+    };
+    // Taken for a calibrated camera, the drive bends lamp 2.
+    let plain = survey(&nominal, &frames, &links, &[], &cfg).unwrap();
+    let bent = error(&plain);
+    // With the camera's vertical among the unknowns, it is found.
+    let with = SurveyConfig { vertical: true, ..cfg };
+    let s = survey(&nominal, &frames, &links, &[], &with).unwrap();
+    let err = error(&s);
+    println!(
+        "lamp 2 off by {:.2} mm across, {:.2} mm in height (without the camera's vertical: {:.2}, {:.2}); vertical {:?} mrad",
+        1e3 * err.xy().norm(),
+        1e3 * err.z.abs(),
+        1e3 * bent.xy().norm(),
+        1e3 * bent.z.abs(),
+        s.vertical_rad.map(|v| (v * 1e5).round() / 100.0)
+    );
+    assert!(err.xy().norm() < 0.001 && err.z.abs() < 0.002, "{err:?}");
+    assert!(bent.norm() > 3.0 * err.norm(), "{bent:?} against {err:?}");
+    // The offset and the tilt as seen (they trade a little with each other).
+    let seen = camera(Vector2::zeros());
+    let fitted = s.vertical_rad;
+    assert!(
+        (fitted[0] + fitted[3] - seen.x).abs() < 5e-4 && (fitted[1] - fitted[2] - seen.y).abs() < 5e-4,
+        "{fitted:?} against the axis seen at {seen:?}"
+    );
 }
 
 #[test]
