@@ -209,7 +209,7 @@ where
                 continue;
             }
             let from = start + sign * k * START_STEP_PX * Vector2::from(axis);
-            if let Some(c) = converge(problem, from, buffers) {
+            if let Some(c) = problem.converge(from, buffers) {
                 found.push(c);
             }
         }
@@ -240,61 +240,142 @@ struct Converged {
     mismatch: f64,
 }
 
-/// Gauss-Newton from `start`, with the pairs chosen there.
-fn converge<S, D, R>(
-    problem: &SymmetryProblem<S, D, R>,
-    start: Vector2<f64>,
-    buffers: &mut SymmetryBuffers,
-) -> Option<Converged>
+impl<S, D, R> SymmetryProblem<S, D, R>
 where
     S: Fn(i64, i64) -> Option<f64>,
     D: Fn(Vector2<f64>) -> Vector2<f64>,
     R: Fn(i64) -> bool,
 {
-    let SymmetryBuffers { offsets, residuals } = buffers;
-    let mut c = start;
-    let mut g = Vector2::zeros();
-    let mut scale: Option<f64> = None;
-    let mut converged = false;
-    // The pairs are chosen once: were they chosen again at each step, the
-    // sum would jump as rows come in and out, and the steps with it.
-    select_pairs(problem, start, offsets);
-    for _ in 0..MAX_ITERATIONS {
-        let pass = one_pass(problem, offsets, c, g, scale, residuals)?;
-        scale = Some(robust_scale(residuals)?);
-        let step = pass.jtj.cholesky()?.solve(&(-pass.jtr));
-        if !step.iter().all(|v| v.is_finite()) {
+    /// Gauss-Newton from `start`, with the pairs chosen there.
+    fn converge(&self, start: Vector2<f64>, buffers: &mut SymmetryBuffers) -> Option<Converged> {
+        let SymmetryBuffers { offsets, residuals } = buffers;
+        let mut c = start;
+        let mut g = Vector2::zeros();
+        let mut scale: Option<f64> = None;
+        let mut converged = false;
+        // The pairs are chosen once: were they chosen again at each step, the
+        // sum would jump as rows come in and out, and the steps with it.
+        self.select_pairs(start, offsets);
+        for _ in 0..MAX_ITERATIONS {
+            let pass = self.one_pass(offsets, c, g, scale, residuals)?;
+            scale = Some(robust_scale(residuals)?);
+            let step = pass.jtj.cholesky()?.solve(&(-pass.jtr));
+            if !step.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            c += Vector2::new(step[0], step[1]);
+            g += Vector2::new(step[2], step[3]);
+            if step[0].hypot(step[1]) < CONVERGED_PX {
+                converged = true;
+                break;
+            }
+        }
+        if !converged {
             return None;
         }
-        c += Vector2::new(step[0], step[1]);
-        g += Vector2::new(step[2], step[3]);
-        if step[0].hypot(step[1]) < CONVERGED_PX {
-            converged = true;
-            break;
+        // Only the pairs still in lit rows about the centre found.
+        offsets.retain(|&d| self.lit_taps(c + d) && self.lit_taps(c - d));
+        let pass = self.one_pass(offsets, c, g, scale, residuals)?;
+        let dof = pass.pairs.checked_sub(4).filter(|&n| n > 0)? as f64;
+        // The mismatch relative to the light compared: centres with other
+        // pairs (more of the dark, or of a dim end) compare fairly.
+        let mismatch = pass.weighted_sq / pass.weighted_level_sq.max(1e-300);
+        // The weighted residual variance, per unit weight.
+        let variance = pass.weighted_sq / dof * (pass.pairs as f64 / pass.weights.max(1e-9));
+        let cov = pass.jtj.try_inverse()?.fixed_view::<2, 2>(0, 0).into_owned() * variance;
+        let sigma_px = CORRELATION_WIDENING * cov[(0, 0)].max(cov[(1, 1)]).max(0.0).sqrt();
+        (sigma_px.is_finite() && mismatch.is_finite()).then_some(Converged {
+            centre: SymmetricCentre {
+                centre: c,
+                sigma_px,
+                pairs: pass.pairs,
+            },
+            mismatch,
+        })
+    }
+
+    /// Whether both rows the interpolation at `p`'s place in the frame
+    /// reads were lit.
+    fn lit_taps(&self, p: Vector2<f64>) -> bool {
+        let y = (self.distort)(p).y;
+        if !y.is_finite() {
+            return false;
+        }
+        let y0 = y.floor() as i64;
+        (self.lit_row)(y0) && (self.lit_row)(y0 + 1)
+    }
+
+    /// The offsets `d` (one of each pair `d`, `-d`) on the lamp whose pair
+    /// of samples about `c` both lie in lit rows.
+    fn select_pairs(&self, c: Vector2<f64>, offsets: &mut Vec<Vector2<f64>>) {
+        offsets.clear();
+        let reach = self.extent.reach_px().ceil() as i64;
+        for dy in 0..=reach {
+            for dx in -reach..=reach {
+                if dy == 0 && dx <= 0 {
+                    continue;
+                }
+                let d = Vector2::new(dx as f64, dy as f64);
+                if self.extent.contains(d) && self.lit_taps(c + d) && self.lit_taps(c - d) {
+                    offsets.push(d);
+                }
+            }
         }
     }
-    if !converged {
-        return None;
+
+    fn one_pass(
+        &self,
+        offsets: &[Vector2<f64>],
+        c: Vector2<f64>,
+        g: Vector2<f64>,
+        scale: Option<f64>,
+        residuals: &mut Vec<f64>,
+    ) -> Option<Pass> {
+        let SymmetryProblem {
+            level,
+            distort,
+            background,
+            ..
+        } = self;
+        // The distortion's Jacobian at the centre: over a lamp's extent it
+        // changes too little to move the fit, only its steps.
+        let (ex, ey) = (Vector2::new(0.5, 0.0), Vector2::new(0.0, 0.5));
+        let jac = Matrix2::from_columns(&[distort(c + ex) - distort(c - ex), distort(c + ey) - distort(c - ey)]);
+        let mut pass = Pass {
+            jtj: Matrix4::zeros(),
+            jtr: Vector4::zeros(),
+            weighted_sq: 0.0,
+            weights: 0.0,
+            weighted_level_sq: 0.0,
+            pairs: 0,
+        };
+        residuals.clear();
+        for &d in offsets {
+            let (pa, pb) = (distort(c + d), distort(c - d));
+            let (Some((ia, ga)), Some((ib, gb))) = (level_and_gradient(level, pa), level_and_gradient(level, pb))
+            else {
+                continue;
+            };
+            let (ia, ib) = (ia - background, ib - background);
+            let gd = g.dot(&d);
+            let r = ia * (1.0 - gd) - ib * (1.0 + gd);
+            let dc = jac.transpose() * (ga * (1.0 - gd) - gb * (1.0 + gd));
+            let dg = -(ia + ib) * d;
+            let row = Vector4::new(dc.x, dc.y, dg.x, dg.y);
+            let w = match scale {
+                Some(s) if r.abs() > HUBER_K * s => HUBER_K * s / r.abs(),
+                _ => 1.0,
+            };
+            pass.jtj += w * row * row.transpose();
+            pass.jtr += w * row * r;
+            pass.weighted_sq += w * r * r;
+            pass.weights += w;
+            pass.weighted_level_sq += w * 0.25 * (ia + ib) * (ia + ib);
+            pass.pairs += 1;
+            residuals.push(r);
+        }
+        (pass.pairs >= MIN_PAIRS).then_some(pass)
     }
-    // Only the pairs still in lit rows about the centre found.
-    offsets.retain(|&d| lit_taps(problem, c + d) && lit_taps(problem, c - d));
-    let pass = one_pass(problem, offsets, c, g, scale, residuals)?;
-    let dof = pass.pairs.checked_sub(4).filter(|&n| n > 0)? as f64;
-    // The mismatch relative to the light compared: centres with other
-    // pairs (more of the dark, or of a dim end) compare fairly.
-    let mismatch = pass.weighted_sq / pass.weighted_level_sq.max(1e-300);
-    // The weighted residual variance, per unit weight.
-    let variance = pass.weighted_sq / dof * (pass.pairs as f64 / pass.weights.max(1e-9));
-    let cov = pass.jtj.try_inverse()?.fixed_view::<2, 2>(0, 0).into_owned() * variance;
-    let sigma_px = CORRELATION_WIDENING * cov[(0, 0)].max(cov[(1, 1)]).max(0.0).sqrt();
-    (sigma_px.is_finite() && mismatch.is_finite()).then_some(Converged {
-        centre: SymmetricCentre {
-            centre: c,
-            sigma_px,
-            pairs: pass.pairs,
-        },
-        mismatch,
-    })
 }
 
 /// 1.4826 times the median absolute residual (the residuals' order is
@@ -310,101 +391,6 @@ fn robust_scale(residuals: &mut [f64]) -> Option<f64> {
     let (_, median, _) = residuals.select_nth_unstable_by(mid, f64::total_cmp);
     let s = 1.4826 * *median;
     (s > 0.0 && s.is_finite()).then_some(s)
-}
-
-/// Whether every row the interpolation at `c + d`'s distorted place reads
-/// is lit.
-fn lit_taps<S, D, R>(problem: &SymmetryProblem<S, D, R>, p: Vector2<f64>) -> bool
-where
-    D: Fn(Vector2<f64>) -> Vector2<f64>,
-    R: Fn(i64) -> bool,
-{
-    let y = (problem.distort)(p).y;
-    if !y.is_finite() {
-        return false;
-    }
-    let y0 = y.floor() as i64;
-    (problem.lit_row)(y0) && (problem.lit_row)(y0 + 1)
-}
-
-/// The offsets `d` (one of each pair `d`, `-d`) on the lamp whose pair
-/// of samples about `c` both lie in lit rows.
-fn select_pairs<S, D, R>(problem: &SymmetryProblem<S, D, R>, c: Vector2<f64>, offsets: &mut Vec<Vector2<f64>>)
-where
-    D: Fn(Vector2<f64>) -> Vector2<f64>,
-    R: Fn(i64) -> bool,
-{
-    offsets.clear();
-    let reach = problem.extent.reach_px().ceil() as i64;
-    for dy in 0..=reach {
-        for dx in -reach..=reach {
-            if dy == 0 && dx <= 0 {
-                continue;
-            }
-            let d = Vector2::new(dx as f64, dy as f64);
-            if problem.extent.contains(d) && lit_taps(problem, c + d) && lit_taps(problem, c - d) {
-                offsets.push(d);
-            }
-        }
-    }
-}
-
-fn one_pass<S, D, R>(
-    problem: &SymmetryProblem<S, D, R>,
-    offsets: &[Vector2<f64>],
-    c: Vector2<f64>,
-    g: Vector2<f64>,
-    scale: Option<f64>,
-    residuals: &mut Vec<f64>,
-) -> Option<Pass>
-where
-    S: Fn(i64, i64) -> Option<f64>,
-    D: Fn(Vector2<f64>) -> Vector2<f64>,
-    R: Fn(i64) -> bool,
-{
-    let SymmetryProblem {
-        level,
-        distort,
-        background,
-        ..
-    } = problem;
-    // The distortion's Jacobian at the centre: over a lamp's extent it
-    // changes too little to move the fit, only its steps.
-    let (ex, ey) = (Vector2::new(0.5, 0.0), Vector2::new(0.0, 0.5));
-    let jac = Matrix2::from_columns(&[distort(c + ex) - distort(c - ex), distort(c + ey) - distort(c - ey)]);
-    let mut pass = Pass {
-        jtj: Matrix4::zeros(),
-        jtr: Vector4::zeros(),
-        weighted_sq: 0.0,
-        weights: 0.0,
-        weighted_level_sq: 0.0,
-        pairs: 0,
-    };
-    residuals.clear();
-    for &d in offsets {
-        let (pa, pb) = (distort(c + d), distort(c - d));
-        let (Some((ia, ga)), Some((ib, gb))) = (level_and_gradient(level, pa), level_and_gradient(level, pb)) else {
-            continue;
-        };
-        let (ia, ib) = (ia - background, ib - background);
-        let gd = g.dot(&d);
-        let r = ia * (1.0 - gd) - ib * (1.0 + gd);
-        let dc = jac.transpose() * (ga * (1.0 - gd) - gb * (1.0 + gd));
-        let dg = -(ia + ib) * d;
-        let row = Vector4::new(dc.x, dc.y, dg.x, dg.y);
-        let w = match scale {
-            Some(s) if r.abs() > HUBER_K * s => HUBER_K * s / r.abs(),
-            _ => 1.0,
-        };
-        pass.jtj += w * row * row.transpose();
-        pass.jtr += w * row * r;
-        pass.weighted_sq += w * r * r;
-        pass.weights += w;
-        pass.weighted_level_sq += w * 0.25 * (ia + ib) * (ia + ib);
-        pass.pairs += 1;
-        residuals.push(r);
-    }
-    (pass.pairs >= MIN_PAIRS).then_some(pass)
 }
 
 #[cfg(test)]
