@@ -269,6 +269,7 @@ fn survey_drive(
             [o.distance_sigma_per_sqrt_m, o.turn_sigma_per_sqrt_m, o.turn_rate_sigma]
         },
         imu_sigma_rad_per_sqrt_s: 5e-4,
+        imu_tilt_sigma_rad: None,
         height_m,
         survey: vlp_survey::SurveyConfig::default(),
     };

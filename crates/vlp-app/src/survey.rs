@@ -27,6 +27,13 @@ pub struct DriveSettings {
     /// The random walk of the IMU's yaw, radians per root second (its
     /// drift is estimated).
     pub imu_sigma_rad_per_sqrt_s: f64,
+    /// The standard deviation of the IMU's roll and pitch, radians, where
+    /// the floor is not level: each frame's rays are levelled by them (a
+    /// floor that rolls the robot a degree turns every ray by 17 mrad),
+    /// and what is left of each frame's tilt is an unknown of the survey
+    /// with this prior. `None`: the floor is level, and the IMU gives its
+    /// turns only (on a level floor, a noisy tilt is less than none).
+    pub imu_tilt_sigma_rad: Option<f64>,
     /// The camera's height, metres, when known (held fixed); `None`: it is
     /// estimated, from the located frames' median.
     pub height_m: Option<f64>,
@@ -113,9 +120,20 @@ impl<'a> DriveObserver<'a> {
     /// if its row had been read at the frame's time: the rolling shutter
     /// reads a 2048 x 1536 frame over about 28 ms, in which a robot at
     /// walking speed moves some 14 mm (3 px at 2.4 m).
-    fn level_ray(&self, led: &RecognisedLed, motion: Option<([f64; 2], f64)>, camera_z: f64) -> Option<Vector2<f64>> {
+    fn level_ray(
+        &self,
+        led: &RecognisedLed,
+        motion: Option<([f64; 2], f64)>,
+        camera_z: f64,
+        tilt: Option<[f64; 2]>,
+    ) -> Option<Vector2<f64>> {
         let ray = self.model.undistort_normalized(self.model.from_pixel(led.centre_px))?;
-        let level = vlp_geom::solve::level_ray(&self.mount, ray).ok()?;
+        // The robot's roll and pitch, then the camera's mount, as the
+        // locator takes them (`Rz(yaw) Ry(pitch) Rx(roll) mount`).
+        let mount = tilt.map_or(self.mount, |[roll, pitch]| {
+            nalgebra::Rotation3::from_euler_angles(roll, pitch, 0.0) * self.mount
+        });
+        let level = vlp_geom::solve::level_ray(&mount, ray).ok()?;
         let Some((v, w)) = motion else { return Some(level) };
         let dt = (led.centre_px.y - self.middle_row) * self.locator.line_time_s();
         let rise = self.map.get(led.id)?.position[2] - camera_z;
@@ -147,11 +165,18 @@ impl<'a> DriveObserver<'a> {
                 yaw_rate_rad_s: w,
             }
         }));
+        let tilt_sigma = self.imu.and(self.settings.imu_tilt_sigma_rad);
+        let tilt = tilt_sigma.and_then(|_| self.imu?.tilt_at(t));
+        if let Some(sigma) = tilt_sigma {
+            // A frame the IMU does not cover is taken level.
+            let [roll, pitch] = tilt.unwrap_or([0.0; 2]);
+            self.locator.set_tilt(roll, pitch, sigma);
+        }
         // For frames that are not located: the height so far (sorting the
         // located heights, so only where it is needed).
         let camera_z = |this: &Self| this.settings.height_m.or_else(|| median(&this.heights)).unwrap_or(0.0);
         let sight = |this: &Self, led: &RecognisedLed, sigma: f64, z: f64| {
-            this.level_ray(led, motion, z).map(|level| Sighting {
+            this.level_ray(led, motion, z, tilt).map(|level| Sighting {
                 lamp: led.id,
                 level_ray: [level.x, level.y],
                 ray_sigma: sigma,
@@ -278,6 +303,7 @@ impl<'a> DriveObserver<'a> {
             &SurveyConfig {
                 camera_height_m: height_m,
                 camera_height: self.settings.height_m.is_none(),
+                frame_tilt_sigma_rad: self.imu.and(self.settings.imu_tilt_sigma_rad).map(|s| s.max(1e-6)),
                 ..self.settings.survey.clone()
             },
         )?;

@@ -26,6 +26,9 @@ pub struct Args {
     /// The random walk of the IMU's yaw, radians per root second.
     #[arg(long, value_name = "RAD", default_value_t = 5e-4)]
     imu_sigma: f64,
+    /// With --imu, on a floor that is not level: the standard deviation of its roll and pitch, degrees; each frame's rays are levelled by them and what is left of its tilt is estimated (default: the floor is level).
+    #[arg(long, value_name = "DEG", requires = "imu")]
+    imu_tilt_sigma: Option<f64>,
     /// Lamps whose map positions are exact (LED-IDs): they fix the map's frame; without them the nominal positions do.
     #[arg(long, value_name = "ID,ID,...", value_delimiter = ',')]
     control: Vec<u16>,
@@ -82,6 +85,11 @@ pub fn run(args: &Args) -> Result<()> {
             args.imu_sigma
         );
     }
+    if let Some(d) = args.imu_tilt_sigma
+        && !(d.is_finite() && d > 0.0 && d < 10.0)
+    {
+        bail!("--imu-tilt-sigma {d}: degrees in (0, 10)");
+    }
     let imu = match &args.imu {
         Some(path) => {
             let records: Vec<vlp_core::sensors::ImuRecord> = vlp_core::sensors::read_sensor_file(path)?;
@@ -93,6 +101,7 @@ pub fn run(args: &Args) -> Result<()> {
         camera_offset_m,
         odometry_sigma,
         imu_sigma_rad_per_sqrt_s: args.imu_sigma,
+        imu_tilt_sigma_rad: args.imu_tilt_sigma.map(f64::to_radians),
         height_m: args.height,
         survey: vlp_survey::SurveyConfig {
             lamp_sigma_m: args.lamp_sigma,

@@ -130,17 +130,23 @@ pub struct SurveyConfig {
     /// (radians). A drive that turns (a lawnmower's lanes, out and back)
     /// determines it: the offset turns with the robot, lamps do not.
     pub vertical: bool,
+    /// Each frame's tilt (roll and pitch) as unknowns, with a prior of
+    /// this standard deviation, radians: the sightings were levelled by an
+    /// IMU's roll and pitch, whose error turns all of a frame's rays
+    /// alike. `None`: the frames are level (or levelled exactly).
+    pub frame_tilt_sigma_rad: Option<f64>,
 }
 
-/// A level ray `p` as an uncalibrated camera sees it: turned by its
-/// mount's tilt (`v[2]`, `v[3]`: about the camera's x and y axes, radians)
-/// and shifted by its principal point's offset (`v[0]`, `v[1]`, as rays).
-/// The two move a ray alike near the axis and differ away from it, where
-/// a turn moves a ray by more.
-fn seen_ray(p: Vector2<f64>, v: [f64; 4]) -> Vector2<f64> {
-    let r = nalgebra::Rotation3::new(Vector3::new(v[2], v[3], 0.0));
-    let q = r * Vector3::new(p.x, p.y, 1.0);
-    Vector2::new(q.x / q.z + v[0], q.y / q.z + v[1])
+/// A ray `p` turned by a small rotation `w` about the camera's x and y
+/// axes (radians), and the Jacobian of the turned ray by `w` (that of a
+/// further small turn: `w` is a few mrad).
+fn turned(p: Vector2<f64>, w: [f64; 2]) -> (Vector2<f64>, Matrix2<f64>) {
+    let q = nalgebra::Rotation3::new(Vector3::new(w[0], w[1], 0.0)) * Vector3::new(p.x, p.y, 1.0);
+    let t = Vector2::new(q.x / q.z, q.y / q.z);
+    (
+        t,
+        Matrix2::new(-t.x * t.y, 1.0 + t.x * t.x, -(1.0 + t.y * t.y), t.x * t.y),
+    )
 }
 
 /// Standard deviation of the prior on the vertical's offset, radians
@@ -160,6 +166,7 @@ impl Default for SurveyConfig {
             turn_rate_bias: true,
             camera_height: true,
             vertical: false,
+            frame_tilt_sigma_rad: None,
         }
     }
 }
@@ -245,8 +252,12 @@ struct Layout {
     drift: Option<usize>,
     /// The camera's height, where estimated.
     height: Option<usize>,
-    /// The vertical's offset (two unknowns), where estimated.
+    /// The camera's principal point and mount tilt (four unknowns), where
+    /// estimated.
     vertical: Option<usize>,
+    /// Each frame's tilt correction (two unknowns a frame, frame `i`'s at
+    /// `tilt + 2 i`), where estimated.
+    tilt: Option<usize>,
     unknowns: usize,
 }
 
@@ -297,7 +308,15 @@ fn add_block(
 
 /// A sighting's residual (in sigmas) and its Jacobians by the pose, the
 /// lamp's position and the camera's height.
-type RayTerms = (Vector2<f64>, Matrix2x3<f64>, Matrix2x3<f64>, Vector2<f64>);
+type RayTerms = (Vector2<f64>, Matrix2x3<f64>, Matrix2x3<f64>, Vector2<f64>, CameraTerms);
+
+/// A sighting's Jacobians (in sigmas) by its frame's tilt and by the
+/// camera's principal point and mount tilt, where they are unknowns.
+#[derive(Debug, Clone, Copy, Default)]
+struct CameraTerms {
+    tilt: Option<Matrix2<f64>>,
+    vertical: Option<nalgebra::Matrix2x4<f64>>,
+}
 
 /// An odometry link's residual (in sigmas) and its Jacobians by the two
 /// poses, the odometry's scale and its turn-rate bias.
@@ -339,10 +358,25 @@ impl Problem<'_> {
         let d = lamp.xy() - c;
         let p = r * d / h;
         let inv = 1.0 / s.ray_sigma;
-        let seen = self
-            .layout
-            .vertical
-            .map_or(p, |k| seen_ray(p, [x[k], x[k + 1], x[k + 2], x[k + 3]]));
+        // As the camera saw it: turned by the frame's tilt error, then by
+        // the mount's, and shifted by the principal point's offset. The
+        // pose's, lamp's and height's Jacobians are a level camera's (the
+        // turns are a few mrad: they change the steps, not the solution).
+        let mut terms = CameraTerms::default();
+        let mut seen = p;
+        if let Some(k) = self.layout.tilt {
+            let (t, j) = turned(seen, [x[k + 2 * i], x[k + 2 * i + 1]]);
+            seen = t;
+            terms.tilt = Some(j * inv);
+        }
+        if let Some(k) = self.layout.vertical {
+            let (t, j) = turned(seen, [x[k + 2], x[k + 3]]);
+            seen = t + Vector2::new(x[k], x[k + 1]);
+            let mut jv = nalgebra::Matrix2x4::zeros();
+            jv.fixed_view_mut::<2, 2>(0, 0).copy_from(&(Matrix2::identity() * inv));
+            jv.fixed_view_mut::<2, 2>(0, 2).copy_from(&(j * inv));
+            terms.vertical = Some(jv);
+        }
         let res = (seen - Vector2::from(s.level_ray)) * inv;
         let dc = -r / h;
         let dyaw = dr * d / h;
@@ -350,28 +384,7 @@ impl Problem<'_> {
         let dl = r / h;
         let dz = -p / h;
         let j_lamp = Matrix2x3::new(dl[(0, 0)], dl[(0, 1)], dz.x, dl[(1, 0)], dl[(1, 1)], dz.y) * inv;
-        Some((res, j_pose, j_lamp, p / h * inv))
-    }
-
-    /// A sighting's Jacobian by the vertical's four unknowns (row-major
-    /// 2 x 4, in sigmas), by central differences.
-    fn vertical_jacobian(&self, x: &[f64], i: usize, s: &Sighting, kv: usize) -> Vec<f64> {
-        let mut j = vec![0.0; 8];
-        let mut y = x.to_vec();
-        for a in 0..4 {
-            let h = 1e-6;
-            y[kv + a] = x[kv + a] + h;
-            let up = self.ray(&y, i, s).map(|r| r.0);
-            y[kv + a] = x[kv + a] - h;
-            let down = self.ray(&y, i, s).map(|r| r.0);
-            y[kv + a] = x[kv + a];
-            if let (Some(u), Some(d)) = (up, down) {
-                let dr = (u - d) / (2.0 * h);
-                j[a] = dr.x;
-                j[4 + a] = dr.y;
-            }
-        }
-        j
+        Some((res, j_pose, j_lamp, p / h * inv, terms))
     }
 
     /// An odometry link's residual (in sigmas) and its Jacobians by the two
@@ -446,7 +459,7 @@ impl Problem<'_> {
         };
         for (i, f) in self.frames.iter().enumerate() {
             for s in &f.sightings {
-                let Some((res, jp, jl, jh)) = self.ray(x, i, s) else {
+                let Some((res, jp, jl, jh, camera)) = self.ray(x, i, s) else {
                     continue;
                 };
                 let (w, _) = huber(res.norm(), k);
@@ -459,10 +472,16 @@ impl Problem<'_> {
                 if let Some(kh) = self.layout.height {
                     blocks.push((kh, jh.as_slice()));
                 }
-                let jv: Vec<f64> = match self.layout.vertical {
-                    Some(kv) => self.vertical_jacobian(x, i, s, kv),
-                    None => Vec::new(),
-                };
+                // Row-major, as `push` takes them.
+                let jt: Vec<f64> = camera
+                    .tilt
+                    .map_or(Vec::new(), |j| j.transpose().iter().copied().collect());
+                if let Some(kt) = self.layout.tilt {
+                    blocks.push((kt + 2 * i, &jt));
+                }
+                let jv: Vec<f64> = camera
+                    .vertical
+                    .map_or(Vec::new(), |j| j.transpose().iter().copied().collect());
                 if let Some(kv) = self.layout.vertical {
                     blocks.push((kv, &jv));
                 }
@@ -499,6 +518,14 @@ impl Problem<'_> {
             let (w, _) = huber(res.norm(), k);
             let j = [inv, 0.0, 0.0, 0.0, inv, 0.0, 0.0, 0.0, inv];
             push(&mut t, &mut g, &[(kl, &j)], res.as_slice(), w);
+        }
+        if let (Some(kt), Some(sigma)) = (self.layout.tilt, self.cfg.frame_tilt_sigma_rad) {
+            let inv = 1.0 / sigma;
+            let j = [inv, 0.0, 0.0, inv];
+            for i in 0..self.layout.frames {
+                let k = kt + 2 * i;
+                push(&mut t, &mut g, &[(k, &j)], &[x[k] * inv, x[k + 1] * inv], 1.0);
+            }
         }
         if let Some(kv) = self.layout.vertical {
             let inv = 1.0 / VERTICAL_PRIOR_RAD;
@@ -537,6 +564,9 @@ impl Problem<'_> {
                     / self.cfg.lamp_sigma_m;
                 cost += huber(res.norm(), k).1;
             }
+        }
+        if let (Some(kt), Some(sigma)) = (self.layout.tilt, self.cfg.frame_tilt_sigma_rad) {
+            cost += 0.5 * x[kt..kt + 2 * self.layout.frames].iter().map(|v| v * v).sum::<f64>() / (sigma * sigma);
         }
         if let Some(kv) = self.layout.vertical {
             cost += 0.5 * (0..4).map(|a| x[kv + a].powi(2)).sum::<f64>() / VERTICAL_PRIOR_RAD.powi(2);
@@ -581,6 +611,11 @@ pub fn survey(
             "camera height {} m and lamp sigma {} m: finite, the sigma positive",
             cfg.camera_height_m, cfg.lamp_sigma_m
         )));
+    }
+    if let Some(sigma) = cfg.frame_tilt_sigma_rad
+        && !(sigma.is_finite() && sigma > 0.0)
+    {
+        return Err(SurveyError::Config(format!("frame tilt sigma {sigma} rad: positive")));
     }
     if !(cfg.huber.is_finite() && cfg.huber > 0.0) {
         return Err(SurveyError::Config(format!("huber {}: positive", cfg.huber)));
@@ -665,6 +700,11 @@ pub fn survey(
         next += 4;
         k
     });
+    let tilt = cfg.frame_tilt_sigma_rad.map(|_| {
+        let k = next;
+        next += 2 * frames.len();
+        k
+    });
     let problem = Problem {
         map,
         frames,
@@ -679,6 +719,7 @@ pub fn survey(
             drift,
             height,
             vertical,
+            tilt,
             unknowns: next,
         },
     };

@@ -212,6 +212,73 @@ fn an_uncalibrated_camera_s_tilt_and_principal_point_are_surveyed_with_the_lamps
 }
 
 #[test]
+fn a_rolling_floor_levelled_by_a_noisy_imu_and_each_frame_s_tilt_surveyed() {
+    let truth = platform();
+    let nominal = moved(&truth, 2, [-0.004, 0.003, -0.006]);
+    // A floor that rolls and pitches the robot by up to 17 mrad (a
+    // degree), and an IMU that reads it to 2 mrad (sigma).
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let imu_noise = Normal::new(0.0, 0.002).unwrap();
+    let path = lawnmower();
+    let floor: Vec<[f64; 2]> = path
+        .iter()
+        .map(|p| [0.017 * (p[0] * 4.0).sin(), 0.017 * (p[1] * 5.0).cos()])
+        .collect();
+    let left: Vec<[f64; 2]> = floor
+        .iter()
+        .map(|_| [imu_noise.sample(&mut rng), imu_noise.sample(&mut rng)])
+        .collect();
+    // The drive sees every lamp from every pose: frame `k`'s rays are the
+    // three calls from the `3 k`-th on.
+    let turn_by = |tilts: Vec<[f64; 2]>| {
+        let call = std::cell::Cell::new(0usize);
+        move |ray: Vector2<f64>| {
+            let [a, b] = tilts[call.get() / 3];
+            call.set(call.get() + 1);
+            let q = nalgebra::Rotation3::new(Vector3::new(a, b, 0.0)) * Vector3::new(ray.x, ray.y, 1.0);
+            Vector2::new(q.x / q.z, q.y / q.z)
+        }
+    };
+    let cfg = SurveyConfig {
+        camera_height_m: CAMERA_HEIGHT,
+        lamp_sigma_m: 0.01,
+        control: vec![1, 3],
+        ..SurveyConfig::default()
+    };
+    let error = |s: &vlp_survey::Survey| {
+        let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();
+        (
+            Vector3::from(l2.position) - Vector3::from(truth.get(2).unwrap().position),
+            l2.sigma,
+        )
+    };
+    // Taken for level, the floor's tilt bends the survey.
+    let (frames, links) = drive_seen_by(&truth, &path, 10.0, 13, turn_by(floor));
+    let (bent, _) = error(&survey(&nominal, &frames, &links, &[], &cfg).unwrap());
+    // Levelled by the IMU, what is left of each frame's tilt surveyed.
+    let (frames, links) = drive_seen_by(&truth, &path, 10.0, 13, turn_by(left));
+    let with = SurveyConfig {
+        frame_tilt_sigma_rad: Some(0.002),
+        ..cfg
+    };
+    let (err, sigma) = error(&survey(&nominal, &frames, &links, &[], &with).unwrap());
+    println!(
+        "lamp 2 off by {:.2} mm across, {:.2} mm in height, sigma {:?} mm (the floor taken for level: {:.2}, {:.2})",
+        1e3 * err.xy().norm(),
+        1e3 * err.z.abs(),
+        sigma.map(|v| (v * 1e5).round() / 100.0),
+        1e3 * bent.xy().norm(),
+        1e3 * bent.z.abs(),
+    );
+    assert!(err.xy().norm() < 0.001 && err.z.abs() < 0.002, "{err:?}");
+    assert!(bent.norm() > 3.0 * err.norm(), "{bent:?} against {err:?}");
+    assert!(
+        (0..3).all(|a| err[a].abs() < 3.0 * sigma[a]),
+        "{err:?} against {sigma:?}"
+    );
+}
+
+#[test]
 fn a_corridor_lamp_entered_0_3_m_off_is_found_and_each_lamp_within_its_sigmas() {
     // 16 lamps 3 m apart at 3 m, the ends as controls; the map off by 3 cm
     // (sigma) horizontally and 2 cm vertically, lamp 9 by 0.3 m.

@@ -196,3 +196,35 @@ fn a_missing_odometry_file_is_named_once() {
     assert!(err.contains("odom.jsonl"), "{err}");
     assert_eq!(err.matches("os error 2").count(), 1, "{err}");
 }
+
+/// An IMU tilt sigma out of range is refused by name, before any file is
+/// read.
+#[test]
+fn an_imu_tilt_sigma_out_of_range_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
+    let odometry = tmp.path().join("odom.jsonl");
+    std::fs::write(&odometry, "{\"t\": 0.0, \"x\": 0.0, \"y\": 0.0, \"yaw\": 0.0}\n").unwrap();
+    std::fs::write(tmp.path().join("f0.pgm"), b"P5\n2 2\n255\n\0\0\0\0").unwrap();
+    let out = vlp(&[
+        "survey",
+        "--map",
+        s(&examples.join("map.toml")),
+        "--camera",
+        s(&examples.join("camera.yaml")),
+        "--fps",
+        "10",
+        "--odometry",
+        s(&odometry),
+        "--imu",
+        s(&tmp.path().join("imu.jsonl")),
+        "--imu-tilt-sigma",
+        "12",
+        s(tmp.path()),
+        "-o",
+        s(&tmp.path().join("out.toml")),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("--imu-tilt-sigma 12: degrees in (0, 10)"), "{err}");
+}
