@@ -110,6 +110,26 @@ fn platform() -> LampMap {
     .unwrap()
 }
 
+/// The platform's survey: lamps 1 and 3 controls, the others' map 1 cm
+/// off (sigma).
+fn platform_config() -> SurveyConfig {
+    SurveyConfig {
+        camera_height_m: CAMERA_HEIGHT,
+        lamp_sigma_m: 0.01,
+        control: vec![1, 3],
+        ..SurveyConfig::default()
+    }
+}
+
+/// Where a survey put lamp 2 against the truth, and its sigmas.
+fn lamp_2_error(s: &vlp_survey::Survey, truth: &LampMap) -> (Vector3<f64>, [f64; 3]) {
+    let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();
+    (
+        Vector3::from(l2.position) - Vector3::from(truth.get(2).unwrap().position),
+        l2.sigma,
+    )
+}
+
 /// A lawnmower over the platform: 7 lanes 0.25 m apart, 0.05 m steps.
 fn lawnmower() -> Vec<[f64; 3]> {
     let mut path = Vec::new();
@@ -135,12 +155,7 @@ fn the_platform_s_misplaced_lamp_is_found_within_a_millimetre() {
     let nominal = moved(&truth, 2, [-0.004, 0.003, -0.006]);
     let path = lawnmower();
     let (frames, links) = drive(&truth, &path, 10.0, 7);
-    let cfg = SurveyConfig {
-        camera_height_m: CAMERA_HEIGHT,
-        lamp_sigma_m: 0.01,
-        control: vec![1, 3],
-        ..SurveyConfig::default()
-    };
+    let cfg = platform_config();
     let s = survey(&nominal, &frames, &links, &[], &cfg).unwrap();
     let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();
     let err = Vector3::from(l2.position) - Vector3::from(truth.get(2).unwrap().position);
@@ -175,16 +190,8 @@ fn an_uncalibrated_camera_s_tilt_and_principal_point_are_surveyed_with_the_lamps
         Vector2::new(q.x / q.z + 13.0 / 1100.0, q.y / q.z - 9.0 / 1100.0)
     };
     let (frames, links) = drive_seen_by(&truth, &lawnmower(), 10.0, 11, camera);
-    let cfg = SurveyConfig {
-        camera_height_m: CAMERA_HEIGHT,
-        lamp_sigma_m: 0.01,
-        control: vec![1, 3],
-        ..SurveyConfig::default()
-    };
-    let error = |s: &vlp_survey::Survey| {
-        let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();
-        Vector3::from(l2.position) - Vector3::from(truth.get(2).unwrap().position)
-    };
+    let cfg = platform_config();
+    let error = |s: &vlp_survey::Survey| lamp_2_error(s, &truth).0;
     // Taken for a calibrated camera, the drive bends lamp 2.
     let plain = survey(&nominal, &frames, &links, &[], &cfg).unwrap();
     let bent = error(&plain);
@@ -239,19 +246,8 @@ fn a_rolling_floor_levelled_by_a_noisy_imu_and_each_frame_s_tilt_surveyed() {
             Vector2::new(q.x / q.z, q.y / q.z)
         }
     };
-    let cfg = SurveyConfig {
-        camera_height_m: CAMERA_HEIGHT,
-        lamp_sigma_m: 0.01,
-        control: vec![1, 3],
-        ..SurveyConfig::default()
-    };
-    let error = |s: &vlp_survey::Survey| {
-        let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();
-        (
-            Vector3::from(l2.position) - Vector3::from(truth.get(2).unwrap().position),
-            l2.sigma,
-        )
-    };
+    let cfg = platform_config();
+    let error = |s: &vlp_survey::Survey| lamp_2_error(s, &truth);
     // Taken for level, the floor's tilt bends the survey.
     let (frames, links) = drive_seen_by(&truth, &path, 10.0, 13, turn_by(floor));
     let (bent, _) = error(&survey(&nominal, &frames, &links, &[], &cfg).unwrap());
@@ -396,12 +392,7 @@ fn a_lamp_seen_from_one_place_keeps_its_prior_and_says_so() {
         f.sightings.retain(|s| s.lamp != 4);
     }
     assert!(frames[last].sightings.iter().any(|s| s.lamp == 4));
-    let cfg = SurveyConfig {
-        camera_height_m: CAMERA_HEIGHT,
-        lamp_sigma_m: 0.01,
-        control: vec![1, 3],
-        ..SurveyConfig::default()
-    };
+    let cfg = platform_config();
     let s = survey(&nominal, &frames, &links, &[], &cfg).unwrap();
     let l4 = s.lamps.iter().find(|l| l.id == 4).unwrap();
     let l2 = s.lamps.iter().find(|l| l.id == 2).unwrap();

@@ -170,27 +170,37 @@ fn a_corridor_drive_corrects_a_map_off_by_centimetres() {
     }
 }
 
+/// `vlp survey` of a one-frame drive (a black 2 x 2 frame) in `dir`
+/// under the seed's map, with `odometry` and the `extra` arguments.
+fn survey_of_one_frame(dir: &Path, odometry: &Path, extra: &[&str]) -> std::process::Output {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
+    std::fs::write(dir.join("f0.pgm"), b"P5\n2 2\n255\n\0\0\0\0").unwrap();
+    let (map, camera, out) = (
+        examples.join("map.toml"),
+        examples.join("camera.yaml"),
+        dir.join("out.toml"),
+    );
+    let mut args = vec![
+        "survey",
+        "--map",
+        s(&map),
+        "--camera",
+        s(&camera),
+        "--fps",
+        "10",
+        "--odometry",
+        s(odometry),
+    ];
+    args.extend_from_slice(extra);
+    args.extend([s(dir), "-o", s(&out)]);
+    vlp(&args)
+}
+
 /// A missing sensor file is named, and the system's reason said once.
 #[test]
 fn a_missing_odometry_file_is_named_once() {
     let tmp = tempfile::tempdir().unwrap();
-    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
-    let missing = tmp.path().join("odom.jsonl");
-    std::fs::write(tmp.path().join("f0.pgm"), b"P5\n2 2\n255\n\0\0\0\0").unwrap();
-    let out = vlp(&[
-        "survey",
-        "--map",
-        s(&examples.join("map.toml")),
-        "--camera",
-        s(&examples.join("camera.yaml")),
-        "--fps",
-        "10",
-        "--odometry",
-        s(&missing),
-        s(tmp.path()),
-        "-o",
-        s(&tmp.path().join("out.toml")),
-    ]);
+    let out = survey_of_one_frame(tmp.path(), &tmp.path().join("odom.jsonl"), &[]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("odom.jsonl"), "{err}");
@@ -202,28 +212,10 @@ fn a_missing_odometry_file_is_named_once() {
 #[test]
 fn an_imu_tilt_sigma_out_of_range_is_named() {
     let tmp = tempfile::tempdir().unwrap();
-    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/paper");
     let odometry = tmp.path().join("odom.jsonl");
     std::fs::write(&odometry, "{\"t\": 0.0, \"x\": 0.0, \"y\": 0.0, \"yaw\": 0.0}\n").unwrap();
-    std::fs::write(tmp.path().join("f0.pgm"), b"P5\n2 2\n255\n\0\0\0\0").unwrap();
-    let out = vlp(&[
-        "survey",
-        "--map",
-        s(&examples.join("map.toml")),
-        "--camera",
-        s(&examples.join("camera.yaml")),
-        "--fps",
-        "10",
-        "--odometry",
-        s(&odometry),
-        "--imu",
-        s(&tmp.path().join("imu.jsonl")),
-        "--imu-tilt-sigma",
-        "12",
-        s(tmp.path()),
-        "-o",
-        s(&tmp.path().join("out.toml")),
-    ]);
+    let imu = tmp.path().join("imu.jsonl");
+    let out = survey_of_one_frame(tmp.path(), &odometry, &["--imu", s(&imu), "--imu-tilt-sigma", "12"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("--imu-tilt-sigma 12: degrees in (0, 10)"), "{err}");
