@@ -179,12 +179,12 @@ struct Pass {
 /// every point halfway between two; only the outline tells the lamp's
 /// centre from the others, and the mismatch does not (a point between
 /// chips may match as well as the centre, where the rows that would tell
-/// are dark). So the fit is started at `start` and [`START_STEP_PX`] and
-/// twice that away along each axis; of the centres found that match
-/// plausibly (within [`PLAUSIBLE_RATIO`] of the best), the one nearest
+/// are dark). So the fit is started at `start` and 2.5 px and twice that
+/// away along each axis; of the centres found that match plausibly
+/// (within 3 times the best's mismatch), the one nearest
 /// `start` is kept, if `start` lies well inside its basin: within a
 /// quarter of the distance to the next such centre (or, with none,
-/// within [`START_STEP_PX`]). `None` otherwise, where too few pairs lie
+/// within 2.5 px). `None` otherwise, where too few pairs lie
 /// in lit rows (fewer than 64), or where no fit converges.
 pub fn symmetric_centre<S, D, R>(
     problem: &SymmetryProblem<S, D, R>,
