@@ -24,6 +24,19 @@ const PLAUSIBLE_RATIO: f64 = 3.0;
 /// The fit's starts around the outline's centre, pixels: a quarter of an
 /// LED array's pitch or so at the distances a lamp is read.
 const START_STEP_PX: f64 = 2.5;
+/// The fit's starts, in steps of [`START_STEP_PX`] from the outline's
+/// centre: the centre, then one and two steps along each axis.
+const STARTS: [[f64; 2]; 9] = [
+    [0.0, 0.0],
+    [1.0, 0.0],
+    [-1.0, 0.0],
+    [0.0, 1.0],
+    [0.0, -1.0],
+    [2.0, 0.0],
+    [-2.0, 0.0],
+    [0.0, 2.0],
+    [0.0, -2.0],
+];
 /// Centres closer than this (pixels) are one.
 const DISTINCT_PX: f64 = 0.5;
 /// Gauss-Newton steps at most.
@@ -104,7 +117,8 @@ pub struct SymmetricCentre {
     pub pairs: usize,
 }
 
-/// Buffers of [`symmetric_centre`], reused from lamp to lamp.
+/// Buffers of [`symmetric_centre`], reused from one start of its fit to the
+/// next (and from lamp to lamp, where the caller keeps them).
 #[derive(Debug, Default)]
 pub struct SymmetryBuffers {
     offsets: Vec<Vector2<f64>>,
@@ -196,24 +210,10 @@ where
     D: Fn(Vector2<f64>) -> Vector2<f64>,
     R: Fn(i64) -> bool,
 {
-    let mut found: Vec<Converged> = Vec::with_capacity(9);
-    for (k, axis) in [
-        (0.0, [0.0, 0.0]),
-        (1.0, [1.0, 0.0]),
-        (1.0, [0.0, 1.0]),
-        (2.0, [1.0, 0.0]),
-        (2.0, [0.0, 1.0]),
-    ] {
-        for sign in [1.0, -1.0] {
-            if k == 0.0 && sign < 0.0 {
-                continue;
-            }
-            let from = start + sign * k * START_STEP_PX * Vector2::from(axis);
-            if let Some(c) = problem.converge(from, buffers) {
-                found.push(c);
-            }
-        }
-    }
+    let mut found: Vec<Converged> = STARTS
+        .iter()
+        .filter_map(|&step| problem.converge(start + START_STEP_PX * Vector2::from(step), buffers))
+        .collect();
     let best = found.iter().map(|c| c.mismatch).min_by(f64::total_cmp)?;
     found.retain(|c| c.mismatch <= PLAUSIBLE_RATIO * best);
     let distance = |c: &Converged| (c.centre.centre - start).norm();

@@ -11,7 +11,7 @@ use crate::circle::{CircleFit, fit_robust};
 use crate::otsu::otsu;
 use crate::rectangle::{RectangleFit, fit_rectangle};
 use crate::stripes::{
-    RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, fit_stripes, fit_stripes_near,
+    RowProfile, StripeConfig, StripeError, StripeFeatures, StripeHint, fit_stripes, fit_stripes_near, on_fraction,
 };
 use crate::symmetry::{Extent, SymmetricCentre, SymmetryBuffers, SymmetryProblem, symmetric_centre};
 
@@ -438,7 +438,7 @@ impl Detector {
             .flatten();
         let (centre, centre_sigma_px) = match symmetric {
             Some(s) => (s.centre, s.sigma_px.max(0.02)),
-            _ => (fit.centre(), centre_sigma_px),
+            None => (fit.centre(), centre_sigma_px),
         };
         let ray = self.model.from_pixel(centre);
         let centre_px = self.model.to_pixel(self.model.distort(ray));
@@ -477,13 +477,10 @@ impl Detector {
         {
             return None;
         }
-        let exposure = self.cfg.exposure_rows.max(0.0);
-        // A margin for the tone's own uncertainty.
-        let on_rows = duty * period - exposure - PHASE_MARGIN_ROWS;
-        let lit_row = |r: i64| {
-            let t = (r as f64 - phase).rem_euclid(period);
-            t >= PHASE_MARGIN_ROWS && t <= on_rows
-        };
+        // Lit throughout its exposure and a margin either side for the
+        // tone's own uncertainty.
+        let exposure = self.cfg.exposure_rows.max(0.0) + 2.0 * PHASE_MARGIN_ROWS;
+        let lit_row = |r: i64| on_fraction(r as f64 - PHASE_MARGIN_ROWS, period, duty, phase, exposure) >= 1.0 - 1e-9;
         let level = |x: i64, y: i64| {
             ((i64::from(win.x0)..=i64::from(win.x1)).contains(&x)
                 && (i64::from(win.y0)..=i64::from(win.y1)).contains(&y))
