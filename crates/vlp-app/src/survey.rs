@@ -147,6 +147,12 @@ impl<'a> DriveObserver<'a> {
         ))
     }
 
+    /// The IMU's roll and pitch's standard deviation, where the frames are
+    /// levelled by them (an IMU, and a floor said not to be level).
+    fn tilt_sigma_rad(&self) -> Option<f64> {
+        self.imu.and(self.settings.imu_tilt_sigma_rad)
+    }
+
     /// Observes the frame taken at `t` (seconds, the odometry's clock).
     /// Returns the lamps recognised in it; a frame without any is kept
     /// for the odometry, and its reason returned.
@@ -165,7 +171,7 @@ impl<'a> DriveObserver<'a> {
                 yaw_rate_rad_s: w,
             }
         }));
-        let tilt_sigma = self.imu.and(self.settings.imu_tilt_sigma_rad);
+        let tilt_sigma = self.tilt_sigma_rad();
         let tilt = tilt_sigma.and_then(|_| self.imu?.tilt_at(t));
         if let Some(sigma) = tilt_sigma {
             // A frame the IMU does not cover is taken level.
@@ -229,6 +235,7 @@ impl<'a> DriveObserver<'a> {
     /// Surveys what was observed.
     pub fn finish(self) -> Result<SurveyedDrive, AppError> {
         let frames_read = self.observed.len();
+        let frame_tilt_sigma_rad = self.tilt_sigma_rad().map(|s| s.max(1e-6));
         // The drive from its first located frame; each frame's start is its
         // own pose where located, the odometry's dead reckoning otherwise.
         let unlocated = || AppError::Drive("no frame of the drive was located: nothing to start from".into());
@@ -303,7 +310,7 @@ impl<'a> DriveObserver<'a> {
             &SurveyConfig {
                 camera_height_m: height_m,
                 camera_height: self.settings.height_m.is_none(),
-                frame_tilt_sigma_rad: self.imu.and(self.settings.imu_tilt_sigma_rad).map(|s| s.max(1e-6)),
+                frame_tilt_sigma_rad,
                 ..self.settings.survey.clone()
             },
         )?;

@@ -56,7 +56,7 @@ pub struct Args {
         default_value = "0.005,0.01,0.005"
     )]
     odometry_sigma: Vec<f64>,
-    /// Estimate where the camera sees the vertical (its principal point's offset and its mount's tilt, as one) with the rest: for a camera not calibrated on the robot; the drive must turn.
+    /// Estimate the camera's principal point and its mount's tilt with the rest: for a camera not calibrated on the robot; the drive must turn.
     #[arg(long)]
     vertical: bool,
     /// The surveyed map to write (TOML).

@@ -18,11 +18,11 @@
 //! read a few percent long or short, and lamps placed from its steps
 //! would be off by as much of their spacing; a bias of a few mrad/s turns
 //! a long drive, and lamps in a line with it).
-//! Optionally, where the camera sees the vertical (its principal point's
-//! offset and its mount's tilt, one offset of every ray in the camera's
-//! frame) is an unknown as well: an uncalibrated camera's would shift
-//! every lamp by the camera's height times it, in a direction that turns
-//! with the robot.
+//! Optionally, the camera's principal point (an offset of every ray) and
+//! its mount's tilt (a turn of every ray) are unknowns as well: an
+//! uncalibrated camera's would shift every lamp by the camera's height
+//! times them, in a direction that turns with the robot. So is each
+//! frame's tilt, where the rays were levelled by an IMU's roll and pitch.
 //!
 //! Rays and priors pass through a Huber loss: a sighting of the wrong lamp
 //! or a lamp entered 0.3 m off weighs by its distance, not by its square,
@@ -125,10 +125,10 @@ pub struct SurveyConfig {
     /// centimetre off moves every lamp a centimetre up or down.
     pub camera_height: bool,
     /// Estimate where the camera sees the vertical: its principal point's
-    /// offset and its mount's tilt, which a camera looking up cannot tell
-    /// apart, as one offset of every level ray in the camera's frame
-    /// (radians). A drive that turns (a lawnmower's lanes, out and back)
-    /// determines it: the offset turns with the robot, lamps do not.
+    /// offset (of every ray) and its mount's tilt (a turn of every ray),
+    /// which move a ray alike near the optical axis and differ away from
+    /// it. A drive that turns (a lawnmower's lanes, out and back)
+    /// determines them: they turn with the robot, lamps do not.
     pub vertical: bool,
     /// Each frame's tilt (roll and pitch) as unknowns, with a prior of
     /// this standard deviation, radians: the sightings were levelled by an
@@ -345,6 +345,23 @@ impl Problem<'_> {
         }
     }
 
+    /// The unknowns with a zero-mean prior, and its standard deviation:
+    /// the camera's principal point and mount tilt, each frame's tilt.
+    fn zero_priors(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let vertical = self
+            .layout
+            .vertical
+            .into_iter()
+            .flat_map(|k| (k..k + 4).map(|k| (k, VERTICAL_PRIOR_RAD)));
+        let tilt = self
+            .layout
+            .tilt
+            .zip(self.cfg.frame_tilt_sigma_rad)
+            .into_iter()
+            .flat_map(|(k, sigma)| (k..k + 2 * self.layout.frames).map(move |k| (k, sigma)));
+        vertical.chain(tilt)
+    }
+
     /// A sighting's residual (in sigmas) and its Jacobians by the pose, by
     /// the lamp's position and by the camera's height.
     fn ray(&self, x: &[f64], i: usize, s: &Sighting) -> Option<RayTerms> {
@@ -519,22 +536,9 @@ impl Problem<'_> {
             let j = [inv, 0.0, 0.0, 0.0, inv, 0.0, 0.0, 0.0, inv];
             push(&mut t, &mut g, &[(kl, &j)], res.as_slice(), w);
         }
-        if let (Some(kt), Some(sigma)) = (self.layout.tilt, self.cfg.frame_tilt_sigma_rad) {
+        for (k, sigma) in self.zero_priors() {
             let inv = 1.0 / sigma;
-            let j = [inv, 0.0, 0.0, inv];
-            for i in 0..self.layout.frames {
-                let k = kt + 2 * i;
-                push(&mut t, &mut g, &[(k, &j)], &[x[k] * inv, x[k + 1] * inv], 1.0);
-            }
-        }
-        if let Some(kv) = self.layout.vertical {
-            let inv = 1.0 / VERTICAL_PRIOR_RAD;
-            let mut j = [0.0; 16];
-            for a in 0..4 {
-                j[a * 4 + a] = inv;
-            }
-            let res: Vec<f64> = (0..4).map(|a| x[kv + a] * inv).collect();
-            push(&mut t, &mut g, &[(kv, &j)], &res, 1.0);
+            push(&mut t, &mut g, &[(k, &[inv])], &[x[k] * inv], 1.0);
         }
         Normal {
             triplets: t,
@@ -565,11 +569,8 @@ impl Problem<'_> {
                 cost += huber(res.norm(), k).1;
             }
         }
-        if let (Some(kt), Some(sigma)) = (self.layout.tilt, self.cfg.frame_tilt_sigma_rad) {
-            cost += 0.5 * x[kt..kt + 2 * self.layout.frames].iter().map(|v| v * v).sum::<f64>() / (sigma * sigma);
-        }
-        if let Some(kv) = self.layout.vertical {
-            cost += 0.5 * (0..4).map(|a| x[kv + a].powi(2)).sum::<f64>() / VERTICAL_PRIOR_RAD.powi(2);
+        for (k, sigma) in self.zero_priors() {
+            cost += 0.5 * (x[k] / sigma).powi(2);
         }
         cost
     }
@@ -686,25 +687,18 @@ pub fn survey(
             next += 3;
         }
     }
-    let mut extra = |wanted: bool| {
+    // `count` more unknowns where wanted: the first one's index.
+    let mut extra = |wanted: bool, count: usize| {
         let k = wanted.then_some(next);
-        next += usize::from(wanted);
+        next += if wanted { count } else { 0 };
         k
     };
-    let scale = extra(cfg.odometry_scale && !links.is_empty());
-    let bias = extra(cfg.turn_rate_bias && !links.is_empty());
-    let height = extra(cfg.camera_height);
-    let drift = extra(!headings.is_empty());
-    let vertical = cfg.vertical.then(|| {
-        let k = next;
-        next += 4;
-        k
-    });
-    let tilt = cfg.frame_tilt_sigma_rad.map(|_| {
-        let k = next;
-        next += 2 * frames.len();
-        k
-    });
+    let scale = extra(cfg.odometry_scale && !links.is_empty(), 1);
+    let bias = extra(cfg.turn_rate_bias && !links.is_empty(), 1);
+    let height = extra(cfg.camera_height, 1);
+    let drift = extra(!headings.is_empty(), 1);
+    let vertical = extra(cfg.vertical, 4);
+    let tilt = extra(cfg.frame_tilt_sigma_rad.is_some(), 2 * frames.len());
     let problem = Problem {
         map,
         frames,
@@ -821,10 +815,7 @@ pub fn survey(
     let camera_height_m = estimate(height, cfg.camera_height_m);
     let imu_drift = estimate(drift, 0.0);
     let (vertical_rad, vertical_sigma_rad) = match vertical {
-        Some(k) => (
-            [x[k], x[k + 1], x[k + 2], x[k + 3]],
-            [sigma_of(k), sigma_of(k + 1), sigma_of(k + 2), sigma_of(k + 3)],
-        ),
+        Some(k) => ([0, 1, 2, 3].map(|a| x[k + a]), [0, 1, 2, 3].map(|a| sigma_of(k + a))),
         None => ([0.0; 4], [0.0; 4]),
     };
     let poses = (0..problem.layout.frames)
