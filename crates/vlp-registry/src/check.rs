@@ -57,24 +57,10 @@ pub struct CheckConfig {
 pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
     let v = &cfg.viewing;
     let lamps = map.lamps();
-    let mut out = Vec::new();
     let max_hz = v.max_frequency_hz();
+    let mut out = Vec::new();
     for l in lamps {
-        if let Some(h) = &l.hazard
-            && vlp_lamp::Hazard::new(h).is_none()
-        {
-            out.push(Finding {
-                severity: Severity::Error,
-                kind: "firmware",
-                lamps: vec![l.id],
-                message: format!(
-                    "lamp {}: hazard note of {} bytes; a lamp stores at most {}",
-                    l.id,
-                    h.len(),
-                    vlp_lamp::config::HAZARD_MAX
-                ),
-            });
-        }
+        note(l, &mut out);
         if l.mac.is_none() {
             out.push(Finding {
                 severity: Severity::Warning,
@@ -138,6 +124,46 @@ pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
             pair(map, a, b, v, &mut out);
         }
     }
+    declared_hazards(map, cfg, &mut out);
+    out.sort_by_key(|f| std::cmp::Reverse(f.severity));
+    out
+}
+
+/// The part of [`check`] that hazard notes alone decide: a note longer
+/// than a lamp stores, and a declared hazard with no lamp near it that
+/// carries a note. What a change of notes alone is checked with.
+pub fn check_notes(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
+    let mut out = Vec::new();
+    for l in map.lamps() {
+        note(l, &mut out);
+    }
+    declared_hazards(map, cfg, &mut out);
+    out.sort_by_key(|f| std::cmp::Reverse(f.severity));
+    out
+}
+
+/// A note longer than the lamp's firmware stores.
+fn note(l: &Lamp, out: &mut Vec<Finding>) {
+    if let Some(h) = &l.hazard
+        && vlp_lamp::Hazard::new(h).is_none()
+    {
+        out.push(Finding {
+            severity: Severity::Error,
+            kind: "firmware",
+            lamps: vec![l.id],
+            message: format!(
+                "lamp {}: hazard note of {} bytes; a lamp stores at most {}",
+                l.id,
+                h.len(),
+                vlp_lamp::config::HAZARD_MAX
+            ),
+        });
+    }
+}
+
+/// Each declared hazard with no lamp near it that carries a note.
+fn declared_hazards(map: &LampMap, cfg: &CheckConfig, out: &mut Vec<Finding>) {
+    let lamps = map.lamps();
     for h in &cfg.hazards {
         let near = map.hazards_near(h.position, h.radius_m);
         if near.is_empty() {
@@ -164,8 +190,6 @@ pub fn check(map: &LampMap, cfg: &CheckConfig) -> Vec<Finding> {
             });
         }
     }
-    out.sort_by_key(|f| std::cmp::Reverse(f.severity));
-    out
 }
 
 fn pair(map: &LampMap, a: &Lamp, b: &Lamp, v: &Viewing, out: &mut Vec<Finding>) {

@@ -14,6 +14,10 @@
 //! - [`mod@send`]: those commands sent, each reply checked, over a
 //!   [`send::LampLink`]: lamps simulated by the firmware's logic, or
 //!   Bluetooth LE (`ble`, feature `ble`).
+//! - [`mod@store`]: the plant's registry as a service keeps it: the map at a
+//!   version that rises with every change, each new map checked and
+//!   persisted before it is served; `service` (feature `zenoh`)
+//!   serves it to a fleet.
 //!
 //! Conventions: SI units and the `map` frame of the contract; a lamp is
 //! seen by a camera looking straight up from `camera_height_m` above the
@@ -30,8 +34,11 @@ pub mod files;
 pub mod plan;
 pub mod records;
 pub mod send;
+#[cfg(feature = "zenoh")]
+pub mod service;
+pub mod store;
 
-pub use check::{CheckConfig, Finding, Hazard, Severity, check};
+pub use check::{CheckConfig, Finding, Hazard, Severity, check, check_notes};
 pub use commission::{CommissionError, LampCommands, commission};
 pub use plan::{PlanConfig, PlanError, plan};
 

@@ -123,7 +123,7 @@ impl From<&LampOutcome> for SendRecord {
 }
 
 /// One finding of `vlp lamps check --json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct FindingRecord {
     /// `error` or `warning`.
     pub severity: String,
