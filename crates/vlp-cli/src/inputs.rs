@@ -3,9 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Result, bail};
 use vlp_core::{CameraInfo, LampMap};
+use vlp_lamp::Timer;
 use vlp_pipeline::{Locator, LocatorConfig};
+use vlp_registry::{CheckConfig, Viewing};
 
 /// `--map` and `--camera`.
 #[derive(clap::Args)]
@@ -103,4 +105,73 @@ pub fn odometry_sigma(flag: &[f64]) -> Result<[f64; 3]> {
 /// `model` (checked against the map and camera).
 pub fn locator(map: LampMap, camera: &CameraInfo, cfg: LocatorConfig, model: Option<&Path>) -> Result<Locator> {
     Ok(vlp_app::setup::locator(map, camera, cfg, model)?)
+}
+
+/// Where the camera is and which timer drives the lamps.
+#[derive(clap::Args)]
+pub struct Viewpoint {
+    /// The camera (ROS camera_info YAML with line_time and exposure_time).
+    #[arg(long)]
+    pub camera: PathBuf,
+    /// The lowest height of the camera's optical centre above the floor, metres (lamps look smallest and the view is widest from there).
+    #[arg(long, value_name = "Z", default_value_t = 0.0)]
+    pub camera_height: f64,
+}
+
+impl Viewpoint {
+    pub fn load(&self) -> Result<Viewing> {
+        let camera = CameraInfo::load(&self.camera)?;
+        if !(self.camera_height.is_finite() && self.camera_height >= 0.0) {
+            bail!(
+                "--camera-height {}: give a height in metres, 0 or more",
+                self.camera_height
+            );
+        }
+        Ok(Viewing::new(&camera, self.camera_height))
+    }
+}
+
+/// What `vlp lamps check` checks a map with: the camera's view, the
+/// declared hazards and the lamps' timer.
+#[derive(clap::Args)]
+pub struct CheckFlags {
+    #[command(flatten)]
+    pub viewpoint: Viewpoint,
+    /// Declared hazards (TOML: `[[hazard]]` with `name`, `position = [x, y]`, `radius`), each needing a lamp with a hazard note within its radius.
+    #[arg(long, value_name = "FILE")]
+    pub hazards: Option<PathBuf>,
+    /// The lamps' controller timer: CLOCK_HZ,COUNTER_BITS,MAX_PRESCALER.
+    #[arg(long, value_name = "HZ,BITS,DIV", default_value = "16000000,16,128", value_parser = parse_timer)]
+    pub timer: Timer,
+}
+
+impl CheckFlags {
+    /// The check's configuration, its files read.
+    pub fn config(&self) -> Result<CheckConfig> {
+        let hazards = match &self.hazards {
+            Some(p) => vlp_registry::files::read_hazards(p)?,
+            None => Vec::new(),
+        };
+        Ok(CheckConfig {
+            viewing: self.viewpoint.load()?,
+            timer: self.timer,
+            hazards,
+        })
+    }
+}
+
+pub fn parse_timer(s: &str) -> Result<Timer, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [clock, bits, div] = parts[..] else {
+        return Err("give CLOCK_HZ,COUNTER_BITS,MAX_PRESCALER, e.g. 16000000,16,128".into());
+    };
+    let timer = Timer {
+        clock_hz: clock.parse().map_err(|e| format!("clock `{clock}`: {e}"))?,
+        counter_bits: bits.parse().map_err(|e| format!("counter bits `{bits}`: {e}"))?,
+        max_prescaler: div.parse().map_err(|e| format!("prescaler `{div}`: {e}"))?,
+    };
+    if timer.clock_hz == 0 || !(2..=32).contains(&timer.counter_bits) || timer.max_prescaler == 0 {
+        return Err("the clock and prescaler must be above 0 and the counter 2 to 32 bits".into());
+    }
+    Ok(timer)
 }

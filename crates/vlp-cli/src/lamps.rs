@@ -10,7 +10,9 @@ use anyhow::{Context, Result, bail};
 use vlp_core::{CameraInfo, LampMap, MacAddress};
 use vlp_lamp::Timer;
 use vlp_registry::records::{CommandRecord, FindingRecord, SendRecord};
-use vlp_registry::{CheckConfig, PlanConfig, Severity, Viewing};
+use vlp_registry::{PlanConfig, Severity};
+
+use crate::inputs::{CheckFlags, Viewpoint, parse_timer};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -28,30 +30,6 @@ pub enum Command {
     Measure(MeasureArgs),
     /// Send the commands of `vlp lamps config` to the lamps over Bluetooth LE (feature `ble`), or to simulated lamps (`--dry-run`): in order, each lamp's signed reply checked; a lamp stops at its first refused command, so it is never committed half-configured. One JSON line per lamp.
     Send(SendArgs),
-}
-
-/// Where the camera is and which timer drives the lamps.
-#[derive(clap::Args)]
-pub struct Viewpoint {
-    /// The camera (ROS camera_info YAML with line_time and exposure_time).
-    #[arg(long)]
-    camera: PathBuf,
-    /// The lowest height of the camera's optical centre above the floor, metres (lamps look smallest and the view is widest from there).
-    #[arg(long, value_name = "Z", default_value_t = 0.0)]
-    camera_height: f64,
-}
-
-impl Viewpoint {
-    fn load(&self) -> Result<Viewing> {
-        let camera = CameraInfo::load(&self.camera)?;
-        if !(self.camera_height.is_finite() && self.camera_height >= 0.0) {
-            bail!(
-                "--camera-height {}: give a height in metres, 0 or more",
-                self.camera_height
-            );
-        }
-        Ok(Viewing::new(&camera, self.camera_height))
-    }
 }
 
 #[derive(clap::Args)]
@@ -83,13 +61,7 @@ pub struct CheckArgs {
     /// The lamp map (TOML).
     map: PathBuf,
     #[command(flatten)]
-    viewpoint: Viewpoint,
-    /// Declared hazards (TOML: `[[hazard]]` with `name`, `position = [x, y]`, `radius`), each needing a lamp with a hazard note within its radius.
-    #[arg(long, value_name = "FILE")]
-    hazards: Option<PathBuf>,
-    /// The lamps' controller timer: CLOCK_HZ,COUNTER_BITS,MAX_PRESCALER.
-    #[arg(long, value_name = "HZ,BITS,DIV", default_value = "16000000,16,128", value_parser = parse_timer)]
-    timer: Timer,
+    checks: CheckFlags,
     /// One JSON object a finding instead of text.
     #[arg(long)]
     json: bool,
@@ -188,22 +160,6 @@ pub struct KeyArgs {
     /// Where to write the key (created; never overwritten).
     #[arg(short, long, value_name = "FILE")]
     output: PathBuf,
-}
-
-fn parse_timer(s: &str) -> Result<Timer, String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    let [clock, bits, div] = parts[..] else {
-        return Err("give CLOCK_HZ,COUNTER_BITS,MAX_PRESCALER, e.g. 16000000,16,128".into());
-    };
-    let timer = Timer {
-        clock_hz: clock.parse().map_err(|e| format!("clock `{clock}`: {e}"))?,
-        counter_bits: bits.parse().map_err(|e| format!("counter bits `{bits}`: {e}"))?,
-        max_prescaler: div.parse().map_err(|e| format!("prescaler `{div}`: {e}"))?,
-    };
-    if timer.clock_hz == 0 || !(2..=32).contains(&timer.counter_bits) || timer.max_prescaler == 0 {
-        return Err("the clock and prescaler must be above 0 and the counter 2 to 32 bits".into());
-    }
-    Ok(timer)
 }
 
 fn parse_pair(s: &str) -> Result<[f64; 2], String> {
@@ -343,15 +299,7 @@ fn capacity(args: &CapacityArgs) -> Result<()> {
 
 fn check(args: &CheckArgs) -> Result<()> {
     let map = LampMap::load(&args.map)?;
-    let hazards = match &args.hazards {
-        Some(p) => vlp_registry::files::read_hazards(p)?,
-        None => Vec::new(),
-    };
-    let cfg = CheckConfig {
-        viewing: args.viewpoint.load()?,
-        timer: args.timer,
-        hazards,
-    };
+    let cfg = args.checks.config()?;
     let findings = vlp_registry::check(&map, &cfg);
     let mut text = String::new();
     if args.json {

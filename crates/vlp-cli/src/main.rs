@@ -11,6 +11,8 @@ mod inputs;
 mod lamps;
 mod locate;
 #[cfg(feature = "ros2")]
+mod registry;
+#[cfg(feature = "ros2")]
 mod ros;
 mod simulate;
 mod survey;
@@ -58,6 +60,10 @@ enum Command {
     #[cfg(feature = "ros2")]
     #[command(subcommand)]
     Ros(Box<ros::Command>),
+    /// The plant's lamp registry for a fleet over Zenoh: serve the map and its hazard notes, change them, follow the versions (feature `ros2`)
+    #[cfg(feature = "ros2")]
+    #[command(subcommand)]
+    Registry(registry::Command),
 }
 
 /// Writes a command's result to stdout (diagnostics go to stderr).
@@ -83,6 +89,8 @@ fn main() -> ExitCode {
         Command::Lamps(command) => lamps::run(&command),
         #[cfg(feature = "ros2")]
         Command::Ros(command) => ros::run(&command),
+        #[cfg(feature = "ros2")]
+        Command::Registry(command) => registry::run(&command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,6 +8,7 @@ mod calibrate;
 mod common;
 mod lamps;
 mod locate;
+mod registry;
 mod ros;
 mod simulate;
 mod survey;

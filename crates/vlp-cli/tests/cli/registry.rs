@@ -1,0 +1,172 @@
+//! `vlp registry` end to end: a registry served over Zenoh, asked and
+//! changed by the command line, followed by a watcher, restarted from its
+//! state folder. Inside a private network namespace with only loopback
+//! (`unshare -n`, then `ip link set lo up`), on an explicit
+//! `tcp/127.0.0.1` endpoint, bounded in time. Needs the `ros2` feature and
+//! root (or user namespaces) for `unshare`.
+
+#![cfg(feature = "ros2")]
+
+use std::path::Path;
+use std::process::Command;
+
+use crate::common::{json_lines, s};
+use serde_json::Value;
+
+fn q(text: &str) -> String {
+    format!("'{}'", text.replace('\'', "'\\''"))
+}
+
+fn paper(file: &str) -> String {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/paper")
+        .join(file);
+    p.to_str().unwrap().to_owned()
+}
+
+fn read(dir: &Path, file: &str) -> String {
+    std::fs::read_to_string(dir.join(file)).unwrap_or_default()
+}
+
+fn one(dir: &Path, file: &str) -> Value {
+    let text = read(dir, file);
+    let lines = json_lines(&text);
+    assert_eq!(lines.len(), 1, "{file}: {text}");
+    lines.into_iter().next().unwrap()
+}
+
+#[test]
+fn a_registry_serves_takes_changes_publishes_them_and_keeps_them_over_a_restart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // The new map: the paper's with lamp 1 re-surveyed 3 mm over; a bad
+    // one: a tone the camera's rows cannot resolve.
+    let map = std::fs::read_to_string(paper("map.toml")).unwrap();
+    let first = map.find("position = [").unwrap();
+    let moved = map.replacen(
+        &map[first..first + map[first..].find(']').unwrap() + 1],
+        "position = [0.133, 1.59, 2.85]",
+        1,
+    );
+    assert_ne!(moved, map, "the paper map's first lamp moved");
+    std::fs::write(dir.join("new.toml"), &moved).unwrap();
+    let fast = too_fast_tone(&map);
+    std::fs::write(dir.join("bad.toml"), fast).unwrap();
+    let end = "--connect tcp/127.0.0.1:17460 --timeout 5";
+    let serve = format!(
+        "{vlp} registry serve --state {state} --camera {camera} --listen tcp/127.0.0.1:17460 --duration 40",
+        vlp = q(env!("CARGO_BIN_EXE_vlp")),
+        state = q(s(&dir.join("state"))),
+        camera = q(&paper("camera.yaml")),
+    );
+    let script = format!(
+        "ip link set lo up; cd {dir}; V={vlp}
+         {serve} --map {map} 2> serve1.log & srv=$!
+         up() {{ for i in $(seq 100); do $V registry show {end} > $1 2>/dev/null && return 0; sleep 0.1; done; return 1; }}
+         up show1.json || exit 11
+         $V registry watch --connect tcp/127.0.0.1:17460 --count 3 --duration 30 > watch.jsonl 2> watch.log & w=$!
+         for i in $(seq 100); do grep -q following watch.log && break; sleep 0.1; done
+         $V registry set-hazard {end} --lamp 2 --note 'wet floor' > set1.json 2> set1.log
+         $V registry load new.toml {end} > load.json 2> load.log
+         $V registry set-hazard {end} --lamp 3 --note stairs --if-version 3 > set2.json 2> set2.log
+         $V registry set-hazard {end} --lamp 3 --note again --if-version 3 > stale.json 2> stale.log; echo $? > stale.code
+         $V registry load bad.toml {end} > bad.json 2> bad.log; echo $? > bad.code
+         $V registry set-hazard {end} --lamp 99 --note x > unknown.json 2> unknown.log; echo $? > unknown.code
+         wait $w; kill $srv; wait $srv
+         {serve} 2> serve2.log & srv=$!
+         up show2.json || exit 12
+         $V registry show {end} --lamp 3 > lamp3.json
+         $V registry show {end} --hazards > hazards.json
+         $V registry fetch {end} -o fetched.toml 2> fetch.log
+         kill $srv; wait $srv; exit 0",
+        dir = q(s(dir)),
+        vlp = q(env!("CARGO_BIN_EXE_vlp")),
+        map = q(&paper("map.toml")),
+    );
+    let out = Command::new("timeout")
+        .args(["120", "unshare", "-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let logs = [
+        "serve1.log",
+        "serve2.log",
+        "watch.log",
+        "set1.log",
+        "load.log",
+        "bad.log",
+    ]
+    .map(|f| format!("{f}: {}", read(dir, f)))
+    .join("\n");
+    assert!(out.status.success(), "{}\n{logs}", String::from_utf8_lossy(&out.stderr));
+
+    let show1 = one(dir, "show1.json");
+    assert_eq!(show1["version"], 1, "{show1}");
+    assert_eq!(show1["lamps"], 3);
+    assert!(
+        show1.get("map_toml").is_none(),
+        "show prints the version without the map"
+    );
+    let set1 = one(dir, "set1.json");
+    assert_eq!(
+        (set1["accepted"].as_bool(), set1["version"].as_u64()),
+        (Some(true), Some(2)),
+        "{set1}"
+    );
+    // A hazard note changes no fingerprint; a moved lamp does.
+    assert_eq!(set1["fingerprint"], show1["fingerprint"]);
+    let load = one(dir, "load.json");
+    assert_eq!(load["version"], 3, "{load}");
+    assert_ne!(load["fingerprint"], show1["fingerprint"]);
+    assert_eq!(one(dir, "set2.json")["version"], 4);
+    // Refused: a change made from a stale version, a map that fails the
+    // check, a lamp not in the map; each a failure that says why, the
+    // version unchanged.
+    for (name, why) in [("stale", "not 3"), ("bad", "fails the check"), ("unknown", "lamp 99")] {
+        let reply = one(dir, &format!("{name}.json"));
+        assert_eq!(
+            (reply["accepted"].as_bool(), reply["version"].as_u64()),
+            (Some(false), Some(4)),
+            "{reply}"
+        );
+        assert_ne!(read(dir, &format!("{name}.code")).trim(), "0", "{name}");
+        assert!(
+            read(dir, &format!("{name}.log")).contains(why),
+            "{name}: {}",
+            read(dir, &format!("{name}.log"))
+        );
+    }
+    // The watcher saw every version taken, in order, and no other.
+    let watched: Vec<u64> = json_lines(&read(dir, "watch.jsonl"))
+        .iter()
+        .map(|v| v["version"].as_u64().unwrap())
+        .collect();
+    assert_eq!(watched, [2, 3, 4], "{logs}");
+    // Restarted from its folder alone: the last version, every change in it.
+    let show2 = one(dir, "show2.json");
+    assert_eq!(
+        (show2["version"].as_u64(), &show2["fingerprint"]),
+        (Some(4), &load["fingerprint"])
+    );
+    let lamp3 = one(dir, "lamp3.json");
+    assert_eq!(lamp3["hazard"], "stairs", "{lamp3}");
+    let hazards = one(dir, "hazards.json");
+    // The loaded map replaced the one lamp 2's note was set on.
+    let noted: Vec<u64> = hazards["hazards"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| h["id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(noted, [3], "{hazards}");
+    let fetched = std::fs::read_to_string(dir.join("fetched.toml")).unwrap();
+    assert!(fetched.contains("0.133") && fetched.contains("stairs"), "{fetched}");
+    let history = read(&dir.join("state"), "history.jsonl");
+    assert_eq!(history.lines().count(), 4, "{history}");
+}
+
+/// The paper's map with its first lamp's tone too fast for the camera.
+fn too_fast_tone(map: &str) -> String {
+    let at = map.find("frequency = ").unwrap();
+    let end = at + map[at..].find('\n').unwrap();
+    format!("{}frequency = 30000.0{}", &map[..at], &map[end..])
+}
