@@ -15,8 +15,15 @@ use vlp_ros::msg::{
 use vlp_ros::results::{RosFrames, camera_info_message, camera_info_topic, topics};
 
 use crate::camera_node::{Frames, FramesError};
-use crate::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output};
-use crate::node_settings::{CAMERA_NODE, CameraSettings, LOCATOR_NODE, LOCATOR_SETTABLE, LocatorSettings};
+use vlp_core::LampMap;
+use vlp_pipeline::Locator;
+use vlp_registry::service::{Client, Endpoints, Keys, Presence, ServiceError, Updates};
+use vlp_registry::store::MapRecord;
+
+use crate::locator_node::{LiveParameter, LiveSettings, LocatorNode, MapVersion, NodeConfig, Output, RegistryLink};
+use crate::node_settings::{
+    CAMERA_NODE, CameraSettings, LOCATOR_NODE, LOCATOR_SETTABLE, LocatorSettings, RegistrySettings,
+};
 use crate::sequence::Sequence;
 
 /// Why a node could not run.
@@ -32,6 +39,9 @@ pub enum NodeError {
     /// The locator's map, camera or model.
     #[error(transparent)]
     Setup(#[from] crate::AppError),
+    /// The plant's registry could not be followed.
+    #[error(transparent)]
+    Registry(#[from] ServiceError),
     /// The camera node's thread panicked (in one process with the locator).
     #[error("the camera node panicked")]
     Panicked,
@@ -156,16 +166,72 @@ pub fn run_locator(
     stop: &dyn Fn() -> bool,
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<(), NodeError> {
-    let (map, camera) = crate::setup::map_and_camera(&settings.map, &settings.camera)?;
+    let (file_map, camera) = crate::setup::map_and_camera(&settings.map, &settings.camera)?;
     // An image claiming another size than the camera's is refused before
     // its pixels are decoded.
     let limits = vlp_io::ReadLimits::for_camera_info(&camera);
-    for warning in crate::setup::check_bands(&map, &camera, settings.height, settings.allow_overlapping_bands)? {
+    let mut follower = settings.registry.as_ref().map(Follower::open).transpose()?;
+    // The registry's map when it answers and its map is usable; the file's
+    // otherwise, until it does.
+    let mut start = None;
+    let mut link = RegistryLink::None;
+    if let Some(f) = &mut follower {
+        match f.client.map() {
+            Ok(record) => match usable(&record, &camera, settings) {
+                Ok(taken) => {
+                    log(&format!(
+                        "map version {} ({} lamps, fingerprint {}) from the registry",
+                        record.version, record.lamps, record.fingerprint
+                    ));
+                    start = Some((taken, record.version));
+                }
+                Err(e) => log(&format!(
+                    "the registry's version {} cannot be used ({}): locating with {}",
+                    record.version,
+                    crate::chain(&e),
+                    settings.map.display()
+                )),
+            },
+            Err(e) => log(&format!(
+                "{e}: locating with {} until it answers",
+                settings.map.display()
+            )),
+        }
+        f.up = start.is_some();
+        link = match f.up {
+            true => RegistryLink::Up,
+            false => RegistryLink::Lost {
+                since: Instant::now(),
+                why: "no usable answer at start".to_owned(),
+            },
+        };
+    }
+    let ((map, locator, cfg, warnings), version) = match start {
+        Some((taken, v)) => {
+            let version = MapVersion {
+                version: Some(v),
+                fingerprint: taken.0.fingerprint(),
+                origin: "registry".to_owned(),
+            };
+            (taken, version)
+        }
+        None => {
+            let warnings =
+                crate::setup::check_bands(&file_map, &camera, settings.height, settings.allow_overlapping_bands)?;
+            let mut cfg = LocatorConfig::new(&camera, &file_map);
+            cfg.height = settings.height;
+            let locator = crate::setup::locator(file_map.clone(), &camera, cfg, settings.model.as_deref())?;
+            let version = MapVersion {
+                version: None,
+                fingerprint: file_map.fingerprint(),
+                origin: settings.map.display().to_string(),
+            };
+            ((file_map, locator, cfg, warnings), version)
+        }
+    };
+    for warning in warnings {
         log(&format!("warning: {warning}"));
     }
-    let mut cfg = LocatorConfig::new(&camera, &map);
-    cfg.height = settings.height;
-    let locator = crate::setup::locator(map.clone(), &camera, cfg, settings.model.as_deref())?;
     let live = LiveSettings {
         accel_sigma_m_s2: settings.accel_sigma,
         max_bridge_s: settings.max_bridge,
@@ -207,6 +273,7 @@ pub fn run_locator(
         mount: settings.mount,
     };
     let mut logic = LocatorNode::new(sequence, map, config, live, Instant::now());
+    logic.set_map_version(version, link);
 
     let node = ctx.node_with_parameters(
         run.namespace,
@@ -267,6 +334,9 @@ pub fn run_locator(
             break;
         }
         publish(logic.tick(Instant::now(), wall_time()));
+        if let Some(f) = &mut follower {
+            f.follow(&mut logic, &camera, settings, log);
+        }
         node.spin_parameters();
         for p in LiveParameter::ALL {
             if let Some(Param::Double(v)) = node.parameter(p.name()) {
@@ -343,6 +413,127 @@ pub fn run_locator(
         "{received} image(s) received, {published} pose(s) published{sensors_heard}"
     ));
     Ok(())
+}
+
+/// A registry's map checked as a map file is (its tones for the camera,
+/// its bands), with the locator over it and that locator's settings; the
+/// check's warnings.
+type Taken = (LampMap, Locator, LocatorConfig, Vec<String>);
+
+fn usable(
+    record: &MapRecord,
+    camera: &vlp_core::CameraInfo,
+    settings: &LocatorSettings,
+) -> Result<Taken, crate::AppError> {
+    let origin = format!("the registry's map version {}", record.version);
+    let map = record.map(&origin)?;
+    map.check_camera(camera, std::path::Path::new(&origin))?;
+    let warnings = crate::setup::check_bands(&map, camera, settings.height, settings.allow_overlapping_bands)?;
+    let mut cfg = LocatorConfig::new(camera, &map);
+    cfg.height = settings.height;
+    let locator = crate::setup::locator(map.clone(), camera, cfg, settings.model.as_deref())?;
+    Ok((map, locator, cfg, warnings))
+}
+
+/// The plant's registry as the locator follows it: its published
+/// versions and its presence.
+struct Follower {
+    client: Client,
+    updates: Updates,
+    presence: Presence,
+    up: bool,
+}
+
+impl Follower {
+    fn open(r: &RegistrySettings) -> Result<Self, NodeError> {
+        let connect = match r.connect.is_empty() {
+            // rmw_zenoh's router, where a robot's Zenoh traffic goes.
+            true => vec!["tcp/localhost:7447".to_owned()],
+            false => r.connect.clone(),
+        };
+        let endpoints = Endpoints {
+            connect,
+            listen: Vec::new(),
+            config_file: None,
+        };
+        let client = Client::open(&endpoints, Keys::new(&r.prefix)?, Duration::from_secs(2))?;
+        // Subscribed before the first fetch: no version is missed between.
+        let updates = client.updates()?;
+        let presence = client.presence()?;
+        Ok(Self {
+            client,
+            updates,
+            presence,
+            up: false,
+        })
+    }
+
+    /// Between two images: the registry's presence, and its newest
+    /// version taken if it is usable (else the map kept, and logged).
+    fn follow(
+        &mut self,
+        logic: &mut LocatorNode,
+        camera: &vlp_core::CameraInfo,
+        settings: &LocatorSettings,
+        log: &(dyn Fn(&str) + Sync),
+    ) {
+        let mut newest = None;
+        match self.presence.latest() {
+            Ok(Some(true)) if !self.up => {
+                self.up = true;
+                logic.registry_link(RegistryLink::Up);
+                log("the registry is up");
+                // Back (or late): what it serves now, whatever was missed.
+                match self.client.map() {
+                    Ok(record) => newest = Some(record),
+                    Err(e) => log(&e.to_string()),
+                }
+            }
+            Ok(Some(false)) if self.up => {
+                self.up = false;
+                logic.registry_link(RegistryLink::Lost {
+                    since: Instant::now(),
+                    why: "its liveliness token is gone".to_owned(),
+                });
+                log("the registry is gone: the map is kept");
+            }
+            Ok(_) => {}
+            Err(e) => log(&e.to_string()),
+        }
+        loop {
+            match self.updates.next(Duration::ZERO) {
+                Ok(Some(record)) => newest = Some(record),
+                Ok(None) => break,
+                Err(e) => {
+                    log(&e.to_string());
+                    break;
+                }
+            }
+        }
+        let Some(record) = newest else { return };
+        let current = logic.map_version().version;
+        if current.is_some_and(|v| record.version <= v) {
+            return;
+        }
+        match usable(&record, camera, settings) {
+            Ok((map, locator, _, warnings)) => {
+                for w in warnings {
+                    log(&format!("warning: {w}"));
+                }
+                let version = MapVersion {
+                    version: Some(record.version),
+                    fingerprint: record.fingerprint.clone(),
+                    origin: "registry".to_owned(),
+                };
+                log(&logic.replace_map(map, locator, version));
+            }
+            Err(e) => log(&format!(
+                "the registry's version {} cannot be used ({}): the map is kept",
+                record.version,
+                crate::chain(&e)
+            )),
+        }
+    }
 }
 
 /// The camera node and the locator in one process, on one session: the

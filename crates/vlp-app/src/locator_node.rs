@@ -195,6 +195,34 @@ pub enum Output {
 /// A note for the node's log.
 pub type LogLine = String;
 
+/// Which map the node locates with, for the diagnostics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapVersion {
+    /// The registry's version (`None`: a map file's, no registry).
+    pub version: Option<u64>,
+    /// The map's fingerprint.
+    pub fingerprint: String,
+    /// Where it came from (`registry`, or the file).
+    pub origin: String,
+}
+
+/// How the node stands with the plant's registry.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RegistryLink {
+    /// No registry: the map file only.
+    None,
+    /// The registry is up and followed.
+    Up,
+    /// The registry is not reachable (since the given instant, or since
+    /// the start): the last map is kept.
+    Lost {
+        /// Since when.
+        since: Instant,
+        /// What was seen (no answer at start, its token gone).
+        why: String,
+    },
+}
+
 /// The locator node's state between messages.
 pub struct LocatorNode {
     sequence: Sequence,
@@ -216,6 +244,11 @@ pub struct LocatorNode {
     pending: Option<Pending>,
     /// Odometry and IMU messages taken.
     sensor_messages: (u64, u64),
+    /// The map located with, and the stamp of the first image located
+    /// with it (`None` until one is).
+    map_version: MapVersion,
+    map_since_s: Option<f64>,
+    registry: RegistryLink,
 }
 
 /// An image received before the odometry of its stamp.
@@ -271,7 +304,56 @@ impl LocatorNode {
             log: Vec::new(),
             pending: None,
             sensor_messages: (0, 0),
+            map_version: MapVersion {
+                version: None,
+                fingerprint: String::new(),
+                origin: String::new(),
+            },
+            map_since_s: None,
+            registry: RegistryLink::None,
         }
+    }
+
+    /// Says which map the node starts with (a registry's version, or a
+    /// file's), for the diagnostics.
+    pub fn set_map_version(&mut self, version: MapVersion, registry: RegistryLink) {
+        self.map_version = version;
+        self.registry = registry;
+    }
+
+    /// Locates the next images with `map` and its `locator` (a new
+    /// version from the registry): taken between two images, so that no
+    /// image is located with a mix of both; the hazard warnings and the
+    /// lamp markers follow it at once. A log line saying so.
+    pub fn replace_map(&mut self, map: LampMap, locator: vlp_pipeline::Locator, version: MapVersion) -> LogLine {
+        // An image waiting for odometry was received under the old map;
+        // it is located with the new one, as every image after the change.
+        self.sequence.replace_locator(locator);
+        let line = format!(
+            "map version {} (fingerprint {}, {} lamps) taken from {}, was {}",
+            version.version.map_or_else(|| "-".to_owned(), |v| v.to_string()),
+            version.fingerprint,
+            map.lamps().len(),
+            version.origin,
+            self.map_version
+                .version
+                .map_or_else(|| "a map file's".to_owned(), |v| format!("version {v}")),
+        );
+        self.map = map;
+        self.map_version = version;
+        self.map_since_s = None;
+        self.last_lamps = None;
+        line
+    }
+
+    /// The registry's state now.
+    pub fn registry_link(&mut self, link: RegistryLink) {
+        self.registry = link;
+    }
+
+    /// The map located with now.
+    pub fn map_version(&self) -> &MapVersion {
+        &self.map_version
     }
 
     /// The notes for the node's log since the last call (images that did
@@ -334,9 +416,10 @@ impl LocatorNode {
         }
         let period = now.saturating_duration_since(self.last_diagnostics).as_secs_f64();
         if period >= 1.0 {
-            let status = self
+            let mut status = self
                 .health
                 .report(&self.config.image_topic, period, &self.hardware, now);
+            self.map_diagnostics(&mut status, now);
             out.push(Output::Diagnostics(DiagnosticArray {
                 header: Header {
                     stamp: Time::from_secs(wall_s),
@@ -354,6 +437,48 @@ impl LocatorNode {
             self.last_lamps = Some(now);
         }
         out
+    }
+
+    /// The map's version in the diagnostics (each image's version is the
+    /// one whose first image's stamp is the latest at or before its own),
+    /// and a lost registry as a warning.
+    fn map_diagnostics(&self, status: &mut DiagnosticStatus, now: Instant) {
+        let v = &self.map_version;
+        let values = [
+            (
+                "map version",
+                v.version
+                    .map_or_else(|| "none (a map file)".to_owned(), |n| n.to_string()),
+            ),
+            (
+                "map version from stamp",
+                self.map_since_s
+                    .map_or_else(|| "no image yet".to_owned(), |t| format!("{t:.6}")),
+            ),
+            ("map fingerprint", v.fingerprint.clone()),
+            ("map from", v.origin.clone()),
+        ];
+        status.values.extend(values.map(|(k, v)| (k.to_owned(), v)));
+        let registry = match &self.registry {
+            RegistryLink::None => None,
+            RegistryLink::Up => Some("up".to_owned()),
+            RegistryLink::Lost { since, why } => {
+                let lost = format!(
+                    "not reachable for {:.0} s ({why}): locating with {}",
+                    now.saturating_duration_since(*since).as_secs_f64(),
+                    v.version
+                        .map_or_else(|| "the map file".to_owned(), |n| format!("its version {n}, kept")),
+                );
+                if status.level == DiagnosticStatus::OK {
+                    status.level = DiagnosticStatus::WARN;
+                    status.message = format!("registry {lost}");
+                }
+                Some(lost)
+            }
+        };
+        if let Some(r) = registry {
+            status.values.push(("registry".to_owned(), r));
+        }
     }
 
     /// The location service's answer at `now`: the latest pose, current if
@@ -538,6 +663,7 @@ impl LocatorNode {
             }
         }
         let step = self.sequence.step(t_s, Input::Frame(frame));
+        self.map_since_s.get_or_insert(t_s);
         let busy = begun.elapsed().as_secs_f64();
         self.health.busy_s += busy;
         self.health.worst_s = self.health.worst_s.max(busy);

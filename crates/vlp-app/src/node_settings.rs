@@ -18,7 +18,7 @@ use crate::params::{NodeParameters, ParamError, three_finite};
 /// The locator node's name, and its entry in a parameter file.
 pub const LOCATOR_NODE: &str = "vlp_locator";
 /// The keys of the locator's entry.
-pub const LOCATOR_PARAMETERS: [&str; 21] = [
+pub const LOCATOR_PARAMETERS: [&str; 23] = [
     "map",
     "camera",
     "image_topic",
@@ -40,6 +40,8 @@ pub const LOCATOR_PARAMETERS: [&str; 21] = [
     "odometry_sigma",
     "imu_tilt_sigma",
     "max_sigma",
+    "registry",
+    "registry_connect",
 ];
 
 /// What the locator puts on `/tf`.
@@ -198,6 +200,20 @@ pub struct LocatorOptions {
     pub imu_tilt_sigma: Option<f64>,
     /// The dead-reckoned position's largest sigma, metres.
     pub max_sigma: Option<f64>,
+    /// The plant's registry to take the map from: its key prefix.
+    pub registry: Option<String>,
+    /// The registry's Zenoh endpoints.
+    pub registry_connect: Option<Vec<String>>,
+}
+
+/// The plant's registry, where the locator takes its map from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RegistrySettings {
+    /// Its key prefix (`vlp/registry`).
+    pub prefix: String,
+    /// Zenoh endpoints to reach it (empty: `rmw_zenoh`'s router,
+    /// `tcp/localhost:7447`).
+    pub connect: Vec<String>,
 }
 
 /// The robot's own sensors as the locator takes them (`vlp track`'s
@@ -253,6 +269,10 @@ pub struct LocatorSettings {
     pub tf: TfMode,
     /// The robot's own sensors.
     pub sensors: SensorSettings,
+    /// The plant's registry (`None`: the map file alone). With one, the
+    /// map file is the map until the registry answers, and if it never
+    /// does.
+    pub registry: Option<RegistrySettings>,
 }
 
 impl LocatorSettings {
@@ -367,6 +387,24 @@ impl LocatorSettings {
                     }
                     None => 0.10,
                 },
+            },
+            registry: match non_empty(cli.registry.clone().or(text("registry")?)) {
+                None => None,
+                Some(prefix) => Some(RegistrySettings {
+                    prefix,
+                    connect: match &cli.registry_connect {
+                        Some(list) => list.clone(),
+                        None => text("registry_connect")?
+                            .map(|t| {
+                                t.split(',')
+                                    .map(str::trim)
+                                    .filter(|e| !e.is_empty())
+                                    .map(str::to_owned)
+                                    .collect()
+                            })
+                            .unwrap_or_default(),
+                    },
+                }),
             },
         };
         settings.tf = match cli.tf.clone().or(text("tf")?) {
@@ -648,6 +686,10 @@ impl LocatorSettings {
         if let Some(m) = &self.model {
             out.push(("model".to_owned(), path(m)));
         }
+        if let Some(r) = &self.registry {
+            out.push(("registry".to_owned(), Param::Text(r.prefix.clone())));
+            out.push(("registry_connect".to_owned(), Param::Text(r.connect.join(","))));
+        }
         if let Some(f) = &self.odom_frame {
             out.push(("odom_frame".to_owned(), Param::Text(f.clone())));
         }
@@ -888,6 +930,33 @@ mod tests {
         .unwrap_err();
         assert!(matches!(err, SettingsError::NoFrames));
     }
+    #[test]
+    fn the_registry_from_the_file_or_the_flags() {
+        let (_dir, p) = file(
+            "vlp_locator:\n  ros__parameters:\n    map: m\n    camera: c\n    registry: plant/a/registry\n    registry_connect: tcp/10.0.0.2:7447, tcp/10.0.0.3:7447\n",
+        );
+        let s = LocatorSettings::resolve(&LocatorOptions::default(), &p).unwrap();
+        let r = s.registry.clone().unwrap();
+        assert_eq!(r.prefix, "plant/a/registry");
+        assert_eq!(r.connect, ["tcp/10.0.0.2:7447", "tcp/10.0.0.3:7447"]);
+        assert!(
+            s.ros_parameters()
+                .contains(&("registry".to_owned(), Param::Text("plant/a/registry".into())))
+        );
+        let cli = LocatorOptions {
+            registry_connect: Some(vec!["tcp/127.0.0.1:7447".into()]),
+            ..LocatorOptions::default()
+        };
+        let s = LocatorSettings::resolve(&cli, &p).unwrap();
+        assert_eq!(s.registry.unwrap().connect, ["tcp/127.0.0.1:7447"]);
+        // An empty prefix: no registry.
+        let cli = LocatorOptions {
+            registry: Some(String::new()),
+            ..LocatorOptions::default()
+        };
+        assert_eq!(LocatorSettings::resolve(&cli, &p).unwrap().registry, None);
+    }
+
     #[test]
     fn overlapping_bands_are_allowed_by_the_file_or_the_flag() {
         let (_dir, p) = read(

@@ -145,6 +145,13 @@ impl Sequence {
         self.tracking.locator()
     }
 
+    /// Locates the next frames with `locator` (a new version of the map,
+    /// taken between two frames): no lamp tracked, the filter's track and
+    /// the sensors kept, since the robot has not moved for it.
+    pub fn replace_locator(&mut self, locator: Locator) {
+        self.tracking.replace_locator(locator);
+    }
+
     /// Starts again (time went back: a bag played again, a camera
     /// restarted): no lamp tracked, no pose; the last height is kept until
     /// a frame is located.

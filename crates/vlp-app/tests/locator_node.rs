@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, NodeConfig, Output};
+use vlp_app::locator_node::{LiveParameter, LiveSettings, LocatorNode, MapVersion, NodeConfig, Output, RegistryLink};
 use vlp_app::node_settings::TfMode;
 use vlp_app::sequence::Sequence;
 use vlp_core::Frame;
@@ -30,6 +30,9 @@ struct Corridor {
     /// The scenario's wheel odometry and IMU, on the frames' clock.
     odometry: Vec<vlp_core::sensors::OdometryRecord>,
     imu: Vec<vlp_core::sensors::ImuRecord>,
+    /// The map and camera the node was built with.
+    map: vlp_core::LampMap,
+    camera: vlp_core::CameraInfo,
 }
 
 fn corridor(range: std::ops::Range<usize>, odom_frame: Option<&str>) -> Corridor {
@@ -82,7 +85,7 @@ fn node_over(
         mount: CameraMount::default(),
     };
     let start = Instant::now();
-    let node = LocatorNode::new(sequence, map, config, LIVE, start);
+    let node = LocatorNode::new(sequence, map.clone(), config, LIVE, start);
     let mut r = Renderer::new(sc.renderer.clone()).unwrap();
     let t_first = sc.frames[range.start].t;
     let frames = sc.frames[range]
@@ -103,6 +106,8 @@ fn node_over(
         t_first,
         odometry: sc.odometry.clone(),
         imu: sc.imu.clone(),
+        map,
+        camera: sc.camera.clone(),
     }
 }
 
@@ -473,4 +478,85 @@ fn odometry_on_another_clock_is_reported_not_waited_for_forever() {
     );
     assert_eq!(d.level, DiagnosticStatus::WARN, "{d:?}");
     assert!(d.message.contains("another clock?"), "{}", d.message);
+}
+
+fn value<'a>(d: &'a DiagnosticStatus, key: &str) -> &'a str {
+    d.values
+        .iter()
+        .find(|(k, _)| k == key)
+        .map(|(_, v)| v.as_str())
+        .unwrap_or_else(|| panic!("no {key} in {d:?}"))
+}
+
+#[test]
+fn a_new_map_version_is_taken_between_two_images_and_its_hazards_at_once() {
+    // Frames near lamp 108 ("stairs ahead"); halfway, the registry's
+    // version 2 says "wet floor" of it and has lamp 107 re-surveyed 2 mm over.
+    let mut c = corridor(125..145, None);
+    let fingerprint = c.map.fingerprint();
+    let version = |v: u64, fingerprint: String| MapVersion {
+        version: Some(v),
+        fingerprint,
+        origin: "registry".into(),
+    };
+    c.node.set_map_version(version(1, fingerprint), RegistryLink::Up);
+    let mut lamps = c.map.lamps().to_vec();
+    for l in &mut lamps {
+        match l.id {
+            108 => l.hazard = Some("wet floor".into()),
+            107 => l.position[0] += 0.002,
+            _ => {}
+        }
+    }
+    let new_map = vlp_core::LampMap::with_tolerance(lamps, c.map.tolerance()).unwrap();
+    let frames = std::mem::take(&mut c.frames);
+    let switch_at = frames[10].0;
+    let mut warnings = Vec::new();
+    let mut last = c.start;
+    for (i, (t, truth, frame)) in frames.into_iter().enumerate() {
+        let now = c.at(t);
+        if i == 10 {
+            let cfg = LocatorConfig::new(&c.camera, &new_map);
+            let locator = Locator::new(new_map.clone(), &c.camera, cfg).unwrap();
+            let line = c
+                .node
+                .replace_map(new_map.clone(), locator, version(2, new_map.fingerprint()));
+            assert!(line.starts_with("map version 2 "), "{line}");
+            assert_eq!(c.node.map_version().version, Some(2));
+        }
+        let out = c.node.image(now, t, frame, "camera");
+        for p in poses(&out) {
+            let off = (p.position[0] - truth[0]).hypot(p.position[1] - truth[1]);
+            assert!(off < 0.05, "t {t}: {off:.3} m from the truth");
+        }
+        for o in out {
+            if let Output::Hazard(m) = o {
+                warnings.push((t, m.data));
+            }
+        }
+        last = now;
+    }
+    // Every warning before the switch is the old note, every one after the new.
+    assert!(warnings.iter().any(|(t, _)| *t >= switch_at), "{warnings:?}");
+    for (t, text) in &warnings {
+        let note = if *t < switch_at { "stairs ahead" } else { "wet floor" };
+        assert!(
+            text.starts_with(&format!("lamp 108 (corridor-07): {note}, ")),
+            "{t}: {text}"
+        );
+    }
+    // The registry lost since the last image: the version kept, said as a
+    // warning.
+    c.node.registry_link(RegistryLink::Lost {
+        since: last,
+        why: "its token is gone".into(),
+    });
+    let d = diagnostics(&c.node.tick(last + Duration::from_millis(1100), 9.0))
+        .unwrap()
+        .clone();
+    assert_eq!(value(&d, "map version"), "2");
+    assert_eq!(value(&d, "map version from stamp"), format!("{switch_at:.6}"));
+    assert!(value(&d, "registry").contains("its version 2, kept"), "{d:?}");
+    assert_eq!(d.level, DiagnosticStatus::WARN, "{d:?}");
+    assert!(d.message.starts_with("registry not reachable for 1 s"), "{}", d.message);
 }

@@ -132,7 +132,7 @@ pub struct LocatorArgs {
     camera: Option<PathBuf>,
     #[command(flatten)]
     net: Net,
-    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, odom_frame, tf, odom_topic, imu_topic, odometry_sigma, imu_tilt_sigma, max_sigma, transform_tolerance, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius, allow_overlapping_bands; paths in it are relative to the file; flags on the command line win.
+    /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, odom_frame, tf, odom_topic, imu_topic, odometry_sigma, imu_tilt_sigma, max_sigma, transform_tolerance, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius, allow_overlapping_bands, registry, registry_connect (endpoints, comma-separated); paths in it are relative to the file; flags on the command line win.
     #[arg(long, value_name = "FILE")]
     params_file: Option<PathBuf>,
     /// The camera's image topic (sensor_msgs/Image or CompressedImage) [default: /camera/image_raw].
@@ -192,6 +192,12 @@ pub struct LocatorArgs {
     /// Run with a map whose lamps seen together have overlapping tolerance bands (a commissioning error, refused by default), with a warning for each pair.
     #[arg(long)]
     allow_overlapping_bands: bool,
+    /// Take the map from the plant's registry (`vlp registry serve`) under this key prefix, follow its versions (each taken between two images) and warn on /diagnostics when it is gone; --map is the map until it answers [default prefix: vlp/registry].
+    #[arg(long, value_name = "PREFIX", num_args = 0..=1, default_missing_value = "vlp/registry")]
+    registry: Option<String>,
+    /// The registry's Zenoh endpoint (repeatable) [default: --connect's, else tcp/localhost:7447, rmw_zenoh's router].
+    #[arg(long, value_name = "ENDPOINT", requires = "registry")]
+    registry_connect: Vec<String>,
 }
 
 impl LocatorArgs {
@@ -219,6 +225,14 @@ impl LocatorArgs {
             odometry_sigma: self.odometry_sigma.clone(),
             imu_tilt_sigma: self.imu_tilt_sigma,
             max_sigma: self.max_sigma,
+            registry: self.registry.clone(),
+            // The node's own Zenoh endpoints reach the registry too, unless
+            // told otherwise.
+            registry_connect: match (self.registry_connect.is_empty(), self.net.connect.is_empty()) {
+                (false, _) => Some(self.registry_connect.clone()),
+                (true, false) if self.net.middleware == MiddlewareArg::Zenoh => Some(self.net.connect.clone()),
+                _ => None,
+            },
         }
     }
 

@@ -204,6 +204,14 @@ impl TrackingLocator {
         &mut self.locator
     }
 
+    /// Locates from now on with `locator` (a new version of the map): its
+    /// tracks, which name the old map's lamps, are forgotten as by
+    /// [`TrackingLocator::reset`]; the settings stay.
+    pub fn replace_locator(&mut self, locator: Locator) {
+        self.locator = locator;
+        self.reset();
+    }
+
     /// Forgets every track and the last pose: the next frame is a full
     /// detection, as after [`TrackingLocator::new`] (track numbers go on,
     /// so that none is given twice).

@@ -170,3 +170,66 @@ fn too_fast_tone(map: &str) -> String {
     let end = at + map[at..].find('\n').unwrap();
     format!("{}frequency = 30000.0{}", &map[..at], &map[end..])
 }
+
+#[test]
+fn a_locator_takes_its_map_from_the_registry_follows_a_new_version_and_keeps_it_when_the_registry_goes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let scenario = crate::common::drive_scenario(dir, 3);
+    let out = crate::common::vlp(&["simulate", s(&scenario), "-o", s(&dir.join("drive")), "--ideal"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let end = "--connect tcp/127.0.0.1:17462 --timeout 5";
+    let script = format!(
+        "ip link set lo up; cd {dir}; V={vlp}
+         $V registry serve --state st --map drive/map.toml --camera drive/camera.yaml --listen tcp/127.0.0.1:17462 --duration 40 2> serve.log & srv=$!
+         for i in $(seq 100); do $V registry show {end} > /dev/null 2>&1 && break; sleep 0.1; done
+         $V ros run --map drive/map.toml --camera drive/camera.yaml drive/images/*.png --fps 15 --loop --wait 0 \
+            --listen tcp/127.0.0.1:17463 --registry --registry-connect tcp/127.0.0.1:17462 --duration 12 2> run.log & r=$!
+         for i in $(seq 200); do grep -q 'from the registry' run.log && break; sleep 0.1; done
+         sleep 2
+         $V registry set-hazard {end} --lamp 2 --note 'wet floor' > set.json 2> set.log
+         for i in $(seq 100); do grep -q 'map version 2' run.log && break; sleep 0.1; done
+         sleep 1
+         kill $srv; wait $srv
+         for i in $(seq 100); do grep -q 'registry is gone' run.log && break; sleep 0.1; done
+         sleep 1
+         wait $r; exit 0",
+        dir = q(s(dir)),
+        vlp = q(env!("CARGO_BIN_EXE_vlp")),
+    );
+    let out = Command::new("timeout")
+        .args(["120", "unshare", "-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let log = read(dir, "run.log");
+    assert!(out.status.success(), "{}\n{log}", String::from_utf8_lossy(&out.stderr));
+    let at = |needle: &str| log.find(needle).unwrap_or_else(|| panic!("no {needle:?} in\n{log}"));
+    // The registry's version 1, then its version 2 taken between two
+    // images, then kept when the registry went.
+    let first = at("map version 1 (3 lamps, fingerprint ");
+    assert!(
+        log[first..].lines().next().unwrap().ends_with("from the registry"),
+        "{log}"
+    );
+    let second = at("map version 2 (fingerprint ");
+    assert!(
+        log[second..]
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with("taken from registry, was version 1"),
+        "{log}"
+    );
+    let gone = at("the registry is gone: the map is kept");
+    assert!(first < second && second < gone, "{log}");
+    assert_eq!(one(dir, "set.json")["version"], 2);
+    // Located all along: poses for most of the images.
+    let counts = &log[at(" image(s) received, ")..];
+    let published: usize = counts
+        .split(", ")
+        .nth(1)
+        .and_then(|p| p.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{log}"));
+    assert!(published >= 30, "{log}");
+}
