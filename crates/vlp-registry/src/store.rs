@@ -594,6 +594,11 @@ mod tests {
         LampMap::new(lamps).unwrap()
     }
 
+    /// A new registry of two lamps in `dir`, at version 1.
+    fn two_lamps(dir: &Path) -> Registry {
+        Registry::open(dir, Some(map(&[(2000.0, 0.5), (3000.0, 0.4)])), check_config(), 0.0).unwrap()
+    }
+
     fn hazard(lamp: u16, note: Option<&str>) -> ChangeRequest {
         ChangeRequest::SetHazard {
             lamp,
@@ -634,13 +639,7 @@ mod tests {
     #[test]
     fn a_map_that_fails_the_check_is_refused_and_the_version_stays() {
         let dir = tempfile::tempdir().unwrap();
-        let mut r = Registry::open(
-            dir.path(),
-            Some(map(&[(2000.0, 0.5), (3000.0, 0.4)])),
-            check_config(),
-            0.0,
-        )
-        .unwrap();
+        let mut r = two_lamps(dir.path());
         // A tone too fast for the camera's rows (stripes under 4 rows).
         let fast = map(&[(2000.0, 0.5), (20_000.0, 0.5)]);
         let reply = r
@@ -685,13 +684,7 @@ mod tests {
     #[test]
     fn an_unknown_lamp_a_stale_version_and_a_repeat_change_nothing() {
         let dir = tempfile::tempdir().unwrap();
-        let mut r = Registry::open(
-            dir.path(),
-            Some(map(&[(2000.0, 0.5), (3000.0, 0.4)])),
-            check_config(),
-            0.0,
-        )
-        .unwrap();
+        let mut r = two_lamps(dir.path());
         let reply = r.apply(&hazard(9, Some("spill")), 1.0).unwrap();
         assert!(!reply.accepted && reply.message.contains("lamp 9"), "{reply:?}");
         let stale = ChangeRequest::SetHazard {
