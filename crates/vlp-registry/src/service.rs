@@ -27,7 +27,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
-use crate::store::{ChangeReply, ChangeRequest, HazardsRecord, LampRecord, MapRecord, Registry, StoreError};
+use crate::store::{ChangeReply, ChangeRequest, HazardsRecord, LampRecord, MapRecord, Registry};
 
 /// The key prefix a registry serves under unless told otherwise.
 pub const DEFAULT_PREFIX: &str = "vlp/registry";
@@ -67,9 +67,6 @@ pub enum ServiceError {
         /// The registry's message, or why the answer does not read.
         message: String,
     },
-    /// The registry's state could not be kept.
-    #[error(transparent)]
-    Store(#[from] StoreError),
 }
 
 fn setup(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> ServiceError {
@@ -244,8 +241,10 @@ impl Server {
     }
 
     /// Answers queries until `deadline` (for ever without one); `log` gets
-    /// a line for every change asked and what became of it. Returns on a
-    /// state that cannot be written (the change not taken, nothing lost).
+    /// a line for every change asked and what became of it, and for what
+    /// could not be done (a state that cannot be written refuses the
+    /// change, nothing lost; a reply that cannot be sent is lost to its
+    /// asker alone). Returns early only if the session closes.
     pub fn run(&mut self, deadline: Option<Instant>, log: &mut dyn FnMut(&str)) -> Result<(), ServiceError> {
         loop {
             let wait = match deadline {
@@ -260,12 +259,12 @@ impl Server {
                 message: e.to_string(),
             })?;
             if let Some(query) = query {
-                self.answer(&query, log)?;
+                self.answer(&query, log);
             }
         }
     }
 
-    fn answer(&mut self, query: &Query, log: &mut dyn FnMut(&str)) -> Result<(), ServiceError> {
+    fn answer(&mut self, query: &Query, log: &mut dyn FnMut(&str)) {
         let key = query.key_expr().as_str().to_owned();
         let answer: Result<String, String> = match self.keys.route(&key) {
             Some(Route::Map) => json(self.registry.map_record()),
@@ -286,32 +285,41 @@ impl Server {
                 match request {
                     Ok(request) => {
                         let before = self.registry.map_record().version;
-                        let reply = self.registry.apply(&request, now_unix_s())?;
-                        log(&format!(
-                            "{}: {}",
-                            if reply.accepted { "taken" } else { "refused" },
-                            reply.message
-                        ));
-                        if reply.version != before {
-                            self.publish()?;
+                        match self.registry.apply(&request, now_unix_s()) {
+                            Ok(reply) => {
+                                log(&format!(
+                                    "{}: {}",
+                                    if reply.accepted { "taken" } else { "refused" },
+                                    reply.message
+                                ));
+                                if reply.version != before
+                                    && let Err(e) = self.publish()
+                                {
+                                    log(&e.to_string());
+                                }
+                                json(&reply)
+                            }
+                            Err(e) => {
+                                let message = format!("refused: the registry's state cannot be written: {e}");
+                                log(&message);
+                                Err(message)
+                            }
                         }
-                        json(&reply)
                     }
                     Err(e) => Err(e),
                 }
             }
             // The queryable's wildcard also matches keys it does not serve
             // (its own updates, a wildcard query): no answer.
-            None => return Ok(()),
+            None => return,
         };
         let sent = match answer {
             Ok(text) => query.reply(key.clone(), text).wait(),
             Err(message) => query.reply_err(message).wait(),
         };
-        sent.map_err(|e| ServiceError::Transport {
-            key,
-            message: e.to_string(),
-        })
+        if let Err(e) = sent {
+            log(&format!("{key}: the reply could not be sent: {e}"));
+        }
     }
 
     fn publish(&self) -> Result<(), ServiceError> {

@@ -736,6 +736,18 @@ mod tests {
     }
 
     #[test]
+    fn a_change_that_cannot_be_written_is_not_taken() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = dir.path().join("state");
+        let mut r = two_lamps(&state);
+        std::fs::remove_dir_all(&state).unwrap();
+        let err = r.apply(&hazard(1, Some("spill")), 1.0).err().unwrap();
+        assert!(err.to_string().contains("registry.json.new"), "{err}");
+        assert_eq!(r.map_record().version, 1);
+        assert!(r.hazards().hazards.is_empty());
+    }
+
+    #[test]
     fn a_damaged_state_file_is_named_and_left_alone() {
         let dir = tempfile::tempdir().unwrap();
         let file = dir.path().join(STATE_FILE);
