@@ -511,9 +511,18 @@ impl Follower {
             }
         }
         let Some(record) = newest else { return };
-        let current = logic.map_version().version;
-        if current.is_some_and(|v| record.version <= v) {
-            return;
+        match logic.map_version().version {
+            Some(v) if record.version == v => return,
+            // A registry restored from an older back-up: its versions are
+            // not newer than the map the robot has.
+            Some(v) if record.version < v => {
+                log(&format!(
+                    "the registry serves version {}, older than the map's {v}: the map is kept",
+                    record.version
+                ));
+                return;
+            }
+            _ => {}
         }
         match usable(&record, camera, settings) {
             Ok((map, locator, _, warnings)) => {
