@@ -184,7 +184,7 @@ fn a_locator_takes_its_map_from_the_registry_follows_a_new_version_and_keeps_it_
          $V registry serve --state st --map drive/map.toml --camera drive/camera.yaml --listen tcp/127.0.0.1:17462 --duration 40 2> serve.log & srv=$!
          for i in $(seq 100); do $V registry show {end} > /dev/null 2>&1 && break; sleep 0.1; done
          $V ros run --map drive/map.toml --camera drive/camera.yaml drive/images/*.png --fps 15 --loop --wait 0 \
-            --listen tcp/127.0.0.1:17463 --registry --registry-connect tcp/127.0.0.1:17462 --duration 12 2> run.log & r=$!
+            --listen tcp/127.0.0.1:17463 --registry --registry-connect tcp/127.0.0.1:17462 --duration 10 2> run.log & r=$!
          for i in $(seq 200); do grep -q 'from the registry' run.log && break; sleep 0.1; done
          sleep 2
          $V registry set-hazard {end} --lamp 2 --note 'wet floor' > set.json 2> set.log
