@@ -253,6 +253,13 @@ pub struct ChangeReply {
     pub findings: Vec<FindingRecord>,
 }
 
+/// The wall clock, seconds since the Unix epoch: when a change is taken.
+pub fn now_unix_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
 /// The registry's persisted state.
 #[derive(Serialize, Deserialize)]
 struct StateFile {
@@ -327,7 +334,7 @@ impl Registry {
                     return Err(StoreError::Refused { findings: errors });
                 }
                 std::fs::create_dir_all(dir).map_err(io(dir))?;
-                let current = record_of(&map, 1, now_unix_s, "start".to_owned());
+                let current = record_of(&map, map.to_toml_string(), 1, now_unix_s, "start".to_owned());
                 let registry = Self {
                     dir: dir.to_owned(),
                     check,
@@ -433,39 +440,44 @@ impl Registry {
             },
         };
         // A change of notes alone is checked for what notes decide; the
-        // rest of the map, and so its warnings, are as they were.
+        // rest of the map, and so its warnings, are as they were (`None`).
         let (errors, all_warnings) = match request {
-            ChangeRequest::SetHazard { .. } => (
-                crate::check_notes(&map, &self.check)
-                    .iter()
-                    .map(FindingRecord::from)
-                    .filter(|f| f.severity == Severity::Error.name())
-                    .collect(),
-                self.warnings.clone(),
-            ),
-            ChangeRequest::Load { .. } => checked(&map, &self.check),
+            ChangeRequest::SetHazard { .. } => (split(&crate::check_notes(&map, &self.check)).0, None),
+            ChangeRequest::Load { .. } => {
+                let (errors, warnings) = checked(&map, &self.check);
+                (errors, Some(warnings))
+            }
         };
-        let known: std::collections::HashSet<&FindingRecord> = self.warnings.iter().collect();
-        let warnings: Vec<FindingRecord> = all_warnings.iter().filter(|w| !known.contains(w)).cloned().collect();
+        // The warnings the current map does not have.
+        let warnings: Vec<FindingRecord> = match &all_warnings {
+            Some(all) => {
+                let known: std::collections::HashSet<&FindingRecord> = self.warnings.iter().collect();
+                all.iter().filter(|w| !known.contains(w)).cloned().collect()
+            }
+            None => Vec::new(),
+        };
         if !errors.is_empty() {
             let message = format!("the new map fails the check: {}", first_message(&errors));
             return Ok(refuse(self, message, errors));
         }
-        if map.to_toml_string() == self.current.map_toml {
+        let map_toml = map.to_toml_string();
+        if map_toml == self.current.map_toml {
             return Ok(ChangeReply {
                 accepted: true,
                 message: "the map is the one served: nothing changed".to_owned(),
                 ..refuse(self, String::new(), warnings)
             });
         }
-        let record = record_of(&map, self.current.version + 1, now_unix_s, change);
+        let record = record_of(&map, map_toml, self.current.version + 1, now_unix_s, change);
         let previous = std::mem::replace(&mut self.current, record);
         if let Err(e) = self.persist() {
             self.current = previous;
             return Err(e);
         }
         self.map = map;
-        self.warnings = all_warnings;
+        if let Some(all) = all_warnings {
+            self.warnings = all;
+        }
         Ok(ChangeReply {
             accepted: true,
             version: self.current.version,
@@ -524,20 +536,26 @@ impl Registry {
 
 /// The check's errors and warnings on `map`, as records.
 fn checked(map: &LampMap, cfg: &CheckConfig) -> (Vec<FindingRecord>, Vec<FindingRecord>) {
-    crate::check(map, cfg)
+    split(&crate::check(map, cfg))
+}
+
+/// Findings as records: the errors, then the warnings.
+fn split(findings: &[crate::Finding]) -> (Vec<FindingRecord>, Vec<FindingRecord>) {
+    findings
         .iter()
         .map(FindingRecord::from)
         .partition(|f| f.severity == Severity::Error.name())
 }
 
-fn record_of(map: &LampMap, version: u64, now_unix_s: f64, change: String) -> MapRecord {
+/// The record of `map` (whose text is `map_toml`) at `version`.
+fn record_of(map: &LampMap, map_toml: String, version: u64, now_unix_s: f64, change: String) -> MapRecord {
     MapRecord {
         version,
         fingerprint: map.fingerprint(),
         lamps: map.lamps().len(),
         changed_unix_s: now_unix_s,
         change,
-        map_toml: map.to_toml_string(),
+        map_toml,
     }
 }
 
@@ -556,14 +574,7 @@ fn read_state(file: &Path, text: &str) -> Result<(MapRecord, LampMap), StoreErro
         file: file.to_owned(),
         source,
     })?;
-    let record = MapRecord {
-        version: state.version,
-        fingerprint: map.fingerprint(),
-        lamps: map.lamps().len(),
-        changed_unix_s: state.changed_unix_s,
-        change: state.change,
-        map_toml: state.map_toml,
-    };
+    let record = record_of(&map, state.map_toml, state.version, state.changed_unix_s, state.change);
     Ok((record, map))
 }
 
