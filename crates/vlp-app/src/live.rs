@@ -500,15 +500,10 @@ impl Follower {
             Ok(_) => {}
             Err(e) => log(&e.to_string()),
         }
-        loop {
-            match self.updates.next(Duration::ZERO) {
-                Ok(Some(record)) => newest = Some(record),
-                Ok(None) => break,
-                Err(e) => {
-                    log(&e.to_string());
-                    break;
-                }
-            }
+        match self.updates.latest() {
+            Ok(Some(record)) => newest = Some(record),
+            Ok(None) => {}
+            Err(e) => log(&e.to_string()),
         }
         let Some(record) = newest else { return };
         match logic.map_version().version {

@@ -18,7 +18,7 @@
 //! configuration file.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use zenoh::Wait;
 use zenoh::handlers::FifoChannelHandler;
@@ -27,7 +27,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
-use crate::store::{ChangeReply, ChangeRequest, HazardsRecord, LampRecord, MapRecord, Registry};
+use crate::store::{ChangeReply, ChangeRequest, HazardsRecord, LampRecord, MapRecord, Registry, now_unix_s};
 
 /// The key prefix a registry serves under unless told otherwise.
 pub const DEFAULT_PREFIX: &str = "vlp/registry";
@@ -75,6 +75,31 @@ fn setup(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> ServiceError {
         what,
         message: e.to_string(),
     }
+}
+
+fn transport<E: std::fmt::Display>(key: &str) -> impl FnOnce(E) -> ServiceError {
+    let key = key.to_owned();
+    move |e| ServiceError::Transport {
+        key,
+        message: e.to_string(),
+    }
+}
+
+/// A registry's record, from what came on `key`.
+fn decode<T: serde::de::DeserializeOwned>(key: &str, payload: &zenoh::bytes::ZBytes) -> Result<T, ServiceError> {
+    serde_json::from_slice(&payload.to_bytes()).map_err(|e| ServiceError::Answer {
+        key: key.to_owned(),
+        message: format!("not the registry's record: {e}"),
+    })
+}
+
+/// The newest sample waiting on `subscriber`, without waiting.
+fn newest(subscriber: &Subscriber<FifoChannelHandler<Sample>>, key: &str) -> Result<Option<Sample>, ServiceError> {
+    let mut newest = None;
+    while let Some(sample) = subscriber.try_recv().map_err(transport(key))? {
+        newest = Some(sample);
+    }
+    Ok(newest)
 }
 
 /// Where the Zenoh session connects and listens.
@@ -186,12 +211,6 @@ enum Route {
     Lamp(Option<u16>),
 }
 
-fn now_unix_s() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
 /// A running registry: its queryables, its publisher and its token on one
 /// session, and the [`Registry`] they serve.
 pub struct Server {
@@ -254,10 +273,10 @@ impl Server {
                 },
                 None => Duration::from_millis(200),
             };
-            let query = self.queryable.recv_timeout(wait).map_err(|e| ServiceError::Transport {
-                key: format!("{}/**", self.keys.prefix),
-                message: e.to_string(),
-            })?;
+            let query = self
+                .queryable
+                .recv_timeout(wait)
+                .map_err(transport(&format!("{}/**", self.keys.prefix)))?;
             if let Some(query) = query {
                 self.answer(&query, log);
             }
@@ -323,14 +342,9 @@ impl Server {
     }
 
     fn publish(&self) -> Result<(), ServiceError> {
-        let text = serde_json::to_string(self.registry.map_record()).map_err(|e| ServiceError::Transport {
-            key: self.keys.updates(),
-            message: e.to_string(),
-        })?;
-        self.updates.put(text).wait().map_err(|e| ServiceError::Transport {
-            key: self.keys.updates(),
-            message: e.to_string(),
-        })
+        let key = self.keys.updates();
+        let text = serde_json::to_string(self.registry.map_record()).map_err(transport(&key))?;
+        self.updates.put(text).wait().map_err(transport(&key))
     }
 }
 
@@ -361,28 +375,22 @@ impl Client {
         if let Some(p) = payload {
             get = get.payload(p);
         }
-        let replies = get.wait().map_err(|e| ServiceError::Transport {
-            key: key.to_owned(),
-            message: e.to_string(),
-        })?;
+        let replies = get.wait().map_err(transport(key))?;
         let Ok(reply) = replies.recv() else {
             return Err(ServiceError::NoAnswer {
                 key: key.to_owned(),
                 timeout_s: self.timeout.as_secs_f64(),
             });
         };
-        let answer = |message: String| ServiceError::Answer {
-            key: key.to_owned(),
-            message,
-        };
         match reply.result() {
-            Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes())
-                .map_err(|e| answer(format!("not the registry's record: {e}"))),
-            Err(e) => Err(answer(
-                e.payload()
+            Ok(sample) => decode(key, sample.payload()),
+            Err(e) => Err(ServiceError::Answer {
+                key: key.to_owned(),
+                message: e
+                    .payload()
                     .try_to_string()
                     .map_or_else(|_| "an error that is not text".to_owned(), |s| s.into_owned()),
-            )),
+            }),
         }
     }
 
@@ -403,10 +411,7 @@ impl Client {
 
     /// Asks for a change; the reply says whether it was taken.
     pub fn change(&self, request: &ChangeRequest) -> Result<ChangeReply, ServiceError> {
-        let payload = serde_json::to_string(request).map_err(|e| ServiceError::Transport {
-            key: self.keys.change(),
-            message: e.to_string(),
-        })?;
+        let payload = serde_json::to_string(request).map_err(transport(&self.keys.change()))?;
         self.ask(&self.keys.change(), Some(payload))
     }
 
@@ -424,9 +429,7 @@ impl Client {
             _session: self.session.clone(),
         })
     }
-}
 
-impl Client {
     /// Follows whether the registry runs (its liveliness token), from
     /// now on: the first change tells what it is now.
     pub fn presence(&self) -> Result<Presence, ServiceError> {
@@ -457,19 +460,7 @@ impl Presence {
     /// The latest change waiting (`Some(true)`: the registry came,
     /// `Some(false)`: it went), without waiting; `None` if none.
     pub fn latest(&self) -> Result<Option<bool>, ServiceError> {
-        let mut latest = None;
-        loop {
-            match self.subscriber.try_recv() {
-                Ok(Some(sample)) => latest = Some(sample.kind() == zenoh::sample::SampleKind::Put),
-                Ok(None) => return Ok(latest),
-                Err(e) => {
-                    return Err(ServiceError::Transport {
-                        key: self.key.clone(),
-                        message: e.to_string(),
-                    });
-                }
-            }
-        }
+        Ok(newest(&self.subscriber, &self.key)?.map(|s| s.kind() == zenoh::sample::SampleKind::Put))
     }
 }
 
@@ -484,20 +475,15 @@ pub struct Updates {
 impl Updates {
     /// The next version published within `wait`; `None` if none was.
     pub fn next(&self, wait: Duration) -> Result<Option<MapRecord>, ServiceError> {
-        let sample = self
-            .subscriber
-            .recv_timeout(wait)
-            .map_err(|e| ServiceError::Transport {
-                key: self.key.clone(),
-                message: e.to_string(),
-            })?;
-        sample
-            .map(|s| {
-                serde_json::from_slice(&s.payload().to_bytes()).map_err(|e| ServiceError::Answer {
-                    key: self.key.clone(),
-                    message: format!("not the registry's record: {e}"),
-                })
-            })
+        let sample = self.subscriber.recv_timeout(wait).map_err(transport(&self.key))?;
+        sample.map(|s| decode(&self.key, s.payload())).transpose()
+    }
+
+    /// The newest version waiting, without waiting (the older ones
+    /// passed over); `None` if none is.
+    pub fn latest(&self) -> Result<Option<MapRecord>, ServiceError> {
+        newest(&self.subscriber, &self.key)?
+            .map(|s| decode(&self.key, s.payload()))
             .transpose()
     }
 }
