@@ -183,7 +183,7 @@ pub fn run_locator(
                         "map version {} ({} lamps, fingerprint {}) from the registry",
                         record.version, record.lamps, record.fingerprint
                     ));
-                    start = Some((taken, record.version));
+                    start = Some((taken, registry_version(&record)));
                 }
                 Err(e) => log(&format!(
                     "the registry's version {} cannot be used ({}): locating with {}",
@@ -207,26 +207,14 @@ pub fn run_locator(
         };
     }
     let ((map, locator, cfg, warnings), version) = match start {
-        Some((taken, v)) => {
-            let version = MapVersion {
-                version: Some(v),
-                fingerprint: taken.0.fingerprint(),
-                origin: "registry".to_owned(),
-            };
-            (taken, version)
-        }
+        Some(taken) => taken,
         None => {
-            let warnings =
-                crate::setup::check_bands(&file_map, &camera, settings.height, settings.allow_overlapping_bands)?;
-            let mut cfg = LocatorConfig::new(&camera, &file_map);
-            cfg.height = settings.height;
-            let locator = crate::setup::locator(file_map.clone(), &camera, cfg, settings.model.as_deref())?;
             let version = MapVersion {
                 version: None,
                 fingerprint: file_map.fingerprint(),
                 origin: settings.map.display().to_string(),
             };
-            ((file_map, locator, cfg, warnings), version)
+            (prepared(file_map, &camera, settings)?, version)
         }
     };
     for warning in warnings {
@@ -428,11 +416,27 @@ fn usable(
     let origin = format!("the registry's map version {}", record.version);
     let map = record.map(&origin)?;
     map.check_camera(camera, std::path::Path::new(&origin))?;
+    prepared(map, camera, settings)
+}
+
+/// A map whose tones suit the camera, checked for overlapping bands, and
+/// the locator over it, as the settings ask: a map file's or a
+/// registry's.
+fn prepared(map: LampMap, camera: &vlp_core::CameraInfo, settings: &LocatorSettings) -> Result<Taken, crate::AppError> {
     let warnings = crate::setup::check_bands(&map, camera, settings.height, settings.allow_overlapping_bands)?;
     let mut cfg = LocatorConfig::new(camera, &map);
     cfg.height = settings.height;
     let locator = crate::setup::locator(map.clone(), camera, cfg, settings.model.as_deref())?;
     Ok((map, locator, cfg, warnings))
+}
+
+/// Which map a registry's record is, for the node's diagnostics.
+fn registry_version(record: &MapRecord) -> MapVersion {
+    MapVersion {
+        version: Some(record.version),
+        fingerprint: record.fingerprint.clone(),
+        origin: "registry".to_owned(),
+    }
 }
 
 /// The plant's registry as the locator follows it: its published
@@ -524,12 +528,7 @@ impl Follower {
                 for w in warnings {
                     log(&format!("warning: {w}"));
                 }
-                let version = MapVersion {
-                    version: Some(record.version),
-                    fingerprint: record.fingerprint.clone(),
-                    origin: "registry".to_owned(),
-                };
-                log(&logic.replace_map(map, locator, version));
+                log(&logic.replace_map(map, locator, registry_version(&record)));
             }
             Err(e) => log(&format!(
                 "the registry's version {} cannot be used ({}): the map is kept",
