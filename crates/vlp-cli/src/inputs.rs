@@ -175,3 +175,20 @@ pub fn parse_timer(s: &str) -> Result<Timer, String> {
     }
     Ok(timer)
 }
+
+/// A flag's number of seconds, which must be positive.
+#[cfg(feature = "ros2")]
+pub fn seconds(flag: &str, s: f64) -> Result<std::time::Duration> {
+    if !(s.is_finite() && s > 0.0) {
+        bail!("{flag} {s}: must be a positive number of seconds");
+    }
+    Ok(std::time::Duration::from_secs_f64(s))
+}
+
+/// When `--duration` seconds from now are over (`None`: never).
+#[cfg(feature = "ros2")]
+pub fn deadline(duration: Option<f64>) -> Result<Option<std::time::Instant>> {
+    duration
+        .map(|s| seconds("--duration", s).map(|d| std::time::Instant::now() + d))
+        .transpose()
+}

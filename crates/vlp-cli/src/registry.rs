@@ -4,14 +4,14 @@
 //! Built with the `ros2` feature.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use vlp_core::LampMap;
 use vlp_registry::service::{Client, DEFAULT_PREFIX, Endpoints, Keys, Server};
-use vlp_registry::store::{ChangeReply, ChangeRequest, Registry};
+use vlp_registry::store::{ChangeReply, ChangeRequest, Registry, now_unix_s};
 
-use crate::inputs::CheckFlags;
+use crate::inputs::{CheckFlags, deadline, seconds};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -74,13 +74,6 @@ impl Ask {
         let (endpoints, keys) = self.net.endpoints()?;
         Ok(Client::open(&endpoints, keys, timeout)?)
     }
-}
-
-fn seconds(flag: &str, s: f64) -> Result<Duration> {
-    if !(s.is_finite() && s > 0.0) {
-        bail!("{flag} {s}: give a positive number of seconds");
-    }
-    Ok(Duration::from_secs_f64(s))
 }
 
 #[derive(clap::Args)]
@@ -165,18 +158,6 @@ pub struct WatchArgs {
     /// Stop after this many seconds (default: run until killed).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
-}
-
-fn now_unix_s() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
-fn deadline(duration: Option<f64>) -> Result<Option<Instant>> {
-    duration
-        .map(|s| seconds("--duration", s).map(|d| Instant::now() + d))
-        .transpose()
 }
 
 fn json_line<T: serde::Serialize>(value: &T) -> Result<()> {

@@ -5,7 +5,6 @@
 //! feature.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use vlp_app::live;
@@ -109,14 +108,9 @@ impl Net {
 
     /// Where the nodes run, and until when.
     fn run(&self) -> Result<live::Run<'_>> {
-        let deadline = match self.duration {
-            Some(s) if s.is_finite() && s > 0.0 => Some(Instant::now() + Duration::from_secs_f64(s)),
-            Some(s) => bail!("--duration {s}: must be a positive number of seconds"),
-            None => None,
-        };
         Ok(live::Run {
             namespace: &self.namespace,
-            deadline,
+            deadline: crate::inputs::deadline(self.duration)?,
             domain_id: self.domain_id,
         })
     }
