@@ -377,6 +377,17 @@ impl TrackingLocator {
         let Some(pose) = self.last_pose.clone() else { return };
         let (w, h) = (f64::from(img.width()), f64::from(img.height()));
         let line_time = self.locator.line_time_s();
+        // The pose is a frame old: the lamps tracked into this frame say
+        // how far the image moved since (at 2 to 5 frames/s, a walking
+        // robot's ceiling moves further than a lamp's radius per frame).
+        let moved: Vec<Vector2<f64>> = leds
+            .iter()
+            .filter_map(|l| Some(l.centre_px - self.locator.project_lamp(&pose, l.id)?.0))
+            .collect();
+        let shift = match moved.len() {
+            0 => Vector2::zeros(),
+            n => moved.iter().sum::<Vector2<f64>>() / n as f64,
+        };
         let ids: Vec<u16> = self.locator.map().lamps().iter().map(|l| l.id).collect();
         for id in ids {
             if self.tracks.iter().any(|t| t.id == id) {
@@ -385,6 +396,7 @@ impl TrackingLocator {
             let Some((c, r)) = self.locator.project_lamp(&pose, id) else {
                 continue;
             };
+            let c = c + shift;
             // The lamp's disk must show at least half its radius inside.
             if !(r.is_finite() && r >= 2.0)
                 || c.x < -0.5 * r
@@ -394,7 +406,8 @@ impl TrackingLocator {
             {
                 continue;
             }
-            // The pose is a frame old: a margin for the motion since.
+            // A margin for the motion's error (a turn moves the image's
+            // edges more than its centre).
             let a = 1.3 * r + 12.0;
             let clamp = |v: f64, hi: f64| v.clamp(0.0, hi - 1.0) as u32;
             let window = [

@@ -115,3 +115,49 @@ fn hall_of_packed_tones_is_tracked_without_identity_swaps() {
     };
     run(spec, "hall");
 }
+
+/// At a few frames a second the ceiling's image moves further between two
+/// frames than a lamp's radius: a lamp coming into view is still found
+/// in the first frame that shows it whole (the windows for entering lamps
+/// follow the image's motion since the last pose), not only at the next
+/// full detection.
+#[test]
+fn lamps_entering_the_view_are_found_at_a_few_frames_a_second() {
+    let mut spec = builtin("corridor").unwrap();
+    spec.installation = Default::default();
+    spec.frame_rate = 3.0;
+    let sc = spec.resolve().unwrap();
+    let cfg = LocatorConfig::new(&sc.camera, &sc.spec.map);
+    let locator = Locator::new(sc.spec.map.clone(), &sc.camera, cfg).unwrap();
+    let mut tracking = TrackingLocator::new(locator, TrackingConfig::default()).unwrap();
+    let mut r = Renderer::new(sc.renderer.clone()).unwrap();
+    let (w, h) = (f64::from(sc.camera.width), f64::from(sc.camera.height));
+    let (mut whole, mut missed) = (0, Vec::new());
+    for f in &sc.frames {
+        let (img, truth) = r.render(f).unwrap();
+        let out = tracking.process(&Frame::Gray8(img.to_gray8_saturating()), f.t);
+        let (FrameMode::Tracked, Ok(located)) = (out.mode, &out.result) else {
+            continue;
+        };
+        for t in truth.iter().filter(|t| t.complete) {
+            let margin = t.radius_px + 20.0;
+            if t.u < margin || t.v < margin || t.u > w - margin || t.v > h - margin {
+                continue;
+            }
+            whole += 1;
+            if !located.leds.iter().any(|l| l.id == t.id) {
+                missed.push((f.index, t.id, t.u.round()));
+            }
+        }
+    }
+    println!(
+        "{whole} whole lamps in tracked frames, {} not found: {missed:?}",
+        missed.len()
+    );
+    assert!(whole > 100, "{whole}");
+    assert!(
+        missed.len() * 100 <= whole,
+        "{} of {whole} whole lamps not found: {missed:?}",
+        missed.len()
+    );
+}
