@@ -99,6 +99,13 @@ pub struct RecognisedLed {
     pub used: bool,
     /// The tone its stripes read.
     pub tone: MeasuredTone,
+    /// How bright it shines lit: its stripes' on level, sample units (a
+    /// resolved lamp's image is as bright near as far, so that a lamp's
+    /// sightings can be compared over time).
+    pub level: f64,
+    /// True when it saturates the sensor: `level` is then the waveform's
+    /// fit reaching past the ceiling, only a bound.
+    pub saturated: bool,
 }
 
 /// A lamp's tone as its stripes read it, with its uncertainty.
@@ -140,6 +147,8 @@ impl RecognisedLed {
             confidence,
             used: false,
             tone: MeasuredTone::of(region, line_time_s),
+            level: region.stripes.on_level,
+            saturated: region.stripe_config.ceiling.is_finite(),
         }
     }
 }
@@ -153,6 +162,12 @@ pub struct UnknownRegion {
     pub radius_px: f64,
     /// Why it is unknown.
     pub reason: String,
+    /// The tone its stripes read.
+    pub tone: MeasuredTone,
+    /// How bright it shines lit, sample units ([`RecognisedLed::level`]).
+    pub level: f64,
+    /// True when it saturates the sensor.
+    pub saturated: bool,
 }
 
 /// Time spent per stage.
@@ -659,6 +674,9 @@ impl Locator {
             centre_px: region.centre_px,
             radius_px: region.radius_px,
             reason,
+            tone: MeasuredTone::of(region, self.line_time_s),
+            level: region.stripes.on_level,
+            saturated: region.stripe_config.ceiling.is_finite(),
         };
         for region in regions {
             match self.classifier.classify(region) {
