@@ -35,6 +35,9 @@ pub struct Args {
     /// Write 16-bit PNGs instead of 8-bit.
     #[arg(long)]
     sixteen_bit: bool,
+    /// A lamp that fails while the recording runs (repeatable): ID:dead@T, ID:dim=FACTOR@T (or FACTOR/OVER, falling over OVER seconds), ID:drift=PER_S@T (its frequency's relative change per second); T in seconds of the recording.
+    #[arg(long, value_name = "FAULT")]
+    fault: Vec<vlp_sim::FaultArg>,
     /// Worker threads (default: all cores).
     #[arg(short, long)]
     jobs: Option<usize>,
@@ -106,12 +109,24 @@ fn load_spec(args: &Args) -> Result<ScenarioSpec> {
     if args.sixteen_bit {
         spec.sensor.bit_depth = 16;
     }
+    for f in &args.fault {
+        if spec.map.get(f.id).is_none() {
+            bail!("--fault: no lamp {} in the scenario's map", f.id);
+        }
+        match spec.installation.lamps.iter_mut().find(|l| l.id == f.id) {
+            Some(l) => l.fault = Some(f.fault),
+            None => spec.installation.lamps.push(vlp_sim::LampInstallation {
+                id: f.id,
+                profile: None,
+                frequency_offset: None,
+                duty_offset: None,
+                fault: Some(f.fault),
+            }),
+        }
+    }
     Ok(spec)
 }
 
-/// Makes `out` ready: a new or empty folder, or an earlier scenario folder
-/// whose frames are removed (so that no stale frame outlives its truth).
-/// Anything else is refused rather than written into.
 fn builtin_names() -> String {
     BUILTINS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
 }

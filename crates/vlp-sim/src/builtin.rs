@@ -374,6 +374,7 @@ fn real_lamps() -> ScenarioSpec {
             profile: Some(profile),
             frequency_offset: None,
             duty_offset: None,
+            fault: None,
         });
     }
     let map = LampMap::new(lamps).unwrap_or_else(|_| unreachable!("the built-in map is valid"));

@@ -21,9 +21,11 @@
 //! light; per sensor: ambient light, shot and read noise, black level,
 //! saturation, fixed hot pixels, radiation specks and streaks. Errors of a
 //! real installation: principal-point offset, mount tilt, focal-length
-//! error, lamp position errors ([`scenario::Installation`]).
+//! error, lamp position errors ([`scenario::Installation`]). Lamps that die,
+//! dim or drift in tone while a recording runs ([`fault`]).
 
 pub mod builtin;
+pub mod fault;
 pub mod lamp;
 pub mod render;
 pub mod rng;
@@ -32,6 +34,7 @@ pub mod sensor;
 pub mod waveform;
 
 pub use builtin::{BUILTINS, builtin};
+pub use fault::{FaultArg, LampFault};
 pub use lamp::{Emitter, RadianceProfile};
 pub use render::{FrameSpec, Renderer, RendererConfig, SimError, SimLamp};
 pub use scenario::{

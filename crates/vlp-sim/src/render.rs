@@ -101,6 +101,10 @@ pub struct FrameSpec {
     pub roll_pitch: [f64; 2],
     /// Each lamp's waveform in this frame (same order as the lamps).
     pub waveforms: Vec<Waveform>,
+    /// Each lamp's brightness in this frame relative to its own (same
+    /// order; a lamp that dies or dims while the recording runs), or empty:
+    /// every lamp as bright as always.
+    pub brightness: Vec<f64>,
 }
 
 impl FrameSpec {
@@ -281,6 +285,16 @@ impl Renderer {
                 format!("{} waveforms for {} lamps", frame.waveforms.len(), self.cfg.lamps.len()),
             ));
         }
+        if !frame.brightness.is_empty() && frame.brightness.len() != self.cfg.lamps.len() {
+            return Err(invalid(
+                "brightness",
+                format!(
+                    "{} brightnesses for {} lamps",
+                    frame.brightness.len(),
+                    self.cfg.lamps.len()
+                ),
+            ));
+        }
         let (w, h) = (self.cfg.camera.width, self.cfg.camera.height);
         self.signal.copy_from_slice(&self.base);
         self.occluded.fill(0.0);
@@ -291,7 +305,8 @@ impl Renderer {
         order.sort_by(|&a, &b| depth(&self.cfg.lamps[a]).total_cmp(&depth(&self.cfg.lamps[b])));
         let mut hidden = vec![false; self.cfg.lamps.len()];
         for &i in &order {
-            let lamp = self.cfg.lamps[i].clone();
+            let mut lamp = self.cfg.lamps[i].clone();
+            lamp.brightness *= frame.brightness.get(i).copied().unwrap_or(1.0);
             let waveform = &frame.waveforms[i];
             hidden[i] = self.render_lamp(&lamp, waveform, frame);
         }

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use vlp_core::{CameraInfo, FormatError, LampMap, Origin};
 use vlp_geom::{CameraModel, mount_from_rotation_vector};
 
+use crate::fault::LampFault;
 use crate::lamp::RadianceProfile;
 use crate::render::{FrameSpec, RendererConfig, SimLamp};
 use crate::rng::{Stream, stream};
@@ -140,6 +141,9 @@ pub struct LampInstallation {
     /// Its real duty minus the map's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub duty_offset: Option<f64>,
+    /// How it fails while the recording runs, if it does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<LampFault>,
 }
 
 fn is_flat(p: &RadianceProfile) -> bool {
@@ -674,6 +678,9 @@ impl ScenarioSpec {
                     ));
                 }
             }
+            if let Some(Err(e)) = l.fault.map(|f| f.check()) {
+                return Err(field_err(origin, &field("fault"), e.to_string()));
+            }
         }
         let heading_ok = |h: &Heading| match h {
             Heading::Fixed(v) => v.is_finite(),
@@ -926,6 +933,12 @@ impl ScenarioSpec {
             sensor: self.sensor.clone(),
             seed: self.seed,
         };
+        let faults: Vec<Option<LampFault>> = self
+            .map
+            .lamps()
+            .iter()
+            .map(|l| inst.lamps.iter().find(|o| o.id == l.id).and_then(|o| o.fault))
+            .collect();
         let poses = self.poses();
         let frames: Vec<FrameSpec> = poses
             .into_iter()
@@ -937,7 +950,12 @@ impl ScenarioSpec {
                     .lamps()
                     .iter()
                     .zip(&true_tones)
-                    .map(|(l, &(f, duty))| match l.code_params() {
+                    .zip(&faults)
+                    .map(|((l, &(f, duty)), fault)| {
+                        let (f, duty) = fault.map_or((f, duty), |x| x.tone_at(p.t, f, duty));
+                        (l, f, duty)
+                    })
+                    .map(|(l, f, duty)| match l.code_params() {
                         None => Waveform::Tone {
                             frequency_hz: f,
                             duty,
@@ -947,6 +965,11 @@ impl ScenarioSpec {
                         Some((_, bits)) => coded_waveform(l, bits, f, rng.random::<f64>()),
                     })
                     .collect();
+                let brightness = if faults.iter().any(Option::is_some) {
+                    faults.iter().map(|f| f.map_or(1.0, |f| f.brightness_at(p.t))).collect()
+                } else {
+                    Vec::new()
+                };
                 FrameSpec {
                     index: i as u32,
                     t: p.t,
@@ -956,6 +979,7 @@ impl ScenarioSpec {
                     yaw_rate: p.yaw_rate,
                     roll_pitch: p.roll_pitch,
                     waveforms,
+                    brightness,
                 }
             })
             .collect();

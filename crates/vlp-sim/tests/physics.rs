@@ -59,6 +59,7 @@ fn frame(index: u32, position: Vector3<f64>, yaw: f64, waveforms: Vec<Waveform>)
         yaw_rate: 0.0,
         roll_pitch: [0.0; 2],
         waveforms,
+        brightness: Vec::new(),
     }
 }
 

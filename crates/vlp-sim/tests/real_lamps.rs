@@ -49,6 +49,7 @@ fn render(lamp: &SimLamp, pose: &CameraPose, defocus_px: f64) -> Gray16 {
         yaw_rate: 0.0,
         roll_pitch: [0.0; 2],
         waveforms: vec![Waveform::Steady],
+        brightness: Vec::new(),
     };
     r.render(&frame).unwrap().0
 }
@@ -185,6 +186,7 @@ fn drivers_are_off_their_tones_by_their_fixed_offsets() {
         profile: None,
         frequency_offset: Some(0.02),
         duty_offset: Some(-0.03),
+        fault: None,
     };
     let (f, d) = spec.resolve().unwrap().true_tones[0];
     assert!((f - 2000.0 * 1.02).abs() < 1e-9 && (d - 0.47).abs() < 1e-12, "{f} {d}");

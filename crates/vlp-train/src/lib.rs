@@ -384,6 +384,7 @@ fn one_window(
         yaw_rate: 0.0,
         roll_pitch: [0.0; 2],
         waveforms,
+        brightness: Vec::new(),
     };
     let mut img = Gray16::new(0, 0);
     let truth = renderer.render_into(&spec, &mut img)?;

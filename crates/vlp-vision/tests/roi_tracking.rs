@@ -39,6 +39,7 @@ fn frame(r: &mut Renderer, index: u32, x: f64, t: f64) -> Gray8 {
             phase_s: 1e-4 * f64::from(index),
             off_level: 0.0,
         }],
+        brightness: Vec::new(),
     };
     r.render(&spec).unwrap().0.to_gray8_saturating()
 }
