@@ -18,6 +18,8 @@
 //!   version that rises with every change, each new map checked and
 //!   persisted before it is served; `service` (feature `zenoh`)
 //!   serves it to a fleet.
+//! - [`mod@health`]: lamp health from the robots' sightings: dead, dim and
+//!   drifting lamps found before a robot gets lost under them.
 //!
 //! Conventions: SI units and the `map` frame of the contract; a lamp is
 //! seen by a camera looking straight up from `camera_height_m` above the
@@ -31,6 +33,7 @@ pub mod ble;
 pub mod check;
 pub mod commission;
 pub mod files;
+pub mod health;
 pub mod plan;
 pub mod records;
 pub mod send;

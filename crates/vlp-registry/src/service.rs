@@ -12,6 +12,8 @@
 //! | `PREFIX/change` | query with a [`ChangeRequest`] payload: the [`ChangeReply`] |
 //! | `PREFIX/updates` | published: each new version's [`MapRecord`] |
 //! | `PREFIX/alive` | liveliness token of the running registry |
+//! | `PREFIX/sightings/ROBOT` | published by each robot's locator: a [`SightingsRecord`] per located image |
+//! | `PREFIX/health` | query, and published on every change of a lamp's status and periodically: the [`HealthReport`] |
 //!
 //! Who may change the map is Zenoh's to enforce (access control on
 //! `PREFIX/change`, TLS or mutual TLS on the links), set in a Zenoh
@@ -27,6 +29,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::query::{Query, Queryable};
 use zenoh::sample::Sample;
 
+use crate::health::{HealthConfig, HealthConfigError, HealthReport, Monitor, SightingsRecord};
 use crate::store::{ChangeReply, ChangeRequest, HazardsRecord, LampRecord, MapRecord, Registry, now_unix_s};
 
 /// The key prefix a registry serves under unless told otherwise.
@@ -191,6 +194,26 @@ impl Keys {
     pub fn alive(&self) -> String {
         format!("{}/alive", self.prefix)
     }
+    /// `PREFIX/health`.
+    pub fn health(&self) -> String {
+        format!("{}/health", self.prefix)
+    }
+    /// `PREFIX/sightings/ROBOT`, `robot` a name of one or more key
+    /// chunks (a namespace's, `/` between them) without wildcards.
+    pub fn sightings(&self, robot: &str) -> Result<String, ServiceError> {
+        let robot = robot.trim_matches('/');
+        let key = format!("{}/sightings/{robot}", self.prefix);
+        if robot.is_empty()
+            || robot.contains(['*', '$', '?', '#'])
+            || zenoh::key_expr::KeyExpr::try_from(key.as_str()).is_err()
+        {
+            return Err(ServiceError::Setup {
+                what: format!("robot name {robot:?}"),
+                message: "give a name like robot3 or plant/robot3: no wildcards, no empty parts".to_owned(),
+            });
+        }
+        Ok(key)
+    }
     /// What a key under the prefix asks for.
     fn route(&self, key: &str) -> Option<Route> {
         let rest = key.strip_prefix(&self.prefix)?.strip_prefix('/')?;
@@ -198,6 +221,7 @@ impl Keys {
             "map" => Some(Route::Map),
             "hazards" => Some(Route::Hazards),
             "change" => Some(Route::Change),
+            "health" => Some(Route::Health),
             _ => rest.strip_prefix("lamp/").map(|id| Route::Lamp(id.parse().ok())),
         }
     }
@@ -207,6 +231,7 @@ enum Route {
     Map,
     Hazards,
     Change,
+    Health,
     /// `None` for an ID that is not a number.
     Lamp(Option<u16>),
 }
@@ -220,7 +245,21 @@ pub struct Server {
     updates: Publisher<'static>,
     _alive: LivelinessToken,
     _session: zenoh::Session,
+    monitor: Monitor,
+    sightings: Subscriber<FifoChannelHandler<Sample>>,
+    health: Publisher<'static>,
+    /// How often the health report is published and kept, and when it
+    /// last was; whether sightings came since.
+    health_period: Duration,
+    health_sent: Instant,
+    health_dirty: bool,
+    /// Lines for the log from before it was given one.
+    notes: Vec<String>,
 }
+
+/// How often the registry publishes its health report (and keeps it in
+/// its state folder) when no lamp's status changed.
+pub const HEALTH_PERIOD: Duration = Duration::from_secs(5);
 
 impl Server {
     /// Declares the registry's entities on `session`.
@@ -239,6 +278,26 @@ impl Server {
             .declare_token(keys.alive())
             .wait()
             .map_err(setup(format!("liveliness token {}", keys.alive())))?;
+        let every = format!("{}/sightings/**", keys.prefix);
+        let sightings = session
+            .declare_subscriber(every.clone())
+            .wait()
+            .map_err(setup(format!("subscriber {every}")))?;
+        let health = session
+            .declare_publisher(keys.health())
+            .wait()
+            .map_err(setup(format!("publisher {}", keys.health())))?;
+        let mut notes = Vec::new();
+        let mut monitor = Monitor::new(registry.map(), HealthConfig::default()).map_err(|e| ServiceError::Setup {
+            what: "lamp health".to_owned(),
+            message: e.to_string(),
+        })?;
+        match registry.load_health() {
+            Ok(Some(state)) => monitor.restore(state),
+            Ok(None) => {}
+            // The map is what robots need: its health starts afresh.
+            Err(e) => notes.push(format!("{e}: the lamp health starts afresh")),
+        }
         Ok(Self {
             keys,
             registry,
@@ -246,7 +305,29 @@ impl Server {
             updates,
             _alive: alive,
             _session: session,
+            monitor,
+            sightings,
+            health,
+            health_period: HEALTH_PERIOD,
+            health_sent: Instant::now(),
+            health_dirty: false,
+            notes,
         })
+    }
+
+    /// Judges lamp health by `cfg`, publishing its report every `period`
+    /// (and at once when a lamp's status changes).
+    pub fn with_health(mut self, cfg: HealthConfig, period: Duration) -> Result<Self, HealthConfigError> {
+        let state = self.monitor.state();
+        self.monitor = Monitor::new(self.registry.map(), cfg)?;
+        self.monitor.restore(state);
+        self.health_period = period;
+        Ok(self)
+    }
+
+    /// The lamp health as it stands.
+    pub fn health_report(&self) -> HealthReport {
+        self.monitor.report(self.registry.map_record().version, now_unix_s())
     }
 
     /// Opens a session on `endpoints` and serves `registry` on it.
@@ -265,13 +346,32 @@ impl Server {
     /// change, nothing lost; a reply that cannot be sent is lost to its
     /// asker alone). Returns early only if the session closes.
     pub fn run(&mut self, deadline: Option<Instant>, log: &mut dyn FnMut(&str)) -> Result<(), ServiceError> {
+        self.run_with(deadline, log, &mut |_| {})
+    }
+
+    /// As [`Server::run`], handing each health report published to
+    /// `on_health` as well (to publish it on ROS 2's `/diagnostics`).
+    pub fn run_with(
+        &mut self,
+        deadline: Option<Instant>,
+        log: &mut dyn FnMut(&str),
+        on_health: &mut dyn FnMut(&HealthReport),
+    ) -> Result<(), ServiceError> {
+        for note in self.notes.drain(..) {
+            log(&note);
+        }
+        // Short waits: the robots' sightings are taken between queries.
+        let step = Duration::from_millis(50);
         loop {
             let wait = match deadline {
                 Some(d) => match d.checked_duration_since(Instant::now()) {
-                    Some(left) => left.min(Duration::from_millis(200)),
-                    None => return Ok(()),
+                    Some(left) => left.min(step),
+                    None => {
+                        self.keep_health(log, on_health);
+                        return Ok(());
+                    }
                 },
-                None => Duration::from_millis(200),
+                None => step,
             };
             let query = self
                 .queryable
@@ -280,6 +380,69 @@ impl Server {
             if let Some(query) = query {
                 self.answer(&query, log);
             }
+            self.take_sightings(log, on_health)?;
+        }
+    }
+
+    /// The sightings waiting: gathered; a lamp whose status changed is
+    /// logged and the report published at once, else every period.
+    fn take_sightings(
+        &mut self,
+        log: &mut dyn FnMut(&str),
+        on_health: &mut dyn FnMut(&HealthReport),
+    ) -> Result<(), ServiceError> {
+        let key = format!("{}/sightings/**", self.keys.prefix);
+        let mut changed = false;
+        while let Some(sample) = self.sightings.try_recv().map_err(transport(&key))? {
+            let from = sample.key_expr().as_str().to_owned();
+            match decode::<SightingsRecord>(&from, sample.payload()) {
+                Ok(record) => {
+                    self.health_dirty = true;
+                    for c in self.monitor.sightings(&record, now_unix_s()) {
+                        changed = true;
+                        let name = self.registry.map().get(c.id).and_then(|l| l.name.clone());
+                        log(&format!(
+                            "lamp {}{}: {} -> {}{}{} (from {})",
+                            c.id,
+                            name.map(|n| format!(" ({n})")).unwrap_or_default(),
+                            c.from.as_str(),
+                            c.to.as_str(),
+                            if c.findings.is_empty() { "" } else { ": " },
+                            c.findings.join("; "),
+                            record.robot
+                        ));
+                    }
+                }
+                // One robot's bad record costs only itself.
+                Err(e) => log(&e.to_string()),
+            }
+        }
+        if changed || (self.health_dirty && self.health_sent.elapsed() >= self.health_period) {
+            self.keep_health(log, on_health);
+        }
+        Ok(())
+    }
+
+    /// Publishes the health report and keeps the health gathered.
+    fn keep_health(&mut self, log: &mut dyn FnMut(&str), on_health: &mut dyn FnMut(&HealthReport)) {
+        if !self.health_dirty {
+            return;
+        }
+        self.health_sent = Instant::now();
+        self.health_dirty = false;
+        let key = self.keys.health();
+        let report = self.health_report();
+        on_health(&report);
+        match serde_json::to_string(&report) {
+            Ok(text) => {
+                if let Err(e) = self.health.put(text).wait() {
+                    log(&format!("{key}: the report could not be published: {e}"));
+                }
+            }
+            Err(e) => log(&format!("{key}: {e}")),
+        }
+        if let Err(e) = self.registry.save_health(&self.monitor.state()) {
+            log(&format!("the lamp health could not be kept: {e}"));
         }
     }
 
@@ -293,6 +456,7 @@ impl Server {
                 None => Err(format!("lamp {id} is not in the map")),
             },
             Some(Route::Lamp(None)) => Err("a lamp's key ends in its LED-ID, a number".to_owned()),
+            Some(Route::Health) => json(&self.health_report()),
             Some(Route::Change) => {
                 let request = query
                     .payload()
@@ -311,10 +475,11 @@ impl Server {
                                     if reply.accepted { "taken" } else { "refused" },
                                     reply.message
                                 ));
-                                if reply.version != before
-                                    && let Err(e) = self.publish()
-                                {
-                                    log(&e.to_string());
+                                if reply.version != before {
+                                    self.monitor.replace_map(self.registry.map());
+                                    if let Err(e) = self.publish() {
+                                        log(&e.to_string());
+                                    }
                                 }
                                 json(&reply)
                             }
@@ -415,6 +580,26 @@ impl Client {
         self.ask(&self.keys.change(), Some(payload))
     }
 
+    /// The lamp health report.
+    pub fn health(&self) -> Result<HealthReport, ServiceError> {
+        self.ask(&self.keys.health(), None)
+    }
+
+    /// A publisher of `robot`'s sightings.
+    pub fn sightings_publisher(&self, robot: &str) -> Result<SightingsPublisher, ServiceError> {
+        let key = self.keys.sightings(robot)?;
+        let publisher = self
+            .session
+            .declare_publisher(key.clone())
+            .wait()
+            .map_err(setup(format!("publisher {key}")))?;
+        Ok(SightingsPublisher {
+            key,
+            publisher,
+            _session: self.session.clone(),
+        })
+    }
+
     /// Follows the published versions from now on.
     pub fn updates(&self) -> Result<Updates, ServiceError> {
         let key = self.keys.updates();
@@ -446,6 +631,22 @@ impl Client {
             subscriber,
             _session: self.session.clone(),
         })
+    }
+}
+
+/// A robot's sightings, published to the registry.
+pub struct SightingsPublisher {
+    key: String,
+    publisher: Publisher<'static>,
+    _session: zenoh::Session,
+}
+
+impl SightingsPublisher {
+    /// Publishes one image's sightings (dropped by Zenoh when no registry
+    /// listens).
+    pub fn put(&self, record: &SightingsRecord) -> Result<(), ServiceError> {
+        let text = serde_json::to_string(record).map_err(transport(&self.key))?;
+        self.publisher.put(text).wait().map_err(transport(&self.key))
     }
 }
 
@@ -501,6 +702,15 @@ mod tests {
         assert!(matches!(k.route("plant/a/registry/lamp/x"), Some(Route::Lamp(None))));
         assert!(matches!(k.route(&k.change()), Some(Route::Change)));
         assert!(k.route(&k.updates()).is_none());
+        assert!(matches!(k.route(&k.health()), Some(Route::Health)));
+        assert_eq!(
+            k.sightings("/fleet/robot3/").unwrap(),
+            "plant/a/registry/sightings/fleet/robot3"
+        );
+        assert!(k.route(&k.sightings("r1").unwrap()).is_none());
+        for bad in ["", "/", "r*", "a//b"] {
+            assert!(k.sightings(bad).is_err(), "{bad:?}");
+        }
         assert!(k.route("plant/a/registryx/map").is_none());
         for bad in ["", "/vlp", "vlp/*", "vlp/**/x", "a//b"] {
             assert!(Keys::new(bad).is_err(), "{bad:?}");

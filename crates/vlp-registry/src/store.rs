@@ -25,6 +25,8 @@ use crate::{CheckConfig, Severity};
 pub const STATE_FILE: &str = "registry.json";
 /// The file of past changes, one JSON line each.
 pub const HISTORY_FILE: &str = "history.jsonl";
+/// The lamp health gathered from the robots' sightings.
+pub const HEALTH_FILE: &str = "health.json";
 
 /// Why the registry's state cannot be opened or kept.
 #[derive(Debug, thiserror::Error)]
@@ -382,6 +384,30 @@ impl Registry {
         }
     }
 
+    /// Keeps the lamp health gathered so far (`health.json` in the state
+    /// folder, replaced whole), so that a restarted registry goes on
+    /// comparing each lamp with its own history.
+    pub fn save_health(&self, state: &crate::health::MonitorState) -> Result<(), StoreError> {
+        let text = serde_json::to_string(state).map_err(|e| StoreError::Corrupt {
+            file: self.dir.join(HEALTH_FILE),
+            why: e.to_string(),
+        })?;
+        replace_file(&self.dir, HEALTH_FILE, &text)
+    }
+
+    /// The lamp health an earlier run kept, if any.
+    pub fn load_health(&self) -> Result<Option<crate::health::MonitorState>, StoreError> {
+        let file = self.dir.join(HEALTH_FILE);
+        match std::fs::read_to_string(&file) {
+            Ok(text) => serde_json::from_str(&text).map(Some).map_err(|e| StoreError::Corrupt {
+                file,
+                why: e.to_string(),
+            }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(source) => Err(StoreError::Io { file, source }),
+        }
+    }
+
     /// Applies a change: the new map is checked, persisted, and only then
     /// the current one. A refused change (a failing check, an unknown
     /// lamp, a stale `if_version`, a map that does not read) is a reply
@@ -503,19 +529,7 @@ impl Registry {
             file: self.dir.join(STATE_FILE),
             why: e.to_string(),
         })?;
-        let tmp = self.dir.join(format!("{STATE_FILE}.new"));
-        let mut f = std::fs::File::create(&tmp).map_err(io(tmp.clone()))?;
-        f.write_all(text.as_bytes())
-            .and_then(|()| f.sync_all())
-            .map_err(io(tmp.clone()))?;
-        drop(f);
-        let target = self.dir.join(STATE_FILE);
-        std::fs::rename(&tmp, &target).map_err(io(target.clone()))?;
-        if let Ok(d) = std::fs::File::open(&self.dir) {
-            // The rename's own durability; some file systems cannot sync a
-            // folder, and the state file is whole either way.
-            let _ = d.sync_all();
-        }
+        replace_file(&self.dir, STATE_FILE, &text)?;
         let line = HistoryLine {
             version: r.version,
             changed_unix_s: r.changed_unix_s,
@@ -532,6 +546,25 @@ impl Registry {
             .and_then(|mut f| f.write_all(text.as_bytes()))
             .map_err(io(history))
     }
+}
+
+/// Writes `dir/name` whole or not at all: written, synced, renamed.
+fn replace_file(dir: &Path, name: &str, text: &str) -> Result<(), StoreError> {
+    let io = |file: PathBuf| move |source| StoreError::Io { file, source };
+    let tmp = dir.join(format!("{name}.new"));
+    let mut f = std::fs::File::create(&tmp).map_err(io(tmp.clone()))?;
+    f.write_all(text.as_bytes())
+        .and_then(|()| f.sync_all())
+        .map_err(io(tmp.clone()))?;
+    drop(f);
+    let target = dir.join(name);
+    std::fs::rename(&tmp, &target).map_err(io(target.clone()))?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        // The rename's own durability; some file systems cannot sync a
+        // folder, and the file is whole either way.
+        let _ = d.sync_all();
+    }
+    Ok(())
 }
 
 /// The check's errors and warnings on `map`, as records.
