@@ -14,6 +14,7 @@ pub mod commissioning;
 pub mod demo;
 pub mod device;
 pub mod evaluation;
+pub mod health;
 #[cfg(feature = "ros2")]
 pub mod live;
 pub mod locator_node;
@@ -22,6 +23,7 @@ pub mod odometry;
 pub mod params;
 pub mod sequence;
 pub mod setup;
+pub mod sightings;
 pub mod simulate;
 pub mod source;
 pub mod stream;

@@ -262,6 +262,19 @@ pub fn run_locator(
     };
     let mut logic = LocatorNode::new(sequence, map, config, live, Instant::now());
     logic.set_map_version(version, link);
+    // With a registry, the robot reports what it sees of the lamps, under
+    // its namespace's name.
+    let robot = match run.namespace.trim_matches('/') {
+        "" => LOCATOR_NODE,
+        ns => ns,
+    };
+    let sightings_pub = match &follower {
+        Some(f) => {
+            logic.report_sightings(robot);
+            Some(f.client.sightings_publisher(robot)?)
+        }
+        None => None,
+    };
 
     let node = ctx.node_with_parameters(
         run.namespace,
@@ -295,13 +308,17 @@ pub fn run_locator(
     // A message that could not be sent is reported; the node goes on.
     let publish = |outputs: Vec<Output>| {
         for o in outputs {
-            let sent = match &o {
-                Output::Pose(m) => pose_pub.publish(m),
-                Output::Tf(m) => tf_pub.publish(m),
-                Output::Path(m) => path_pub.publish(m),
-                Output::Markers(m) => marker_pub.publish(m),
-                Output::Hazard(m) => hazard_pub.publish(m),
-                Output::Diagnostics(m) => diag_pub.publish(m),
+            let sent: Result<(), NodeError> = match &o {
+                Output::Pose(m) => pose_pub.publish(m).map_err(NodeError::from),
+                Output::Tf(m) => tf_pub.publish(m).map_err(NodeError::from),
+                Output::Path(m) => path_pub.publish(m).map_err(NodeError::from),
+                Output::Markers(m) => marker_pub.publish(m).map_err(NodeError::from),
+                Output::Hazard(m) => hazard_pub.publish(m).map_err(NodeError::from),
+                Output::Diagnostics(m) => diag_pub.publish(m).map_err(NodeError::from),
+                Output::Sightings(m) => match &sightings_pub {
+                    Some(p) => p.put(m).map_err(NodeError::from),
+                    None => Ok(()),
+                },
             };
             if let Err(e) = sent {
                 log(&e.to_string());

@@ -190,6 +190,8 @@ pub enum Output {
     Hazard(StringMsg),
     /// On `/diagnostics`.
     Diagnostics(DiagnosticArray),
+    /// To the plant's registry: what the image showed of its lamps.
+    Sightings(Box<vlp_registry::health::SightingsRecord>),
 }
 
 /// A note for the node's log.
@@ -249,6 +251,8 @@ pub struct LocatorNode {
     map_version: MapVersion,
     map_since_s: Option<f64>,
     registry: RegistryLink,
+    /// The robot's name in its sightings, when it reports them.
+    sightings_robot: Option<String>,
 }
 
 /// An image received before the odometry of its stamp.
@@ -311,7 +315,15 @@ impl LocatorNode {
             },
             map_since_s: None,
             registry: RegistryLink::None,
+            sightings_robot: None,
         }
+    }
+
+    /// Reports, after every located image, what it showed of the lamps
+    /// (seen, with tone and level; expected in view and not seen), as
+    /// `robot`: the registry's lamp health is made of them.
+    pub fn report_sightings(&mut self, robot: &str) {
+        self.sightings_robot = Some(robot.to_owned());
     }
 
     /// Says which map the node starts with (a registry's version, or a
@@ -662,8 +674,25 @@ impl LocatorNode {
                 self.health.odometry_behind_s = newest.map(|n| t_s - n);
             }
         }
+        let full_scale = match &frame {
+            Frame::Gray8(_) => f64::from(u8::MAX),
+            Frame::Gray16(_) => f64::from(u16::MAX),
+        };
         let step = self.sequence.step(t_s, Input::Frame(frame));
         self.map_since_s.get_or_insert(t_s);
+        if let (Some(robot), Ok(located)) = (&self.sightings_robot, &step.located) {
+            let image = crate::sightings::Seen {
+                robot,
+                stamp_s: t_s,
+                map_version: self.map_version.version,
+                full_scale,
+            };
+            out.push(Output::Sightings(Box::new(crate::sightings::sightings(
+                self.sequence.locator(),
+                located,
+                image,
+            ))));
+        }
         let busy = begun.elapsed().as_secs_f64();
         self.health.busy_s += busy;
         self.health.worst_s = self.health.worst_s.max(busy);
