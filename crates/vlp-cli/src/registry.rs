@@ -7,9 +7,13 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use vlp_app::health::HealthDiagnostics;
 use vlp_core::LampMap;
+use vlp_registry::health::{HealthConfig, HealthReport, LampStatus};
 use vlp_registry::service::{Client, DEFAULT_PREFIX, Endpoints, Keys, Server};
 use vlp_registry::store::{ChangeReply, ChangeRequest, Registry, now_unix_s};
+use vlp_ros::live::{Connection, Middleware, RosPublisher};
+use vlp_ros::msg::DiagnosticArray;
 
 use crate::inputs::{CheckFlags, deadline, seconds};
 
@@ -27,6 +31,8 @@ pub enum Command {
     Load(LoadArgs),
     /// Print each new version as the registry publishes it: one JSON line each (without the map).
     Watch(WatchArgs),
+    /// Print the lamps' health the registry gathers from the robots' sightings: dead, dim and drifting lamps.
+    Report(ReportArgs),
 }
 
 /// How to reach the registry.
@@ -91,6 +97,61 @@ pub struct ServeArgs {
     /// Stop after this many seconds (default: run until killed).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
+    #[command(flatten)]
+    health: HealthFlags,
+}
+
+/// How the registry judges its lamps' health from the robots' sightings.
+#[derive(clap::Args)]
+pub struct HealthFlags {
+    /// Seconds between health reports when no lamp's status changed (a change is published at once).
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    health_period: f64,
+    /// A lamp expected in view this many times in a row, and not seen, is dead ...
+    #[arg(long, value_name = "N", default_value_t = HealthConfig::default().dead_misses)]
+    dead_misses: u32,
+    /// ... if those misses span at least this many seconds.
+    #[arg(long, value_name = "S", default_value_t = HealthConfig::default().dead_span_s)]
+    dead_span: f64,
+    /// A lamp below this fraction of the level a robot saw it at before is dim.
+    #[arg(long, value_name = "RATIO", default_value_t = HealthConfig::default().dim_ratio)]
+    dim_ratio: f64,
+    /// A lamp whose tone strays more than this fraction of its tolerance band from the map's is drifting.
+    #[arg(long, value_name = "FRACTION", default_value_t = HealthConfig::default().drift_band_fraction)]
+    drift_band_fraction: f64,
+    /// Publish the health on ROS 2's /diagnostics too (diagnostic_msgs, for rqt_robot_monitor and the aggregator), over rmw_zenoh.
+    #[arg(long)]
+    ros_diagnostics: bool,
+    /// Zenoh endpoint of the ROS 2 graph to publish the diagnostics to (repeatable); default: --connect's, else rmw_zenoh's own (a router at tcp/localhost:7447).
+    #[arg(long, value_name = "ENDPOINT", requires = "ros_diagnostics")]
+    ros_connect: Vec<String>,
+    /// ROS domain id of the diagnostics.
+    #[arg(long, value_name = "N", default_value_t = 0, env = "ROS_DOMAIN_ID")]
+    ros_domain_id: u16,
+}
+
+impl HealthFlags {
+    fn config(&self) -> HealthConfig {
+        HealthConfig {
+            dead_misses: self.dead_misses,
+            dead_span_s: self.dead_span,
+            dim_ratio: self.dim_ratio,
+            drift_band_fraction: self.drift_band_fraction,
+            ..HealthConfig::default()
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct ReportArgs {
+    #[command(flatten)]
+    ask: Ask,
+    /// Every lamp, not only those found dead, dim or drifting.
+    #[arg(long)]
+    all: bool,
+    /// The report as one JSON line.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -229,7 +290,67 @@ pub fn run(command: &Command) -> Result<()> {
             }
             Ok(())
         }
+        Command::Report(a) => {
+            let report = a.ask.client()?.health()?;
+            match a.json {
+                true => json_line(&report),
+                false => crate::emit(&health_text(&report, a.all)),
+            }
+        }
     }
+}
+
+/// The report as a table: the counts, then one line per lamp (worst
+/// first), then the robots heard from.
+fn health_text(report: &HealthReport, all: bool) -> String {
+    use std::fmt::Write;
+    let counts: Vec<String> = report.counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
+    let mut out = format!(
+        "map version {}: {} lamps, {}\n",
+        report.version,
+        report.lamps.len(),
+        counts.join(", ")
+    );
+    let shown: Vec<_> = report
+        .lamps
+        .iter()
+        .filter(|l| all || matches!(l.status, LampStatus::Dead | LampStatus::Dim | LampStatus::Drifting))
+        .collect();
+    if shown.is_empty() {
+        out.push_str("no lamp found dead, dim or drifting\n");
+    }
+    for l in shown {
+        let ago = |t: Option<f64>| {
+            t.map_or("never".to_owned(), |t| {
+                format!("{:.0} s ago", (report.unix_s - t).max(0.0))
+            })
+        };
+        let _ = writeln!(
+            out,
+            "lamp {:>5} {:<16} {:<9} seen {:>6}, last {}, missed {} since{}",
+            l.id,
+            l.name.as_deref().unwrap_or("-"),
+            l.status.as_str(),
+            l.sightings,
+            ago(l.last_seen_unix_s),
+            l.misses_since_seen,
+            if l.findings.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", l.findings.join("; "))
+            }
+        );
+    }
+    for r in &report.robots {
+        let _ = writeln!(
+            out,
+            "robot {}: {} images, last {:.0} s ago",
+            r.robot,
+            r.images,
+            (report.unix_s - r.last_unix_s).max(0.0)
+        );
+    }
+    out
 }
 
 /// Prints a change's reply; a refused change is the command's failure.
@@ -260,7 +381,38 @@ fn serve(a: &ServeArgs) -> Result<()> {
         a.state.display(),
         a.net.prefix.trim_end_matches('/')
     );
-    let mut server = Server::open(&endpoints, keys, registry)?;
-    server.run(end, &mut |line| eprintln!("vlp registry serve: {line}"))?;
+    let connect = endpoints.connect.clone();
+    let period = seconds("--health-period", a.health.health_period)?;
+    let mut server = Server::open(&endpoints, keys, registry)?.with_health(a.health.config(), period)?;
+    let log = |line: &str| eprintln!("vlp registry serve: {line}");
+    // The node lives as long as its publisher is used.
+    let mut diagnostics = match a.health.ros_diagnostics {
+        true => {
+            let connection = Connection {
+                domain_id: a.health.ros_domain_id,
+                connect: match a.health.ros_connect.is_empty() {
+                    true => connect,
+                    false => a.health.ros_connect.clone(),
+                },
+                listen: Vec::new(),
+                middleware: Middleware::Zenoh,
+            };
+            let node = connection.node("/", "vlp_registry")?;
+            let publisher = RosPublisher::<DiagnosticArray>::new(&node, "/diagnostics")?;
+            log(&format!(
+                "publishing the lamps' health on /diagnostics (domain {})",
+                a.health.ros_domain_id
+            ));
+            Some((node, publisher, HealthDiagnostics::default()))
+        }
+        false => None,
+    };
+    server.run_with(end, &mut |line| log(line), &mut |report| {
+        if let Some((_, publisher, d)) = &mut diagnostics
+            && let Err(e) = publisher.publish(&d.message(report))
+        {
+            log(&format!("/diagnostics: {e}"));
+        }
+    })?;
     Ok(())
 }

@@ -190,6 +190,8 @@ fn a_locator_takes_its_map_from_the_registry_follows_a_new_version_and_keeps_it_
          $V registry set-hazard {end} --lamp 2 --note 'wet floor' > set.json 2> set.log
          for i in $(seq 100); do grep -q 'map version 2' run.log && break; sleep 0.1; done
          sleep 1
+         $V registry report {end} --json > health.json 2> health.log
+         $V registry report {end} --all > health.txt 2>> health.log
          kill $srv; wait $srv
          for i in $(seq 100); do grep -q 'registry is gone' run.log && break; sleep 0.1; done
          sleep 1
@@ -232,4 +234,85 @@ fn a_locator_takes_its_map_from_the_registry_follows_a_new_version_and_keeps_it_
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("{log}"));
     assert!(published >= 30, "{log}");
+    // The robot's sightings reached the registry: every lamp seen, none
+    // found wrong.
+    let health = one(dir, "health.json");
+    let robots = health["robots"].as_array().unwrap();
+    assert_eq!(robots.len(), 1, "{health}");
+    assert_eq!(robots[0]["robot"], "vlp_locator");
+    assert!(robots[0]["images"].as_u64().unwrap() >= 20, "{health}");
+    let lamps = health["lamps"].as_array().unwrap();
+    assert_eq!(lamps.len(), 3, "{health}");
+    for l in lamps {
+        assert_eq!(l["status"], "ok", "{health}");
+        assert!(l["sightings"].as_u64().unwrap() >= 20, "{health}");
+    }
+    let text = read(dir, "health.txt");
+    assert!(text.starts_with("map version 2: 3 lamps, 3 ok\n"), "{text}");
+    assert_eq!(text.lines().filter(|l| l.starts_with("lamp ")).count(), 3, "{text}");
+    assert!(text.contains("robot vlp_locator: "), "{text}");
+}
+
+#[test]
+fn the_registry_publishes_the_lamps_health_on_ros_diagnostics() {
+    let Some(py) = crate::common::python_peer("eclipse-zenoh, rosbags, numpy and pillow") else {
+        return;
+    };
+    let peer = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/zenoh_peer.py");
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let scenario = crate::common::drive_scenario(dir, 4);
+    let out = crate::common::vlp(&["simulate", s(&scenario), "-o", s(&dir.join("drive")), "--ideal"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The peer is the ROS 2 graph; the robot's own ROS session reaches
+    // only the registry's Zenoh session, so what the peer gets on
+    // /diagnostics is the registry's.
+    let script = format!(
+        "ip link set lo up; cd {dir}; V={vlp}
+         VLP_PEER_READY=peer.ready timeout 60 {py} {peer} --listen-only 14 17465 > peer.jsonl 2> peer.log & p=$!
+         for i in $(seq 300); do [ -e peer.ready ] && break; sleep 0.1; done
+         $V registry serve --state st --map drive/map.toml --camera drive/camera.yaml --listen tcp/127.0.0.1:17464 \
+            --duration 12 --health-period 1 --ros-diagnostics --ros-connect tcp/127.0.0.1:17465 2> serve.log & srv=$!
+         for i in $(seq 100); do $V registry show --connect tcp/127.0.0.1:17464 > /dev/null 2>&1 && break; sleep 0.1; done
+         $V ros run --map drive/map.toml --camera drive/camera.yaml drive/images/*.png --fps 15 --loop --wait 0 \
+            --listen tcp/127.0.0.1:17466 --registry --registry-connect tcp/127.0.0.1:17464 --duration 6 2> run.log
+         wait $srv; wait $p; exit 0",
+        dir = q(s(dir)),
+        vlp = q(env!("CARGO_BIN_EXE_vlp")),
+        py = q(s(&py)),
+        peer = q(s(&peer)),
+    );
+    let out = Command::new("timeout")
+        .args(["120", "unshare", "-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let serve = read(dir, "serve.log");
+    assert!(
+        out.status.success(),
+        "{}
+{serve}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        serve.contains("publishing the lamps' health on /diagnostics (domain 0)"),
+        "{serve}"
+    );
+    let lines = json_lines(&read(dir, "peer.jsonl"));
+    let counts = lines.iter().find_map(|l| l.get("counts")).unwrap_or_else(|| {
+        panic!(
+            "{lines:?}
+{}",
+            read(dir, "peer.log")
+        )
+    });
+    // Reports every second while the robot's sightings come: a few.
+    let n = counts["/diagnostics"].as_u64().unwrap();
+    assert!(
+        n >= 2,
+        "{counts}
+{serve}
+{}",
+        read(dir, "run.log")
+    );
+    assert_eq!(counts["/vlp/pose"], 0, "the robot's own graph is apart: {counts}");
 }
