@@ -272,7 +272,7 @@ mod tests {
             repeat: false,
             wait: 0.0,
             camera: None,
-            image_topic: "/camera/image_raw".into(),
+            image_topic: "camera/image_raw".into(),
         };
         let (mut frames, camera) = Frames::open(&settings(Some("paper-grid"), vec![])).unwrap();
         assert!(camera.is_some(), "a scenario publishes its own camera");

@@ -283,12 +283,12 @@ pub fn run_locator(
         &LOCATOR_SETTABLE,
     )?;
     let images = ImageSubscription::new(&node, &settings.image_topic)?;
-    let pose_pub = RosPublisher::<PoseWithCovarianceStamped>::new(&node, topics::POSE)?;
+    let pose_pub = RosPublisher::<PoseWithCovarianceStamped>::new(&node, topics::relative(topics::POSE))?;
     let tf_pub = RosPublisher::<TfMessage>::new(&node, topics::TF)?;
-    let path_pub = RosPublisher::<Path>::new(&node, topics::PATH)?;
-    let marker_pub = RosPublisher::<MarkerArray>::new(&node, topics::MARKERS)?;
+    let path_pub = RosPublisher::<Path>::new(&node, topics::relative(topics::PATH))?;
+    let marker_pub = RosPublisher::<MarkerArray>::new(&node, topics::relative(topics::MARKERS))?;
     let diag_pub = RosPublisher::<DiagnosticArray>::new(&node, topics::DIAGNOSTICS)?;
-    let hazard_pub = RosPublisher::<StringMsg>::new(&node, topics::HAZARDS)?;
+    let hazard_pub = RosPublisher::<StringMsg>::new(&node, topics::relative(topics::HAZARDS))?;
     // REP 105 beside odometry: the odometry's odom -> base from /tf in,
     // the correction map -> odom out (the base keeps its one parent).
     let odometry = match logic.wants_odometry() {
@@ -304,7 +304,7 @@ pub fn run_locator(
         Some(topic) => Some(RosSubscription::<Imu>::new(&node, topic, 1024)?),
         None => None,
     };
-    let server = PoseServer::new(&node, "/vlp/get_pose")?;
+    let server = PoseServer::new(&node, "vlp/get_pose")?;
     // A message that could not be sent is reported; the node goes on.
     let publish = |outputs: Vec<Output>| {
         for o in outputs {

@@ -240,7 +240,7 @@ pub struct LocatorSettings {
     pub map: PathBuf,
     /// The camera file.
     pub camera: PathBuf,
-    /// The image topic (default `/camera/image_raw`).
+    /// The image topic (default `camera/image_raw`, in the node's namespace).
     pub image_topic: String,
     /// The optical centre's height (estimated when `None`).
     pub height: Option<f64>,
@@ -299,7 +299,7 @@ impl LocatorSettings {
                 .image_topic
                 .clone()
                 .or(text("image_topic")?)
-                .unwrap_or_else(|| "/camera/image_raw".into()),
+                .unwrap_or_else(|| "camera/image_raw".into()),
             height: cli.height.or(number("height")?),
             model: cli.model.clone().or(path("model")?),
             map_frame: cli
@@ -536,7 +536,7 @@ pub struct CameraSettings {
     pub wait: f64,
     /// The camera file published on camera_info.
     pub camera: Option<PathBuf>,
-    /// The image topic (default `/camera/image_raw`).
+    /// The image topic (default `camera/image_raw`, in the node's namespace).
     pub image_topic: String,
 }
 
@@ -639,7 +639,7 @@ impl CameraSettings {
             camera: camera.or(p.path("camera")?),
             image_topic: image_topic
                 .or(p.text("image_topic")?)
-                .unwrap_or_else(|| "/camera/image_raw".into()),
+                .unwrap_or_else(|| "camera/image_raw".into()),
         })
     }
 }

@@ -44,7 +44,7 @@ pub struct Net {
     /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7448.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
-    /// A Zenoh configuration file (JSON5: mode, access control, TLS); --connect and --listen are added to it. Without it: a peer with multicast scouting and gossip off.
+    /// A Zenoh configuration file (JSON5: mode, access control, TLS); --connect and --listen are added to it. Without it: multicast scouting and gossip off; a client of what it connects to, or a peer if it listens.
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
     /// The registry's key prefix.

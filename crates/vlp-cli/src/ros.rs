@@ -129,7 +129,7 @@ pub struct LocatorArgs {
     /// A ROS 2 parameter file (YAML: `vlp_locator:` or `/**:`, then `ros__parameters:`) with any of map, camera, image_topic, height, model, map_frame, robot_frame, odom_frame, tf, odom_topic, imu_topic, odometry_sigma, imu_tilt_sigma, max_sigma, transform_tolerance, camera_in_base, camera_yaw_in_base, accel_sigma, max_bridge, hazard_radius, allow_overlapping_bands, registry, registry_connect (endpoints, comma-separated); paths in it are relative to the file; flags on the command line win.
     #[arg(long, value_name = "FILE")]
     params_file: Option<PathBuf>,
-    /// The camera's image topic (sensor_msgs/Image or CompressedImage) [default: /camera/image_raw].
+    /// The camera's image topic (sensor_msgs/Image or CompressedImage); a relative name is in the node's namespace [default: camera/image_raw].
     #[arg(long, value_name = "TOPIC")]
     image_topic: Option<String>,
     /// Height of the camera's optical centre above the floor, metres (estimated from the lamps when not given).
@@ -281,7 +281,7 @@ pub struct CameraArgs {
     /// The camera file (camera_info YAML) to publish on camera_info beside the image topic.
     #[arg(long, value_name = "FILE")]
     camera: Option<PathBuf>,
-    /// The topic to publish on [default: /camera/image_raw].
+    /// The topic to publish on; a relative name is in the node's namespace [default: camera/image_raw].
     #[arg(long, value_name = "TOPIC")]
     image_topic: Option<String>,
 }
@@ -471,7 +471,7 @@ mod tests {
         assert_eq!(s.camera, PathBuf::from("sub/c.yaml"));
         assert_eq!((s.map_frame.as_str(), s.robot_frame.as_str()), ("map", "base_link"));
         assert_eq!((s.accel_sigma, s.max_bridge, s.height), (2.0, 0.8, None));
-        assert_eq!(s.image_topic, "/camera/image_raw");
+        assert_eq!(s.image_topic, "camera/image_raw");
         // A node in another namespace is not `vlp_locator` of the root.
         let ns = "/robot2/vlp_locator:\n  ros__parameters:\n    map: a.toml\n    camera: b.yaml\n";
         let err = settings(ns, &[]).unwrap_err().to_string();
@@ -532,7 +532,7 @@ mod tests {
             (s.fps, s.repeat, s.frame_id.as_str(), s.wait),
             (10.0, true, "cam", 10.0)
         );
-        assert_eq!(s.image_topic, "/camera/image_raw");
+        assert_eq!(s.image_topic, "camera/image_raw");
         // Flags win; a scenario on the command line replaces the file's frames.
         let s = camera_settings(file, &["--fps", "30", "--scenario", "corridor"]).unwrap();
         assert_eq!(

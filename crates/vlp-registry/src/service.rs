@@ -117,16 +117,19 @@ pub struct Endpoints {
     pub config_file: Option<PathBuf>,
 }
 
-/// Opens a Zenoh session: from the configuration file if given, else a
-/// peer with multicast scouting and gossip off (nothing is sent where the
-/// endpoints do not say), with the endpoints given.
+/// Opens a Zenoh session: from the configuration file if given, else with
+/// multicast scouting and gossip off (nothing is sent where the endpoints
+/// do not say), with the endpoints given: a peer if it listens, else a
+/// client of what it connects to (a router or a peer), which routes its
+/// traffic (two peers on one router without gossip would never meet).
 pub fn open_session(e: &Endpoints) -> Result<zenoh::Session, ServiceError> {
     let mut cfg = match &e.config_file {
         Some(f) => zenoh::Config::from_file(f).map_err(setup(format!("zenoh configuration {}", f.display())))?,
         None => {
             let mut cfg = zenoh::Config::default();
+            let mode = if e.listen.is_empty() { "\"client\"" } else { "\"peer\"" };
             for (key, value) in [
-                ("mode", "\"peer\""),
+                ("mode", mode),
                 ("scouting/multicast/enabled", "false"),
                 ("scouting/gossip/enabled", "false"),
             ] {

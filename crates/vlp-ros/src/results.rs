@@ -213,8 +213,16 @@ pub fn recognised_markers(map: &LampMap, report: &PoseReport, frames: &RosFrames
     MarkerArray { markers }
 }
 
-/// Topics of the results.
+/// Topics of the results, fully qualified as a bag records them. A node
+/// publishes the `vlp/...` ones relative to its namespace ([`topics::relative`]),
+/// so that the robots of a fleet, each in its own, do not mix; `/tf` and
+/// `/diagnostics` are the graph's own, as ROS 2 tools expect them.
 pub mod topics {
+    /// `topic` as a name relative to the node's namespace.
+    pub fn relative(topic: &str) -> &str {
+        topic.strip_prefix('/').unwrap_or(topic)
+    }
+
     /// `geometry_msgs/PoseWithCovarianceStamped`.
     pub const POSE: &str = "/vlp/pose";
     /// `nav_msgs/Path`.

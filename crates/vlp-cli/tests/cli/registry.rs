@@ -316,3 +316,73 @@ fn the_registry_publishes_the_lamps_health_on_ros_diagnostics() {
     );
     assert_eq!(counts["/vlp/pose"], 0, "the robot's own graph is apart: {counts}");
 }
+
+/// A plant's deployment: every session connects to one Zenoh router (a
+/// third-party one: Python `eclipse-zenoh` in router mode). The registry
+/// and its users meet through it, and two robots on it, each in its own
+/// namespace, take only their own images.
+#[test]
+fn a_registry_and_two_robots_meet_through_a_router_each_robot_apart() {
+    let Some(py) = crate::common::python_peer("eclipse-zenoh") else {
+        return;
+    };
+    let router = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench/fleet/router.py");
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let scenario = crate::common::drive_scenario(dir, 5);
+    let out = crate::common::vlp(&["simulate", s(&scenario), "-o", s(&dir.join("drive")), "--ideal"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r = "tcp/127.0.0.1:17467";
+    let script = format!(
+        "ip link set lo up; cd {dir}; V={vlp}
+         timeout 60 {py} {router} {r} 30 2> router.log & p=$!
+         sleep 1
+         $V registry serve --state st --map drive/map.toml --camera drive/camera.yaml --connect {r} --duration 20 2> serve.log & srv=$!
+         for i in $(seq 100); do $V registry show --connect {r} > /dev/null 2>&1 && break; sleep 0.1; done
+         robot() {{ $V ros run --namespace /robot$1 --robot-frame robot$1/base_link --connect {r} --map drive/map.toml \
+               --camera drive/camera.yaml drive/images/*.png --fps 10 --loop --wait 0 \
+               --registry --registry-connect {r} --duration 6 2> robot$1.log; }}
+         robot 1 & r1=$!
+         robot 2 & r2=$!
+         wait $r1 $r2
+         $V registry report --connect {r} --json > health.json 2> health.log
+         kill $srv $p; wait; exit 0",
+        dir = q(s(dir)),
+        vlp = q(env!("CARGO_BIN_EXE_vlp")),
+        py = q(s(&py)),
+        router = q(s(&router)),
+    );
+    let out = Command::new("timeout")
+        .args(["120", "unshare", "-n", "sh", "-c", &script])
+        .output()
+        .expect("run unshare");
+    let serve = read(dir, "serve.log");
+    assert!(
+        out.status.success(),
+        "{}\n{serve}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let health = one(dir, "health.json");
+    let robots: Vec<&str> = health["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["robot"].as_str().unwrap())
+        .collect();
+    assert_eq!(robots, ["robot1", "robot2"], "{health}\n{serve}");
+    for n in [1, 2] {
+        let log = read(dir, &format!("robot{n}.log"));
+        assert!(log.contains("from the registry"), "{log}");
+        // What its own camera published, its locator received: no more.
+        let number = |after: &str| -> usize {
+            let at = log.find(after).unwrap_or_else(|| panic!("no {after:?} in {log}"));
+            log[..at].rsplit([' ', ':']).next().unwrap().trim().parse().unwrap()
+        };
+        let sent = number(" frame(s) published on camera/image_raw");
+        let received = number(" image(s) received");
+        assert!(
+            sent >= 30 && received <= sent,
+            "robot{n}: {received} received, {sent} sent\n{log}"
+        );
+    }
+}
