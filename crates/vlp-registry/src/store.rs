@@ -643,6 +643,44 @@ mod tests {
         Registry::open(dir, Some(map(&[(2000.0, 0.5), (3000.0, 0.4)])), check_config(), 0.0).unwrap()
     }
 
+    #[test]
+    fn the_lamp_health_is_kept_over_a_restart_and_a_bad_file_is_named() {
+        use crate::health::{HealthConfig, Monitor, SeenLamp, SightingsRecord};
+        let tmp = tempfile::tempdir().unwrap();
+        let registry = two_lamps(tmp.path());
+        assert!(registry.load_health().unwrap().is_none(), "nothing kept yet");
+        let mut monitor = Monitor::new(registry.map(), HealthConfig::default()).unwrap();
+        let seen = SeenLamp {
+            id: 1,
+            named: true,
+            frequency_hz: 2000.0,
+            frequency_sigma_hz: 2.0,
+            duty: 0.5,
+            duty_sigma: 0.01,
+            level: 0.8,
+            saturated: false,
+            clipped: false,
+        };
+        let record = SightingsRecord {
+            robot: "r1".into(),
+            stamp_s: 1.0,
+            map_version: Some(1),
+            camera_position: [0.0, 0.0, 0.25],
+            seen: vec![seen],
+            missed: vec![2],
+        };
+        monitor.sightings(&record, 5.0);
+        registry.save_health(&monitor.state()).unwrap();
+        drop(registry);
+        let again = Registry::open(tmp.path(), None, check_config(), 10.0).unwrap();
+        let mut restored = Monitor::new(again.map(), HealthConfig::default()).unwrap();
+        restored.restore(again.load_health().unwrap().unwrap());
+        assert_eq!(restored.report(1, 6.0), monitor.report(1, 6.0));
+        std::fs::write(tmp.path().join(HEALTH_FILE), "{ not json").unwrap();
+        let e = again.load_health().unwrap_err().to_string();
+        assert!(e.contains("health.json"), "{e}");
+    }
+
     fn hazard(lamp: u16, note: Option<&str>) -> ChangeRequest {
         ChangeRequest::SetHazard {
             lamp,
