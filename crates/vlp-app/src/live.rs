@@ -456,6 +456,33 @@ fn registry_version(record: &MapRecord) -> MapVersion {
     }
 }
 
+/// The registry's lamp health on ROS 2's `/diagnostics`
+/// ([`crate::health::HealthDiagnostics`]), from a node `vlp_registry` of
+/// its own.
+pub struct HealthPublisher {
+    publisher: RosPublisher<DiagnosticArray>,
+    diagnostics: crate::health::HealthDiagnostics,
+    // The node lives as long as its publisher is used.
+    _node: vlp_ros::live::RosNode,
+}
+
+impl HealthPublisher {
+    /// A node on `connection` publishing on `/diagnostics`.
+    pub fn open(connection: &vlp_ros::live::Connection) -> Result<Self, NodeError> {
+        let node = connection.node("/", "vlp_registry")?;
+        Ok(Self {
+            publisher: RosPublisher::new(&node, topics::DIAGNOSTICS)?,
+            diagnostics: crate::health::HealthDiagnostics::default(),
+            _node: node,
+        })
+    }
+
+    /// Publishes `report`.
+    pub fn publish(&mut self, report: &vlp_registry::health::HealthReport) -> Result<(), NodeError> {
+        Ok(self.publisher.publish(&self.diagnostics.message(report))?)
+    }
+}
+
 /// The plant's registry as the locator follows it: its published
 /// versions and its presence.
 struct Follower {

@@ -286,6 +286,62 @@ pub struct HealthReport {
     pub robots: Vec<RobotRecord>,
 }
 
+impl HealthReport {
+    /// The report as a table (`vlp registry report`): the counts, then
+    /// one line per lamp, worst first (only those found dead, dim or
+    /// drifting unless `all`), then the robots heard from.
+    pub fn table(&self, all: bool) -> String {
+        use std::fmt::Write;
+        let counts: Vec<String> = self.counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
+        let mut out = format!(
+            "map version {}: {} lamps, {}\n",
+            self.version,
+            self.lamps.len(),
+            counts.join(", ")
+        );
+        let shown: Vec<_> = self
+            .lamps
+            .iter()
+            .filter(|l| all || matches!(l.status, LampStatus::Dead | LampStatus::Dim | LampStatus::Drifting))
+            .collect();
+        if shown.is_empty() {
+            out.push_str("no lamp found dead, dim or drifting\n");
+        }
+        for l in shown {
+            let ago = |t: Option<f64>| {
+                t.map_or("never".to_owned(), |t| {
+                    format!("{:.0} s ago", (self.unix_s - t).max(0.0))
+                })
+            };
+            let _ = writeln!(
+                out,
+                "lamp {:>5} {:<16} {:<9} seen {:>6}, last {}, missed {} since{}",
+                l.id,
+                l.name.as_deref().unwrap_or("-"),
+                l.status.as_str(),
+                l.sightings,
+                ago(l.last_seen_unix_s),
+                l.misses_since_seen,
+                if l.findings.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", l.findings.join("; "))
+                }
+            );
+        }
+        for r in &self.robots {
+            let _ = writeln!(
+                out,
+                "robot {}: {} images, last {:.0} s ago",
+                r.robot,
+                r.images,
+                (self.unix_s - r.last_unix_s).max(0.0)
+            );
+        }
+        out
+    }
+}
+
 /// One reading of a lamp's tone.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct ToneReading {
@@ -1031,6 +1087,27 @@ mod tests {
                 .sightings,
             10
         );
+    }
+
+    #[test]
+    fn the_report_as_a_table_shows_the_lamps_found_wrong_or_every_lamp() {
+        let mut m = Monitor::new(&map(), HealthConfig::default()).unwrap();
+        m.sightings(&record("r1", vec![seen(10, 2000.0, 0.8)], vec![]), 100.0);
+        for k in 0..6 {
+            m.sightings(&record("r1", vec![seen(10, 2000.0, 0.8)], vec![11]), 101.0 + 0.5 * f64::from(k));
+        }
+        let r = m.report(1, 113.5);
+        let table = r.table(false);
+        let lines: Vec<&str> = table.lines().collect();
+        assert_eq!(lines[0], "map version 1: 4 lamps, 1 dead, 1 ok, 2 unseen", "{table}");
+        assert_eq!(lines.len(), 3, "{table}");
+        assert!(lines[1].starts_with("lamp    11 l1               dead      seen      0, last never, missed 6 since: expected in view 6 times over 2.5 s"), "{table}");
+        assert_eq!(lines[2], "robot r1: 7 images, last 10 s ago");
+        let all = r.table(true);
+        assert_eq!(all.lines().filter(|l| l.starts_with("lamp ")).count(), 4, "{all}");
+        assert!(all.contains("lamp    10 l0               ok        seen      7, last 10 s ago, missed 0 since\n"), "{all}");
+        let none = Monitor::new(&map(), HealthConfig::default()).unwrap().report(1, 0.0).table(false);
+        assert_eq!(none, "map version 1: 4 lamps, 4 unseen\nno lamp found dead, dim or drifting\n");
     }
 
     #[test]
