@@ -7,13 +7,12 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use vlp_app::health::HealthDiagnostics;
+use vlp_app::live::HealthPublisher;
 use vlp_core::LampMap;
-use vlp_registry::health::{HealthConfig, HealthReport, LampStatus};
+use vlp_registry::health::HealthConfig;
 use vlp_registry::service::{Client, DEFAULT_PREFIX, Endpoints, Keys, Server};
 use vlp_registry::store::{ChangeReply, ChangeRequest, Registry, now_unix_s};
-use vlp_ros::live::{Connection, Middleware, RosPublisher};
-use vlp_ros::msg::DiagnosticArray;
+use vlp_ros::live::{Connection, Middleware};
 
 use crate::inputs::{CheckFlags, deadline, seconds};
 
@@ -44,7 +43,7 @@ pub struct Net {
     /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7448.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
-    /// A Zenoh configuration file (JSON5: mode, access control, TLS); --connect and --listen are added to it. Without it: multicast scouting and gossip off; a client of what it connects to, or a peer if it listens.
+    /// A Zenoh configuration file (JSON5: mode, access control, TLS); --connect and --listen are added to it. Without it: multicast scouting and gossip off; with --connect alone a client of its router (`serve` waiting for it), else a peer.
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
     /// The registry's key prefix.
@@ -78,7 +77,7 @@ impl Ask {
     fn client(&self) -> Result<Client> {
         let timeout = seconds("--timeout", self.timeout)?;
         let (endpoints, keys) = self.net.endpoints()?;
-        Ok(Client::open(&endpoints, keys, timeout)?)
+        Ok(Client::connect(&endpoints, keys, timeout)?)
     }
 }
 
@@ -273,7 +272,7 @@ pub fn run(command: &Command) -> Result<()> {
         Command::Watch(a) => {
             let (endpoints, keys) = a.net.endpoints()?;
             let key = keys.updates();
-            let updates = Client::open(&endpoints, keys, Duration::from_secs(1))?.updates()?;
+            let updates = Client::connect(&endpoints, keys, Duration::from_secs(1))?.updates()?;
             eprintln!("vlp registry watch: following {key}");
             let end = deadline(a.duration)?;
             let mut seen = 0;
@@ -294,64 +293,12 @@ pub fn run(command: &Command) -> Result<()> {
             let report = a.ask.client()?.health()?;
             match a.json {
                 true => json_line(&report),
-                false => crate::emit(&health_text(&report, a.all)),
+                false => crate::emit(&report.table(a.all)),
             }
         }
     }
 }
 
-/// The report as a table: the counts, then one line per lamp (worst
-/// first), then the robots heard from.
-fn health_text(report: &HealthReport, all: bool) -> String {
-    use std::fmt::Write;
-    let counts: Vec<String> = report.counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
-    let mut out = format!(
-        "map version {}: {} lamps, {}\n",
-        report.version,
-        report.lamps.len(),
-        counts.join(", ")
-    );
-    let shown: Vec<_> = report
-        .lamps
-        .iter()
-        .filter(|l| all || matches!(l.status, LampStatus::Dead | LampStatus::Dim | LampStatus::Drifting))
-        .collect();
-    if shown.is_empty() {
-        out.push_str("no lamp found dead, dim or drifting\n");
-    }
-    for l in shown {
-        let ago = |t: Option<f64>| {
-            t.map_or("never".to_owned(), |t| {
-                format!("{:.0} s ago", (report.unix_s - t).max(0.0))
-            })
-        };
-        let _ = writeln!(
-            out,
-            "lamp {:>5} {:<16} {:<9} seen {:>6}, last {}, missed {} since{}",
-            l.id,
-            l.name.as_deref().unwrap_or("-"),
-            l.status.as_str(),
-            l.sightings,
-            ago(l.last_seen_unix_s),
-            l.misses_since_seen,
-            if l.findings.is_empty() {
-                String::new()
-            } else {
-                format!(": {}", l.findings.join("; "))
-            }
-        );
-    }
-    for r in &report.robots {
-        let _ = writeln!(
-            out,
-            "robot {}: {} images, last {:.0} s ago",
-            r.robot,
-            r.images,
-            (report.unix_s - r.last_unix_s).max(0.0)
-        );
-    }
-    out
-}
 
 /// Prints a change's reply; a refused change is the command's failure.
 fn changed(reply: &ChangeReply) -> Result<()> {
@@ -385,7 +332,6 @@ fn serve(a: &ServeArgs) -> Result<()> {
     let period = seconds("--health-period", a.health.health_period)?;
     let mut server = Server::open(&endpoints, keys, registry)?.with_health(a.health.config(), period)?;
     let log = |line: &str| eprintln!("vlp registry serve: {line}");
-    // The node lives as long as its publisher is used.
     let mut diagnostics = match a.health.ros_diagnostics {
         true => {
             let connection = Connection {
@@ -397,19 +343,18 @@ fn serve(a: &ServeArgs) -> Result<()> {
                 listen: Vec::new(),
                 middleware: Middleware::Zenoh,
             };
-            let node = connection.node("/", "vlp_registry")?;
-            let publisher = RosPublisher::<DiagnosticArray>::new(&node, "/diagnostics")?;
+            let publisher = HealthPublisher::open(&connection)?;
             log(&format!(
                 "publishing the lamps' health on /diagnostics (domain {})",
                 a.health.ros_domain_id
             ));
-            Some((node, publisher, HealthDiagnostics::default()))
+            Some(publisher)
         }
         false => None,
     };
     server.run_with(end, &mut |line| log(line), &mut |report| {
-        if let Some((_, publisher, d)) = &mut diagnostics
-            && let Err(e) = publisher.publish(&d.message(report))
+        if let Some(p) = &mut diagnostics
+            && let Err(e) = p.publish(report)
         {
             log(&format!("/diagnostics: {e}"));
         }

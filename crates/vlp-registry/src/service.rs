@@ -117,22 +117,53 @@ pub struct Endpoints {
     pub config_file: Option<PathBuf>,
 }
 
-/// Opens a Zenoh session: from the configuration file if given, else with
-/// multicast scouting and gossip off (nothing is sent where the endpoints
-/// do not say), with the endpoints given: a peer if it listens, else a
-/// client of what it connects to (a router or a peer), which routes its
-/// traffic (two peers on one router without gossip would never meet).
+/// Opens a Zenoh session: from the configuration file if given, else a
+/// peer with multicast scouting and gossip off (nothing is sent where the
+/// endpoints do not say), with the endpoints given. A peer opens without
+/// what it connects to and keeps trying: a robot starts without its
+/// router.
 pub fn open_session(e: &Endpoints) -> Result<zenoh::Session, ServiceError> {
+    open_as(e, Mode::Peer)
+}
+
+/// How a session takes part.
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    /// A peer: opens at once, keeps trying its endpoints.
+    Peer,
+    /// A client of its router when it only connects, waiting for it (the
+    /// registry).
+    Service,
+    /// A client of its router when it only connects, failing at once if
+    /// it is not reachable (a command-line tool).
+    Tool,
+}
+
+/// The session of the registry itself: as [`open_session`], but one that
+/// only connects is a client of its router, which routes between it and
+/// its users (a router does not route between two peers attached to it:
+/// peers are meant to find each other by gossip). It waits for the
+/// router to answer.
+fn open_service_session(e: &Endpoints) -> Result<zenoh::Session, ServiceError> {
+    open_as(e, Mode::Service)
+}
+
+fn open_as(e: &Endpoints, mode: Mode) -> Result<zenoh::Session, ServiceError> {
+    let client = mode != Mode::Peer && e.listen.is_empty();
     let mut cfg = match &e.config_file {
         Some(f) => zenoh::Config::from_file(f).map_err(setup(format!("zenoh configuration {}", f.display())))?,
         None => {
             let mut cfg = zenoh::Config::default();
-            let mode = if e.listen.is_empty() { "\"client\"" } else { "\"peer\"" };
-            for (key, value) in [
-                ("mode", mode),
+            let mut settings = vec![
+                ("mode", if client { "\"client\"" } else { "\"peer\"" }),
                 ("scouting/multicast/enabled", "false"),
                 ("scouting/gossip/enabled", "false"),
-            ] {
+            ];
+            if client && mode == Mode::Service {
+                // Until the router answers, retrying.
+                settings.push(("connect/timeout_ms", "-1"));
+            }
+            for (key, value) in settings {
                 cfg.insert_json5(key, value)
                     .map_err(setup(format!("zenoh setting {key} = {value}")))?;
             }
@@ -333,9 +364,10 @@ impl Server {
         self.monitor.report(self.registry.map_record().version, now_unix_s())
     }
 
-    /// Opens a session on `endpoints` and serves `registry` on it.
+    /// Opens a session on `endpoints` and serves `registry` on it (waiting
+    /// for the router, when it only connects).
     pub fn open(endpoints: &Endpoints, keys: Keys, registry: Registry) -> Result<Self, ServiceError> {
-        Self::new(open_session(endpoints)?, keys, registry)
+        Self::new(open_service_session(endpoints)?, keys, registry)
     }
 
     /// The registry served.
@@ -533,9 +565,17 @@ impl Client {
         Self { session, keys, timeout }
     }
 
-    /// A client on a session of its own on `endpoints`.
+    /// A client on a session of its own on `endpoints`, a peer: it opens
+    /// without them and keeps trying (a robot's locator).
     pub fn open(endpoints: &Endpoints, keys: Keys, timeout: Duration) -> Result<Self, ServiceError> {
         Ok(Self::new(open_session(endpoints)?, keys, timeout))
+    }
+
+    /// A client for a command: when it only connects, a Zenoh client of
+    /// its router (routed to the registry at once), failing at once if
+    /// the router is not reachable.
+    pub fn connect(endpoints: &Endpoints, keys: Keys, timeout: Duration) -> Result<Self, ServiceError> {
+        Ok(Self::new(open_as(endpoints, Mode::Tool)?, keys, timeout))
     }
 
     fn ask<T: serde::de::DeserializeOwned>(&self, key: &str, payload: Option<String>) -> Result<T, ServiceError> {

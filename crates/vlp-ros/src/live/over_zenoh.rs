@@ -29,10 +29,7 @@ fn config(c: &Connection) -> Result<Option<zenoh::Config>, LiveError> {
         cfg.insert_json5(key, value)
             .map_err(|e| setup(format!("zenoh setting {key} = {value}"))(e.to_string()))
     };
-    // A session that only connects is a client of what it connects to (a
-    // router or a peer), which routes its traffic: two peers on one
-    // router without gossip would never meet.
-    set("mode", if c.listen.is_empty() { "\"client\"" } else { "\"peer\"" })?;
+    set("mode", "\"peer\"")?;
     // Explicit endpoints: no multicast discovery, no gossip (nothing
     // is sent anywhere the endpoints do not name).
     set("scouting/multicast/enabled", "false")?;
