@@ -164,6 +164,21 @@ fn a_registry_serves_takes_changes_publishes_them_and_keeps_them_over_a_restart(
     assert_eq!(history.lines().count(), 4, "{history}");
 }
 
+/// Runs `script` in a private network namespace with only loopback, for
+/// two minutes at most; its failure shows its stderr and `dir/log`.
+fn in_loopback(script: &str, dir: &Path, log: &str) {
+    let out = Command::new("timeout")
+        .args(["120", "unshare", "-n", "sh", "-c", script])
+        .output()
+        .expect("run unshare");
+    assert!(
+        out.status.success(),
+        "{}\n{log}: {}",
+        String::from_utf8_lossy(&out.stderr),
+        read(dir, log)
+    );
+}
+
 /// The paper's map with its first lamp's tone too fast for the camera.
 fn too_fast_tone(map: &str) -> String {
     let at = map.find("frequency = ").unwrap();
@@ -199,12 +214,8 @@ fn a_locator_takes_its_map_from_the_registry_follows_a_new_version_and_keeps_it_
         dir = q(s(dir)),
         vlp = q(env!("CARGO_BIN_EXE_vlp")),
     );
-    let out = Command::new("timeout")
-        .args(["120", "unshare", "-n", "sh", "-c", &script])
-        .output()
-        .expect("run unshare");
+    in_loopback(&script, dir, "run.log");
     let log = read(dir, "run.log");
-    assert!(out.status.success(), "{}\n{log}", String::from_utf8_lossy(&out.stderr));
     let at = |needle: &str| log.find(needle).unwrap_or_else(|| panic!("no {needle:?} in\n{log}"));
     // The registry's version 1, then its version 2 taken between two
     // images, then kept when the registry went.
@@ -282,17 +293,8 @@ fn the_registry_publishes_the_lamps_health_on_ros_diagnostics() {
         py = q(s(&py)),
         peer = q(s(&peer)),
     );
-    let out = Command::new("timeout")
-        .args(["120", "unshare", "-n", "sh", "-c", &script])
-        .output()
-        .expect("run unshare");
+    in_loopback(&script, dir, "serve.log");
     let serve = read(dir, "serve.log");
-    assert!(
-        out.status.success(),
-        "{}
-{serve}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     assert!(
         serve.contains("publishing the lamps' health on /diagnostics (domain 0)"),
         "{serve}"
@@ -352,16 +354,8 @@ fn a_registry_and_two_robots_meet_through_a_router_each_robot_apart() {
         py = q(s(&py)),
         router = q(s(&router)),
     );
-    let out = Command::new("timeout")
-        .args(["120", "unshare", "-n", "sh", "-c", &script])
-        .output()
-        .expect("run unshare");
+    in_loopback(&script, dir, "serve.log");
     let serve = read(dir, "serve.log");
-    assert!(
-        out.status.success(),
-        "{}\n{serve}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let health = one(dir, "health.json");
     let robots: Vec<&str> = health["robots"]
         .as_array()
