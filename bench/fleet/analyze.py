@@ -153,9 +153,16 @@ def main():
     report["stale_warnings"] = stale
 
     # Diagnostics.
+    def number(text):
+        try:
+            return float(text)
+        except (TypeError, ValueError):
+            return None
+
     diag = {}
     for p in mon:
-        if "diagnostics" in p:
+        # Before its first image a version has no stamp ("no image yet").
+        if "diagnostics" in p and number(p["from_stamp"]) is not None:
             d = diag.setdefault(p["diagnostics"], {})
             d.setdefault(p["version"], p["from_stamp"])
     report["diagnostics_versions"] = diag
