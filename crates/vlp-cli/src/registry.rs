@@ -299,7 +299,6 @@ pub fn run(command: &Command) -> Result<()> {
     }
 }
 
-
 /// Prints a change's reply; a refused change is the command's failure.
 fn changed(reply: &ChangeReply) -> Result<()> {
     json_line(reply)?;

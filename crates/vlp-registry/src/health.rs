@@ -1094,7 +1094,10 @@ mod tests {
         let mut m = Monitor::new(&map(), HealthConfig::default()).unwrap();
         m.sightings(&record("r1", vec![seen(10, 2000.0, 0.8)], vec![]), 100.0);
         for k in 0..6 {
-            m.sightings(&record("r1", vec![seen(10, 2000.0, 0.8)], vec![11]), 101.0 + 0.5 * f64::from(k));
+            m.sightings(
+                &record("r1", vec![seen(10, 2000.0, 0.8)], vec![11]),
+                101.0 + 0.5 * f64::from(k),
+            );
         }
         let r = m.report(1, 113.5);
         let table = r.table(false);
@@ -1105,9 +1108,18 @@ mod tests {
         assert_eq!(lines[2], "robot r1: 7 images, last 10 s ago");
         let all = r.table(true);
         assert_eq!(all.lines().filter(|l| l.starts_with("lamp ")).count(), 4, "{all}");
-        assert!(all.contains("lamp    10 l0               ok        seen      7, last 10 s ago, missed 0 since\n"), "{all}");
-        let none = Monitor::new(&map(), HealthConfig::default()).unwrap().report(1, 0.0).table(false);
-        assert_eq!(none, "map version 1: 4 lamps, 4 unseen\nno lamp found dead, dim or drifting\n");
+        assert!(
+            all.contains("lamp    10 l0               ok        seen      7, last 10 s ago, missed 0 since\n"),
+            "{all}"
+        );
+        let none = Monitor::new(&map(), HealthConfig::default())
+            .unwrap()
+            .report(1, 0.0)
+            .table(false);
+        assert_eq!(
+            none,
+            "map version 1: 4 lamps, 4 unseen\nno lamp found dead, dim or drifting\n"
+        );
     }
 
     #[test]
