@@ -229,7 +229,8 @@ fn poses_from_a_python_zenoh_peer_s_images_match_the_truth() {
         .iter()
         .find(|l| l.get("parameters").is_some())
         .unwrap_or_else(|| panic!("no parameters from the peer: {lines:?}\nlocator: {log}"))["parameters"];
-    assert_eq!(parameters["image_topic"], "/camera/image_raw", "{parameters}");
+    // The default topic, relative: in the default namespace, /camera/image_raw.
+    assert_eq!(parameters["image_topic"], "camera/image_raw", "{parameters}");
     assert_eq!(parameters["map_frame"], "map", "{parameters}");
     assert_eq!(parameters["max_bridge"], 0.9, "{parameters}");
     assert_eq!(parameters["accel_sigma"], 2.0, "{parameters}");
