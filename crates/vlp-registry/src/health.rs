@@ -683,13 +683,9 @@ impl Monitor {
                 h.frequency_change = Some(change);
                 let sigma = f_sigma.hypot(f0_sigma) / f_map;
                 if (change.abs() - 2.0 * sigma) / tol.frequency > self.cfg.drift_change_fraction {
-                    let mean_t = |r: &mut dyn Iterator<Item = f64>| {
-                        let (sum, n) = r.fold((0.0, 0.0), |(s, n), t| (s + t, n + 1.0));
-                        sum / n
-                    };
-                    let t0 = mean_t(&mut base.iter().map(|t| t.unix_s));
-                    let t1 = mean_t(
-                        &mut state
+                    let t0 = mean(base.iter().map(|t| t.unix_s));
+                    let t1 = mean(
+                        state
                             .tones
                             .iter()
                             .rev()
@@ -794,6 +790,11 @@ impl Monitor {
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(o, _)| o)
     }
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = values.fold((0.0, 0.0), |(s, n), v| (s + v, n + 1.0));
+    sum / n
 }
 
 fn median(values: impl Iterator<Item = f64>) -> Option<f64> {
