@@ -53,6 +53,9 @@ pub struct Net {
 
 impl Net {
     fn endpoints(&self) -> Result<(Endpoints, Keys)> {
+        if self.connect.is_empty() && self.listen.is_empty() && self.zenoh_config.is_none() {
+            bail!("give --connect ENDPOINT (the plant's router), --listen ENDPOINT or --zenoh-config FILE");
+        }
         let keys = Keys::new(&self.prefix)?;
         let endpoints = Endpoints {
             connect: self.connect.clone(),
@@ -313,10 +316,10 @@ fn changed(reply: &ChangeReply) -> Result<()> {
 }
 
 fn serve(a: &ServeArgs) -> Result<()> {
+    let (endpoints, keys) = a.net.endpoints()?;
     let map = a.map.as_ref().map(LampMap::load).transpose()?;
     let registry = Registry::open(&a.state, map, a.checks.config()?, now_unix_s())?;
     let end = deadline(a.duration)?;
-    let (endpoints, keys) = a.net.endpoints()?;
     let r = registry.map_record();
     eprintln!(
         "vlp registry serve: version {} of {} lamps (fingerprint {}, {} warning(s) of the check) from {}, under {}/",
@@ -329,8 +332,12 @@ fn serve(a: &ServeArgs) -> Result<()> {
     );
     let connect = endpoints.connect.clone();
     let period = seconds("--health-period", a.health.health_period)?;
-    let mut server = Server::open(&endpoints, keys, registry)?.with_health(a.health.config(), period)?;
     let log = |line: &str| eprintln!("vlp registry serve: {line}");
+    if endpoints.waits_for_router() {
+        log(&format!("waiting for the router at {}", connect.join(", ")));
+    }
+    let mut server = Server::open(&endpoints, keys, registry)?.with_health(a.health.config(), period)?;
+    log("serving");
     let mut diagnostics = match a.health.ros_diagnostics {
         true => {
             let connection = Connection {

@@ -117,6 +117,15 @@ pub struct Endpoints {
     pub config_file: Option<PathBuf>,
 }
 
+impl Endpoints {
+    /// Whether the registry's session on these endpoints is a client that
+    /// waits for its router: it only connects, and no configuration file
+    /// says otherwise.
+    pub fn waits_for_router(&self) -> bool {
+        self.config_file.is_none() && self.listen.is_empty() && !self.connect.is_empty()
+    }
+}
+
 /// Opens a Zenoh session: from the configuration file if given, else a
 /// peer with multicast scouting and gossip off (nothing is sent where the
 /// endpoints do not say), with the endpoints given. A peer opens without
@@ -149,6 +158,13 @@ fn open_service_session(e: &Endpoints) -> Result<zenoh::Session, ServiceError> {
 }
 
 fn open_as(e: &Endpoints, mode: Mode) -> Result<zenoh::Session, ServiceError> {
+    if mode != Mode::Peer && e.config_file.is_none() && e.connect.is_empty() && e.listen.is_empty() {
+        // With scouting off, such a session could reach nobody and nobody it.
+        return Err(ServiceError::Setup {
+            what: "zenoh session".to_owned(),
+            message: "no endpoint: connect to the plant's router, or listen for the robots".to_owned(),
+        });
+    }
     let client = mode != Mode::Peer && e.listen.is_empty();
     let mut cfg = match &e.config_file {
         Some(f) => zenoh::Config::from_file(f).map_err(setup(format!("zenoh configuration {}", f.display())))?,
@@ -758,5 +774,27 @@ mod tests {
         for bad in ["", "/vlp", "vlp/*", "vlp/**/x", "a//b"] {
             assert!(Keys::new(bad).is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn a_registry_or_a_tool_with_no_endpoint_is_refused_by_name() {
+        // Regression: such a session was a client with nothing to connect
+        // to, and Zenoh's own error did not say which flag was missing.
+        let none = Endpoints::default();
+        for mode in [Mode::Service, Mode::Tool] {
+            let e = open_as(&none, mode).err().unwrap();
+            assert!(e.to_string().contains("no endpoint"), "{e}");
+        }
+        assert!(!none.waits_for_router());
+        let router = Endpoints {
+            connect: vec!["tcp/127.0.0.1:7447".to_owned()],
+            ..Endpoints::default()
+        };
+        assert!(router.waits_for_router());
+        let both = Endpoints {
+            listen: vec!["tcp/127.0.0.1:7448".to_owned()],
+            ..router.clone()
+        };
+        assert!(!both.waits_for_router());
     }
 }

@@ -380,3 +380,27 @@ fn a_registry_and_two_robots_meet_through_a_router_each_robot_apart() {
         );
     }
 }
+
+#[test]
+fn a_registry_with_no_endpoint_is_refused_before_its_state_is_made() {
+    // Regression: with neither --connect nor --listen the registry wrote
+    // its state folder, then failed on Zenoh's own words.
+    let tmp = tempfile::tempdir().unwrap();
+    let state = tmp.path().join("state");
+    let err = crate::common::fails(&[
+        "registry",
+        "serve",
+        "--state",
+        s(&state),
+        "--camera",
+        &paper("camera.yaml"),
+        "--map",
+        &paper("map.toml"),
+        "--duration",
+        "1",
+    ]);
+    assert!(err.contains("--connect") && err.contains("--listen"), "{err}");
+    assert!(!state.exists(), "state made: {err}");
+    let err = crate::common::fails(&["registry", "show"]);
+    assert!(err.contains("--connect"), "{err}");
+}
