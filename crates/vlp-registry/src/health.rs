@@ -342,14 +342,60 @@ impl HealthReport {
     }
 }
 
-/// One reading of a lamp's tone.
+/// One reading of a lamp's tone; kept as `[unix_s, frequency_hz,
+/// frequency_sigma_hz, duty, duty_sigma]` (a plant's `health.json` holds
+/// up to 50 of them a lamp), read in either form.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "ToneReadingForm", into = "[f64; 5]")]
 struct ToneReading {
     unix_s: f64,
     frequency_hz: f64,
     frequency_sigma_hz: f64,
     duty: f64,
     duty_sigma: f64,
+}
+
+/// The forms a kept tone reading is read in: the array, or the object of
+/// named fields that earlier registries wrote.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum ToneReadingForm {
+    Array([f64; 5]),
+    Fields {
+        unix_s: f64,
+        frequency_hz: f64,
+        frequency_sigma_hz: f64,
+        duty: f64,
+        duty_sigma: f64,
+    },
+}
+
+impl From<ToneReadingForm> for ToneReading {
+    fn from(form: ToneReadingForm) -> Self {
+        let [unix_s, frequency_hz, frequency_sigma_hz, duty, duty_sigma] = match form {
+            ToneReadingForm::Array(a) => a,
+            ToneReadingForm::Fields {
+                unix_s,
+                frequency_hz,
+                frequency_sigma_hz,
+                duty,
+                duty_sigma,
+            } => [unix_s, frequency_hz, frequency_sigma_hz, duty, duty_sigma],
+        };
+        Self {
+            unix_s,
+            frequency_hz,
+            frequency_sigma_hz,
+            duty,
+            duty_sigma,
+        }
+    }
+}
+
+impl From<ToneReading> for [f64; 5] {
+    fn from(r: ToneReading) -> Self {
+        [r.unix_s, r.frequency_hz, r.frequency_sigma_hz, r.duty, r.duty_sigma]
+    }
 }
 
 /// What one robot has seen of a lamp's level.
@@ -468,8 +514,9 @@ impl Monitor {
             let tol = self.map.tolerance_of(lamp);
             // A reading too uncertain to place the tone within its band
             // (a lamp showing one or two stripe periods) says nothing of a
-            // drift.
-            let resolves = seen.frequency_hz.is_finite()
+            // drift, and a coded lamp has no tone to drift from.
+            let resolves = lamp.tone_params().is_some()
+                && seen.frequency_hz.is_finite()
                 && seen.frequency_hz > 0.0
                 && seen.frequency_sigma_hz <= tol.frequency * seen.frequency_hz
                 && seen.duty.is_finite()
@@ -880,6 +927,36 @@ mod tests {
 
     fn status(m: &Monitor, id: u16) -> LampStatus {
         m.report(1, 0.0).lamps.iter().find(|l| l.id == id).unwrap().status
+    }
+
+    #[test]
+    fn tone_readings_are_kept_as_arrays_and_read_in_either_form() {
+        let r = ToneReading {
+            unix_s: 1.5,
+            frequency_hz: 2000.25,
+            frequency_sigma_hz: 2.0,
+            duty: 0.5,
+            duty_sigma: 0.005,
+        };
+        let text = serde_json::to_string(&r).unwrap();
+        assert_eq!(text, "[1.5,2000.25,2.0,0.5,0.005]");
+        assert_eq!(serde_json::from_str::<ToneReading>(&text).unwrap(), r);
+        let fields = r#"{"unix_s":1.5,"frequency_hz":2000.25,"frequency_sigma_hz":2.0,"duty":0.5,"duty_sigma":0.005}"#;
+        assert_eq!(serde_json::from_str::<ToneReading>(fields).unwrap(), r);
+        assert!(serde_json::from_str::<ToneReading>("[1.5,2000.25]").is_err());
+    }
+
+    #[test]
+    fn a_coded_lamp_keeps_no_tone_history() {
+        let coded = LampMap::new(vec![Lamp::coded(7, [0.0, 0.0, 3.0], 0.3, 21_000.0, 14)]).unwrap();
+        let mut m = Monitor::new(&coded, HealthConfig::default()).unwrap();
+        for k in 0..40 {
+            m.sightings(&record("r1", vec![seen(7, 21_000.0, 0.8)], vec![]), f64::from(k) * 0.1);
+        }
+        let state = &m.lamps[&7];
+        assert_eq!(state.sightings, 40);
+        assert!(state.tones.is_empty() && state.tone_baseline.is_empty());
+        assert_eq!(status(&m, 7), LampStatus::Ok);
     }
 
     #[test]

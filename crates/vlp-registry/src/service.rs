@@ -303,13 +303,23 @@ pub struct Server {
     health_period: Duration,
     health_sent: Instant,
     health_dirty: bool,
+    /// When the health was last kept in the state folder; whether
+    /// sightings came since.
+    health_saved: Instant,
+    health_unsaved: bool,
     /// Lines for the log from before it was given one.
     notes: Vec<String>,
 }
 
-/// How often the registry publishes its health report (and keeps it in
-/// its state folder) when no lamp's status changed.
+/// How often the registry publishes its health report when no lamp's
+/// status changed.
 pub const HEALTH_PERIOD: Duration = Duration::from_secs(5);
+
+/// How often the registry keeps the health gathered in its state folder
+/// when no lamp's status changed (a change is kept at once). A plant's
+/// `health.json` runs to megabytes, which each report period would
+/// rewrite; a registry killed loses at most this much of its readings.
+pub const HEALTH_SAVE_PERIOD: Duration = Duration::from_secs(60);
 
 impl Server {
     /// Declares the registry's entities on `session`.
@@ -361,6 +371,8 @@ impl Server {
             health_period: HEALTH_PERIOD,
             health_sent: Instant::now(),
             health_dirty: false,
+            health_saved: Instant::now(),
+            health_unsaved: false,
             notes,
         })
     }
@@ -418,7 +430,7 @@ impl Server {
                 Some(d) => match d.checked_duration_since(Instant::now()) {
                     Some(left) => left.min(step),
                     None => {
-                        self.keep_health(log, on_health);
+                        self.keep_health(log, on_health, true);
                         return Ok(());
                     }
                 },
@@ -449,6 +461,7 @@ impl Server {
             match decode::<SightingsRecord>(&from, sample.payload()) {
                 Ok(record) => {
                     self.health_dirty = true;
+                    self.health_unsaved = true;
                     for c in self.monitor.sightings(&record, now_unix_s()) {
                         changed = true;
                         let name = self.registry.map().get(c.id).and_then(|l| l.name.clone());
@@ -468,30 +481,37 @@ impl Server {
                 Err(e) => log(&e.to_string()),
             }
         }
-        if changed || (self.health_dirty && self.health_sent.elapsed() >= self.health_period) {
-            self.keep_health(log, on_health);
+        let publish = changed || (self.health_dirty && self.health_sent.elapsed() >= self.health_period);
+        let save = changed || (self.health_unsaved && self.health_saved.elapsed() >= HEALTH_SAVE_PERIOD);
+        if publish || save {
+            self.keep_health(log, on_health, save);
         }
         Ok(())
     }
 
-    /// Publishes the health report and keeps the health gathered.
-    fn keep_health(&mut self, log: &mut dyn FnMut(&str), on_health: &mut dyn FnMut(&HealthReport)) {
-        if !self.health_dirty {
+    /// Publishes the health report and, with `save`, keeps the health
+    /// gathered.
+    fn keep_health(&mut self, log: &mut dyn FnMut(&str), on_health: &mut dyn FnMut(&HealthReport), save: bool) {
+        if self.health_dirty {
+            self.health_sent = Instant::now();
+            self.health_dirty = false;
+            let key = self.keys.health();
+            let report = self.health_report();
+            on_health(&report);
+            match serde_json::to_string(&report) {
+                Ok(text) => {
+                    if let Err(e) = self.health.put(text).wait() {
+                        log(&format!("{key}: the report could not be published: {e}"));
+                    }
+                }
+                Err(e) => log(&format!("{key}: {e}")),
+            }
+        }
+        if !(save && self.health_unsaved) {
             return;
         }
-        self.health_sent = Instant::now();
-        self.health_dirty = false;
-        let key = self.keys.health();
-        let report = self.health_report();
-        on_health(&report);
-        match serde_json::to_string(&report) {
-            Ok(text) => {
-                if let Err(e) = self.health.put(text).wait() {
-                    log(&format!("{key}: the report could not be published: {e}"));
-                }
-            }
-            Err(e) => log(&format!("{key}: {e}")),
-        }
+        self.health_saved = Instant::now();
+        self.health_unsaved = false;
         if let Err(e) = self.registry.save_health(&self.monitor.state()) {
             log(&format!("the lamp health could not be kept: {e}"));
         }

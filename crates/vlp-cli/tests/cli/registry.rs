@@ -258,6 +258,10 @@ fn a_locator_takes_its_map_from_the_registry_follows_a_new_version_and_keeps_it_
         assert_eq!(l["status"], "ok", "{health}");
         assert!(l["sightings"].as_u64().unwrap() >= 20, "{health}");
     }
+    // Killed, the registry had kept the health as each lamp's status
+    // changed (unseen to ok).
+    let kept: Value = serde_json::from_str(&read(dir, "st/health.json")).unwrap();
+    assert_eq!(kept["lamps"].as_object().unwrap().len(), 3, "{kept}");
     let text = read(dir, "health.txt");
     assert!(text.starts_with("map version 2: 3 lamps, 3 ok\n"), "{text}");
     assert_eq!(text.lines().filter(|l| l.starts_with("lamp ")).count(), 3, "{text}");
