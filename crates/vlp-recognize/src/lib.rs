@@ -31,6 +31,10 @@ pub use trained::{FitConfig, ModelError, ModelSettings, Trained, TrainedModel, T
 /// Most lamps whose tones are tested against one region's profile.
 const MAX_TESTED: usize = 16;
 
+/// The least share of a profile's variance its waveform must explain for
+/// a lamp to be named whose stripes show one run, its period unmeasured.
+const MIN_QUALITY_UNMEASURED: f64 = 0.8;
+
 /// In the profile test no row counts for more than this many sigmas.
 const ROW_CAP_SIGMAS: f64 = 3.0;
 
@@ -335,6 +339,17 @@ impl Proximity {
         let period_unmeasured = s.period_sigma_rows >= 0.25 * s.period_rows;
         let all: Vec<u16> = ranked.iter().map(|c| c.1).collect();
         if period_unmeasured {
+            // Then the test is all there is, and a profile the waveform
+            // explains poorly (a blob of glare, a reflection's smear) fits
+            // one lamp's tone by chance as well as any other's.
+            if s.quality < MIN_QUALITY_UNMEASURED {
+                return Recognition::Unknown {
+                    reason: format!(
+                        "{tone}: one run of stripes, {:.0} % of it explained by a waveform",
+                        100.0 * s.quality
+                    ),
+                };
+            }
             return self.test_candidates(region, &all, &tone);
         }
         match ranked.as_slice() {
@@ -441,6 +456,28 @@ mod tests {
             p.classify(&region(4480.0, 0.66, 0.01)),
             Recognition::Lamp { id: 3, .. }
         ));
+    }
+
+    #[test]
+    fn one_run_of_stripes_a_waveform_explains_poorly_names_no_lamp() {
+        // Regression: a blob of glare whose rows a waveform explained to
+        // 68 % was named by the profile test, confidently and wrongly.
+        let p = Proximity::new(&map(), &camera(), ProximityConfig::default()).unwrap();
+        let period = 1.0 / (2000.0 * LT);
+        let mut r = region(2000.0, 0.5, 0.5 * period);
+        r.stripes.quality = 0.68;
+        let out = p.classify(&r);
+        assert!(
+            matches!(&out, Recognition::Unknown { reason } if reason.contains("explained by a waveform")),
+            "{out:?}"
+        );
+        // The same run explained well goes to the profile test.
+        r.stripes.quality = 0.99;
+        let out = p.classify(&r);
+        assert!(
+            !matches!(&out, Recognition::Unknown { reason } if reason.contains("explained by a waveform")),
+            "{out:?}"
+        );
     }
 
     #[test]
