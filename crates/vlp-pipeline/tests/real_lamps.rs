@@ -114,16 +114,20 @@ fn led_arrays_are_one_lamp_each_and_every_placed_lamp_is_where_it_says() {
 /// taken for the lamp, 200 px off), a panel whose sides fall in dark
 /// stripes (frame 36: its profile read past its lit rows, the stripes then
 /// refused and a piece placed 20 px off) and a fixture going out of the
-/// frame's top in a dark stripe (frame 53: 64 px off). Every lamp named
-/// is within three of its sigmas of the lamp there, and no rectangle is
-/// placed that the frame cuts.
+/// frame's top in a dark stripe (frame 53: 64 px off), the far end of a
+/// long diffuse fixture dimmed by vignetting below the threshold (frame
+/// 71: its rim missed, the fixture 4.2 px off at sigma 0.11) and an LED
+/// array whose outline fell a chip short on one side, refined to the
+/// lattice centre beside it (frame 47: 3.8 px off at sigma 0.02). Every
+/// lamp named is within three of its sigmas of the lamp there, and no
+/// rectangle is placed that the frame cuts.
 #[test]
 fn fixtures_and_panels_are_placed_where_they_say_or_not_at_all() {
     let sc = builtin("real-lamps").unwrap().resolve().unwrap();
     let map = sc.spec.map.clone();
     let mut loc = Locator::new(map.clone(), &sc.camera, LocatorConfig::new(&sc.camera, &map)).unwrap();
     let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
-    for index in [2, 36, 53] {
+    for index in [2, 36, 47, 53, 71] {
         let spec = &sc.frames[index];
         let (img, truth) = renderer.render(spec).unwrap();
         let seen = loc.observe(&Frame::Gray16(img)).unwrap();

@@ -196,10 +196,11 @@ struct Pass {
 /// are dark). So the fit is started at `start` and 2.5 px and twice that
 /// away along each axis; of the centres found that match plausibly
 /// (within 3 times the best's mismatch), the one nearest
-/// `start` is kept, if `start` lies well inside its basin: within a
-/// quarter of the distance to the next such centre (or, with none,
-/// within 2.5 px). `None` otherwise, where too few pairs lie
-/// in lit rows (fewer than 64), or where no fit converges.
+/// `start` is kept if it is the only one and lies within 2.5 px of
+/// `start`: another that matches as plausibly is a centre the match cannot
+/// tell from it, and the outline, known only to the chips' spacing,
+/// cannot either. `None` otherwise, where too few pairs lie in lit rows
+/// (fewer than 64), or where no fit converges.
 pub fn symmetric_centre<S, D, R>(
     problem: &SymmetryProblem<S, D, R>,
     start: Vector2<f64>,
@@ -218,18 +219,14 @@ where
     found.retain(|c| c.mismatch <= PLAUSIBLE_RATIO * best);
     let distance = |c: &Converged| (c.centre.centre - start).norm();
     let nearest = *found.iter().min_by(|a, b| distance(a).total_cmp(&distance(b)))?;
-    // The next distinct centre (the same one, found from two starts, is
-    // within a fraction of a pixel).
-    let next = found
+    // Another distinct centre that matches as plausibly (the same one,
+    // found from two starts, is within a fraction of a pixel) is one the
+    // match cannot tell from this one, and the outline, known only to the
+    // chips' spacing, cannot either.
+    let alone = found
         .iter()
-        .map(|c| (c.centre.centre - nearest.centre.centre).norm())
-        .filter(|&d| d > DISTINCT_PX)
-        .min_by(f64::total_cmp);
-    let inside = match next {
-        Some(d) => distance(&nearest) < 0.25 * d,
-        None => distance(&nearest) <= START_STEP_PX,
-    };
-    inside.then_some(nearest.centre)
+        .all(|c| (c.centre.centre - nearest.centre.centre).norm() <= DISTINCT_PX);
+    (alone && distance(&nearest) <= START_STEP_PX).then_some(nearest.centre)
 }
 
 /// A fit's end: its centre and its mismatch (the weighted squared

@@ -72,6 +72,7 @@ impl Detector {
             rows,
             lit_pixels,
             chips,
+            chip_pitch_px,
         } = win.lit_rows(levels.threshold);
         let run_max = rows.iter().map(|r| r.b - r.a + 1).max().unwrap_or(0);
         let size = f64::from(run_max).max(rows.len() as f64 * 0.5);
@@ -93,7 +94,22 @@ impl Detector {
         // An LED array's row ends are chips, whose peaks stand far above
         // the row's mean: their edges are where they cross the threshold.
         let crossing = chips.then_some(levels.threshold);
-        let edges = win.edges(&rows, min_level, levels.background, crossing);
+        // A lamp that saturates the sensor (a fiftieth of its lit pixels
+        // at the ceiling, as `region` takes it) ends in its bloom, whose
+        // light falls outwards smoothly but for the noise, in every row:
+        // no rim to look for past its runs; nor past a row that reaches
+        // the ceiling.
+        let saturates = at_sensor_ceiling::<T>(levels.top) && levels.at_top * 50 >= lit_pixels.max(1);
+        let ceiling = match saturates {
+            true => Some(f32::NEG_INFINITY),
+            false => at_sensor_ceiling::<T>(levels.top).then_some(levels.top),
+        };
+        // In 8-bit samples a rim below the threshold stands a few counts
+        // above the background's noise and a JPEG's blocks, where no step
+        // can be told from them (on the rig's photos the steps found were
+        // those): its rows are read at their runs, as they are.
+        let rims = T::MAX > 255.0;
+        let edges = win.edges(&rows, min_level, levels.background, crossing, ceiling, rims);
         let ideal = self.undistorted(&edges.points);
         let candidate = Candidate {
             win,
@@ -102,6 +118,7 @@ impl Detector {
             edges,
             hint,
             chips,
+            chip_pitch_px,
         };
         // The outer chips bound an LED array; a row whose outer chips fall
         // in a dark stripe ends inside them. The hull of the row ends keeps
@@ -196,6 +213,7 @@ impl Detector {
             edges,
             hint,
             chips,
+            chip_pitch_px,
         } = candidate;
         let (lit_pixels, hint) = (*lit_pixels, *hint);
         let diameter = 2.0 * fit.radius();
@@ -258,12 +276,8 @@ impl Detector {
                 }
             }
         };
-        // The sensor's ceiling where the brightest sample is at one: the
-        // type's maximum, or a smaller sensor's (a 10, 12 or 14 bit sensor
-        // in 16-bit samples, or shifted up into them).
         let top = f64::from(levels.top);
-        let at_sensor_ceiling =
-            top >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&(top as u32));
+        let at_sensor_ceiling = at_sensor_ceiling::<T>(levels.top);
         let mut profile = RowProfile {
             chips: *chips,
             ..RowProfile::default()
@@ -412,8 +426,17 @@ impl Detector {
                 c.inliers,
                 Outline::Circle,
             ),
+            // A rectangle's misfit runs along its sides (a diffuser's soft
+            // edge crossed obliquely, its glow), each side off as a whole
+            // rather than point by point: two sides place each axis of
+            // the centre, and it is known no better than their misfit,
+            // over the square root of two.
             Fitted::Rectangle(r) => (
-                r.centre_sigma.x.max(r.centre_sigma.y).max(0.02),
+                r.centre_sigma
+                    .x
+                    .max(r.centre_sigma.y)
+                    .max(0.02)
+                    .max(r.rms / std::f64::consts::SQRT_2),
                 r.rms,
                 r.inliers,
                 Outline::Rectangle {
@@ -438,7 +461,15 @@ impl Detector {
             .flatten();
         let (centre, centre_sigma_px) = match symmetric {
             Some(s) => (s.centre, s.sigma_px.max(0.02)),
-            None => (fit.centre(), centre_sigma_px),
+            // The outline of chips bounds the outermost chips in lit rows:
+            // where a stripe leaves a side's outermost chips dark, that
+            // side falls up to a chip's spacing short, whatever the fit's
+            // scatter. Such a centre is known to a uniform spread over
+            // that spacing.
+            None => match chip_pitch_px {
+                Some(p) if *chips => (fit.centre(), centre_sigma_px.max(p / 12f64.sqrt())),
+                _ => (fit.centre(), centre_sigma_px),
+            },
         };
         let ray = self.model.from_pixel(centre);
         let centre_px = self.model.to_pixel(self.model.distort(ray));
@@ -600,6 +631,8 @@ struct LitRows {
     /// Most lit rows are broken into separate chips (an LED array), the
     /// gaps between them bridged.
     chips: bool,
+    /// The chips' spacing along the rows, pixels ([`chip_pitch`]).
+    chip_pitch_px: Option<f64>,
 }
 
 /// The edge points of a window's lit rows.
@@ -623,6 +656,8 @@ struct Candidate<'a, T> {
     hint: Option<StripeHint>,
     /// Most lit rows are broken into chips (an LED array).
     chips: bool,
+    /// Their spacing along the rows, pixels.
+    chip_pitch_px: Option<f64>,
 }
 
 impl<'a, T: Sample> Window<'a, T> {
@@ -798,16 +833,74 @@ impl<'a, T: Sample> Window<'a, T> {
                 });
             }
         }
+        let chips = bridge > 2;
         LitRows {
             rows,
             lit_pixels,
-            chips: bridge > 2,
+            chips,
+            chip_pitch_px: if chips { chip_pitch(&runs) } else { None },
         }
+    }
+
+    /// The first (or, `right`, the last) pixel inside the step that ends
+    /// row `y`'s lit run at `end`. Where vignetting dims a long lamp's far
+    /// end, a diffuser's rim there lies below the threshold and the run
+    /// starts inside the lamp, on its rising interior: the rim is then the
+    /// steepest rise within [`RIM_SEARCH_PX`] outside the run, two pixels
+    /// or more past its end, if the row stays on the lamp from there to
+    /// the run (no dip below the step's middle: not a speck, not a
+    /// neighbour) and the rise is a step, [`RIM_STEP`] times the median
+    /// rise of that interior. Else `end`: a hard edge's steepest rise is
+    /// at the run's end.
+    fn rim(&self, y: u32, end: u32, right: bool, background: f64, level: f64) -> u32 {
+        // Columns from the run's end outwards, and the rise into the lamp
+        // between each and its outer neighbour.
+        let out = |k: u32| if right { end + k } else { end - k };
+        let reach = if right {
+            RIM_SEARCH_PX.min((self.w - 1).saturating_sub(end + 1))
+        } else {
+            RIM_SEARCH_PX.min(end.saturating_sub(1))
+        };
+        if reach < 2 {
+            return end;
+        }
+        let rise = |k: u32| self.at(out(k), y) - self.at(out(k + 1), y);
+        let Some((k, step)) = (2..=reach).map(|k| (k, rise(k))).max_by(|p, q| p.1.total_cmp(&q.1)) else {
+            return end;
+        };
+        // A rim's step is a good part of the lamp's light, and its inner
+        // side well above the background: not the background's noise.
+        let height = (level - background) as f32;
+        let inside = self.at(out(k), y) - background as f32;
+        if !(step >= RIM_MIN_SHARE * height && inside >= 2.0 * RIM_MIN_SHARE * height) {
+            return end;
+        }
+        let middle = self.at(out(k), y) - 0.5 * step;
+        if (0..k).any(|j| self.at(out(j), y) < middle) {
+            return end;
+        }
+        // The median rise of the interior between (k <= RIM_SEARCH_PX).
+        let mut ramp = [0f32; RIM_SEARCH_PX as usize];
+        let ramp = &mut ramp[..k as usize];
+        for (j, r) in ramp.iter_mut().enumerate() {
+            *r = rise(j as u32);
+        }
+        ramp.sort_unstable_by(f32::total_cmp);
+        let typical = ramp[ramp.len() / 2].max(0.0);
+        if step >= RIM_STEP * typical { out(k) } else { end }
     }
 
     /// The left and right edge of each lit row at `min_level` or above, by
     /// the area of the edge's profile against the level just outside it.
-    fn edges(&self, rows: &[LitRow], min_level: f64, background: f64, crossing: Option<f32>) -> Edges {
+    fn edges(
+        &self,
+        rows: &[LitRow],
+        min_level: f64,
+        background: f64,
+        crossing: Option<f32>,
+        ceiling: Option<f32>,
+        rims: bool,
+    ) -> Edges {
         let (x0, y0, x1, y1, w, h) = (self.x0, self.y0, self.x1, self.y1, self.w, self.h);
         let mut clipped = x0 == 0 || y0 == 0 || x1 == w - 1 || y1 == h - 1;
         // A lit row that runs into the border, or lit rows at its top or
@@ -862,37 +955,46 @@ impl<'a, T: Sample> Window<'a, T> {
                 }
                 continue;
             }
-            if r.a >= 3 {
-                let local = if r.a >= 6 {
-                    mean3(r.a - 6, r.a - 4).min(r.level - 1.0)
+            // The run's ends, moved out to a rim below the threshold.
+            let saturated = ceiling.is_some_and(|top| (r.a..=r.b).any(|x| self.at(x, r.y) >= top));
+            let (a, b) = match rims && !saturated {
+                true => (
+                    self.rim(r.y, r.a, false, background, r.level),
+                    self.rim(r.y, r.b, true, background, r.level),
+                ),
+                false => (r.a, r.b),
+            };
+            if a >= 3 {
+                let local = if a >= 6 {
+                    mean3(a - 6, a - 4).min(r.level - 1.0)
                 } else {
                     background
                 };
-                let inner = if r.b >= r.a + INNER_RUN {
-                    mean3(r.a + 3, r.a + 5)
+                let inner = if b >= a + INNER_RUN {
+                    mean3(a + 3, a + 5)
                 } else {
                     r.level
                 };
-                if let Some(s) = edge(local, inner, r.a - 3..=r.a + 2) {
-                    points.push(Vector2::new(f64::from(r.a + 2) + 0.5 - s, f64::from(r.y)));
+                if let Some(s) = edge(local, inner, a - 3..=a + 2) {
+                    points.push(Vector2::new(f64::from(a + 2) + 0.5 - s, f64::from(r.y)));
                 }
             } else {
                 clipped = true;
                 runs_out = true;
             }
-            if r.b + 3 < self.w {
-                let local = if r.b + 6 < self.w {
-                    mean3(r.b + 4, r.b + 6).min(r.level - 1.0)
+            if b + 3 < self.w {
+                let local = if b + 6 < self.w {
+                    mean3(b + 4, b + 6).min(r.level - 1.0)
                 } else {
                     background
                 };
-                let inner = if r.b >= r.a + INNER_RUN {
-                    mean3(r.b - 5, r.b - 3)
+                let inner = if b >= a + INNER_RUN {
+                    mean3(b - 5, b - 3)
                 } else {
                     r.level
                 };
-                if let Some(s) = edge(local, inner, r.b - 2..=r.b + 3) {
-                    points.push(Vector2::new(f64::from(r.b - 2) - 0.5 + s, f64::from(r.y)));
+                if let Some(s) = edge(local, inner, b - 2..=b + 3) {
+                    points.push(Vector2::new(f64::from(b - 2) - 0.5 + s, f64::from(r.y)));
                 }
             } else {
                 clipped = true;
@@ -907,6 +1009,16 @@ impl<'a, T: Sample> Window<'a, T> {
         }
     }
 }
+
+/// How far outside a lit run's end a diffuser's rim is looked for, pixels.
+const RIM_SEARCH_PX: u32 = 32;
+
+/// How many times its interior's median rise a rim's step rises.
+const RIM_STEP: f32 = 2.5;
+
+/// The least share of its row's level above the background a rim's step
+/// rises by (twice that, the level inside it).
+const RIM_MIN_SHARE: f32 = 0.05;
 
 /// The least contrast of an edge, inside against outside, as a share of
 /// the inside's level above the window's background.
@@ -988,6 +1100,31 @@ fn chip_gap(runs: &[(u32, u32, u32)]) -> u32 {
         .iter()
         .fold((u32::MAX, 0), |(lo, hi), r| (lo.min(r.1), hi.max(r.2)));
     ((hi - lo) / 3).max(2)
+}
+
+/// Whether `top`, a window's brightest sample, is the sensor's ceiling:
+/// the type's maximum, or a smaller sensor's (a 10, 12 or 14 bit sensor
+/// in 16-bit samples, or shifted up into them).
+fn at_sensor_ceiling<T: Sample>(top: f32) -> bool {
+    f64::from(top) >= 0.98 * T::MAX || [1023u32, 4095, 16383, 65472, 65520, 65532].contains(&(top as u32))
+}
+
+/// The median spacing of neighbouring chips along the rows (the centres
+/// of consecutive runs in rows of three runs or more), pixels; `None`
+/// without such rows.
+fn chip_pitch(runs: &[(u32, u32, u32)]) -> Option<f64> {
+    let mut gaps: Vec<f64> = Vec::new();
+    for row_runs in runs.chunk_by(|p, q| p.0 == q.0).filter(|r| r.len() >= 3) {
+        for w in row_runs.windows(2) {
+            gaps.push(0.5 * f64::from(w[1].1 + w[1].2) - 0.5 * f64::from(w[0].1 + w[0].2));
+        }
+    }
+    if gaps.is_empty() {
+        return None;
+    }
+    let mid = gaps.len() / 2;
+    gaps.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(gaps[mid])
 }
 
 /// The mean of a row's dimmer samples, its tenth to its fortieth
@@ -1140,7 +1277,7 @@ mod tests {
             b: 40,
             level: 30_000.0,
         };
-        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None);
+        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, None, true);
         let xs: Vec<f64> = e.points.iter().map(|p| p.x).collect();
         assert!(
             xs.len() == 2 && (xs[0] - 19.5).abs() < 1e-9 && (xs[1] - 40.5).abs() < 1e-9,
@@ -1156,7 +1293,7 @@ mod tests {
         });
         let win = Window::new(&img, [0, 0, 63, 0], 0);
         let diffuse = LitRow { level: 29_000.0, ..row };
-        let e = win.edges(std::slice::from_ref(&diffuse), 0.0, 1000.0, None);
+        let e = win.edges(std::slice::from_ref(&diffuse), 0.0, 1000.0, None, None, true);
         let xs: Vec<f64> = e.points.iter().map(|p| p.x).collect();
         assert!(
             xs.len() == 2 && (xs[0] - 19.5).abs() < 1e-9 && (xs[1] - 40.5).abs() < 1e-9,
@@ -1174,8 +1311,58 @@ mod tests {
         });
         let win = Window::new(&img, [0, 0, 63, 0], 0);
         let row = LitRow { level: 20_000.0, ..row };
-        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None);
+        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, None, true);
         assert!(e.points.is_empty(), "{:?}", e.points);
+    }
+
+    #[test]
+    fn a_rim_below_the_threshold_is_found_outside_the_run() {
+        // A diffuser's far end, dimmed by vignetting: a glow, the rim's
+        // step at 12, then the interior rising slowly to the right; the
+        // threshold (9000) is crossed only at 24.
+        let far_end = |x: u32| match x {
+            0..=8 => 1000,
+            9..=11 => 1300 + 100 * (x - 9) as u16,
+            12..=40 => 6000 + 250 * (x - 12) as u16,
+            _ => 13_000,
+        };
+        let img = one_row(far_end);
+        let win = Window::new(&img, [0, 0, 63, 0], 0);
+        assert_eq!(win.rim(0, 24, false, 1000.0, 12_000.0), 12);
+        let row = LitRow {
+            y: 0,
+            a: 24,
+            b: 63,
+            level: 12_000.0,
+        };
+        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, None, true);
+        assert!(
+            e.points.first().is_some_and(|p| (p.x - 11.5).abs() < 0.75),
+            "the far end read at the rim: {:?}",
+            e.points
+        );
+        // A hard edge's run ends at it, a speck outside it or the
+        // ceiling's noise move nothing.
+        let hard = one_row(|x| match x {
+            5 => 30_000,
+            7 | 9 | 13 => 1100,
+            20..=40 => 30_000,
+            _ => 0,
+        });
+        let win = Window::new(&hard, [0, 0, 63, 0], 0);
+        assert_eq!(win.rim(0, 20, false, 1000.0, 30_000.0), 20);
+        assert_eq!(win.rim(0, 40, true, 1000.0, 30_000.0), 40);
+    }
+
+    #[test]
+    fn chips_spacing_is_the_median_of_neighbouring_runs() {
+        // Chips 4 px wide every 8 px in two rows; a row of one run says
+        // nothing.
+        let mut runs: Vec<(u32, u32, u32)> = (0..6).map(|k| (3, 100 + 8 * k, 103 + 8 * k)).collect();
+        runs.extend((0..4).map(|k| (4, 104 + 8 * k, 107 + 8 * k)));
+        runs.push((5, 100, 160));
+        assert_eq!(chip_pitch(&runs), Some(8.0));
+        assert_eq!(chip_pitch(&[(0, 1, 50)]), None);
     }
 
     #[test]
