@@ -336,7 +336,14 @@ fn serve(a: &ServeArgs) -> Result<()> {
     if endpoints.waits_for_router() {
         log(&format!("waiting for the router at {}", connect.join(", ")));
     }
-    let mut server = Server::open(&endpoints, keys, registry)?.with_health(a.health.config(), period)?;
+    // --duration bounds the wait too: a script's registry whose router never
+    // came ends, as a failure.
+    let waits = endpoints.waits_for_router() && end.is_some();
+    let server = Server::open_until(&endpoints, keys, registry, end).with_context(|| match waits {
+        true => format!("no router answered at {} within --duration", connect.join(", ")),
+        false => "the registry's Zenoh session".to_owned(),
+    })?;
+    let mut server = server.with_health(a.health.config(), period)?;
     log("serving");
     let mut diagnostics = match a.health.ros_diagnostics {
         true => {

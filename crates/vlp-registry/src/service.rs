@@ -141,8 +141,8 @@ enum Mode {
     /// A peer: opens at once, keeps trying its endpoints.
     Peer,
     /// A client of its router when it only connects, waiting for it (the
-    /// registry).
-    Service,
+    /// registry): for ever, or at most this long.
+    Service(Option<Duration>),
     /// A client of its router when it only connects, failing at once if
     /// it is not reachable (a command-line tool).
     Tool,
@@ -152,9 +152,9 @@ enum Mode {
 /// only connects is a client of its router, which routes between it and
 /// its users (a router does not route between two peers attached to it:
 /// peers are meant to find each other by gossip). It waits for the
-/// router to answer.
-fn open_service_session(e: &Endpoints) -> Result<zenoh::Session, ServiceError> {
-    open_as(e, Mode::Service)
+/// router to answer, at most `wait` where given.
+fn open_service_session(e: &Endpoints, wait: Option<Duration>) -> Result<zenoh::Session, ServiceError> {
+    open_as(e, Mode::Service(wait))
 }
 
 fn open_as(e: &Endpoints, mode: Mode) -> Result<zenoh::Session, ServiceError> {
@@ -175,9 +175,11 @@ fn open_as(e: &Endpoints, mode: Mode) -> Result<zenoh::Session, ServiceError> {
                 ("scouting/multicast/enabled", "false"),
                 ("scouting/gossip/enabled", "false"),
             ];
-            if client && mode == Mode::Service {
-                // Until the router answers, retrying.
-                settings.push(("connect/timeout_ms", "-1"));
+            let timeout_ms;
+            if let (true, Mode::Service(wait)) = (client, mode) {
+                // Until the router answers, retrying (or until `wait`).
+                timeout_ms = wait.map_or("-1".to_owned(), |d| d.as_millis().max(1).to_string());
+                settings.push(("connect/timeout_ms", &timeout_ms));
             }
             for (key, value) in settings {
                 cfg.insert_json5(key, value)
@@ -395,7 +397,19 @@ impl Server {
     /// Opens a session on `endpoints` and serves `registry` on it (waiting
     /// for the router, when it only connects).
     pub fn open(endpoints: &Endpoints, keys: Keys, registry: Registry) -> Result<Self, ServiceError> {
-        Self::new(open_service_session(endpoints)?, keys, registry)
+        Self::open_until(endpoints, keys, registry, None)
+    }
+
+    /// As [`Server::open`], waiting for the router only until `deadline`
+    /// (an error after it: no router answered).
+    pub fn open_until(
+        endpoints: &Endpoints,
+        keys: Keys,
+        registry: Registry,
+        deadline: Option<Instant>,
+    ) -> Result<Self, ServiceError> {
+        let wait = deadline.map(|d| d.saturating_duration_since(Instant::now()));
+        Self::new(open_service_session(endpoints, wait)?, keys, registry)
     }
 
     /// The registry served.
@@ -801,7 +815,7 @@ mod tests {
         // Regression: such a session was a client with nothing to connect
         // to, and Zenoh's own error did not say which flag was missing.
         let none = Endpoints::default();
-        for mode in [Mode::Service, Mode::Tool] {
+        for mode in [Mode::Service(None), Mode::Tool] {
             let e = open_as(&none, mode).err().unwrap();
             assert!(e.to_string().contains("no endpoint"), "{e}");
         }

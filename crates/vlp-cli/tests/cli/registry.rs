@@ -408,3 +408,29 @@ fn a_registry_with_no_endpoint_is_refused_before_its_state_is_made() {
     let err = crate::common::fails(&["registry", "show"]);
     assert!(err.contains("--connect"), "{err}");
 }
+
+#[test]
+fn a_registry_whose_router_never_answers_ends_at_its_duration() {
+    // Regression: the wait for the router ignored --duration, and a
+    // script's registry hung when its router failed to start.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let script = format!(
+        "ip link set lo up; cd {dir}
+         if {vlp} registry serve --state st --map {map} --camera {camera} --connect tcp/127.0.0.1:17469 \
+            --duration 2 2> serve.log; then echo served >> serve.log; exit 1; fi; exit 0",
+        dir = q(s(dir)),
+        vlp = q(env!("CARGO_BIN_EXE_vlp")),
+        map = q(&paper("map.toml")),
+        camera = q(&paper("camera.yaml")),
+    );
+    let started = std::time::Instant::now();
+    in_loopback(&script, dir, "serve.log");
+    let log = read(dir, "serve.log");
+    assert!(started.elapsed() < std::time::Duration::from_secs(60), "{log}");
+    assert!(log.contains("waiting for the router at tcp/127.0.0.1:17469"), "{log}");
+    assert!(
+        log.contains("no router answered at tcp/127.0.0.1:17469 within --duration"),
+        "{log}"
+    );
+}
