@@ -94,22 +94,19 @@ impl Detector {
         // An LED array's row ends are chips, whose peaks stand far above
         // the row's mean: their edges are where they cross the threshold.
         let crossing = chips.then_some(levels.threshold);
-        // A lamp that saturates the sensor (a fiftieth of its lit pixels
-        // at the ceiling, as `region` takes it) ends in its bloom, whose
-        // light falls outwards smoothly but for the noise, in every row:
-        // no rim to look for past its runs; nor past a row that reaches
-        // the ceiling.
-        let saturates = at_sensor_ceiling::<T>(levels.top) && levels.at_top * 50 >= lit_pixels.max(1);
-        let ceiling = match saturates {
-            true => Some(f32::NEG_INFINITY),
-            false => at_sensor_ceiling::<T>(levels.top).then_some(levels.top),
-        };
-        // In 8-bit samples a rim below the threshold stands a few counts
-        // above the background's noise and a JPEG's blocks, where no step
-        // can be told from them (on the rig's photos the steps found were
-        // those): its rows are read at their runs, as they are.
-        let rims = T::MAX > 255.0;
-        let edges = win.edges(&rows, min_level, levels.background, crossing, ceiling, rims);
+        // Rims below the threshold are looked for past the runs' ends, but
+        // not in 8-bit samples: there such a rim stands a few counts above
+        // the background's noise and a JPEG's blocks, where no step can be
+        // told from them (on the rig's photos the steps found were those).
+        // Nor where the lamp saturates the sensor: it ends in its bloom,
+        // whose light falls outwards smoothly but for the noise, in every
+        // row; nor past a row that reaches the sensor's ceiling.
+        let rims =
+            (T::MAX > 255.0 && !levels.saturated::<T>(lit_pixels)).then(|| match at_sensor_ceiling::<T>(levels.top) {
+                true => levels.top,
+                false => f32::INFINITY,
+            });
+        let edges = win.edges(&rows, min_level, levels.background, crossing, rims);
         let ideal = self.undistorted(&edges.points);
         let candidate = Candidate {
             win,
@@ -354,10 +351,7 @@ impl Detector {
                 profile.values = values;
             }
         }
-        // A saturated lamp shows many pixels at exactly the sensor's
-        // ceiling; a flat plateau below that is a lamp that happens to be
-        // noise-free.
-        let ceiling = if at_sensor_ceiling && levels.at_top * 50 >= lit_pixels.max(1) {
+        let ceiling = if levels.saturated::<T>(lit_pixels) {
             top
         } else {
             f64::INFINITY
@@ -613,6 +607,15 @@ struct Levels {
     /// The brightest sample, and how many are at it.
     top: f32,
     at_top: usize,
+}
+
+impl Levels {
+    /// Whether the lamp saturates the sensor: a fiftieth of its
+    /// `lit_pixels` at exactly the sensor's ceiling (a flat plateau below
+    /// that is a lamp that happens to be noise-free).
+    fn saturated<T: Sample>(&self, lit_pixels: usize) -> bool {
+        at_sensor_ceiling::<T>(self.top) && self.at_top * 50 >= lit_pixels.max(1)
+    }
 }
 
 /// A lit row of a window: its run's ends and the run's mean level.
@@ -891,15 +894,16 @@ impl<'a, T: Sample> Window<'a, T> {
     }
 
     /// The left and right edge of each lit row at `min_level` or above, by
-    /// the area of the edge's profile against the level just outside it.
+    /// the area of the edge's profile against the level just outside it;
+    /// with `rims`, a row whose run stays below that ceiling has its ends
+    /// moved out to a rim first ([`Window::rim`]).
     fn edges(
         &self,
         rows: &[LitRow],
         min_level: f64,
         background: f64,
         crossing: Option<f32>,
-        ceiling: Option<f32>,
-        rims: bool,
+        rims: Option<f32>,
     ) -> Edges {
         let (x0, y0, x1, y1, w, h) = (self.x0, self.y0, self.x1, self.y1, self.w, self.h);
         let mut clipped = x0 == 0 || y0 == 0 || x1 == w - 1 || y1 == h - 1;
@@ -955,9 +959,10 @@ impl<'a, T: Sample> Window<'a, T> {
                 }
                 continue;
             }
-            // The run's ends, moved out to a rim below the threshold.
-            let saturated = ceiling.is_some_and(|top| (r.a..=r.b).any(|x| self.at(x, r.y) >= top));
-            let (a, b) = match rims && !saturated {
+            // The run's ends, moved out to a rim below the threshold where
+            // `rims` says to look for one and the row stays below the
+            // ceiling it gives.
+            let (a, b) = match rims.is_some_and(|top| (r.a..=r.b).all(|x| self.at(x, r.y) < top)) {
                 true => (
                     self.rim(r.y, r.a, false, background, r.level),
                     self.rim(r.y, r.b, true, background, r.level),
@@ -1277,7 +1282,7 @@ mod tests {
             b: 40,
             level: 30_000.0,
         };
-        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, None, true);
+        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, Some(f32::INFINITY));
         let xs: Vec<f64> = e.points.iter().map(|p| p.x).collect();
         assert!(
             xs.len() == 2 && (xs[0] - 19.5).abs() < 1e-9 && (xs[1] - 40.5).abs() < 1e-9,
@@ -1293,7 +1298,7 @@ mod tests {
         });
         let win = Window::new(&img, [0, 0, 63, 0], 0);
         let diffuse = LitRow { level: 29_000.0, ..row };
-        let e = win.edges(std::slice::from_ref(&diffuse), 0.0, 1000.0, None, None, true);
+        let e = win.edges(std::slice::from_ref(&diffuse), 0.0, 1000.0, None, Some(f32::INFINITY));
         let xs: Vec<f64> = e.points.iter().map(|p| p.x).collect();
         assert!(
             xs.len() == 2 && (xs[0] - 19.5).abs() < 1e-9 && (xs[1] - 40.5).abs() < 1e-9,
@@ -1311,7 +1316,7 @@ mod tests {
         });
         let win = Window::new(&img, [0, 0, 63, 0], 0);
         let row = LitRow { level: 20_000.0, ..row };
-        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, None, true);
+        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, Some(f32::INFINITY));
         assert!(e.points.is_empty(), "{:?}", e.points);
     }
 
@@ -1335,7 +1340,7 @@ mod tests {
             b: 63,
             level: 12_000.0,
         };
-        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, None, true);
+        let e = win.edges(std::slice::from_ref(&row), 0.0, 1000.0, None, Some(f32::INFINITY));
         assert!(
             e.points.first().is_some_and(|p| (p.x - 11.5).abs() < 0.75),
             "the far end read at the rim: {:?}",
