@@ -53,15 +53,15 @@ pub struct Net {
 
 impl Net {
     fn endpoints(&self) -> Result<(Endpoints, Keys)> {
-        if self.connect.is_empty() && self.listen.is_empty() && self.zenoh_config.is_none() {
-            bail!("give --connect ENDPOINT (the plant's router), --listen ENDPOINT or --zenoh-config FILE");
-        }
-        let keys = Keys::new(&self.prefix)?;
         let endpoints = Endpoints {
             connect: self.connect.clone(),
             listen: self.listen.clone(),
             config_file: self.zenoh_config.clone(),
         };
+        if endpoints.reach_nobody() {
+            bail!("give --connect ENDPOINT (the plant's router), --listen ENDPOINT or --zenoh-config FILE");
+        }
+        let keys = Keys::new(&self.prefix)?;
         Ok((endpoints, keys))
     }
 }

@@ -124,6 +124,14 @@ impl Endpoints {
     pub fn waits_for_router(&self) -> bool {
         self.config_file.is_none() && self.listen.is_empty() && !self.connect.is_empty()
     }
+
+    /// Whether a session on these endpoints could reach nobody and nobody
+    /// it: none to connect to or listen on, and no configuration file
+    /// (scouting is off without one). A registry or a tool on them is
+    /// refused.
+    pub fn reach_nobody(&self) -> bool {
+        self.config_file.is_none() && self.connect.is_empty() && self.listen.is_empty()
+    }
 }
 
 /// Opens a Zenoh session: from the configuration file if given, else a
@@ -158,14 +166,13 @@ fn open_service_session(e: &Endpoints, wait: Option<Duration>) -> Result<zenoh::
 }
 
 fn open_as(e: &Endpoints, mode: Mode) -> Result<zenoh::Session, ServiceError> {
-    if mode != Mode::Peer && e.config_file.is_none() && e.connect.is_empty() && e.listen.is_empty() {
-        // With scouting off, such a session could reach nobody and nobody it.
+    if mode != Mode::Peer && e.reach_nobody() {
         return Err(ServiceError::Setup {
             what: "zenoh session".to_owned(),
             message: "no endpoint: connect to the plant's router, or listen for the robots".to_owned(),
         });
     }
-    let client = mode != Mode::Peer && e.listen.is_empty();
+    let client = mode != Mode::Peer && e.waits_for_router();
     let mut cfg = match &e.config_file {
         Some(f) => zenoh::Config::from_file(f).map_err(setup(format!("zenoh configuration {}", f.display())))?,
         None => {
@@ -819,12 +826,12 @@ mod tests {
             let e = open_as(&none, mode).err().unwrap();
             assert!(e.to_string().contains("no endpoint"), "{e}");
         }
-        assert!(!none.waits_for_router());
+        assert!(!none.waits_for_router() && none.reach_nobody());
         let router = Endpoints {
             connect: vec!["tcp/127.0.0.1:7447".to_owned()],
             ..Endpoints::default()
         };
-        assert!(router.waits_for_router());
+        assert!(router.waits_for_router() && !router.reach_nobody());
         let both = Endpoints {
             listen: vec!["tcp/127.0.0.1:7448".to_owned()],
             ..router.clone()
