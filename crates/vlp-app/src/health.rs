@@ -127,8 +127,6 @@ mod tests {
 
     fn lamp(id: u16, status: LampStatus) -> LampHealth {
         LampHealth {
-            id,
-            name: Some(format!("l{id}")),
             status,
             since_unix_s: Some(5.0),
             findings: match status {
@@ -137,16 +135,9 @@ mod tests {
             },
             sightings: 3,
             misses: 1,
-            misses_since_seen: 0,
             last_seen_unix_s: Some(4.0),
             level_ratio: Some(0.5),
-            frequency_hz: None,
-            frequency_offset: None,
-            frequency_band_used: None,
-            frequency_change: None,
-            duty: None,
-            duty_band_used: None,
-            towards: None,
+            ..LampHealth::unseen(id, Some(format!("l{id}")))
         }
     }
 

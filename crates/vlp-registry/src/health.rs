@@ -260,6 +260,31 @@ pub struct LampHealth {
     pub towards: Option<u16>,
 }
 
+impl LampHealth {
+    /// A lamp nothing is known of yet: unseen, every figure absent.
+    pub fn unseen(id: u16, name: Option<String>) -> Self {
+        Self {
+            id,
+            name,
+            status: LampStatus::Unseen,
+            since_unix_s: None,
+            findings: Vec::new(),
+            sightings: 0,
+            misses: 0,
+            misses_since_seen: 0,
+            last_seen_unix_s: None,
+            level_ratio: None,
+            frequency_hz: None,
+            frequency_offset: None,
+            frequency_band_used: None,
+            frequency_change: None,
+            duty: None,
+            duty_band_used: None,
+            towards: None,
+        }
+    }
+}
+
 /// A robot heard from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotRecord {
@@ -608,23 +633,11 @@ impl Monitor {
     fn judge(&self, lamp: &Lamp) -> LampHealth {
         let state = self.lamps.get(&lamp.id);
         let mut h = LampHealth {
-            id: lamp.id,
-            name: lamp.name.clone(),
-            status: LampStatus::Unseen,
-            since_unix_s: None,
-            findings: Vec::new(),
             sightings: state.map_or(0, |s| s.sightings),
             misses: state.map_or(0, |s| s.misses),
             misses_since_seen: state.map_or(0, |s| s.misses_since_seen),
             last_seen_unix_s: state.and_then(|s| s.last_seen_unix_s),
-            level_ratio: None,
-            frequency_hz: None,
-            frequency_offset: None,
-            frequency_band_used: None,
-            frequency_change: None,
-            duty: None,
-            duty_band_used: None,
-            towards: None,
+            ..LampHealth::unseen(lamp.id, lamp.name.clone())
         };
         let Some(state) = state else { return h };
         let mut found: Vec<LampStatus> = Vec::new();
