@@ -41,6 +41,8 @@ const STARTS: [[f64; 2]; 9] = [
 const DISTINCT_PX: f64 = 0.5;
 /// Gauss-Newton steps at most.
 const MAX_ITERATIONS: usize = 12;
+/// Choices of the pairs about the latest centre, at most.
+const MAX_SELECTIONS: usize = 3;
 /// A step this small (pixels) ends the iteration.
 const CONVERGED_PX: f64 = 1e-3;
 /// Huber's threshold, in robust standard deviations of the residuals: a
@@ -243,33 +245,33 @@ where
     D: Fn(Vector2<f64>) -> Vector2<f64>,
     R: Fn(i64) -> bool,
 {
-    /// Gauss-Newton from `start`, with the pairs chosen there.
+    /// Gauss-Newton from `start`, with the pairs chosen there, then again
+    /// with the pairs chosen about the centre found, until choosing them
+    /// again no longer moves it. Pairs chosen about a start a pixel off
+    /// hold samples whose mirrors lie in dark rows about the lamp's
+    /// centre: down-weighted, they still pull the fit by hundredths of a
+    /// pixel.
     fn converge(&self, start: Vector2<f64>, buffers: &mut SymmetryBuffers) -> Option<Converged> {
-        let SymmetryBuffers { offsets, residuals } = buffers;
         let mut c = start;
         let mut g = Vector2::zeros();
         let mut scale: Option<f64> = None;
-        let mut converged = false;
-        // The pairs are chosen once: were they chosen again at each step, the
-        // sum would jump as rows come in and out, and the steps with it.
-        self.select_pairs(start, offsets);
-        for _ in 0..MAX_ITERATIONS {
-            let pass = self.one_pass(offsets, c, g, scale, residuals)?;
-            scale = Some(robust_scale(residuals)?);
-            let step = pass.jtj.cholesky()?.solve(&(-pass.jtr));
-            if !step.iter().all(|v| v.is_finite()) {
-                return None;
-            }
-            c += Vector2::new(step[0], step[1]);
-            g += Vector2::new(step[2], step[3]);
-            if step[0].hypot(step[1]) < CONVERGED_PX {
-                converged = true;
+        let mut settled = false;
+        for _ in 0..MAX_SELECTIONS {
+            let chosen_at = c;
+            // Within one selection the pairs stay: were they chosen again
+            // at each step, the sum would jump as rows come in and out,
+            // and the steps with it.
+            self.select_pairs(chosen_at, &mut buffers.offsets);
+            (c, g, scale) = self.iterate(c, g, scale, buffers)?;
+            if (c - chosen_at).norm() < CONVERGED_PX {
+                settled = true;
                 break;
             }
         }
-        if !converged {
+        if !settled {
             return None;
         }
+        let SymmetryBuffers { offsets, residuals } = buffers;
         // Only the pairs still in lit rows about the centre found.
         offsets.retain(|&d| self.lit_taps(c + d) && self.lit_taps(c - d));
         let pass = self.one_pass(offsets, c, g, scale, residuals)?;
@@ -289,6 +291,33 @@ where
             },
             mismatch,
         })
+    }
+
+    /// Gauss-Newton steps over the chosen pairs from centre `c` and
+    /// gradient `g` until a step is below [`CONVERGED_PX`]; `None` where
+    /// it does not get there in [`MAX_ITERATIONS`].
+    fn iterate(
+        &self,
+        mut c: Vector2<f64>,
+        mut g: Vector2<f64>,
+        mut scale: Option<f64>,
+        buffers: &mut SymmetryBuffers,
+    ) -> Option<(Vector2<f64>, Vector2<f64>, Option<f64>)> {
+        let SymmetryBuffers { offsets, residuals } = buffers;
+        for _ in 0..MAX_ITERATIONS {
+            let pass = self.one_pass(offsets, c, g, scale, residuals)?;
+            scale = Some(robust_scale(residuals)?);
+            let step = pass.jtj.cholesky()?.solve(&(-pass.jtr));
+            if !step.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            c += Vector2::new(step[0], step[1]);
+            g += Vector2::new(step[2], step[3]);
+            if step[0].hypot(step[1]) < CONVERGED_PX {
+                return Some((c, g, scale));
+            }
+        }
+        None
     }
 
     /// Whether both rows the interpolation at `p`'s place in the frame
