@@ -514,8 +514,14 @@ mod tests {
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
         /// Wherever the lamp lies against the pixels and the stripes, and
-        /// from an outline up to 1.5 px off, the centre found is the
-        /// lamp's, or there is none.
+        /// from an outline up to 1.5 px off, the centre found is the one
+        /// found from the lamp's own centre, and the lamp's to within the
+        /// interpolation's bias, or there is none. Interpolating between
+        /// pixels moves the centre with its phase against the pixel grid
+        /// (at most 0.030 px over 3,000 draws; the pipeline floors the
+        /// sigma at 0.02 px). The start moves it only where it changes
+        /// which rows' pairs the fit ends with (at most 0.008 px over
+        /// those draws, 0.004 px at the 99th percentile).
         #[test]
         fn a_centre_found_is_the_lamp_s(
             cx in 60.0f64..68.0,
@@ -529,7 +535,11 @@ mod tests {
             let got = symmetric_centre(&p, start, &mut SymmetryBuffers::default());
             if let Some(found) = got {
                 let err = (found.centre - truth).norm();
-                proptest::prop_assert!(err < 0.03, "centre {:?} off by {err:.4} px", found.centre);
+                proptest::prop_assert!(err < 0.04, "centre {:?} off by {err:.4} px", found.centre);
+                if let Some(own) = symmetric_centre(&p, truth, &mut SymmetryBuffers::default()) {
+                    let moved = (found.centre - own.centre).norm();
+                    proptest::prop_assert!(moved < 0.01, "centre {:?} moved {moved:.4} px by the start", found.centre);
+                }
             }
         }
     }
