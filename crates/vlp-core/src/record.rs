@@ -181,6 +181,10 @@ pub struct LedRecord {
     pub u: f64,
     /// Row.
     pub v: f64,
+    /// The point's standard deviation, pixels (the larger of its two
+    /// axes').
+    #[serde(default, rename = "centre_sigma", skip_serializing_if = "Option::is_none")]
+    pub centre_sigma_px: Option<f64>,
     /// The frequency its stripes read, hertz.
     #[serde(default, rename = "frequency", skip_serializing_if = "Option::is_none")]
     pub frequency_hz: Option<f64>,
@@ -256,6 +260,7 @@ mod tests {
                 id: 7,
                 u: 10.5,
                 v: 20.25,
+                centre_sigma_px: Some(0.125),
                 frequency_hz: Some(1000.0),
                 frequency_sigma_hz: Some(0.5),
                 duty: Some(0.5),

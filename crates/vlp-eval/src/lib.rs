@@ -48,6 +48,8 @@ pub struct LedPoint {
     pub u: f64,
     /// Image point, distorted pixels.
     pub v: f64,
+    /// The point's standard deviation, pixels, where the result gives it.
+    pub centre_sigma_px: Option<f64>,
     /// The tone its stripes read, where the result gives it.
     pub tone: Option<ToneReading>,
 }
@@ -80,6 +82,12 @@ pub struct LampReadings {
     pub centre_bias_se_px: [f64; 2],
     /// RMS distance of the measured point from the true one, pixels.
     pub centre_rms_px: f64,
+    /// Of the right IDs whose result gives the point's sigma (those more
+    /// than [`ID_TOLERANCE_PX`] off too), the fraction whose true point
+    /// lies within 3 of it; `None` where no result gives one.
+    pub centre_within_3_sigma: Option<f64>,
+    /// How many right IDs that fraction is of.
+    pub centre_sigmas: usize,
     /// Lamps whose tone was compared with its true one.
     pub toned: usize,
     /// Mean relative frequency error, `(f - f_true) / f_true`.
@@ -133,6 +141,7 @@ impl From<vlp_core::record::FrameRecord> for LocatedFrame {
                 id: l.id,
                 u: l.u,
                 v: l.v,
+                centre_sigma_px: l.centre_sigma_px,
                 tone: match (l.frequency_hz, l.frequency_sigma_hz, l.duty, l.duty_sigma) {
                     (Some(frequency_hz), Some(frequency_sigma_hz), Some(duty), Some(duty_sigma)) => Some(ToneReading {
                         frequency_hz,
@@ -516,7 +525,10 @@ pub fn lamp_readings(
     let by_image: HashMap<&str, usize> = truth.iter().enumerate().map(|(i, t)| (t.image.as_str(), i)).collect();
     // Per lamp: (du, dv, d, tone errors (f, duty, both within 3 sigma)).
     type Reading = (f64, f64, f64, Option<(f64, f64, bool, bool)>);
-    let mut by_lamp: std::collections::BTreeMap<u16, Vec<Reading>> = std::collections::BTreeMap::new();
+    // Per lamp: its readings, and whether each right ID's true point lies
+    // within 3 of its sigma.
+    type Lamp = (Vec<Reading>, Vec<bool>);
+    let mut by_lamp: std::collections::BTreeMap<u16, Lamp> = std::collections::BTreeMap::new();
     for r in results {
         let Some(t) = match_truth(&r.image, &by_image).map(|i| &truth[i]) else {
             continue;
@@ -525,7 +537,14 @@ pub fn lamp_readings(
             let Some((l, d)) = vlp_core::nearest_led(&t.leds, led.u, led.v) else {
                 continue;
             };
-            if l.id != led.id || d >= ID_TOLERANCE_PX || !l.complete {
+            if l.id != led.id || !l.complete {
+                continue;
+            }
+            let lamp = by_lamp.entry(l.id).or_default();
+            if let Some(sigma) = led.centre_sigma_px {
+                lamp.1.push(d <= 3.0 * sigma);
+            }
+            if d >= ID_TOLERANCE_PX {
                 continue;
             }
             let tone = match (led.tone, true_tones.get(&l.id)) {
@@ -536,13 +555,10 @@ pub fn lamp_readings(
                 }
                 _ => None,
             };
-            by_lamp
-                .entry(l.id)
-                .or_default()
-                .push((led.u - l.u, led.v - l.v, d, tone));
+            lamp.0.push((led.u - l.u, led.v - l.v, d, tone));
         }
     }
-    let summary = |readings: &[Reading], per_lamp: Vec<(u16, LampReadings)>| {
+    let summary = |readings: &[Reading], sigmas: &[bool], per_lamp: Vec<(u16, LampReadings)>| {
         let n = readings.len() as f64;
         let tones: Vec<(f64, f64, bool, bool)> = readings.iter().filter_map(|r| r.3).collect();
         let m = tones.len().max(1) as f64;
@@ -562,6 +578,9 @@ pub fn lamp_readings(
             centre_bias_px: bias,
             centre_bias_se_px: [se(0, bias[0]), se(1, bias[1])],
             centre_rms_px: (readings.iter().map(|r| r.2 * r.2).sum::<f64>() / n).sqrt(),
+            centre_within_3_sigma: (!sigmas.is_empty())
+                .then(|| sigmas.iter().filter(|&&ok| ok).count() as f64 / sigmas.len() as f64),
+            centre_sigmas: sigmas.len(),
             toned: tones.len(),
             frequency_bias: tones.iter().map(|t| t.0).sum::<f64>() / m,
             frequency_rms: (tones.iter().map(|t| t.0 * t.0).sum::<f64>() / m).sqrt(),
@@ -573,12 +592,17 @@ pub fn lamp_readings(
             per_lamp,
         }
     };
-    let all: Vec<Reading> = by_lamp.values().flatten().copied().collect();
+    let all: Vec<Reading> = by_lamp.values().flat_map(|l| l.0.iter().copied()).collect();
     if all.is_empty() {
         return None;
     }
-    let per_lamp = by_lamp.iter().map(|(&id, r)| (id, summary(r, Vec::new()))).collect();
-    Some(summary(&all, per_lamp))
+    let sigmas: Vec<bool> = by_lamp.values().flat_map(|l| l.1.iter().copied()).collect();
+    let per_lamp = by_lamp
+        .iter()
+        .filter(|(_, l)| !l.0.is_empty())
+        .map(|(&id, l)| (id, summary(&l.0, &l.1, Vec::new())))
+        .collect();
+    Some(summary(&all, &sigmas, per_lamp))
 }
 
 /// The truth frame whose image the result's path ends with.
@@ -669,14 +693,15 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
     if scores.iter().any(|sc| sc.readings.is_some()) {
         let _ = writeln!(
             s,
-            "\n| readings | lamps | centre bias (u, v), +- its standard error | centre RMS | lamps with true tones | frequency bias | frequency RMS | duty bias | duty RMS | true tone within 3 sigma (frequency, duty) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+            "\n| readings | lamps | centre bias (u, v), +- its standard error | centre RMS | true centre within 3 sigma | lamps with true tones | frequency bias | frequency RMS | duty bias | duty RMS | true tone within 3 sigma (frequency, duty) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
         );
-        for sc in scores {
-            let Some(r) = &sc.readings else { continue };
+        let row = |s: &mut String, label: &str, r: &LampReadings| {
+            let centre_within = r
+                .centre_within_3_sigma
+                .map_or("-".into(), |f| format!("{:.2} % of {}", 100.0 * f, r.centre_sigmas));
             let _ = writeln!(
                 s,
-                "| {} | {} | ({:+.3} +-{:.3}, {:+.3} +-{:.3}) px | {:.3} px | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
-                sc.label,
+                "| {label} | {} | ({:+.3} +-{:.3}, {:+.3} +-{:.3}) px | {:.3} px | {centre_within} | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
                 r.lamps,
                 r.centre_bias_px[0],
                 r.centre_bias_se_px[0],
@@ -692,25 +717,12 @@ pub fn markdown(title: &str, scores: &[Score]) -> String {
                 100.0 * r.frequency_within_3_sigma,
                 100.0 * r.duty_within_3_sigma
             );
+        };
+        for sc in scores {
+            let Some(r) = &sc.readings else { continue };
+            row(&mut s, &sc.label, r);
             for (id, l) in &r.per_lamp {
-                let _ = writeln!(
-                    s,
-                    "| lamp {id} | {} | ({:+.3} +-{:.3}, {:+.3} +-{:.3}) px | {:.3} px | {} | {:+.3} % | {:.3} % | {:+.4} | {:.4} | {:.2} % ({:.2}, {:.2}) |",
-                    l.lamps,
-                    l.centre_bias_px[0],
-                    l.centre_bias_se_px[0],
-                    l.centre_bias_px[1],
-                    l.centre_bias_se_px[1],
-                    l.centre_rms_px,
-                    l.toned,
-                    100.0 * l.frequency_bias,
-                    100.0 * l.frequency_rms,
-                    l.duty_bias,
-                    l.duty_rms,
-                    100.0 * l.within_3_sigma,
-                    100.0 * l.frequency_within_3_sigma,
-                    100.0 * l.duty_within_3_sigma
-                );
+                row(&mut s, &format!("lamp {id}"), l);
             }
         }
     }

@@ -163,12 +163,15 @@ fn plots_are_pngs_with_content() {
 /// The identified whole lamps' readings against the truth, by hand: lamp
 /// 1 is read in every frame with a point 0.3 and 0 px right and a tone
 /// 1 % high (inside 3 sigma once, outside once); lamps named wrong, cut by
-/// the border or without a tone are left out of the tone figures.
+/// the border or without a tone are left out of the tone figures. The
+/// centre's sigma is scored over every right ID that gives one, lamp 2
+/// read 3 px off too.
 #[test]
 fn lamp_readings_by_hand() {
     let results = parse_results(
-        r#"{"image":"run/images/f0000.png","ok":true,"x":1.0,"y":2.0,"yaw":3.1,"leds":[{"id":1,"u":100.3,"v":200.0,"frequency":2020.0,"frequency_sigma":10.0,"duty":0.51,"duty_sigma":0.01},{"id":2,"u":900.0,"v":500.0}]}
-{"image":"run/images/f0001.png","ok":true,"x":1.0,"y":2.0,"yaw":3.1,"leds":[{"id":1,"u":100.0,"v":200.0,"frequency":2020.0,"frequency_sigma":2.0,"duty":0.5,"duty_sigma":0.01},{"id":3,"u":900.0,"v":500.0,"frequency":3000.0,"frequency_sigma":1.0,"duty":0.5,"duty_sigma":0.01}]}
+        r#"{"image":"run/images/f0000.png","ok":true,"x":1.0,"y":2.0,"yaw":3.1,"leds":[{"id":1,"u":100.3,"v":200.0,"centre_sigma":0.05,"frequency":2020.0,"frequency_sigma":10.0,"duty":0.51,"duty_sigma":0.01},{"id":2,"u":900.0,"v":500.0}]}
+{"image":"run/images/f0001.png","ok":true,"x":1.0,"y":2.0,"yaw":3.1,"leds":[{"id":1,"u":100.0,"v":200.0,"centre_sigma":0.1,"frequency":2020.0,"frequency_sigma":2.0,"duty":0.5,"duty_sigma":0.01},{"id":3,"u":900.0,"v":500.0,"frequency":3000.0,"frequency_sigma":1.0,"duty":0.5,"duty_sigma":0.01}]}
+{"image":"run/images/f0002.png","ok":true,"x":1.0,"y":2.0,"yaw":3.1,"leds":[{"id":2,"u":903.0,"v":500.0,"centre_sigma":1.5}]}
 "#,
         Path::new("r.jsonl"),
     )
@@ -186,4 +189,8 @@ fn lamp_readings_by_hand() {
     assert!((r.frequency_within_3_sigma - 0.5).abs() < 1e-12 && (r.within_3_sigma - 0.5).abs() < 1e-12);
     assert_eq!(r.per_lamp.len(), 2);
     assert_eq!(r.per_lamp[0].0, 1);
+    // 0.3 px off at 0.05 px is out; 0 at 0.1 and 3 at 1.5 px are in.
+    assert_eq!(r.centre_sigmas, 3);
+    assert!((r.centre_within_3_sigma.unwrap() - 2.0 / 3.0).abs() < 1e-12);
+    assert_eq!(r.per_lamp[1].1.centre_sigmas, 1);
 }

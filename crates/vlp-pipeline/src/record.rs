@@ -13,6 +13,7 @@ impl RecognisedLed {
             id: self.id,
             u: self.centre_px.x,
             v: self.centre_px.y,
+            centre_sigma_px: Some(self.centre_sigma_px),
             frequency_hz: Some(self.tone.frequency_hz),
             frequency_sigma_hz: Some(self.tone.frequency_sigma_hz),
             duty: Some(self.tone.duty),
