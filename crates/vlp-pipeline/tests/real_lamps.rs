@@ -118,8 +118,11 @@ fn led_arrays_are_one_lamp_each_and_every_placed_lamp_is_where_it_says() {
 /// long diffuse fixture dimmed by vignetting below the threshold (frame
 /// 71: its rim missed, the fixture 4.2 px off at sigma 0.11) and an LED
 /// array whose outline fell a chip short on one side, refined to the
-/// lattice centre beside it (frame 47: 3.8 px off at sigma 0.02). Every
-/// lamp named is within three of its sigmas of the lamp there, and no
+/// lattice centre beside it (frame 47: 3.8 px off at sigma 0.02), and
+/// panels and fixtures whose centres lie past the frame's top, cut to a
+/// corner and two sides that were taken for a piece of a disk (frame 93:
+/// 145 px off at sigma 7.6; frame 99: 20 px off at sigma 3.1). Every lamp
+/// named is within three of its sigmas of the lamp there, and no
 /// rectangle is placed that the frame cuts.
 #[test]
 fn fixtures_and_panels_are_placed_where_they_say_or_not_at_all() {
@@ -127,13 +130,15 @@ fn fixtures_and_panels_are_placed_where_they_say_or_not_at_all() {
     let map = sc.spec.map.clone();
     let mut loc = Locator::new(map.clone(), &sc.camera, LocatorConfig::new(&sc.camera, &map)).unwrap();
     let mut renderer = Renderer::new(sc.renderer.clone()).unwrap();
-    for index in [2, 36, 47, 53, 71] {
+    for index in [2, 36, 47, 53, 71, 93, 99] {
         let spec = &sc.frames[index];
         let (img, truth) = renderer.render(spec).unwrap();
         let seen = loc.observe(&Frame::Gray16(img)).unwrap();
         assert!(seen.leds.len() >= 4, "frame {index}: {:?}", seen.unknown);
         for led in &seen.leds {
-            let t = truth.iter().find(|t| t.id == led.id).unwrap();
+            let Some(t) = truth.iter().find(|t| t.id == led.id) else {
+                panic!("frame {index}: lamp {} named, but its centre is out of view", led.id);
+            };
             let off = (led.centre_px.x - t.u).hypot(led.centre_px.y - t.v);
             // A disk cut by the border still shows its centre by its
             // curvature; a rectangle's cut sides show nothing.

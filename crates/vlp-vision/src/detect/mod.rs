@@ -307,7 +307,8 @@ pub enum RejectReason {
     NoOutline(String),
     /// No on-off stripe pattern.
     NoStripes(StripeError),
-    /// A rectangle cut by the frame's border: its centre is not seen.
+    /// A lamp cut by the frame's border whose centre is not seen: a
+    /// rectangle, or an outline that is no circle's.
     CutByBorder,
 }
 
@@ -318,7 +319,7 @@ impl std::fmt::Display for RejectReason {
             RejectReason::TooLarge => write!(f, "too large for a lamp"),
             RejectReason::NoOutline(s) => write!(f, "no lamp outline: {s}"),
             RejectReason::NoStripes(e) => write!(f, "{e}"),
-            RejectReason::CutByBorder => write!(f, "a rectangle cut by the frame's border"),
+            RejectReason::CutByBorder => write!(f, "cut by the frame's border, its centre not seen"),
         }
     }
 }

@@ -400,6 +400,18 @@ impl Detector {
                 return Err(RejectReason::CutByBorder);
             }
         }
+        // What a frame's border leaves of a rectangle, or of an LED array,
+        // fits a circle pixels off (two sides and a corner, ragged
+        // chips), and that circle's centre lies where the outline's
+        // misfit takes it, tens of pixels from the lamp's, beyond what
+        // the misfit says: a disk's edge, cut or whole, lies within a
+        // pixel of its circle.
+        if let Fitted::Circle(c) = &fit
+            && edges.clipped
+            && c.rms > MAX_CUT_CIRCLE_RMS_PX
+        {
+            return Err(RejectReason::CutByBorder);
+        }
         let (centre_sigma_px, rms, inliers, shape) = match fit {
             // An outline seen over less than the disk's radius in rows (a
             // lit stripe on the rim) fixes the centre less well than its
@@ -1041,6 +1053,10 @@ const PHASE_MARGIN_ROWS: f64 = 1.0;
 /// An LED array's outline that places its centre no better than this
 /// (pixels) cannot tell its chips' centre from a point between them.
 const MAX_OUTLINE_SIGMA_FOR_SYMMETRY_PX: f64 = 2.5;
+/// The most a circle through the outline of a lamp cut by the frame's
+/// border may miss its points by (RMS, pixels) for its centre to be the
+/// lamp's.
+const MAX_CUT_CIRCLE_RMS_PX: f64 = 1.0;
 
 /// How far inside the hull of an LED array's row ends a row end may lie
 /// and still be taken for the outline, pixels: the chips' corners along a
