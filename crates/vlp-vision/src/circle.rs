@@ -128,6 +128,69 @@ pub fn fit_robust(points: &mut Vec<Vector2<f64>>, floor: f64) -> Option<CircleFi
     last
 }
 
+/// The spread of the centre of `fit` when each group of `points` is left
+/// out in turn (a jackknife over the groups), standard deviations (x, y).
+/// A group is a lit stripe, a run of points whose rows lie within `gap`
+/// of the next; where there are fewer than three, a block of rows `block`
+/// tall. `None` for fewer than three groups of either kind.
+///
+/// An outline's points are not independent: the rows of one lit stripe
+/// share its exposure, its level and the lens's blur across them, and
+/// their edges move together. The fit's residuals then understate the
+/// centre's uncertainty; leaving out a stripe at a time measures it (a
+/// block at a time, the blur's share of it). Each refit is one
+/// Gauss-Newton step from `fit` without the group (the residuals are
+/// small: the step is the refit to first order).
+pub fn group_jackknife(points: &[Vector2<f64>], fit: &CircleFit, gap: f64, block: f64) -> Option<Vector2<f64>> {
+    let mut sorted = points.to_vec();
+    sorted.sort_by(|a, b| a.y.total_cmp(&b.y));
+    jackknife(&sorted, fit, |_, prev, next| next - prev > gap)
+        .or_else(|| jackknife(&sorted, fit, |start, _, next| next - start >= block))
+}
+
+/// [`group_jackknife`] over `sorted` (by row), a group ending before the
+/// next point where `ends(group's first row, this row, next row)`.
+fn jackknife(sorted: &[Vector2<f64>], fit: &CircleFit, ends: impl Fn(f64, f64, f64) -> bool) -> Option<Vector2<f64>> {
+    // Each point's Jacobian row (centre x, y, radius) and residual.
+    let row = |q: &Vector2<f64>| {
+        let d = q - fit.centre;
+        let n = d.norm().max(1e-12);
+        (Vector3::new(-d.x / n, -d.y / n, -1.0), n - fit.radius)
+    };
+    let mut normal = Matrix3::zeros();
+    for q in sorted {
+        let (j, _) = row(q);
+        normal += j * j.transpose();
+    }
+    let mut centres: Vec<Vector2<f64>> = Vec::new();
+    let mut group = (Matrix3::zeros(), Vector3::zeros());
+    let mut start = sorted.first()?.y;
+    for (k, q) in sorted.iter().enumerate() {
+        let (j, r) = row(q);
+        group.0 += j * j.transpose();
+        group.1 += j * r;
+        let next = sorted.get(k + 1);
+        if next.is_none_or(|next| ends(start, q.y, next.y)) {
+            // Without the group the gradient is minus its share.
+            let step = (normal - group.0).try_inverse()? * group.1;
+            centres.push(fit.centre + Vector2::new(step.x, step.y));
+            group = (Matrix3::zeros(), Vector3::zeros());
+            start = next.map_or(start, |p| p.y);
+        }
+    }
+    let n = centres.len();
+    if n < 3 {
+        return None;
+    }
+    let mean = centres.iter().sum::<Vector2<f64>>() / n as f64;
+    let spread = centres
+        .iter()
+        .map(|c| (c - mean).component_mul(&(c - mean)))
+        .sum::<Vector2<f64>>();
+    let sigma = (spread * ((n - 1) as f64 / n as f64)).map(f64::sqrt);
+    (sigma.x.is_finite() && sigma.y.is_finite()).then_some(sigma)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,5 +229,65 @@ mod tests {
             .map(|i| Vector2::new(f64::from(i), 2.0 * f64::from(i)))
             .collect();
         assert!(fit_robust(&mut pts, 0.1).is_none_or(|f| f.radius > 1e6));
+    }
+
+    /// A disk's row ends in lit stripes of 6 rows every 12, each stripe's
+    /// ends moved together by `shift(stripe)` pixels along the row.
+    fn striped_outline(c: Vector2<f64>, r: f64, shift: impl Fn(usize) -> f64) -> Vec<Vector2<f64>> {
+        let mut pts = Vec::new();
+        for y in -29..=29 {
+            let k = (y + 29) as usize;
+            if k % 12 >= 6 {
+                continue;
+            }
+            let half = (r * r - f64::from(y * y)).sqrt();
+            let dx = shift(k / 12);
+            pts.push(c + Vector2::new(-half + dx, f64::from(y)));
+            pts.push(c + Vector2::new(half + dx, f64::from(y)));
+        }
+        pts
+    }
+
+    #[test]
+    fn a_stripe_moved_as_a_whole_widens_the_centre_s_sigma() {
+        let c = Vector2::new(100.25, 80.5);
+        let mut exact = striped_outline(c, 30.0, |_| 0.0);
+        let fit = fit_robust(&mut exact, 0.1).unwrap();
+        let spread = group_jackknife(&exact, &fit, 1.5, 4.0).unwrap();
+        assert!(spread.norm() < 1e-9, "{spread:?}");
+        // Five stripes, each read off by a tenth or two of a pixel: the
+        // residuals within a stripe say nothing of it, leaving a stripe
+        // out does.
+        let shifts = [0.2, -0.15, 0.1, -0.2, 0.25];
+        let mut moved = striped_outline(c, 30.0, |g| shifts[g]);
+        let fit = fit_robust(&mut moved, 0.5).unwrap();
+        let spread = group_jackknife(&moved, &fit, 1.5, 4.0).unwrap();
+        let err = (fit.centre - c).x.abs();
+        assert!(
+            spread.x > 2.0 * fit.centre_sigma.x,
+            "{spread:?} against {:?}",
+            fit.centre_sigma
+        );
+        assert!(err <= 3.0 * spread.x, "{err} off at {}", spread.x);
+    }
+
+    #[test]
+    fn one_stripe_is_left_out_by_blocks_of_rows() {
+        let c = Vector2::new(50.0, 50.0);
+        let one: Vec<Vector2<f64>> = striped_outline(c, 30.0, |_| 0.0)
+            .into_iter()
+            .filter(|p| p.y < c.y - 23.0)
+            .collect();
+        let fit = CircleFit {
+            centre: c,
+            radius: 30.0,
+            centre_sigma: Vector2::zeros(),
+            rms: 0.0,
+            inliers: one.len(),
+        };
+        // One stripe of 6 rows: blocks of 2, 2 and 2 rows.
+        assert!(group_jackknife(&one, &fit, 1.5, 2.0).is_some());
+        // Blocks of 4 rows: two, too few.
+        assert!(group_jackknife(&one, &fit, 1.5, 4.0).is_none());
     }
 }

@@ -7,7 +7,7 @@ use vlp_core::Image;
 use super::coarse::max_non_negative;
 use super::pair::two_circles;
 use super::{Detector, Fitted, LampRegion, Outline, RejectReason, Sample};
-use crate::circle::{CircleFit, fit_robust};
+use crate::circle::{CircleFit, fit_robust, group_jackknife};
 use crate::otsu::otsu;
 use crate::rectangle::{RectangleFit, fit_rectangle};
 use crate::stripes::{
@@ -594,6 +594,12 @@ impl Detector {
                 fit.radius
             )));
         }
+        // The fit's residuals take the edge points as independent; a lit
+        // stripe's rows move together (`group_jackknife`).
+        let mut fit = fit;
+        if let Some(spread) = group_jackknife(pts, &fit, STRIPE_GAP_PX, BLOCK_ROWS_PX) {
+            fit.centre_sigma = fit.centre_sigma.sup(&spread);
+        }
         Ok((fit, hi - lo))
     }
 }
@@ -1053,6 +1059,12 @@ const PHASE_MARGIN_ROWS: f64 = 1.0;
 /// An LED array's outline that places its centre no better than this
 /// (pixels) cannot tell its chips' centre from a point between them.
 const MAX_OUTLINE_SIGMA_FOR_SYMMETRY_PX: f64 = 2.5;
+/// Edge points whose rows lie farther apart than this (pixels) belong to
+/// two lit stripes.
+const STRIPE_GAP_PX: f64 = 1.5;
+/// The rows of an outline left out together where it shows fewer than
+/// three lit stripes (pixels): a few times the reach of the lens's blur.
+const BLOCK_ROWS_PX: f64 = 4.0;
 /// The most a circle through the outline of a lamp cut by the frame's
 /// border may miss its points by (RMS, pixels) for its centre to be the
 /// lamp's.
