@@ -34,6 +34,9 @@ fn main() {
             "{path}: bg {:.1} gate {:.1} specks {}",
             det.background, det.gate, det.specks
         );
+        for j in &det.rejected {
+            println!("  rejected {:?}: {}", j.bbox, j.reason);
+        }
         for r in &det.regions {
             let s = &r.stripes;
             println!(
