@@ -40,9 +40,10 @@ fn main() {
         for r in &det.regions {
             let s = &r.stripes;
             println!(
-                "  lamp at ({:.2}, {:.2}) {} r {:.2} sigma {:.3} rms {:.3} pts {} clipped {} | f {:.1} Hz (+-{:.1}) duty {:.3} (+-{:.3}) P {:.3} q {:.3} rows {} on {:.0} off {:.0}",
+                "  lamp at ({:.2}, {:.2}) {:?} {} r {:.2} sigma {:.3} rms {:.3} pts {} clipped {} | f {:.1} Hz (+-{:.1}) duty {:.3} (+-{:.3}) P {:.3} q {:.3} rows {} on {:.0} off {:.0}",
                 r.centre_px.x,
                 r.centre_px.y,
+                r.bbox,
                 match r.outline {
                     vlp_vision::Outline::Circle => "circle",
                     vlp_vision::Outline::Rectangle { .. } => "rectangle",
