@@ -61,13 +61,20 @@ impl lm::Problem for Geometric<'_> {
     fn jacobian(&self, p: &DVector<f64>, out: &mut nalgebra::DMatrix<f64>) {
         let c = Vector2::new(p[0], p[1]);
         for (i, q) in self.0.iter().enumerate() {
-            let d = q - c;
-            let n = d.norm().max(1e-12);
-            out[(i, 0)] = -d.x / n;
-            out[(i, 1)] = -d.y / n;
-            out[(i, 2)] = -1.0;
+            let j = jacobian_row(q, c);
+            for k in 0..3 {
+                out[(i, k)] = j[k];
+            }
         }
     }
+}
+
+/// A point's row of the geometric fit's Jacobian (centre x, y, radius)
+/// about the circle centred at `c`.
+fn jacobian_row(q: &Vector2<f64>, c: Vector2<f64>) -> Vector3<f64> {
+    let d = q - c;
+    let n = d.norm().max(1e-12);
+    Vector3::new(-d.x / n, -d.y / n, -1.0)
 }
 
 /// Geometric circle fit with outlier rejection: points farther from the
@@ -144,29 +151,29 @@ pub fn fit_robust(points: &mut Vec<Vector2<f64>>, floor: f64) -> Option<CircleFi
 pub fn group_jackknife(points: &[Vector2<f64>], fit: &CircleFit, gap: f64, block: f64) -> Option<Vector2<f64>> {
     let mut sorted = points.to_vec();
     sorted.sort_by(|a, b| a.y.total_cmp(&b.y));
-    jackknife(&sorted, fit, |_, prev, next| next - prev > gap)
-        .or_else(|| jackknife(&sorted, fit, |start, _, next| next - start >= block))
+    let normal = sorted
+        .iter()
+        .map(|q| jacobian_row(q, fit.centre))
+        .fold(Matrix3::zeros(), |m, j| m + j * j.transpose());
+    jackknife(&sorted, fit, &normal, |_, prev, next| next - prev > gap)
+        .or_else(|| jackknife(&sorted, fit, &normal, |start, _, next| next - start >= block))
 }
 
-/// [`group_jackknife`] over `sorted` (by row), a group ending before the
-/// next point where `ends(group's first row, this row, next row)`.
-fn jackknife(sorted: &[Vector2<f64>], fit: &CircleFit, ends: impl Fn(f64, f64, f64) -> bool) -> Option<Vector2<f64>> {
-    // Each point's Jacobian row (centre x, y, radius) and residual.
-    let row = |q: &Vector2<f64>| {
-        let d = q - fit.centre;
-        let n = d.norm().max(1e-12);
-        (Vector3::new(-d.x / n, -d.y / n, -1.0), n - fit.radius)
-    };
-    let mut normal = Matrix3::zeros();
-    for q in sorted {
-        let (j, _) = row(q);
-        normal += j * j.transpose();
-    }
+/// [`group_jackknife`] over `sorted` (by row), with the fit's normal
+/// matrix over all of them, a group ending before the next point where
+/// `ends(group's first row, this row, next row)`.
+fn jackknife(
+    sorted: &[Vector2<f64>],
+    fit: &CircleFit,
+    normal: &Matrix3<f64>,
+    ends: impl Fn(f64, f64, f64) -> bool,
+) -> Option<Vector2<f64>> {
     let mut centres: Vec<Vector2<f64>> = Vec::new();
     let mut group = (Matrix3::zeros(), Vector3::zeros());
     let mut start = sorted.first()?.y;
     for (k, q) in sorted.iter().enumerate() {
-        let (j, r) = row(q);
+        let j = jacobian_row(q, fit.centre);
+        let r = (q - fit.centre).norm() - fit.radius;
         group.0 += j * j.transpose();
         group.1 += j * r;
         let next = sorted.get(k + 1);
