@@ -236,6 +236,23 @@ impl Detector {
         {
             return Err(RejectReason::CutByBorder);
         }
+        // What a frame's border leaves of a panel or a fixture (two sides
+        // and a corner) fits a circle pixels off, and that circle's centre
+        // lies where the outline's misfit takes it, tens of pixels from
+        // the lamp's, beyond what the misfit says: a disk's edge, cut or
+        // whole, lies within a pixel of its circle. An LED array's outline
+        // is ragged by its chips, up to half their spacing, and its centre
+        // is taken as known no better than that spacing (below).
+        let max_cut_rms = match chip_pitch_px {
+            Some(p) if *chips => MAX_CUT_CIRCLE_RMS_PX.max(0.5 * p),
+            _ => MAX_CUT_CIRCLE_RMS_PX,
+        };
+        if let Fitted::Circle(c) = &fit
+            && edges.clipped
+            && c.rms > max_cut_rms
+        {
+            return Err(RejectReason::CutByBorder);
+        }
         // The row profile inside the outline (in the distorted frame).
         let outline: Vec<Vector2<f64>> = fit
             .perimeter(24)
@@ -399,23 +416,6 @@ impl Detector {
             if near_border || outside_frame(r, [top, bottom]) {
                 return Err(RejectReason::CutByBorder);
             }
-        }
-        // What a frame's border leaves of a panel or a fixture (two sides
-        // and a corner) fits a circle pixels off, and that circle's centre
-        // lies where the outline's misfit takes it, tens of pixels from
-        // the lamp's, beyond what the misfit says: a disk's edge, cut or
-        // whole, lies within a pixel of its circle. An LED array's outline
-        // is ragged by its chips, up to half their spacing, and its centre
-        // is taken as known no better than that spacing (below).
-        let max_cut_rms = match chip_pitch_px {
-            Some(p) if *chips => MAX_CUT_CIRCLE_RMS_PX.max(0.5 * p),
-            _ => MAX_CUT_CIRCLE_RMS_PX,
-        };
-        if let Fitted::Circle(c) = &fit
-            && edges.clipped
-            && c.rms > max_cut_rms
-        {
-            return Err(RejectReason::CutByBorder);
         }
         let (centre_sigma_px, rms, inliers, shape) = match fit {
             // An outline seen over less than the disk's radius in rows (a
